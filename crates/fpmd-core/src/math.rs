@@ -1,0 +1,327 @@
+//! Small fixed-size vectors and the spatial dimension as a type.
+//!
+//! One code path serves D = 2 and D = 3 (MODEL.md §1): the dimension is a type
+//! parameter implementing [`Dim`], which fixes the vector type ([`Vect<2>`] or
+//! [`Vect<3>`]) and the spin type. In 3D the spin is a 3-vector; in 2D it is the
+//! scalar z component, stored as a [`Vect<1>`] so that every vector operation applies
+//! to it unchanged. The two cross products of MODEL.md §1 are the only places where
+//! the dimensions differ:
+//!
+//! * `a × ω` of a vector and a spin: in 2D `(a_y ω, -a_x ω)`;
+//! * `a × b` of two vectors, a spin: in 2D the scalar `a_x b_y - a_y b_x`.
+
+use std::fmt::Debug;
+use std::ops::{Add, AddAssign, Div, Index, IndexMut, Mul, Neg, Sub, SubAssign};
+
+/// A vector of `N` components of `f64`.
+#[derive(Clone, Copy, PartialEq, Debug)]
+pub struct Vect<const N: usize>(pub [f64; N]);
+
+impl<const N: usize> Default for Vect<N> {
+    fn default() -> Self {
+        Vect([0.0; N])
+    }
+}
+
+impl<const N: usize> Vect<N> {
+    /// The zero vector.
+    pub const ZERO: Self = Vect([0.0; N]);
+
+    /// The scalar product `self · other`.
+    #[inline(always)]
+    pub fn dot(self, other: Self) -> f64 {
+        let mut s = 0.0;
+        for k in 0..N {
+            s += self.0[k] * other.0[k];
+        }
+        s
+    }
+
+    /// The squared Euclidean norm.
+    #[inline(always)]
+    pub fn norm2(self) -> f64 {
+        self.dot(self)
+    }
+
+    /// The Euclidean norm.
+    #[inline(always)]
+    pub fn norm(self) -> f64 {
+        self.norm2().sqrt()
+    }
+
+    /// A vector with every component equal to `x`.
+    #[inline(always)]
+    pub fn splat(x: f64) -> Self {
+        Vect([x; N])
+    }
+
+    /// The components as a slice.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.0
+    }
+
+    /// Whether every component is finite.
+    pub fn is_finite(self) -> bool {
+        self.0.iter().all(|x| x.is_finite())
+    }
+
+    /// Component-wise product.
+    #[inline(always)]
+    pub fn hadamard(self, other: Self) -> Self {
+        let mut out = self;
+        for k in 0..N {
+            out.0[k] *= other.0[k];
+        }
+        out
+    }
+}
+
+macro_rules! binop {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl<const N: usize> $tr for Vect<N> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, rhs: Self) -> Self {
+                let mut out = self;
+                for k in 0..N {
+                    out.0[k] = self.0[k] $op rhs.0[k];
+                }
+                out
+            }
+        }
+    };
+}
+binop!(Add, add, +);
+binop!(Sub, sub, -);
+
+impl<const N: usize> AddAssign for Vect<N> {
+    #[inline(always)]
+    fn add_assign(&mut self, rhs: Self) {
+        for k in 0..N {
+            self.0[k] += rhs.0[k];
+        }
+    }
+}
+impl<const N: usize> SubAssign for Vect<N> {
+    #[inline(always)]
+    fn sub_assign(&mut self, rhs: Self) {
+        for k in 0..N {
+            self.0[k] -= rhs.0[k];
+        }
+    }
+}
+impl<const N: usize> Mul<f64> for Vect<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, s: f64) -> Self {
+        let mut out = self;
+        for k in 0..N {
+            out.0[k] *= s;
+        }
+        out
+    }
+}
+impl<const N: usize> Mul<Vect<N>> for f64 {
+    type Output = Vect<N>;
+    #[inline(always)]
+    fn mul(self, v: Vect<N>) -> Vect<N> {
+        v * self
+    }
+}
+impl<const N: usize> Div<f64> for Vect<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, s: f64) -> Self {
+        self * (1.0 / s)
+    }
+}
+impl<const N: usize> Neg for Vect<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        let mut out = self;
+        for k in 0..N {
+            out.0[k] = -self.0[k];
+        }
+        out
+    }
+}
+impl<const N: usize> Index<usize> for Vect<N> {
+    type Output = f64;
+    #[inline(always)]
+    fn index(&self, k: usize) -> &f64 {
+        &self.0[k]
+    }
+}
+impl<const N: usize> IndexMut<usize> for Vect<N> {
+    #[inline(always)]
+    fn index_mut(&mut self, k: usize) -> &mut f64 {
+        &mut self.0[k]
+    }
+}
+
+/// Operations every vector-like type of the engine provides (positions, velocities
+/// and spins alike).
+pub trait VectorOps:
+    Copy
+    + Send
+    + Sync
+    + Debug
+    + PartialEq
+    + Default
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + AddAssign
+    + SubAssign
+    + Mul<f64, Output = Self>
+    + Neg<Output = Self>
+    + Index<usize, Output = f64>
+    + IndexMut<usize>
+    + 'static
+{
+    /// Number of components.
+    const LEN: usize;
+    /// The zero vector.
+    fn zero() -> Self;
+    /// The scalar product.
+    fn dot(self, other: Self) -> f64;
+    /// Whether every component is finite.
+    fn is_finite(self) -> bool;
+    /// Component-wise product.
+    fn hadamard(self, other: Self) -> Self;
+}
+
+impl<const N: usize> VectorOps for Vect<N> {
+    const LEN: usize = N;
+    #[inline(always)]
+    fn zero() -> Self {
+        Self::ZERO
+    }
+    #[inline(always)]
+    fn dot(self, other: Self) -> f64 {
+        Vect::dot(self, other)
+    }
+    fn is_finite(self) -> bool {
+        Vect::is_finite(self)
+    }
+    #[inline(always)]
+    fn hadamard(self, other: Self) -> Self {
+        Vect::hadamard(self, other)
+    }
+}
+
+/// The spatial dimension: D = 2 ([`D2`]) or D = 3 ([`D3`]).
+pub trait Dim: Copy + Send + Sync + Debug + Default + 'static {
+    /// The dimension D.
+    const D: usize;
+    /// Number of components of the spin (1 in 2D, 3 in 3D).
+    const SPIN_DOF: usize;
+    /// Position, velocity and force vectors.
+    type Vector: VectorOps;
+    /// Angular velocity and torque.
+    type Spin: VectorOps;
+    /// `a × ω` for a vector `a` and a spin `ω` (a vector).
+    fn cross_vs(a: Self::Vector, w: Self::Spin) -> Self::Vector;
+    /// `a × b` for two vectors (a spin).
+    fn cross_vv(a: Self::Vector, b: Self::Vector) -> Self::Spin;
+    /// The spin as three components (x, y, z), for output.
+    fn spin_xyz(w: Self::Spin) -> [f64; 3];
+    /// The vector as three components, z = 0 in 2D, for output.
+    fn vector_xyz(a: Self::Vector) -> [f64; 3];
+    /// A vector from the first D of three components.
+    fn vector_from_xyz(a: [f64; 3]) -> Self::Vector;
+    /// A spin from three components (2D takes z).
+    fn spin_from_xyz(w: [f64; 3]) -> Self::Spin;
+}
+
+/// Two dimensions: the spin is the scalar z component.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct D2;
+
+/// Three dimensions: the spin is a 3-vector.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct D3;
+
+impl Dim for D2 {
+    const D: usize = 2;
+    const SPIN_DOF: usize = 1;
+    type Vector = Vect<2>;
+    type Spin = Vect<1>;
+    #[inline(always)]
+    fn cross_vs(a: Vect<2>, w: Vect<1>) -> Vect<2> {
+        Vect([a.0[1] * w.0[0], -a.0[0] * w.0[0]])
+    }
+    #[inline(always)]
+    fn cross_vv(a: Vect<2>, b: Vect<2>) -> Vect<1> {
+        Vect([a.0[0] * b.0[1] - a.0[1] * b.0[0]])
+    }
+    fn spin_xyz(w: Vect<1>) -> [f64; 3] {
+        [0.0, 0.0, w.0[0]]
+    }
+    fn vector_xyz(a: Vect<2>) -> [f64; 3] {
+        [a.0[0], a.0[1], 0.0]
+    }
+    fn vector_from_xyz(a: [f64; 3]) -> Vect<2> {
+        Vect([a[0], a[1]])
+    }
+    fn spin_from_xyz(w: [f64; 3]) -> Vect<1> {
+        Vect([w[2]])
+    }
+}
+
+impl Dim for D3 {
+    const D: usize = 3;
+    const SPIN_DOF: usize = 3;
+    type Vector = Vect<3>;
+    type Spin = Vect<3>;
+    #[inline(always)]
+    fn cross_vs(a: Vect<3>, w: Vect<3>) -> Vect<3> {
+        Self::cross_vv(a, w)
+    }
+    #[inline(always)]
+    fn cross_vv(a: Vect<3>, b: Vect<3>) -> Vect<3> {
+        Vect([
+            a.0[1] * b.0[2] - a.0[2] * b.0[1],
+            a.0[2] * b.0[0] - a.0[0] * b.0[2],
+            a.0[0] * b.0[1] - a.0[1] * b.0[0],
+        ])
+    }
+    fn spin_xyz(w: Vect<3>) -> [f64; 3] {
+        w.0
+    }
+    fn vector_xyz(a: Vect<3>) -> [f64; 3] {
+        a.0
+    }
+    fn vector_from_xyz(a: [f64; 3]) -> Vect<3> {
+        Vect(a)
+    }
+    fn spin_from_xyz(w: [f64; 3]) -> Vect<3> {
+        Vect(w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cross_products_2d_match_the_z_component_of_3d() {
+        let a = Vect([0.3, -1.2]);
+        let b = Vect([2.0, 0.7]);
+        let w = Vect([1.5]);
+        let a3 = Vect([0.3, -1.2, 0.0]);
+        let b3 = Vect([2.0, 0.7, 0.0]);
+        let w3 = Vect([0.0, 0.0, 1.5]);
+        assert_eq!(D2::cross_vv(a, b).0[0], D3::cross_vv(a3, b3).0[2]);
+        let c = D2::cross_vs(a, w);
+        let c3 = D3::cross_vs(a3, w3);
+        assert_eq!([c.0[0], c.0[1], 0.0], c3.0);
+    }
+
+    #[test]
+    fn negation_is_exact() {
+        let a = Vect([0.1, 0.2, 0.3]);
+        let b = Vect([0.7, -0.25, 1e-3]);
+        assert_eq!(a - b, -(b - a));
+    }
+}

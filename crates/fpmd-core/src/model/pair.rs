@@ -1,0 +1,217 @@
+//! The force and torque of one pair: the formula, once (MODEL.md §2).
+//!
+//! ```text
+//! u   = v_ij + (r_ij/2) × (ω_i + ω_j)
+//! F^C = F(r) e                                  F(r) = -V'(r)
+//! F^D = -f_par (u·e) e - f_perp (u - (u·e) e)   (translational + rotational friction)
+//! F~  = sqrt(2 kT / dt) [ sqrt(f_par) ξ_par + sqrt(f_perp) ξ_perp ]       (projected)
+//!     = sqrt(2 kT / dt) (ã ξ̄^S + b̃ (tr ξ / D) 1 + c̃ ξ^A) · e              (matrix)
+//! N_i = N_j = -(r_ij × F_ij) / 2
+//! ```
+//!
+//! Both noise forms have the covariance `2 kT f / dt` of the fluctuation–dissipation
+//! theorem. The matrix form is the paper's literal construction (eq. sum3) with a D×D
+//! matrix ξ of standard normals per pair and step; the projected form draws D normals.
+//! In the projected form the normals belong to the pair oriented from the smaller tag
+//! to the larger, so the sign `s = ±1` makes `F~_ji = -F~_ij` exactly; the matrix form
+//! is antisymmetric through `e`. Every operation is exactly antisymmetric under
+//! `i ↔ j` in floating point (negation is exact), so a pair computed from either side
+//! gives forces that are bitwise negatives of each other.
+
+use super::PairModel;
+use crate::math::{Dim, VectorOps};
+use crate::rng::Rng;
+
+/// How the pair noise is drawn; both have the same law.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NoiseForm {
+    /// D normals per pair, projected on e and its complement (fast default).
+    Projected,
+    /// The paper's D×D Wiener matrix per pair (reference).
+    Matrix,
+}
+
+/// The random numbers of one force evaluation: generator, counter and scale.
+#[derive(Clone, Copy, Debug)]
+pub struct NoiseSource {
+    /// The keyed generator of the pair-noise stream.
+    pub rng: Rng,
+    /// The step counter of this evaluation.
+    pub step: u64,
+    /// The sub-stage within the step (integrators with several evaluations).
+    pub stage: u8,
+    /// `sqrt(2 kT / dt)`; zero switches the noise off.
+    pub scale: f64,
+    /// Projected or matrix.
+    pub form: NoiseForm,
+}
+
+/// The force on particle i from j, split by origin.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairTerms<D: Dim> {
+    /// `F^C`.
+    pub conservative: D::Vector,
+    /// `F^T + F^R`.
+    pub dissipative: D::Vector,
+    /// `F~`.
+    pub random: D::Vector,
+}
+
+impl<D: Dim> PairTerms<D> {
+    /// The total force `F_ij`.
+    #[inline(always)]
+    pub fn total(&self) -> D::Vector {
+        self.conservative + self.dissipative + self.random
+    }
+}
+
+/// The torque that the pair force `f` exerts on each of i and j: `-(r_ij × F_ij)/2`.
+#[inline(always)]
+pub fn pair_torque<D: Dim>(rij: D::Vector, f: D::Vector) -> D::Spin {
+    D::cross_vv(rij, f) * -0.5
+}
+
+/// The force of j on i for a pair at separation `rij` (`r2 = |rij|² < r_c²`, r > 0),
+/// relative velocity `vij` and spin sum `wsum = ω_i + ω_j`.
+///
+/// ```
+/// use fpmd_core::math::{Vect, D3};
+/// use fpmd_core::model::*;
+/// use fpmd_core::rng::{Rng, Stream};
+/// let spec = PairSpec {
+///     types: (0, 0),
+///     cutoff: 1.0,
+///     conservative: Conservative::Dpd { a: 25.0 },
+///     dissipation: Dissipation::Friction {
+///         gamma_par: 4.5, gamma_perp: 4.5,
+///         weight_par: Weight::Power { s: 2.0 }, weight_perp: Weight::Power { s: 2.0 },
+///     },
+/// };
+/// let pm = PairModel::new(&spec, 3, 0.0, 3.0, 1.0).unwrap();
+/// let noise = NoiseSource {
+///     rng: Rng::new(1, Stream::PairNoise), step: 0, stage: 0, scale: 0.0,
+///     form: NoiseForm::Projected,
+/// };
+/// // Two particles 0.5 apart on x, approaching at unit speed, no spin:
+/// let f = pair_force::<D3>(&pm, Vect([0.5, 0.0, 0.0]), 0.25, Vect([-1.0, 0.0, 0.0]),
+///                          Vect([0.0; 3]), &noise, 0, 1);
+/// assert_eq!(f.conservative, Vect([12.5, 0.0, 0.0]));     // a (1 - r)
+/// assert_eq!(f.dissipative, Vect([1.125, 0.0, 0.0]));     // γ (1 - r)² (u·e)
+/// ```
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn pair_force<D: Dim>(
+    pm: &PairModel,
+    rij: D::Vector,
+    r2: f64,
+    vij: D::Vector,
+    wsum: D::Spin,
+    noise: &NoiseSource,
+    tag_i: u32,
+    tag_j: u32,
+) -> PairTerms<D> {
+    let rc = pm.cutoff;
+    let r = r2.sqrt();
+    let e = rij * (1.0 / r);
+    let fc = pm.conservative.force.value(r, rc);
+    let conservative = e * fc;
+    if pm.frictionless {
+        return PairTerms {
+            conservative,
+            dissipative: D::Vector::zero(),
+            random: D::Vector::zero(),
+        };
+    }
+    let fpar = pm.friction_par.value(r, rc);
+    let u = if pm.central {
+        vij
+    } else {
+        vij + D::cross_vs(rij * 0.5, wsum)
+    };
+    let ue = u.dot(e);
+    let upar = e * ue;
+    let dissipative = if pm.central {
+        upar * -fpar
+    } else {
+        let fperp = pm.friction_perp.value(r, rc);
+        upar * -fpar - (u - upar) * fperp
+    };
+    let random = if noise.scale == 0.0 {
+        D::Vector::zero()
+    } else {
+        match noise.form {
+            NoiseForm::Projected => projected_noise::<D>(pm, r, e, noise, tag_i, tag_j),
+            NoiseForm::Matrix => matrix_noise::<D>(pm, r, e, noise, tag_i, tag_j),
+        }
+    };
+    PairTerms {
+        conservative,
+        dissipative,
+        random,
+    }
+}
+
+#[inline(always)]
+fn projected_noise<D: Dim>(
+    pm: &PairModel,
+    r: f64,
+    e: D::Vector,
+    noise: &NoiseSource,
+    tag_i: u32,
+    tag_j: u32,
+) -> D::Vector {
+    let rc = pm.cutoff;
+    let xi = noise.rng.pair_normals(noise.step, noise.stage, 0, tag_i, tag_j);
+    let mut x = D::Vector::zero();
+    for k in 0..D::D {
+        x[k] = xi[k];
+    }
+    let sign = if tag_i < tag_j { noise.scale } else { -noise.scale };
+    let xpar = e * x.dot(e);
+    let apar = pm.friction_par.value(r, rc).max(0.0).sqrt();
+    if pm.central {
+        return xpar * (sign * apar);
+    }
+    let aperp = pm.friction_perp.value(r, rc).max(0.0).sqrt();
+    (xpar * apar + (x - xpar) * aperp) * sign
+}
+
+fn matrix_noise<D: Dim>(
+    pm: &PairModel,
+    r: f64,
+    e: D::Vector,
+    noise: &NoiseSource,
+    tag_i: u32,
+    tag_j: u32,
+) -> D::Vector {
+    let rc = pm.cutoff;
+    let d = D::D;
+    // D×D standard normals, row-major, from ceil(D²/4) Philox blocks.
+    let mut w = [[0.0f64; 3]; 3];
+    for b in 0..(d * d).div_ceil(4) {
+        let xi = noise.rng.pair_normals(noise.step, noise.stage, b as u8, tag_i, tag_j);
+        for (k, x) in xi.iter().enumerate() {
+            let idx = 4 * b + k;
+            if idx < d * d {
+                w[idx / d][idx % d] = *x;
+            }
+        }
+    }
+    let amp = |k: usize| pm.noise_squared[k].value(r, rc).max(0.0).sqrt();
+    let (a, b, c) = (amp(0), amp(1), amp(2));
+    let trace: f64 = (0..d).map(|k| w[k][k]).sum::<f64>() / d as f64;
+    let mut f = D::Vector::zero();
+    for mu in 0..d {
+        let mut s = 0.0;
+        for nu in 0..d {
+            let sym = 0.5 * (w[mu][nu] + w[nu][mu]);
+            let anti = 0.5 * (w[mu][nu] - w[nu][mu]);
+            let delta = if mu == nu { 1.0 } else { 0.0 };
+            let m = a * (sym - delta * trace) + b * trace * delta + c * anti;
+            s += m * e[nu];
+        }
+        f[mu] = s;
+    }
+    f * noise.scale
+}

@@ -1,0 +1,335 @@
+//! O(N) neighbour search: a cell list builds a Verlet list with a skin.
+//!
+//! The list is "full": particle i lists every j within `cutoff + skin`, and j lists i.
+//! Each pair force is then computed from both sides and summed into its own particle
+//! only, which needs no atomics or locks and makes the result independent of the
+//! thread count; the two evaluations give bitwise opposite forces (see
+//! [`crate::model::pair_force`]), so Newton's third law holds exactly pair by pair.
+//!
+//! The list is rebuilt when some particle has moved more than `skin/2` since the last
+//! build (then no pair within the cutoff can be missing). Building is a pure function
+//! of the positions and their storage order, so rebuilding from the saved reference
+//! positions after a restart gives back exactly the same list.
+
+use crate::math::{Dim, VectorOps};
+use crate::system::SimBox;
+use rayon::prelude::*;
+
+/// Particles per chunk of parallel work: fixed, so that results never depend on the
+/// number of threads.
+pub const CHUNK: usize = 512;
+
+/// A cell grid covering the box (periodic axes) or the particles' extent (open axes).
+#[derive(Clone, Debug)]
+struct Grid {
+    counts: [usize; 3],
+    origin: [f64; 3],
+    inv_size: [f64; 3],
+}
+
+impl Grid {
+    fn new<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Grid {
+        let mut counts = [1usize; 3];
+        let mut origin = [0.0; 3];
+        let mut inv_size = [0.0; 3];
+        for k in 0..D::D {
+            let (lo, extent) = if sim_box.periodic[k] {
+                (0.0, sim_box.lengths[k])
+            } else {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for x in positions {
+                    lo = lo.min(x[k]);
+                    hi = hi.max(x[k]);
+                }
+                if positions.is_empty() {
+                    (0.0, 1.0)
+                } else {
+                    (lo, (hi - lo).max(range))
+                }
+            };
+            // Never more cells than about 2N in all (open boxes that spread out).
+            let cap = (2.0 * positions.len() as f64).powf(1.0 / D::D as f64).max(1.0);
+            let n = ((extent / range).floor()).clamp(1.0, cap.max(1.0)) as usize;
+            counts[k] = n;
+            origin[k] = lo;
+            inv_size[k] = n as f64 / extent;
+        }
+        Grid {
+            counts,
+            origin,
+            inv_size,
+        }
+    }
+
+    fn total(&self) -> usize {
+        self.counts[0] * self.counts[1] * self.counts[2]
+    }
+
+    #[inline(always)]
+    fn coords<D: Dim>(&self, x: D::Vector) -> [usize; 3] {
+        let mut c = [0usize; 3];
+        for k in 0..D::D {
+            let v = ((x[k] - self.origin[k]) * self.inv_size[k]).floor();
+            c[k] = (v.max(0.0) as usize).min(self.counts[k] - 1);
+        }
+        c
+    }
+
+    #[inline(always)]
+    fn index(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.counts[1] + c[1]) * self.counts[0] + c[0]
+    }
+
+    /// The distinct cells adjacent to `c` (itself included), in a fixed order.
+    fn stencil<D: Dim>(&self, c: [usize; 3], periodic: [bool; 3]) -> Vec<usize> {
+        let mut out = Vec::with_capacity(27);
+        let range = |k: usize| -> Vec<usize> {
+            if k >= D::D {
+                return vec![0];
+            }
+            let n = self.counts[k] as i64;
+            let mut v = vec![];
+            for o in -1i64..=1 {
+                let x = c[k] as i64 + o;
+                let x = if periodic[k] {
+                    x.rem_euclid(n)
+                } else if x < 0 || x >= n {
+                    continue;
+                } else {
+                    x
+                };
+                if !v.contains(&(x as usize)) {
+                    v.push(x as usize);
+                }
+            }
+            v
+        };
+        let (rx, ry, rz) = (range(0), range(1), range(2));
+        for &z in &rz {
+            for &y in &ry {
+                for &x in &rx {
+                    out.push(self.index([x, y, z]));
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Particles binned by cell: `cell_particles[cell_starts[c]..cell_starts[c+1]]`.
+struct Bins {
+    grid: Grid,
+    starts: Vec<usize>,
+    particles: Vec<u32>,
+    cell_of: Vec<usize>,
+}
+
+fn bin<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Bins {
+    let grid = Grid::new(positions, sim_box, range);
+    let cell_of: Vec<usize> = positions
+        .par_iter()
+        .with_min_len(CHUNK)
+        .map(|&x| grid.index(grid.coords::<D>(x)))
+        .collect();
+    let mut starts = vec![0usize; grid.total() + 1];
+    for &c in &cell_of {
+        starts[c + 1] += 1;
+    }
+    for c in 0..grid.total() {
+        starts[c + 1] += starts[c];
+    }
+    let mut fill = starts.clone();
+    let mut particles = vec![0u32; positions.len()];
+    for (i, &c) in cell_of.iter().enumerate() {
+        particles[fill[c]] = i as u32;
+        fill[c] += 1;
+    }
+    Bins {
+        grid,
+        starts,
+        particles,
+        cell_of,
+    }
+}
+
+/// A storage order that groups particles by cell (stable), for memory locality.
+pub fn cell_order<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Vec<usize> {
+    bin(positions, sim_box, range)
+        .particles
+        .iter()
+        .map(|&i| i as usize)
+        .collect()
+}
+
+/// A Verlet neighbour list with a skin, in compressed rows.
+#[derive(Clone, Debug)]
+pub struct NeighborList<D: Dim> {
+    /// The list radius minus the skin: the largest pair cutoff.
+    pub cutoff: f64,
+    /// The skin.
+    pub skin: f64,
+    /// Row starts: the neighbours of i are `neighbors[starts[i]..starts[i + 1]]`.
+    pub starts: Vec<usize>,
+    /// Neighbour indices.
+    pub neighbors: Vec<u32>,
+    /// The positions the list was built from.
+    pub reference: Vec<D::Vector>,
+    /// How many times the list has been built.
+    pub builds: u64,
+}
+
+impl<D: Dim> NeighborList<D> {
+    /// An empty list for pair cutoffs up to `cutoff`, with `skin`.
+    pub fn new(cutoff: f64, skin: f64) -> Self {
+        NeighborList {
+            cutoff,
+            skin,
+            starts: vec![0],
+            neighbors: vec![],
+            reference: vec![],
+            builds: 0,
+        }
+    }
+
+    /// The list radius `cutoff + skin`.
+    pub fn range(&self) -> f64 {
+        self.cutoff + self.skin
+    }
+
+    /// Whether a particle has moved more than `skin/2` since the last build.
+    pub fn needs_rebuild(&self, positions: &[D::Vector], sim_box: &SimBox<D>) -> bool {
+        if self.reference.len() != positions.len() {
+            return true;
+        }
+        let limit = 0.25 * self.skin * self.skin;
+        positions
+            .par_iter()
+            .with_min_len(CHUNK)
+            .zip(self.reference.par_iter())
+            .any(|(&x, &x0)| {
+                let d = sim_box.minimum_image(x - x0);
+                !(d.dot(d) <= limit)
+            })
+    }
+
+    /// Build the list from `positions` (which become the reference).
+    pub fn build(&mut self, positions: &[D::Vector], sim_box: &SimBox<D>) {
+        let range = self.range();
+        let range2 = range * range;
+        let bins = bin(positions, sim_box, range);
+        let n = positions.len();
+        let ncells = bins.grid.total();
+        let stencils: Vec<Vec<usize>> = (0..ncells)
+            .map(|c| {
+                let g = &bins.grid;
+                let cc = [
+                    c % g.counts[0],
+                    (c / g.counts[0]) % g.counts[1],
+                    c / (g.counts[0] * g.counts[1]),
+                ];
+                g.stencil::<D>(cc, sim_box.periodic)
+            })
+            .collect();
+        let rows: Vec<(Vec<usize>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|chunk| {
+                let lo = chunk * CHUNK;
+                let hi = (lo + CHUNK).min(n);
+                let mut counts = Vec::with_capacity(hi - lo);
+                let mut list = Vec::with_capacity((hi - lo) * 32);
+                for i in lo..hi {
+                    let xi = positions[i];
+                    let before = list.len();
+                    for &c in &stencils[bins.cell_of[i]] {
+                        for &j in &bins.particles[bins.starts[c]..bins.starts[c + 1]] {
+                            if j as usize == i {
+                                continue;
+                            }
+                            let d = sim_box.minimum_image(xi - positions[j as usize]);
+                            if d.dot(d) < range2 {
+                                list.push(j);
+                            }
+                        }
+                    }
+                    counts.push(list.len() - before);
+                }
+                (counts, list)
+            })
+            .collect();
+        self.starts.clear();
+        self.starts.push(0);
+        self.neighbors.clear();
+        for (counts, list) in rows {
+            for c in counts {
+                let last = *self.starts.last().unwrap();
+                self.starts.push(last + c);
+            }
+            self.neighbors.extend_from_slice(&list);
+        }
+        self.reference.clear();
+        self.reference.extend_from_slice(positions);
+        self.builds += 1;
+    }
+
+    /// The neighbours of particle i.
+    #[inline(always)]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.neighbors[self.starts[i]..self.starts[i + 1]]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Vect, D2, D3};
+    use crate::rng::{Rng, Stream};
+
+    fn brute<D: Dim>(pos: &[D::Vector], b: &SimBox<D>, range: f64) -> Vec<Vec<u32>> {
+        (0..pos.len())
+            .map(|i| {
+                let mut v: Vec<u32> = (0..pos.len())
+                    .filter(|&j| {
+                        j != i && {
+                            let d = b.minimum_image(pos[i] - pos[j]);
+                            d.dot(d) < range * range
+                        }
+                    })
+                    .map(|j| j as u32)
+                    .collect();
+                v.sort();
+                v
+            })
+            .collect()
+    }
+
+    fn check<D: Dim>(b: SimBox<D>, n: usize, cutoff: f64, skin: f64) {
+        let rng = Rng::new(5, Stream::InitialPositions);
+        let pos: Vec<D::Vector> = (0..n as u32)
+            .map(|t| {
+                let u = rng.particle_uniforms(0, 0, 0, t);
+                let mut x = D::Vector::zero();
+                for k in 0..D::D {
+                    x[k] = u[k] * b.lengths[k];
+                }
+                x
+            })
+            .collect();
+        let mut nl = NeighborList::<D>::new(cutoff, skin);
+        nl.build(&pos, &b);
+        let want = brute(&pos, &b, cutoff + skin);
+        for i in 0..n {
+            let mut got = nl.of(i).to_vec();
+            got.sort();
+            assert_eq!(got, want[i], "particle {i}");
+        }
+    }
+
+    #[test]
+    fn matches_brute_force_in_periodic_open_and_small_boxes() {
+        check::<D3>(SimBox::new(Vect([5.0, 4.0, 6.0]), [true; 3]), 400, 1.0, 0.3);
+        check::<D3>(SimBox::new(Vect([2.7, 2.7, 2.7]), [true; 3]), 100, 1.0, 0.3);
+        check::<D3>(SimBox::new(Vect([5.0, 5.0, 5.0]), [false, true, false]), 300, 1.0, 0.3);
+        check::<D2>(SimBox::new(Vect([7.0, 5.0]), [true; 3]), 300, 1.0, 0.25);
+        check::<D2>(SimBox::new(Vect([7.0, 5.0]), [false; 3]), 300, 1.0, 0.25);
+    }
+}

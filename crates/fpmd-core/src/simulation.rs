@@ -1,0 +1,500 @@
+//! A simulation: state, model, neighbour list and integrator, stepped in time.
+//!
+//! The integrator is Groot & Warren's modified velocity Verlet (J. Chem. Phys. 107,
+//! 4423 (1997)) applied to velocities and spins together (MODEL.md §5), written as
+//! kick–drift–kick:
+//!
+//! ```text
+//! v ← v + (dt/2) F/m,           ω ← ω + (dt/2) N/I
+//! r ← r + dt v
+//! ṽ = v + (λ - 1/2) dt F/m,     ω̃ = ω + (λ - 1/2) dt N/I     (= GW's v + λ dt F(t)/m)
+//! F, N ← forces at (r, ṽ, ω̃) with the noise of the new step
+//! v ← v + (dt/2) F/m,           ω ← ω + (dt/2) N/I
+//! ```
+//!
+//! Force and torque kicks are applied at the same positions, so total angular
+//! momentum is conserved to round-off in an open box (MODEL.md §3).
+
+use crate::forces::{compute_forces, ForceInput, Virial};
+use crate::math::{Dim, VectorOps};
+use crate::model::{Model, NoiseForm, NoiseSource};
+use crate::neighbor::{cell_order, NeighborList, CHUNK};
+use crate::rng::{Rng, Stream};
+use crate::system::{Particles, SimBox};
+use rayon::prelude::*;
+use std::time::{Duration, Instant};
+
+/// The time integrator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Integrator {
+    /// Groot–Warren DPD velocity Verlet with the prediction parameter λ (0.5: plain VV).
+    DpdVelocityVerlet {
+        /// λ.
+        lambda: f64,
+    },
+}
+
+/// Numerical settings of a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// The time step dt.
+    pub timestep: f64,
+    /// The integrator.
+    pub integrator: Integrator,
+    /// How pair noise is drawn.
+    pub noise_form: NoiseForm,
+    /// The user seed (< 2^56).
+    pub seed: u64,
+    /// The neighbour-list skin.
+    pub skin: f64,
+}
+
+/// Why a run had to stop.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunError {
+    /// A position, velocity or spin became NaN or infinite.
+    NonFinite {
+        /// The step at which it was found.
+        step: u64,
+        /// The tag of the first bad particle.
+        tag: u32,
+    },
+    /// A particle moved too far in one step for the forces to be trusted.
+    TooFast {
+        /// The step.
+        step: u64,
+        /// The tag of the particle.
+        tag: u32,
+        /// Its displacement in that step.
+        displacement: f64,
+        /// The allowed displacement (half the smallest cutoff).
+        limit: f64,
+    },
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::NonFinite { step, tag } => write!(
+                f,
+                "the simulation blew up at step {step}: particle {tag} has a non-finite position, velocity or spin; \
+                 the time step is probably too large for this model (try a smaller [integrator] timestep, \
+                 see `fpmd check` for an estimate of the stability limit)"
+            ),
+            RunError::TooFast {
+                step,
+                tag,
+                displacement,
+                limit,
+            } => write!(
+                f,
+                "the simulation blew up at step {step}: particle {tag} moved {displacement:.3} in one step, more than \
+                 the safe {limit:.3} (half the smallest cutoff); use a smaller [integrator] timestep \
+                 (see `fpmd check` for an estimate of the stability limit)"
+            ),
+        }
+    }
+}
+impl std::error::Error for RunError {}
+
+/// Wall time spent in each stage.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Timings {
+    /// Neighbour-list checks and builds (and sorting).
+    pub neighbors: Duration,
+    /// Pair forces.
+    pub forces: Duration,
+    /// Kicks and drifts.
+    pub integration: Duration,
+}
+
+/// Everything needed to continue a run exactly: see [`Simulation::snapshot`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot<D: Dim> {
+    /// The step counter.
+    pub step: u64,
+    /// The particles, in storage order.
+    pub particles: Particles<D>,
+    /// The forces of the last evaluation (they carry that step's noise).
+    pub forces: Vec<D::Vector>,
+    /// The torques of the last evaluation.
+    pub torques: Vec<D::Spin>,
+    /// The positions the neighbour list was last built from.
+    pub reference_positions: Vec<D::Vector>,
+}
+
+/// A running simulation.
+pub struct Simulation<D: Dim> {
+    /// The resolved model.
+    pub model: Model,
+    /// The box.
+    pub sim_box: SimBox<D>,
+    /// The particles.
+    pub particles: Particles<D>,
+    /// Numerical settings.
+    pub settings: Settings,
+    /// Steps taken since the start of the run (the noise counter).
+    pub step: u64,
+    forces: Vec<D::Vector>,
+    torques: Vec<D::Spin>,
+    predicted_velocities: Vec<D::Vector>,
+    predicted_spins: Vec<D::Spin>,
+    neighbors: NeighborList<D>,
+    inv_mass: Vec<f64>,
+    inv_inertia: Vec<f64>,
+    virial: Option<Virial>,
+    /// Time spent per stage.
+    pub timings: Timings,
+}
+
+impl<D: Dim> Simulation<D> {
+    /// A simulation of `particles` at step 0: sorts them by cell and computes the
+    /// initial forces.
+    pub fn new(model: Model, sim_box: SimBox<D>, particles: Particles<D>, settings: Settings) -> Self {
+        let mut sim = Self::bare(model, sim_box, particles, settings, 0);
+        sim.rebuild_neighbors(true);
+        sim.evaluate_forces(0, true);
+        sim
+    }
+
+    /// Continue exactly from a snapshot taken by [`Simulation::snapshot`].
+    pub fn from_snapshot(model: Model, sim_box: SimBox<D>, snapshot: Snapshot<D>, settings: Settings) -> Self {
+        let Snapshot {
+            step,
+            particles,
+            forces,
+            torques,
+            reference_positions,
+        } = snapshot;
+        let mut sim = Self::bare(model, sim_box, particles, settings, step);
+        sim.forces = forces;
+        sim.torques = torques;
+        sim.neighbors.build(&reference_positions, &sim.sim_box);
+        sim
+    }
+
+    fn bare(model: Model, sim_box: SimBox<D>, particles: Particles<D>, settings: Settings, step: u64) -> Self {
+        let n = particles.len();
+        let inv_mass = model.types.iter().map(|t| 1.0 / t.mass).collect();
+        let inv_inertia = model.types.iter().map(|t| t.inertia.map_or(0.0, |i| 1.0 / i)).collect();
+        let neighbors = NeighborList::new(model.max_cutoff, settings.skin);
+        Simulation {
+            model,
+            sim_box,
+            particles,
+            settings,
+            step,
+            forces: vec![D::Vector::zero(); n],
+            torques: vec![D::Spin::zero(); n],
+            predicted_velocities: vec![],
+            predicted_spins: vec![],
+            neighbors,
+            inv_mass,
+            inv_inertia,
+            virial: None,
+            timings: Timings::default(),
+        }
+    }
+
+    /// The state needed to continue exactly.
+    pub fn snapshot(&self) -> Snapshot<D> {
+        Snapshot {
+            step: self.step,
+            particles: self.particles.clone(),
+            forces: self.forces.clone(),
+            torques: self.torques.clone(),
+            reference_positions: self.neighbors.reference.clone(),
+        }
+    }
+
+    /// The simulated time `step · dt`.
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.settings.timestep
+    }
+
+    /// Forces of the last evaluation, in storage order.
+    pub fn forces(&self) -> &[D::Vector] {
+        &self.forces
+    }
+
+    /// Torques of the last evaluation, in storage order.
+    pub fn torques(&self) -> &[D::Spin] {
+        &self.torques
+    }
+
+    /// The virial of the last evaluation, if it was requested.
+    pub fn virial(&self) -> Option<&Virial> {
+        self.virial.as_ref()
+    }
+
+    /// How many times the neighbour list was built.
+    pub fn neighbor_builds(&self) -> u64 {
+        self.neighbors.builds
+    }
+
+    /// 1/m of each type.
+    pub fn inverse_masses(&self) -> &[f64] {
+        &self.inv_mass
+    }
+
+    /// 1/I of each type (0 for frozen spins).
+    pub fn inverse_inertias(&self) -> &[f64] {
+        &self.inv_inertia
+    }
+
+    fn noise(&self, step: u64, stage: u8) -> NoiseSource {
+        let kt = self.model.kt;
+        NoiseSource {
+            rng: Rng::new(self.settings.seed, Stream::PairNoise),
+            step,
+            stage,
+            scale: if kt > 0.0 {
+                (2.0 * kt / self.settings.timestep).sqrt()
+            } else {
+                0.0
+            },
+            form: self.settings.noise_form,
+        }
+    }
+
+    fn rebuild_neighbors(&mut self, sort: bool) {
+        let t0 = Instant::now();
+        if sort {
+            let order = cell_order(&self.particles.positions, &self.sim_box, self.neighbors.range());
+            self.particles.permute(&order);
+            permute(&mut self.forces, &order);
+            permute(&mut self.torques, &order);
+        }
+        self.neighbors.build(&self.particles.positions, &self.sim_box);
+        self.timings.neighbors += t0.elapsed();
+    }
+
+    /// Evaluate forces at the current positions with the given friction velocities.
+    fn evaluate_forces(&mut self, step: u64, want_virial: bool) {
+        let t0 = Instant::now();
+        let predicted = !self.predicted_velocities.is_empty();
+        let input = ForceInput {
+            model: &self.model,
+            sim_box: &self.sim_box,
+            neighbors: &self.neighbors,
+            velocities: if predicted {
+                &self.predicted_velocities
+            } else {
+                &self.particles.velocities
+            },
+            spins: if predicted {
+                &self.predicted_spins
+            } else {
+                &self.particles.spins
+            },
+            noise: self.noise(step, 0),
+        };
+        self.virial = compute_forces(
+            &input,
+            &self.particles,
+            &mut self.forces,
+            &mut self.torques,
+            want_virial,
+        );
+        self.timings.forces += t0.elapsed();
+    }
+
+    /// Advance one step; compute the virial of the new forces if `want_virial`.
+    pub fn step(&mut self, want_virial: bool) -> Result<(), RunError> {
+        match self.settings.integrator {
+            Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial),
+        }
+    }
+
+    /// Advance `n` steps, computing the virial on the last.
+    pub fn run(&mut self, n: u64) -> Result<(), RunError> {
+        for k in 0..n {
+            self.step(k + 1 == n)?;
+        }
+        Ok(())
+    }
+
+    fn dpd_velocity_verlet(&mut self, lambda: f64, want_virial: bool) -> Result<(), RunError> {
+        let dt = self.settings.timestep;
+        let t0 = Instant::now();
+        self.kick(0.5 * dt);
+        self.drift(dt)?;
+        if lambda != 0.5 {
+            self.predict((lambda - 0.5) * dt);
+        } else {
+            self.predicted_velocities.clear();
+            self.predicted_spins.clear();
+        }
+        self.timings.integration += t0.elapsed();
+        let t1 = Instant::now();
+        if self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box) {
+            self.timings.neighbors += t1.elapsed();
+            self.rebuild_neighbors(true);
+        } else {
+            self.timings.neighbors += t1.elapsed();
+        }
+        self.step += 1;
+        self.evaluate_forces(self.step, want_virial);
+        let t2 = Instant::now();
+        self.kick(0.5 * dt);
+        self.timings.integration += t2.elapsed();
+        self.check_finite()
+    }
+
+    /// `v += h F/m`, `ω += h N/I`.
+    fn kick(&mut self, h: f64) {
+        let (inv_m, inv_i) = (&self.inv_mass, &self.inv_inertia);
+        let types = &self.particles.types;
+        self.particles
+            .velocities
+            .par_chunks_mut(CHUNK)
+            .zip(self.particles.spins.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (vs, ws))| {
+                for k in 0..vs.len() {
+                    let i = c * CHUNK + k;
+                    let t = types[i] as usize;
+                    vs[k] += self.forces[i] * (h * inv_m[t]);
+                    if inv_i[t] != 0.0 {
+                        ws[k] += self.torques[i] * (h * inv_i[t]);
+                    }
+                }
+            });
+    }
+
+    /// `r += h v`, wrapping into the box; fails if a particle moves too far.
+    fn drift(&mut self, h: f64) -> Result<(), RunError> {
+        let sim_box = &self.sim_box;
+        let limit = 0.5 * self.model.min_cutoff;
+        let limit2 = limit * limit;
+        let p = &mut self.particles;
+        let worst = p
+            .positions
+            .par_chunks_mut(CHUNK)
+            .zip(p.images.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, (xs, imgs))| {
+                let mut worst: Option<(usize, f64)> = None;
+                for k in 0..xs.len() {
+                    let dx = p.velocities[c * CHUNK + k] * h;
+                    let d2 = dx.dot(dx);
+                    if !(d2 <= limit2) && worst.is_none() {
+                        worst = Some((c * CHUNK + k, d2));
+                    }
+                    xs[k] += dx;
+                    sim_box.wrap(&mut xs[k], &mut imgs[k]);
+                }
+                worst
+            })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .flatten()
+            .next();
+        if let Some((i, d2)) = worst {
+            let tag = p.tags[i];
+            if !d2.is_finite() {
+                return Err(RunError::NonFinite {
+                    step: self.step + 1,
+                    tag,
+                });
+            }
+            return Err(RunError::TooFast {
+                step: self.step + 1,
+                tag,
+                displacement: d2.sqrt(),
+                limit,
+            });
+        }
+        Ok(())
+    }
+
+    fn predict(&mut self, h: f64) {
+        let p = &self.particles;
+        self.predicted_velocities.clear();
+        self.predicted_spins.clear();
+        for i in 0..p.len() {
+            let t = p.types[i] as usize;
+            self.predicted_velocities
+                .push(p.velocities[i] + self.forces[i] * (h * self.inv_mass[t]));
+            self.predicted_spins
+                .push(p.spins[i] + self.torques[i] * (h * self.inv_inertia[t]));
+        }
+    }
+
+    fn check_finite(&self) -> Result<(), RunError> {
+        let p = &self.particles;
+        let bad = (0..p.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .find_first(|&i| !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite()));
+        match bad {
+            Some(i) => Err(RunError::NonFinite {
+                step: self.step,
+                tag: p.tags[i],
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+    let out: Vec<T> = order.iter().map(|&k| v[k]).collect();
+    *v = out;
+}
+
+/// Particles at uniformly random positions in the box with Maxwell–Boltzmann
+/// velocities and spins at `kt` (zero total momentum), `counts[t]` of each type
+/// (types assigned in tag order). Every number comes from its own stream of
+/// `seed`, keyed by tag.
+pub fn random_particles<D: Dim>(model: &Model, sim_box: &SimBox<D>, counts: &[usize], seed: u64) -> Particles<D> {
+    let n: usize = counts.iter().sum();
+    let mut p = Particles::<D>::new(n);
+    let mut t = 0;
+    let mut left = counts.first().copied().unwrap_or(0);
+    for i in 0..n {
+        while left == 0 {
+            t += 1;
+            left = counts[t];
+        }
+        p.types[i] = t as u32;
+        left -= 1;
+    }
+    let pos_rng = Rng::new(seed, Stream::InitialPositions);
+    let vel_rng = Rng::new(seed, Stream::InitialVelocities);
+    let kt = model.kt;
+    for i in 0..n {
+        let tag = i as u32;
+        let u = pos_rng.particle_uniforms(0, 0, 0, tag);
+        for k in 0..D::D {
+            p.positions[i][k] = u[k] * sim_box.lengths[k];
+        }
+        let ty = &model.types[p.types[i] as usize];
+        let xv = vel_rng.particle_normals(0, 0, 0, tag);
+        let sv = (kt / ty.mass).sqrt();
+        for k in 0..D::D {
+            p.velocities[i][k] = sv * xv[k];
+        }
+        if let Some(inertia) = ty.inertia {
+            let xw = vel_rng.particle_normals(0, 1, 0, tag);
+            let sw = (kt / inertia).sqrt();
+            for k in 0..D::SPIN_DOF {
+                p.spins[i][k] = sw * xw[k];
+            }
+        }
+    }
+    // Remove the centre-of-mass velocity.
+    let mut mom = D::Vector::zero();
+    let mut mass = 0.0;
+    for i in 0..n {
+        let m = model.types[p.types[i] as usize].mass;
+        mom += p.velocities[i] * m;
+        mass += m;
+    }
+    if mass > 0.0 {
+        let vcm = mom * (1.0 / mass);
+        for v in &mut p.velocities {
+            *v -= vcm;
+        }
+    }
+    p
+}
