@@ -1,1 +1,100 @@
-fn main() {}
+//! The `fpmd` command: `fpmd run` and `fpmd check`.
+
+mod run;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// fpmd: simulations of the fluid particle model (Español 1997), DPD and transverse DPD.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a simulation from a configuration, or resume one from its checkpoint.
+    Run(RunArgs),
+    /// Validate a configuration and print the resolved model, without running.
+    Check {
+        /// The configuration file (TOML).
+        config: PathBuf,
+    },
+}
+
+/// Arguments of `fpmd run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The configuration file (TOML); not with --resume.
+    #[arg(required_unless_present = "resume", conflicts_with = "resume")]
+    pub config: Option<PathBuf>,
+    /// Continue the run whose checkpoint is given (DIR/checkpoint); outputs are appended in DIR.
+    #[arg(long, value_name = "CHECKPOINT")]
+    pub resume: Option<PathBuf>,
+    /// Total number of steps (overrides run.steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Number of threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output folder (default: runs/<configuration name>).
+    #[arg(long, value_name = "DIR", conflicts_with = "resume")]
+    pub output: Option<PathBuf>,
+    /// Random seed (overrides system.seed).
+    #[arg(long, conflicts_with = "resume")]
+    pub seed: Option<u64>,
+    /// Overwrite an output folder that already holds a run.
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
+}
+
+/// An error for the user, with the exit code it implies.
+#[derive(Debug)]
+pub struct CliError {
+    /// The message.
+    pub message: String,
+    /// 2 for bad input, 1 for a failed run.
+    pub code: u8,
+}
+
+impl CliError {
+    /// Bad input.
+    pub fn input(message: impl Into<String>) -> Self {
+        CliError {
+            message: message.into(),
+            code: 2,
+        }
+    }
+    /// A run that failed.
+    pub fn run(message: impl Into<String>) -> Self {
+        CliError {
+            message: message.into(),
+            code: 1,
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Check { config } => run::check(&config),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", e.message);
+            ExitCode::from(e.code)
+        }
+    }
+}

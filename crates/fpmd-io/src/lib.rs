@@ -1,1 +1,13 @@
+//! # fpmd-io: configuration, outputs and checkpoints
+//!
+//! * [`config`]: the versioned TOML configuration and its validation;
+//! * [`thermo`]: `thermo.csv`; [`xyz`]: extended-XYZ trajectories;
+//! * [`checkpoint`]: exact, atomic, checksummed checkpoints;
+//! * [`summary`]: `summary.json`, means and standard errors of the thermo columns.
+#![warn(missing_docs)]
 
+pub mod checkpoint;
+pub mod config;
+pub mod summary;
+pub mod thermo;
+pub mod xyz;

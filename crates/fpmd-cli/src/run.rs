@@ -1,0 +1,495 @@
+//! `fpmd run` and `fpmd check`: from files to a simulation and back.
+
+use crate::{CliError, RunArgs};
+use fpmd_core::math::{Dim, VectorOps, D2, D3};
+use fpmd_core::model::Model;
+use fpmd_core::simulation::{random_particles, Simulation, Snapshot};
+use fpmd_core::system::SimBox;
+use fpmd_io::checkpoint::{self, OutputOffsets};
+use fpmd_io::config::{Config, Resolved};
+use fpmd_io::{summary, thermo, xyz};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Files of a run folder.
+const THERMO: &str = "thermo.csv";
+const TRAJECTORY: &str = "trajectory.xyz";
+const CHECKPOINT: &str = "checkpoint";
+const SUMMARY: &str = "summary.json";
+const CONFIG_COPY: &str = "config.toml";
+
+fn read_config(path: &Path) -> Result<Config, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::input(format!("cannot read the configuration {}: {e}", path.display())))?;
+    Config::parse(&text).map_err(|e| CliError::input(format!("{}: {}", path.display(), e.0)))
+}
+
+fn resolve(config: &Config, origin: &str) -> Result<Resolved, CliError> {
+    config
+        .resolve()
+        .map_err(|e| CliError::input(format!("{origin}: {}", e.0)))
+}
+
+/// `fpmd check CONFIG`.
+pub fn check(path: &Path) -> Result<(), CliError> {
+    let config = read_config(path)?;
+    let resolved = resolve(&config, &path.display().to_string())?;
+    let model = Model::new(&resolved.model_spec).map_err(|e| CliError::input(e.0))?;
+    let n: usize = resolved.counts.iter().sum();
+    let d = resolved.model_spec.dimension;
+    println!("{}: valid (configuration version {})", path.display(), config.version);
+    println!(
+        "system: {d}D, box {:?} ({}), {n} particles (number density {:.4}), kT = {}",
+        resolved.box_lengths,
+        boundary_words(&resolved.periodic, d),
+        resolved.model_spec.number_density,
+        model.kt
+    );
+    for (t, c) in model.types.iter().zip(&resolved.counts) {
+        let inertia = t.inertia.map_or("frozen (no spin)".to_string(), |i| format!("{i}"));
+        println!("type {}: {c} particles, mass {}, inertia {inertia}", t.name, t.mass);
+    }
+    for p in model.describe(5) {
+        println!();
+        println!(
+            "pair ({}, {}): {} form, cutoff {}, m = {} (mean mass)",
+            p.types[0], p.types[1], p.form, p.cutoff, p.mass
+        );
+        println!(
+            "  {:>8} {:>12} {:>12} {:>14} {:>14} {:>12} {:>12}",
+            "r", "V(r)", "-V'(r)", "γmT_par(r)", "γmT_perp(r)", "σ_par(r)", "σ_perp(r)"
+        );
+        for row in &p.rows {
+            let amp = |f: f64| (2.0 * model.kt * f.max(0.0)).sqrt();
+            println!(
+                "  {:>8.4} {:>12.5} {:>12.5} {:>14.6} {:>14.6} {:>12.5} {:>12.5}",
+                row.r,
+                row.potential,
+                row.force,
+                row.friction_par,
+                row.friction_perp,
+                amp(row.friction_par),
+                amp(row.friction_perp)
+            );
+        }
+        let a = model.types.iter().position(|t| t.name == p.types[0]).unwrap_or(0);
+        let b = model.types.iter().position(|t| t.name == p.types[1]).unwrap_or(0);
+        let pm = model.pair(a, b);
+        let bad = pm.negative_friction_ranges();
+        if model.kt == 0.0 {
+            if bad.is_empty() {
+                println!("  thermal noise: off (kT = 0); it would be consistent (T(r) ≥ 0 everywhere)");
+            } else {
+                let list: Vec<String> = bad
+                    .iter()
+                    .map(|(n, a, b)| format!("{n} < 0 for {a:.3} < r < {b:.3}"))
+                    .collect();
+                println!(
+                    "  thermal noise: off (kT = 0); it could not be added consistently: {}",
+                    list.join(", ")
+                );
+            }
+        } else {
+            println!(
+                "  thermal noise: consistent (T(r) ≥ 0 everywhere), covariance 2 kT γmT(r) / dt; σ(r) = sqrt(2 kT γmT(r))"
+            );
+        }
+        if pm.central {
+            println!("  T_perp = 0: central friction (standard DPD); spins do not couple");
+        }
+    }
+    let est = model.estimate_timestep(resolved.model_spec.number_density);
+    println!();
+    println!(
+        "time step: {} ({}); estimated stability limits: conservative 2/ω ≈ {:.4}, friction 2/λ ≈ {:.4}",
+        resolved.settings.timestep, config.integrator.kind, est.conservative, est.friction
+    );
+    if resolved.settings.timestep > est.limit() {
+        println!(
+            "warning: the time step exceeds the estimated stability limit {:.4}; expect the run to blow up",
+            est.limit()
+        );
+    }
+    Ok(())
+}
+
+fn boundary_words(periodic: &[bool; 3], d: usize) -> String {
+    let w: Vec<&str> = (0..d).map(|k| if periodic[k] { "periodic" } else { "open" }).collect();
+    w.join(", ")
+}
+
+/// Where a run starts from.
+enum Start {
+    Fresh,
+    Resume(Box<checkpoint::Checkpoint>),
+}
+
+/// Everything the run loop needs besides the simulation.
+struct Job {
+    config: Config,
+    resolved: Resolved,
+    dir: PathBuf,
+    start: Start,
+    threads: usize,
+}
+
+/// `fpmd run`.
+pub fn run(args: RunArgs) -> Result<(), CliError> {
+    if let Some(t) = args.threads {
+        if t == 0 {
+            return Err(CliError::input("--threads 0: give at least 1 thread"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()
+            .map_err(|e| CliError::run(format!("cannot start {t} threads: {e}")))?;
+    }
+    let threads = rayon::current_num_threads();
+    let job = match &args.resume {
+        Some(path) => prepare_resume(path, &args, threads)?,
+        None => prepare_fresh(&args, threads)?,
+    };
+    match job.resolved.model_spec.dimension {
+        2 => execute::<D2>(job),
+        _ => execute::<D3>(job),
+    }
+}
+
+fn prepare_fresh(args: &RunArgs, threads: usize) -> Result<Job, CliError> {
+    let path = args
+        .config
+        .as_ref()
+        .expect("clap requires a configuration without --resume");
+    let mut config = read_config(path)?;
+    if let Some(s) = args.steps {
+        config.run.steps = s;
+    }
+    if let Some(s) = args.seed {
+        config.system.seed = s;
+    }
+    let resolved = resolve(&config, &path.display().to_string())?;
+    let dir = match &args.output {
+        Some(d) => d.clone(),
+        None => {
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or("run".into());
+            PathBuf::from("runs").join(stem)
+        }
+    };
+    prepare_output_dir(&dir, args.force)?;
+    Ok(Job {
+        config,
+        resolved,
+        dir,
+        start: Start::Fresh,
+        threads,
+    })
+}
+
+fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(CliError::input(format!(
+                "the output path {} exists and is not a folder",
+                dir.display()
+            )));
+        }
+        let held: Vec<&str> = [THERMO, TRAJECTORY, CHECKPOINT, SUMMARY]
+            .into_iter()
+            .filter(|f| dir.join(f).exists())
+            .collect();
+        if !held.is_empty() && !force {
+            return Err(CliError::input(format!(
+                "the output folder {} already holds a run ({}); pass --force to overwrite it, \
+                 --output to choose another folder, or --resume {}/{CHECKPOINT} to continue it",
+                dir.display(),
+                held.join(", "),
+                dir.display()
+            )));
+        }
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CliError::input(format!("cannot create the output folder {}: {e}", dir.display())))?;
+    // Fail now, not after the first steps, if the folder is not writable.
+    let probe = dir.join(".fpmd-write-test");
+    File::create(&probe)
+        .and_then(|mut f| f.write_all(b"ok"))
+        .map_err(|e| CliError::input(format!("cannot write in the output folder {}: {e}", dir.display())))?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
+}
+
+fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, CliError> {
+    let ck = checkpoint::read(path).map_err(CliError::input)?;
+    let mut config = Config::parse(&ck.config).map_err(|e| {
+        CliError::input(format!(
+            "{}: the stored configuration is invalid: {}",
+            path.display(),
+            e.0
+        ))
+    })?;
+    if let Some(s) = args.steps {
+        if s < ck.step {
+            return Err(CliError::input(format!(
+                "--steps {s} is before the checkpoint's step {}: give at least {}",
+                ck.step, ck.step
+            )));
+        }
+        config.run.steps = s;
+    }
+    let resolved = resolve(&config, &path.display().to_string())?;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    Ok(Job {
+        config,
+        resolved,
+        dir,
+        start: Start::Resume(Box::new(ck)),
+        threads,
+    })
+}
+
+/// An output file that knows how many bytes it holds.
+struct Output {
+    file: BufWriter<File>,
+    len: u64,
+    path: PathBuf,
+}
+
+impl Output {
+    fn create(path: PathBuf) -> Result<Self, CliError> {
+        let f = File::create(&path).map_err(|e| CliError::run(format!("cannot create {}: {e}", path.display())))?;
+        Ok(Output {
+            file: BufWriter::new(f),
+            len: 0,
+            path,
+        })
+    }
+
+    /// Open for appending after cutting the file back to `len` bytes.
+    fn resume(path: PathBuf, len: u64) -> Result<Self, CliError> {
+        let f = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .map_err(|e| CliError::run(format!("cannot open {} to continue it: {e}", path.display())))?;
+        let have = f.metadata().map(|m| m.len()).unwrap_or(0);
+        if have < len {
+            return Err(CliError::run(format!(
+                "{} holds {have} bytes, fewer than the {len} it had at the checkpoint: it was changed since; \
+                 cannot continue this run consistently",
+                path.display()
+            )));
+        }
+        f.set_len(len)
+            .map_err(|e| CliError::run(format!("cannot cut {} back to the checkpoint: {e}", path.display())))?;
+        let mut f = f;
+        use std::io::Seek;
+        f.seek(std::io::SeekFrom::End(0))
+            .map_err(|e| CliError::run(format!("cannot seek in {}: {e}", path.display())))?;
+        Ok(Output {
+            file: BufWriter::new(f),
+            len,
+            path,
+        })
+    }
+
+    fn write(&mut self, s: &str) -> Result<(), CliError> {
+        self.file
+            .write_all(s.as_bytes())
+            .map_err(|e| CliError::run(format!("cannot write {}: {e}", self.path.display())))?;
+        self.len += s.len() as u64;
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), CliError> {
+        self.file
+            .flush()
+            .map_err(|e| CliError::run(format!("cannot write {}: {e}", self.path.display())))
+    }
+}
+
+fn build_simulation<D: Dim>(job: &Job) -> Result<Simulation<D>, CliError> {
+    let r = &job.resolved;
+    let model = Model::new(&r.model_spec).map_err(|e| CliError::input(e.0))?;
+    let mut lengths = D::Vector::zero();
+    for k in 0..D::D {
+        lengths[k] = r.box_lengths[k];
+    }
+    let sim_box = SimBox::<D>::new(lengths, r.periodic);
+    match &job.start {
+        Start::Fresh => {
+            let particles = random_particles(&model, &sim_box, &r.counts, r.settings.seed);
+            Ok(Simulation::new(model, sim_box, particles, r.settings))
+        }
+        Start::Resume(ck) => {
+            let snap: Snapshot<D> = ck.snapshot().map_err(CliError::input)?;
+            let n: usize = r.counts.iter().sum();
+            if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
+                return Err(CliError::input(
+                    "the checkpoint's particles do not match its configuration (corrupted)".to_string(),
+                ));
+            }
+            Ok(Simulation::from_snapshot(model, sim_box, snap, r.settings))
+        }
+    }
+}
+
+fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
+    let mut sim = build_simulation::<D>(&job)?;
+    let run = &job.config.run;
+    let total = run.steps;
+    let dir = &job.dir;
+    let d = D::D;
+    let config_text = job.config.to_toml();
+    let traj_every = run.trajectory_every;
+    let (mut thermo_out, mut traj_out) = match &job.start {
+        Start::Fresh => {
+            std::fs::write(dir.join(CONFIG_COPY), &config_text)
+                .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
+            let mut t = Output::create(dir.join(THERMO))?;
+            t.write(&thermo::header(d))?;
+            t.write(&thermo::row(&sim.thermo(), d))?;
+            let traj = if traj_every > 0 {
+                let mut x = Output::create(dir.join(TRAJECTORY))?;
+                x.write(&xyz::frame(&sim))?;
+                Some(x)
+            } else {
+                None
+            };
+            (t, traj)
+        }
+        Start::Resume(ck) => {
+            let t = Output::resume(dir.join(THERMO), ck.offsets.thermo)?;
+            let traj = if traj_every > 0 {
+                Some(Output::resume(dir.join(TRAJECTORY), ck.offsets.trajectory)?)
+            } else {
+                None
+            };
+            (t, traj)
+        }
+    };
+    let ckpt_path = dir.join(CHECKPOINT);
+    let save = |sim: &Simulation<D>, t: &mut Output, x: &mut Option<Output>| -> Result<(), CliError> {
+        t.flush()?;
+        if let Some(x) = x.as_mut() {
+            x.flush()?;
+        }
+        let offsets = OutputOffsets {
+            thermo: t.len,
+            trajectory: x.as_ref().map_or(0, |x| x.len),
+        };
+        checkpoint::write_atomic(&ckpt_path, &checkpoint::encode(sim, &config_text, offsets))
+            .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())))
+    };
+    if matches!(job.start, Start::Fresh) {
+        save(&sim, &mut thermo_out, &mut traj_out)?;
+    }
+    let first_step = sim.step;
+    let progress = if std::io::stderr().is_terminal() && total > first_step {
+        let pb = ProgressBar::new(total - first_step);
+        pb.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  {elapsed} elapsed, {eta} left")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Some(pb)
+    } else {
+        None
+    };
+    let ckpt_every = job.config.checkpoint_every();
+    let wall = Instant::now();
+    while sim.step < total {
+        let next = sim.step + 1;
+        let thermo_now = next % run.thermo_every == 0;
+        if let Err(e) = sim.step(thermo_now) {
+            let _ = thermo_out.flush();
+            if let Some(x) = traj_out.as_mut() {
+                let _ = x.flush();
+            }
+            return Err(CliError::run(format!(
+                "{e}. The last good checkpoint is {} (it was not overwritten).",
+                ckpt_path.display()
+            )));
+        }
+        if thermo_now {
+            thermo_out.write(&thermo::row(&sim.thermo(), d))?;
+        }
+        if let Some(x) = traj_out.as_mut() {
+            if next % traj_every == 0 {
+                x.write(&xyz::frame(&sim))?;
+            }
+        }
+        if next % ckpt_every == 0 || next == total {
+            save(&sim, &mut thermo_out, &mut traj_out)?;
+        }
+        if let Some(pb) = &progress {
+            pb.inc(1);
+        }
+    }
+    if let Some(pb) = progress {
+        pb.finish_and_clear();
+    }
+    thermo_out.flush()?;
+    let elapsed = wall.elapsed().as_secs_f64();
+    write_summary(&job, &sim, elapsed, sim.step - first_step)?;
+    if !std::io::stderr().is_terminal() {
+        return Ok(());
+    }
+    eprintln!(
+        "done: {} steps of {} particles in {:.1} s; outputs in {}",
+        sim.step - first_step,
+        sim.particles.len(),
+        elapsed,
+        dir.display()
+    );
+    Ok(())
+}
+
+fn write_summary<D: Dim>(job: &Job, sim: &Simulation<D>, elapsed: f64, steps: u64) -> Result<(), CliError> {
+    let dir = &job.dir;
+    let text = std::fs::read_to_string(dir.join(THERMO))
+        .map_err(|e| CliError::run(format!("cannot read back {}: {e}", dir.join(THERMO).display())))?;
+    let (cols, rows) = thermo::parse(&text).map_err(CliError::run)?;
+    let stats = summary::column_statistics(&cols, &rows, job.config.run.equilibration);
+    let n = sim.particles.len();
+    let est = sim.model.estimate_timestep(job.resolved.model_spec.number_density);
+    let t = sim.timings;
+    let value = json!({
+        "program": "fpmd",
+        "version": env!("CARGO_PKG_VERSION"),
+        "dimension": D::D,
+        "particles": n,
+        "steps": sim.step,
+        "equilibration": job.config.run.equilibration,
+        "timestep": job.resolved.settings.timestep,
+        "seed": job.resolved.settings.seed,
+        "threads": job.threads,
+        "statistics": stats,
+        "model": {
+            "kT": sim.model.kt,
+            "pairs": sim.model.describe(8),
+            "timestep_limits": est,
+        },
+        "performance": {
+            "wall_time_s": elapsed,
+            "steps_this_invocation": steps,
+            "particle_steps_per_second": if elapsed > 0.0 { (n as f64 * steps as f64) / elapsed } else { 0.0 },
+            "neighbor_s": t.neighbors.as_secs_f64(),
+            "forces_s": t.forces.as_secs_f64(),
+            "integration_s": t.integration.as_secs_f64(),
+            "neighbor_builds": sim.neighbor_builds(),
+        },
+    });
+    let text = serde_json::to_string_pretty(&value).map_err(|e| CliError::run(e.to_string()))? + "\n";
+    checkpoint::write_atomic(&dir.join(SUMMARY), text.as_bytes())
+        .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(SUMMARY).display())))
+}

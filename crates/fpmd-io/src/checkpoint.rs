@@ -1,0 +1,292 @@
+//! Checkpoints: the exact state of a run, written atomically, read defensively.
+//!
+//! Layout (little-endian):
+//!
+//! ```text
+//! "FPMDCKPT"  format u32  payload_len u64  fnv1a64(payload) u64  payload
+//! payload = program version, configuration TOML, dimension u32, step u64,
+//!           thermo.csv length u64, trajectory length u64, N u64,
+//!           positions, velocities, spins, types, tags, images, forces, torques,
+//!           neighbour-list reference positions
+//! ```
+//!
+//! A checkpoint is written to a temporary file in the same folder, flushed and synced,
+//! then renamed over the old one, so a crash at any moment leaves either the old or
+//! the new checkpoint, complete. Reading checks the magic, format, length and checksum
+//! before decoding, and decoding checks every length: a corrupted, truncated or
+//! foreign file gives an error, never a panic or a wrong state.
+
+use fpmd_core::math::{Dim, VectorOps};
+use fpmd_core::simulation::{Simulation, Snapshot};
+use fpmd_core::system::Particles;
+use std::io::Write;
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"FPMDCKPT";
+const FORMAT: u32 = 1;
+
+/// Byte lengths of the output files at the time of the checkpoint: on resume, the
+/// files are cut back to these lengths so that they match an uninterrupted run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct OutputOffsets {
+    /// Length of thermo.csv.
+    pub thermo: u64,
+    /// Length of trajectory.xyz.
+    pub trajectory: u64,
+}
+
+/// A checkpoint read from disk, before its state is decoded for a dimension.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    /// The fpmd version that wrote it.
+    pub program_version: String,
+    /// The configuration of the run (TOML).
+    pub config: String,
+    /// The dimension of the state.
+    pub dimension: usize,
+    /// The step.
+    pub step: u64,
+    /// Output file lengths.
+    pub offsets: OutputOffsets,
+    state: Vec<u8>,
+}
+
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+struct Writer(Vec<u8>);
+impl Writer {
+    fn u32(&mut self, x: u32) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn u64(&mut self, x: u64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn f64(&mut self, x: f64) {
+        self.0.extend_from_slice(&x.to_bits().to_le_bytes());
+    }
+    fn str(&mut self, s: &str) {
+        self.u64(s.len() as u64);
+        self.0.extend_from_slice(s.as_bytes());
+    }
+    fn vectors<V: VectorOps>(&mut self, v: &[V]) {
+        for x in v {
+            for k in 0..V::LEN {
+                self.f64(x[k]);
+            }
+        }
+    }
+}
+
+struct Reader<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        if self.data.len() - self.at < n {
+            return Err("the checkpoint ends early (truncated)".into());
+        }
+        let s = &self.data[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    fn u32(&mut self) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+    fn u64(&mut self) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+    fn str(&mut self) -> Result<String, String> {
+        let n = self.u64()? as usize;
+        if n > self.data.len() {
+            return Err("the checkpoint holds an impossible string length (corrupted)".into());
+        }
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| "the checkpoint holds invalid text (corrupted)".into())
+    }
+    fn vectors<V: VectorOps>(&mut self, n: usize) -> Result<Vec<V>, String> {
+        let mut out = Vec::with_capacity(n);
+        for _ in 0..n {
+            let mut x = V::zero();
+            for k in 0..V::LEN {
+                x[k] = self.f64()?;
+            }
+            out.push(x);
+        }
+        Ok(out)
+    }
+}
+
+/// Encode a checkpoint of `sim`.
+pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets) -> Vec<u8> {
+    let snap = sim.snapshot();
+    let p = &snap.particles;
+    let mut w = Writer(Vec::with_capacity(p.len() * (12 * D::D * 8 + 32) + config.len() + 128));
+    w.str(env!("CARGO_PKG_VERSION"));
+    w.str(config);
+    w.u32(D::D as u32);
+    w.u64(snap.step);
+    w.u64(offsets.thermo);
+    w.u64(offsets.trajectory);
+    w.u64(p.len() as u64);
+    w.vectors(&p.positions);
+    w.vectors(&p.velocities);
+    w.vectors(&p.spins);
+    for &t in &p.types {
+        w.u32(t);
+    }
+    for &t in &p.tags {
+        w.u32(t);
+    }
+    for im in &p.images {
+        for &k in im {
+            w.u32(k as u32);
+        }
+    }
+    w.vectors(&snap.forces);
+    w.vectors(&snap.torques);
+    w.vectors(&snap.reference_positions);
+    let payload = w.0;
+    let mut out = Vec::with_capacity(payload.len() + 28);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&FORMAT.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out
+}
+
+/// Write `bytes` to `path` atomically: a temporary file, synced, renamed over `path`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp"));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    if let Err(e) = std::fs::rename(&tmp, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Decode checkpoint bytes (header, checksum, metadata).
+pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
+    if bytes.len() < 28 || &bytes[..8] != MAGIC {
+        return Err("this is not an fpmd checkpoint (wrong magic bytes)".into());
+    }
+    let format = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+    if format != FORMAT {
+        return Err(format!(
+            "checkpoint format {format} is not the format {FORMAT} this fpmd reads"
+        ));
+    }
+    let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
+    let sum = u64::from_le_bytes(bytes[20..28].try_into().unwrap());
+    let payload = &bytes[28..];
+    if (payload.len() as u64) < len {
+        return Err(format!(
+            "the checkpoint is truncated: {} of {len} bytes of state are present",
+            payload.len()
+        ));
+    }
+    if payload.len() as u64 != len {
+        return Err("the checkpoint has trailing bytes after its state (corrupted)".into());
+    }
+    if fnv1a64(payload) != sum {
+        return Err("the checkpoint's checksum does not match its contents (corrupted)".into());
+    }
+    let mut r = Reader { data: payload, at: 0 };
+    let program_version = r.str()?;
+    let config = r.str()?;
+    let dimension = r.u32()? as usize;
+    if dimension != 2 && dimension != 3 {
+        return Err(format!("the checkpoint claims dimension {dimension} (corrupted)"));
+    }
+    let step = r.u64()?;
+    let offsets = OutputOffsets {
+        thermo: r.u64()?,
+        trajectory: r.u64()?,
+    };
+    Ok(Checkpoint {
+        program_version,
+        config,
+        dimension,
+        step,
+        offsets,
+        state: payload[r.at..].to_vec(),
+    })
+}
+
+/// Read and check a checkpoint file.
+pub fn read(path: &Path) -> Result<Checkpoint, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read the checkpoint {}: {e}", path.display()))?;
+    decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+impl Checkpoint {
+    /// The state, for dimension `D` (which must match).
+    pub fn snapshot<D: Dim>(&self) -> Result<Snapshot<D>, String> {
+        if self.dimension != D::D {
+            return Err(format!("the checkpoint is {}D, not {}D", self.dimension, D::D));
+        }
+        let mut r = Reader {
+            data: &self.state,
+            at: 0,
+        };
+        let n = r.u64()? as usize;
+        let per = (9 * D::D + 3 * D::SPIN_DOF) * 8 + 20;
+        if n.saturating_mul(per) > self.state.len() {
+            return Err("the checkpoint's particle count does not match its size (corrupted)".into());
+        }
+        let mut p = Particles::<D>::new(0);
+        p.positions = r.vectors(n)?;
+        p.velocities = r.vectors(n)?;
+        p.spins = r.vectors(n)?;
+        p.types = (0..n).map(|_| r.u32()).collect::<Result<_, _>>()?;
+        p.tags = (0..n).map(|_| r.u32()).collect::<Result<_, _>>()?;
+        p.images = (0..n)
+            .map(|_| Ok([r.u32()? as i32, r.u32()? as i32, r.u32()? as i32]))
+            .collect::<Result<_, String>>()?;
+        let forces = r.vectors(n)?;
+        let torques = r.vectors(n)?;
+        let reference_positions = r.vectors(n)?;
+        if r.at != self.state.len() {
+            return Err("the checkpoint has bytes left after its state (corrupted)".into());
+        }
+        let mut seen = vec![false; n];
+        for &t in &p.tags {
+            if (t as usize) >= n || std::mem::replace(&mut seen[t as usize], true) {
+                return Err("the checkpoint's particle tags are not a permutation (corrupted)".into());
+            }
+        }
+        Ok(Snapshot {
+            step: self.step,
+            particles: p,
+            forces,
+            torques,
+            reference_positions,
+        })
+    }
+}
