@@ -166,6 +166,12 @@ fn prepare_fresh(args: &RunArgs, threads: usize) -> Result<Job, CliError> {
         .expect("clap requires a configuration without --resume");
     let mut config = read_config(path)?;
     if let Some(s) = args.steps {
+        if s < config.run.equilibration {
+            return Err(CliError::input(format!(
+                "--steps {s} is shorter than run.equilibration = {}",
+                config.run.equilibration
+            )));
+        }
         config.run.steps = s;
     }
     if let Some(s) = args.seed {

@@ -256,7 +256,7 @@ impl Checkpoint {
             at: 0,
         };
         let n = r.u64()? as usize;
-        let per = (9 * D::D + 3 * D::SPIN_DOF) * 8 + 20;
+        let per = (4 * D::D + 2 * D::SPIN_DOF) * 8 + 20;
         if n.saturating_mul(per) > self.state.len() {
             return Err("the checkpoint's particle count does not match its size (corrupted)".into());
         }

@@ -1,0 +1,306 @@
+//! The `fpmd` command as a user runs it: outputs, resume, threads, bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn fpmd(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fpmd"))
+        .args(args)
+        .output()
+        .expect("fpmd runs")
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fpmd-cli-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A small FPM system with spin and noise: 3D, 375 particles.
+const SMALL: &str = r#"
+version = 1
+[system]
+dimension = 3
+box = [5.0, 5.0, 5.0]
+number_density = 3.0
+kT = 1.0
+seed = 11
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = 0.1
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = 1.0
+conservative = { kind = "dpd", a = 25.0 }
+dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }
+[integrator]
+kind = "dpd-vv"
+timestep = 0.01
+lambda = 0.65
+[run]
+steps = 200
+equilibration = 50
+thermo_every = 10
+trajectory_every = 20
+checkpoint_every = 30
+"#;
+
+fn write_config(dir: &Path, text: &str) -> PathBuf {
+    let p = dir.join("config.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn read(p: PathBuf) -> Vec<u8> {
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "fpmd failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn a_run_writes_every_output() {
+    let d = tmpdir("outputs");
+    let cfg = write_config(&d, SMALL);
+    let out = d.join("run");
+    let o = fpmd(&["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()]);
+    ok(&o);
+    let thermo = String::from_utf8(read(out.join("thermo.csv"))).unwrap();
+    let header = thermo.lines().next().unwrap();
+    for col in [
+        "step",
+        "time",
+        "temperature",
+        "spin_temperature",
+        "pressure",
+        "pressure_xy",
+        "pressure_zz",
+        "momentum_x",
+        "momentum_z",
+        "angular_momentum_x",
+        "angular_momentum_z",
+    ] {
+        assert!(header.split(',').any(|c| c == col), "thermo.csv lacks {col}: {header}");
+    }
+    // Rows at steps 0, 10, ..., 200.
+    assert_eq!(thermo.lines().count(), 1 + 21);
+    let traj = String::from_utf8(read(out.join("trajectory.xyz"))).unwrap();
+    let frames = traj.lines().filter(|l| l.starts_with("Lattice=")).count();
+    assert_eq!(frames, 11);
+    assert!(traj.contains("Properties=species:S:1:id:I:1:pos:R:3:velo:R:3:spin:R:3"));
+    let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
+    let t = &summary["statistics"]["temperature"];
+    assert_eq!(t["samples"], 15);
+    assert!(t["stderr"].as_f64().unwrap() > 0.0);
+    assert!(summary["performance"]["particle_steps_per_second"].as_f64().unwrap() > 0.0);
+    assert_eq!(summary["model"]["pairs"][0]["form"], "friction");
+    assert!(out.join("checkpoint").exists());
+}
+
+#[test]
+fn resume_continues_bit_identically_and_threads_do_not_matter() {
+    let d = tmpdir("resume");
+    let cfg = write_config(&d, SMALL);
+    let straight = d.join("straight");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        straight.to_str().unwrap(),
+        "--threads",
+        "1",
+    ]));
+    // Stop at step 100 (not a checkpoint multiple: the last checkpoint is at 100 = end).
+    let split = d.join("split");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        split.to_str().unwrap(),
+        "--steps",
+        "100",
+        "--threads",
+        "2",
+    ]));
+    // A stale row past the checkpoint must be discarded on resume.
+    let ck = split.join("checkpoint");
+    ok(&fpmd(&[
+        "run",
+        "--resume",
+        ck.to_str().unwrap(),
+        "--steps",
+        "200",
+        "--threads",
+        "2",
+    ]));
+    for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
+        assert!(
+            read(straight.join(f)) == read(split.join(f)),
+            "{f} differs after resume"
+        );
+    }
+}
+
+#[test]
+fn resume_discards_rows_written_after_the_checkpoint() {
+    let d = tmpdir("discard");
+    let cfg = write_config(&d, SMALL);
+    let straight = d.join("straight");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        straight.to_str().unwrap(),
+    ]));
+    let split = d.join("split");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        split.to_str().unwrap(),
+        "--steps",
+        "90",
+    ]));
+    // Simulate a crash after the checkpoint at 90: half a row and a stray frame.
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(split.join("thermo.csv"))
+        .unwrap();
+    f.write_all(b"100,1.0,0.9").unwrap();
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(split.join("trajectory.xyz"))
+        .unwrap();
+    f.write_all(b"375\nLattice=\"5 0 0").unwrap();
+    let ck = split.join("checkpoint");
+    ok(&fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "200"]));
+    for f in ["thermo.csv", "trajectory.xyz"] {
+        assert!(
+            read(straight.join(f)) == read(split.join(f)),
+            "{f} differs after resume"
+        );
+    }
+}
+
+#[test]
+fn an_existing_run_is_never_overwritten_without_force() {
+    let d = tmpdir("force");
+    let cfg = write_config(
+        &d,
+        &SMALL
+            .replace("steps = 200", "steps = 20")
+            .replace("equilibration = 50", "equilibration = 0"),
+    );
+    let out = d.join("run");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+    ]));
+    let before = read(out.join("thermo.csv"));
+    let o = fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--seed",
+        "3",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(msg.contains("already holds a run") && msg.contains("--force"), "{msg}");
+    assert_eq!(before, read(out.join("thermo.csv")));
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--seed",
+        "3",
+        "--force",
+    ]));
+    assert_ne!(before, read(out.join("thermo.csv")));
+}
+
+#[test]
+fn bad_input_gives_one_clear_message_and_exit_code_2() {
+    let d = tmpdir("bad");
+    let cases = [
+        (SMALL.replace("mass = 1.0", "mass = -1.0"), "mass"),
+        (SMALL.replace("timestep = 0.01", "timestep = 0.01\nfoo = 1"), "foo"),
+        (
+            SMALL.replace("box = [5.0, 5.0, 5.0]", "box = [5.0, 1.5, 5.0]"),
+            "half the periodic box",
+        ),
+    ];
+    for (text, needle) in cases {
+        let cfg = write_config(&d, &text);
+        for sub in ["run", "check"] {
+            let o = fpmd(
+                &[sub, cfg.to_str().unwrap(), "--output", d.join("x").to_str().unwrap()]
+                    [..if sub == "run" { 4 } else { 2 }],
+            );
+            let msg = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{sub}: {msg}");
+            assert!(msg.contains(needle), "{sub}: {msg}");
+            assert!(
+                !msg.contains("panicked") && msg.trim().lines().count() == 1,
+                "{sub}: {msg}"
+            );
+        }
+    }
+    let o = fpmd(&["run", d.join("missing.toml").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read the configuration"));
+    // A foreign file as checkpoint.
+    let o = fpmd(&["run", "--resume", write_config(&d, SMALL).to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not an fpmd checkpoint"));
+}
+
+#[test]
+fn a_run_that_blows_up_stops_with_advice_and_keeps_its_checkpoint() {
+    let d = tmpdir("blowup");
+    let cfg = write_config(&d, &SMALL.replace("timestep = 0.01", "timestep = 0.5"));
+    let out = d.join("run");
+    let o = fpmd(&["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(msg.contains("blew up at step") && msg.contains("smaller"), "{msg}");
+    assert!(!msg.contains("panicked"), "{msg}");
+    // The checkpoint of step 0 is still there and loads: resuming fails the same way,
+    // not with a checkpoint error.
+    let o = fpmd(&["run", "--resume", out.join("checkpoint").to_str().unwrap()]);
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{msg}");
+    assert!(msg.contains("blew up"), "{msg}");
+}
+
+#[test]
+fn check_prints_the_resolved_model_and_refuses_inconsistent_noise() {
+    let lucy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/smoothed_lucy.toml");
+    let o = fpmd(&["check", lucy.to_str().unwrap()]);
+    ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("T_perp < 0 for 0.000 < r < 0.938"), "{text}");
+    assert!(text.contains("stability limits"), "{text}");
+    let d = tmpdir("lucy");
+    let body = std::fs::read_to_string(&lucy).unwrap().replace("kT = 0.0", "kT = 1.0");
+    let cfg = write_config(&d, &body);
+    let o = fpmd(&["check", cfg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        msg.contains("0.625 times the cutoff") && msg.contains("kT = 0"),
+        "{msg}"
+    );
+}
