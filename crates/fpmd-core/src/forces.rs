@@ -64,6 +64,9 @@ pub struct ForceInput<'a, D: Dim> {
     pub spins: &'a [D::Spin],
     /// The random numbers.
     pub noise: NoiseSource,
+    /// Only the conservative force (the pair-split integrator treats friction and
+    /// noise separately); torques are then zero.
+    pub conservative_only: bool,
 }
 
 /// Compute the force and torque on every particle into `forces` and `torques`;
@@ -124,6 +127,16 @@ fn particle_forces<D: Dim, const VIRIAL: bool>(
         let r2 = rij.dot(rij);
         let pm = input.model.pair(ti, p.types[j] as usize);
         if r2 >= pm.cutoff * pm.cutoff || r2 == 0.0 {
+            continue;
+        }
+        if input.conservative_only {
+            let r = r2.sqrt();
+            let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
+            f += fc;
+            if VIRIAL {
+                outer_add::<D>(&mut vir.conservative, rij, fc, 0.5);
+                vir.potential_energy += 0.5 * pm.potential(r);
+            }
             continue;
         }
         let terms = pair_force::<D>(

@@ -53,6 +53,7 @@ pub mod neighbor;
 pub mod observe;
 pub mod rng;
 pub mod simulation;
+mod split;
 pub mod stats;
 pub mod system;
 
@@ -64,6 +65,6 @@ pub mod prelude {
         WeightFunction,
     };
     pub use crate::observe::Thermo;
-    pub use crate::simulation::{random_particles, Integrator, RunError, Settings, Simulation, Snapshot};
+    pub use crate::simulation::{random_particles, Integrator, RunError, Settings, Simulation, Snapshot, SplitOrder};
     pub use crate::system::{Particles, SimBox};
 }

@@ -32,6 +32,27 @@ pub enum Integrator {
         /// λ.
         lambda: f64,
     },
+    /// Exact pairwise splitting of friction and noise (MODEL.md §5, [`crate::split`])
+    /// with velocity Verlet for the conservative force.
+    PairSplit {
+        /// The order of the sub-steps.
+        order: SplitOrder,
+    },
+}
+
+/// Where the pair sweep sits in a pair-split step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SplitOrder {
+    /// A sweep over dt, then a velocity-Verlet step of the conservative force.
+    Before,
+    /// A sweep over dt/2, the velocity-Verlet step, another sweep over dt/2 (Strang).
+    Symmetric,
+}
+
+impl Integrator {
+    fn conservative_only(&self) -> bool {
+        matches!(self, Integrator::PairSplit { .. })
+    }
 }
 
 /// Numerical settings of a run.
@@ -288,6 +309,7 @@ impl<D: Dim> Simulation<D> {
                 &self.particles.spins
             },
             noise: self.noise(step, 0),
+            conservative_only: self.settings.integrator.conservative_only(),
         };
         self.virial = compute_forces(
             &input,
@@ -303,6 +325,7 @@ impl<D: Dim> Simulation<D> {
     pub fn step(&mut self, want_virial: bool) -> Result<(), RunError> {
         match self.settings.integrator {
             Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial),
+            Integrator::PairSplit { order } => self.pair_split(order, want_virial),
         }
     }
 
@@ -339,6 +362,66 @@ impl<D: Dim> Simulation<D> {
         self.kick(0.5 * dt);
         self.timings.integration += t2.elapsed();
         self.check_finite()
+    }
+
+    fn pair_split(&mut self, order: SplitOrder, want_virial: bool) -> Result<(), RunError> {
+        let dt = self.settings.timestep;
+        let next = self.step + 1;
+        let first = match order {
+            SplitOrder::Before => dt,
+            SplitOrder::Symmetric => 0.5 * dt,
+        };
+        let mut friction = self.sweep(first, next, 1, want_virial);
+        self.predicted_velocities.clear();
+        self.predicted_spins.clear();
+        let t0 = Instant::now();
+        self.kick(0.5 * dt);
+        self.drift(dt)?;
+        self.timings.integration += t0.elapsed();
+        let t1 = Instant::now();
+        let rebuild = self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box);
+        self.timings.neighbors += t1.elapsed();
+        if rebuild {
+            self.rebuild_neighbors(true);
+        }
+        self.step = next;
+        self.evaluate_forces(next, want_virial);
+        let t2 = Instant::now();
+        self.kick(0.5 * dt);
+        self.timings.integration += t2.elapsed();
+        if order == SplitOrder::Symmetric {
+            let second = self.sweep(0.5 * dt, next, 2, want_virial);
+            if let (Some(a), Some(b)) = (friction.as_mut(), second) {
+                // Each half reports Σ r J / (dt/2); the step's mean is their average.
+                for x in 0..3 {
+                    for y in 0..3 {
+                        a.dissipative[x][y] = 0.5 * (a.dissipative[x][y] + b.dissipative[x][y]);
+                        a.random[x][y] = 0.5 * (a.random[x][y] + b.random[x][y]);
+                    }
+                }
+            }
+        }
+        if let (Some(v), Some(f)) = (self.virial.as_mut(), friction) {
+            v.dissipative = f.dissipative;
+            v.random = f.random;
+        }
+        self.check_finite()
+    }
+
+    fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool) -> Option<Virial> {
+        let t0 = Instant::now();
+        let v = crate::split::sweep(
+            &self.model,
+            &self.sim_box,
+            &mut self.particles,
+            &self.inv_mass,
+            &self.inv_inertia,
+            self.settings.seed,
+            crate::split::Sweep { h, step, stage },
+            want_virial,
+        );
+        self.timings.forces += t0.elapsed();
+        v
     }
 
     /// `v += h F/m`, `ω += h N/I`.

@@ -6,7 +6,7 @@
 //! [`Config::type_counts`] feed the core directly. The README documents every key.
 
 use fpmd_core::model::{Amplitude, Conservative, Dissipation, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight};
-use fpmd_core::simulation::{Integrator, Settings};
+use fpmd_core::simulation::{Integrator, Settings, SplitOrder};
 use serde::{Deserialize, Serialize};
 
 /// The configuration format version this program reads.
@@ -201,7 +201,7 @@ pub enum DissipationConfig {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct IntegratorConfig {
-    /// "dpd-vv".
+    /// "dpd-vv" or "pair-split".
     pub kind: String,
     /// dt > 0.
     pub timestep: f64,
@@ -214,6 +214,9 @@ pub struct IntegratorConfig {
     /// Neighbour-list skin (default 0.3 × the largest cutoff).
     #[serde(default)]
     pub skin: Option<f64>,
+    /// pair-split only: "symmetric" (default) or "before".
+    #[serde(default)]
+    pub order: Option<String>,
 }
 
 /// `[run]`.
@@ -427,16 +430,43 @@ impl Config {
         };
 
         let ig = &self.integrator;
-        if ig.kind != "dpd-vv" {
-            return err(format!("integrator.kind = \"{}\": allowed is \"dpd-vv\"", ig.kind));
-        }
         positive("integrator.timestep", ig.timestep)?;
-        let lambda = ig.lambda.unwrap_or(0.5);
-        if !(0.0..=1.0).contains(&lambda) {
-            return err(format!(
-                "integrator.lambda = {lambda}: must be between 0 and 1 (0.5 is plain velocity Verlet)"
-            ));
-        }
+        let integrator = match ig.kind.as_str() {
+            "dpd-vv" => {
+                if ig.order.is_some() {
+                    return err("integrator.order applies to kind = \"pair-split\" only");
+                }
+                let lambda = ig.lambda.unwrap_or(0.5);
+                if !(0.0..=1.0).contains(&lambda) {
+                    return err(format!(
+                        "integrator.lambda = {lambda}: must be between 0 and 1 (0.5 is plain velocity Verlet)"
+                    ));
+                }
+                Integrator::DpdVelocityVerlet { lambda }
+            }
+            "pair-split" => {
+                if ig.lambda.is_some() {
+                    return err("integrator.lambda applies to kind = \"dpd-vv\" only: pair-split needs no prediction");
+                }
+                let order = match ig.order.as_deref().unwrap_or("symmetric") {
+                    "symmetric" => SplitOrder::Symmetric,
+                    "before" => SplitOrder::Before,
+                    other => {
+                        return err(format!(
+                            "integrator.order = \"{other}\": allowed are \"symmetric\" (half sweeps around the \
+                             Verlet step, default) and \"before\" (one sweep before it)"
+                        ))
+                    }
+                };
+                Integrator::PairSplit { order }
+            }
+            other => {
+                return err(format!(
+                    "integrator.kind = \"{other}\": allowed are \"dpd-vv\" (Groot-Warren velocity Verlet) and \
+                     \"pair-split\" (exact pairwise splitting of friction and noise)"
+                ))
+            }
+        };
         let noise_form = match ig.noise.as_deref().unwrap_or("projected") {
             "projected" => NoiseForm::Projected,
             "matrix" => NoiseForm::Matrix,
@@ -469,7 +499,7 @@ impl Config {
             counts,
             settings: Settings {
                 timestep: ig.timestep,
-                integrator: Integrator::DpdVelocityVerlet { lambda },
+                integrator,
                 noise_form,
                 seed: s.seed,
                 skin,
