@@ -350,3 +350,184 @@ fn pair_update<D: Dim>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Vect, D2, D3};
+    use crate::model::{Conservative, Dissipation, ModelSpec, PairSpec, ParticleType, Weight};
+
+    fn two_type_model(d: usize, gamma: f64) -> Model {
+        let pair = |a, b| PairSpec {
+            types: (a, b),
+            cutoff: 1.0,
+            conservative: Conservative::None,
+            dissipation: Dissipation::Friction {
+                gamma_par: gamma,
+                gamma_perp: 0.7 * gamma,
+                weight_par: Weight::Power { s: 2.0 },
+                weight_perp: Weight::Power { s: 1.0 },
+            },
+        };
+        Model::new(&ModelSpec {
+            dimension: d,
+            kt: 1.3,
+            number_density: 1.0,
+            types: vec![
+                ParticleType {
+                    name: "a".into(),
+                    mass: 1.0,
+                    inertia: Some(0.1),
+                },
+                ParticleType {
+                    name: "b".into(),
+                    mass: 3.0,
+                    inertia: Some(0.5),
+                },
+            ],
+            pairs: vec![pair(0, 0), pair(0, 1), pair(1, 1)],
+        })
+        .unwrap()
+    }
+
+    /// One pair update of unequal particles leaves the Maxwell distributions of v_i,
+    /// v_j, ω_i, ω_j (and their independence) unchanged, for a moderate and a very
+    /// large γh.
+    fn invariance<D: Dim>(gamma_h: f64) {
+        let model = two_type_model(D::D, 1.0);
+        let kt = model.kt;
+        let mut lengths = D::Vector::zero();
+        for k in 0..D::D {
+            lengths[k] = 10.0;
+        }
+        let b = SimBox::<D>::new(lengths, [false; 3]);
+        let mut p = Particles::<D>::new(2);
+        p.types = vec![0, 1];
+        for k in 0..D::D {
+            p.positions[0][k] = 5.0;
+            p.positions[1][k] = 5.0;
+        }
+        p.positions[1][0] += 0.3;
+        p.positions[1][1] += 0.25;
+        let inv_m = [1.0, 1.0 / 3.0];
+        let inv_i = [10.0, 2.0];
+        let draw = Rng::new(9, Stream::InitialVelocities);
+        let samples = 60_000u32;
+        // Sums of squares for each velocity/spin component, and one cross moment.
+        let ncomp = 2 * D::D + 2 * D::SPIN_DOF;
+        let mut s2 = vec![0.0; ncomp];
+        let mut cross = 0.0;
+        for k in 0..samples {
+            let x = draw.particle_normals(k as u64, 0, 0, 0);
+            let y = draw.particle_normals(k as u64, 1, 0, 0);
+            let z = draw.particle_normals(k as u64, 2, 0, 0);
+            for c in 0..D::D {
+                p.velocities[0][c] = x[c] * (kt * inv_m[0]).sqrt();
+                p.velocities[1][c] = y[c] * (kt * inv_m[1]).sqrt();
+            }
+            for c in 0..D::SPIN_DOF {
+                p.spins[0][c] = z[c] * (kt * inv_i[0]).sqrt();
+                p.spins[1][c] = draw.particle_normals(k as u64, 3, 0, 0)[c] * (kt * inv_i[1]).sqrt();
+            }
+            sweep(
+                &model,
+                &b,
+                &mut p,
+                &inv_m,
+                &inv_i,
+                5,
+                Sweep {
+                    h: gamma_h,
+                    step: k as u64,
+                    stage: 1,
+                },
+                false,
+            );
+            let mut c = 0;
+            for i in 0..2 {
+                for a in 0..D::D {
+                    s2[c] += p.velocities[i][a] * p.velocities[i][a] / (kt * inv_m[i]);
+                    c += 1;
+                }
+                for a in 0..D::SPIN_DOF {
+                    s2[c] += p.spins[i][a] * p.spins[i][a] / (kt * inv_i[i]);
+                    c += 1;
+                }
+            }
+            cross += p.velocities[0][0] * p.velocities[1][0] / (kt * (inv_m[0] * inv_m[1]).sqrt());
+        }
+        let m = samples as f64;
+        // Each normalised square has mean 1 and variance 2: standard error sqrt(2/m).
+        let tol = 4.0 * (2.0 / m).sqrt();
+        for (c, s) in s2.iter().enumerate() {
+            assert!(
+                (s / m - 1.0).abs() < tol,
+                "D={} γh={gamma_h} component {c}: {}",
+                D::D,
+                s / m
+            );
+        }
+        assert!((cross / m).abs() < 4.0 / m.sqrt(), "correlation {}", cross / m);
+        // The pair interacts: the last update changed the velocities it was given.
+        let mut again = p.clone();
+        sweep(
+            &model,
+            &b,
+            &mut again,
+            &inv_m,
+            &inv_i,
+            5,
+            Sweep {
+                h: gamma_h,
+                step: 0,
+                stage: 2,
+            },
+            false,
+        );
+        assert_ne!(again.velocities, p.velocities);
+    }
+
+    #[test]
+    fn one_pair_update_keeps_the_maxwell_distribution() {
+        invariance::<D3>(0.7);
+        invariance::<D3>(200.0);
+        invariance::<D2>(0.7);
+        invariance::<D2>(200.0);
+    }
+
+    #[test]
+    fn a_pair_update_relaxes_the_contact_velocity_without_noise() {
+        // kT = 0 and γh → ∞: the contact velocity goes to zero along e and across it.
+        let mut model = two_type_model(3, 1.0);
+        model.kt = 0.0;
+        let b = SimBox::<D3>::new(Vect([10.0; 3]), [false; 3]);
+        let mut p = Particles::<D3>::new(2);
+        p.types = vec![0, 1];
+        p.positions[0] = Vect([5.0, 5.0, 5.0]);
+        p.positions[1] = Vect([5.4, 5.2, 5.1]);
+        p.velocities[0] = Vect([0.3, -1.0, 0.2]);
+        p.spins[0] = Vect([1.0, 0.5, -2.0]);
+        p.spins[1] = Vect([-0.4, 0.1, 0.3]);
+        let (inv_m, inv_i) = ([1.0, 1.0 / 3.0], [10.0, 2.0]);
+        let mom0 = p.velocities[0] * 1.0 + p.velocities[1] * 3.0;
+        sweep(
+            &model,
+            &b,
+            &mut p,
+            &inv_m,
+            &inv_i,
+            1,
+            Sweep {
+                h: 1e4,
+                step: 0,
+                stage: 1,
+            },
+            false,
+        );
+        let rij = p.positions[0] - p.positions[1];
+        let u = p.velocities[0] - p.velocities[1] + D3::cross_vs(rij * 0.5, p.spins[0] + p.spins[1]);
+        assert!(u.norm() < 1e-12, "{u:?}");
+        let mom1 = p.velocities[0] * 1.0 + p.velocities[1] * 3.0;
+        assert!((mom1 - mom0).norm() < 1e-14);
+    }
+}
