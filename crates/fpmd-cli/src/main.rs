@@ -28,8 +28,9 @@ enum Command {
 /// Arguments of `fpmd run`.
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
-    /// The configuration file (TOML); not with --resume.
-    #[arg(required_unless_present = "resume", conflicts_with = "resume")]
+    /// The configuration file (TOML). With --resume it may change only [run] (steps,
+    /// output intervals); without a file the checkpoint's own configuration is used.
+    #[arg(required_unless_present = "resume")]
     pub config: Option<PathBuf>,
     /// Continue the run whose checkpoint is given (DIR/checkpoint); outputs are appended in DIR.
     #[arg(long, value_name = "CHECKPOINT")]
@@ -92,6 +93,10 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.code >= 128 => {
+            eprintln!("{}", e.message);
+            ExitCode::from(e.code)
+        }
         Err(e) => {
             eprintln!("error: {}", e.message);
             ExitCode::from(e.code)

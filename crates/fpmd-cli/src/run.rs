@@ -10,9 +10,12 @@ use fpmd_io::config::{Config, Resolved};
 use fpmd_io::{summary, thermo, xyz};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
+use signal_hook::consts::{SIGINT, SIGTERM};
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Files of a run folder.
@@ -233,13 +236,30 @@ fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
 
 fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, CliError> {
     let ck = checkpoint::read(path).map_err(CliError::input)?;
-    let mut config = Config::parse(&ck.config).map_err(|e| {
+    let stored = Config::parse(&ck.config).map_err(|e| {
         CliError::input(format!(
             "{}: the stored configuration is invalid: {}",
             path.display(),
             e.0
         ))
     })?;
+    let mut config = match &args.config {
+        None => stored,
+        Some(file) => {
+            let new = read_config(file)?;
+            let changes = fpmd_io::compat::physics_changes(&stored, &new);
+            if !changes.is_empty() {
+                return Err(CliError::input(format!(
+                    "{} changes the physics of the run in {}: {}; only [run] may change on resume \
+                     (start a new run to change anything else)",
+                    file.display(),
+                    path.display(),
+                    changes.join("; ")
+                )));
+            }
+            new
+        }
+    };
     if let Some(s) = args.steps {
         if s < ck.step {
             return Err(CliError::input(format!(
@@ -412,6 +432,7 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
         None
     };
     let ckpt_every = job.config.checkpoint_every();
+    let signal = watch_signals()?;
     let wall = Instant::now();
     while sim.step < total {
         let next = sim.step + 1;
@@ -440,6 +461,26 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
         if let Some(pb) = &progress {
             pb.inc(1);
         }
+        let caught = signal.load(Ordering::Relaxed);
+        if caught != 0 && sim.step < total {
+            save(&sim, &mut thermo_out, &mut traj_out)?;
+            if let Some(pb) = &progress {
+                pb.finish_and_clear();
+            }
+            let elapsed = wall.elapsed().as_secs_f64();
+            write_summary(&job, &sim, elapsed, sim.step - first_step)?;
+            let name = if caught == SIGINT as usize { "SIGINT" } else { "SIGTERM" };
+            return Err(CliError {
+                message: format!(
+                    "stopped by {name} at step {} of {total}; the checkpoint {} holds that step: continue with \
+                     `fpmd run --resume {}`",
+                    sim.step,
+                    ckpt_path.display(),
+                    ckpt_path.display()
+                ),
+                code: 128 + caught as u8,
+            });
+        }
     }
     if let Some(pb) = progress {
         pb.finish_and_clear();
@@ -458,6 +499,23 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
         dir.display()
     );
     Ok(())
+}
+
+/// A flag set to the number of the first SIGINT or SIGTERM received; a second one
+/// ends the process at once (the checkpoint on disk is always complete).
+fn watch_signals() -> Result<Arc<AtomicUsize>, CliError> {
+    let flag = Arc::new(AtomicUsize::new(0));
+    for sig in [SIGINT, SIGTERM] {
+        let armed = Arc::new(AtomicBool::new(false));
+        let setup = || -> std::io::Result<()> {
+            signal_hook::flag::register_conditional_shutdown(sig, 1, armed.clone())?;
+            signal_hook::flag::register(sig, armed.clone())?;
+            signal_hook::flag::register_usize(sig, flag.clone(), sig as usize)?;
+            Ok(())
+        };
+        setup().map_err(|e| CliError::run(format!("cannot install the signal handler: {e}")))?;
+    }
+    Ok(flag)
 }
 
 fn write_summary<D: Dim>(job: &Job, sim: &Simulation<D>, elapsed: f64, steps: u64) -> Result<(), CliError> {

@@ -304,3 +304,147 @@ fn check_prints_the_resolved_model_and_refuses_inconsistent_noise() {
         "{msg}"
     );
 }
+
+fn wait_for_rows(path: &Path, rows: usize) {
+    for _ in 0..2000 {
+        if let Ok(t) = std::fs::read_to_string(path) {
+            if t.lines().count() > rows {
+                return;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    panic!("{} never reached {rows} rows", path.display());
+}
+
+/// A longer run of the small system, for interrupting.
+fn long_config(dir: &Path) -> PathBuf {
+    write_config(
+        dir,
+        &SMALL
+            .replace("steps = 200", "steps = 3000")
+            .replace("checkpoint_every = 30", "checkpoint_every = 50"),
+    )
+}
+
+#[test]
+fn sigterm_and_sigint_checkpoint_and_resume_bit_identically() {
+    let d = tmpdir("signals");
+    let cfg = long_config(&d);
+    let straight = d.join("straight");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        straight.to_str().unwrap(),
+    ]));
+    for (sig, code) in [("-TERM", 143), ("-INT", 130)] {
+        let out = d.join(format!("sig{code}"));
+        let child = Command::new(env!("CARGO_BIN_EXE_fpmd"))
+            .args(["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_for_rows(&out.join("thermo.csv"), 20);
+        let status = Command::new("kill")
+            .args([sig, &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let o = child.wait_with_output().unwrap();
+        let msg = String::from_utf8_lossy(&o.stderr);
+        if o.status.success() {
+            // The run finished before the signal arrived: nothing to resume.
+            continue;
+        }
+        assert_eq!(o.status.code(), Some(code), "{msg}");
+        assert!(msg.contains("stopped by SIG") && msg.contains("--resume"), "{msg}");
+        ok(&fpmd(&["run", "--resume", out.join("checkpoint").to_str().unwrap()]));
+        for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
+            assert!(
+                read(straight.join(f)) == read(out.join(f)),
+                "{sig}: {f} differs after resume"
+            );
+        }
+    }
+}
+
+#[test]
+fn sigkill_at_random_moments_loses_nothing() {
+    let d = tmpdir("sigkill");
+    let cfg = long_config(&d);
+    let straight = d.join("straight");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        straight.to_str().unwrap(),
+    ]));
+    let out = d.join("killed");
+    let mut resumed = false;
+    // Kill after a varying number of thermo rows; resume each time from what is left.
+    for (k, rows) in [15usize, 60, 140].into_iter().enumerate() {
+        let mut args = vec!["run".to_string()];
+        if k == 0 {
+            args.extend([
+                cfg.to_str().unwrap().into(),
+                "--output".into(),
+                out.to_str().unwrap().into(),
+            ]);
+        } else {
+            args.extend(["--resume".into(), out.join("checkpoint").to_str().unwrap().into()]);
+        }
+        let mut child = Command::new(env!("CARGO_BIN_EXE_fpmd")).args(&args).spawn().unwrap();
+        wait_for_rows(&out.join("thermo.csv"), rows);
+        child.kill().unwrap(); // SIGKILL
+        let _ = child.wait();
+        resumed = true;
+    }
+    assert!(resumed);
+    ok(&fpmd(&["run", "--resume", out.join("checkpoint").to_str().unwrap()]));
+    for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
+        assert!(
+            read(straight.join(f)) == read(out.join(f)),
+            "{f} differs after kills and resumes"
+        );
+    }
+}
+
+#[test]
+fn resume_refuses_a_configuration_that_changes_the_physics() {
+    let d = tmpdir("compat");
+    let cfg = write_config(&d, SMALL);
+    let out = d.join("run");
+    ok(&fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--steps",
+        "60",
+    ]));
+    let ck = out.join("checkpoint");
+    let hot = d.join("hot.toml");
+    std::fs::write(&hot, SMALL.replace("kT = 1.0", "kT = 2.0")).unwrap();
+    let o = fpmd(&["run", hot.to_str().unwrap(), "--resume", ck.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(msg.contains("system.kT: 1.0 → 2.0"), "{msg}");
+    // More steps and other output intervals are fine.
+    let longer = d.join("longer.toml");
+    std::fs::write(
+        &longer,
+        SMALL
+            .replace("steps = 200", "steps = 240")
+            .replace("thermo_every = 10", "thermo_every = 20"),
+    )
+    .unwrap();
+    ok(&fpmd(&[
+        "run",
+        longer.to_str().unwrap(),
+        "--resume",
+        ck.to_str().unwrap(),
+    ]));
+    let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
+    assert_eq!(summary["steps"], 240);
+}

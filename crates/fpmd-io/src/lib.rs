@@ -7,6 +7,7 @@
 #![warn(missing_docs)]
 
 pub mod checkpoint;
+pub mod compat;
 pub mod config;
 pub mod summary;
 pub mod thermo;
