@@ -88,7 +88,7 @@ pub enum RunError {
         tag: u32,
         /// Its displacement in that step.
         displacement: f64,
-        /// The allowed displacement (half the smallest cutoff).
+        /// The allowed displacement (the smallest cutoff).
         limit: f64,
     },
 }
@@ -110,7 +110,7 @@ impl std::fmt::Display for RunError {
             } => write!(
                 f,
                 "the simulation blew up at step {step}: particle {tag} moved {displacement:.3} in one step, more than \
-                 the safe {limit:.3} (half the smallest cutoff); use a smaller [integrator] timestep \
+                 the safe {limit:.3} (the smallest cutoff: farther, it could pass through a neighbour unseen); use a smaller [integrator] timestep \
                  (see `fpmd check` for an estimate of the stability limit)"
             ),
         }
@@ -342,12 +342,6 @@ impl<D: Dim> Simulation<D> {
         let t0 = Instant::now();
         self.kick(0.5 * dt);
         self.drift(dt)?;
-        if lambda != 0.5 {
-            self.predict((lambda - 0.5) * dt);
-        } else {
-            self.predicted_velocities.clear();
-            self.predicted_spins.clear();
-        }
         self.timings.integration += t0.elapsed();
         let t1 = Instant::now();
         if self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box) {
@@ -356,6 +350,16 @@ impl<D: Dim> Simulation<D> {
         } else {
             self.timings.neighbors += t1.elapsed();
         }
+        // Predict after the rebuild: the rebuild may reorder the particles (sort by
+        // cell), and the predicted velocities must be in the new storage order.
+        let t3 = Instant::now();
+        if lambda != 0.5 {
+            self.predict((lambda - 0.5) * dt);
+        } else {
+            self.predicted_velocities.clear();
+            self.predicted_spins.clear();
+        }
+        self.timings.integration += t3.elapsed();
         self.step += 1;
         self.evaluate_forces(self.step, want_virial);
         let t2 = Instant::now();
@@ -448,7 +452,7 @@ impl<D: Dim> Simulation<D> {
     /// `r += h v`, wrapping into the box; fails if a particle moves too far.
     fn drift(&mut self, h: f64) -> Result<(), RunError> {
         let sim_box = &self.sim_box;
-        let limit = 0.5 * self.model.min_cutoff;
+        let limit = self.model.min_cutoff;
         let limit2 = limit * limit;
         let p = &mut self.particles;
         let worst = p

@@ -93,6 +93,7 @@ pub struct TypeConfig {
 #[serde(deny_unknown_fields)]
 pub struct PairConfig {
     /// The two type names.
+    #[serde(deserialize_with = "two_type_names")]
     pub types: [String; 2],
     /// The cutoff r_c (> 0).
     pub cutoff: f64,
@@ -102,9 +103,21 @@ pub struct PairConfig {
     pub dissipation: DissipationConfig,
 }
 
+/// `types = ["a", "b"]` of a pair: exactly two names (serde's `[String; 2]` would
+/// ignore any further ones).
+fn two_type_names<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[String; 2], D::Error> {
+    let names = Vec::<String>::deserialize(d)?;
+    let n = names.len();
+    <[String; 2]>::try_from(names)
+        .map_err(|_| serde::de::Error::invalid_length(n, &"two type names, as in [\"a\", \"b\"]"))
+}
+
 /// `conservative = { kind = ... }`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+///
+/// Deserialized through [`ConservativeDe`], which holds the defaults and refuses
+/// unknown keys (see [`tagged`] for why it is not serde's internally tagged form).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "lowercase")]
 pub enum ConservativeConfig {
     /// No conservative force.
     None,
@@ -118,10 +131,8 @@ pub enum ConservativeConfig {
         /// Pressure p0.
         pressure: f64,
         /// Kernel name ("lucy").
-        #[serde(default = "default_kernel")]
         kernel: String,
         /// n0 (default: the system's number density).
-        #[serde(default)]
         number_density: Option<f64>,
     },
 }
@@ -145,8 +156,11 @@ pub struct AmplitudeConfig {
 }
 
 /// `dissipation = { kind = ... }`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+///
+/// Deserialized through [`DissipationDe`], which holds the defaults and refuses
+/// unknown keys (see [`tagged`] for why it is not serde's internally tagged form).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "lowercase")]
 pub enum DissipationConfig {
     /// No friction, no noise.
     None,
@@ -155,19 +169,14 @@ pub enum DissipationConfig {
         /// γ_par ≥ 0.
         gamma_par: f64,
         /// γ_perp ≥ 0.
-        #[serde(default)]
         gamma_perp: f64,
         /// Exponent of w_par = (1 - r/rc)^s_par (default 2: standard DPD).
-        #[serde(default)]
         s_par: Option<f64>,
         /// Exponent of w_perp (default 2).
-        #[serde(default)]
         s_perp: Option<f64>,
         /// A named weight for w_par instead ("lucy").
-        #[serde(default)]
         weight_par: Option<String>,
         /// A named weight for w_perp instead.
-        #[serde(default)]
         weight_perp: Option<String>,
     },
     /// Noise-amplitude form (Español 1997).
@@ -186,15 +195,254 @@ pub enum DissipationConfig {
         /// Shear viscosity η ≥ 0.
         eta: f64,
         /// Bulk viscosity ζ ≥ 0.
-        #[serde(default)]
         zeta: f64,
         /// Kernel name ("lucy").
-        #[serde(default = "default_kernel")]
         kernel: String,
         /// n0 (default: the system's number density).
+        number_density: Option<f64>,
+    },
+}
+
+/// How `conservative` tables deserialize: the keys of each kind and their defaults.
+/// With `remote`, serde builds [`ConservativeConfig`] directly and checks at compile
+/// time that these variants and fields are the same as its own.
+#[derive(Deserialize)]
+#[serde(remote = "ConservativeConfig", rename_all = "lowercase", deny_unknown_fields)]
+enum ConservativeDe {
+    None,
+    Dpd {
+        a: f64,
+    },
+    Smoothed {
+        pressure: f64,
+        #[serde(default = "default_kernel")]
+        kernel: String,
         #[serde(default)]
         number_density: Option<f64>,
     },
+}
+
+/// How `dissipation` tables deserialize (see [`ConservativeDe`]).
+#[derive(Deserialize)]
+#[serde(remote = "DissipationConfig", rename_all = "lowercase", deny_unknown_fields)]
+enum DissipationDe {
+    None,
+    Friction {
+        gamma_par: f64,
+        #[serde(default)]
+        gamma_perp: f64,
+        #[serde(default)]
+        s_par: Option<f64>,
+        #[serde(default)]
+        s_perp: Option<f64>,
+        #[serde(default)]
+        weight_par: Option<String>,
+        #[serde(default)]
+        weight_perp: Option<String>,
+    },
+    Noise {
+        sigma: f64,
+        a_tilde: AmplitudeConfig,
+        b_tilde: AmplitudeConfig,
+        c_tilde: AmplitudeConfig,
+    },
+    Smoothed {
+        eta: f64,
+        #[serde(default)]
+        zeta: f64,
+        #[serde(default = "default_kernel")]
+        kernel: String,
+        #[serde(default)]
+        number_density: Option<f64>,
+    },
+}
+
+impl tagged::Tagged for ConservativeConfig {
+    fn read<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        ConservativeDe::deserialize(d)
+    }
+}
+
+impl tagged::Tagged for DissipationConfig {
+    fn read<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        DissipationDe::deserialize(d)
+    }
+}
+
+impl<'de> Deserialize<'de> for ConservativeConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_map(tagged::Visitor(std::marker::PhantomData))
+    }
+}
+
+impl<'de> Deserialize<'de> for DissipationConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_map(tagged::Visitor(std::marker::PhantomData))
+    }
+}
+
+/// Tables tagged by their `kind` key, read without losing where an error is.
+///
+/// serde's internally tagged enums (`#[serde(tag = "kind")]`) buffer the whole table
+/// first, since the tag may come last, and read the variant's fields from the buffer:
+/// an error in a field then carries neither the field's name nor its place, e.g.
+/// `gamma_par = "4.5"` gave `invalid type: string "4.5", expected f64` located at the
+/// whole `dissipation = { ... }`. Here, when `kind` is the first key (as in every
+/// example, and in what [`Config::to_toml`] writes), the other keys are read straight
+/// from the TOML table as the fields of an externally tagged variant, so every error
+/// keeps its exact place and [`format_toml_error`] names the key. When `kind` comes
+/// later, the table is buffered and the errors name their key in the message.
+mod tagged {
+    use serde::de::value::StringDeserializer;
+    use serde::de::{self, DeserializeSeed, Deserializer, MapAccess, Unexpected};
+    use std::fmt;
+    use std::marker::PhantomData;
+
+    /// An enum stated as a table with a `kind` key.
+    pub(super) trait Tagged: Sized {
+        /// Read it from an externally tagged enum (`ConservativeDe::deserialize`, ...).
+        fn read<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error>;
+    }
+
+    /// Reads a table with a `kind` key into `T`.
+    pub(super) struct Visitor<T>(pub(super) PhantomData<T>);
+
+    impl<'de, T: Tagged> de::Visitor<'de> for Visitor<T> {
+        type Value = T;
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("a table with a `kind` key")
+        }
+
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<T, A::Error> {
+            let Some(first) = map.next_key::<String>()? else {
+                return Err(de::Error::missing_field("kind"));
+            };
+            if first == "kind" {
+                let kind: String = map.next_value()?;
+                return T::read(Variant { kind, fields: map });
+            }
+            let mut entries = vec![(first, map.next_value::<toml::Value>()?)];
+            while let Some(entry) = map.next_entry::<String, toml::Value>()? {
+                entries.push(entry);
+            }
+            let Some(at) = entries.iter().position(|(k, _)| k == "kind") else {
+                return Err(de::Error::missing_field("kind"));
+            };
+            let kind = match entries.remove(at).1 {
+                toml::Value::String(kind) => kind,
+                other => {
+                    return Err(de::Error::custom(format!(
+                        "kind: invalid type: {}, expected a string",
+                        other.type_str()
+                    )))
+                }
+            };
+            let fields = Buffered {
+                entries: entries.into_iter(),
+                value: None,
+                error: PhantomData::<A::Error>,
+            };
+            T::read(Variant { kind, fields })
+        }
+    }
+
+    /// An externally tagged enum: the variant named `kind`, its fields in `fields`.
+    struct Variant<M> {
+        kind: String,
+        fields: M,
+    }
+
+    impl<'de, M: MapAccess<'de>> Deserializer<'de> for Variant<M> {
+        type Error = M::Error;
+
+        fn deserialize_any<V: de::Visitor<'de>>(self, visitor: V) -> Result<V::Value, M::Error> {
+            visitor.visit_enum(self)
+        }
+
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string
+            bytes byte_buf option unit unit_struct newtype_struct seq tuple
+            tuple_struct map struct enum identifier ignored_any
+        }
+    }
+
+    impl<'de, M: MapAccess<'de>> de::EnumAccess<'de> for Variant<M> {
+        type Error = M::Error;
+        type Variant = Fields<M>;
+
+        fn variant_seed<S: DeserializeSeed<'de>>(self, seed: S) -> Result<(S::Value, Fields<M>), M::Error> {
+            let variant = seed.deserialize(StringDeserializer::<M::Error>::new(self.kind))?;
+            Ok((variant, Fields(self.fields)))
+        }
+    }
+
+    /// The keys of a table after its `kind`.
+    struct Fields<M>(M);
+
+    impl<'de, M: MapAccess<'de>> de::VariantAccess<'de> for Fields<M> {
+        type Error = M::Error;
+
+        fn unit_variant(mut self) -> Result<(), M::Error> {
+            match self.0.next_key::<String>()? {
+                Some(key) => Err(de::Error::unknown_field(&key, &[])),
+                None => Ok(()),
+            }
+        }
+
+        fn newtype_variant_seed<S: DeserializeSeed<'de>>(self, _: S) -> Result<S::Value, M::Error> {
+            Err(de::Error::invalid_type(Unexpected::StructVariant, &"a newtype variant"))
+        }
+
+        fn tuple_variant<V: de::Visitor<'de>>(self, _: usize, _: V) -> Result<V::Value, M::Error> {
+            Err(de::Error::invalid_type(Unexpected::StructVariant, &"a tuple variant"))
+        }
+
+        fn struct_variant<V: de::Visitor<'de>>(
+            self,
+            _: &'static [&'static str],
+            visitor: V,
+        ) -> Result<V::Value, M::Error> {
+            visitor.visit_map(self.0)
+        }
+    }
+
+    /// A buffered table, whose errors name their key.
+    struct Buffered<E> {
+        entries: std::vec::IntoIter<(String, toml::Value)>,
+        value: Option<(String, toml::Value)>,
+        error: PhantomData<E>,
+    }
+
+    impl<'de, E: de::Error> MapAccess<'de> for Buffered<E> {
+        type Error = E;
+
+        fn next_key_seed<K: DeserializeSeed<'de>>(&mut self, seed: K) -> Result<Option<K::Value>, E> {
+            let Some((key, value)) = self.entries.next() else {
+                return Ok(None);
+            };
+            let k = seed.deserialize(StringDeserializer::<E>::new(key.clone()))?;
+            self.value = Some((key, value));
+            Ok(Some(k))
+        }
+
+        fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, E> {
+            let Some((key, value)) = self.value.take() else {
+                return Err(de::Error::custom("a value without its key"));
+            };
+            seed.deserialize(value).map_err(|e| de::Error::custom(keyed(&key, &e)))
+        }
+    }
+
+    /// `key.inner: message` for an error from a `toml::Value` under `key` (toml names
+    /// the keys below `key`, if any, in a last line "in `inner`").
+    fn keyed(key: &str, e: &toml::de::Error) -> String {
+        let text = e.to_string();
+        match text.trim_end().rsplit_once("\nin `") {
+            Some((message, inner)) => format!("{key}.{}: {}", inner.trim_end_matches('`'), message.trim()),
+            None => format!("{key}: {}", e.message().trim()),
+        }
+    }
 }
 
 /// `[integrator]`.
@@ -317,15 +565,30 @@ impl Config {
             }
             (None, Some(n)) => n,
         };
+        let fewer = if s.particles.is_some() {
+            "fewer system.particles"
+        } else {
+            "a smaller box or system.number_density"
+        };
         if n == 0 {
-            return err("system: the box holds no particles (number_density × volume rounds to 0)");
+            return match s.number_density {
+                Some(rho) => err(format!(
+                    "system: the box holds no particles (number_density × volume = {} rounds to 0)",
+                    rho * volume
+                )),
+                None => err("system.particles = 0: must be at least 1"),
+            };
         }
+        // Before anything is allocated for the particles.
+        check_memory(n, d, fewer)?;
         if n > u32::MAX as u64 - 1 {
             return err(format!(
-                "system: {n} particles is more than the 2^32 - 1 that fpmd supports"
+                "system: {n} particles are more than the {} (2^32 - 2) that fpmd supports, and would need about \
+                 {:.1} GiB of memory; use {fewer}",
+                u32::MAX - 1,
+                memory_need(n, d) as f64 / (1u64 << 30) as f64
             ));
         }
-        check_memory(n, d)?;
         let number_density = n as f64 / volume;
 
         if self.types.is_empty() {
@@ -379,12 +642,21 @@ impl Config {
         let skin_given = self.integrator.skin;
         let mut pairs = vec![];
         let mut max_cutoff: f64 = 0.0;
+        let mut longest = String::new();
         for (k, p) in self.pairs.iter().enumerate() {
             let a = type_index(&p.types[0], k)?;
             let b = type_index(&p.types[1], k)?;
             let key = format!("pairs[{k}] ({}, {})", p.types[0], p.types[1]);
+            if let Some(j) = pairs.iter().position(|q: &PairSpec| q.types == (a.min(b), a.max(b))) {
+                return err(format!(
+                    "{key}: this pair of types is given twice in [[pairs]], first as pairs[{j}]"
+                ));
+            }
             positive(&format!("{key}.cutoff"), p.cutoff)?;
-            max_cutoff = max_cutoff.max(p.cutoff);
+            if p.cutoff > max_cutoff {
+                max_cutoff = p.cutoff;
+                longest = format!("{key}.cutoff");
+            }
             pairs.push(PairSpec {
                 types: (a.min(b), a.max(b)),
                 cutoff: p.cutoff,
@@ -392,21 +664,24 @@ impl Config {
                 dissipation: dissipation(&p.dissipation, &key)?,
             });
         }
-        let skin = match skin_given {
+        let (skin, skin_key) = match skin_given {
             Some(x) => {
                 if !(x >= 0.0 && x.is_finite()) {
                     return err(format!("integrator.skin = {x}: must be a finite number ≥ 0"));
                 }
-                x
+                (x, "integrator.skin")
             }
-            None => 0.3 * max_cutoff,
+            None => (
+                0.3 * max_cutoff,
+                "the default integrator.skin, 0.3 × the longest cutoff",
+            ),
         };
         for k in 0..d {
             if periodic[k] {
                 let half = 0.5 * s.box_lengths[k];
                 if max_cutoff > half {
                     return err(format!(
-                        "a cutoff of {max_cutoff} is longer than half the periodic box along {} \
+                        "{longest} = {max_cutoff} is longer than half the periodic box along {} \
                          (system.box[{k}] / 2 = {half}): make the box at least {} long",
                         axis(k),
                         2.0 * max_cutoff
@@ -414,8 +689,9 @@ impl Config {
                 }
                 if max_cutoff + skin > half {
                     return err(format!(
-                        "the cutoff {max_cutoff} plus the neighbour skin {skin} is longer than half the periodic \
-                         box along {} (system.box[{k}] / 2 = {half}): enlarge the box or set a smaller integrator.skin",
+                        "{longest} = {max_cutoff} plus the neighbour skin {skin} ({skin_key}) is longer than half \
+                         the periodic box along {} (system.box[{k}] / 2 = {half}): enlarge the box or set a \
+                         smaller integrator.skin",
                         axis(k)
                     ));
                 }
@@ -529,24 +805,24 @@ fn non_negative(key: &str, x: f64) -> Result<(), ConfigError> {
 }
 
 fn boundary(b: &Option<toml::Value>, d: usize) -> Result<[bool; 3], ConfigError> {
-    let word = |w: &str| match w {
+    let word = |w: &str, key: &str| match w {
         "periodic" => Ok(true),
         "open" => Ok(false),
         other => err(format!(
-            "system.boundary: \"{other}\" is not a boundary; allowed are \"periodic\" and \"open\""
+            "{key} = \"{other}\": not a boundary; allowed are \"periodic\" and \"open\""
         )),
     };
     let mut out = [true; 3];
     match b {
         None => {}
         Some(toml::Value::String(w)) => {
-            let p = word(w)?;
+            let p = word(w, "system.boundary")?;
             out = [p; 3];
         }
         Some(toml::Value::Array(v)) if v.len() == d => {
             for (k, w) in v.iter().enumerate() {
                 match w {
-                    toml::Value::String(w) => out[k] = word(w)?,
+                    toml::Value::String(w) => out[k] = word(w, &format!("system.boundary[{k}]"))?,
                     other => {
                         return err(format!(
                             "system.boundary[{k}] = {other}: must be \"periodic\" or \"open\""
@@ -566,19 +842,9 @@ fn boundary(b: &Option<toml::Value>, d: usize) -> Result<[bool; 3], ConfigError>
 }
 
 fn type_counts(types: &[TypeConfig], n: u64) -> Result<Vec<usize>, ConfigError> {
-    if types.len() == 1 {
-        let t = &types[0];
-        if let Some(c) = t.count {
-            if c != n {
-                return err(format!(
-                    "types[0].count = {c} differs from the {n} particles of [system]"
-                ));
-            }
-        }
-        return Ok(vec![n as usize]);
-    }
     let mut counts = vec![None; types.len()];
     let mut assigned = 0u64;
+    let mut fractions = 0.0;
     for (k, t) in types.iter().enumerate() {
         match (t.count, t.fraction) {
             (Some(_), Some(_)) => return err(format!("types[{k}]: give count or fraction, not both")),
@@ -587,11 +853,30 @@ fn type_counts(types: &[TypeConfig], n: u64) -> Result<Vec<usize>, ConfigError> 
                 if !(0.0..=1.0).contains(&f) {
                     return err(format!("types[{k}].fraction = {f}: must be between 0 and 1"));
                 }
+                fractions += f;
                 counts[k] = Some((f * n as f64).round() as u64)
             }
             (None, None) => {}
         }
-        assigned += counts[k].unwrap_or(0);
+        assigned = assigned.saturating_add(counts[k].unwrap_or(0));
+    }
+    if types.len() == 1 {
+        return match (types[0].count, counts[0]) {
+            (Some(c), _) if c != n => err(format!(
+                "types[0].count = {c} differs from the {n} particles of [system]"
+            )),
+            (None, Some(c)) if c != n => err(format!(
+                "types[0].fraction = {}: the only type takes all {n} particles of [system]; remove fraction",
+                types[0].fraction.unwrap_or_default()
+            )),
+            _ => Ok(vec![n as usize]),
+        };
+    }
+    if fractions > 1.0 + 1e-9 {
+        return err(format!(
+            "[[types]] fractions add up to {}: more than 1 (the whole of [system])",
+            (fractions * 1e9).round() / 1e9
+        ));
     }
     if assigned > n {
         return err(format!(
@@ -616,24 +901,38 @@ fn type_counts(types: &[TypeConfig], n: u64) -> Result<Vec<usize>, ConfigError> 
     Ok(counts.into_iter().map(|c| c.unwrap() as usize).collect())
 }
 
-fn weight(s: Option<f64>, name: &Option<String>, key: &str, default_s: f64) -> Result<Weight, ConfigError> {
+/// A weight given in `table` as the exponent `s_key` of `(1 - r/rc)^s` or by the name
+/// `name_key`.
+fn weight(
+    table: &str,
+    (s_key, s): (&str, Option<f64>),
+    (name_key, name): (&str, &Option<String>),
+    default_s: f64,
+) -> Result<Weight, ConfigError> {
     match (s, name) {
-        (Some(_), Some(_)) => err(format!("{key}: give the exponent s or a named weight, not both")),
-        (None, Some(n)) => named_weight(n, key),
+        (Some(s), Some(n)) => err(format!(
+            "{table}.{s_key} = {s} and {table}.{name_key} = \"{n}\" are both given: give an exponent \
+             ({s_key}) or a named weight ({name_key}), not both"
+        )),
+        (None, Some(n)) => match n.as_str() {
+            "lucy" => Ok(Weight::Lucy),
+            other => err(format!(
+                "{table}.{name_key} = \"{other}\": not a known weight; allowed is \"lucy\" (or instead an \
+                 exponent {s_key} ≥ 0 for (1 - r/rc)^{s_key})"
+            )),
+        },
         (s, None) => {
             let s = s.unwrap_or(default_s);
-            non_negative(key, s)?;
+            non_negative(&format!("{table}.{s_key}"), s)?;
             Ok(Weight::Power { s })
         }
     }
 }
 
-fn named_weight(n: &str, key: &str) -> Result<Weight, ConfigError> {
+fn named_kernel(n: &str, key: &str) -> Result<Weight, ConfigError> {
     match n {
         "lucy" => Ok(Weight::Lucy),
-        other => err(format!(
-            "{key}: \"{other}\" is not a known weight; allowed are \"lucy\" or an exponent s for (1 - r/rc)^s"
-        )),
+        other => err(format!("{key} = \"{other}\": not a known kernel; allowed is \"lucy\"")),
     }
 }
 
@@ -657,7 +956,7 @@ fn conservative(c: &ConservativeConfig, key: &str) -> Result<Conservative, Confi
             }
             Conservative::Smoothed {
                 pressure: *pressure,
-                kernel: named_weight(kernel, &format!("{key}.conservative.kernel"))?,
+                kernel: named_kernel(kernel, &format!("{key}.conservative.kernel"))?,
                 number_density: *number_density,
             }
         }
@@ -675,13 +974,14 @@ fn dissipation(c: &DissipationConfig, key: &str) -> Result<Dissipation, ConfigEr
             weight_par,
             weight_perp,
         } => {
-            non_negative(&format!("{key}.dissipation.gamma_par"), *gamma_par)?;
-            non_negative(&format!("{key}.dissipation.gamma_perp"), *gamma_perp)?;
+            let table = format!("{key}.dissipation");
+            non_negative(&format!("{table}.gamma_par"), *gamma_par)?;
+            non_negative(&format!("{table}.gamma_perp"), *gamma_perp)?;
             Dissipation::Friction {
                 gamma_par: *gamma_par,
                 gamma_perp: *gamma_perp,
-                weight_par: weight(*s_par, weight_par, &format!("{key}.dissipation.s_par"), 2.0)?,
-                weight_perp: weight(*s_perp, weight_perp, &format!("{key}.dissipation.s_perp"), 2.0)?,
+                weight_par: weight(&table, ("s_par", *s_par), ("weight_par", weight_par), 2.0)?,
+                weight_perp: weight(&table, ("s_perp", *s_perp), ("weight_perp", weight_perp), 2.0)?,
             }
         }
         DissipationConfig::Noise {
@@ -698,7 +998,7 @@ fn dissipation(c: &DissipationConfig, key: &str) -> Result<Dissipation, ConfigEr
                 }
                 Ok(Amplitude {
                     amplitude: a.amplitude,
-                    weight: weight(a.s, &a.weight, &format!("{k}.s"), 1.0)?,
+                    weight: weight(&k, ("s", a.s), ("weight", &a.weight), 1.0)?,
                 })
             };
             Dissipation::NoiseAmplitudes {
@@ -722,23 +1022,29 @@ fn dissipation(c: &DissipationConfig, key: &str) -> Result<Dissipation, ConfigEr
             Dissipation::Smoothed {
                 eta: *eta,
                 zeta: *zeta,
-                kernel: named_weight(kernel, &format!("{key}.dissipation.kernel"))?,
+                kernel: named_kernel(kernel, &format!("{key}.dissipation.kernel"))?,
                 number_density: *number_density,
             }
         }
     })
 }
 
-/// Refuse systems whose state would not fit in the memory available now.
-fn check_memory(n: u64, d: usize) -> Result<(), ConfigError> {
+/// Bytes the state of `n` particles in `d` dimensions needs, roughly.
+fn memory_need(n: u64, d: usize) -> u64 {
     // State, forces, neighbour reference and a full Verlet list of ~40 neighbours.
     let per_particle = (9 * d * 8 + 3 * 8 + 12 + 40 * 4 + 16) as u64;
-    let need = n.saturating_mul(per_particle);
+    n.saturating_mul(per_particle)
+}
+
+/// Refuse systems whose state would not fit in the memory available now (`fewer`: how
+/// to ask for fewer particles).
+fn check_memory(n: u64, d: usize, fewer: &str) -> Result<(), ConfigError> {
+    let need = memory_need(n, d);
     if let Some(avail) = available_memory() {
         if need > avail {
             return err(format!(
                 "system: {n} particles need about {:.1} GiB, more than the {:.1} GiB of memory available; \
-                 use a smaller box or number_density",
+                 use {fewer}",
                 need as f64 / (1u64 << 30) as f64,
                 avail as f64 / (1u64 << 30) as f64
             ));
@@ -754,17 +1060,101 @@ fn available_memory() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// A TOML error as one line: what is wrong and where.
+/// A TOML error as one line: where it is (line, column and key), and what is wrong.
 fn format_toml_error(e: &toml::de::Error, text: &str) -> String {
     let msg = e.message().trim().replace('\n', " ");
-    match e.span() {
-        Some(span) => {
-            let before = &text[..span.start.min(text.len())];
-            let line = before.matches('\n').count() + 1;
-            let column = before.len() - before.rfind('\n').map_or(0, |k| k + 1) + 1;
-            let snippet = text.lines().nth(line - 1).unwrap_or("").trim();
-            format!("line {line}, column {column}: {msg} (in `{snippet}`)")
+    let Some(span) = e.span() else {
+        return msg;
+    };
+    let key = located_key(text, &span);
+    if key.is_none() && span.start == 0 && msg.starts_with("missing field") {
+        // toml points at the start of the file, whatever is there.
+        return format!("{msg} at the top level of the file");
+    }
+    let before = text.get(..span.start).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before[before.rfind('\n').map_or(0, |k| k + 1)..].chars().count() + 1;
+    let snippet = text.lines().nth(line - 1).unwrap_or("").trim();
+    let key = key.map(|k| format!("{k}: ")).unwrap_or_default();
+    format!("line {line}, column {column}: {key}{msg} (in `{snippet}`)")
+}
+
+/// The dotted key (`pairs[1].dissipation.gamma_par`) of the innermost value of `text`
+/// that holds `span`, when `text` is valid TOML. toml's messages do not say where
+/// in the document they are, only the span.
+fn located_key(text: &str, span: &std::ops::Range<usize>) -> Option<String> {
+    let root: Node = toml::from_str(text).ok()?;
+    let key = root.locate(span)?;
+    Some(key.trim_start_matches('.').to_string())
+}
+
+/// A TOML value with the span of every value inside it.
+enum Node {
+    Table(Vec<(String, toml::Spanned<Node>)>),
+    Array(Vec<toml::Spanned<Node>>),
+    Leaf,
+}
+
+impl Node {
+    fn locate(&self, span: &std::ops::Range<usize>) -> Option<String> {
+        let inside = |v: &toml::Spanned<Node>, key: String| -> Option<String> {
+            if let Some(deeper) = v.get_ref().locate(span) {
+                return Some(key + &deeper);
+            }
+            let at = v.span();
+            (at.start <= span.start && span.end <= at.end).then_some(key)
+        };
+        match self {
+            Node::Table(entries) => entries.iter().find_map(|(k, v)| inside(v, format!(".{k}"))),
+            Node::Array(items) => items.iter().enumerate().find_map(|(i, v)| inside(v, format!("[{i}]"))),
+            Node::Leaf => None,
         }
-        None => msg,
+    }
+}
+
+impl<'de> Deserialize<'de> for Node {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Node;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a TOML value")
+            }
+            fn visit_bool<E>(self, _: bool) -> Result<Node, E> {
+                Ok(Node::Leaf)
+            }
+            fn visit_i64<E>(self, _: i64) -> Result<Node, E> {
+                Ok(Node::Leaf)
+            }
+            fn visit_u64<E>(self, _: u64) -> Result<Node, E> {
+                Ok(Node::Leaf)
+            }
+            fn visit_f64<E>(self, _: f64) -> Result<Node, E> {
+                Ok(Node::Leaf)
+            }
+            fn visit_str<E>(self, _: &str) -> Result<Node, E> {
+                Ok(Node::Leaf)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Node, A::Error> {
+                let mut items = vec![];
+                while let Some(item) = seq.next_element()? {
+                    items.push(item);
+                }
+                Ok(Node::Array(items))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Node, A::Error> {
+                let mut entries = vec![];
+                while let Some(key) = map.next_key::<String>()? {
+                    if key.starts_with("$__toml_private") {
+                        // A date-time, given to serde as a one-key table.
+                        map.next_value::<serde::de::IgnoredAny>()?;
+                        return Ok(Node::Leaf);
+                    }
+                    entries.push((key, map.next_value()?));
+                }
+                Ok(Node::Table(entries))
+            }
+        }
+        d.deserialize_any(V)
     }
 }
