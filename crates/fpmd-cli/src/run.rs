@@ -1,13 +1,12 @@
 //! `fpmd run` and `fpmd check`: from files to a simulation and back.
 
 use crate::{CliError, RunArgs};
-use fpmd_core::math::{Dim, VectorOps, D2, D3};
+use fpmd_core::math::{Dim, D2, D3};
 use fpmd_core::model::Model;
-use fpmd_core::simulation::{random_particles, Simulation, Snapshot};
-use fpmd_core::system::SimBox;
+use fpmd_core::simulation::Simulation;
 use fpmd_io::checkpoint::{self, OutputOffsets};
 use fpmd_io::config::{Config, Resolved};
-use fpmd_io::{summary, thermo, xyz};
+use fpmd_io::{setup, summary, thermo, xyz};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 use signal_hook::consts::{SIGINT, SIGTERM};
@@ -345,28 +344,9 @@ impl Output {
 }
 
 fn build_simulation<D: Dim>(job: &Job) -> Result<Simulation<D>, CliError> {
-    let r = &job.resolved;
-    let model = Model::new(&r.model_spec).map_err(|e| CliError::input(e.0))?;
-    let mut lengths = D::Vector::zero();
-    for k in 0..D::D {
-        lengths[k] = r.box_lengths[k];
-    }
-    let sim_box = SimBox::<D>::new(lengths, r.periodic);
     match &job.start {
-        Start::Fresh => {
-            let particles = random_particles(&model, &sim_box, &r.counts, r.settings.seed);
-            Ok(Simulation::new(model, sim_box, particles, r.settings))
-        }
-        Start::Resume(ck) => {
-            let snap: Snapshot<D> = ck.snapshot().map_err(CliError::input)?;
-            let n: usize = r.counts.iter().sum();
-            if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
-                return Err(CliError::input(
-                    "the checkpoint's particles do not match its configuration (corrupted)".to_string(),
-                ));
-            }
-            Ok(Simulation::from_snapshot(model, sim_box, snap, r.settings))
-        }
+        Start::Fresh => setup::fresh(&job.resolved).map_err(CliError::input),
+        Start::Resume(ck) => setup::from_checkpoint(&job.resolved, ck).map_err(CliError::input),
     }
 }
 

@@ -9,6 +9,7 @@
 pub mod checkpoint;
 pub mod compat;
 pub mod config;
+pub mod setup;
 pub mod summary;
 pub mod thermo;
 pub mod xyz;

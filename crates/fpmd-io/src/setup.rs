@@ -1,0 +1,52 @@
+//! From a validated configuration (and optionally a checkpoint) to a simulation.
+//!
+//! Shared by the `fpmd` command and the Python module, so that both build exactly the
+//! same initial state from the same configuration and seed.
+
+use crate::checkpoint::Checkpoint;
+use crate::config::Resolved;
+use fpmd_core::math::{Dim, VectorOps};
+use fpmd_core::model::Model;
+use fpmd_core::simulation::{random_particles, Simulation, Snapshot};
+use fpmd_core::system::SimBox;
+
+/// The box of a resolved configuration.
+pub fn sim_box<D: Dim>(r: &Resolved) -> SimBox<D> {
+    let mut lengths = D::Vector::zero();
+    for k in 0..D::D {
+        lengths[k] = r.box_lengths[k];
+    }
+    SimBox::new(lengths, r.periodic)
+}
+
+/// A new simulation at step 0: random positions, Maxwell velocities and spins.
+pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
+    check_dimension::<D>(r)?;
+    let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
+    let b = sim_box::<D>(r);
+    let particles = random_particles(&model, &b, &r.counts, r.settings.seed);
+    Ok(Simulation::new(model, b, particles, r.settings))
+}
+
+/// The simulation stored in a checkpoint, continuing exactly.
+pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulation<D>, String> {
+    check_dimension::<D>(r)?;
+    let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
+    let snap: Snapshot<D> = ck.snapshot()?;
+    let n: usize = r.counts.iter().sum();
+    if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
+        return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
+    }
+    Ok(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings))
+}
+
+fn check_dimension<D: Dim>(r: &Resolved) -> Result<(), String> {
+    if r.model_spec.dimension != D::D {
+        return Err(format!(
+            "the configuration is {}D, not {}D",
+            r.model_spec.dimension,
+            D::D
+        ));
+    }
+    Ok(())
+}
