@@ -114,8 +114,9 @@ fn two_type_names<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[String; 2],
 
 /// `conservative = { kind = ... }`.
 ///
-/// Deserialized through [`ConservativeDe`], which holds the defaults and refuses
-/// unknown keys (see [`tagged`] for why it is not serde's internally tagged form).
+/// Deserialized through the private `ConservativeDe`, which holds the defaults and
+/// refuses unknown keys (the module `tagged` says why this is not serde's internally
+/// tagged form).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum ConservativeConfig {
@@ -157,8 +158,9 @@ pub struct AmplitudeConfig {
 
 /// `dissipation = { kind = ... }`.
 ///
-/// Deserialized through [`DissipationDe`], which holds the defaults and refuses
-/// unknown keys (see [`tagged`] for why it is not serde's internally tagged form).
+/// Deserialized through the private `DissipationDe`, which holds the defaults and
+/// refuses unknown keys (the module `tagged` says why this is not serde's internally
+/// tagged form).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum DissipationConfig {
@@ -676,9 +678,9 @@ impl Config {
                 "the default integrator.skin, 0.3 × the longest cutoff",
             ),
         };
-        for k in 0..d {
-            if periodic[k] {
-                let half = 0.5 * s.box_lengths[k];
+        for (k, (&wraps, &length)) in periodic.iter().zip(&s.box_lengths).enumerate() {
+            if wraps {
+                let half = 0.5 * length;
                 if max_cutoff > half {
                     return err(format!(
                         "{longest} = {max_cutoff} is longer than half the periodic box along {} \
