@@ -208,7 +208,8 @@ impl<D: Dim> NeighborList<D> {
             .zip(self.reference.par_iter())
             .any(|(&x, &x0)| {
                 let d = sim_box.minimum_image(x - x0);
-                !(d.dot(d) <= limit)
+                let d2 = d.dot(d);
+                d2 > limit || d2.is_nan()
             })
     }
 

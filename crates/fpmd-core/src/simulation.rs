@@ -414,13 +414,16 @@ impl<D: Dim> Simulation<D> {
 
     fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool) -> Option<Virial> {
         let t0 = Instant::now();
+        let ctx = crate::split::SweepContext {
+            model: &self.model,
+            sim_box: &self.sim_box,
+            inv_mass: &self.inv_mass,
+            inv_inertia: &self.inv_inertia,
+            seed: self.settings.seed,
+        };
         let v = crate::split::sweep(
-            &self.model,
-            &self.sim_box,
+            &ctx,
             &mut self.particles,
-            &self.inv_mass,
-            &self.inv_inertia,
-            self.settings.seed,
             crate::split::Sweep { h, step, stage },
             want_virial,
         );
@@ -465,7 +468,7 @@ impl<D: Dim> Simulation<D> {
                 for k in 0..xs.len() {
                     let dx = p.velocities[c * CHUNK + k] * h;
                     let d2 = dx.dot(dx);
-                    if !(d2 <= limit2) && worst.is_none() {
+                    if (d2 > limit2 || d2.is_nan()) && worst.is_none() {
                         worst = Some((c * CHUNK + k, d2));
                     }
                     xs[k] += dx;

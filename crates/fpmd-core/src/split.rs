@@ -119,6 +119,24 @@ impl SweepGrid {
     }
 }
 
+/// What a sweep reads besides the particles.
+pub(crate) struct SweepContext<'a, D: Dim> {
+    pub model: &'a Model,
+    pub sim_box: &'a SimBox<D>,
+    pub inv_mass: &'a [f64],
+    pub inv_inertia: &'a [f64],
+    pub seed: u64,
+}
+
+/// The new velocities and spins of one block's particles, and its virial parts.
+struct BlockUpdate<D: Dim> {
+    indices: Vec<usize>,
+    velocities: Vec<D::Vector>,
+    spins: Vec<D::Spin>,
+    dissipative: Tensor,
+    random: Tensor,
+}
+
 /// One sweep's noise and step.
 pub(crate) struct Sweep {
     /// Sub-step h.
@@ -133,15 +151,18 @@ pub(crate) struct Sweep {
 /// described in the module docs; return the friction and noise virial
 /// `Σ r_ij ⊗ J_ij / h` if `want_virial`.
 pub(crate) fn sweep<D: Dim>(
-    model: &Model,
-    sim_box: &SimBox<D>,
+    ctx: &SweepContext<'_, D>,
     p: &mut Particles<D>,
-    inv_mass: &[f64],
-    inv_inertia: &[f64],
-    seed: u64,
     s: Sweep,
     want_virial: bool,
 ) -> Option<Virial> {
+    let SweepContext {
+        model,
+        sim_box,
+        inv_mass,
+        inv_inertia,
+        seed,
+    } = *ctx;
     let n = p.len();
     let grid = SweepGrid::new(&p.positions, sim_box, model.max_cutoff);
     let ncells = grid.counts[0] * grid.counts[1] * grid.counts[2];
@@ -197,7 +218,7 @@ pub(crate) fn sweep<D: Dim>(
             })
             .filter(|c| (0..D::D).all(|k| c[k] & 1 == bit(k)))
             .collect();
-        let results: Vec<(Vec<usize>, Vec<D::Vector>, Vec<D::Spin>, Tensor, Tensor)> = corners
+        let results: Vec<BlockUpdate<D>> = corners
             .par_iter()
             .map(|&corner| {
                 let cells_of_block: Vec<Option<usize>> = offsets.iter().map(|&o| grid.shifted(corner, o)).collect();
@@ -244,18 +265,24 @@ pub(crate) fn sweep<D: Dim>(
                         }
                     }
                 }
-                (idx, v, w, vir_d, vir_r)
+                BlockUpdate {
+                    indices: idx,
+                    velocities: v,
+                    spins: w,
+                    dissipative: vir_d,
+                    random: vir_r,
+                }
             })
             .collect();
-        for (idx, v, w, vd, vr) in results {
-            for (k, &i) in idx.iter().enumerate() {
-                p.velocities[i] = v[k];
-                p.spins[i] = w[k];
+        for u in results {
+            for (k, &i) in u.indices.iter().enumerate() {
+                p.velocities[i] = u.velocities[k];
+                p.spins[i] = u.spins[k];
             }
             for a in 0..3 {
                 for b in 0..3 {
-                    total.dissipative[a][b] += vd[a][b];
-                    total.random[a][b] += vr[a][b];
+                    total.dissipative[a][b] += u.dissipative[a][b];
+                    total.random[a][b] += u.random[a][b];
                 }
             }
         }
@@ -357,6 +384,22 @@ mod tests {
     use crate::math::{Vect, D2, D3};
     use crate::model::{Conservative, Dissipation, ModelSpec, PairSpec, ParticleType, Weight};
 
+    fn ctx<'a, D: Dim>(
+        model: &'a Model,
+        sim_box: &'a SimBox<D>,
+        inv_mass: &'a [f64],
+        inv_inertia: &'a [f64],
+        seed: u64,
+    ) -> SweepContext<'a, D> {
+        SweepContext {
+            model,
+            sim_box,
+            inv_mass,
+            inv_inertia,
+            seed,
+        }
+    }
+
     fn two_type_model(d: usize, gamma: f64) -> Model {
         let pair = |a, b| PairSpec {
             types: (a, b),
@@ -430,12 +473,8 @@ mod tests {
                 p.spins[1][c] = draw.particle_normals(k as u64, 3, 0, 0)[c] * (kt * inv_i[1]).sqrt();
             }
             sweep(
-                &model,
-                &b,
+                &ctx(&model, &b, &inv_m, &inv_i, 5),
                 &mut p,
-                &inv_m,
-                &inv_i,
-                5,
                 Sweep {
                     h: gamma_h,
                     step: k as u64,
@@ -471,12 +510,8 @@ mod tests {
         // The pair interacts: the last update changed the velocities it was given.
         let mut again = p.clone();
         sweep(
-            &model,
-            &b,
+            &ctx(&model, &b, &inv_m, &inv_i, 5),
             &mut again,
-            &inv_m,
-            &inv_i,
-            5,
             Sweep {
                 h: gamma_h,
                 step: 0,
@@ -511,12 +546,8 @@ mod tests {
         let (inv_m, inv_i) = ([1.0, 1.0 / 3.0], [10.0, 2.0]);
         let mom0 = p.velocities[0] * 1.0 + p.velocities[1] * 3.0;
         sweep(
-            &model,
-            &b,
+            &ctx(&model, &b, &inv_m, &inv_i, 1),
             &mut p,
-            &inv_m,
-            &inv_i,
-            1,
             Sweep {
                 h: 1e4,
                 step: 0,

@@ -88,7 +88,10 @@ fn angular_momentum_is_exact_in_2d_too() {
     assert!((j1 - j0).abs() < 1e-11 * 60.0, "{j0} → {j1}");
 }
 
-fn tagged<D: Dim>(sim: &Simulation<D>) -> (Vec<D::Vector>, Vec<D::Vector>, Vec<D::Spin>) {
+/// Positions, velocities and spins in tag order.
+type Trajectory<D> = (Vec<<D as Dim>::Vector>, Vec<<D as Dim>::Vector>, Vec<<D as Dim>::Spin>);
+
+fn tagged<D: Dim>(sim: &Simulation<D>) -> Trajectory<D> {
     let p = &sim.particles;
     let idx = p.index_by_tag();
     (
