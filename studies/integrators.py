@@ -21,8 +21,11 @@ import tempfile
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
 TIMESTEPS = [0.005, 0.01, 0.02, 0.04, 0.05, 0.06, 0.08]
-EQUILIBRATION_TIME = 10.0
-PRODUCTION_TIME = 60.0
+EQUILIBRATION_TIME = 5.0
+PRODUCTION_TIME = 40.0
+# The one-sweep-before variant is measured at a few time steps only.
+BEFORE_TIMESTEPS = [0.02, 0.04, 0.06]
+CACHE = os.path.join(ROOT, "docs", "integrators.json")
 FLUIDS = {
     "Groot-Warren DPD (γ = 4.5)": dict(inertia='"frozen"', gamma_par=4.5, gamma_perp=0.0),
     "FPM with spin (I = 0.1, γ = 4.5)": dict(inertia="0.1", gamma_par=4.5, gamma_perp=4.5),
@@ -32,6 +35,7 @@ INTEGRATORS = {
     "dpd-vv": 'kind = "dpd-vv"\nlambda = 0.5',
     "pair-split": 'kind = "pair-split"\norder = "symmetric"',
     "pair-split (before)": 'kind = "pair-split"\norder = "before"',
+    "pair-split (middle)": 'kind = "pair-split"\norder = "middle"',
 }
 
 CONFIG = """version = 1
@@ -88,13 +92,24 @@ def fmt(e, digits=4):
 def main():
     if not os.path.exists(FPMD):
         sys.exit(f"build first: cargo build --release ({FPMD} is missing)")
+    # Results are cached in docs/integrators.json, so an interrupted study resumes;
+    # delete the file to measure everything again.
     results = {}
+    if os.path.exists(CACHE):
+        for key, v in json.load(open(CACHE)).items():
+            name, integ, dt = key.split("|")
+            results[(name, integ, float(dt))] = v
     with tempfile.TemporaryDirectory() as tmp:
         for name, fluid in FLUIDS.items():
             for integ in INTEGRATORS:
                 for k, dt in enumerate(TIMESTEPS):
+                    if integ.endswith(")") and dt not in BEFORE_TIMESTEPS:
+                        continue
+                    if (name, integ, dt) in results:
+                        continue
                     r = run_case(tmp, name, fluid, integ, dt, seed=100 + k)
                     results[(name, integ, dt)] = r
+                    json.dump({f"{a}|{b}|{c}": v for (a, b, c), v in results.items()}, open(CACHE, "w"), indent=1)
                     print(name, integ, dt, r.get("failed") or fmt(r["temperature"]), flush=True)
     lines = [
         "# Integrator accuracy against the time step",
@@ -114,7 +129,9 @@ def main():
                   "|---|---|---|---|---|"]
         for dt in TIMESTEPS:
             for integ in INTEGRATORS:
-                r = results[(name, integ, dt)]
+                r = results.get((name, integ, dt))
+                if r is None:
+                    continue
                 if "failed" in r:
                     lines.append(f"| {dt} | {integ} | blew up | | |")
                 else:
@@ -133,8 +150,6 @@ def main():
     lines.append("")
     with open(os.path.join(ROOT, "docs", "integrators.md"), "w") as f:
         f.write("\n".join(lines))
-    json.dump({f"{k[0]}|{k[1]}|{k[2]}": v for k, v in results.items()},
-              open(os.path.join(ROOT, "docs", "integrators.json"), "w"), indent=1)
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -144,12 +159,12 @@ def main():
         return
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), sharey=True)
     for ax, name in zip(axes, FLUIDS):
-        for integ, style in zip(INTEGRATORS, ["o-", "s-", "^--"]):
+        for integ, style in zip(INTEGRATORS, ["o-", "s-", "^--", "v:"]):
             for key, fill in (("temperature", True), ("spin_temperature", False)):
                 xs, ys, es = [], [], []
                 for dt in TIMESTEPS:
-                    r = results[(name, integ, dt)]
-                    if "failed" in r or r[key]["mean"] is None:
+                    r = results.get((name, integ, dt))
+                    if r is None or "failed" in r or r[key]["mean"] is None:
                         continue
                     xs.append(dt)
                     ys.append(max(abs(r[key]["mean"] - 1.0), 1e-5))

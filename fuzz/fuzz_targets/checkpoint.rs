@@ -4,6 +4,13 @@ use fpmd_core::math::{D2, D3};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
+    // Raw files test the header checks; sealed ones get past the checksum and test
+    // the decoding of the state itself.
+    check(data);
+    check(&fpmd_io::checkpoint::seal(data));
+});
+
+fn check(data: &[u8]) {
     let Ok(ck) = fpmd_io::checkpoint::decode(data) else { return };
     let _ = ck.snapshot::<D2>();
     let _ = ck.snapshot::<D3>();
@@ -18,4 +25,4 @@ fuzz_target!(|data: &[u8]| {
             }
         }
     }
-});
+}

@@ -47,6 +47,9 @@ pub enum SplitOrder {
     Before,
     /// A sweep over dt/2, the velocity-Verlet step, another sweep over dt/2 (Strang).
     Symmetric,
+    /// Kick dt/2, drift dt/2, a sweep over dt at the mid-step positions, drift dt/2,
+    /// kick dt/2 (the pairwise analogue of Leimkuhler–Matthews BAOAB).
+    Middle,
 }
 
 impl Integrator {
@@ -371,17 +374,26 @@ impl<D: Dim> Simulation<D> {
     fn pair_split(&mut self, order: SplitOrder, want_virial: bool) -> Result<(), RunError> {
         let dt = self.settings.timestep;
         let next = self.step + 1;
-        let first = match order {
-            SplitOrder::Before => dt,
-            SplitOrder::Symmetric => 0.5 * dt,
-        };
-        let mut friction = self.sweep(first, next, 1, want_virial);
         self.predicted_velocities.clear();
         self.predicted_spins.clear();
+        let mut friction = match order {
+            SplitOrder::Before => self.sweep(dt, next, 1, want_virial),
+            SplitOrder::Symmetric => self.sweep(0.5 * dt, next, 1, want_virial),
+            SplitOrder::Middle => None,
+        };
         let t0 = Instant::now();
         self.kick(0.5 * dt);
-        self.drift(dt)?;
-        self.timings.integration += t0.elapsed();
+        if order == SplitOrder::Middle {
+            self.drift(0.5 * dt)?;
+            self.timings.integration += t0.elapsed();
+            friction = self.sweep(dt, next, 1, want_virial);
+            let t = Instant::now();
+            self.drift(0.5 * dt)?;
+            self.timings.integration += t.elapsed();
+        } else {
+            self.drift(dt)?;
+            self.timings.integration += t0.elapsed();
+        }
         let t1 = Instant::now();
         let rebuild = self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box);
         self.timings.neighbors += t1.elapsed();

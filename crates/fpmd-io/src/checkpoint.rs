@@ -155,13 +155,19 @@ pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets)
     w.vectors(&snap.forces);
     w.vectors(&snap.torques);
     w.vectors(&snap.reference_positions);
-    let payload = w.0;
+    seal(&w.0)
+}
+
+/// A payload with the header (magic, format, length, checksum) in front: a complete
+/// checkpoint file if the payload is well formed. Public for fuzzing the decoder
+/// behind the checksum.
+pub fn seal(payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(payload.len() + 28);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
+    out.extend_from_slice(&fnv1a64(payload).to_le_bytes());
+    out.extend_from_slice(payload);
     out
 }
 

@@ -729,10 +729,12 @@ impl Config {
                 let order = match ig.order.as_deref().unwrap_or("symmetric") {
                     "symmetric" => SplitOrder::Symmetric,
                     "before" => SplitOrder::Before,
+                    "middle" => SplitOrder::Middle,
                     other => {
                         return err(format!(
                             "integrator.order = \"{other}\": allowed are \"symmetric\" (half sweeps around the \
-                             Verlet step, default) and \"before\" (one sweep before it)"
+                             Verlet step, default), \"before\" (one sweep before it) and \"middle\" (one sweep at mid-step, \
+                             BAOAB-like)"
                         ))
                     }
                 };
