@@ -19,19 +19,32 @@ use rayon::prelude::*;
 /// number of threads.
 pub const CHUNK: usize = 512;
 
-/// A cell grid covering the box (periodic axes) or the particles' extent (open axes).
+/// A cell grid covering the box (periodic axes) or the particles' extent (open axes),
+/// with cells of edge ≥ `range / reach`, so that all partners within `range` of a
+/// particle lie in the cells up to `reach` away along each axis.
 #[derive(Clone, Debug)]
 struct Grid {
     counts: [usize; 3],
     origin: [f64; 3],
     inv_size: [f64; 3],
+    reach: usize,
+    /// Whether every periodic axis has at least `2 reach + 1` cells, so that each
+    /// stencil cell is distinct and carries one fixed periodic shift (no minimum image
+    /// per pair). Otherwise the stencil is deduplicated and pairs use the minimum image.
+    shifted: bool,
 }
 
 impl Grid {
-    fn new<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Grid {
-        let mut counts = [1usize; 3];
-        let mut origin = [0.0; 3];
-        let mut inv_size = [0.0; 3];
+    fn new<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64, reach: usize) -> Grid {
+        let mut g = Grid {
+            counts: [1; 3],
+            origin: [0.0; 3],
+            inv_size: [0.0; 3],
+            reach,
+            shifted: true,
+        };
+        // Never more cells than about 2N in all (open boxes that spread out).
+        let cap = (2.0 * positions.len() as f64).powf(1.0 / D::D as f64).max(1.0);
         for k in 0..D::D {
             let (lo, extent) = if sim_box.periodic[k] {
                 (0.0, sim_box.lengths[k])
@@ -47,18 +60,25 @@ impl Grid {
                     (lo, (hi - lo).max(range))
                 }
             };
-            // Never more cells than about 2N in all (open boxes that spread out).
-            let cap = (2.0 * positions.len() as f64).powf(1.0 / D::D as f64).max(1.0);
-            let n = ((extent / range).floor()).clamp(1.0, cap.max(1.0)) as usize;
-            counts[k] = n;
-            origin[k] = lo;
-            inv_size[k] = n as f64 / extent;
+            let n = (extent * reach as f64 / range).clamp(1.0, cap) as usize;
+            g.counts[k] = n.max(1);
+            g.origin[k] = lo;
+            g.inv_size[k] = g.counts[k] as f64 / extent;
+            if sim_box.periodic[k] && g.counts[k] < 2 * reach + 1 {
+                g.shifted = false;
+            }
         }
-        Grid {
-            counts,
-            origin,
-            inv_size,
+        g
+    }
+
+    /// The finest grid that allows fixed shifts (reach 2, then 1), else reach 1 with
+    /// the minimum image.
+    fn best<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Grid {
+        let fine = Grid::new(positions, sim_box, range, 2);
+        if fine.shifted {
+            return fine;
         }
+        Grid::new(positions, sim_box, range, 1)
     }
 
     fn total(&self) -> usize {
@@ -69,8 +89,9 @@ impl Grid {
     fn coords<D: Dim>(&self, x: D::Vector) -> [usize; 3] {
         let mut c = [0usize; 3];
         for k in 0..D::D {
-            let v = ((x[k] - self.origin[k]) * self.inv_size[k]).floor();
-            c[k] = (v.max(0.0) as usize).min(self.counts[k] - 1);
+            // Truncation is the floor here (the argument is clamped at 0 first).
+            let v = ((x[k] - self.origin[k]) * self.inv_size[k]).max(0.0) as usize;
+            c[k] = v.min(self.counts[k] - 1);
         }
         c
     }
@@ -80,35 +101,42 @@ impl Grid {
         (c[2] * self.counts[1] + c[1]) * self.counts[0] + c[0]
     }
 
-    /// The distinct cells adjacent to `c` (itself included), in a fixed order.
-    fn stencil<D: Dim>(&self, c: [usize; 3], periodic: [bool; 3]) -> Vec<usize> {
-        let mut out = Vec::with_capacity(27);
-        let range = |k: usize| -> Vec<usize> {
+    /// The cells near `c` with the periodic shift of each (the vector to add to a
+    /// position in that cell to bring it next to `c`), in a fixed order. Without
+    /// fixed shifts the cells are deduplicated and the shifts are zero.
+    fn stencil<D: Dim>(&self, c: [usize; 3], sim_box: &SimBox<D>) -> Vec<(usize, D::Vector)> {
+        let r = self.reach as i64;
+        let axis = |k: usize| -> Vec<(usize, f64)> {
             if k >= D::D {
-                return vec![0];
+                return vec![(0, 0.0)];
             }
             let n = self.counts[k] as i64;
-            let mut v = vec![];
-            for o in -1i64..=1 {
+            let mut v: Vec<(usize, f64)> = vec![];
+            for o in -r..=r {
                 let x = c[k] as i64 + o;
-                let x = if periodic[k] {
-                    x.rem_euclid(n)
+                let (x, shift) = if sim_box.periodic[k] {
+                    let w = x.rem_euclid(n);
+                    let wraps = (x - w) / n; // -1, 0 or 1 (more only without fixed shifts)
+                    (w, wraps as f64 * sim_box.lengths[k])
                 } else if x < 0 || x >= n {
                     continue;
                 } else {
-                    x
+                    (x, 0.0)
                 };
-                if !v.contains(&(x as usize)) {
-                    v.push(x as usize);
+                if self.shifted {
+                    v.push((x as usize, shift));
+                } else if !v.iter().any(|&(y, _)| y == x as usize) {
+                    v.push((x as usize, 0.0));
                 }
             }
             v
         };
-        let (rx, ry, rz) = (range(0), range(1), range(2));
-        for &z in &rz {
-            for &y in &ry {
-                for &x in &rx {
-                    out.push(self.index([x, y, z]));
+        let (ax, ay, az) = (axis(0), axis(1), axis(2));
+        let mut out = Vec::with_capacity(ax.len() * ay.len() * az.len());
+        for &(z, sz) in &az {
+            for &(y, sy) in &ay {
+                for &(x, sx) in &ax {
+                    out.push((self.index([x, y, z]), D::vector_from_xyz([sx, sy, sz])));
                 }
             }
         }
@@ -116,7 +144,7 @@ impl Grid {
     }
 }
 
-/// Particles binned by cell: `cell_particles[cell_starts[c]..cell_starts[c+1]]`.
+/// Particles binned by cell: `particles[starts[c]..starts[c + 1]]`.
 struct Bins {
     grid: Grid,
     starts: Vec<usize>,
@@ -124,8 +152,7 @@ struct Bins {
     cell_of: Vec<usize>,
 }
 
-fn bin<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Bins {
-    let grid = Grid::new(positions, sim_box, range);
+fn bin<D: Dim>(positions: &[D::Vector], grid: Grid) -> Bins {
     let cell_of: Vec<usize> = positions
         .par_iter()
         .with_min_len(CHUNK)
@@ -154,7 +181,8 @@ fn bin<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Bins
 
 /// A storage order that groups particles by cell (stable), for memory locality.
 pub fn cell_order<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, range: f64) -> Vec<usize> {
-    bin(positions, sim_box, range)
+    let grid = Grid::new(positions, sim_box, range, 1);
+    bin::<D>(positions, grid)
         .particles
         .iter()
         .map(|&i| i as usize)
@@ -176,7 +204,11 @@ pub struct NeighborList<D: Dim> {
     pub reference: Vec<D::Vector>,
     /// How many times the list has been built.
     pub builds: u64,
+    stencils: Option<(StencilKey, Vec<Vec<(usize, D::Vector)>>)>,
 }
+
+/// What a cell stencil depends on: cell counts, reach, fixed shifts, box lengths.
+type StencilKey = ([usize; 3], usize, bool, [f64; 3]);
 
 impl<D: Dim> NeighborList<D> {
     /// An empty list for pair cutoffs up to `cutoff`, with `skin`.
@@ -188,6 +220,7 @@ impl<D: Dim> NeighborList<D> {
             neighbors: vec![],
             reference: vec![],
             builds: 0,
+            stencils: None,
         }
     }
 
@@ -217,20 +250,26 @@ impl<D: Dim> NeighborList<D> {
     pub fn build(&mut self, positions: &[D::Vector], sim_box: &SimBox<D>) {
         let range = self.range();
         let range2 = range * range;
-        let bins = bin(positions, sim_box, range);
+        let bins = bin::<D>(positions, Grid::best(positions, sim_box, range));
         let n = positions.len();
-        let ncells = bins.grid.total();
-        let stencils: Vec<Vec<usize>> = (0..ncells)
-            .map(|c| {
-                let g = &bins.grid;
-                let cc = [
-                    c % g.counts[0],
-                    (c / g.counts[0]) % g.counts[1],
-                    c / (g.counts[0] * g.counts[1]),
-                ];
-                g.stencil::<D>(cc, sim_box.periodic)
-            })
-            .collect();
+        let g = &bins.grid;
+        // Stencils depend only on the grid's shape: keep them between builds.
+        let key = (g.counts, g.reach, g.shifted, D::vector_xyz(sim_box.lengths));
+        if self.stencils.as_ref().map(|(k, _)| *k) != Some(key) {
+            let st = (0..g.total())
+                .map(|c| {
+                    let cc = [
+                        c % g.counts[0],
+                        (c / g.counts[0]) % g.counts[1],
+                        c / (g.counts[0] * g.counts[1]),
+                    ];
+                    g.stencil::<D>(cc, sim_box)
+                })
+                .collect();
+            self.stencils = Some((key, st));
+        }
+        let stencils = &self.stencils.as_ref().expect("just built").1;
+        let shifted = g.shifted;
         let rows: Vec<(Vec<usize>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
             .map(|chunk| {
@@ -241,12 +280,17 @@ impl<D: Dim> NeighborList<D> {
                 for i in lo..hi {
                     let xi = positions[i];
                     let before = list.len();
-                    for &c in &stencils[bins.cell_of[i]] {
+                    for &(c, shift) in &stencils[bins.cell_of[i]] {
+                        let xs = xi - shift;
                         for &j in &bins.particles[bins.starts[c]..bins.starts[c + 1]] {
                             if j as usize == i {
                                 continue;
                             }
-                            let d = sim_box.minimum_image(xi - positions[j as usize]);
+                            let d = if shifted {
+                                xs - positions[j as usize]
+                            } else {
+                                sim_box.minimum_image(xi - positions[j as usize])
+                            };
                             if d.dot(d) < range2 {
                                 list.push(j);
                             }

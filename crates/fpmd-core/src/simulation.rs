@@ -174,7 +174,10 @@ pub struct Simulation<D: Dim> {
 impl<D: Dim> Simulation<D> {
     /// A simulation of `particles` at step 0: sorts them by cell and computes the
     /// initial forces.
-    pub fn new(model: Model, sim_box: SimBox<D>, particles: Particles<D>, settings: Settings) -> Self {
+    pub fn new(model: Model, sim_box: SimBox<D>, mut particles: Particles<D>, settings: Settings) -> Self {
+        for (x, image) in particles.positions.iter_mut().zip(particles.images.iter_mut()) {
+            sim_box.wrap(x, image);
+        }
         let mut sim = Self::bare(model, sim_box, particles, settings, 0);
         sim.rebuild_neighbors(true);
         sim.evaluate_forces(0, true);

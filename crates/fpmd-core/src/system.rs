@@ -33,14 +33,22 @@ impl<D: Dim> SimBox<D> {
         (0..D::D).all(|k| !self.periodic[k])
     }
 
-    /// The minimum-image separation. Exactly antisymmetric: `minimum_image(-d) ==
-    /// -minimum_image(d)` bitwise, since rounding is symmetric.
+    /// The minimum-image separation of two positions inside the box (so that each
+    /// component of `d` is within (-L, L)). Exactly antisymmetric:
+    /// `minimum_image(-d) == -minimum_image(d)` bitwise.
+    ///
+    /// A compare-and-shift rather than `d - L round(d/L)`: `f64::round` is a library
+    /// call on baseline x86-64, and this function runs for every pair.
     #[inline(always)]
     pub fn minimum_image(&self, mut d: D::Vector) -> D::Vector {
         for k in 0..D::D {
             if self.periodic[k] {
                 let l = self.lengths[k];
-                d[k] -= l * (d[k] / l).round();
+                if d[k] > 0.5 * l {
+                    d[k] -= l;
+                } else if d[k] < -0.5 * l {
+                    d[k] += l;
+                }
             }
         }
         d
