@@ -204,11 +204,14 @@ pub struct NeighborList<D: Dim> {
     pub reference: Vec<D::Vector>,
     /// How many times the list has been built.
     pub builds: u64,
-    stencils: Option<(StencilKey, Vec<Vec<(usize, D::Vector)>>)>,
+    stencils: Option<(StencilKey, Stencils<D>)>,
 }
 
 /// What a cell stencil depends on: cell counts, reach, fixed shifts, box lengths.
 type StencilKey = ([usize; 3], usize, bool, [f64; 3]);
+
+/// For each cell, its neighbour cells with their periodic shifts.
+type Stencils<D> = Vec<Vec<(usize, <D as Dim>::Vector)>>;
 
 impl<D: Dim> NeighborList<D> {
     /// An empty list for pair cutoffs up to `cutoff`, with `skin`.
