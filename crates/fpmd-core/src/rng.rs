@@ -120,6 +120,15 @@ impl Rng {
         normals4(self.block(Self::counter(step, stage, block, lo, hi)))
     }
 
+    /// One normal for the pair (tag_a, tag_b): the first of [`Rng::pair_normals`],
+    /// at half the cost (one logarithm and one cosine).
+    #[inline(always)]
+    pub fn pair_normal(&self, step: u64, stage: u8, block: u8, tag_a: u32, tag_b: u32) -> f64 {
+        let (lo, hi) = if tag_a < tag_b { (tag_a, tag_b) } else { (tag_b, tag_a) };
+        let w = self.block(Self::counter(step, stage, block, lo, hi));
+        (-2.0 * uniform_open0(w[0]).ln()).sqrt() * (std::f64::consts::TAU * uniform(w[1])).cos()
+    }
+
     /// Four normals for one particle, at (step, stage, block).
     #[inline(always)]
     pub fn particle_normals(&self, step: u64, stage: u8, block: u8, tag: u32) -> [f64; 4] {
@@ -167,6 +176,7 @@ mod tests {
     fn pair_numbers_do_not_depend_on_order() {
         let rng = Rng::new(42, Stream::PairNoise);
         assert_eq!(rng.pair_normals(7, 0, 0, 3, 9), rng.pair_normals(7, 0, 0, 9, 3));
+        assert_eq!(rng.pair_normal(7, 0, 0, 3, 9), rng.pair_normals(7, 0, 0, 9, 3)[0]);
         assert_ne!(rng.pair_normals(7, 0, 0, 3, 9), rng.pair_normals(8, 0, 0, 3, 9));
         assert_ne!(
             Rng::new(42, Stream::PairNoise).block([1, 2, 3, 4]),

@@ -162,17 +162,20 @@ fn projected_noise<D: Dim>(
     tag_j: u32,
 ) -> D::Vector {
     let rc = pm.cutoff;
+    let apar = pm.friction_par.value(r, rc).max(0.0).sqrt();
+    if pm.central {
+        // Only ξ·e matters, and it is a standard normal: draw just that. It is
+        // symmetric in i and j, and e is antisymmetric, so F~ needs no tag sign.
+        let xe = noise.rng.pair_normal(noise.step, noise.stage, 0, tag_i, tag_j);
+        return e * (noise.scale * apar * xe);
+    }
+    let sign = if tag_i < tag_j { noise.scale } else { -noise.scale };
     let xi = noise.rng.pair_normals(noise.step, noise.stage, 0, tag_i, tag_j);
     let mut x = D::Vector::zero();
     for k in 0..D::D {
         x[k] = xi[k];
     }
-    let sign = if tag_i < tag_j { noise.scale } else { -noise.scale };
     let xpar = e * x.dot(e);
-    let apar = pm.friction_par.value(r, rc).max(0.0).sqrt();
-    if pm.central {
-        return xpar * (sign * apar);
-    }
     let aperp = pm.friction_perp.value(r, rc).max(0.0).sqrt();
     (xpar * apar + (x - xpar) * aperp) * sign
 }
@@ -214,4 +217,52 @@ fn matrix_noise<D: Dim>(
         f[mu] = s;
     }
     f * noise.scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Vect, D2, D3};
+    use crate::model::{Conservative, Dissipation, PairSpec, Weight};
+    use crate::rng::Stream;
+
+    /// Both sides of a pair give bitwise opposite forces, noise included, for the
+    /// central (one-normal) and the non-central (projected and matrix) noise.
+    #[test]
+    fn both_sides_give_opposite_forces() {
+        for gamma_perp in [0.0, 3.0] {
+            let spec = PairSpec {
+                types: (0, 0),
+                cutoff: 1.0,
+                conservative: Conservative::Dpd { a: 25.0 },
+                dissipation: Dissipation::Friction {
+                    gamma_par: 4.5,
+                    gamma_perp,
+                    weight_par: Weight::Power { s: 2.0 },
+                    weight_perp: Weight::Power { s: 2.0 },
+                },
+            };
+            for form in [NoiseForm::Projected, NoiseForm::Matrix] {
+                let pm = PairModel::new(&spec, 3, 1.0, 3.0, 1.0).unwrap();
+                let noise = NoiseSource {
+                    rng: Rng::new(3, Stream::PairNoise),
+                    step: 12,
+                    stage: 0,
+                    scale: 7.0,
+                    form,
+                };
+                let (r, v, w) = (Vect([0.31, -0.2, 0.45]), Vect([0.3, 1.1, -0.7]), Vect([0.2, -1.0, 0.4]));
+                let a = pair_force::<D3>(&pm, r, r.norm2(), v, w, &noise, 4, 9);
+                let b = pair_force::<D3>(&pm, -r, r.norm2(), -v, w, &noise, 9, 4);
+                assert_eq!(a.random, -b.random, "γ_perp = {gamma_perp}, {form:?}");
+                assert_eq!(a.total(), -b.total());
+                assert_ne!(a.random, Vect([0.0; 3]));
+                let pm2 = PairModel::new(&spec, 2, 1.0, 3.0, 1.0).unwrap();
+                let (r, v, w) = (Vect([0.31, -0.2]), Vect([0.3, 1.1]), Vect([0.2]));
+                let a = pair_force::<D2>(&pm2, r, r.norm2(), v, w, &noise, 4, 9);
+                let b = pair_force::<D2>(&pm2, -r, r.norm2(), -v, w, &noise, 9, 4);
+                assert_eq!(a.total(), -b.total(), "2D γ_perp = {gamma_perp}, {form:?}");
+            }
+        }
+    }
 }
