@@ -157,28 +157,34 @@ def main():
     except ImportError:
         print("matplotlib is not installed: wrote the table only")
         return
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), sharey=True)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8))
+    colours = dict(zip(INTEGRATORS, ["tab:blue", "tab:orange", "tab:green", "tab:purple"]))
     for ax, name in zip(axes, FLUIDS):
-        for integ, style in zip(INTEGRATORS, ["o-", "s-", "^--", "v:"]):
-            for key, fill in (("temperature", True), ("spin_temperature", False)):
+        for integ in INTEGRATORS:
+            for key, marker, ls in (("temperature", "o", "-"), ("spin_temperature", "s", "--")):
                 xs, ys, es = [], [], []
                 for dt in TIMESTEPS:
                     r = results.get((name, integ, dt))
                     if r is None or "failed" in r or r[key]["mean"] is None:
                         continue
                     xs.append(dt)
-                    ys.append(max(abs(r[key]["mean"] - 1.0), 1e-5))
-                    es.append(r[key]["stderr"])
+                    ys.append(100.0 * (r[key]["mean"] - 1.0))
+                    es.append(100.0 * r[key]["stderr"])
                 if xs:
                     label = f"{integ}, {'translational' if key == 'temperature' else 'rotational'}"
-                    ax.errorbar(xs, ys, yerr=es, fmt=style, mfc=None if fill else "none", label=label, capsize=2)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.axhline(0.01, color="grey", lw=0.8, ls=":")
+                    ax.errorbar(xs, ys, yerr=es, marker=marker, ls=ls, color=colours[integ],
+                                mfc=colours[integ] if key == "temperature" else "white", label=label, capsize=2)
+            blown = [dt for dt in TIMESTEPS if "failed" in results.get((name, integ, dt), {})]
+            if blown:
+                ax.plot(blown, [0.0] * len(blown), "x", color=colours[integ], ms=9, mew=2,
+                        label=f"{integ}: blew up")
+        ax.axhline(0.0, color="black", lw=0.6)
+        for y in (-1.0, 1.0):
+            ax.axhline(y, color="grey", lw=0.8, ls=":")
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("time step dt")
-    axes[0].set_ylabel("|kT_measured − kT|  (kT = 1)")
-    axes[0].legend(fontsize=7)
+        ax.set_ylabel("kT_measured / kT − 1  (%)")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(os.path.join(ROOT, "docs", "integrators.png"), dpi=110)
     print("wrote docs/integrators.md and docs/integrators.png")
