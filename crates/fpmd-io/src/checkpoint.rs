@@ -296,3 +296,84 @@ impl Checkpoint {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fpmd_core::math::D2;
+
+    /// A hand-built 2D checkpoint of one particle, in the order of `encode`.
+    fn sample() -> Vec<u8> {
+        let mut w2 = Writer(vec![]);
+        w2.str("0.1.0");
+        w2.str("version = 1");
+        w2.u32(2);
+        w2.u64(7);
+        w2.u64(100);
+        w2.u64(0);
+        w2.u64(1); // one particle
+        w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]); // positions
+        w2.vectors(&[fpmd_core::math::Vect([1.0, -1.0])]); // velocities
+        w2.vectors(&[fpmd_core::math::Vect([0.3])]); // spins
+        w2.u32(0); // type
+        w2.u32(0); // tag
+        for _ in 0..3 {
+            w2.u32(0); // image
+        }
+        w2.vectors(&[fpmd_core::math::Vect([0.0, 0.0])]); // forces
+        w2.vectors(&[fpmd_core::math::Vect([0.0])]); // torques
+        w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]); // reference
+        seal(&w2.0)
+    }
+
+    #[test]
+    fn a_sealed_state_decodes() {
+        let ck = decode(&sample()).unwrap();
+        assert_eq!((ck.dimension, ck.step, ck.offsets.thermo), (2, 7, 100));
+        let snap = ck.snapshot::<D2>().unwrap();
+        assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
+        assert!(ck.snapshot::<fpmd_core::math::D3>().is_err());
+    }
+
+    #[test]
+    fn truncated_corrupted_and_foreign_files_are_refused() {
+        let good = sample();
+        for cut in [0, 10, 27, 28, good.len() / 2, good.len() - 1] {
+            let e = decode(&good[..cut]).unwrap_err();
+            assert!(
+                e.contains("truncated") || e.contains("not an fpmd checkpoint"),
+                "cut {cut}: {e}"
+            );
+        }
+        for k in 28..good.len() {
+            let mut bad = good.clone();
+            bad[k] ^= 0x10;
+            let e = decode(&bad).unwrap_err();
+            assert!(e.contains("checksum"), "byte {k}: {e}");
+        }
+        let mut longer = good.clone();
+        longer.push(0);
+        assert!(decode(&longer).unwrap_err().contains("trailing"));
+        assert!(decode(b"version = 1\n[system]\n...............")
+            .unwrap_err()
+            .contains("not an fpmd checkpoint"));
+        let mut other = good.clone();
+        other[8] = 9;
+        assert!(decode(&other).unwrap_err().contains("format 9"));
+    }
+
+    #[test]
+    fn a_state_that_passes_the_checksum_but_is_inconsistent_is_refused() {
+        // A particle count larger than the data, sealed with a valid checksum.
+        let mut w = Writer(vec![]);
+        w.str("0.1.0");
+        w.str("version = 1");
+        w.u32(2);
+        w.u64(0);
+        w.u64(0);
+        w.u64(0);
+        w.u64(1 << 40);
+        let ck = decode(&seal(&w.0)).unwrap();
+        assert!(ck.snapshot::<D2>().unwrap_err().contains("particle count"));
+    }
+}
