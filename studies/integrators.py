@@ -23,8 +23,6 @@ FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
 TIMESTEPS = [0.005, 0.01, 0.02, 0.04, 0.05, 0.06, 0.08]
 EQUILIBRATION_TIME = 5.0
 PRODUCTION_TIME = 40.0
-# The one-sweep-before variant is measured at a few time steps only.
-BEFORE_TIMESTEPS = [0.02, 0.04, 0.06]
 CACHE = os.path.join(ROOT, "docs", "integrators.json")
 FLUIDS = {
     "Groot-Warren DPD (γ = 4.5)": dict(inertia='"frozen"', gamma_par=4.5, gamma_perp=0.0),
@@ -36,6 +34,13 @@ INTEGRATORS = {
     "pair-split": 'kind = "pair-split"\norder = "symmetric"',
     "pair-split (before)": 'kind = "pair-split"\norder = "before"',
     "pair-split (middle)": 'kind = "pair-split"\norder = "middle"',
+    "pair-split (2 substeps)": 'kind = "pair-split"\norder = "symmetric"\nsubsteps = 2',
+}
+# Time steps of each variant other than dpd-vv and pair-split (all time steps).
+VARIANT_TIMESTEPS = {
+    "pair-split (before)": [0.02, 0.04, 0.06],
+    "pair-split (middle)": [0.02, 0.04, 0.06],
+    "pair-split (2 substeps)": [0.04, 0.06, 0.08],
 }
 
 CONFIG = """version = 1
@@ -103,7 +108,7 @@ def main():
         for name, fluid in FLUIDS.items():
             for integ in INTEGRATORS:
                 for k, dt in enumerate(TIMESTEPS):
-                    if integ.endswith(")") and dt not in BEFORE_TIMESTEPS:
+                    if integ in VARIANT_TIMESTEPS and dt not in VARIANT_TIMESTEPS[integ]:
                         continue
                     if (name, integ, dt) in results:
                         continue
@@ -119,7 +124,9 @@ def main():
         f"{EQUILIBRATION_TIME:g} time units of equilibration and {PRODUCTION_TIME:g} of production",
         "per run, thermo every 0.05 time units; means ± standard errors by block averaging.",
         "`pair-split` is the symmetric splitting (half sweep, velocity Verlet, half sweep);",
-        "`pair-split (before)` does one full sweep before the Verlet step. Temperatures are",
+        "`pair-split (before)` does one full sweep before the Verlet step; `(middle)` one sweep",
+        "at mid-step (BAOAB-like); `(2 substeps)` two Verlet steps of dt/2 for the conservative",
+        "force between the half sweeps. Temperatures are",
         "measured at the end of each step. \"blew up\" means the run stopped on a numerical fault.",
         "",
     ]
@@ -158,7 +165,7 @@ def main():
         print("matplotlib is not installed: wrote the table only")
         return
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8))
-    colours = dict(zip(INTEGRATORS, ["tab:blue", "tab:orange", "tab:green", "tab:purple"]))
+    colours = dict(zip(INTEGRATORS, ["tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:red"]))
     for ax, name in zip(axes, FLUIDS):
         for integ in INTEGRATORS:
             for key, marker, ls in (("temperature", "o", "-"), ("spin_temperature", "s", "--")):

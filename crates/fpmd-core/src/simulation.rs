@@ -37,6 +37,9 @@ pub enum Integrator {
     PairSplit {
         /// The order of the sub-steps.
         order: SplitOrder,
+        /// Velocity-Verlet steps of the conservative force per step (each of dt/n);
+        /// 1 is plain splitting. Orders `Before` and `Symmetric` only.
+        substeps: u32,
     },
 }
 
@@ -331,7 +334,7 @@ impl<D: Dim> Simulation<D> {
     pub fn step(&mut self, want_virial: bool) -> Result<(), RunError> {
         match self.settings.integrator {
             Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial),
-            Integrator::PairSplit { order } => self.pair_split(order, want_virial),
+            Integrator::PairSplit { order, substeps } => self.pair_split(order, substeps.max(1), want_virial),
         }
     }
 
@@ -374,7 +377,7 @@ impl<D: Dim> Simulation<D> {
         self.check_finite()
     }
 
-    fn pair_split(&mut self, order: SplitOrder, want_virial: bool) -> Result<(), RunError> {
+    fn pair_split(&mut self, order: SplitOrder, substeps: u32, want_virial: bool) -> Result<(), RunError> {
         let dt = self.settings.timestep;
         let next = self.step + 1;
         self.predicted_velocities.clear();
@@ -384,30 +387,36 @@ impl<D: Dim> Simulation<D> {
             SplitOrder::Symmetric => self.sweep(0.5 * dt, next, 1, want_virial),
             SplitOrder::Middle => None,
         };
-        let t0 = Instant::now();
-        self.kick(0.5 * dt);
         if order == SplitOrder::Middle {
+            let t0 = Instant::now();
+            self.kick(0.5 * dt);
             self.drift(0.5 * dt)?;
             self.timings.integration += t0.elapsed();
             friction = self.sweep(dt, next, 1, want_virial);
             let t = Instant::now();
             self.drift(0.5 * dt)?;
             self.timings.integration += t.elapsed();
+            self.refresh_neighbors();
+            self.evaluate_forces(next, want_virial);
+            let t2 = Instant::now();
+            self.kick(0.5 * dt);
+            self.timings.integration += t2.elapsed();
         } else {
-            self.drift(dt)?;
-            self.timings.integration += t0.elapsed();
-        }
-        let t1 = Instant::now();
-        let rebuild = self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box);
-        self.timings.neighbors += t1.elapsed();
-        if rebuild {
-            self.rebuild_neighbors(true);
+            // `substeps` velocity-Verlet steps of the conservative force, each of h.
+            let h = dt / substeps as f64;
+            for k in 0..substeps {
+                let t0 = Instant::now();
+                self.kick(0.5 * h);
+                self.drift(h)?;
+                self.timings.integration += t0.elapsed();
+                self.refresh_neighbors();
+                self.evaluate_forces(next, want_virial && k + 1 == substeps);
+                let t2 = Instant::now();
+                self.kick(0.5 * h);
+                self.timings.integration += t2.elapsed();
+            }
         }
         self.step = next;
-        self.evaluate_forces(next, want_virial);
-        let t2 = Instant::now();
-        self.kick(0.5 * dt);
-        self.timings.integration += t2.elapsed();
         if order == SplitOrder::Symmetric {
             let second = self.sweep(0.5 * dt, next, 2, want_virial);
             if let (Some(a), Some(b)) = (friction.as_mut(), second) {
@@ -425,6 +434,16 @@ impl<D: Dim> Simulation<D> {
             v.random = f.random;
         }
         self.check_finite()
+    }
+
+    /// Rebuild the neighbour list if a particle moved more than half the skin.
+    fn refresh_neighbors(&mut self) {
+        let t1 = Instant::now();
+        let rebuild = self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box);
+        self.timings.neighbors += t1.elapsed();
+        if rebuild {
+            self.rebuild_neighbors(true);
+        }
     }
 
     fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool) -> Option<Virial> {

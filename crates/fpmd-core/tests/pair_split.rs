@@ -41,7 +41,7 @@ fn model(d: usize, kt: f64, gamma: f64, inertia: Option<f64>) -> Model {
 fn settings(dt: f64, order: SplitOrder) -> Settings {
     Settings {
         timestep: dt,
-        integrator: Integrator::PairSplit { order },
+        integrator: Integrator::PairSplit { order, substeps: 1 },
         noise_form: NoiseForm::Projected,
         seed: 17,
         skin: 0.3,

@@ -464,9 +464,12 @@ pub struct IntegratorConfig {
     /// Neighbour-list skin (default 0.3 × the largest cutoff).
     #[serde(default)]
     pub skin: Option<f64>,
-    /// pair-split only: "symmetric" (default) or "before".
+    /// pair-split only: "symmetric" (default), "before" or "middle".
     #[serde(default)]
     pub order: Option<String>,
+    /// pair-split only: velocity-Verlet sub-steps of the conservative force per step.
+    #[serde(default)]
+    pub substeps: Option<u32>,
 }
 
 /// `[run]`.
@@ -714,6 +717,9 @@ impl Config {
                 if ig.order.is_some() {
                     return err("integrator.order applies to kind = \"pair-split\" only");
                 }
+                if ig.substeps.is_some() {
+                    return err("integrator.substeps applies to kind = \"pair-split\" only");
+                }
                 let lambda = ig.lambda.unwrap_or(0.5);
                 if !(0.0..=1.0).contains(&lambda) {
                     return err(format!(
@@ -738,7 +744,14 @@ impl Config {
                         ))
                     }
                 };
-                Integrator::PairSplit { order }
+                let substeps = ig.substeps.unwrap_or(1);
+                if substeps == 0 || substeps > 64 {
+                    return err(format!("integrator.substeps = {substeps}: must be between 1 and 64"));
+                }
+                if substeps > 1 && order == SplitOrder::Middle {
+                    return err("integrator.substeps > 1 needs order = \"symmetric\" or \"before\"");
+                }
+                Integrator::PairSplit { order, substeps }
             }
             other => {
                 return err(format!(
