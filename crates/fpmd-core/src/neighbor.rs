@@ -104,14 +104,16 @@ impl Grid {
     /// The cells near `c` with the periodic shift of each (the vector to add to a
     /// position in that cell to bring it next to `c`), in a fixed order. Without
     /// fixed shifts the cells are deduplicated and the shifts are zero.
-    fn stencil<D: Dim>(&self, c: [usize; 3], sim_box: &SimBox<D>) -> Vec<(usize, D::Vector)> {
+    fn stencil_into<D: Dim>(&self, c: [usize; 3], sim_box: &SimBox<D>, out: &mut Vec<(usize, D::Vector)>) {
         let r = self.reach as i64;
-        let axis = |k: usize| -> Vec<(usize, f64)> {
+        // Per axis: at most 2 reach + 1 = 5 (cell, shift) entries, without allocating.
+        let axis = |k: usize| -> ([(usize, f64); 5], usize) {
+            let mut v = [(0usize, 0.0f64); 5];
             if k >= D::D {
-                return vec![(0, 0.0)];
+                return (v, 1);
             }
             let n = self.counts[k] as i64;
-            let mut v: Vec<(usize, f64)> = vec![];
+            let mut len = 0;
             for o in -r..=r {
                 let x = c[k] as i64 + o;
                 let (x, shift) = if sim_box.periodic[k] {
@@ -124,23 +126,26 @@ impl Grid {
                     (x, 0.0)
                 };
                 if self.shifted {
-                    v.push((x as usize, shift));
-                } else if !v.iter().any(|&(y, _)| y == x as usize) {
-                    v.push((x as usize, 0.0));
+                    v[len] = (x as usize, shift);
+                    len += 1;
+                } else if !v[..len].iter().any(|&(y, _)| y == x as usize) {
+                    v[len] = (x as usize, 0.0);
+                    len += 1;
                 }
             }
-            v
+            (v, len)
         };
-        let (ax, ay, az) = (axis(0), axis(1), axis(2));
-        let mut out = Vec::with_capacity(ax.len() * ay.len() * az.len());
-        for &(z, sz) in &az {
-            for &(y, sy) in &ay {
-                for &(x, sx) in &ax {
-                    out.push((self.index([x, y, z]), D::vector_from_xyz([sx, sy, sz])));
+        let ((ax, nx), (ay, ny), (az, nz)) = (axis(0), axis(1), axis(2));
+        let (ax, ay, az) = (&ax[..nx], &ay[..ny], &az[..nz]);
+        out.clear();
+        for &(z, sz) in az {
+            for &(y, sy) in ay {
+                let row = (z * self.counts[1] + y) * self.counts[0];
+                for &(x, sx) in ax {
+                    out.push((row + x, D::vector_from_xyz([sx, sy, sz])));
                 }
             }
         }
-        out
     }
 }
 
@@ -149,7 +154,6 @@ struct Bins {
     grid: Grid,
     starts: Vec<usize>,
     particles: Vec<u32>,
-    cell_of: Vec<usize>,
 }
 
 fn bin<D: Dim>(positions: &[D::Vector], grid: Grid) -> Bins {
@@ -175,7 +179,6 @@ fn bin<D: Dim>(positions: &[D::Vector], grid: Grid) -> Bins {
         grid,
         starts,
         particles,
-        cell_of,
     }
 }
 
@@ -204,14 +207,7 @@ pub struct NeighborList<D: Dim> {
     pub reference: Vec<D::Vector>,
     /// How many times the list has been built.
     pub builds: u64,
-    stencils: Option<(StencilKey, Stencils<D>)>,
 }
-
-/// What a cell stencil depends on: cell counts, reach, fixed shifts, box lengths.
-type StencilKey = ([usize; 3], usize, bool, [f64; 3]);
-
-/// For each cell, its neighbour cells with their periodic shifts.
-type Stencils<D> = Vec<Vec<(usize, <D as Dim>::Vector)>>;
 
 impl<D: Dim> NeighborList<D> {
     /// An empty list for pair cutoffs up to `cutoff`, with `skin`.
@@ -223,7 +219,6 @@ impl<D: Dim> NeighborList<D> {
             neighbors: vec![],
             reference: vec![],
             builds: 0,
-            stencils: None,
         }
     }
 
@@ -256,64 +251,78 @@ impl<D: Dim> NeighborList<D> {
         let bins = bin::<D>(positions, Grid::best(positions, sim_box, range));
         let n = positions.len();
         let g = &bins.grid;
-        // Stencils depend only on the grid's shape: keep them between builds.
-        let key = (g.counts, g.reach, g.shifted, D::vector_xyz(sim_box.lengths));
-        if self.stencils.as_ref().map(|(k, _)| *k) != Some(key) {
-            let st = (0..g.total())
-                .map(|c| {
+        let shifted = g.shifted;
+        // Cell by cell, in fixed chunks of cells: each cell's stencil is made once,
+        // into a buffer reused across the chunk (no stencil is stored per cell).
+        let cells = g.total();
+        let per_chunk = CHUNK.div_ceil(8).max(1);
+        let parts: Vec<(Vec<u32>, Vec<u32>, Vec<u32>)> = (0..cells.div_ceil(per_chunk))
+            .into_par_iter()
+            .map(|chunk| {
+                let (mut who, mut counts, mut list) = (vec![], vec![], vec![]);
+                let mut stencil = Vec::with_capacity(125);
+                for c in chunk * per_chunk..((chunk + 1) * per_chunk).min(cells) {
+                    let members = &bins.particles[bins.starts[c]..bins.starts[c + 1]];
+                    if members.is_empty() {
+                        continue;
+                    }
                     let cc = [
                         c % g.counts[0],
                         (c / g.counts[0]) % g.counts[1],
                         c / (g.counts[0] * g.counts[1]),
                     ];
-                    g.stencil::<D>(cc, sim_box)
-                })
-                .collect();
-            self.stencils = Some((key, st));
-        }
-        let stencils = &self.stencils.as_ref().expect("just built").1;
-        let shifted = g.shifted;
-        let rows: Vec<(Vec<usize>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|chunk| {
-                let lo = chunk * CHUNK;
-                let hi = (lo + CHUNK).min(n);
-                let mut counts = Vec::with_capacity(hi - lo);
-                let mut list = Vec::with_capacity((hi - lo) * 32);
-                for i in lo..hi {
-                    let xi = positions[i];
-                    let before = list.len();
-                    for &(c, shift) in &stencils[bins.cell_of[i]] {
-                        let xs = xi - shift;
-                        for &j in &bins.particles[bins.starts[c]..bins.starts[c + 1]] {
-                            if j as usize == i {
-                                continue;
-                            }
-                            let d = if shifted {
-                                xs - positions[j as usize]
-                            } else {
-                                sim_box.minimum_image(xi - positions[j as usize])
-                            };
-                            if d.dot(d) < range2 {
-                                list.push(j);
+                    g.stencil_into::<D>(cc, sim_box, &mut stencil);
+                    for &i in members {
+                        let xi = positions[i as usize];
+                        let before = list.len();
+                        for &(c2, shift) in &stencil {
+                            let xs = xi - shift;
+                            for &j in &bins.particles[bins.starts[c2]..bins.starts[c2 + 1]] {
+                                if j == i {
+                                    continue;
+                                }
+                                let d = if shifted {
+                                    xs - positions[j as usize]
+                                } else {
+                                    sim_box.minimum_image(xi - positions[j as usize])
+                                };
+                                if d.dot(d) < range2 {
+                                    list.push(j);
+                                }
                             }
                         }
+                        who.push(i);
+                        counts.push((list.len() - before) as u32);
                     }
-                    counts.push(list.len() - before);
                 }
-                (counts, list)
+                (who, counts, list)
             })
             .collect();
-        self.starts.clear();
-        self.starts.push(0);
-        self.neighbors.clear();
-        for (counts, list) in rows {
-            for c in counts {
-                let last = *self.starts.last().unwrap();
-                self.starts.push(last + c);
+        // Assemble the rows in particle order.
+        let mut count = vec![0usize; n];
+        for (who, counts, _) in &parts {
+            for (&i, &k) in who.iter().zip(counts) {
+                count[i as usize] = k as usize;
             }
-            self.neighbors.extend_from_slice(&list);
         }
+        self.starts.clear();
+        self.starts.reserve(n + 1);
+        self.starts.push(0);
+        for i in 0..n {
+            let last = self.starts[i];
+            self.starts.push(last + count[i]);
+        }
+        self.neighbors.clear();
+        self.neighbors.resize(self.starts[n], 0);
+        for (who, counts, list) in &parts {
+            let mut at = 0;
+            for (&i, &k) in who.iter().zip(counts) {
+                let s0 = self.starts[i as usize];
+                self.neighbors[s0..s0 + k as usize].copy_from_slice(&list[at..at + k as usize]);
+                at += k as usize;
+            }
+        }
+        self.neighbors.shrink_to_fit();
         self.reference.clear();
         self.reference.extend_from_slice(positions);
         self.builds += 1;

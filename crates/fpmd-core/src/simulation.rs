@@ -252,6 +252,11 @@ impl<D: Dim> Simulation<D> {
         &self.torques
     }
 
+    /// The positions the neighbour list was last built from (part of the exact state).
+    pub fn reference_positions(&self) -> &[D::Vector] {
+        &self.neighbors.reference
+    }
+
     /// The virial of the last evaluation, if it was requested.
     pub fn virial(&self) -> Option<&Virial> {
         self.virial.as_ref()

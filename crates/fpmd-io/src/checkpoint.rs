@@ -128,13 +128,15 @@ impl<'a> Reader<'a> {
 
 /// Encode a checkpoint of `sim`.
 pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets) -> Vec<u8> {
-    let snap = sim.snapshot();
-    let p = &snap.particles;
-    let mut w = Writer(Vec::with_capacity(p.len() * (12 * D::D * 8 + 32) + config.len() + 128));
+    // Borrowed, not cloned: a checkpoint must not double the memory of a run.
+    let p = &sim.particles;
+    let per_particle = (4 * D::D + 2 * D::SPIN_DOF) * 8 + 20;
+    let mut w = Writer(Vec::with_capacity(28 + p.len() * per_particle + config.len() + 128));
+    w.0.resize(28, 0); // the header, filled in at the end
     w.str(env!("CARGO_PKG_VERSION"));
     w.str(config);
     w.u32(D::D as u32);
-    w.u64(snap.step);
+    w.u64(sim.step);
     w.u64(offsets.thermo);
     w.u64(offsets.trajectory);
     w.u64(p.len() as u64);
@@ -152,10 +154,22 @@ pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets)
             w.u32(k as u32);
         }
     }
-    w.vectors(&snap.forces);
-    w.vectors(&snap.torques);
-    w.vectors(&snap.reference_positions);
-    seal(&w.0)
+    w.vectors(sim.forces());
+    w.vectors(sim.torques());
+    w.vectors(sim.reference_positions());
+    let mut out = w.0;
+    let header = header(&out[28..]);
+    out[..28].copy_from_slice(&header);
+    out
+}
+
+fn header(payload: &[u8]) -> [u8; 28] {
+    let mut h = [0u8; 28];
+    h[..8].copy_from_slice(MAGIC);
+    h[8..12].copy_from_slice(&FORMAT.to_le_bytes());
+    h[12..20].copy_from_slice(&(payload.len() as u64).to_le_bytes());
+    h[20..28].copy_from_slice(&fnv1a64(payload).to_le_bytes());
+    h
 }
 
 /// A payload with the header (magic, format, length, checksum) in front: a complete
@@ -163,10 +177,7 @@ pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets)
 /// behind the checksum.
 pub fn seal(payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(payload.len() + 28);
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&FORMAT.to_le_bytes());
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&fnv1a64(payload).to_le_bytes());
+    out.extend_from_slice(&header(payload));
     out.extend_from_slice(payload);
     out
 }
