@@ -1,0 +1,945 @@
+#!/usr/bin/env python3
+"""Benchmark fpmd against LAMMPS on the Groot-Warren DPD fluid (see bench/README.md).
+
+One command, from the repository root:
+
+    python3 bench/compare.py
+
+What it does:
+
+1. Makes the virtual environment ``bench/.venv`` if it is missing and installs LAMMPS
+   and MPICH from PyPI into it (``pip install lammps mpich``). The wheel's ``lmp``
+   script is a Python wrapper; the benchmark runs the real executable beside
+   ``lammps/__init__.py`` directly (with ``LD_LIBRARY_PATH`` pointing at the MPICH
+   wheel's ``libmpi``, as the wrapper does), so that the memory and CPU figures are
+   those of LAMMPS alone. ``mpirun`` is the MPICH wheel's Hydra launcher,
+   ``bench/.venv/bin/mpirun``.
+2. Builds fpmd (``cargo build --release -p fpmd``) and copies the binary to
+   ``bench/.bin/fpmd``, so that a concurrent rebuild of ``target/`` cannot change the
+   program under test (``--fpmd PATH`` benchmarks another binary instead).
+3. Runs the same systems in both codes: Groot-Warren DPD (rho = 3, a = 25, gamma = 4.5,
+   kT = 1, rc = 1, dt = 0.04, mass 1, uniformly random start, cubic periodic box of
+   edge (N/3)^(1/3), neighbour skin 0.3 rebuilt when any particle has moved more than
+   half the skin) at N = 24 000 and 192 000; transverse DPD (LAMMPS ``dpd/ext``,
+   gamma_par = gamma_perp = 4.5, s = 1, which is fpmd's s_par = s_perp = 2 with frozen
+   spins) at N = 24 000; and fpmd's fluid particle model with spin (inertia 0.1,
+   gamma_par = gamma_perp = 4.5) at N = 24 000, against fpmd's own DPD. Each code runs
+   on 1 thread and on 2: LAMMPS serially, with OpenMP (``-sf omp -pk omp 2``) and with
+   MPI (``mpirun -np 2``); fpmd with ``--threads 1`` and ``--threads 2``.
+4. Times only the steps after a warm-up (the random start relaxes over the first
+   ~200 steps; at N = 192 000 the warm-up is cut to 50 steps to keep the benchmark
+   short, so its temperature is still about 1% high there): LAMMPS runs ``run W``
+   then ``run T`` and the figure is N T / (the "Loop time" of the second run); fpmd runs W steps once (writing a checkpoint), then
+   resumes copies of that checkpoint for T more steps with each thread count
+   (``fpmd run --resume DIR/checkpoint --steps W+T --threads k``) and the figure is
+   the ``particle_steps_per_second`` of the resumed invocation's ``summary.json``,
+   which times the step loop only (as LAMMPS' loop time does; start-up, reading the
+   checkpoint and the first neighbour build are outside both). fpmd gives the same
+   trajectory whatever the thread count, so the 1- and 2-thread runs time identical
+   work.
+5. Measures the peak memory of every run: ``ru_maxrss`` from ``wait4`` of the process
+   (for ``mpirun``, the peak of the sum of the ranks' resident sets, sampled every
+   50 ms from /proc), divided by N; and the marginal memory per particle between
+   N = 24 000 and N = 192 000, which leaves out the fixed cost of code and libraries.
+6. Reads the mean temperature and pressure over the timed steps (thermo rows every 50
+   steps after the warm-up) from the LAMMPS log and fpmd's ``thermo.csv``.
+7. Prints the tables and writes them to ``bench/results/latest.md`` (raw figures in
+   ``bench/results/latest.json``, run folders in ``bench/results/work/``; a ``--quick``
+   run writes ``latest-quick.md`` and ``.json`` instead).
+
+The machine this is meant for has 2 cores. Other work on the machine disturbs the
+timings: every run's CPU use (CPU seconds / wall seconds; LAMMPS' own figure for the
+timed run, for fpmd that of the whole resumed process) and the share of its threads'
+time spent waiting for a CPU (run-queue delay from /proc/PID/task/TID/schedstat) are
+reported so that a disturbed figure shows; a run that waited more than 10% of the
+time is run once more and the faster try kept (``--retries``). When run as root the
+benchmark also raises the priority of its runs (``--nice``, default -20; 0 leaves
+priorities alone): each run gets a session of its own, and that session's scheduler
+autogroup and the process get the niceness, so that background jobs disturb it less.
+
+Options: ``--steps T --warmup W`` (24 000-particle systems, default 200 and 200),
+``--big-steps --big-warmup`` (192 000, default 50 and 50), ``--quick`` (N = 3000 and
+24 000, few steps: a test of the script, not a benchmark), ``--skip-lammps``,
+``--fpmd PATH``, ``--nice N``, ``--retries N``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import glob
+import json
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parent
+ROOT = BENCH.parent
+VENV = BENCH / ".venv"
+RESULTS = BENCH / "results"
+WORK = RESULTS / "work"
+BIN = BENCH / ".bin"
+
+# The physics (Groot & Warren, J. Chem. Phys. 107, 4423 (1997)).
+RHO = 3.0
+A = 25.0
+GAMMA = 4.5
+KT = 1.0
+RC = 1.0
+DT = 0.04
+SKIN = 0.3
+THERMO_EVERY = 50
+INERTIA = 0.1  # FPM with spin
+SEED = 4321
+
+# The targets of the performance issue.
+TARGETS = {
+    "dpd1": 4.0,  # fpmd DPD 1 thread / LAMMPS pair_style dpd serial
+    "dpd2_lammps": 4.0,  # fpmd DPD 2 threads / LAMMPS' better 2-process figure
+    "dpd2_scaling": 1.8,  # fpmd 2 threads / fpmd 1 thread
+    "ext1": 4.0,  # fpmd transverse DPD / LAMMPS dpd/ext
+    "fpm_cost": 1.6,  # fpmd FPM with spin / fpmd DPD, cost per step (at most)
+    "bytes_per_particle": 200.0,  # at most
+}
+
+
+def log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+# ---------------------------------------------------------------------------------------
+# Set-up: LAMMPS in a virtual environment, fpmd from cargo.
+
+
+def venv_python() -> Path:
+    return VENV / "bin" / "python"
+
+
+def find_lammps() -> dict | None:
+    """The real LAMMPS executable of the wheel, MPICH's library folder and mpirun."""
+    exes = sorted(glob.glob(str(VENV / "lib" / "python3*" / "site-packages" / "lammps" / "lmp")))
+    libmpi = sorted(glob.glob(str(VENV / "lib" / "**" / "libmpi.so*"), recursive=True))
+    mpirun = VENV / "bin" / "mpirun"
+    if not exes or not libmpi or not mpirun.exists():
+        return None
+    return {"lmp": exes[0], "libdir": str(Path(libmpi[0]).parent), "mpirun": str(mpirun)}
+
+
+def ensure_lammps() -> dict:
+    if not venv_python().exists():
+        log(f"creating the virtual environment {VENV}")
+        subprocess.run([sys.executable, "-m", "venv", str(VENV)], check=True)
+    found = find_lammps()
+    if found is None:
+        log("installing LAMMPS and MPICH from PyPI into bench/.venv (pip install lammps mpich)")
+        subprocess.run([str(venv_python()), "-m", "pip", "install", "--quiet", "lammps", "mpich"], check=True)
+        found = find_lammps()
+    if found is None:
+        sys.exit("error: the lammps wheel did not provide an lmp executable and the mpich wheel no mpirun")
+    env = lammps_env(found, 1)
+    out = subprocess.run([found["lmp"], "-h"], env=env, capture_output=True, text=True).stdout
+    for need in ("DPD-BASIC", "OPENMP"):
+        if need not in out:
+            sys.exit(f"error: this LAMMPS lacks the {need} package")
+    m = re.search(r"Large-scale Atomic/Molecular Massively Parallel Simulator - (.+)", out)
+    found["version"] = m.group(1).strip() if m else "unknown"
+    return found
+
+
+def lammps_env(lmp: dict, omp_threads: int) -> dict:
+    env = dict(os.environ)
+    env["LD_LIBRARY_PATH"] = ":".join(x for x in (env.get("LD_LIBRARY_PATH", ""), lmp["libdir"]) if x)
+    env["OMP_NUM_THREADS"] = str(omp_threads)
+    return env
+
+
+def build_fpmd() -> Path:
+    log("building fpmd: cargo build --release -p fpmd")
+    subprocess.run(["cargo", "build", "--release", "-p", "fpmd"], cwd=ROOT, check=True)
+    BIN.mkdir(parents=True, exist_ok=True)
+    dest = BIN / "fpmd"
+    tmp = BIN / "fpmd.tmp"
+    shutil.copy2(ROOT / "target" / "release" / "fpmd", tmp)
+    os.replace(tmp, dest)
+    return dest
+
+
+def git_describe() -> str:
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "crates"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        )
+        return rev.stdout.strip() + ("+uncommitted changes in crates/" if dirty.stdout.strip() else "")
+    except OSError:
+        return "unknown"
+
+
+# ---------------------------------------------------------------------------------------
+# Running a process: wall time, CPU time, peak memory.
+
+
+def _children_of(root: int) -> list[int]:
+    parent = {}
+    for stat in glob.glob("/proc/[0-9]*/stat"):
+        try:
+            with open(stat) as f:
+                text = f.read()
+        except OSError:
+            continue
+        pid = int(text.split(" ", 1)[0])
+        rest = text.rsplit(")", 1)[1].split()
+        parent[pid] = int(rest[1])
+    out, frontier = [], [root]
+    while frontier:
+        p = frontier.pop()
+        kids = [c for c, pp in parent.items() if pp == p]
+        out.extend(kids)
+        frontier.extend(kids)
+    return out
+
+
+def _rss_kb(pid: int, comm: str) -> int:
+    try:
+        with open(f"/proc/{pid}/comm") as f:
+            if f.read().strip() != comm:
+                return 0
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def run_process(cmd: list[str], env: dict | None, cwd: Path, nice: int, tree_comm: str | None = None) -> dict:
+    """Run `cmd`; return wall, CPU seconds, peak RSS (bytes) and the exit code.
+
+    With `tree_comm`, the peak is that of the sum of the resident sets of the
+    descendants named `tree_comm` (the ranks under mpirun), sampled every 50 ms.
+    """
+
+    def lower_priority() -> None:
+        # With the kernel's autogroup scheduling (sched_autogroup_enabled), a nice value
+        # only ranks threads within their session's group; groups share the CPUs by
+        # their own nice value. So the run gets a session (a group) of its own, and
+        # that group the niceness.
+        if nice:
+            try:
+                os.setsid()
+                with open("/proc/self/autogroup", "w") as f:
+                    f.write(str(nice))
+            except OSError:
+                pass
+            try:
+                os.nice(nice)
+            except OSError:
+                pass
+
+    stdout = open(cwd / "stdout.txt", "w")
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=stdout, stderr=subprocess.STDOUT, preexec_fn=lower_priority)
+    peak_tree = [0]
+    done = threading.Event()
+
+    reniced: set[int] = set()
+    sched: dict[tuple[int, int], tuple[int, int]] = {}  # (pid, tid) -> (cpu ns, run-queue wait ns)
+
+    def read_sched(pids: list[int]) -> None:
+        for p in pids:
+            try:
+                tids = os.listdir(f"/proc/{p}/task")
+            except OSError:
+                continue
+            for t in tids:
+                try:
+                    with open(f"/proc/{p}/task/{t}/schedstat") as f:
+                        cpu, delay, _ = f.read().split()
+                    sched[(p, int(t))] = (int(cpu), int(delay))
+                except (OSError, ValueError):
+                    pass
+
+    def sample() -> None:
+        while not done.wait(0.05):
+            kids = _children_of(proc.pid) if tree_comm else []
+            read_sched([proc.pid] + kids)
+            if nice:
+                # mpirun (Hydra) starts each rank in a session of its own: give those
+                # sessions' autogroups the niceness too.
+                for p in set(kids) - reniced:
+                    reniced.add(p)
+                    try:
+                        with open(f"/proc/{p}/autogroup", "w") as f:
+                            f.write(str(nice))
+                    except OSError:
+                        pass
+            total = sum(_rss_kb(p, tree_comm) for p in kids)
+            peak_tree[0] = max(peak_tree[0], total)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    _, status, ru = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    done.set()
+    sampler.join()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    stdout.close()
+    peak = peak_tree[0] * 1024 if tree_comm else ru.ru_maxrss * 1024
+    return {
+        "rc": proc.returncode,
+        "process_wall_s": wall,
+        "cpu_s": ru.ru_utime + ru.ru_stime,
+        "peak_rss_bytes": peak,
+        # Time the run's threads spent runnable but waiting for a CPU (other work on
+        # the machine), from /proc/PID/task/TID/schedstat, sampled every 50 ms.
+        "run_queue_wait_s": sum(d for _, d in sched.values()) * 1e-9,
+    }
+
+
+def loadavg() -> float:
+    try:
+        return float(open("/proc/loadavg").read().split()[0])
+    except OSError:
+        return float("nan")
+
+
+def mean(xs: list[float]) -> float:
+    return sum(xs) / len(xs) if xs else float("nan")
+
+
+def stderr(xs: list[float]) -> float:
+    """The standard error of the mean of rows taken as independent (nan for one row)."""
+    if len(xs) < 2:
+        return float("nan")
+    m = mean(xs)
+    return (sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs)) ** 0.5
+
+
+# ---------------------------------------------------------------------------------------
+# LAMMPS.
+
+LAMMPS_INPUT = """\
+# {title}, written by bench/compare.py
+units           lj
+atom_style      atomic
+dimension       3
+boundary        p p p
+region          box block 0 {L!r} 0 {L!r} 0 {L!r} units box
+create_box      1 box
+create_atoms    1 random {N} {seed} box
+mass            1 1.0
+pair_style      {pair_style}
+pair_coeff      * * {pair_coeff}
+velocity        all create {kT} {vseed} dist gaussian mom yes
+neighbor        {skin} bin
+neigh_modify    delay 0 every 1 check yes
+comm_modify     vel yes
+fix             1 all nve
+timestep        {dt}
+thermo_style    custom step temp press pe ke
+thermo          {thermo}
+run             {warmup}
+run             {steps}
+"""
+
+
+def lammps_input(model: str, n: int, warmup: int, steps: int) -> str:
+    L = box_edge(n)
+    if model == "dpd":
+        style, coeff, title = f"dpd {KT} {RC} {SEED + 1}", f"{A} {GAMMA}", "Groot-Warren DPD"
+    elif model == "ext":
+        style = f"dpd/ext {KT} {RC} {SEED + 1}"
+        coeff, title = f"{A} {GAMMA} {GAMMA} 1.0 1.0", "transverse DPD (dpd/ext)"
+    else:
+        raise ValueError(model)
+    return LAMMPS_INPUT.format(
+        title=title,
+        L=L,
+        N=n,
+        seed=SEED,
+        vseed=SEED + 2,
+        pair_style=style,
+        pair_coeff=coeff,
+        kT=KT,
+        skin=SKIN,
+        dt=DT,
+        thermo=THERMO_EVERY,
+        warmup=warmup,
+        steps=steps,
+    )
+
+
+def parse_lammps_log(path: Path, warmup: int) -> dict:
+    text = path.read_text()
+    loops = list(re.finditer(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", text))
+    if len(loops) < 2:
+        raise RuntimeError(f"{path}: no second run found")
+    last = loops[-1]
+    loop_time, procs, steps, atoms = float(last.group(1)), int(last.group(2)), int(last.group(3)), int(last.group(4))
+    tail = text[last.end() :]
+    cpu = re.search(r"([\d.]+)% CPU use with (\d+) MPI tasks x (\d+) OpenMP threads", tail)
+    builds = re.search(r"Neighbor list builds = (\d+)", tail)
+    sections = {}
+    for name in ("Pair", "Neigh", "Comm", "Output", "Modify", "Other"):
+        m = re.search(rf"^{name}\s+\|\s+([\d.eE+-]+)\s+\|\s+([\d.eE+-]+)", tail, re.M)
+        if m:
+            sections[name] = float(m.group(2))  # average over ranks
+    # The thermo block of the timed run: between the last "Step" header and its loop line.
+    head = text[: last.start()]
+    hdr = head.rfind("   Step")
+    if hdr < 0:
+        hdr = head.rfind("Step ")
+    lines = head[hdr:].splitlines()
+    cols = lines[0].split()
+    rows = []
+    for line in lines[1:]:
+        parts = line.split()
+        if len(parts) != len(cols):
+            break
+        try:
+            rows.append(dict(zip(cols, map(float, parts))))
+        except ValueError:
+            break
+    timed = [r for r in rows if r["Step"] > warmup]
+    return {
+        "loop_time_s": loop_time,
+        "procs": procs,
+        "steps": steps,
+        "atoms": atoms,
+        "particle_steps_per_s": atoms * steps / loop_time,
+        # LAMMPS reports the CPU time per MPI task (all its threads) over the wall time.
+        "cpu_use": float(cpu.group(1)) / 100.0 * int(cpu.group(2)) if cpu else float("nan"),
+        "neighbor_builds": int(builds.group(1)) if builds else None,
+        "sections_s": sections,
+        "temperature": mean([r["Temp"] for r in timed]),
+        "temperature_err": stderr([r["Temp"] for r in timed]),
+        "pressure": mean([r["Press"] for r in timed]),
+        "pressure_err": stderr([r["Press"] for r in timed]),
+        "thermo_rows": len(timed),
+    }
+
+
+def run_lammps(lmp: dict, model: str, n: int, warmup: int, steps: int, variant: str, nice: int, t: int = 1) -> dict:
+    d = WORK / (f"lammps_{model}_{n}_{variant}" + (f"_try{t}" if t > 1 else ""))
+    if d.exists():
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
+    (d / "in.lmp").write_text(lammps_input(model, n, warmup, steps))
+    base = [lmp["lmp"], "-in", "in.lmp", "-log", "log.lammps", "-screen", "none"]
+    tree = None
+    if variant == "serial":
+        cmd, env, label, threads = base, lammps_env(lmp, 1), "1 process", 1
+    elif variant == "omp2":
+        cmd, env, label, threads = base + ["-sf", "omp", "-pk", "omp", "2"], lammps_env(lmp, 2), "OpenMP ×2", 2
+    elif variant == "mpi2":
+        cmd, env, label, threads = [lmp["mpirun"], "-np", "2"] + base, lammps_env(lmp, 1), "MPI ×2", 2
+        tree = "lmp"
+    else:
+        raise ValueError(variant)
+    load = loadavg()
+    proc = run_process(cmd, env, d, nice, tree_comm=tree)
+    if proc["rc"] != 0:
+        raise RuntimeError(f"LAMMPS failed ({proc['rc']}) in {d}: see {d / 'stdout.txt'}")
+    res = parse_lammps_log(d / "log.lammps", warmup)
+    res.update(proc)
+    res.update(
+        {
+            "code": "LAMMPS",
+            "variant": label,
+            "threads": threads,
+            "model": model,
+            "n": n,
+            "load_before": load,
+            "dir": str(d),
+        }
+    )
+    return res
+
+
+# ---------------------------------------------------------------------------------------
+# fpmd.
+
+
+def box_edge(n: int) -> float:
+    # Rounded so that N = 24 000 and 192 000 give the edges 20 and 40 exactly.
+    return round((n / RHO) ** (1.0 / 3.0), 10)
+
+
+def fpmd_config(model: str, n: int, steps: int, dt: float) -> str:
+    L = box_edge(n)
+    if model == "dpd":
+        inertia, dissipation = '"frozen"', f"gamma_par = {GAMMA}, gamma_perp = 0.0, s_par = 2.0"
+    elif model == "ext":
+        inertia = '"frozen"'
+        dissipation = f"gamma_par = {GAMMA}, gamma_perp = {GAMMA}, s_par = 2.0, s_perp = 2.0"
+    elif model == "fpm":
+        inertia = repr(INERTIA)
+        dissipation = f"gamma_par = {GAMMA}, gamma_perp = {GAMMA}, s_par = 2.0, s_perp = 2.0"
+    else:
+        raise ValueError(model)
+    return f"""\
+# {model}, N = {n}, written by bench/compare.py
+version = 1
+
+[system]
+dimension = 3
+box = [{L!r}, {L!r}, {L!r}]
+particles = {n}
+kT = {KT}
+seed = {SEED}
+
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = {inertia}
+
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = {RC}
+conservative = {{ kind = "dpd", a = {A} }}
+dissipation = {{ kind = "friction", {dissipation} }}
+
+[integrator]
+kind = "dpd-vv"
+timestep = {dt}
+lambda = 0.5
+skin = {SKIN}
+
+[run]
+steps = {steps}
+equilibration = {steps}
+thermo_every = {THERMO_EVERY}
+"""
+
+
+class FpmdFailed(RuntimeError):
+    pass
+
+
+# The fresh (warm-up) fpmd runs, for their memory: the timed runs are resumed ones.
+WARMUPS: list[dict] = []
+
+
+def run_fpmd(
+    fpmd: Path, model: str, n: int, warmup: int, steps: int, threads: list[int], nice: int, dt: float = DT
+) -> list[dict]:
+    tag = f"fpmd_{model}_{n}" + ("" if dt == DT else f"_dt{dt}")
+    warm = WORK / f"{tag}_warmup"
+    if warm.exists():
+        shutil.rmtree(warm)
+    warm.mkdir(parents=True)
+    (warm / "config.in.toml").write_text(fpmd_config(model, n, warmup, dt))
+    out = warm / "run"
+    cmd = [str(fpmd), "run", "config.in.toml", "--output", "run", "--threads", str(max(threads))]
+    proc = run_process(cmd, None, warm, nice)
+    if proc["rc"] != 0:
+        raise FpmdFailed(f"fpmd warm-up failed ({proc['rc']}) in {warm}: {(warm / 'stdout.txt').read_text()[-800:]}")
+    WARMUPS.append({"model": model, "n": n, "dt": dt, "threads": max(threads), "steps": warmup, **proc})
+    results = []
+    for k in threads:
+        results.append(best_of(lambda t: _fpmd_timed(fpmd, tag, out, model, n, warmup, steps, k, nice, dt, t)))
+    return results
+
+
+def _fpmd_timed(
+    fpmd: Path, tag: str, out: Path, model: str, n: int, warmup: int, steps: int, k: int, nice: int, dt: float, t: int
+) -> dict:
+    d = WORK / (f"{tag}_t{k}" + (f"_try{t}" if t > 1 else ""))
+    if d.exists():
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
+    shutil.copytree(out, d / "run")
+    cmd = [str(fpmd), "run", "--resume", "run/checkpoint", "--steps", str(warmup + steps), "--threads", str(k)]
+    load = loadavg()
+    proc = run_process(cmd, None, d, nice)
+    if proc["rc"] != 0:
+        msg = (d / "stdout.txt").read_text()[-800:]
+        raise FpmdFailed(f"fpmd failed ({proc['rc']}) in {d}: {msg}")
+    summary = json.loads((d / "run" / "summary.json").read_text())
+    perf = summary["performance"]
+    if perf["steps_this_invocation"] != steps:
+        raise RuntimeError(f"{d}: timed {perf['steps_this_invocation']} steps, not {steps}")
+    with open(d / "run" / "thermo.csv") as f:
+        rows = [r for r in csv.DictReader(f) if int(r["step"]) > warmup]
+    wall = perf["wall_time_s"]
+    res = {
+        "code": "fpmd",
+        "variant": f"{k} thread" + ("s" if k > 1 else ""),
+        "threads": k,
+        "model": model,
+        "n": n,
+        "dt": dt,
+        "steps": steps,
+        "loop_time_s": wall,
+        "particle_steps_per_s": perf["particle_steps_per_second"],
+        "neighbor_builds": perf.get("neighbor_builds"),
+        "sections_s": {
+            "Neigh": perf.get("neighbor_s", float("nan")),
+            "Forces": perf.get("forces_s", float("nan")),
+            "Integrate": perf.get("integration_s", float("nan")),
+        },
+        "temperature": mean([float(r["temperature"]) for r in rows]),
+        "temperature_err": stderr([float(r["temperature"]) for r in rows]),
+        "pressure": mean([float(r["pressure"]) for r in rows]),
+        "pressure_err": stderr([float(r["pressure"]) for r in rows]),
+        "spin_temperature": mean([float(r["spin_temperature"]) for r in rows]),
+        "thermo_rows": len(rows),
+        "load_before": load,
+        "dir": str(d),
+    }
+    res.update(proc)
+    # CPU use over the step loop: the process's CPU time less what start-up cost
+    # is not known, so this is CPU seconds over the process's wall time.
+    res["cpu_use"] = proc["cpu_s"] / proc["process_wall_s"]
+    return res
+
+
+RETRIES = 1  # extra tries of a run that other work disturbed (set by --retries)
+
+
+def disturbed(r: dict) -> bool:
+    """Whether the run's threads waited for a CPU more than 10% of the time (other work
+    on the machine took it). Low CPU use alone can be the program's own serial parts."""
+    return r["run_queue_wait_s"] > 0.10 * r["threads"] * r["process_wall_s"]
+
+
+def best_of(run) -> dict:
+    """`run(try)`; run again (up to RETRIES times) while the run got less than 85% of
+    its CPUs, and keep the fastest try."""
+    best = run(1)
+    tries = 1
+    while disturbed(best) and tries <= RETRIES:
+        tries += 1
+        wait = 100 * best["run_queue_wait_s"] / (best["threads"] * best["process_wall_s"])
+        log(f"  (waited for a CPU {wait:.0f}% of the time: disturbed by other work; try {tries})")
+        r = run(tries)
+        if r["particle_steps_per_s"] > best["particle_steps_per_s"]:
+            best = r
+    best["tries"] = tries
+    return best
+
+
+# ---------------------------------------------------------------------------------------
+# Tables.
+
+
+def fmt_rate(x: float) -> str:
+    return f"{x / 1e6:.3f} M" if x >= 1e5 else f"{x / 1e3:.1f} k"
+
+
+def pm(x: float, err: float, digits: int) -> str:
+    return f"{x:.{digits}f}" + ("" if err != err else f" ± {err:.{digits}f}")
+
+
+def verdict(value: float, target: float, at_most: bool = False) -> str:
+    if value != value:
+        return "–"
+    ok = value <= target if at_most else value >= target
+    return "meets" if ok else "misses"
+
+
+def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
+    out = []
+    out.append(f"Measured {meta['date']} on {meta['machine']}; fpmd {meta['fpmd']}; LAMMPS {meta['lammps']}.")
+    out.append(
+        f"Timed steps: {meta['steps']} after {meta['warmup']} warm-up steps (N = {meta['n_small']}), "
+        f"{meta['big_steps']} after {meta['big_warmup']} (N = {meta['n_big']}); dt = {DT}, thermo every "
+        f"{THERMO_EVERY}. Load average before/after: {meta['load_start']:.2f}/{meta['load_end']:.2f}; "
+        f"whole benchmark {meta['total_s'] / 60:.1f} min."
+    )
+    out.append("")
+    out.append(
+        "| system | N | code | run on | particle-steps/s | µs/step | CPU use | waited | neigh builds/step "
+        "| ⟨T⟩ | ⟨P⟩ | peak RSS (MB) | bytes/particle |"
+    )
+    out.append("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    names = {"dpd": "DPD", "ext": "transverse DPD", "fpm": "FPM with spin"}
+    for r in runs:
+        system = names[r["model"]] + ("" if r.get("dt", DT) == DT else f" (dt {r['dt']})")
+        builds = r.get("neighbor_builds")
+        if builds is not None and r["code"] == "fpmd":
+            builds = builds - 1  # the build at start-up from the checkpoint
+        bps = f"{builds / r['steps']:.2f}" if builds is not None else "–"
+        temp = pm(r["temperature"], r["temperature_err"], 4)
+        if r["model"] == "fpm":
+            temp += f" (spin {r['spin_temperature']:.4f})"
+        out.append(
+            f"| {system} | {r['n']} | {r['code']} | {r['variant']} | {fmt_rate(r['particle_steps_per_s'])} "
+            f"| {1e6 * r['loop_time_s'] / r['steps']:.0f} | {100 * r['cpu_use']:.0f}% "
+            f"| {100 * r['run_queue_wait_s'] / (r['threads'] * r['process_wall_s']):.0f}% | {bps} "
+            f"| {temp} | {pm(r['pressure'], r['pressure_err'], 3)} | {r['peak_rss_bytes'] / 2**20:.1f} "
+            f"| {r['peak_rss_bytes'] / r['n']:.0f} |"
+        )
+    out.append("")
+
+    def find(code, model, n, threads=None, variant=None, dt=DT):
+        for r in runs:
+            if (
+                r["code"] == code
+                and r["model"] == model
+                and r["n"] == n
+                and (threads is None or r["threads"] == threads)
+                and (variant is None or r["variant"] == variant)
+                and r.get("dt", DT) == dt
+            ):
+                return r
+        return None
+
+    def rate(r):
+        return r["particle_steps_per_s"] if r else float("nan")
+
+    def best2(model, n):
+        cands = [find("LAMMPS", model, n, variant=v) for v in ("OpenMP ×2", "MPI ×2")]
+        cands = [c for c in cands if c]
+        return max(cands, key=rate) if cands else None
+
+    out.append("| comparison | N | ratio | target | |")
+    out.append("|---|---|---:|---:|---|")
+    ns = [meta["n_small"], meta["n_big"]]
+    for n in ns:
+        x = rate(find("fpmd", "dpd", n, 1)) / rate(find("LAMMPS", "dpd", n, variant="1 process"))
+        out.append(
+            f"| DPD, 1 thread: fpmd / LAMMPS `dpd` | {n} | {x:.2f} | ≥ {TARGETS['dpd1']} | {verdict(x, TARGETS['dpd1'])} |"
+        )
+    for n in ns:
+        b = best2("dpd", n)
+        x = rate(find("fpmd", "dpd", n, 2)) / rate(b)
+        which = f" ({b['variant']})" if b else ""
+        out.append(
+            f"| DPD, 2 threads: fpmd / LAMMPS' better 2-way{which} | {n} | {x:.2f} | ≥ {TARGETS['dpd2_lammps']} "
+            f"| {verdict(x, TARGETS['dpd2_lammps'])} |"
+        )
+    for n in ns:
+        x = rate(find("fpmd", "dpd", n, 2)) / rate(find("fpmd", "dpd", n, 1))
+        out.append(
+            f"| DPD: fpmd 2 threads / fpmd 1 thread | {n} | {x:.2f} | ≥ {TARGETS['dpd2_scaling']} "
+            f"| {verdict(x, TARGETS['dpd2_scaling'])} |"
+        )
+    n = meta["n_small"]
+    x = rate(find("fpmd", "ext", n, 1)) / rate(find("LAMMPS", "ext", n, variant="1 process"))
+    out.append(
+        f"| transverse DPD, 1 thread: fpmd / LAMMPS `dpd/ext` | {n} | {x:.2f} | ≥ {TARGETS['ext1']} | {verdict(x, TARGETS['ext1'])} |"
+    )
+    b = best2("ext", n)
+    x = rate(find("fpmd", "ext", n, 2)) / rate(b)
+    which = f" ({b['variant']})" if b else ""
+    out.append(f"| transverse DPD, 2 threads: fpmd / LAMMPS' better 2-way{which} | {n} | {x:.2f} | – | |")
+    fpm_dt = meta["fpm_dt"]
+    for k in (1, 2):
+        f = find("fpmd", "fpm", n, k, dt=fpm_dt)
+        d = find("fpmd", "dpd", n, k, dt=fpm_dt)
+        x = rate(d) / rate(f)
+        out.append(
+            f"| FPM with spin / DPD, cost per step, fpmd {k} thread{'s' if k > 1 else ''} (dt {fpm_dt}) | {n} | {x:.2f} "
+            f"| ≤ {TARGETS['fpm_cost']} | {verdict(x, TARGETS['fpm_cost'], at_most=True)} |"
+        )
+    out.append("")
+
+    out.append(
+        f"Memory: peak resident set per particle, and the marginal cost per particle between "
+        f"N = {meta['n_small']} and N = {meta['n_big']} (DPD), which leaves out the code and libraries; "
+        f"target ≤ {TARGETS['bytes_per_particle']:.0f} bytes/particle."
+    )
+    out.append("")
+    out.append(f"| code | run on | bytes/particle at N = {meta['n_small']} | at N = {meta['n_big']} | marginal | |")
+    out.append("|---|---|---:|---:|---:|---|")
+    fresh = {w["n"]: w for w in WARMUPS if w["model"] == "dpd" and w["dt"] == DT}
+    if meta["n_small"] in fresh and meta["n_big"] in fresh:
+        s, b = fresh[meta["n_small"]], fresh[meta["n_big"]]
+        marg = (b["peak_rss_bytes"] - s["peak_rss_bytes"]) / (meta["n_big"] - meta["n_small"])
+        out.append(
+            f"| fpmd | {s['threads']} threads, fresh start (the warm-up run) | {s['peak_rss_bytes'] / meta['n_small']:.0f} "
+            f"| {b['peak_rss_bytes'] / meta['n_big']:.0f} | {marg:.0f} "
+            f"| {verdict(marg, TARGETS['bytes_per_particle'], at_most=True)} |"
+        )
+    for code, variants in (("fpmd", ("1 thread", "2 threads")), ("LAMMPS", ("1 process", "OpenMP ×2", "MPI ×2"))):
+        for v in variants:
+            s = find(code, "dpd", meta["n_small"], variant=v)
+            b = find(code, "dpd", meta["n_big"], variant=v)
+            if not (s and b):
+                continue
+            marg = (b["peak_rss_bytes"] - s["peak_rss_bytes"]) / (b["n"] - s["n"])
+            v_ = verdict(marg, TARGETS["bytes_per_particle"], at_most=True) if code == "fpmd" else ""
+            v = v + (", resumed (the timed run)" if code == "fpmd" else "")
+            out.append(
+                f"| {code} | {v} | {s['peak_rss_bytes'] / s['n']:.0f} | {b['peak_rss_bytes'] / b['n']:.0f} "
+                f"| {marg:.0f} | {v_} |"
+            )
+    out.append("")
+
+    out.append(
+        "Where the time of the timed steps goes (seconds; LAMMPS from its timing breakdown, fpmd from summary.json):"
+    )
+    out.append("")
+    out.append("| system | N | code | run on | loop s | neighbour | pair forces | integration / other |")
+    out.append("|---|---|---|---|---:|---:|---:|---:|")
+    for r in runs:
+        s = r["sections_s"]
+        t = r["loop_time_s"]
+
+        def pct(x):
+            return f"{x:.2f} ({100 * x / t:.0f}%)"
+
+        if r["code"] == "LAMMPS":
+            other = t - s.get("Neigh", 0) - s.get("Pair", 0)
+            cells = (pct(s.get("Neigh", 0)), pct(s.get("Pair", 0)), pct(other))
+        else:
+            cells = (pct(s["Neigh"]), pct(s["Forces"]), pct(t - s["Neigh"] - s["Forces"]))
+        system = names[r["model"]] + ("" if r.get("dt", DT) == DT else f" (dt {r['dt']})")
+        out.append(f"| {system} | {r['n']} | {r['code']} | {r['variant']} | {t:.2f} | " + " | ".join(cells) + " |")
+    if notes:
+        out.append("")
+        out.extend(f"Note: {x}" for x in notes)
+    return "\n".join(out) + "\n"
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=200, help="timed steps at the smaller N (default 200)")
+    ap.add_argument("--warmup", type=int, default=200, help="untimed warm-up steps at the smaller N (default 200)")
+    ap.add_argument("--big-steps", type=int, default=50, help="timed steps at the larger N (default 50)")
+    ap.add_argument("--big-warmup", type=int, default=50, help="warm-up steps at the larger N (default 50)")
+    ap.add_argument("--quick", action="store_true", help="N = 3000 and 24000, few steps: tests the script only")
+    ap.add_argument("--skip-lammps", action="store_true", help="run fpmd only")
+    ap.add_argument(
+        "--retries",
+        type=int,
+        default=1,
+        help="run again a run whose threads waited for a CPU > 10%% of the time, keep the faster (default 1)",
+    )
+    ap.add_argument("--fpmd", type=Path, help="benchmark this fpmd binary (default: build and copy to bench/.bin)")
+    default_nice = -20 if hasattr(os, "geteuid") and os.geteuid() == 0 else 0
+    ap.add_argument("--nice", type=int, default=default_nice, help="niceness of the runs (default -20 as root, else 0)")
+    args = ap.parse_args()
+
+    global RETRIES
+    RETRIES = args.retries
+    n_small, n_big = (3000, 24000) if args.quick else (24000, 192000)
+    if args.quick:
+        args.steps, args.warmup, args.big_steps, args.big_warmup = 100, 50, 50, 50
+    for name in ("steps", "big_steps"):
+        if getattr(args, name) < THERMO_EVERY:
+            sys.exit(f"error: --{name.replace('_', '-')} must be at least {THERMO_EVERY} (one thermo row)")
+    for name in ("warmup", "big_warmup"):
+        if getattr(args, name) < 1:
+            sys.exit(f"error: --{name.replace('_', '-')} must be at least 1")
+
+    t_start = time.perf_counter()
+    load_start = loadavg()
+    if load_start > 1.5:
+        log(f"warning: load average {load_start:.1f} on {os.cpu_count()} cores; timings will be disturbed")
+    lmp = None if args.skip_lammps else ensure_lammps()
+    fpmd = args.fpmd.resolve() if args.fpmd else build_fpmd()
+    WORK.mkdir(parents=True, exist_ok=True)
+
+    runs: list[dict] = []
+    notes: list[str] = []
+    plan = [("dpd", n_small, args.warmup, args.steps), ("dpd", n_big, args.big_warmup, args.big_steps)]
+    plan.append(("ext", n_small, args.warmup, args.steps))
+    for model, n, w, s in plan:
+        if lmp:
+            for variant in ("serial", "omp2", "mpi2"):
+                log(f"LAMMPS {model} N={n} {variant}: {w} + {s} steps")
+                r = best_of(lambda t: run_lammps(lmp, model, n, w, s, variant, args.nice, t))
+                log(
+                    f"  {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} P={r['pressure']:.3f}"
+                )
+                runs.append(r)
+        log(f"fpmd {model} N={n}: {w} + {s} steps")
+        for r in run_fpmd(fpmd, model, n, w, s, [1, 2], args.nice):
+            log(
+                f"  {r['variant']}: {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} P={r['pressure']:.3f}"
+            )
+            runs.append(r)
+
+    fpm_dt = DT
+    log(f"fpmd FPM with spin N={n_small}: {args.warmup} + {args.steps} steps, dt {DT}")
+    try:
+        fpm = run_fpmd(fpmd, "fpm", n_small, args.warmup, args.steps, [1, 2], args.nice)
+    except FpmdFailed as e:
+        fpm_dt = DT / 2
+        notes.append(
+            f"FPM with spin failed at dt = {DT} ({str(e).splitlines()[0]}); the FPM/DPD row uses dt = {fpm_dt}."
+        )
+        log(f"  failed at dt {DT}; comparing FPM and DPD at dt {fpm_dt}")
+        fpm = run_fpmd(fpmd, "fpm", n_small, args.warmup, args.steps, [1, 2], args.nice, dt=fpm_dt)
+        for r in run_fpmd(fpmd, "dpd", n_small, args.warmup, args.steps, [1, 2], args.nice, dt=fpm_dt):
+            runs.append(r)
+    for r in fpm:
+        log(
+            f"  {r['variant']}: {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} "
+            f"T_spin={r['spin_temperature']:.4f} P={r['pressure']:.3f}"
+        )
+        runs.append(r)
+
+    meta = {
+        "date": _dt.datetime.now().strftime("%Y-%m-%d %H:%M"),
+        "machine": f"{platform.machine()} {cpu_model()}, {os.cpu_count()} cores, "
+        f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB",
+        "fpmd": git_describe(),
+        "lammps": lmp["version"] if lmp else "not run",
+        "steps": args.steps,
+        "warmup": args.warmup,
+        "big_steps": args.big_steps,
+        "big_warmup": args.big_warmup,
+        "n_small": n_small,
+        "n_big": n_big,
+        "fpm_dt": fpm_dt,
+        "nice": args.nice,
+        "load_start": load_start,
+        "load_end": loadavg(),
+        "total_s": time.perf_counter() - t_start,
+    }
+    again = [r for r in runs if r.get("tries", 1) > 1]
+    if again:
+        notes.append(
+            "run again because other work took CPU time (the faster try counts): "
+            + ", ".join(f"{r['code']} {r['model']} N={r['n']} {r['variant']}" for r in again)
+            + "."
+        )
+    busy = [r for r in runs if disturbed(r)]
+    if busy:
+        notes.append(
+            "threads waited for a CPU more than 10% of the time in "
+            + ", ".join(f"{r['code']} {r['model']} N={r['n']} {r['variant']}" for r in busy)
+            + ": other work on the machine took CPU time, those figures are low."
+        )
+    text = tables(runs, meta, notes)
+    print()
+    print(text)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    # A --quick run (a test of the script) does not replace the benchmark's results.
+    stem = "latest-quick" if args.quick else "latest"
+    (RESULTS / f"{stem}.md").write_text(text)
+    (RESULTS / f"{stem}.json").write_text(
+        json.dumps({"meta": meta, "runs": runs, "fpmd_warmups": WARMUPS, "notes": notes}, indent=1)
+    )
+    log(f"wrote {RESULTS / stem}.md and {stem}.json ({meta['total_s'] / 60:.1f} min)")
+
+
+def cpu_model() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+if __name__ == "__main__":
+    main()
