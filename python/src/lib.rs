@@ -113,14 +113,12 @@ fn install<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R
     }
 }
 
-/// Rebuild `sim` from `particles` as a fresh start at the same step: sorted by cell,
-/// neighbour list rebuilt, forces, torques and virial evaluated at the new state
-/// (with the actual velocities, as at step 0).
+/// Put `particles` into `sim` at the same step: sorted by cell, neighbour list rebuilt,
+/// forces, torques and virial evaluated at the new state with the actual velocities
+/// and this step's noise.
 fn restart<D: Dim>(sim: &mut CoreSim<D>, particles: Particles<D>) {
-    let mut new = CoreSim::new(sim.model.clone(), sim.sim_box.clone(), particles, sim.settings);
-    new.step = sim.step;
-    new.timings = sim.timings;
-    *sim = new;
+    sim.particles = particles;
+    sim.recompute_forces();
 }
 
 /// Advance `n` steps exactly as the command does (the virial on thermo steps, and on
@@ -752,8 +750,8 @@ impl PySimulation {
     /// wrapped into the box, the image counters are reset so that the unwrapped
     /// positions are the ones given, and forces, torques and virial are recomputed at
     /// the new state as at a fresh start (particles re-sorted, neighbour list rebuilt,
-    /// friction with the actual velocities; the random force is drawn from step 0's
-    /// noise stream, as a fresh start does). The step counter is kept.
+    /// friction with the actual velocities, the random force drawn for the current
+    /// step). The step counter is kept.
     #[getter]
     fn positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
         let d = self.dimension();

@@ -226,6 +226,20 @@ impl<D: Dim> Simulation<D> {
         }
     }
 
+    /// Recompute forces, torques and the virial for the current state at the current
+    /// step (its noise), after the particles were changed from outside (positions
+    /// inside the box, e.g. through [`SimBox::wrap`]): re-sorts and rebuilds the
+    /// neighbour list, and uses the actual velocities in the friction.
+    pub fn recompute_forces(&mut self) {
+        self.predicted_velocities.clear();
+        self.predicted_spins.clear();
+        let n = self.particles.len();
+        self.forces.resize(n, D::Vector::zero());
+        self.torques.resize(n, D::Spin::zero());
+        self.rebuild_neighbors(true);
+        self.evaluate_forces(self.step, true);
+    }
+
     /// The state needed to continue exactly.
     pub fn snapshot(&self) -> Snapshot<D> {
         Snapshot {
