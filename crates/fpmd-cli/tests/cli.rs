@@ -57,6 +57,28 @@ fn read(p: PathBuf) -> Vec<u8> {
     std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
+/// `fpmd run CONFIG --output DIR [extra...]`, which must succeed.
+fn run_to(cfg: &Path, dir: &Path, extra: &[&str]) {
+    let mut args = vec!["run", cfg.to_str().unwrap(), "--output", dir.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    ok(&fpmd(&args));
+}
+
+/// `fpmd run --resume DIR/checkpoint [extra...]`, which must succeed.
+fn resume(dir: &Path, extra: &[&str]) {
+    let ck = dir.join("checkpoint");
+    let mut args = vec!["run", "--resume", ck.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    ok(&fpmd(&args));
+}
+
+/// The outputs of two runs are byte for byte the same.
+fn assert_same_outputs(a: &Path, b: &Path, what: &str) {
+    for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
+        assert!(read(a.join(f)) == read(b.join(f)), "{f} differs {what}");
+    }
+}
+
 fn ok(o: &Output) {
     assert!(
         o.status.success(),
@@ -109,43 +131,12 @@ fn resume_continues_bit_identically_and_threads_do_not_matter() {
     let d = tmpdir("resume");
     let cfg = write_config(&d, SMALL);
     let straight = d.join("straight");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        straight.to_str().unwrap(),
-        "--threads",
-        "1",
-    ]));
+    run_to(&cfg, &straight, &["--threads", "1"]);
     // Stop at step 100 (not a checkpoint multiple: the last checkpoint is at 100 = end).
     let split = d.join("split");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        split.to_str().unwrap(),
-        "--steps",
-        "100",
-        "--threads",
-        "2",
-    ]));
-    // A stale row past the checkpoint must be discarded on resume.
-    let ck = split.join("checkpoint");
-    ok(&fpmd(&[
-        "run",
-        "--resume",
-        ck.to_str().unwrap(),
-        "--steps",
-        "200",
-        "--threads",
-        "2",
-    ]));
-    for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
-        assert!(
-            read(straight.join(f)) == read(split.join(f)),
-            "{f} differs after resume"
-        );
-    }
+    run_to(&cfg, &split, &["--steps", "100", "--threads", "2"]);
+    resume(&split, &["--steps", "200", "--threads", "2"]);
+    assert_same_outputs(&straight, &split, "after resume");
 }
 
 #[test]
@@ -153,21 +144,9 @@ fn resume_discards_rows_written_after_the_checkpoint() {
     let d = tmpdir("discard");
     let cfg = write_config(&d, SMALL);
     let straight = d.join("straight");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        straight.to_str().unwrap(),
-    ]));
+    run_to(&cfg, &straight, &[]);
     let split = d.join("split");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        split.to_str().unwrap(),
-        "--steps",
-        "90",
-    ]));
+    run_to(&cfg, &split, &["--steps", "90"]);
     // Simulate a crash after the checkpoint at 90: half a row and a stray frame.
     use std::io::Write;
     let mut f = std::fs::OpenOptions::new()
@@ -180,14 +159,8 @@ fn resume_discards_rows_written_after_the_checkpoint() {
         .open(split.join("trajectory.xyz"))
         .unwrap();
     f.write_all(b"375\nLattice=\"5 0 0").unwrap();
-    let ck = split.join("checkpoint");
-    ok(&fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "200"]));
-    for f in ["thermo.csv", "trajectory.xyz"] {
-        assert!(
-            read(straight.join(f)) == read(split.join(f)),
-            "{f} differs after resume"
-        );
-    }
+    resume(&split, &["--steps", "200"]);
+    assert_same_outputs(&straight, &split, "after resume");
 }
 
 #[test]
@@ -332,12 +305,7 @@ fn sigterm_and_sigint_checkpoint_and_resume_bit_identically() {
     let d = tmpdir("signals");
     let cfg = long_config(&d);
     let straight = d.join("straight");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        straight.to_str().unwrap(),
-    ]));
+    run_to(&cfg, &straight, &[]);
     for (sig, code) in [("-TERM", 143), ("-INT", 130)] {
         let out = d.join(format!("sig{code}"));
         let child = Command::new(env!("CARGO_BIN_EXE_fpmd"))
@@ -359,13 +327,8 @@ fn sigterm_and_sigint_checkpoint_and_resume_bit_identically() {
         }
         assert_eq!(o.status.code(), Some(code), "{msg}");
         assert!(msg.contains("stopped by SIG") && msg.contains("--resume"), "{msg}");
-        ok(&fpmd(&["run", "--resume", out.join("checkpoint").to_str().unwrap()]));
-        for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
-            assert!(
-                read(straight.join(f)) == read(out.join(f)),
-                "{sig}: {f} differs after resume"
-            );
-        }
+        resume(&out, &[]);
+        assert_same_outputs(&straight, &out, &format!("after {sig} and resume"));
     }
 }
 
@@ -374,12 +337,7 @@ fn sigkill_at_random_moments_loses_nothing() {
     let d = tmpdir("sigkill");
     let cfg = long_config(&d);
     let straight = d.join("straight");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        straight.to_str().unwrap(),
-    ]));
+    run_to(&cfg, &straight, &[]);
     let out = d.join("killed");
     let mut resumed = false;
     // Kill after a varying number of thermo rows; resume each time from what is left.
@@ -401,13 +359,8 @@ fn sigkill_at_random_moments_loses_nothing() {
         resumed = true;
     }
     assert!(resumed);
-    ok(&fpmd(&["run", "--resume", out.join("checkpoint").to_str().unwrap()]));
-    for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
-        assert!(
-            read(straight.join(f)) == read(out.join(f)),
-            "{f} differs after kills and resumes"
-        );
-    }
+    resume(&out, &[]);
+    assert_same_outputs(&straight, &out, "after kills and resumes");
 }
 
 #[test]
@@ -415,14 +368,7 @@ fn resume_refuses_a_configuration_that_changes_the_physics() {
     let d = tmpdir("compat");
     let cfg = write_config(&d, SMALL);
     let out = d.join("run");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        out.to_str().unwrap(),
-        "--steps",
-        "60",
-    ]));
+    run_to(&cfg, &out, &["--steps", "60"]);
     let ck = out.join("checkpoint");
     let hot = d.join("hot.toml");
     std::fs::write(&hot, SMALL.replace("kT = 1.0", "kT = 2.0")).unwrap();
