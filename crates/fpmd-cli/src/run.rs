@@ -235,6 +235,15 @@ fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
 
 fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, CliError> {
     let ck = checkpoint::read(path).map_err(CliError::input)?;
+    if ck.program_version != env!("CARGO_PKG_VERSION") {
+        eprintln!(
+            "warning: {} was written by fpmd {}, this is fpmd {}: the run continues, but need not be \
+             bit-identical to one that never stopped",
+            path.display(),
+            ck.program_version,
+            env!("CARGO_PKG_VERSION")
+        );
+    }
     let stored = Config::parse(&ck.config).map_err(|e| {
         CliError::input(format!(
             "{}: the stored configuration is invalid: {}",
