@@ -20,7 +20,7 @@ use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::neighbor::{cell_order, NeighborList, CHUNK};
 use crate::rng::{Rng, Stream};
-use crate::system::{Particles, SimBox};
+use crate::system::{permute, Particles, SimBox};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -578,11 +578,6 @@ impl<D: Dim> Simulation<D> {
             None => Ok(()),
         }
     }
-}
-
-fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
-    let out: Vec<T> = order.iter().map(|&k| v[k]).collect();
-    *v = out;
 }
 
 /// Particles at uniformly random positions in the box with Maxwell–Boltzmann

@@ -116,16 +116,12 @@ impl<D: Dim> Particles<D> {
 
     /// Reorder every array by `order` (new index k holds old index `order[k]`).
     pub fn permute(&mut self, order: &[usize]) {
-        fn apply<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
-            let out: Vec<T> = order.iter().map(|&k| v[k]).collect();
-            *v = out;
-        }
-        apply(&mut self.positions, order);
-        apply(&mut self.velocities, order);
-        apply(&mut self.spins, order);
-        apply(&mut self.types, order);
-        apply(&mut self.tags, order);
-        apply(&mut self.images, order);
+        permute(&mut self.positions, order);
+        permute(&mut self.velocities, order);
+        permute(&mut self.spins, order);
+        permute(&mut self.types, order);
+        permute(&mut self.tags, order);
+        permute(&mut self.images, order);
     }
 
     /// The storage index of each tag: `index[tag]`.
@@ -136,4 +132,11 @@ impl<D: Dim> Particles<D> {
         }
         idx
     }
+}
+
+/// Reorder `v` by `order` (new index k holds old index `order[k]`): the one permutation
+/// applied to every per-particle array.
+pub(crate) fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+    let out: Vec<T> = order.iter().map(|&k| v[k]).collect();
+    *v = out;
 }
