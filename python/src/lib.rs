@@ -998,12 +998,12 @@ impl PySimulation {
     /// Wall time spent so far in neighbour search, forces and integration (seconds),
     /// and the number of neighbour-list builds.
     fn timings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let (t, builds) = with_sim!(&self.inner, s => (s.timings, s.neighbor_builds()));
+        let (t, builds) = with_sim!(&self.inner, s => (s.timings, s.cell_sorts()));
         let d = PyDict::new(py);
         d.set_item("neighbors", t.neighbors.as_secs_f64())?;
         d.set_item("forces", t.forces.as_secs_f64())?;
         d.set_item("integration", t.integration.as_secs_f64())?;
-        d.set_item("neighbor_builds", builds)?;
+        d.set_item("cell_sorts", builds)?;
         Ok(d)
     }
 

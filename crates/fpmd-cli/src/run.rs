@@ -31,9 +31,13 @@ fn read_config(path: &Path) -> Result<Config, CliError> {
 }
 
 fn resolve(config: &Config, origin: &str) -> Result<Resolved, CliError> {
-    config
+    let resolved = config
         .resolve()
-        .map_err(|e| CliError::input(format!("{origin}: {}", e.0)))
+        .map_err(|e| CliError::input(format!("{origin}: {}", e.0)))?;
+    for w in &resolved.warnings {
+        eprintln!("warning: {origin}: {w}");
+    }
+    Ok(resolved)
 }
 
 /// `fpmd check CONFIG`.
@@ -539,7 +543,7 @@ fn write_summary<D: Dim>(job: &Job, sim: &Simulation<D>, elapsed: f64, steps: u6
             "neighbor_s": t.neighbors.as_secs_f64(),
             "forces_s": t.forces.as_secs_f64(),
             "integration_s": t.integration.as_secs_f64(),
-            "neighbor_builds": sim.neighbor_builds(),
+            "cell_sorts": sim.cell_sorts(),
         },
     });
     let text = serde_json::to_string_pretty(&value).map_err(|e| CliError::run(e.to_string()))? + "\n";

@@ -12,10 +12,10 @@
 //! (neighbour list) and per Philox block (random numbers). `bench/README.md` has the
 //! whole-program comparison with LAMMPS.
 
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use fpmd_core::cells::CellList;
 use fpmd_core::math::{Vect, D3};
 use fpmd_core::model::{pair_force, Conservative, Dissipation, NoiseForm, NoiseSource, PairModel, PairSpec, Weight};
-use fpmd_core::neighbor::NeighborList;
 use fpmd_core::rng::{philox4x32_10, Rng, Stream};
 use fpmd_core::system::SimBox;
 use std::hint::black_box;
@@ -142,21 +142,9 @@ fn bench_neighbor(c: &mut Criterion) {
     let mut group = c.benchmark_group("neighbor");
     group.throughput(Throughput::Elements(n as u64));
     group.sample_size(20);
-    group.bench_function("build_24000", |b| {
-        b.iter_batched_ref(
-            || NeighborList::<D3>::new(1.0, 0.3),
-            |list| list.build(black_box(&positions), &sim_box),
-            BatchSize::LargeInput,
-        )
-    });
-    // Rebuilding a list that already has its buffers (as in a run).
-    let mut list = NeighborList::<D3>::new(1.0, 0.3);
-    list.build(&positions, &sim_box);
-    group.bench_function("rebuild_24000", |b| {
-        b.iter(|| list.build(black_box(&positions), &sim_box))
-    });
-    group.bench_function("needs_rebuild_24000", |b| {
-        b.iter(|| black_box(list.needs_rebuild(black_box(&positions), &sim_box)))
+    // Binning and the stable counting sort by cell, done once per force evaluation.
+    group.bench_function("cell_sort_24000", |b| {
+        b.iter(|| black_box(CellList::sorted::<D3>(black_box(&positions), &sim_box, 1.0)))
     });
     group.finish();
 }

@@ -68,7 +68,6 @@ fn main() {
         integrator: Integrator::DpdVelocityVerlet { lambda: 0.5 },
         noise_form: NoiseForm::Projected,
         seed: 42,
-        skin: 0.3,
     };
     let mut sim = Simulation::new(model, sim_box, particles, settings);
     if let Err(e) = sim.run(500) {

@@ -1,14 +1,15 @@
 //! The loop over pairs: forces, torques and (on request) the virial.
 //!
 //! Generic over the dimension and monomorphised, with the pair formula of
-//! [`crate::model::pair_force`] inlined. Each particle sums its own pair terms in its
-//! neighbour-list order, in parallel over fixed chunks of particles; the virial and
-//! the potential energy are summed per chunk and then over chunks in order, so the
-//! result is bit-identical for any number of threads.
+//! [`crate::model::pair_force`] inlined. Each pair is computed once, from the cell list
+//! ([`crate::cells`]), and its force is added to i and subtracted from j (its torque
+//! added to both), in the fixed block order of [`CellList::for_each_block`]; the
+//! virial and the potential energy are summed per block group and then over groups in
+//! order, so the result is bit-identical for any number of threads.
 
+use crate::cells::{CellList, CellPair, SharedMut, CHUNK};
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
-use crate::neighbor::{NeighborList, CHUNK};
 use crate::system::{Particles, SimBox};
 use rayon::prelude::*;
 
@@ -56,8 +57,8 @@ pub struct ForceInput<'a, D: Dim> {
     pub model: &'a Model,
     /// The box.
     pub sim_box: &'a SimBox<D>,
-    /// The neighbour list (built for the current storage order).
-    pub neighbors: &'a NeighborList<D>,
+    /// The cell list of the current (sorted) storage order.
+    pub cells: &'a CellList,
     /// The velocities to use in the friction (predicted velocities in DPD-VV).
     pub velocities: &'a [D::Vector],
     /// The spins to use in the friction.
@@ -70,7 +71,8 @@ pub struct ForceInput<'a, D: Dim> {
 }
 
 /// Compute the force and torque on every particle into `forces` and `torques`;
-/// return the virial if `want_virial`.
+/// return the virial if `want_virial`. The particles must be stored in the order the
+/// cell list was built for.
 pub fn compute_forces<D: Dim>(
     input: &ForceInput<'_, D>,
     particles: &Particles<D>,
@@ -78,25 +80,25 @@ pub fn compute_forces<D: Dim>(
     torques: &mut [D::Spin],
     want_virial: bool,
 ) -> Option<Virial> {
-    let parts: Vec<Virial> = forces
-        .par_chunks_mut(CHUNK)
-        .zip(torques.par_chunks_mut(CHUNK))
-        .enumerate()
-        .map(|(c, (fch, tch))| {
-            let mut vir = Virial::default();
-            for k in 0..fch.len() {
-                let i = c * CHUNK + k;
-                let (f, t) = if want_virial {
-                    particle_forces::<D, true>(input, particles, i, &mut vir)
-                } else {
-                    particle_forces::<D, false>(input, particles, i, &mut vir)
-                };
-                fch[k] = f;
-                tch[k] = t;
-            }
-            vir
-        })
-        .collect();
+    assert_eq!(input.cells.len(), particles.len(), "cell list out of date");
+    forces
+        .par_iter_mut()
+        .with_min_len(CHUNK)
+        .for_each(|f| *f = D::Vector::zero());
+    torques
+        .par_iter_mut()
+        .with_min_len(CHUNK)
+        .for_each(|t| *t = D::Spin::zero());
+    let out = Outputs {
+        forces: SharedMut::new(forces),
+        torques: SharedMut::new(torques),
+    };
+    let parts = match (want_virial, input.conservative_only) {
+        (false, false) => visit::<D, false, false>(input, particles, out),
+        (true, false) => visit::<D, true, false>(input, particles, out),
+        (false, true) => visit::<D, false, true>(input, particles, out),
+        (true, true) => visit::<D, true, true>(input, particles, out),
+    };
     if !want_virial {
         return None;
     }
@@ -107,58 +109,91 @@ pub fn compute_forces<D: Dim>(
     Some(total)
 }
 
-#[inline(always)]
-fn particle_forces<D: Dim, const VIRIAL: bool>(
+#[derive(Clone, Copy)]
+struct Outputs<D: Dim> {
+    forces: SharedMut<D::Vector>,
+    torques: SharedMut<D::Spin>,
+}
+
+fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input: &ForceInput<'_, D>,
     p: &Particles<D>,
-    i: usize,
-    vir: &mut Virial,
-) -> (D::Vector, D::Spin) {
-    let ri = p.positions[i];
-    let vi = input.velocities[i];
-    let wi = input.spins[i];
-    let ti = p.types[i] as usize;
-    let tagi = p.tags[i];
-    let mut f = D::Vector::zero();
-    let mut tq = D::Spin::zero();
-    for &j in input.neighbors.of(i) {
-        let j = j as usize;
-        let rij = input.sim_box.minimum_image(ri - p.positions[j]);
-        let r2 = rij.dot(rij);
-        let pm = input.model.pair(ti, p.types[j] as usize);
-        if r2 >= pm.cutoff * pm.cutoff || r2 == 0.0 {
-            continue;
-        }
-        if input.conservative_only {
-            let r = r2.sqrt();
-            let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
-            f += fc;
-            if VIRIAL {
-                outer_add::<D>(&mut vir.conservative, rij, fc, 0.5);
-                vir.potential_energy += 0.5 * pm.potential(r);
+    out: Outputs<D>,
+) -> Vec<Virial> {
+    input
+        .cells
+        .for_each_block::<D, Virial, _, _>(Virial::default, |vir, block| {
+            for cp in block.iter() {
+                // SAFETY: a block writes only to the particles of its own cells
+                // (`CellList::for_each_block`).
+                unsafe { cell_pair::<D, VIRIAL, CONSERVATIVE>(input, p, out, cp, vir) };
             }
-            continue;
+        })
+}
+
+/// Every pair of one cell pair: the pair terms, added to i and subtracted from j.
+///
+/// # Safety
+/// The caller guarantees that no other thread touches the particles of `cp`.
+#[inline(always)]
+unsafe fn cell_pair<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
+    input: &ForceInput<'_, D>,
+    p: &Particles<D>,
+    out: Outputs<D>,
+    cp: &CellPair<D>,
+    vir: &mut Virial,
+) {
+    let image = input.cells.needs_image();
+    let (pos, vel, spin) = (&p.positions[..], input.velocities, input.spins);
+    let (types, tags) = (&p.types[..], &p.tags[..]);
+    for i in cp.a.0..cp.a.1 {
+        let xi = pos[i] - cp.shift;
+        let vi = vel[i];
+        let wi = spin[i];
+        let ti = types[i] as usize;
+        let tagi = tags[i];
+        let mut fi = D::Vector::zero();
+        let mut tqi = D::Spin::zero();
+        let j0 = if cp.same { i + 1 } else { cp.b.0 };
+        for j in j0..cp.b.1 {
+            let mut rij = xi - pos[j];
+            if image {
+                rij = input.sim_box.minimum_image(rij);
+            }
+            let r2 = rij.dot(rij);
+            let pm = input.model.pair(ti, types[j] as usize);
+            if r2 >= pm.cutoff * pm.cutoff || r2 == 0.0 {
+                continue;
+            }
+            if CONSERVATIVE {
+                let r = r2.sqrt();
+                let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
+                fi += fc;
+                *out.forces.at(j) -= fc;
+                if VIRIAL {
+                    outer_add::<D>(&mut vir.conservative, rij, fc, 1.0);
+                    vir.potential_energy += pm.potential(r);
+                }
+                continue;
+            }
+            let terms = pair_force::<D>(pm, rij, r2, vi - vel[j], wi + spin[j], &input.noise, tagi, tags[j]);
+            let ft = terms.total();
+            fi += ft;
+            *out.forces.at(j) -= ft;
+            if !pm.central {
+                // Central pairs exert no torque: r_ij × F_ij = 0 (up to round-off).
+                let tq = pair_torque::<D>(rij, ft);
+                tqi += tq;
+                *out.torques.at(j) += tq;
+            }
+            if VIRIAL {
+                outer_add::<D>(&mut vir.conservative, rij, terms.conservative, 1.0);
+                outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 1.0);
+                outer_add::<D>(&mut vir.random, rij, terms.random, 1.0);
+                vir.potential_energy += pm.potential(r2.sqrt());
+            }
         }
-        let terms = pair_force::<D>(
-            pm,
-            rij,
-            r2,
-            vi - input.velocities[j],
-            wi + input.spins[j],
-            &input.noise,
-            tagi,
-            p.tags[j],
-        );
-        let ft = terms.total();
-        f += ft;
-        tq += pair_torque::<D>(rij, ft);
-        if VIRIAL {
-            // Each pair is visited from both sides: half of r_ij ⊗ F_ij each time.
-            outer_add::<D>(&mut vir.conservative, rij, terms.conservative, 0.5);
-            outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 0.5);
-            outer_add::<D>(&mut vir.random, rij, terms.random, 0.5);
-            vir.potential_energy += 0.5 * pm.potential(r2.sqrt());
-        }
+        *out.forces.at(i) += fi;
+        *out.torques.at(i) += tqi;
     }
-    (f, tq)
 }

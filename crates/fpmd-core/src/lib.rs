@@ -37,7 +37,7 @@
 //! let particles = random_particles(&model, &sim_box, &[192], 7);
 //! let settings = Settings {
 //!     timestep: 0.04, integrator: Integrator::DpdVelocityVerlet { lambda: 0.5 },
-//!     noise_form: NoiseForm::Projected, seed: 7, skin: 0.3,
+//!     noise_form: NoiseForm::Projected, seed: 7,
 //! };
 //! let mut sim = Simulation::new(model, sim_box, particles, settings);
 //! sim.run(100).unwrap();
@@ -46,10 +46,10 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod cells;
 pub mod forces;
 pub mod math;
 pub mod model;
-pub mod neighbor;
 pub mod observe;
 pub mod rng;
 pub mod simulation;

@@ -13,9 +13,9 @@
 //! Sums run over fixed chunks and then over chunks in order, so the values do not
 //! depend on the number of threads.
 
+use crate::cells::CHUNK;
 use crate::forces::{Tensor, Virial};
 use crate::math::{Dim, D3};
-use crate::neighbor::CHUNK;
 use crate::simulation::Simulation;
 use rayon::prelude::*;
 

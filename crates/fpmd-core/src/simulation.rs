@@ -15,10 +15,10 @@
 //! Force and torque kicks are applied at the same positions, so total angular
 //! momentum is conserved to round-off in an open box (MODEL.md §3).
 
+use crate::cells::{CellList, CHUNK};
 use crate::forces::{compute_forces, ForceInput, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
-use crate::neighbor::{cell_order, NeighborList, CHUNK};
 use crate::rng::{Rng, Stream};
 use crate::system::{permute, Particles, SimBox};
 use rayon::prelude::*;
@@ -72,8 +72,6 @@ pub struct Settings {
     pub noise_form: NoiseForm,
     /// The user seed (< 2^56).
     pub seed: u64,
-    /// The neighbour-list skin.
-    pub skin: f64,
 }
 
 /// Why a run had to stop.
@@ -127,7 +125,7 @@ impl std::error::Error for RunError {}
 /// Wall time spent in each stage.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Timings {
-    /// Neighbour-list checks and builds (and sorting).
+    /// Binning and sorting the particles by cell.
     pub neighbors: Duration,
     /// Pair forces.
     pub forces: Duration,
@@ -146,8 +144,6 @@ pub struct Snapshot<D: Dim> {
     pub forces: Vec<D::Vector>,
     /// The torques of the last evaluation.
     pub torques: Vec<D::Spin>,
-    /// The positions the neighbour list was last built from.
-    pub reference_positions: Vec<D::Vector>,
 }
 
 /// A running simulation.
@@ -166,7 +162,10 @@ pub struct Simulation<D: Dim> {
     torques: Vec<D::Spin>,
     predicted_velocities: Vec<D::Vector>,
     predicted_spins: Vec<D::Spin>,
-    neighbors: NeighborList<D>,
+    /// The cell list, valid while `cells_current`.
+    cells: CellList,
+    cells_current: bool,
+    sorts: u64,
     inv_mass: Vec<f64>,
     inv_inertia: Vec<f64>,
     virial: Option<Virial>,
@@ -182,7 +181,6 @@ impl<D: Dim> Simulation<D> {
             sim_box.wrap(x, image);
         }
         let mut sim = Self::bare(model, sim_box, particles, settings, 0);
-        sim.rebuild_neighbors(true);
         sim.evaluate_forces(0, true);
         sim
     }
@@ -194,12 +192,10 @@ impl<D: Dim> Simulation<D> {
             particles,
             forces,
             torques,
-            reference_positions,
         } = snapshot;
         let mut sim = Self::bare(model, sim_box, particles, settings, step);
         sim.forces = forces;
         sim.torques = torques;
-        sim.neighbors.build(&reference_positions, &sim.sim_box);
         sim
     }
 
@@ -207,7 +203,7 @@ impl<D: Dim> Simulation<D> {
         let n = particles.len();
         let inv_mass = model.types.iter().map(|t| 1.0 / t.mass).collect();
         let inv_inertia = model.types.iter().map(|t| t.inertia.map_or(0.0, |i| 1.0 / i)).collect();
-        let neighbors = NeighborList::new(model.max_cutoff, settings.skin);
+        let (cells, _) = CellList::sorted::<D>(&[], &sim_box, model.max_cutoff);
         Simulation {
             model,
             sim_box,
@@ -218,7 +214,9 @@ impl<D: Dim> Simulation<D> {
             torques: vec![D::Spin::zero(); n],
             predicted_velocities: vec![],
             predicted_spins: vec![],
-            neighbors,
+            cells,
+            cells_current: false,
+            sorts: 0,
             inv_mass,
             inv_inertia,
             virial: None,
@@ -228,15 +226,15 @@ impl<D: Dim> Simulation<D> {
 
     /// Recompute forces, torques and the virial for the current state at the current
     /// step (its noise), after the particles were changed from outside (positions
-    /// inside the box, e.g. through [`SimBox::wrap`]): re-sorts and rebuilds the
-    /// neighbour list, and uses the actual velocities in the friction.
+    /// inside the box, e.g. through [`SimBox::wrap`]): re-sorts them by cell, and uses
+    /// the actual velocities in the friction.
     pub fn recompute_forces(&mut self) {
         self.predicted_velocities.clear();
         self.predicted_spins.clear();
         let n = self.particles.len();
         self.forces.resize(n, D::Vector::zero());
         self.torques.resize(n, D::Spin::zero());
-        self.rebuild_neighbors(true);
+        self.cells_current = false;
         self.evaluate_forces(self.step, true);
     }
 
@@ -247,7 +245,6 @@ impl<D: Dim> Simulation<D> {
             particles: self.particles.clone(),
             forces: self.forces.clone(),
             torques: self.torques.clone(),
-            reference_positions: self.neighbors.reference.clone(),
         }
     }
 
@@ -266,19 +263,14 @@ impl<D: Dim> Simulation<D> {
         &self.torques
     }
 
-    /// The positions the neighbour list was last built from (part of the exact state).
-    pub fn reference_positions(&self) -> &[D::Vector] {
-        &self.neighbors.reference
-    }
-
     /// The virial of the last evaluation, if it was requested.
     pub fn virial(&self) -> Option<&Virial> {
         self.virial.as_ref()
     }
 
-    /// How many times the neighbour list was built.
-    pub fn neighbor_builds(&self) -> u64 {
-        self.neighbors.builds
+    /// How many times the particles were binned and sorted by cell.
+    pub fn cell_sorts(&self) -> u64 {
+        self.sorts
     }
 
     /// 1/m of each type.
@@ -306,26 +298,44 @@ impl<D: Dim> Simulation<D> {
         }
     }
 
-    fn rebuild_neighbors(&mut self, sort: bool) {
+    /// Sort the particles by cell (every per-particle array) and rebuild the cell
+    /// list, unless the positions are unchanged since the last sort.
+    fn sort_by_cell(&mut self) {
+        if self.cells_current && self.cells.len() == self.particles.len() {
+            return;
+        }
         let t0 = Instant::now();
-        if sort {
-            let order = cell_order(&self.particles.positions, &self.sim_box, self.neighbors.range());
+        let (cells, order) = CellList::sorted::<D>(&self.particles.positions, &self.sim_box, self.model.max_cutoff);
+        if order.iter().enumerate().any(|(k, &i)| k != i) {
             self.particles.permute(&order);
             permute(&mut self.forces, &order);
             permute(&mut self.torques, &order);
         }
-        self.neighbors.build(&self.particles.positions, &self.sim_box);
+        self.cells = cells;
+        self.cells_current = true;
+        self.sorts += 1;
         self.timings.neighbors += t0.elapsed();
     }
 
-    /// Evaluate forces at the current positions with the given friction velocities.
-    fn evaluate_forces(&mut self, step: u64, want_virial: bool) {
+    /// Evaluate forces at the current positions, with the predicted velocities
+    /// `v + h F/m` (and spins) in the friction when `predict` is `Some(h)`.
+    fn evaluate_forces_predicted(&mut self, step: u64, want_virial: bool, predict: Option<f64>) {
+        self.sort_by_cell();
         let t0 = Instant::now();
+        match predict {
+            Some(h) => self.predict(h),
+            None => {
+                self.predicted_velocities.clear();
+                self.predicted_spins.clear();
+            }
+        }
+        self.timings.integration += t0.elapsed();
+        let t1 = Instant::now();
         let predicted = !self.predicted_velocities.is_empty();
         let input = ForceInput {
             model: &self.model,
             sim_box: &self.sim_box,
-            neighbors: &self.neighbors,
+            cells: &self.cells,
             velocities: if predicted {
                 &self.predicted_velocities
             } else {
@@ -346,7 +356,12 @@ impl<D: Dim> Simulation<D> {
             &mut self.torques,
             want_virial,
         );
-        self.timings.forces += t0.elapsed();
+        self.timings.forces += t1.elapsed();
+    }
+
+    /// Evaluate forces at the current positions with the actual velocities.
+    fn evaluate_forces(&mut self, step: u64, want_virial: bool) {
+        self.evaluate_forces_predicted(step, want_virial, None);
     }
 
     /// Advance one step; compute the virial of the new forces if `want_virial`.
@@ -371,25 +386,10 @@ impl<D: Dim> Simulation<D> {
         self.kick(0.5 * dt);
         self.drift(dt)?;
         self.timings.integration += t0.elapsed();
-        let t1 = Instant::now();
-        if self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box) {
-            self.timings.neighbors += t1.elapsed();
-            self.rebuild_neighbors(true);
-        } else {
-            self.timings.neighbors += t1.elapsed();
-        }
-        // Predict after the rebuild: the rebuild may reorder the particles (sort by
-        // cell), and the predicted velocities must be in the new storage order.
-        let t3 = Instant::now();
-        if lambda != 0.5 {
-            self.predict((lambda - 0.5) * dt);
-        } else {
-            self.predicted_velocities.clear();
-            self.predicted_spins.clear();
-        }
-        self.timings.integration += t3.elapsed();
         self.step += 1;
-        self.evaluate_forces(self.step, want_virial);
+        // The prediction is made after the sort by cell, in the new storage order.
+        let predict = (lambda != 0.5).then_some((lambda - 0.5) * dt);
+        self.evaluate_forces_predicted(self.step, want_virial, predict);
         let t2 = Instant::now();
         self.kick(0.5 * dt);
         self.timings.integration += t2.elapsed();
@@ -415,7 +415,6 @@ impl<D: Dim> Simulation<D> {
             let t = Instant::now();
             self.drift(0.5 * dt)?;
             self.timings.integration += t.elapsed();
-            self.refresh_neighbors();
             self.evaluate_forces(next, want_virial);
             let t2 = Instant::now();
             self.kick(0.5 * dt);
@@ -428,7 +427,6 @@ impl<D: Dim> Simulation<D> {
                 self.kick(0.5 * h);
                 self.drift(h)?;
                 self.timings.integration += t0.elapsed();
-                self.refresh_neighbors();
                 self.evaluate_forces(next, want_virial && k + 1 == substeps);
                 let t2 = Instant::now();
                 self.kick(0.5 * h);
@@ -455,17 +453,8 @@ impl<D: Dim> Simulation<D> {
         self.check_finite()
     }
 
-    /// Rebuild the neighbour list if a particle moved more than half the skin.
-    fn refresh_neighbors(&mut self) {
-        let t1 = Instant::now();
-        let rebuild = self.neighbors.needs_rebuild(&self.particles.positions, &self.sim_box);
-        self.timings.neighbors += t1.elapsed();
-        if rebuild {
-            self.rebuild_neighbors(true);
-        }
-    }
-
     fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool) -> Option<Virial> {
+        self.sort_by_cell();
         let t0 = Instant::now();
         let ctx = crate::split::SweepContext {
             model: &self.model,
@@ -476,6 +465,7 @@ impl<D: Dim> Simulation<D> {
         };
         let v = crate::split::sweep(
             &ctx,
+            &self.cells,
             &mut self.particles,
             crate::split::Sweep { h, step, stage },
             want_virial,
@@ -507,6 +497,7 @@ impl<D: Dim> Simulation<D> {
 
     /// `r += h v`, wrapping into the box; fails if a particle moves too far.
     fn drift(&mut self, h: f64) -> Result<(), RunError> {
+        self.cells_current = false;
         let sim_box = &self.sim_box;
         let limit = self.model.min_cutoff;
         let limit2 = limit * limit;

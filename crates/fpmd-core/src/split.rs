@@ -23,101 +23,17 @@
 //! momentum are conserved exactly, and the update is stable for any `γ h`.
 //!
 //! **Order of the sweep.** Pairs are updated one after another, so the result depends
-//! on the order; the order is fixed, and chosen so that it can run in parallel. The box
-//! is cut into cells of edge ≥ the largest cutoff, with an even number (≥ 4) of cells
-//! along each periodic axis, or a single cell. A pair belongs to the 2×…×2 block of
-//! cells whose lowest corner is the per-axis minimum of its two cells. Blocks are
-//! coloured by the parity of their corner (2^D colours): two blocks of one colour
-//! share no cell, so they share no particle, and their updates commute. The sweep runs
-//! colour by colour, blocks of a colour in parallel, pairs within a block in a fixed
-//! order. The parallel sweep is therefore exactly the serial one, for any thread count.
+//! on the order; the order is fixed, and chosen so that it can run in parallel: the
+//! block order of [`crate::cells`], the same one the forces use. Two blocks of one
+//! colour share no particle, so their updates commute, and the parallel sweep is
+//! exactly the serial one, for any thread count.
 
+use crate::cells::{CellList, SharedMut};
 use crate::forces::{Tensor, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::Model;
 use crate::rng::{Rng, Stream};
 use crate::system::{Particles, SimBox};
-use rayon::prelude::*;
-
-/// The block grid of the sweep.
-struct SweepGrid {
-    counts: [usize; 3],
-    origin: [f64; 3],
-    inv_size: [f64; 3],
-    periodic: [bool; 3],
-}
-
-impl SweepGrid {
-    fn new<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, cutoff: f64) -> Self {
-        let mut g = SweepGrid {
-            counts: [1; 3],
-            origin: [0.0; 3],
-            inv_size: [0.0; 3],
-            periodic: [false; 3],
-        };
-        for k in 0..D::D {
-            let (lo, extent) = if sim_box.periodic[k] {
-                (0.0, sim_box.lengths[k])
-            } else {
-                let lo = positions.iter().map(|x| x[k]).fold(f64::INFINITY, f64::min);
-                let hi = positions.iter().map(|x| x[k]).fold(f64::NEG_INFINITY, f64::max);
-                if positions.is_empty() {
-                    (0.0, 1.0)
-                } else {
-                    (lo, (hi - lo).max(cutoff) * (1.0 + 1e-12))
-                }
-            };
-            let cap = (positions.len() as f64).powf(1.0 / D::D as f64).max(1.0);
-            let mut n = (extent / cutoff).floor().clamp(1.0, cap) as usize;
-            if sim_box.periodic[k] {
-                n -= n % 2;
-                if n < 4 {
-                    n = 1;
-                }
-            }
-            g.counts[k] = n.max(1);
-            g.origin[k] = lo;
-            g.inv_size[k] = g.counts[k] as f64 / extent;
-            g.periodic[k] = sim_box.periodic[k] && g.counts[k] > 1;
-        }
-        g
-    }
-
-    fn cell_of<D: Dim>(&self, x: D::Vector) -> [usize; 3] {
-        let mut c = [0; 3];
-        for k in 0..D::D {
-            let v = ((x[k] - self.origin[k]) * self.inv_size[k]).floor();
-            c[k] = (v.max(0.0) as usize).min(self.counts[k] - 1);
-        }
-        c
-    }
-
-    fn index(&self, c: [usize; 3]) -> usize {
-        (c[2] * self.counts[1] + c[1]) * self.counts[0] + c[0]
-    }
-
-    /// The cell `corner + offset`, or None past an open edge.
-    fn shifted(&self, corner: [usize; 3], offset: [usize; 3]) -> Option<usize> {
-        let mut c = corner;
-        for k in 0..3 {
-            if offset[k] == 0 {
-                continue;
-            }
-            if self.counts[k] == 1 {
-                return None;
-            }
-            c[k] += 1;
-            if c[k] == self.counts[k] {
-                if self.periodic[k] {
-                    c[k] = 0;
-                } else {
-                    return None;
-                }
-            }
-        }
-        Some(self.index(c))
-    }
-}
 
 /// What a sweep reads besides the particles.
 pub(crate) struct SweepContext<'a, D: Dim> {
@@ -126,15 +42,6 @@ pub(crate) struct SweepContext<'a, D: Dim> {
     pub inv_mass: &'a [f64],
     pub inv_inertia: &'a [f64],
     pub seed: u64,
-}
-
-/// The new velocities and spins of one block's particles, and its virial parts.
-struct BlockUpdate<D: Dim> {
-    indices: Vec<usize>,
-    velocities: Vec<D::Vector>,
-    spins: Vec<D::Spin>,
-    dissipative: Tensor,
-    random: Tensor,
 }
 
 /// One sweep's noise and step.
@@ -148,194 +55,140 @@ pub(crate) struct Sweep {
 }
 
 /// Apply the exact pair update to every pair within its cutoff, in the fixed order
-/// described in the module docs; return the friction and noise virial
-/// `Σ r_ij ⊗ J_ij / h` if `want_virial`.
+/// of [`CellList::for_each_block`]; return the friction and noise virial
+/// `Σ r_ij ⊗ J_ij / h` if `want_virial`. The particles must be stored in the order the
+/// cell list was built for.
 pub(crate) fn sweep<D: Dim>(
     ctx: &SweepContext<'_, D>,
+    cells: &CellList,
     p: &mut Particles<D>,
     s: Sweep,
     want_virial: bool,
 ) -> Option<Virial> {
+    assert_eq!(cells.len(), p.len(), "cell list out of date");
+    let rng = Rng::new(ctx.seed, Stream::PairNoise);
+    let Particles {
+        positions,
+        velocities,
+        spins,
+        types,
+        tags,
+        ..
+    } = p;
+    let fixed = Fixed {
+        positions,
+        types,
+        tags,
+        image: cells.needs_image(),
+    };
+    let (v, w) = (SharedMut::new(velocities), SharedMut::new(spins));
+    let parts = cells.for_each_block::<D, (Tensor, Tensor), _, _>(
+        || ([[0.0; 3]; 3], [[0.0; 3]; 3]),
+        |(vir_d, vir_r), block| {
+            for cp in block.iter() {
+                for i in cp.a.0..cp.a.1 {
+                    let j0 = if cp.same { i + 1 } else { cp.b.0 };
+                    for j in j0..cp.b.1 {
+                        // SAFETY: a block writes only to its own cells' particles.
+                        unsafe {
+                            pair_update::<D>(
+                                ctx,
+                                &fixed,
+                                (i, j),
+                                cp.shift,
+                                (v, w),
+                                &rng,
+                                &s,
+                                want_virial,
+                                (vir_d, vir_r),
+                            )
+                        };
+                    }
+                }
+            }
+        },
+    );
+    if !want_virial {
+        return None;
+    }
+    let mut total = Virial::default();
+    for (d, r) in parts {
+        for a in 0..3 {
+            for b in 0..3 {
+                total.dissipative[a][b] += d[a][b];
+                total.random[a][b] += r[a][b];
+            }
+        }
+    }
+    Some(total)
+}
+
+/// What the sweep reads and never changes.
+struct Fixed<'a, D: Dim> {
+    positions: &'a [D::Vector],
+    types: &'a [u32],
+    tags: &'a [u32],
+    image: bool,
+}
+
+/// The exact update of one pair (i, j), with j's image at `x_j + shift`.
+///
+/// # Safety
+/// No other thread may touch particles i and j meanwhile.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pair_update<D: Dim>(
+    ctx: &SweepContext<'_, D>,
+    fx: &Fixed<'_, D>,
+    (i, j): (usize, usize),
+    shift: D::Vector,
+    (v, w): (SharedMut<D::Vector>, SharedMut<D::Spin>),
+    rng: &Rng,
+    s: &Sweep,
+    want_virial: bool,
+    (vir_d, vir_r): (&mut Tensor, &mut Tensor),
+) {
     let SweepContext {
         model,
         sim_box,
         inv_mass,
         inv_inertia,
-        seed,
+        ..
     } = *ctx;
-    let n = p.len();
-    let grid = SweepGrid::new(&p.positions, sim_box, model.max_cutoff);
-    let ncells = grid.counts[0] * grid.counts[1] * grid.counts[2];
-    // Bin particles by cell (stable: index order within a cell).
-    let cells: Vec<usize> = p.positions.iter().map(|&x| grid.index(grid.cell_of::<D>(x))).collect();
-    let mut starts = vec![0usize; ncells + 1];
-    for &c in &cells {
-        starts[c + 1] += 1;
-    }
-    for c in 0..ncells {
-        starts[c + 1] += starts[c];
-    }
-    let mut members = vec![0usize; n];
-    let mut fill = starts.clone();
-    for (i, &c) in cells.iter().enumerate() {
-        members[fill[c]] = i;
-        fill[c] += 1;
-    }
-    // Offsets within a block, and the ordered cell pairs (a, b) a block owns: those
-    // whose per-axis minimum is the corner, i.e. not both offsets 1 on any axis.
-    let offsets: Vec<[usize; 3]> = (0..1usize << D::D)
-        .map(|m| {
-            let mut o = [0; 3];
-            for (k, ok) in o.iter_mut().enumerate().take(D::D) {
-                *ok = (m >> k) & 1;
-            }
-            o
-        })
-        .collect();
-    let mut owned: Vec<(usize, usize)> = vec![];
-    for a in 0..offsets.len() {
-        for b in a..offsets.len() {
-            if a & b == 0 {
-                owned.push((a, b));
-            }
-        }
-    }
-    let rng = Rng::new(seed, Stream::PairNoise);
     let kt = model.kt;
-    let mut total = Virial::default();
-    for color in 0..1usize << D::D {
-        let bit = |k: usize| (color >> k) & 1;
-        if (0..D::D).any(|k| grid.counts[k] == 1 && bit(k) == 1) {
-            continue; // a single cell along k: only colour bit 0 exists there
-        }
-        let corners: Vec<[usize; 3]> = (0..ncells)
-            .map(|c| {
-                [
-                    c % grid.counts[0],
-                    (c / grid.counts[0]) % grid.counts[1],
-                    c / (grid.counts[0] * grid.counts[1]),
-                ]
-            })
-            .filter(|c| (0..D::D).all(|k| c[k] & 1 == bit(k)))
-            .collect();
-        let results: Vec<BlockUpdate<D>> = corners
-            .par_iter()
-            .map(|&corner| {
-                let cells_of_block: Vec<Option<usize>> = offsets.iter().map(|&o| grid.shifted(corner, o)).collect();
-                // Local copies of the block's particles: (cell slot) -> range.
-                let mut idx = vec![];
-                let mut ranges = vec![(0usize, 0usize); offsets.len()];
-                for (slot, c) in cells_of_block.iter().enumerate() {
-                    let lo = idx.len();
-                    if let Some(c) = c {
-                        // A cell can appear twice only if counts == 1, which `shifted`
-                        // rules out, so the slots are distinct cells.
-                        idx.extend_from_slice(&members[starts[*c]..starts[c + 1]]);
-                    }
-                    ranges[slot] = (lo, idx.len());
-                }
-                let mut v: Vec<D::Vector> = idx.iter().map(|&i| p.velocities[i]).collect();
-                let mut w: Vec<D::Spin> = idx.iter().map(|&i| p.spins[i]).collect();
-                let mut vir_d = [[0.0; 3]; 3];
-                let mut vir_r = [[0.0; 3]; 3];
-                for &(a, b) in &owned {
-                    if cells_of_block[a].is_none() || cells_of_block[b].is_none() {
-                        continue;
-                    }
-                    let (ra, rb) = (ranges[a], ranges[b]);
-                    for la in ra.0..ra.1 {
-                        let lb0 = if a == b { la + 1 } else { rb.0 };
-                        for lb in lb0..rb.1 {
-                            pair_update::<D>(
-                                model,
-                                sim_box,
-                                p,
-                                (idx[la], idx[lb]),
-                                (la, lb),
-                                &mut v,
-                                &mut w,
-                                inv_mass,
-                                inv_inertia,
-                                &rng,
-                                &s,
-                                kt,
-                                want_virial,
-                                (&mut vir_d, &mut vir_r),
-                            );
-                        }
-                    }
-                }
-                BlockUpdate {
-                    indices: idx,
-                    velocities: v,
-                    spins: w,
-                    dissipative: vir_d,
-                    random: vir_r,
-                }
-            })
-            .collect();
-        for u in results {
-            for (k, &i) in u.indices.iter().enumerate() {
-                p.velocities[i] = u.velocities[k];
-                p.spins[i] = u.spins[k];
-            }
-            for a in 0..3 {
-                for b in 0..3 {
-                    total.dissipative[a][b] += u.dissipative[a][b];
-                    total.random[a][b] += u.random[a][b];
-                }
-            }
-        }
-    }
-    want_virial.then_some(total)
-}
-
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn pair_update<D: Dim>(
-    model: &Model,
-    sim_box: &SimBox<D>,
-    p: &Particles<D>,
-    (gi, gj): (usize, usize),
-    (li, lj): (usize, usize),
-    v: &mut [D::Vector],
-    w: &mut [D::Spin],
-    inv_mass: &[f64],
-    inv_inertia: &[f64],
-    rng: &Rng,
-    s: &Sweep,
-    kt: f64,
-    want_virial: bool,
-    (vir_d, vir_r): (&mut Tensor, &mut Tensor),
-) {
-    // Orient the pair from the smaller tag to the larger: the noise belongs to it.
-    let (gi, gj, li, lj) = if p.tags[gi] < p.tags[gj] {
-        (gi, gj, li, lj)
-    } else {
-        (gj, gi, lj, li)
-    };
-    let (ti, tj) = (p.types[gi] as usize, p.types[gj] as usize);
+    let (ti, tj) = (fx.types[i] as usize, fx.types[j] as usize);
     let pm = model.pair(ti, tj);
     if pm.frictionless {
         return;
     }
-    let rij = sim_box.minimum_image(p.positions[gi] - p.positions[gj]);
+    let mut rij = fx.positions[i] - fx.positions[j] - shift;
+    if fx.image {
+        rij = sim_box.minimum_image(rij);
+    }
     let r2 = rij.dot(rij);
     if r2 >= pm.cutoff * pm.cutoff || r2 == 0.0 {
         return;
     }
+    // Orient the pair from the smaller tag to the larger: the noise belongs to it.
+    let (i, j, ti, tj, rij) = if fx.tags[i] < fx.tags[j] {
+        (i, j, ti, tj, rij)
+    } else {
+        (j, i, tj, ti, -rij)
+    };
     let r = r2.sqrt();
     let e = rij * (1.0 / r);
     let (imi, imj) = (inv_mass[ti], inv_mass[tj]);
     let (iii, iij) = (inv_inertia[ti], inv_inertia[tj]);
     let mob_par = imi + imj;
     let mob_perp = mob_par + 0.25 * r2 * (iii + iij);
-    let u = v[li] - v[lj] + D::cross_vs(rij * 0.5, w[li] + w[lj]);
+    let (vi, vj) = (v.at(i), v.at(j));
+    let (wi, wj) = (w.at(i), w.at(j));
+    let u = *vi - *vj + D::cross_vs(rij * 0.5, *wi + *wj);
     let ue = u.dot(e);
     let upar = e * ue;
     let uperp = u - upar;
     let xi = if kt > 0.0 {
-        rng.pair_normals(s.step, s.stage, 0, p.tags[gi], p.tags[gj])
+        rng.pair_normals(s.step, s.stage, 0, fx.tags[i], fx.tags[j])
     } else {
         [0.0; 4]
     };
@@ -361,12 +214,12 @@ fn pair_update<D: Dim>(
         j_det += uperp * ((decay - 1.0) / mob_perp);
         j_rand += xperp * (amp / mob_perp);
     }
-    let j = j_det + j_rand;
-    v[li] += j * imi;
-    v[lj] -= j * imj;
-    let torque = D::cross_vv(rij, j) * -0.5;
-    w[li] += torque * iii;
-    w[lj] += torque * iij;
+    let jimp = j_det + j_rand;
+    *vi += jimp * imi;
+    *vj -= jimp * imj;
+    let torque = D::cross_vv(rij, jimp) * -0.5;
+    *wi += torque * iii;
+    *wj += torque * iij;
     if want_virial {
         let inv_h = 1.0 / s.h;
         for a in 0..D::D {
@@ -383,6 +236,18 @@ mod tests {
     use super::*;
     use crate::math::{Vect, D2, D3};
     use crate::model::{Conservative, Dissipation, ModelSpec, PairSpec, ParticleType, Weight};
+
+    /// A sweep of particles that the cell sort leaves in place (one cell).
+    fn run_sweep<D: Dim>(
+        ctx: &SweepContext<'_, D>,
+        p: &mut Particles<D>,
+        s: Sweep,
+        want_virial: bool,
+    ) -> Option<Virial> {
+        let (cells, order) = CellList::sorted::<D>(&p.positions, ctx.sim_box, ctx.model.max_cutoff);
+        assert!(order.iter().enumerate().all(|(k, &i)| k == i));
+        sweep(ctx, &cells, p, s, want_virial)
+    }
 
     fn ctx<'a, D: Dim>(
         model: &'a Model,
@@ -472,7 +337,7 @@ mod tests {
                 p.spins[0][c] = z[c] * (kt * inv_i[0]).sqrt();
                 p.spins[1][c] = draw.particle_normals(k as u64, 3, 0, 0)[c] * (kt * inv_i[1]).sqrt();
             }
-            sweep(
+            run_sweep(
                 &ctx(&model, &b, &inv_m, &inv_i, 5),
                 &mut p,
                 Sweep {
@@ -509,7 +374,7 @@ mod tests {
         assert!((cross / m).abs() < 4.0 / m.sqrt(), "correlation {}", cross / m);
         // The pair interacts: the last update changed the velocities it was given.
         let mut again = p.clone();
-        sweep(
+        run_sweep(
             &ctx(&model, &b, &inv_m, &inv_i, 5),
             &mut again,
             Sweep {
@@ -545,7 +410,7 @@ mod tests {
         p.spins[1] = Vect([-0.4, 0.1, 0.3]);
         let (inv_m, inv_i) = ([1.0, 1.0 / 3.0], [10.0, 2.0]);
         let mom0 = p.velocities[0] * 1.0 + p.velocities[1] * 3.0;
-        sweep(
+        run_sweep(
             &ctx(&model, &b, &inv_m, &inv_i, 1),
             &mut p,
             Sweep {

@@ -88,7 +88,7 @@ fn check_momentum<D: Dim>(lengths: D::Vector, density: f64, form: NoiseForm) {
     let b = SimBox::<D>::new(lengths, [true; 3]);
     let n = (b.volume() * density).round() as usize;
     let p = random_particles(&model, &b, &[n], 17);
-    let mut sim = Simulation::new(model, b, p, settings(0.01, 0.65, form, 17, 0.3));
+    let mut sim = Simulation::new(model, b, p, settings(0.01, 0.65, form, 17));
     let scale = (n as f64 * kt).sqrt();
     let p0 = sim.thermo().momentum;
     assert!(diff3(p0, [0.0; 3]) < 1e-13 * scale, "initial momentum {p0:?}");
@@ -154,7 +154,7 @@ fn check_angular_momentum<D: Dim>(per_side: usize, form: NoiseForm) {
     let p = lattice::<D>(per_side, 0.55, [2.0, -3.0, 1.5], kt, inertia, 3);
     let n = p.len();
     let b = SimBox::<D>::new(D::vector_from_xyz([4.0; 3]), [false; 3]);
-    let mut sim = Simulation::new(model, b, p, settings(0.01, 0.5, form, 29, 0.3));
+    let mut sim = Simulation::new(model, b, p, settings(0.01, 0.5, form, 29));
     let j0 = sim.thermo().angular_momentum;
     let s0 = spin_momentum(&sim.particles, inertia);
     let scale = angular_momentum_scale(&sim.particles, inertia);
@@ -231,7 +231,7 @@ fn rigid_forces<D: Dim>(omega: D::Spin, v0: D::Vector, spinning: bool) -> (f64, 
         p.spins[i] = if spinning { omega } else { D::Spin::zero() };
     }
     let b = SimBox::<D>::new(D::vector_from_xyz([3.0; 3]), [false; 3]);
-    let sim = Simulation::new(model, b, p, settings(0.01, 0.5, NoiseForm::Projected, 1, 0.3));
+    let sim = Simulation::new(model, b, p, settings(0.01, 0.5, NoiseForm::Projected, 1));
     let fmax = sim.forces().iter().map(|f| f.dot(*f).sqrt()).fold(0.0, f64::max);
     let tmax = sim.torques().iter().map(|t| t.dot(*t).sqrt()).fold(0.0, f64::max);
     (fmax, tmax)
@@ -282,12 +282,9 @@ fn run_with_threads<D: Dim>(
         let b = SimBox::<D>::new(lengths, [true; 3]);
         let n = (b.volume() * density).round() as usize;
         let p = random_particles(&model, &b, &[n], 41);
-        let mut sim = Simulation::new(model, b, p, settings(0.01, 0.65, NoiseForm::Matrix, 41, 0.2));
+        let mut sim = Simulation::new(model, b, p, settings(0.01, 0.65, NoiseForm::Matrix, 41));
         sim.run(steps).unwrap();
-        assert!(
-            sim.neighbor_builds() > 2,
-            "the neighbour list was rebuilt during the run"
-        );
+        assert!(sim.cell_sorts() > 2, "the particles were re-sorted during the run");
         fingerprint(&sim)
     })
 }
@@ -319,7 +316,7 @@ fn check_resume<D: Dim>(lengths: D::Vector, density: f64, lambda: f64, form: Noi
     let b = SimBox::<D>::new(lengths, [true; 3]);
     let n = (b.volume() * density).round() as usize;
     let p = random_particles(&model, &b, &[n], 53);
-    let set = settings(0.01, lambda, form, 53, 0.2);
+    let set = settings(0.01, lambda, form, 53);
     let mut straight = Simulation::new(model.clone(), b.clone(), p.clone(), set);
     straight.run(2 * n_steps).unwrap();
 
@@ -329,12 +326,7 @@ fn check_resume<D: Dim>(lengths: D::Vector, density: f64, lambda: f64, form: Noi
     drop(first);
     let mut resumed = Simulation::from_snapshot(model, b, snap, set);
     assert_eq!(resumed.step, n_steps);
-    let builds = resumed.neighbor_builds();
     resumed.run(n_steps).unwrap();
-    assert!(
-        resumed.neighbor_builds() > builds,
-        "no neighbour rebuild after the resume"
-    );
     let what = format!("D={} λ={lambda} {form:?}", D::D);
     assert_same_state(&straight.particles, &resumed.particles, &what);
     assert!(
@@ -351,36 +343,36 @@ fn snapshot_and_resume_is_bit_identical() {
     }
 }
 
-/// The neighbour list is bookkeeping: with a different skin the list is rebuilt (and
-/// the particles re-sorted) at different steps, but the trajectory, keyed by tags,
-/// must be the same up to round-off in the order of the force sums. With λ ≠ 0.5
-/// this catches predicted velocities left in the storage order of before a re-sort.
-fn check_skin_independence<D: Dim>(lengths: D::Vector, density: f64, lambda: f64) {
+/// The storage order is bookkeeping: the same particles stored in another order are
+/// sorted by cell into another order within each cell, so the force sums run in
+/// another order, but the trajectory, keyed by tags, must be the same up to
+/// round-off. With λ ≠ 0.5 this catches predicted velocities left in the storage
+/// order of before a re-sort.
+fn check_order_independence<D: Dim>(lengths: D::Vector, density: f64, lambda: f64) {
     let model = fpm_model(D::D, 1.0, density, 25.0, 4.5, Some(0.1));
     let b = SimBox::<D>::new(lengths, [true; 3]);
     let n = (b.volume() * density).round() as usize;
     let p = random_particles(&model, &b, &[n], 61);
-    let run = |skin: f64| {
+    let run = |p: Particles<D>| {
         let mut sim = Simulation::new(
             model.clone(),
             b.clone(),
-            p.clone(),
-            settings(0.01, lambda, NoiseForm::Projected, 61, skin),
+            p,
+            settings(0.01, lambda, NoiseForm::Projected, 61),
         );
         sim.run(40).unwrap();
         sim
     };
-    let (a, c) = (run(0.1), run(0.5));
-    assert!(
-        a.neighbor_builds() > c.neighbor_builds() + 10,
-        "the two runs must rebuild at different steps: {} vs {} builds",
-        a.neighbor_builds(),
-        c.neighbor_builds()
-    );
+    let mut reversed = p.clone();
+    let order: Vec<usize> = (0..n).rev().collect();
+    reversed.permute(&order);
+    let (a, c) = (run(p), run(reversed));
     let (ia, ic) = (a.particles.index_by_tag(), c.particles.index_by_tag());
     let mut worst: f64 = 0.0;
+    let mut same_order = true;
     for t in 0..n {
         let (i, j) = (ia[t], ic[t]);
+        same_order &= i == j;
         let dv = a.particles.velocities[i] - c.particles.velocities[j];
         let dw = a.particles.spins[i] - c.particles.spins[j];
         let dx = b.minimum_image(a.particles.positions[i] - c.particles.positions[j]);
@@ -390,17 +382,18 @@ fn check_skin_independence<D: Dim>(lengths: D::Vector, density: f64, lambda: f64
             .max(dw.dot(dw).sqrt() / 3.2)
             .max(dx.dot(dx).sqrt());
     }
+    assert!(!same_order, "the two runs must store the particles differently");
     assert!(
         worst < 1e-10,
-        "D={} λ={lambda}: the skin changed the trajectory by {worst:e}",
+        "D={} λ={lambda}: the storage order changed the trajectory by {worst:e}",
         D::D
     );
 }
 
 #[test]
-fn trajectories_do_not_depend_on_the_neighbour_list_skin() {
+fn trajectories_do_not_depend_on_the_storage_order() {
     for lambda in [0.5, 0.65] {
-        check_skin_independence::<D3>(Vect([5.0, 5.0, 5.0]), 3.0, lambda);
-        check_skin_independence::<D2>(Vect([10.0, 10.0]), 4.0, lambda);
+        check_order_independence::<D3>(Vect([5.0, 5.0, 5.0]), 3.0, lambda);
+        check_order_independence::<D2>(Vect([10.0, 10.0]), 4.0, lambda);
     }
 }

@@ -112,7 +112,7 @@ fn simulation_force_loop_reproduces_the_hand_calculation() {
         Model::new(&spec3).unwrap(),
         b,
         p,
-        settings(0.01, 0.5, NoiseForm::Projected, 1, 0.3),
+        settings(0.01, 0.5, NoiseForm::Projected, 1),
     );
     let idx = sim.particles.index_by_tag();
     let (f0, f1) = (sim.forces()[idx[0]], sim.forces()[idx[1]]);
@@ -131,7 +131,7 @@ fn simulation_force_loop_reproduces_the_hand_calculation() {
         Model::new(&spec2).unwrap(),
         b,
         p,
-        settings(0.01, 0.5, NoiseForm::Projected, 1, 0.3),
+        settings(0.01, 0.5, NoiseForm::Projected, 1),
     );
     let idx = sim.particles.index_by_tag();
     assert_vec_close(sim.forces()[idx[0]], F_2D, 1e-13, "F on 0 (2D)");

@@ -44,7 +44,6 @@ fn settings(dt: f64, order: SplitOrder) -> Settings {
         integrator: Integrator::PairSplit { order, substeps: 1 },
         noise_form: NoiseForm::Projected,
         seed: 17,
-        skin: 0.3,
     }
 }
 

@@ -347,7 +347,7 @@ fn equilibrium<D: Dim>(
     let b = SimBox::<D>::new(lengths, [true; 3]);
     let n = (b.volume() * density).round() as usize;
     let p = random_particles(&model, &b, &[n], seed);
-    let mut sim = Simulation::new(model, b, p, settings(timestep, lambda, form, seed, 0.3));
+    let mut sim = Simulation::new(model, b, p, settings(timestep, lambda, form, seed));
     let start = std::time::Instant::now();
     sim.run((2.0 / timestep).round() as u64).unwrap();
     let every = (0.02 / timestep).round() as u64;

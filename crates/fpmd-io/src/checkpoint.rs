@@ -6,9 +6,12 @@
 //! "FPMDCKPT"  format u32  payload_len u64  fnv1a64(payload) u64  payload
 //! payload = program version, configuration TOML, dimension u32, step u64,
 //!           thermo.csv length u64, trajectory length u64, N u64,
-//!           positions, velocities, spins, types, tags, images, forces, torques,
-//!           neighbour-list reference positions
+//!           positions, velocities, spins, types, tags, images, forces, torques
 //! ```
+//!
+//! Format 1 (fpmd 0.1, which kept a Verlet list) also stored the list's reference
+//! positions after the torques; they are read and dropped, since forces are now
+//! computed from a cell list rebuilt every step.
 //!
 //! A checkpoint is written to a temporary file in the same folder, flushed and synced,
 //! then renamed over the old one, so a crash at any moment leaves either the old or
@@ -23,7 +26,9 @@ use std::io::Write;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"FPMDCKPT";
-const FORMAT: u32 = 1;
+const FORMAT: u32 = 2;
+/// The oldest format this fpmd still reads.
+const OLDEST_FORMAT: u32 = 1;
 
 /// Byte lengths of the output files at the time of the checkpoint: on resume, the
 /// files are cut back to these lengths so that they match an uninterrupted run.
@@ -48,6 +53,7 @@ pub struct Checkpoint {
     pub step: u64,
     /// Output file lengths.
     pub offsets: OutputOffsets,
+    format: u32,
     state: Vec<u8>,
 }
 
@@ -156,7 +162,6 @@ pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets)
     }
     w.vectors(sim.forces());
     w.vectors(sim.torques());
-    w.vectors(sim.reference_positions());
     let mut out = w.0;
     let header = header(&out[28..]);
     out[..28].copy_from_slice(&header);
@@ -214,9 +219,9 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
         return Err("this is not an fpmd checkpoint (wrong magic bytes)".into());
     }
     let format = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-    if format != FORMAT {
+    if !(OLDEST_FORMAT..=FORMAT).contains(&format) {
         return Err(format!(
-            "checkpoint format {format} is not the format {FORMAT} this fpmd reads"
+            "checkpoint format {format} is not one of the formats {OLDEST_FORMAT} to {FORMAT} this fpmd reads"
         ));
     }
     let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
@@ -252,6 +257,7 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
         dimension,
         step,
         offsets,
+        format,
         state: payload[r.at..].to_vec(),
     })
 }
@@ -273,7 +279,8 @@ impl Checkpoint {
             at: 0,
         };
         let n = r.u64()? as usize;
-        let per = (4 * D::D + 2 * D::SPIN_DOF) * 8 + 20;
+        let position_like = if self.format == 1 { 4 } else { 3 };
+        let per = (position_like * D::D + 2 * D::SPIN_DOF) * 8 + 20;
         if n.saturating_mul(per) > self.state.len() {
             return Err("the checkpoint's particle count does not match its size (corrupted)".into());
         }
@@ -288,7 +295,9 @@ impl Checkpoint {
             .collect::<Result<_, String>>()?;
         let forces = r.vectors(n)?;
         let torques = r.vectors(n)?;
-        let reference_positions = r.vectors(n)?;
+        if self.format == 1 {
+            let _reference_positions: Vec<D::Vector> = r.vectors(n)?;
+        }
         if r.at != self.state.len() {
             return Err("the checkpoint has bytes left after its state (corrupted)".into());
         }
@@ -303,7 +312,6 @@ impl Checkpoint {
             particles: p,
             forces,
             torques,
-            reference_positions,
         })
     }
 }
@@ -315,6 +323,11 @@ mod tests {
 
     /// A hand-built 2D checkpoint of one particle, in the order of `encode`.
     fn sample() -> Vec<u8> {
+        seal(&sample_payload(FORMAT))
+    }
+
+    /// The payload of `sample` in a given format (1 also stores reference positions).
+    fn sample_payload(format: u32) -> Vec<u8> {
         let mut w2 = Writer(vec![]);
         w2.str("0.1.0");
         w2.str("version = 1");
@@ -333,8 +346,20 @@ mod tests {
         }
         w2.vectors(&[fpmd_core::math::Vect([0.0, 0.0])]); // forces
         w2.vectors(&[fpmd_core::math::Vect([0.0])]); // torques
-        w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]); // reference
-        seal(&w2.0)
+        if format == 1 {
+            w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]); // reference positions
+        }
+        w2.0
+    }
+
+    #[test]
+    fn a_format_1_checkpoint_still_decodes() {
+        let mut old = seal(&sample_payload(1));
+        old[8..12].copy_from_slice(&1u32.to_le_bytes());
+        let snap = decode(&old).unwrap().snapshot::<D2>().unwrap();
+        assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
+        // The same payload read as format 2 has bytes left over.
+        assert!(decode(&seal(&sample_payload(1))).unwrap().snapshot::<D2>().is_err());
     }
 
     #[test]

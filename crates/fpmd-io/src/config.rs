@@ -461,7 +461,8 @@ pub struct IntegratorConfig {
     /// "projected" (default) or "matrix".
     #[serde(default)]
     pub noise: Option<String>,
-    /// Neighbour-list skin (default 0.3 × the largest cutoff).
+    /// Accepted for fpmd 0.1 files and ignored, with a warning (there is no Verlet
+    /// list since 0.2).
     #[serde(default)]
     pub skin: Option<f64>,
     /// pair-split only: "symmetric" (default), "before" or "middle".
@@ -509,6 +510,8 @@ pub struct Resolved {
     pub counts: Vec<usize>,
     /// Numerical settings.
     pub settings: Settings,
+    /// Things the user should know that do not stop the run.
+    pub warnings: Vec<String>,
 }
 
 impl Config {
@@ -644,7 +647,14 @@ impl Config {
                 ))
             })
         };
-        let skin_given = self.integrator.skin;
+        let mut warnings = vec![];
+        if self.integrator.skin.is_some() {
+            warnings.push(
+                "integrator.skin has no effect since fpmd 0.2 (forces come from a cell list rebuilt at every \
+                 evaluation, with no Verlet list); the key can be removed"
+                    .to_string(),
+            );
+        }
         let mut pairs = vec![];
         let mut max_cutoff: f64 = 0.0;
         let mut longest = String::new();
@@ -669,18 +679,6 @@ impl Config {
                 dissipation: dissipation(&p.dissipation, &key)?,
             });
         }
-        let (skin, skin_key) = match skin_given {
-            Some(x) => {
-                if !(x >= 0.0 && x.is_finite()) {
-                    return err(format!("integrator.skin = {x}: must be a finite number ≥ 0"));
-                }
-                (x, "integrator.skin")
-            }
-            None => (
-                0.3 * max_cutoff,
-                "the default integrator.skin, 0.3 × the longest cutoff",
-            ),
-        };
         for (k, (&wraps, &length)) in periodic.iter().zip(&s.box_lengths).enumerate() {
             if wraps {
                 let half = 0.5 * length;
@@ -690,14 +688,6 @@ impl Config {
                          (system.box[{k}] / 2 = {half}): make the box at least {} long",
                         axis(k),
                         2.0 * max_cutoff
-                    ));
-                }
-                if max_cutoff + skin > half {
-                    return err(format!(
-                        "{longest} = {max_cutoff} plus the neighbour skin {skin} ({skin_key}) is longer than half \
-                         the periodic box along {} (system.box[{k}] / 2 = {half}): enlarge the box or set a \
-                         smaller integrator.skin",
-                        axis(k)
                     ));
                 }
             }
@@ -795,8 +785,8 @@ impl Config {
                 integrator,
                 noise_form,
                 seed: s.seed,
-                skin,
             },
+            warnings,
         })
     }
 }

@@ -65,13 +65,12 @@ pub fn fpm_model(dimension: usize, kt: f64, density: f64, a: f64, gamma: f64, in
 }
 
 /// Settings with the projected or matrix noise and the GW velocity Verlet.
-pub fn settings(timestep: f64, lambda: f64, noise_form: NoiseForm, seed: u64, skin: f64) -> Settings {
+pub fn settings(timestep: f64, lambda: f64, noise_form: NoiseForm, seed: u64) -> Settings {
     Settings {
         timestep,
         integrator: Integrator::DpdVelocityVerlet { lambda },
         noise_form,
         seed,
-        skin,
     }
 }
 

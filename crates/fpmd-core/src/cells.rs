@@ -1,0 +1,447 @@
+//! The cell list and the fixed, parallel order in which pairs are visited.
+//!
+//! Every evaluation of the pair interactions (forces and torques, and the pairwise
+//! friction sweep of [`crate::split`]) visits each pair within the cutoff exactly once,
+//! applies it to both particles (Newton's third law pair by pair), and does so in an
+//! order that does not depend on the number of threads:
+//!
+//! - The box is cut into cells of edge ≥ the largest cutoff, with an even number
+//!   (≥ 4) of cells along each periodic axis, or a single cell there (small boxes).
+//!   Particles are stored sorted by cell (a stable counting sort, redone whenever the
+//!   positions have changed), so a cell is a contiguous range of the arrays.
+//! - A pair belongs to the 2×…×2 *block* of cells whose lowest corner is the per-axis
+//!   minimum of its two cells (periodically). A block owns the cell pairs `(a, b)` of
+//!   its 2^D slots with `a & b == 0` (no axis on which both are at offset 1): the cell
+//!   itself and half of its neighbours, 14 cell pairs in 3D and 5 in 2D.
+//! - Blocks are coloured by the parity of their corner (2^D colours). Two blocks of one
+//!   colour share no cell, so they share no particle and write to disjoint parts of
+//!   the arrays. The colours run one after another; the blocks of a colour run in
+//!   parallel; inside a block the pairs run in a fixed order.
+//!
+//! Each particle therefore receives its pair terms in the same order for any thread
+//! count, and the sums are bit-identical. Blocks are handed out in fixed groups, and
+//! per-group sums (the virial) are added in group order.
+//!
+//! With fixed periodic shifts per cell pair no pair needs the minimum image, except
+//! along periodic axes that have a single cell (boxes shorter than 4 cutoffs there).
+
+use crate::math::{Dim, VectorOps};
+use crate::system::SimBox;
+use rayon::prelude::*;
+
+/// Blocks per unit of parallel work: fixed, so that per-group sums do not depend on
+/// the thread count.
+pub const BLOCK_GROUP: usize = 8;
+
+/// Particles per chunk of parallel work in per-particle loops: fixed for the same
+/// reason.
+pub const CHUNK: usize = 512;
+
+/// The cell grid: cells of edge ≥ the largest cutoff.
+#[derive(Clone, Debug, PartialEq)]
+struct Grid {
+    counts: [usize; 3],
+    origin: [f64; 3],
+    inv_size: [f64; 3],
+    /// Periodic with more than one cell: neighbours across the edge wrap.
+    wraps: [bool; 3],
+    lengths: [f64; 3],
+}
+
+impl Grid {
+    fn new<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, cutoff: f64) -> Self {
+        let mut g = Grid {
+            counts: [1; 3],
+            origin: [0.0; 3],
+            inv_size: [0.0; 3],
+            wraps: [false; 3],
+            lengths: [0.0; 3],
+        };
+        // At most about N cells in all (open boxes that spread out).
+        let cap = (positions.len() as f64).powf(1.0 / D::D as f64).max(1.0);
+        for k in 0..D::D {
+            let (lo, extent) = if sim_box.periodic[k] {
+                (0.0, sim_box.lengths[k])
+            } else if positions.is_empty() {
+                (0.0, 1.0)
+            } else {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for x in positions {
+                    lo = lo.min(x[k]);
+                    hi = hi.max(x[k]);
+                }
+                (lo, (hi - lo).max(cutoff) * (1.0 + 1e-12))
+            };
+            let mut n = (extent / cutoff).floor().clamp(1.0, cap) as usize;
+            if sim_box.periodic[k] {
+                n -= n % 2;
+                if n < 4 {
+                    n = 1;
+                }
+            }
+            g.counts[k] = n.max(1);
+            g.origin[k] = lo;
+            g.inv_size[k] = g.counts[k] as f64 / extent;
+            g.wraps[k] = sim_box.periodic[k] && g.counts[k] > 1;
+            g.lengths[k] = sim_box.lengths[k];
+        }
+        g
+    }
+
+    fn total(&self) -> usize {
+        self.counts[0] * self.counts[1] * self.counts[2]
+    }
+
+    #[inline(always)]
+    fn cell_of<D: Dim>(&self, x: D::Vector) -> usize {
+        let mut c = [0usize; 3];
+        for k in 0..D::D {
+            // Truncation is the floor here: the argument is clamped at 0 first.
+            let v = ((x[k] - self.origin[k]) * self.inv_size[k]).max(0.0) as usize;
+            c[k] = v.min(self.counts[k] - 1);
+        }
+        self.index(c)
+    }
+
+    #[inline(always)]
+    fn index(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.counts[1] + c[1]) * self.counts[0] + c[0]
+    }
+}
+
+/// Particles binned by cell, for a storage order sorted by cell.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellList {
+    grid: Grid,
+    /// Cell c holds the particles `starts[c]..starts[c + 1]` of the storage order.
+    starts: Vec<usize>,
+    /// Some periodic axis has a single cell: pairs need the minimum image.
+    needs_image: bool,
+}
+
+/// One cell pair of a block: particles `a` against `b` (all pairs i < j when `same`).
+/// The separation of i in `a` and j in `b` is `x_i - x_j - shift`.
+#[derive(Clone, Copy, Debug)]
+pub struct CellPair<D: Dim> {
+    /// The first cell's particle range.
+    pub a: (usize, usize),
+    /// The second cell's particle range.
+    pub b: (usize, usize),
+    /// Whether a and b are one cell.
+    pub same: bool,
+    /// The periodic shift of b's image relative to a's.
+    pub shift: D::Vector,
+}
+
+/// The cell pairs a block owns (at most 14, in 3D).
+pub struct BlockPairs<D: Dim> {
+    pairs: [Option<CellPair<D>>; 14],
+    len: usize,
+}
+
+impl<D: Dim> BlockPairs<D> {
+    /// The cell pairs, in their fixed order.
+    pub fn iter(&self) -> impl Iterator<Item = &CellPair<D>> {
+        self.pairs[..self.len].iter().flatten()
+    }
+}
+
+impl CellList {
+    /// Bin `positions` into cells of edge ≥ `cutoff`; return the list for the sorted
+    /// order and that order (new index k holds old index `order[k]`; stable).
+    pub fn sorted<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, cutoff: f64) -> (CellList, Vec<usize>) {
+        let grid = Grid::new(positions, sim_box, cutoff);
+        let cell_of: Vec<u32> = positions
+            .par_iter()
+            .with_min_len(CHUNK)
+            .map(|&x| grid.cell_of::<D>(x) as u32)
+            .collect();
+        let total = grid.total();
+        let mut starts = vec![0usize; total + 1];
+        for &c in &cell_of {
+            starts[c as usize + 1] += 1;
+        }
+        for c in 0..total {
+            starts[c + 1] += starts[c];
+        }
+        let mut fill = starts[..total].to_vec();
+        let mut order = vec![0usize; positions.len()];
+        for (i, &c) in cell_of.iter().enumerate() {
+            order[fill[c as usize]] = i;
+            fill[c as usize] += 1;
+        }
+        let needs_image = (0..D::D).any(|k| sim_box.periodic[k] && grid.counts[k] == 1);
+        (
+            CellList {
+                grid,
+                starts,
+                needs_image,
+            },
+            order,
+        )
+    }
+
+    /// Whether pair separations need the minimum image (a periodic axis with one cell).
+    #[inline(always)]
+    pub fn needs_image(&self) -> bool {
+        self.needs_image
+    }
+
+    /// The number of particles the list was built for.
+    pub fn len(&self) -> usize {
+        *self.starts.last().unwrap_or(&0)
+    }
+
+    /// Whether the list holds no particles.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The block corners of each colour, in order: `(colour, corners)`.
+    fn colours<D: Dim>(&self) -> Vec<Vec<[usize; 3]>> {
+        let g = &self.grid;
+        let mut out = vec![];
+        for colour in 0..1usize << D::D {
+            let bit = |k: usize| (colour >> k) & 1;
+            if (0..D::D).any(|k| g.counts[k] == 1 && bit(k) == 1) {
+                continue; // a single cell along k: only colour bit 0 exists there
+            }
+            let mut corners = vec![];
+            for z in (bit(2)..g.counts[2]).step_by(2) {
+                for y in (bit(1)..g.counts[1]).step_by(2) {
+                    for x in (bit(0)..g.counts[0]).step_by(2) {
+                        corners.push([x, y, z]);
+                    }
+                }
+            }
+            out.push(corners);
+        }
+        out
+    }
+
+    /// The cell pairs owned by the block at `corner`, in a fixed order.
+    fn block<D: Dim>(&self, corner: [usize; 3]) -> BlockPairs<D> {
+        let g = &self.grid;
+        let slots = 1usize << D::D;
+        // Each slot's cell (None past an open edge) and the periodic shift of its image.
+        let mut cell = [None; 8];
+        let mut shift = [D::Vector::zero(); 8];
+        for (s, slot_cell) in cell.iter_mut().enumerate().take(slots) {
+            let mut c = corner;
+            let mut ok = true;
+            for k in 0..D::D {
+                if (s >> k) & 1 == 0 {
+                    continue;
+                }
+                if g.counts[k] == 1 {
+                    ok = false;
+                    break;
+                }
+                c[k] += 1;
+                if c[k] == g.counts[k] {
+                    if g.wraps[k] {
+                        c[k] = 0;
+                        shift[s][k] = g.lengths[k];
+                    } else {
+                        ok = false;
+                        break;
+                    }
+                }
+            }
+            if ok {
+                *slot_cell = Some(g.index(c));
+            }
+        }
+        let mut out = BlockPairs {
+            pairs: [None; 14],
+            len: 0,
+        };
+        for a in 0..slots {
+            for b in a..slots {
+                if a & b != 0 {
+                    continue;
+                }
+                if let (Some(ca), Some(cb)) = (cell[a], cell[b]) {
+                    let ra = (self.starts[ca], self.starts[ca + 1]);
+                    let rb = (self.starts[cb], self.starts[cb + 1]);
+                    if ra.0 < ra.1 && rb.0 < rb.1 {
+                        out.pairs[out.len] = Some(CellPair {
+                            a: ra,
+                            b: rb,
+                            same: a == b,
+                            shift: shift[b] - shift[a],
+                        });
+                        out.len += 1;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Run `visit` on every block, colour by colour, the blocks of a colour in parallel
+    /// in fixed groups of [`BLOCK_GROUP`]; `visit` folds a group's blocks into an
+    /// accumulator started by `init`, and the accumulators come back in the fixed
+    /// order (colour, group).
+    ///
+    /// `visit` may write to the particles of the block's cells and to nothing else:
+    /// blocks of one colour share no cell, so such writes never overlap while they run
+    /// in parallel (see the module docs). This is what makes writes through
+    /// [`SharedMut`] sound.
+    pub fn for_each_block<D, A, I, F>(&self, init: I, visit: F) -> Vec<A>
+    where
+        D: Dim,
+        A: Send,
+        I: Fn() -> A + Sync,
+        F: Fn(&mut A, &BlockPairs<D>) + Sync,
+    {
+        let mut out = vec![];
+        for corners in self.colours::<D>() {
+            let parts: Vec<A> = corners
+                .par_chunks(BLOCK_GROUP)
+                .map(|group| {
+                    let mut acc = init();
+                    for &corner in group {
+                        visit(&mut acc, &self.block::<D>(corner));
+                    }
+                    acc
+                })
+                .collect();
+            out.extend(parts);
+        }
+        out
+    }
+}
+
+/// A raw view of a per-particle array that blocks write to in parallel.
+///
+/// Sound only under the rule of [`CellList::for_each_block`]: while blocks of one
+/// colour run, each index is touched by at most one block.
+#[derive(Clone, Copy)]
+pub struct SharedMut<T> {
+    ptr: *mut T,
+    len: usize,
+}
+
+unsafe impl<T: Send> Send for SharedMut<T> {}
+unsafe impl<T: Send> Sync for SharedMut<T> {}
+
+impl<T> SharedMut<T> {
+    /// A view of `v`; `v` must outlive every use.
+    pub fn new(v: &mut [T]) -> Self {
+        SharedMut {
+            ptr: v.as_mut_ptr(),
+            len: v.len(),
+        }
+    }
+
+    /// The element at `i`.
+    ///
+    /// # Safety
+    /// No other reference to element `i` may be live (the block rule above).
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub unsafe fn at(&self, i: usize) -> &mut T {
+        debug_assert!(i < self.len);
+        &mut *self.ptr.add(i)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Vect, D2, D3};
+    use crate::rng::{Rng, Stream};
+    use std::sync::Mutex;
+
+    /// Every pair within the cutoff is visited exactly once, with the right
+    /// separation, and no block of a colour shares a particle with another.
+    fn check<D: Dim>(b: SimBox<D>, n: usize, cutoff: f64) {
+        let rng = Rng::new(5, Stream::InitialPositions);
+        let mut pos: Vec<D::Vector> = (0..n as u32)
+            .map(|t| {
+                let u = rng.particle_uniforms(0, 0, 0, t);
+                let mut x = D::Vector::zero();
+                for k in 0..D::D {
+                    x[k] = u[k] * b.lengths[k];
+                }
+                x
+            })
+            .collect();
+        let (cells, order) = CellList::sorted::<D>(&pos, &b, cutoff);
+        pos = order.iter().map(|&k| pos[k]).collect();
+        let mut want = vec![];
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = b.minimum_image(pos[i] - pos[j]);
+                if d.dot(d) < cutoff * cutoff {
+                    want.push((i, j));
+                }
+            }
+        }
+        let seen = Mutex::new(vec![]);
+        let owner = Mutex::new(vec![usize::MAX; n]);
+        let colours = cells.colours::<D>();
+        let colour_of: std::collections::HashMap<[usize; 3], usize> = colours
+            .iter()
+            .enumerate()
+            .flat_map(|(c, v)| v.iter().map(move |&k| (k, c)))
+            .collect();
+        for (colour, corners) in colours.iter().enumerate() {
+            for (bi, &corner) in corners.iter().enumerate() {
+                assert_eq!(colour_of[&corner], colour);
+                let blk = cells.block::<D>(corner);
+                for cp in blk.iter() {
+                    for i in cp.a.0..cp.a.1 {
+                        for j in if cp.same { i + 1 } else { cp.b.0 }..cp.b.1 {
+                            for k in [i, j] {
+                                let mut o = owner.lock().unwrap();
+                                // Within a colour, each particle belongs to one block.
+                                assert!(o[k] == usize::MAX || o[k] == colour * 1_000_000 + bi);
+                                o[k] = colour * 1_000_000 + bi;
+                            }
+                            let mut d = pos[i] - pos[j] - cp.shift;
+                            if cells.needs_image() {
+                                d = b.minimum_image(d);
+                            }
+                            if d.dot(d) < cutoff * cutoff {
+                                assert_eq!(d, b.minimum_image(pos[i] - pos[j]));
+                                seen.lock().unwrap().push((i.min(j), i.max(j)));
+                            }
+                        }
+                    }
+                }
+            }
+            owner.lock().unwrap().iter_mut().for_each(|o| *o = usize::MAX);
+        }
+        let mut seen = seen.into_inner().unwrap();
+        seen.sort();
+        assert_eq!(seen, want);
+    }
+
+    #[test]
+    fn every_pair_once_in_periodic_open_and_small_boxes() {
+        check::<D3>(SimBox::new(Vect([5.0, 4.0, 6.0]), [true; 3]), 400, 1.0);
+        check::<D3>(SimBox::new(Vect([2.7, 2.7, 2.7]), [true; 3]), 100, 1.0);
+        check::<D3>(SimBox::new(Vect([5.0, 2.5, 4.0]), [true; 3]), 200, 1.0);
+        check::<D3>(SimBox::new(Vect([5.0, 5.0, 5.0]), [false, true, false]), 300, 1.0);
+        check::<D2>(SimBox::new(Vect([7.0, 5.0]), [true; 3]), 300, 1.0);
+        check::<D2>(SimBox::new(Vect([8.0, 5.0]), [false; 3]), 300, 1.0);
+    }
+
+    #[test]
+    fn sorting_is_stable_and_idempotent() {
+        let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]);
+        let rng = Rng::new(9, Stream::InitialPositions);
+        let pos: Vec<Vect<3>> = (0..500u32)
+            .map(|t| {
+                let u = rng.particle_uniforms(0, 0, 0, t);
+                Vect([6.0 * u[0], 6.0 * u[1], 6.0 * u[2]])
+            })
+            .collect();
+        let (_, order) = CellList::sorted::<D3>(&pos, &b, 1.0);
+        let sorted: Vec<Vect<3>> = order.iter().map(|&k| pos[k]).collect();
+        let (_, again) = CellList::sorted::<D3>(&sorted, &b, 1.0);
+        assert_eq!(again, (0..500).collect::<Vec<_>>());
+    }
+}
