@@ -119,30 +119,34 @@ pub struct CellList {
     needs_image: bool,
 }
 
-/// One cell pair of a block: particles `a` against `b` (all pairs i < j when `same`).
-/// The separation of i in `a` and j in `b` is `x_i - x_j - shift`.
+/// A partner cell of one cell in a block: the particles `range` (only those after i
+/// when `same`, the cell itself). The separation of i and a partner j is
+/// `x_i - x_j - shift`.
 #[derive(Clone, Copy, Debug)]
-pub struct CellPair<D: Dim> {
-    /// The first cell's particle range.
-    pub a: (usize, usize),
-    /// The second cell's particle range.
-    pub b: (usize, usize),
-    /// Whether a and b are one cell.
+pub struct Partner<D: Dim> {
+    /// The partner cell's particle range.
+    pub range: (usize, usize),
+    /// Whether the partner is the cell itself (pairs i < j only).
     pub same: bool,
-    /// The periodic shift of b's image relative to a's.
+    /// The periodic shift of the partner's image relative to the cell's.
     pub shift: D::Vector,
 }
 
-/// The cell pairs a block owns (at most 14, in 3D).
+/// The cell pairs a block owns, grouped by their first cell: a row per cell of the
+/// block that has partners (at most 4 rows and 14 partners, in 3D).
 pub struct BlockPairs<D: Dim> {
-    pairs: [Option<CellPair<D>>; 14],
-    len: usize,
+    rows: [((usize, usize), usize, usize); 4],
+    nrows: usize,
+    partners: [Partner<D>; 14],
 }
 
 impl<D: Dim> BlockPairs<D> {
-    /// The cell pairs, in their fixed order.
-    pub fn iter(&self) -> impl Iterator<Item = &CellPair<D>> {
-        self.pairs[..self.len].iter().flatten()
+    /// The rows in their fixed order: a cell's particle range and its partners.
+    #[inline(always)]
+    pub fn rows(&self) -> impl Iterator<Item = ((usize, usize), &[Partner<D>])> {
+        self.rows[..self.nrows]
+            .iter()
+            .map(|&(range, lo, hi)| (range, &self.partners[lo..hi]))
     }
 }
 
@@ -252,28 +256,43 @@ impl CellList {
                 *slot_cell = Some(g.index(c));
             }
         }
-        let mut out = BlockPairs {
-            pairs: [None; 14],
-            len: 0,
+        let none = Partner {
+            range: (0, 0),
+            same: false,
+            shift: D::Vector::zero(),
         };
+        let mut out = BlockPairs {
+            rows: [((0, 0), 0, 0); 4],
+            nrows: 0,
+            partners: [none; 14],
+        };
+        let mut np = 0;
         for a in 0..slots {
+            let Some(ca) = cell[a] else { continue };
+            let ra = (self.starts[ca], self.starts[ca + 1]);
+            if ra.0 == ra.1 {
+                continue;
+            }
+            let first = np;
             for b in a..slots {
                 if a & b != 0 {
                     continue;
                 }
-                if let (Some(ca), Some(cb)) = (cell[a], cell[b]) {
-                    let ra = (self.starts[ca], self.starts[ca + 1]);
+                if let Some(cb) = cell[b] {
                     let rb = (self.starts[cb], self.starts[cb + 1]);
-                    if ra.0 < ra.1 && rb.0 < rb.1 {
-                        out.pairs[out.len] = Some(CellPair {
-                            a: ra,
-                            b: rb,
+                    if rb.0 < rb.1 {
+                        out.partners[np] = Partner {
+                            range: rb,
                             same: a == b,
                             shift: shift[b] - shift[a],
-                        });
-                        out.len += 1;
+                        };
+                        np += 1;
                     }
                 }
+            }
+            if np > first {
+                out.rows[out.nrows] = (ra, first, np);
+                out.nrows += 1;
             }
         }
         out
@@ -391,22 +410,24 @@ mod tests {
             for (bi, &corner) in corners.iter().enumerate() {
                 assert_eq!(colour_of[&corner], colour);
                 let blk = cells.block::<D>(corner);
-                for cp in blk.iter() {
-                    for i in cp.a.0..cp.a.1 {
-                        for j in if cp.same { i + 1 } else { cp.b.0 }..cp.b.1 {
-                            for k in [i, j] {
-                                let mut o = owner.lock().unwrap();
-                                // Within a colour, each particle belongs to one block.
-                                assert!(o[k] == usize::MAX || o[k] == colour * 1_000_000 + bi);
-                                o[k] = colour * 1_000_000 + bi;
-                            }
-                            let mut d = pos[i] - pos[j] - cp.shift;
-                            if cells.needs_image() {
-                                d = b.minimum_image(d);
-                            }
-                            if d.dot(d) < cutoff * cutoff {
-                                assert_eq!(d, b.minimum_image(pos[i] - pos[j]));
-                                seen.lock().unwrap().push((i.min(j), i.max(j)));
+                for ((a0, a1), partners) in blk.rows() {
+                    for cp in partners {
+                        for i in a0..a1 {
+                            for j in if cp.same { i + 1 } else { cp.range.0 }..cp.range.1 {
+                                for k in [i, j] {
+                                    let mut o = owner.lock().unwrap();
+                                    // Within a colour, each particle belongs to one block.
+                                    assert!(o[k] == usize::MAX || o[k] == colour * 1_000_000 + bi);
+                                    o[k] = colour * 1_000_000 + bi;
+                                }
+                                let mut d = pos[i] - pos[j] - cp.shift;
+                                if cells.needs_image() {
+                                    d = b.minimum_image(d);
+                                }
+                                if d.dot(d) < cutoff * cutoff {
+                                    assert_eq!(d, b.minimum_image(pos[i] - pos[j]));
+                                    seen.lock().unwrap().push((i.min(j), i.max(j)));
+                                }
                             }
                         }
                     }

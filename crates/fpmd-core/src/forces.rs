@@ -7,7 +7,7 @@
 //! virial and the potential energy are summed per block group and then over groups in
 //! order, so the result is bit-identical for any number of threads.
 
-use crate::cells::{CellList, CellPair, SharedMut, CHUNK};
+use crate::cells::{CellList, Partner, SharedMut, CHUNK};
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
 use crate::system::{Particles, SimBox};
@@ -123,74 +123,87 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input
         .cells
         .for_each_block::<D, Virial, _, _>(Virial::default, |vir, block| {
-            for cp in block.iter() {
+            for (cell, partners) in block.rows() {
                 // SAFETY: a block writes only to the particles of its own cells
                 // (`CellList::for_each_block`).
-                unsafe { cell_pair::<D, VIRIAL, CONSERVATIVE>(input, p, out, cp, vir) };
+                unsafe { row::<D, VIRIAL, CONSERVATIVE>(input, p, out, cell, partners, vir) };
             }
         })
 }
 
-/// Every pair of one cell pair: the pair terms, added to i and subtracted from j.
+/// Every pair between the particles of one cell and its partner cells in a block:
+/// the pair terms, added to i and subtracted from j.
 ///
 /// # Safety
-/// The caller guarantees that no other thread touches the particles of `cp`.
+/// The caller guarantees that no other thread touches these cells' particles.
 #[inline(always)]
-unsafe fn cell_pair<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
+unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input: &ForceInput<'_, D>,
     p: &Particles<D>,
     out: Outputs<D>,
-    cp: &CellPair<D>,
+    (a0, a1): (usize, usize),
+    partners: &[Partner<D>],
     vir: &mut Virial,
 ) {
     let image = input.cells.needs_image();
     let (pos, vel, spin) = (&p.positions[..], input.velocities, input.spins);
     let (types, tags) = (&p.types[..], &p.tags[..]);
-    for i in cp.a.0..cp.a.1 {
-        let xi = pos[i] - cp.shift;
+    // Most candidates lie beyond every cutoff: test against the largest first, and
+    // look the pair model up only for the rest.
+    let max_cutoff2 = input.model.max_cutoff * input.model.max_cutoff;
+    for i in a0..a1 {
+        let xi = pos[i];
         let vi = vel[i];
         let wi = spin[i];
         let ti = types[i] as usize;
         let tagi = tags[i];
         let mut fi = D::Vector::zero();
         let mut tqi = D::Spin::zero();
-        let j0 = if cp.same { i + 1 } else { cp.b.0 };
-        for j in j0..cp.b.1 {
-            let mut rij = xi - pos[j];
-            if image {
-                rij = input.sim_box.minimum_image(rij);
-            }
-            let r2 = rij.dot(rij);
-            let pm = input.model.pair(ti, types[j] as usize);
-            if r2 >= pm.cutoff * pm.cutoff || r2 == 0.0 {
-                continue;
-            }
-            if CONSERVATIVE {
-                let r = r2.sqrt();
-                let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
-                fi += fc;
-                *out.forces.at(j) -= fc;
-                if VIRIAL {
-                    outer_add::<D>(&mut vir.conservative, rij, fc, 1.0);
-                    vir.potential_energy += pm.potential(r);
+        for cp in partners {
+            let (b0, b1) = cp.range;
+            let first = if cp.same { i + 1 } else { b0 };
+            let xs = xi - cp.shift;
+            for (k, &xj) in pos[first..b1].iter().enumerate() {
+                let mut rij = xs - xj;
+                if image {
+                    rij = input.sim_box.minimum_image(rij);
                 }
-                continue;
-            }
-            let terms = pair_force::<D>(pm, rij, r2, vi - vel[j], wi + spin[j], &input.noise, tagi, tags[j]);
-            let ft = terms.total();
-            fi += ft;
-            *out.forces.at(j) -= ft;
-            if !pm.central {
-                // Central pairs exert no torque: r_ij × F_ij = 0 (up to round-off).
-                let tq = pair_torque::<D>(rij, ft);
-                tqi += tq;
-                *out.torques.at(j) += tq;
-            }
-            if VIRIAL {
-                outer_add::<D>(&mut vir.conservative, rij, terms.conservative, 1.0);
-                outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 1.0);
-                outer_add::<D>(&mut vir.random, rij, terms.random, 1.0);
-                vir.potential_energy += pm.potential(r2.sqrt());
+                let r2 = rij.dot(rij);
+                if r2 >= max_cutoff2 || r2 == 0.0 {
+                    continue;
+                }
+                let j = first + k;
+                let pm = input.model.pair(ti, types[j] as usize);
+                if r2 >= pm.cutoff * pm.cutoff {
+                    continue;
+                }
+                if CONSERVATIVE {
+                    let r = r2.sqrt();
+                    let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
+                    fi += fc;
+                    *out.forces.at(j) -= fc;
+                    if VIRIAL {
+                        outer_add::<D>(&mut vir.conservative, rij, fc, 1.0);
+                        vir.potential_energy += pm.potential(r);
+                    }
+                    continue;
+                }
+                let terms = pair_force::<D>(pm, rij, r2, vi - vel[j], wi + spin[j], &input.noise, tagi, tags[j]);
+                let ft = terms.total();
+                fi += ft;
+                *out.forces.at(j) -= ft;
+                if !pm.central {
+                    // Central pairs exert no torque: r_ij × F_ij = 0 (up to round-off).
+                    let tq = pair_torque::<D>(rij, ft);
+                    tqi += tq;
+                    *out.torques.at(j) += tq;
+                }
+                if VIRIAL {
+                    outer_add::<D>(&mut vir.conservative, rij, terms.conservative, 1.0);
+                    outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 1.0);
+                    outer_add::<D>(&mut vir.random, rij, terms.random, 1.0);
+                    vir.potential_energy += pm.potential(r2.sqrt());
+                }
             }
         }
         *out.forces.at(i) += fi;

@@ -85,24 +85,26 @@ pub(crate) fn sweep<D: Dim>(
     let parts = cells.for_each_block::<D, (Tensor, Tensor), _, _>(
         || ([[0.0; 3]; 3], [[0.0; 3]; 3]),
         |(vir_d, vir_r), block| {
-            for cp in block.iter() {
-                for i in cp.a.0..cp.a.1 {
-                    let j0 = if cp.same { i + 1 } else { cp.b.0 };
-                    for j in j0..cp.b.1 {
-                        // SAFETY: a block writes only to its own cells' particles.
-                        unsafe {
-                            pair_update::<D>(
-                                ctx,
-                                &fixed,
-                                (i, j),
-                                cp.shift,
-                                (v, w),
-                                &rng,
-                                &s,
-                                want_virial,
-                                (vir_d, vir_r),
-                            )
-                        };
+            for ((a0, a1), partners) in block.rows() {
+                for i in a0..a1 {
+                    for cp in partners {
+                        let j0 = if cp.same { i + 1 } else { cp.range.0 };
+                        for j in j0..cp.range.1 {
+                            // SAFETY: a block writes only to its own cells' particles.
+                            unsafe {
+                                pair_update::<D>(
+                                    ctx,
+                                    &fixed,
+                                    (i, j),
+                                    cp.shift,
+                                    (v, w),
+                                    &rng,
+                                    &s,
+                                    want_virial,
+                                    (vir_d, vir_r),
+                                )
+                            };
+                        }
                     }
                 }
             }

@@ -131,17 +131,17 @@ pub fn pair_force<D: Dim>(
     };
     let ue = u.dot(e);
     let upar = e * ue;
+    let fperp = if pm.central { 0.0 } else { pm.friction_perp.value(r, rc) };
     let dissipative = if pm.central {
         upar * -fpar
     } else {
-        let fperp = pm.friction_perp.value(r, rc);
         upar * -fpar - (u - upar) * fperp
     };
     let random = if noise.scale == 0.0 {
         D::Vector::zero()
     } else {
         match noise.form {
-            NoiseForm::Projected => projected_noise::<D>(pm, r, e, noise, tag_i, tag_j),
+            NoiseForm::Projected => projected_noise::<D>(pm, e, (fpar, fperp), noise, tag_i, tag_j),
             NoiseForm::Matrix => matrix_noise::<D>(pm, r, e, noise, tag_i, tag_j),
         }
     };
@@ -155,14 +155,13 @@ pub fn pair_force<D: Dim>(
 #[inline(always)]
 fn projected_noise<D: Dim>(
     pm: &PairModel,
-    r: f64,
     e: D::Vector,
+    (friction_par, friction_perp): (f64, f64),
     noise: &NoiseSource,
     tag_i: u32,
     tag_j: u32,
 ) -> D::Vector {
-    let rc = pm.cutoff;
-    let apar = pm.friction_par.value(r, rc).max(0.0).sqrt();
+    let apar = friction_par.max(0.0).sqrt();
     if pm.central {
         // Only ξ·e matters, and it is a standard normal: draw just that. It is
         // symmetric in i and j, and e is antisymmetric, so F~ needs no tag sign.
@@ -176,7 +175,7 @@ fn projected_noise<D: Dim>(
         x[k] = xi[k];
     }
     let xpar = e * x.dot(e);
-    let aperp = pm.friction_perp.value(r, rc).max(0.0).sqrt();
+    let aperp = friction_perp.max(0.0).sqrt();
     (xpar * apar + (x - xpar) * aperp) * sign
 }
 
