@@ -615,6 +615,7 @@ impl PySimulation {
     fn copy(&self) -> Self {
         fn dup<D: Dim>(s: &CoreSim<D>) -> CoreSim<D> {
             let mut c = CoreSim::from_snapshot(s.model.clone(), s.sim_box.clone(), s.snapshot(), s.settings);
+            c.set_external_forces_from_now(s.external_forces().clone());
             c.timings = s.timings;
             c
         }

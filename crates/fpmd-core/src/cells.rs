@@ -43,9 +43,12 @@ struct Grid {
     counts: [usize; 3],
     origin: [f64; 3],
     inv_size: [f64; 3],
-    /// Periodic with more than one cell: neighbours across the edge wrap.
+    /// Periodic with more than one cell: neighbours across the edge wrap (in the
+    /// block pass; the sheared y boundary has a pass of its own).
     wraps: [bool; 3],
     lengths: [f64; 3],
+    /// Lees–Edwards with more than one cell along y: `(δ, γ̇ L_y)`.
+    shear: Option<(f64, f64)>,
 }
 
 impl Grid {
@@ -56,6 +59,7 @@ impl Grid {
             inv_size: [0.0; 3],
             wraps: [false; 3],
             lengths: [0.0; 3],
+            shear: None,
         };
         // At most about N cells in all (open boxes that spread out).
         let cap = (positions.len() as f64).powf(1.0 / D::D as f64).max(1.0);
@@ -84,6 +88,18 @@ impl Grid {
             g.inv_size[k] = g.counts[k] as f64 / extent;
             g.wraps[k] = sim_box.periodic[k] && g.counts[k] > 1;
             g.lengths[k] = sim_box.lengths[k];
+        }
+        if sim_box.is_sheared() {
+            if g.counts[1] > 1 {
+                g.wraps[1] = false;
+                g.shear = Some((sim_box.shear_offset, sim_box.shear_velocity()));
+            } else {
+                // One cell along y: pairs across the sheared boundary have images
+                // displaced by δ along x, so x cannot be cut into cells either.
+                g.counts[0] = 1;
+                g.inv_size[0] = 1.0 / sim_box.lengths[0];
+                g.wraps[0] = false;
+            }
         }
         g
     }
@@ -130,6 +146,9 @@ pub struct Partner<D: Dim> {
     pub same: bool,
     /// The periodic shift of the partner's image relative to the cell's.
     pub shift: D::Vector,
+    /// The velocity of the partner's image relative to the partner (Lees–Edwards):
+    /// the pair's relative velocity is `v_i - v_j - vshift`.
+    pub vshift: D::Vector,
 }
 
 /// The cell pairs a block owns, grouped by their first cell: a row per cell of the
@@ -260,6 +279,7 @@ impl CellList {
             range: (0, 0),
             same: false,
             shift: D::Vector::zero(),
+            vshift: D::Vector::zero(),
         };
         let mut out = BlockPairs {
             rows: [((0, 0), 0, 0); 4],
@@ -285,6 +305,7 @@ impl CellList {
                             range: rb,
                             same: a == b,
                             shift: shift[b] - shift[a],
+                            vshift: D::Vector::zero(),
                         };
                         np += 1;
                     }
@@ -294,6 +315,90 @@ impl CellList {
                 out.rows[out.nrows] = (ra, first, np);
                 out.nrows += 1;
             }
+        }
+        out
+    }
+
+    /// The pairs across the sheared y boundary owned by the top cell `(x, top, z)`:
+    /// that cell against the bottom-row cells that its Lees–Edwards image neighbours,
+    /// as one row. A bottom particle's image above is at `x_j + δ + m L_x` (m = −1, 0,
+    /// 1), `y_j + L_y`, and moves at `v_j + γ̇ L_y x̂`.
+    fn shear_boundary<D: Dim>(&self, x: usize, z: usize, offset: f64, velocity: f64) -> BlockPairs<D> {
+        let g = &self.grid;
+        let top = g.counts[1] - 1;
+        let none = Partner {
+            range: (0, 0),
+            same: false,
+            shift: D::Vector::zero(),
+            vshift: D::Vector::zero(),
+        };
+        let mut out = BlockPairs {
+            rows: [((0, 0), 0, 0); 4],
+            nrows: 0,
+            partners: [none; 14],
+        };
+        let ca = g.index([x, top, z]);
+        let ra = (self.starts[ca], self.starts[ca + 1]);
+        if ra.0 == ra.1 {
+            return out;
+        }
+        // Along x: the bottom cells whose images can lie within one cell edge of the
+        // top cell (edge ≥ cutoff), i.e. x_j + δ in [x_lo - edge, x_hi + edge).
+        let nx = g.counts[0] as i64;
+        let edge_x = g.lengths[0] / nx as f64;
+        let xs: Vec<(usize, f64)> = if nx == 1 {
+            vec![(0, offset)] // one cell: the minimum image along x does the rest
+        } else {
+            let lo = ((x as f64 * edge_x - edge_x - offset) / edge_x).floor() as i64;
+            let hi = (((x + 1) as f64 * edge_x + edge_x - offset) / edge_x).floor() as i64;
+            (lo..=hi)
+                .map(|k| {
+                    let w = k.rem_euclid(nx);
+                    (w as usize, offset + ((k - w) / nx) as f64 * g.lengths[0])
+                })
+                .collect()
+        };
+        let zs: Vec<(usize, f64)> = if D::D < 3 || g.counts[2] == 1 {
+            vec![(0, 0.0)]
+        } else if g.wraps[2] {
+            let nz = g.counts[2] as i64;
+            (-1..=1)
+                .map(|o| {
+                    let k = z as i64 + o;
+                    let w = k.rem_euclid(nz);
+                    (w as usize, ((k - w) / nz) as f64 * g.lengths[2])
+                })
+                .collect()
+        } else {
+            (z.saturating_sub(1)..=(z + 1).min(g.counts[2] - 1)).map(|k| (k, 0.0)).collect()
+        };
+        let mut np = 0;
+        for &(cz, sz) in &zs {
+            for &(cx, sx) in &xs {
+                let cb = g.index([cx, 0, cz]);
+                let rb = (self.starts[cb], self.starts[cb + 1]);
+                if rb.0 < rb.1 {
+                    let mut shift = D::Vector::zero();
+                    shift[0] = sx;
+                    shift[1] = g.lengths[1];
+                    if D::D == 3 {
+                        shift[2] = sz;
+                    }
+                    let mut vshift = D::Vector::zero();
+                    vshift[0] = velocity;
+                    out.partners[np] = Partner {
+                        range: rb,
+                        same: false,
+                        shift,
+                        vshift,
+                    };
+                    np += 1;
+                }
+            }
+        }
+        if np > 0 {
+            out.rows[0] = (ra, 0, np);
+            out.nrows = 1;
         }
         out
     }
@@ -327,6 +432,18 @@ impl CellList {
                 })
                 .collect();
             out.extend(parts);
+        }
+        if let Some((offset, velocity)) = self.grid.shear {
+            // The sheared boundary, serially (its cells overlap the blocks'; it is a
+            // small share of the pairs, 1/n_y).
+            let g = &self.grid;
+            let mut acc = init();
+            for z in 0..g.counts[2] {
+                for x in 0..g.counts[0] {
+                    visit(&mut acc, &self.shear_boundary::<D>(x, z, offset, velocity));
+                }
+            }
+            out.push(acc);
         }
         out
     }
@@ -371,7 +488,45 @@ mod tests {
     use super::*;
     use crate::math::{Vect, D2, D3};
     use crate::rng::{Rng, Stream};
-    use std::sync::Mutex;
+
+    /// The pairs of one block-like set of rows that lie within the cutoff, checked
+    /// against the minimum image: separation and image velocity shift.
+    fn pairs_of<D: Dim>(
+        blk: &BlockPairs<D>,
+        cells: &CellList,
+        b: &SimBox<D>,
+        pos: &[D::Vector],
+        cutoff: f64,
+        touched: &mut Vec<usize>,
+    ) -> Vec<(usize, usize)> {
+        let mut out = vec![];
+        for ((a0, a1), partners) in blk.rows() {
+            for cp in partners {
+                for i in a0..a1 {
+                    for j in if cp.same { i + 1 } else { cp.range.0 }..cp.range.1 {
+                        touched.push(i);
+                        touched.push(j);
+                        let mut d = pos[i] - pos[j] - cp.shift;
+                        let mut vshift = cp.vshift[0];
+                        if cells.needs_image() {
+                            let (dd, crossings) = b.minimum_image_sheared(d);
+                            d = dd;
+                            vshift += crossings as f64 * b.shear_velocity();
+                        }
+                        if d.dot(d) < cutoff * cutoff {
+                            let (want, crossings) = b.minimum_image_sheared(pos[i] - pos[j]);
+                            let dd = d - want;
+                            assert!(dd.dot(dd) < 1e-24, "{d:?} vs {want:?}");
+                            let want_v = crossings as f64 * b.shear_velocity();
+                            assert!((vshift - want_v).abs() < 1e-12, "velocity shift {vshift} vs {want_v}");
+                            out.push((i.min(j), i.max(j)));
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
 
     /// Every pair within the cutoff is visited exactly once, with the right
     /// separation, and no block of a colour shares a particle with another.
@@ -398,46 +553,40 @@ mod tests {
                 }
             }
         }
-        let seen = Mutex::new(vec![]);
-        let owner = Mutex::new(vec![usize::MAX; n]);
-        let colours = cells.colours::<D>();
-        let colour_of: std::collections::HashMap<[usize; 3], usize> = colours
-            .iter()
-            .enumerate()
-            .flat_map(|(c, v)| v.iter().map(move |&k| (k, c)))
-            .collect();
-        for (colour, corners) in colours.iter().enumerate() {
+        let mut seen = vec![];
+        for corners in cells.colours::<D>() {
+            // Within a colour, each particle belongs to at most one block.
+            let mut owner = vec![usize::MAX; n];
             for (bi, &corner) in corners.iter().enumerate() {
-                assert_eq!(colour_of[&corner], colour);
-                let blk = cells.block::<D>(corner);
-                for ((a0, a1), partners) in blk.rows() {
-                    for cp in partners {
-                        for i in a0..a1 {
-                            for j in if cp.same { i + 1 } else { cp.range.0 }..cp.range.1 {
-                                for k in [i, j] {
-                                    let mut o = owner.lock().unwrap();
-                                    // Within a colour, each particle belongs to one block.
-                                    assert!(o[k] == usize::MAX || o[k] == colour * 1_000_000 + bi);
-                                    o[k] = colour * 1_000_000 + bi;
-                                }
-                                let mut d = pos[i] - pos[j] - cp.shift;
-                                if cells.needs_image() {
-                                    d = b.minimum_image(d);
-                                }
-                                if d.dot(d) < cutoff * cutoff {
-                                    assert_eq!(d, b.minimum_image(pos[i] - pos[j]));
-                                    seen.lock().unwrap().push((i.min(j), i.max(j)));
-                                }
-                            }
-                        }
-                    }
+                let mut touched = vec![];
+                seen.extend(pairs_of(&cells.block::<D>(corner), &cells, &b, &pos, cutoff, &mut touched));
+                for k in touched {
+                    assert!(owner[k] == usize::MAX || owner[k] == bi, "blocks of a colour overlap");
+                    owner[k] = bi;
                 }
             }
-            owner.lock().unwrap().iter_mut().for_each(|o| *o = usize::MAX);
         }
-        let mut seen = seen.into_inner().unwrap();
+        if let Some((offset, velocity)) = cells.grid.shear {
+            for z in 0..cells.grid.counts[2] {
+                for x in 0..cells.grid.counts[0] {
+                    let blk = cells.shear_boundary::<D>(x, z, offset, velocity);
+                    seen.extend(pairs_of(&blk, &cells, &b, &pos, cutoff, &mut vec![]));
+                }
+            }
+        }
         seen.sort();
-        assert_eq!(seen, want);
+        if seen != want {
+            let missing: Vec<_> = want.iter().filter(|p| !seen.contains(p)).take(5).collect();
+            let extra: Vec<_> = seen.windows(2).filter(|w| w[0] == w[1]).map(|w| w[0]).take(5).collect();
+            panic!(
+                "box {:?} shear {} δ {}: {} pairs seen, {} wanted; missing {missing:?}, twice {extra:?}",
+                b.lengths,
+                b.shear_rate,
+                b.shear_offset,
+                seen.len(),
+                want.len()
+            );
+        }
     }
 
     #[test]
@@ -448,6 +597,30 @@ mod tests {
         check::<D3>(SimBox::new(Vect([5.0, 5.0, 5.0]), [false, true, false]), 300, 1.0);
         check::<D2>(SimBox::new(Vect([7.0, 5.0]), [true; 3]), 300, 1.0);
         check::<D2>(SimBox::new(Vect([8.0, 5.0]), [false; 3]), 300, 1.0);
+    }
+
+    /// The same under Lees–Edwards shear, at several displacements δ (including 0
+    /// and values near L_x), with many cells and with a single cell along x or y.
+    #[test]
+    fn every_pair_once_under_shear() {
+        for t in [0.0, 0.37, 1.9, 7.3, 12.499] {
+            let mut b = SimBox::new(Vect([6.0, 5.0, 4.0]), [true; 3]).sheared(0.4);
+            b.set_shear_time(t);
+            assert!(b.shear_offset >= 0.0 && b.shear_offset < 6.0);
+            check::<D3>(b, 400, 1.0);
+            let mut b = SimBox::new(Vect([5.0, 6.0, 2.5]), [true; 3]).sheared(0.4);
+            b.set_shear_time(t);
+            check::<D3>(b, 300, 1.0);
+            let mut b = SimBox::new(Vect([7.0, 6.0]), [true; 3]).sheared(-0.7);
+            b.set_shear_time(t);
+            check::<D2>(b, 300, 1.0);
+            let mut b = SimBox::new(Vect([2.5, 6.0]), [true; 3]).sheared(0.9);
+            b.set_shear_time(t);
+            check::<D2>(b, 150, 1.0);
+            let mut b = SimBox::new(Vect([6.0, 2.5]), [true; 3]).sheared(0.9);
+            b.set_shear_time(t);
+            check::<D2>(b, 150, 1.0);
+        }
     }
 
     #[test]

@@ -163,10 +163,16 @@ unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
             let (b0, b1) = cp.range;
             let first = if cp.same { i + 1 } else { b0 };
             let xs = xi - cp.shift;
+            let vs = vi - cp.vshift;
             for (k, &xj) in pos[first..b1].iter().enumerate() {
                 let mut rij = xs - xj;
+                let mut vsi = vs;
                 if image {
-                    rij = input.sim_box.minimum_image(rij);
+                    let (d, crossings) = input.sim_box.minimum_image_sheared(rij);
+                    rij = d;
+                    if crossings != 0 {
+                        vsi[0] -= crossings as f64 * input.sim_box.shear_velocity();
+                    }
                 }
                 let r2 = rij.dot(rij);
                 if r2 >= max_cutoff2 || r2 == 0.0 {
@@ -188,7 +194,7 @@ unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
                     }
                     continue;
                 }
-                let terms = pair_force::<D>(pm, rij, r2, vi - vel[j], wi + spin[j], &input.noise, tagi, tags[j]);
+                let terms = pair_force::<D>(pm, rij, r2, vsi - vel[j], wi + spin[j], &input.noise, tagi, tags[j]);
                 let ft = terms.total();
                 fi += ft;
                 *out.forces.at(j) -= ft;

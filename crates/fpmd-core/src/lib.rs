@@ -65,6 +65,8 @@ pub mod prelude {
         WeightFunction,
     };
     pub use crate::observe::Thermo;
-    pub use crate::simulation::{random_particles, Integrator, RunError, Settings, Simulation, Snapshot, SplitOrder};
+    pub use crate::simulation::{
+        random_particles, ExternalForces, Integrator, RunError, Settings, Simulation, Snapshot, SplitOrder,
+    };
     pub use crate::system::{Particles, SimBox};
 }

@@ -9,6 +9,11 @@
 //!   The pair part is that of the last force evaluation.
 //! * Total momentum `Σ m v` and angular momentum `Σ (r × m v + I ω)`, with r the
 //!   unwrapped position (r + image · L).
+//! * Under Lees–Edwards shear the temperature and the kinetic part of the pressure
+//!   use the peculiar velocity `v - γ̇ (y - L_y/2) x̂` (the imposed streaming removed),
+//!   and the rotational temperature the spin relative to the mean spin
+//!   (`Σ I ω² - |Σ I ω|²/Σ I` over `D_rot (N_spin - 1)` degrees of freedom), since
+//!   the fluid spins at half the vorticity. Momenta stay those of the lab frame.
 //!
 //! Sums run over fixed chunks and then over chunks in order, so the values do not
 //! depend on the number of threads.
@@ -65,6 +70,11 @@ struct Sums {
     mass: f64,
     momentum: [f64; 3],
     mvv: Tensor,
+    /// Peculiar momentum (= momentum without shear).
+    peculiar: [f64; 3],
+    spin_inertia: f64,
+    /// `Σ m v²` in the lab frame.
+    lab_mvv_trace: f64,
     spin_energy2: f64,
     nspin: usize,
     orbital: [f64; 3],
@@ -81,6 +91,7 @@ impl<D: Dim> Simulation<D> {
         let inv_m = self.inverse_masses();
         let inv_i = self.inverse_inertias();
         let lengths = D::vector_xyz(self.sim_box.lengths);
+        let sheared = self.sim_box.is_sheared();
         let parts: Vec<Sums> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
             .map(|c| {
@@ -90,6 +101,10 @@ impl<D: Dim> Simulation<D> {
                     let m = 1.0 / inv_m[t];
                     let v = D::vector_xyz(p.velocities[i]);
                     let x = D::vector_xyz(p.positions[i]);
+                    let mut vp = v;
+                    if sheared {
+                        vp[0] -= self.sim_box.streaming_velocity(x[1]);
+                    }
                     let mut xu = [0.0; 3];
                     for k in 0..3 {
                         xu[k] = x[k] + p.images[i][k] as f64 * lengths[k];
@@ -97,8 +112,10 @@ impl<D: Dim> Simulation<D> {
                     s.mass += m;
                     for a in 0..3 {
                         s.momentum[a] += m * v[a];
+                        s.peculiar[a] += m * vp[a];
+                        s.lab_mvv_trace += m * v[a] * v[a];
                         for b in 0..3 {
-                            s.mvv[a][b] += m * v[a] * v[b];
+                            s.mvv[a][b] += m * vp[a] * vp[b];
                         }
                     }
                     let l = D3::cross_vv(crate::math::Vect(xu), crate::math::Vect(v)).0;
@@ -109,6 +126,7 @@ impl<D: Dim> Simulation<D> {
                         let inertia = 1.0 / inv_i[t];
                         let w = D::spin_xyz(p.spins[i]);
                         s.nspin += 1;
+                        s.spin_inertia += inertia;
                         for a in 0..3 {
                             s.spin_energy2 += inertia * w[a] * w[a];
                             s.spin_momentum[a] += inertia * w[a];
@@ -122,9 +140,12 @@ impl<D: Dim> Simulation<D> {
         for q in &parts {
             s.mass += q.mass;
             s.spin_energy2 += q.spin_energy2;
+            s.spin_inertia += q.spin_inertia;
+            s.lab_mvv_trace += q.lab_mvv_trace;
             s.nspin += q.nspin;
             for a in 0..3 {
                 s.momentum[a] += q.momentum[a];
+                s.peculiar[a] += q.peculiar[a];
                 s.orbital[a] += q.orbital[a];
                 s.spin_momentum[a] += q.spin_momentum[a];
                 for b in 0..3 {
@@ -140,14 +161,17 @@ impl<D: Dim> Simulation<D> {
             for b in 0..d {
                 kin[a][b] = s.mvv[a][b] / volume;
             }
-            trace_rel += s.mvv[a][a] - s.momentum[a] * s.momentum[a] / s.mass;
+            trace_rel += s.mvv[a][a] - s.peculiar[a] * s.peculiar[a] / s.mass;
         }
         let dof = (d * n.saturating_sub(1)).max(1) as f64;
         let temperature = trace_rel / dof;
-        let spin_temperature = if s.nspin > 0 {
-            s.spin_energy2 / (D::SPIN_DOF * s.nspin) as f64
-        } else {
+        let spin_temperature = if s.nspin == 0 {
             f64::NAN
+        } else if sheared {
+            let l2: f64 = s.spin_momentum.iter().map(|x| x * x).sum();
+            (s.spin_energy2 - l2 / s.spin_inertia) / (D::SPIN_DOF * s.nspin.saturating_sub(1)).max(1) as f64
+        } else {
+            s.spin_energy2 / (D::SPIN_DOF * s.nspin) as f64
         };
         let vir = self.virial().copied().unwrap_or_default();
         let scale = |t: &Tensor| -> Tensor {
@@ -195,7 +219,7 @@ impl<D: Dim> Simulation<D> {
             momentum: s.momentum,
             angular_momentum: angular,
             potential_energy: potential_energy / nn,
-            kinetic_energy: 0.5 * ((0..d).map(|a| s.mvv[a][a]).sum::<f64>() + s.spin_energy2) / nn,
+            kinetic_energy: 0.5 * (s.lab_mvv_trace + s.spin_energy2) / nn,
         }
     }
 }

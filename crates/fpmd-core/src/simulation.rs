@@ -133,6 +133,39 @@ pub struct Timings {
     pub integration: Duration,
 }
 
+/// External forces on the particles, added to the pair forces at every evaluation.
+///
+/// * A constant body force per type (gravity, a pressure gradient).
+/// * The periodic Poiseuille set-up (Backer et al., J. Chem. Phys. 122, 154503
+///   (2005)): `+g x̂` on every particle with `y < L_y/2` and `-g x̂` on the others, so
+///   that the total force is zero on average and the two halves of the box carry
+///   opposite parabolic flows.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExternalForces<D: Dim> {
+    /// The body force on each particle of each type (empty: none).
+    pub per_type: Vec<D::Vector>,
+    /// The periodic Poiseuille force g along x (0: none).
+    pub poiseuille: f64,
+}
+
+impl<D: Dim> ExternalForces<D> {
+    /// Whether there is no external force.
+    pub fn is_none(&self) -> bool {
+        self.poiseuille == 0.0 && self.per_type.iter().all(|f| *f == D::Vector::zero())
+    }
+
+    /// The external force on a particle of type `t` at height `y` in a box of height
+    /// `ly`.
+    #[inline(always)]
+    pub fn on(&self, t: usize, y: f64, ly: f64) -> D::Vector {
+        let mut f = self.per_type.get(t).copied().unwrap_or(D::Vector::zero());
+        if self.poiseuille != 0.0 {
+            f[0] += if y < 0.5 * ly { self.poiseuille } else { -self.poiseuille };
+        }
+        f
+    }
+}
+
 /// Everything needed to continue a run exactly: see [`Simulation::snapshot`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Snapshot<D: Dim> {
@@ -166,6 +199,9 @@ pub struct Simulation<D: Dim> {
     cells: CellList,
     cells_current: bool,
     sorts: u64,
+    external: ExternalForces<D>,
+    /// The time of the current positions (differs from `step · dt` inside a step).
+    position_time: f64,
     inv_mass: Vec<f64>,
     inv_inertia: Vec<f64>,
     virial: Option<Virial>,
@@ -199,7 +235,8 @@ impl<D: Dim> Simulation<D> {
         sim
     }
 
-    fn bare(model: Model, sim_box: SimBox<D>, particles: Particles<D>, settings: Settings, step: u64) -> Self {
+    fn bare(model: Model, mut sim_box: SimBox<D>, particles: Particles<D>, settings: Settings, step: u64) -> Self {
+        sim_box.set_shear_time(step as f64 * settings.timestep);
         let n = particles.len();
         let inv_mass = model.types.iter().map(|t| 1.0 / t.mass).collect();
         let inv_inertia = model.types.iter().map(|t| t.inertia.map_or(0.0, |i| 1.0 / i)).collect();
@@ -217,6 +254,8 @@ impl<D: Dim> Simulation<D> {
             cells,
             cells_current: false,
             sorts: 0,
+            external: ExternalForces::default(),
+            position_time: step as f64 * settings.timestep,
             inv_mass,
             inv_inertia,
             virial: None,
@@ -246,6 +285,25 @@ impl<D: Dim> Simulation<D> {
             forces: self.forces.clone(),
             torques: self.torques.clone(),
         }
+    }
+
+    /// Add external forces (body forces, the Poiseuille set-up) from now on, and
+    /// recompute the current forces with them.
+    pub fn set_external_forces(&mut self, external: ExternalForces<D>) {
+        self.external = external;
+        self.cells_current = false;
+        self.evaluate_forces_predicted(self.step, true, None);
+    }
+
+    /// Set the external forces for the evaluations to come, keeping the current
+    /// forces (a run resumed from a snapshot whose forces already include them).
+    pub fn set_external_forces_from_now(&mut self, external: ExternalForces<D>) {
+        self.external = external;
+    }
+
+    /// The external forces.
+    pub fn external_forces(&self) -> &ExternalForces<D> {
+        &self.external
     }
 
     /// The simulated time `step · dt`.
@@ -356,6 +414,19 @@ impl<D: Dim> Simulation<D> {
             &mut self.torques,
             want_virial,
         );
+        if !self.external.is_none() {
+            let ly = self.sim_box.lengths[1];
+            let (ext, p) = (&self.external, &self.particles);
+            self.forces
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(c, fs)| {
+                    for (k, f) in fs.iter_mut().enumerate() {
+                        let i = c * CHUNK + k;
+                        *f += ext.on(p.types[i] as usize, p.positions[i][1], ly);
+                    }
+                });
+        }
         self.timings.forces += t1.elapsed();
     }
 
@@ -387,6 +458,7 @@ impl<D: Dim> Simulation<D> {
         self.drift(dt)?;
         self.timings.integration += t0.elapsed();
         self.step += 1;
+        self.sync_position_time();
         // The prediction is made after the sort by cell, in the new storage order.
         let predict = (lambda != 0.5).then_some((lambda - 0.5) * dt);
         self.evaluate_forces_predicted(self.step, want_virial, predict);
@@ -434,6 +506,7 @@ impl<D: Dim> Simulation<D> {
             }
         }
         self.step = next;
+        self.sync_position_time();
         if order == SplitOrder::Symmetric {
             let second = self.sweep(0.5 * dt, next, 2, want_virial);
             if let (Some(a), Some(b)) = (friction.as_mut(), second) {
@@ -474,6 +547,19 @@ impl<D: Dim> Simulation<D> {
         v
     }
 
+    /// At a step boundary the positions are at `step · dt` exactly (no sum of
+    /// sub-steps), so that a resumed run sees the same shear displacement.
+    fn sync_position_time(&mut self) {
+        self.position_time = self.step as f64 * self.settings.timestep;
+        let before = self.sim_box.shear_offset;
+        self.sim_box.set_shear_time(self.position_time);
+        if self.sim_box.shear_offset != before {
+            // The cell list carries the displacement: rebuild it (a re-sort of
+            // unmoved particles leaves their order as it is).
+            self.cells_current = false;
+        }
+    }
+
     /// `v += h F/m`, `ω += h N/I`.
     fn kick(&mut self, h: f64) {
         let (inv_m, inv_i) = (&self.inv_mass, &self.inv_inertia);
@@ -498,6 +584,8 @@ impl<D: Dim> Simulation<D> {
     /// `r += h v`, wrapping into the box; fails if a particle moves too far.
     fn drift(&mut self, h: f64) -> Result<(), RunError> {
         self.cells_current = false;
+        self.position_time += h;
+        self.sim_box.set_shear_time(self.position_time);
         let sim_box = &self.sim_box;
         let limit = self.model.min_cutoff;
         let limit2 = limit * limit;
@@ -506,17 +594,18 @@ impl<D: Dim> Simulation<D> {
             .positions
             .par_chunks_mut(CHUNK)
             .zip(p.images.par_chunks_mut(CHUNK))
+            .zip(p.velocities.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, (xs, imgs))| {
+            .map(|(c, ((xs, imgs), vs))| {
                 let mut worst: Option<(usize, f64)> = None;
                 for k in 0..xs.len() {
-                    let dx = p.velocities[c * CHUNK + k] * h;
+                    let dx = vs[k] * h;
                     let d2 = dx.dot(dx);
                     if (d2 > limit2 || d2.is_nan()) && worst.is_none() {
                         worst = Some((c * CHUNK + k, d2));
                     }
                     xs[k] += dx;
-                    sim_box.wrap(&mut xs[k], &mut imgs[k]);
+                    sim_box.wrap_sheared(&mut xs[k], &mut vs[k], &mut imgs[k]);
                 }
                 worst
             })
@@ -572,7 +661,8 @@ impl<D: Dim> Simulation<D> {
 }
 
 /// Particles at uniformly random positions in the box with Maxwell–Boltzmann
-/// velocities and spins at `kt` (zero total momentum), `counts[t]` of each type
+/// velocities and spins at `kt` (zero total momentum; plus the streaming profile
+/// under Lees–Edwards shear), `counts[t]` of each type
 /// (types assigned in tag order). Every number comes from its own stream of
 /// `seed`, keyed by tag.
 pub fn random_particles<D: Dim>(model: &Model, sim_box: &SimBox<D>, counts: &[usize], seed: u64) -> Particles<D> {
@@ -623,6 +713,12 @@ pub fn random_particles<D: Dim>(model: &Model, sim_box: &SimBox<D>, counts: &[us
         let vcm = mom * (1.0 / mass);
         for v in &mut p.velocities {
             *v -= vcm;
+        }
+    }
+    // Under Lees–Edwards shear, start in the steady streaming profile.
+    if sim_box.is_sheared() {
+        for (v, x) in p.velocities.iter_mut().zip(&p.positions) {
+            v[0] += sim_box.streaming_velocity(x[1]);
         }
     }
     p

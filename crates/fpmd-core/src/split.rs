@@ -96,7 +96,7 @@ pub(crate) fn sweep<D: Dim>(
                                     ctx,
                                     &fixed,
                                     (i, j),
-                                    cp.shift,
+                                    (cp.shift, cp.vshift),
                                     (v, w),
                                     &rng,
                                     &s,
@@ -133,7 +133,8 @@ struct Fixed<'a, D: Dim> {
     image: bool,
 }
 
-/// The exact update of one pair (i, j), with j's image at `x_j + shift`.
+/// The exact update of one pair (i, j), with j's image at `x_j + shift` moving at
+/// `v_j + vshift`.
 ///
 /// # Safety
 /// No other thread may touch particles i and j meanwhile.
@@ -143,7 +144,7 @@ unsafe fn pair_update<D: Dim>(
     ctx: &SweepContext<'_, D>,
     fx: &Fixed<'_, D>,
     (i, j): (usize, usize),
-    shift: D::Vector,
+    (shift, vshift): (D::Vector, D::Vector),
     (v, w): (SharedMut<D::Vector>, SharedMut<D::Spin>),
     rng: &Rng,
     s: &Sweep,
@@ -164,18 +165,22 @@ unsafe fn pair_update<D: Dim>(
         return;
     }
     let mut rij = fx.positions[i] - fx.positions[j] - shift;
+    let mut vshift = vshift;
     if fx.image {
-        rij = sim_box.minimum_image(rij);
+        let (d, crossings) = sim_box.minimum_image_sheared(rij);
+        rij = d;
+        vshift[0] += crossings as f64 * sim_box.shear_velocity();
     }
     let r2 = rij.dot(rij);
     if r2 >= pm.cutoff * pm.cutoff || r2 == 0.0 {
         return;
     }
     // Orient the pair from the smaller tag to the larger: the noise belongs to it.
-    let (i, j, ti, tj, rij) = if fx.tags[i] < fx.tags[j] {
-        (i, j, ti, tj, rij)
+    // The image velocity shift belongs to j: `u_ij` has `-vshift`, `u_ji` has `+vshift`.
+    let (i, j, ti, tj, rij, vshift) = if fx.tags[i] < fx.tags[j] {
+        (i, j, ti, tj, rij, vshift)
     } else {
-        (j, i, tj, ti, -rij)
+        (j, i, tj, ti, -rij, -vshift)
     };
     let r = r2.sqrt();
     let e = rij * (1.0 / r);
@@ -185,7 +190,7 @@ unsafe fn pair_update<D: Dim>(
     let mob_perp = mob_par + 0.25 * r2 * (iii + iij);
     let (vi, vj) = (v.at(i), v.at(j));
     let (wi, wj) = (w.at(i), w.at(j));
-    let u = *vi - *vj + D::cross_vs(rij * 0.5, *wi + *wj);
+    let u = *vi - *vj - vshift + D::cross_vs(rij * 0.5, *wi + *wj);
     let ue = u.dot(e);
     let upar = e * ue;
     let uperp = u - upar;

@@ -15,7 +15,7 @@ pub fn physics_changes(stored: &Config, new: &Config) -> Vec<String> {
     let b = toml::Value::try_from(new).expect("configurations serialise");
     let mut out = vec![];
     if let (toml::Value::Table(a), toml::Value::Table(b)) = (a, b) {
-        for key in ["system", "types", "pairs", "integrator"] {
+        for key in ["system", "types", "pairs", "integrator", "flow"] {
             diff(key, a.get(key), b.get(key), &mut out);
         }
     }

@@ -41,8 +41,49 @@ pub struct Config {
     pub pairs: Vec<PairConfig>,
     /// The integrator.
     pub integrator: IntegratorConfig,
+    /// Driving: shear, body forces, Poiseuille (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flow: Option<FlowConfig>,
     /// Run length and output intervals.
     pub run: RunConfig,
+}
+
+/// `[flow]`: what drives the fluid out of equilibrium.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FlowConfig {
+    /// Lees–Edwards shear rate γ̇: flow along x, gradient along y (`v_x = γ̇ y`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shear_rate: Option<f64>,
+    /// Periodic Poiseuille flow: a force `+g x̂` on every particle with y < L_y/2 and
+    /// `-g x̂` on the others.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub poiseuille_force: Option<f64>,
+    /// Constant body forces, per type.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub body_force: Vec<BodyForceConfig>,
+}
+
+/// `[[flow.body_force]]`: a constant force on every particle of some types.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BodyForceConfig {
+    /// The force on each particle, one component per dimension.
+    pub force: Vec<f64>,
+    /// The types it acts on (default: all).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub types: Option<Vec<String>>,
+}
+
+/// The resolved driving.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Flow {
+    /// Lees–Edwards shear rate (0: none).
+    pub shear_rate: f64,
+    /// Poiseuille force g (0: none).
+    pub poiseuille_force: f64,
+    /// The body force on a particle of each type (D components; empty: none).
+    pub body_force: Vec<Vec<f64>>,
 }
 
 /// `[system]`.
@@ -510,6 +551,8 @@ pub struct Resolved {
     pub counts: Vec<usize>,
     /// Numerical settings.
     pub settings: Settings,
+    /// The driving.
+    pub flow: Flow,
     /// Things the user should know that do not stop the run.
     pub warnings: Vec<String>,
 }
@@ -773,6 +816,7 @@ impl Config {
                 r.equilibration, r.steps
             ));
         }
+        let flow = self.resolve_flow(d, &periodic, max_cutoff)?;
         // Resolving the model checks pair coverage and noise consistency.
         fpmd_core::model::Model::new(&model_spec).map_err(|e| ConfigError(e.0))?;
         Ok(Resolved {
@@ -786,8 +830,76 @@ impl Config {
                 noise_form,
                 seed: s.seed,
             },
+            flow,
             warnings,
         })
+    }
+}
+
+impl Config {
+    fn resolve_flow(&self, d: usize, periodic: &[bool; 3], max_cutoff: f64) -> Result<Flow, ConfigError> {
+        let mut flow = Flow::default();
+        let Some(f) = &self.flow else { return Ok(flow) };
+        if let Some(rate) = f.shear_rate {
+            if !rate.is_finite() {
+                return err(format!("flow.shear_rate = {rate}: must be a finite number"));
+            }
+            if !(periodic[0] && periodic[1]) {
+                return err(
+                    "flow.shear_rate needs periodic boundaries along x and y (Lees–Edwards: flow along x, \
+                     gradient along y); system.boundary makes one of them open",
+                );
+            }
+            flow.shear_rate = rate;
+        }
+        if let Some(g) = f.poiseuille_force {
+            if !g.is_finite() {
+                return err(format!("flow.poiseuille_force = {g}: must be a finite number"));
+            }
+            if !periodic[1] {
+                return err("flow.poiseuille_force needs a periodic y axis (the two halves of the box along y)");
+            }
+            if g != 0.0 && flow.shear_rate != 0.0 {
+                return err("flow.shear_rate and flow.poiseuille_force are both set: give one of them");
+            }
+            flow.poiseuille_force = g;
+        }
+        let ntypes = self.types.len();
+        for (k, b) in f.body_force.iter().enumerate() {
+            if b.force.len() != d {
+                return err(format!(
+                    "flow.body_force[{k}].force has {} components: give one per dimension ({d})",
+                    b.force.len()
+                ));
+            }
+            if let Some(x) = b.force.iter().find(|x| !x.is_finite()) {
+                return err(format!("flow.body_force[{k}].force has {x}: components must be finite"));
+            }
+            let targets: Vec<usize> = match &b.types {
+                None => (0..ntypes).collect(),
+                Some(names) => names
+                    .iter()
+                    .map(|name| {
+                        self.types.iter().position(|t| &t.name == name).ok_or_else(|| {
+                            let all: Vec<&str> = self.types.iter().map(|t| t.name.as_str()).collect();
+                            ConfigError(format!(
+                                "flow.body_force[{k}].types names \"{name}\", which is not a type; the types are {all:?}"
+                            ))
+                        })
+                    })
+                    .collect::<Result<_, _>>()?,
+            };
+            if flow.body_force.is_empty() {
+                flow.body_force = vec![vec![0.0; d]; ntypes];
+            }
+            for t in targets {
+                for c in 0..d {
+                    flow.body_force[t][c] += b.force[c];
+                }
+            }
+        }
+        let _ = max_cutoff;
+        Ok(flow)
     }
 }
 

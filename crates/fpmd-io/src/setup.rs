@@ -7,7 +7,7 @@ use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
-use fpmd_core::simulation::{random_particles, Simulation, Snapshot};
+use fpmd_core::simulation::{random_particles, ExternalForces, Simulation, Snapshot};
 use fpmd_core::system::SimBox;
 
 /// The box of a resolved configuration.
@@ -16,7 +16,34 @@ pub fn sim_box<D: Dim>(r: &Resolved) -> SimBox<D> {
     for k in 0..D::D {
         lengths[k] = r.box_lengths[k];
     }
-    SimBox::new(lengths, r.periodic)
+    SimBox::new(lengths, r.periodic).sheared(r.flow.shear_rate)
+}
+
+/// The external forces of a resolved configuration.
+pub fn external_forces<D: Dim>(r: &Resolved) -> ExternalForces<D> {
+    ExternalForces {
+        per_type: r
+            .flow
+            .body_force
+            .iter()
+            .map(|f| {
+                let mut v = D::Vector::zero();
+                for k in 0..D::D {
+                    v[k] = f[k];
+                }
+                v
+            })
+            .collect(),
+        poiseuille: r.flow.poiseuille_force,
+    }
+}
+
+fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
+    let external = external_forces::<D>(r);
+    if !external.is_none() {
+        sim.set_external_forces(external);
+    }
+    sim
 }
 
 /// A new simulation at step 0: random positions, Maxwell velocities and spins.
@@ -25,7 +52,7 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
     let particles = random_particles(&model, &b, &r.counts, r.settings.seed);
-    Ok(Simulation::new(model, b, particles, r.settings))
+    Ok(with_flow(Simulation::new(model, b, particles, r.settings), r))
 }
 
 /// The simulation stored in a checkpoint, continuing exactly.
@@ -37,7 +64,14 @@ pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulati
     if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
         return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
     }
-    Ok(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings))
+    Ok(with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r))
+}
+
+/// A resumed run keeps the forces of its checkpoint (they carry that step's noise and
+/// already include the external forces): only the forces from now on change.
+fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
+    sim.set_external_forces_from_now(external_forces::<D>(r));
+    sim
 }
 
 fn check_dimension<D: Dim>(r: &Resolved) -> Result<(), String> {
