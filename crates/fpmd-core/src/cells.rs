@@ -370,7 +370,9 @@ impl CellList {
                 })
                 .collect()
         } else {
-            (z.saturating_sub(1)..=(z + 1).min(g.counts[2] - 1)).map(|k| (k, 0.0)).collect()
+            (z.saturating_sub(1)..=(z + 1).min(g.counts[2] - 1))
+                .map(|k| (k, 0.0))
+                .collect()
         };
         let mut np = 0;
         for &(cz, sz) in &zs {
@@ -559,7 +561,14 @@ mod tests {
             let mut owner = vec![usize::MAX; n];
             for (bi, &corner) in corners.iter().enumerate() {
                 let mut touched = vec![];
-                seen.extend(pairs_of(&cells.block::<D>(corner), &cells, &b, &pos, cutoff, &mut touched));
+                seen.extend(pairs_of(
+                    &cells.block::<D>(corner),
+                    &cells,
+                    &b,
+                    &pos,
+                    cutoff,
+                    &mut touched,
+                ));
                 for k in touched {
                     assert!(owner[k] == usize::MAX || owner[k] == bi, "blocks of a colour overlap");
                     owner[k] = bi;

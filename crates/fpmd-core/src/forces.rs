@@ -43,7 +43,7 @@ impl Virial {
 }
 
 #[inline(always)]
-fn outer_add<D: Dim>(t: &mut Tensor, r: D::Vector, f: D::Vector, w: f64) {
+pub(crate) fn outer_add<D: Dim>(t: &mut Tensor, r: D::Vector, f: D::Vector, w: f64) {
     for a in 0..D::D {
         for b in 0..D::D {
             t[a][b] += w * r[a] * f[b];
@@ -71,16 +71,22 @@ pub struct ForceInput<'a, D: Dim> {
 }
 
 /// Compute the force and torque on every particle into `forces` and `torques`;
-/// return the virial if `want_virial`. The particles must be stored in the order the
-/// cell list was built for.
+/// return the virial if `want_virial`, and then also add each particle's share of the
+/// pair virial, `½ Σ_j r_ij ⊗ F_ij`, to `stress` if given. The particles must be
+/// stored in the order the cell list was built for.
 pub fn compute_forces<D: Dim>(
     input: &ForceInput<'_, D>,
     particles: &Particles<D>,
     forces: &mut [D::Vector],
     torques: &mut [D::Spin],
     want_virial: bool,
+    stress: Option<&mut [Tensor]>,
 ) -> Option<Virial> {
-    assert_eq!(input.cells.len(), particles.len(), "cell list out of date");
+    let n = particles.len();
+    assert_eq!(input.cells.len(), n, "cell list out of date");
+    // The raw writes below rely on every array having a slot per particle.
+    assert!(forces.len() == n && torques.len() == n && input.velocities.len() == n && input.spins.len() == n);
+    assert!(stress.as_ref().is_none_or(|s| s.len() == n));
     forces
         .par_iter_mut()
         .with_min_len(CHUNK)
@@ -92,6 +98,7 @@ pub fn compute_forces<D: Dim>(
     let out = Outputs {
         forces: SharedMut::new(forces),
         torques: SharedMut::new(torques),
+        stress: stress.filter(|_| want_virial).map(SharedMut::new),
     };
     let parts = match (want_virial, input.conservative_only) {
         (false, false) => visit::<D, false, false>(input, particles, out),
@@ -113,6 +120,24 @@ pub fn compute_forces<D: Dim>(
 struct Outputs<D: Dim> {
     forces: SharedMut<D::Vector>,
     torques: SharedMut<D::Spin>,
+    stress: Option<SharedMut<Tensor>>,
+}
+
+/// Add half of `r ⊗ f` to the per-particle stress of i and of j.
+///
+/// # Safety
+/// As for the force writes: no other thread touches i or j.
+#[inline(always)]
+unsafe fn share_stress<D: Dim>(
+    stress: &SharedMut<Tensor>,
+    i: usize,
+    j: usize,
+    r: D::Vector,
+    f: D::Vector,
+    weight: f64,
+) {
+    outer_add::<D>(stress.at(i), r, f, 0.5 * weight);
+    outer_add::<D>(stress.at(j), r, f, 0.5 * weight);
 }
 
 fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
@@ -191,6 +216,9 @@ unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
                     if VIRIAL {
                         outer_add::<D>(&mut vir.conservative, rij, fc, 1.0);
                         vir.potential_energy += pm.potential(r);
+                        if let Some(st) = &out.stress {
+                            share_stress::<D>(st, i, j, rij, fc, 1.0);
+                        }
                     }
                     continue;
                 }
@@ -209,6 +237,9 @@ unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
                     outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 1.0);
                     outer_add::<D>(&mut vir.random, rij, terms.random, 1.0);
                     vir.potential_energy += pm.potential(r2.sqrt());
+                    if let Some(st) = &out.stress {
+                        share_stress::<D>(st, i, j, rij, ft, 1.0);
+                    }
                 }
             }
         }

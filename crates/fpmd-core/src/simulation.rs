@@ -16,7 +16,7 @@
 //! momentum is conserved to round-off in an open box (MODEL.md §3).
 
 use crate::cells::{CellList, CHUNK};
-use crate::forces::{compute_forces, ForceInput, Virial};
+use crate::forces::{compute_forces, ForceInput, Tensor, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::{Rng, Stream};
@@ -160,7 +160,11 @@ impl<D: Dim> ExternalForces<D> {
     pub fn on(&self, t: usize, y: f64, ly: f64) -> D::Vector {
         let mut f = self.per_type.get(t).copied().unwrap_or(D::Vector::zero());
         if self.poiseuille != 0.0 {
-            f[0] += if y < 0.5 * ly { self.poiseuille } else { -self.poiseuille };
+            f[0] += if y < 0.5 * ly {
+                self.poiseuille
+            } else {
+                -self.poiseuille
+            };
         }
         f
     }
@@ -200,6 +204,10 @@ pub struct Simulation<D: Dim> {
     cells_current: bool,
     sorts: u64,
     external: ExternalForces<D>,
+    /// Whether steps that compute the virial also give each particle's share.
+    stress_wanted: bool,
+    /// Each particle's share of the pair virial of the last step that computed it.
+    particle_stress: Vec<Tensor>,
     /// The time of the current positions (differs from `step · dt` inside a step).
     position_time: f64,
     inv_mass: Vec<f64>,
@@ -255,6 +263,8 @@ impl<D: Dim> Simulation<D> {
             cells_current: false,
             sorts: 0,
             external: ExternalForces::default(),
+            stress_wanted: false,
+            particle_stress: vec![],
             position_time: step as f64 * settings.timestep,
             inv_mass,
             inv_inertia,
@@ -299,6 +309,23 @@ impl<D: Dim> Simulation<D> {
     /// forces (a run resumed from a snapshot whose forces already include them).
     pub fn set_external_forces_from_now(&mut self, external: ExternalForces<D>) {
         self.external = external;
+    }
+
+    /// Ask steps that compute the virial (`step(true)`) to give also each particle's
+    /// share of it ([`Simulation::particle_stress`]).
+    pub fn request_particle_stress(&mut self, wanted: bool) {
+        self.stress_wanted = wanted;
+        if !wanted {
+            self.particle_stress = vec![];
+        }
+    }
+
+    /// Each particle's share of the pair virial of the last step that computed the
+    /// virial, in storage order: `½ Σ_j r_ij ⊗ F_ij` (friction and noise as the
+    /// impulses of the pair sweep divided by the sweep time, under `pair-split`),
+    /// summing to the virial. Not divided by any volume. `None` unless requested.
+    pub fn particle_stress(&self) -> Option<&[Tensor]> {
+        (self.stress_wanted && self.particle_stress.len() == self.particles.len()).then_some(&self.particle_stress[..])
     }
 
     /// The external forces.
@@ -368,6 +395,9 @@ impl<D: Dim> Simulation<D> {
             self.particles.permute(&order);
             permute(&mut self.forces, &order);
             permute(&mut self.torques, &order);
+            if !self.particle_stress.is_empty() {
+                permute(&mut self.particle_stress, &order);
+            }
         }
         self.cells = cells;
         self.cells_current = true;
@@ -407,25 +437,27 @@ impl<D: Dim> Simulation<D> {
             noise: self.noise(step, 0),
             conservative_only: self.settings.integrator.conservative_only(),
         };
+        if want_virial && self.stress_wanted && self.particle_stress.len() != self.particles.len() {
+            self.particle_stress = vec![[[0.0; 3]; 3]; self.particles.len()];
+        }
+        let stress = (want_virial && self.stress_wanted).then_some(&mut self.particle_stress[..]);
         self.virial = compute_forces(
             &input,
             &self.particles,
             &mut self.forces,
             &mut self.torques,
             want_virial,
+            stress,
         );
         if !self.external.is_none() {
             let ly = self.sim_box.lengths[1];
             let (ext, p) = (&self.external, &self.particles);
-            self.forces
-                .par_chunks_mut(CHUNK)
-                .enumerate()
-                .for_each(|(c, fs)| {
-                    for (k, f) in fs.iter_mut().enumerate() {
-                        let i = c * CHUNK + k;
-                        *f += ext.on(p.types[i] as usize, p.positions[i][1], ly);
-                    }
-                });
+            self.forces.par_chunks_mut(CHUNK).enumerate().for_each(|(c, fs)| {
+                for (k, f) in fs.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    *f += ext.on(p.types[i] as usize, p.positions[i][1], ly);
+                }
+            });
         }
         self.timings.forces += t1.elapsed();
     }
@@ -437,6 +469,10 @@ impl<D: Dim> Simulation<D> {
 
     /// Advance one step; compute the virial of the new forces if `want_virial`.
     pub fn step(&mut self, want_virial: bool) -> Result<(), RunError> {
+        if want_virial && self.stress_wanted {
+            self.particle_stress.clear();
+            self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
+        }
         match self.settings.integrator {
             Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial),
             Integrator::PairSplit { order, substeps } => self.pair_split(order, substeps.max(1), want_virial),
@@ -474,8 +510,8 @@ impl<D: Dim> Simulation<D> {
         self.predicted_velocities.clear();
         self.predicted_spins.clear();
         let mut friction = match order {
-            SplitOrder::Before => self.sweep(dt, next, 1, want_virial),
-            SplitOrder::Symmetric => self.sweep(0.5 * dt, next, 1, want_virial),
+            SplitOrder::Before => self.sweep(dt, next, 1, want_virial, 1.0),
+            SplitOrder::Symmetric => self.sweep(0.5 * dt, next, 1, want_virial, 0.5),
             SplitOrder::Middle => None,
         };
         if order == SplitOrder::Middle {
@@ -483,7 +519,7 @@ impl<D: Dim> Simulation<D> {
             self.kick(0.5 * dt);
             self.drift(0.5 * dt)?;
             self.timings.integration += t0.elapsed();
-            friction = self.sweep(dt, next, 1, want_virial);
+            friction = self.sweep(dt, next, 1, want_virial, 1.0);
             let t = Instant::now();
             self.drift(0.5 * dt)?;
             self.timings.integration += t.elapsed();
@@ -508,7 +544,7 @@ impl<D: Dim> Simulation<D> {
         self.step = next;
         self.sync_position_time();
         if order == SplitOrder::Symmetric {
-            let second = self.sweep(0.5 * dt, next, 2, want_virial);
+            let second = self.sweep(0.5 * dt, next, 2, want_virial, 0.5);
             if let (Some(a), Some(b)) = (friction.as_mut(), second) {
                 // Each half reports Σ r J / (dt/2); the step's mean is their average.
                 for x in 0..3 {
@@ -526,8 +562,13 @@ impl<D: Dim> Simulation<D> {
         self.check_finite()
     }
 
-    fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool) -> Option<Virial> {
+    /// A pair sweep over h; its impulse virial enters the per-particle stress with
+    /// `weight` (the two half sweeps of the symmetric order are averaged).
+    fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool, weight: f64) -> Option<Virial> {
         self.sort_by_cell();
+        if want_virial && self.stress_wanted && self.particle_stress.len() != self.particles.len() {
+            self.particle_stress = vec![[[0.0; 3]; 3]; self.particles.len()];
+        }
         let t0 = Instant::now();
         let ctx = crate::split::SweepContext {
             model: &self.model,
@@ -542,6 +583,7 @@ impl<D: Dim> Simulation<D> {
             &mut self.particles,
             crate::split::Sweep { h, step, stage },
             want_virial,
+            (want_virial && self.stress_wanted).then_some((&mut self.particle_stress[..], weight)),
         );
         self.timings.forces += t0.elapsed();
         v

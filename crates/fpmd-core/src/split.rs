@@ -64,8 +64,10 @@ pub(crate) fn sweep<D: Dim>(
     p: &mut Particles<D>,
     s: Sweep,
     want_virial: bool,
+    stress: Option<(&mut [Tensor], f64)>,
 ) -> Option<Virial> {
     assert_eq!(cells.len(), p.len(), "cell list out of date");
+    assert!(stress.as_ref().is_none_or(|(st, _)| st.len() == p.len()));
     let rng = Rng::new(ctx.seed, Stream::PairNoise);
     let Particles {
         positions,
@@ -82,6 +84,9 @@ pub(crate) fn sweep<D: Dim>(
         image: cells.needs_image(),
     };
     let (v, w) = (SharedMut::new(velocities), SharedMut::new(spins));
+    let stress = stress
+        .filter(|_| want_virial)
+        .map(|(st, weight)| (SharedMut::new(st), weight));
     let parts = cells.for_each_block::<D, (Tensor, Tensor), _, _>(
         || ([[0.0; 3]; 3], [[0.0; 3]; 3]),
         |(vir_d, vir_r), block| {
@@ -102,6 +107,7 @@ pub(crate) fn sweep<D: Dim>(
                                     &s,
                                     want_virial,
                                     (vir_d, vir_r),
+                                    stress.as_ref(),
                                 )
                             };
                         }
@@ -150,6 +156,7 @@ unsafe fn pair_update<D: Dim>(
     s: &Sweep,
     want_virial: bool,
     (vir_d, vir_r): (&mut Tensor, &mut Tensor),
+    stress: Option<&(SharedMut<Tensor>, f64)>,
 ) {
     let SweepContext {
         model,
@@ -235,6 +242,11 @@ unsafe fn pair_update<D: Dim>(
                 vir_r[a][b] += rij[a] * j_rand[b] * inv_h;
             }
         }
+        if let Some((st, weight)) = stress {
+            let share = 0.5 * weight * inv_h;
+            crate::forces::outer_add::<D>(st.at(i), rij, jimp, share);
+            crate::forces::outer_add::<D>(st.at(j), rij, jimp, share);
+        }
     }
 }
 
@@ -253,7 +265,7 @@ mod tests {
     ) -> Option<Virial> {
         let (cells, order) = CellList::sorted::<D>(&p.positions, ctx.sim_box, ctx.model.max_cutoff);
         assert!(order.iter().enumerate().all(|(k, &i)| k == i));
-        sweep(ctx, &cells, p, s, want_virial)
+        sweep(ctx, &cells, p, s, want_virial, None)
     }
 
     fn ctx<'a, D: Dim>(

@@ -397,3 +397,42 @@ fn trajectories_do_not_depend_on_the_storage_order() {
         check_order_independence::<D2>(Vect([10.0, 10.0]), 4.0, lambda);
     }
 }
+
+/// Each particle's share of the pair virial sums to the virial, for both
+/// integrators, through re-sorts.
+#[test]
+fn particle_stresses_sum_to_the_virial() {
+    for integrator in [
+        Integrator::DpdVelocityVerlet { lambda: 0.65 },
+        Integrator::PairSplit {
+            order: SplitOrder::Symmetric,
+            substeps: 1,
+        },
+    ] {
+        let model = fpm_model(3, 1.0, 3.0, 25.0, 4.5, Some(0.1));
+        let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]).sheared(0.3);
+        let p = random_particles(&model, &b, &[648], 5);
+        let mut set = settings(0.02, 0.5, NoiseForm::Projected, 5);
+        set.integrator = integrator;
+        let mut sim = Simulation::new(model, b, p, set);
+        sim.request_particle_stress(true);
+        for step in 0..30 {
+            sim.step(step % 7 == 0).unwrap();
+            if step % 7 != 0 {
+                continue;
+            }
+            let vir = *sim.virial().unwrap();
+            let per = sim.particle_stress().expect("requested");
+            for a in 0..3 {
+                for c in 0..3 {
+                    let want = vir.conservative[a][c] + vir.dissipative[a][c] + vir.random[a][c];
+                    let got: f64 = per.iter().map(|t| t[a][c]).sum();
+                    assert!(
+                        (got - want).abs() < 1e-9 * (1.0 + want.abs()),
+                        "{integrator:?} step {step} [{a}][{c}]: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+}

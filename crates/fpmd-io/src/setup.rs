@@ -64,7 +64,10 @@ pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulati
     if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
         return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
     }
-    Ok(with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r))
+    Ok(with_flow_resumed(
+        Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings),
+        r,
+    ))
 }
 
 /// A resumed run keeps the forces of its checkpoint (they carry that step's noise and
