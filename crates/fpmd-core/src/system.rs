@@ -234,8 +234,9 @@ impl<D: Dim> Particles<D> {
 
 /// Reorder `v` by `order` (new index k holds old index `order[k]`): the one permutation
 /// applied to every per-particle array.
-pub(crate) fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
-    let out: Vec<T> = order.iter().map(|&k| v[k]).collect();
+pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[usize]) {
+    use rayon::prelude::*;
+    let out: Vec<T> = order.par_iter().with_min_len(4096).map(|&k| v[k]).collect();
     *v = out;
 }
 
