@@ -392,12 +392,16 @@ impl<D: Dim> Simulation<D> {
         let t0 = Instant::now();
         let (cells, order) = CellList::sorted::<D>(&self.particles.positions, &self.sim_box, self.model.max_cutoff);
         if order.iter().enumerate().any(|(k, &i)| k != i) {
-            self.particles.permute(&order);
-            permute(&mut self.forces, &order);
-            permute(&mut self.torques, &order);
-            if !self.particle_stress.is_empty() {
-                permute(&mut self.particle_stress, &order);
-            }
+            let (forces, torques, stress) = (&mut self.forces, &mut self.torques, &mut self.particle_stress);
+            rayon::join(
+                || self.particles.permute(&order),
+                || {
+                    rayon::join(|| permute(forces, &order), || permute(torques, &order));
+                    if !stress.is_empty() {
+                        permute(stress, &order);
+                    }
+                },
+            );
         }
         self.cells = cells;
         self.cells_current = true;

@@ -212,14 +212,30 @@ impl<D: Dim> Particles<D> {
         self.positions.is_empty()
     }
 
-    /// Reorder every array by `order` (new index k holds old index `order[k]`).
+    /// Reorder every array by `order` (new index k holds old index `order[k]`), the
+    /// arrays in parallel.
     pub fn permute(&mut self, order: &[usize]) {
-        permute(&mut self.positions, order);
-        permute(&mut self.velocities, order);
-        permute(&mut self.spins, order);
-        permute(&mut self.types, order);
-        permute(&mut self.tags, order);
-        permute(&mut self.images, order);
+        let Particles {
+            positions,
+            velocities,
+            spins,
+            types,
+            tags,
+            images,
+        } = self;
+        rayon::join(
+            || rayon::join(|| permute(positions, order), || permute(velocities, order)),
+            || {
+                rayon::join(
+                    || permute(spins, order),
+                    || {
+                        permute(types, order);
+                        permute(tags, order);
+                        permute(images, order);
+                    },
+                )
+            },
+        );
     }
 
     /// The storage index of each tag: `index[tag]`.
@@ -234,16 +250,55 @@ impl<D: Dim> Particles<D> {
 
 /// Reorder `v` by `order` (new index k holds old index `order[k]`): the one permutation
 /// applied to every per-particle array.
-pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[usize]) {
-    use rayon::prelude::*;
-    let out: Vec<T> = order.par_iter().with_min_len(4096).map(|&k| v[k]).collect();
-    *v = out;
+///
+/// In place, by following the cycles of the permutation (one bit of bookkeeping per
+/// element), so that sorting by cell at every step needs no second copy of the arrays:
+/// memory per particle is a target of its own.
+pub(crate) fn permute<T: Copy>(v: &mut [T], order: &[usize]) {
+    assert_eq!(v.len(), order.len(), "a permutation per element");
+    let n = v.len();
+    let mut done = vec![0u64; n.div_ceil(64)];
+    for start in 0..n {
+        if done[start / 64] >> (start % 64) & 1 == 1 {
+            continue;
+        }
+        if order[start] == start {
+            continue;
+        }
+        // new[j] = old[order[j]] along the cycle start → order[start] → …
+        let first = v[start];
+        let mut j = start;
+        loop {
+            done[j / 64] |= 1 << (j % 64);
+            let next = order[j];
+            if next == start {
+                v[j] = first;
+                break;
+            }
+            v[j] = v[next];
+            j = next;
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::math::{Vect, D2, D3};
+
+    #[test]
+    fn permutation_in_place_is_a_gather() {
+        // Cycles of several lengths, fixed points, and one long shift.
+        let mut order: Vec<usize> = (0..1000).collect();
+        order.rotate_left(1);
+        order.swap(10, 500);
+        order[700..710].reverse();
+        let original: Vec<u32> = (0..1000).map(|k| k * 7 + 3).collect();
+        let mut v = original.clone();
+        permute(&mut v, &order);
+        let want: Vec<u32> = order.iter().map(|&k| original[k]).collect();
+        assert_eq!(v, want);
+    }
 
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() < 1e-12
