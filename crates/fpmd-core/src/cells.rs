@@ -349,9 +349,10 @@ impl CellList {
         let xs: Vec<(usize, f64)> = if nx == 1 {
             vec![(0, offset)] // one cell: the minimum image along x does the rest
         } else {
+            // The window is three edges long, so four consecutive cells always cover
+            // it (computing its end by a second floor could round to a fifth).
             let lo = ((x as f64 * edge_x - edge_x - offset) / edge_x).floor() as i64;
-            let hi = (((x + 1) as f64 * edge_x + edge_x - offset) / edge_x).floor() as i64;
-            (lo..=hi)
+            (lo..=lo + 3)
                 .map(|k| {
                     let w = k.rem_euclid(nx);
                     (w as usize, offset + ((k - w) / nx) as f64 * g.lengths[0])
@@ -612,6 +613,11 @@ mod tests {
     /// and values near L_x), with many cells and with a single cell along x or y.
     #[test]
     fn every_pair_once_under_shear() {
+        // t = 0.6 in a 10 × 10 box at γ̇ = 0.5: δ = 3.0000000000000004, just above a
+        // cell edge (it once made the x window five cells long).
+        let mut b = SimBox::new(Vect([10.0, 10.0, 10.0]), [true; 3]).sheared(0.5);
+        b.set_shear_time(15.0 * 0.04);
+        check::<D3>(b, 1000, 1.0);
         for t in [0.0, 0.37, 1.9, 7.3, 12.499] {
             let mut b = SimBox::new(Vect([6.0, 5.0, 4.0]), [true; 3]).sheared(0.4);
             b.set_shear_time(t);
