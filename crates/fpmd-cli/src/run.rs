@@ -6,6 +6,7 @@ use fpmd_core::model::Model;
 use fpmd_core::simulation::Simulation;
 use fpmd_io::checkpoint::{self, OutputOffsets};
 use fpmd_io::config::{Config, Resolved};
+use fpmd_io::measure::{self, Measurements};
 use fpmd_io::{setup, summary, thermo, xyz};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
@@ -262,8 +263,8 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
             let changes = fpmd_io::compat::physics_changes(&stored, &new);
             if !changes.is_empty() {
                 return Err(CliError::input(format!(
-                    "{} changes the physics of the run in {}: {}; only [run] may change on resume \
-                     (start a new run to change anything else)",
+                    "{} changes the physics or the measurements of the run in {}: {}; only [run] may change \
+                     on resume (start a new run to change anything else)",
                     file.display(),
                     path.display(),
                     changes.join("; ")
@@ -363,8 +364,36 @@ fn build_simulation<D: Dim>(job: &Job) -> Result<Simulation<D>, CliError> {
     }
 }
 
+/// The measurements of the run: new, or continued from the checkpoint.
+fn build_measurements<D: Dim>(job: &Job, sim: &Simulation<D>) -> Result<Option<Measurements<D>>, CliError> {
+    let equilibration = job.config.run.equilibration;
+    let fresh = || Measurements::new(&job.resolved, equilibration, sim).map_err(CliError::input);
+    match &job.start {
+        Start::Fresh => fresh(),
+        Start::Resume(ck) if ck.measurements.is_empty() => {
+            let m = fresh()?;
+            if m.is_some() {
+                eprintln!(
+                    "warning: the checkpoint holds no measurement state (it was written by an older fpmd): the \
+                     measurements start again from step {}",
+                    ck.step
+                );
+            }
+            Ok(m)
+        }
+        Start::Resume(_) if !measure::wanted(&job.resolved) => Ok(None),
+        Start::Resume(ck) => Measurements::restore(&job.resolved, equilibration, &ck.measurements)
+            .map(Some)
+            .map_err(CliError::input),
+    }
+}
+
 fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
     let mut sim = build_simulation::<D>(&job)?;
+    let mut measures = build_measurements(&job, &sim)?;
+    if let Some(m) = &measures {
+        m.prepare(&mut sim);
+    }
     let run = &job.config.run;
     let total = run.steps;
     let dir = &job.dir;
@@ -373,6 +402,10 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
     let traj_every = run.trajectory_every;
     let (mut thermo_out, mut traj_out) = match &job.start {
         Start::Fresh => {
+            // Tables and plots of an earlier run in this folder (--force) would mislead.
+            for f in measure::OUTPUT_FILES {
+                let _ = std::fs::remove_file(dir.join(f));
+            }
             std::fs::write(dir.join(CONFIG_COPY), &config_text)
                 .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
             let mut t = Output::create(dir.join(THERMO))?;
@@ -398,7 +431,11 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
         }
     };
     let ckpt_path = dir.join(CHECKPOINT);
-    let save = |sim: &Simulation<D>, t: &mut Output, x: &mut Option<Output>| -> Result<(), CliError> {
+    let save = |sim: &Simulation<D>,
+                m: &Option<Measurements<D>>,
+                t: &mut Output,
+                x: &mut Option<Output>|
+     -> Result<(), CliError> {
         t.flush()?;
         if let Some(x) = x.as_mut() {
             x.flush()?;
@@ -407,11 +444,13 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
             thermo: t.len,
             trajectory: x.as_ref().map_or(0, |x| x.len),
         };
-        checkpoint::write_atomic(&ckpt_path, &checkpoint::encode(sim, &config_text, offsets))
+        let state = m.as_ref().map(|m| m.state()).unwrap_or_default();
+        let bytes = checkpoint::encode_with_measurements(sim, &config_text, offsets, &state);
+        checkpoint::write_atomic(&ckpt_path, &bytes)
             .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())))
     };
     if matches!(job.start, Start::Fresh) {
-        save(&sim, &mut thermo_out, &mut traj_out)?;
+        save(&sim, &measures, &mut thermo_out, &mut traj_out)?;
     }
     let first_step = sim.step;
     let progress = if std::io::stderr().is_terminal() && total > first_step {
@@ -430,7 +469,8 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
     while sim.step < total {
         let next = sim.step + 1;
         let thermo_now = next % run.thermo_every == 0;
-        if let Err(e) = sim.step(thermo_now) {
+        let virial = thermo_now || measures.as_ref().is_some_and(|m| m.needs_virial(next));
+        if let Err(e) = sim.step(virial) {
             let _ = thermo_out.flush();
             if let Some(x) = traj_out.as_mut() {
                 let _ = x.flush();
@@ -440,8 +480,12 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
                 ckpt_path.display()
             )));
         }
-        if thermo_now {
-            thermo_out.write(&thermo::row(&sim.thermo(), d))?;
+        let row = thermo_now.then(|| sim.thermo());
+        if let Some(t) = &row {
+            thermo_out.write(&thermo::row(t, d))?;
+        }
+        if let Some(m) = measures.as_mut() {
+            m.observe(&sim, row.as_ref());
         }
         if let Some(x) = traj_out.as_mut() {
             if next % traj_every == 0 {
@@ -449,19 +493,19 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
             }
         }
         if next % ckpt_every == 0 || next == total {
-            save(&sim, &mut thermo_out, &mut traj_out)?;
+            save(&sim, &measures, &mut thermo_out, &mut traj_out)?;
         }
         if let Some(pb) = &progress {
             pb.inc(1);
         }
         let caught = signal.load(Ordering::Relaxed);
         if caught != 0 && sim.step < total {
-            save(&sim, &mut thermo_out, &mut traj_out)?;
+            save(&sim, &measures, &mut thermo_out, &mut traj_out)?;
             if let Some(pb) = &progress {
                 pb.finish_and_clear();
             }
             let elapsed = wall.elapsed().as_secs_f64();
-            write_summary(&job, &sim, elapsed, sim.step - first_step)?;
+            write_summary(&job, &sim, measures.as_ref(), elapsed, sim.step - first_step)?;
             let name = if caught == SIGINT as usize { "SIGINT" } else { "SIGTERM" };
             return Err(CliError {
                 message: format!(
@@ -480,7 +524,9 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
     }
     thermo_out.flush()?;
     let elapsed = wall.elapsed().as_secs_f64();
-    write_summary(&job, &sim, elapsed, sim.step - first_step)?;
+    if let Some(lines) = write_summary(&job, &sim, measures.as_ref(), elapsed, sim.step - first_step)? {
+        println!("{}", lines.join("\n"));
+    }
     if !std::io::stderr().is_terminal() {
         return Ok(());
     }
@@ -511,7 +557,15 @@ fn watch_signals() -> Result<Arc<AtomicUsize>, CliError> {
     Ok(flag)
 }
 
-fn write_summary<D: Dim>(job: &Job, sim: &Simulation<D>, elapsed: f64, steps: u64) -> Result<(), CliError> {
+/// Write `summary.json`, and the tables and plots of the measurements; returns the
+/// lines that tell the user what was measured.
+fn write_summary<D: Dim>(
+    job: &Job,
+    sim: &Simulation<D>,
+    measures: Option<&Measurements<D>>,
+    elapsed: f64,
+    steps: u64,
+) -> Result<Option<Vec<String>>, CliError> {
     let dir = &job.dir;
     let text = std::fs::read_to_string(dir.join(THERMO))
         .map_err(|e| CliError::run(format!("cannot read back {}: {e}", dir.join(THERMO).display())))?;
@@ -520,7 +574,7 @@ fn write_summary<D: Dim>(job: &Job, sim: &Simulation<D>, elapsed: f64, steps: u6
     let n = sim.particles.len();
     let est = sim.model.estimate_timestep(job.resolved.model_spec.number_density);
     let t = sim.timings;
-    let value = json!({
+    let mut value = json!({
         "program": "fpmd",
         "version": env!("CARGO_PKG_VERSION"),
         "dimension": D::D,
@@ -546,7 +600,19 @@ fn write_summary<D: Dim>(job: &Job, sim: &Simulation<D>, elapsed: f64, steps: u6
             "cell_sorts": sim.cell_sorts(),
         },
     });
+    let lines = match measures {
+        None => None,
+        Some(m) => {
+            let report = m.report();
+            for note in report.write_files(dir).map_err(CliError::run)? {
+                eprintln!("warning: {note}");
+            }
+            value["analysis"] = report.summary();
+            Some(report.lines())
+        }
+    };
     let text = serde_json::to_string_pretty(&value).map_err(|e| CliError::run(e.to_string()))? + "\n";
     checkpoint::write_atomic(&dir.join(SUMMARY), text.as_bytes())
-        .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(SUMMARY).display())))
+        .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(SUMMARY).display())))?;
+    Ok(lines)
 }

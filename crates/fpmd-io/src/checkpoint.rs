@@ -5,13 +5,17 @@
 //! ```text
 //! "FPMDCKPT"  format u32  payload_len u64  fnv1a64(payload) u64  payload
 //! payload = program version, configuration TOML, dimension u32, step u64,
-//!           thermo.csv length u64, trajectory length u64, N u64,
-//!           positions, velocities, spins, types, tags, images, forces, torques
+//!           thermo.csv length u64, trajectory length u64, measurement state,
+//!           N u64, positions, velocities, spins, types, tags, images, forces, torques
 //! ```
 //!
-//! Format 1 (fpmd 0.1, which kept a Verlet list) also stored the list's reference
-//! positions after the torques; they are read and dropped, since forces are now
-//! computed from a cell list rebuilt every step.
+//! Strings are a u64 byte length and UTF-8 bytes. The measurement state (format 3) is
+//! the JSON of the accumulators of [`crate::measure::Measurements`], empty when the
+//! run measures nothing, so that a resumed run continues its measurements exactly.
+//! Format 2 has no measurement state; format 1 (fpmd 0.1, which kept a Verlet list)
+//! has none either, and stored the list's reference positions after the torques,
+//! which are read and dropped, since forces are now computed from a cell list rebuilt
+//! every step.
 //!
 //! A checkpoint is written to a temporary file in the same folder, flushed and synced,
 //! then renamed over the old one, so a crash at any moment leaves either the old or
@@ -26,7 +30,7 @@ use std::io::Write;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"FPMDCKPT";
-const FORMAT: u32 = 2;
+const FORMAT: u32 = 3;
 /// The oldest format this fpmd still reads.
 const OLDEST_FORMAT: u32 = 1;
 
@@ -53,6 +57,8 @@ pub struct Checkpoint {
     pub step: u64,
     /// Output file lengths.
     pub offsets: OutputOffsets,
+    /// The measurement state (JSON; empty: none, and always so before format 3).
+    pub measurements: String,
     format: u32,
     state: Vec<u8>,
 }
@@ -132,12 +138,25 @@ impl<'a> Reader<'a> {
     }
 }
 
-/// Encode a checkpoint of `sim`.
+/// Encode a checkpoint of `sim`, with no measurement state.
 pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets) -> Vec<u8> {
+    encode_with_measurements(sim, config, offsets, "")
+}
+
+/// Encode a checkpoint of `sim` with the state of its measurements
+/// ([`crate::measure::Measurements::state`]; empty: none).
+pub fn encode_with_measurements<D: Dim>(
+    sim: &Simulation<D>,
+    config: &str,
+    offsets: OutputOffsets,
+    measurements: &str,
+) -> Vec<u8> {
     // Borrowed, not cloned: a checkpoint must not double the memory of a run.
     let p = &sim.particles;
     let per_particle = (4 * D::D + 2 * D::SPIN_DOF) * 8 + 20;
-    let mut w = Writer(Vec::with_capacity(28 + p.len() * per_particle + config.len() + 128));
+    let mut w = Writer(Vec::with_capacity(
+        28 + p.len() * per_particle + config.len() + measurements.len() + 128,
+    ));
     w.0.resize(28, 0); // the header, filled in at the end
     w.str(env!("CARGO_PKG_VERSION"));
     w.str(config);
@@ -145,6 +164,7 @@ pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets)
     w.u64(sim.step);
     w.u64(offsets.thermo);
     w.u64(offsets.trajectory);
+    w.str(measurements);
     w.u64(p.len() as u64);
     w.vectors(&p.positions);
     w.vectors(&p.velocities);
@@ -251,12 +271,14 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
         thermo: r.u64()?,
         trajectory: r.u64()?,
     };
+    let measurements = if format >= 3 { r.str()? } else { String::new() };
     Ok(Checkpoint {
         program_version,
         config,
         dimension,
         step,
         offsets,
+        measurements,
         format,
         state: payload[r.at..].to_vec(),
     })
@@ -335,6 +357,9 @@ mod tests {
         w2.u64(7);
         w2.u64(100);
         w2.u64(0);
+        if format >= 3 {
+            w2.str("{\"x\":1}"); // measurement state
+        }
         w2.u64(1); // one particle
         w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]); // positions
         w2.vectors(&[fpmd_core::math::Vect([1.0, -1.0])]); // velocities
@@ -352,20 +377,32 @@ mod tests {
         w2.0
     }
 
+    /// A payload sealed under an older format number.
+    fn sealed_as(format: u32) -> Vec<u8> {
+        let mut old = seal(&sample_payload(format));
+        old[8..12].copy_from_slice(&format.to_le_bytes());
+        old
+    }
+
     #[test]
-    fn a_format_1_checkpoint_still_decodes() {
-        let mut old = seal(&sample_payload(1));
-        old[8..12].copy_from_slice(&1u32.to_le_bytes());
-        let snap = decode(&old).unwrap().snapshot::<D2>().unwrap();
-        assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
-        // The same payload read as format 2 has bytes left over.
-        assert!(decode(&seal(&sample_payload(1))).unwrap().snapshot::<D2>().is_err());
+    fn format_1_and_2_checkpoints_still_decode() {
+        for format in [1, 2] {
+            let ck = decode(&sealed_as(format)).unwrap();
+            assert_eq!(ck.measurements, "", "format {format}");
+            let snap = ck.snapshot::<D2>().unwrap();
+            assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
+        }
+        // The format 1 payload read as format 2 has bytes left over.
+        let mut as_2 = seal(&sample_payload(1));
+        as_2[8..12].copy_from_slice(&2u32.to_le_bytes());
+        assert!(decode(&as_2).unwrap().snapshot::<D2>().is_err());
     }
 
     #[test]
     fn a_sealed_state_decodes() {
         let ck = decode(&sample()).unwrap();
         assert_eq!((ck.dimension, ck.step, ck.offsets.thermo), (2, 7, 100));
+        assert_eq!(ck.measurements, "{\"x\":1}");
         let snap = ck.snapshot::<D2>().unwrap();
         assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
         assert!(ck.snapshot::<fpmd_core::math::D3>().is_err());
@@ -408,6 +445,7 @@ mod tests {
         w.u64(0);
         w.u64(0);
         w.u64(0);
+        w.str("");
         w.u64(1 << 40);
         let ck = decode(&seal(&w.0)).unwrap();
         assert!(ck.snapshot::<D2>().unwrap_err().contains("particle count"));

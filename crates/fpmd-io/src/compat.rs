@@ -3,19 +3,21 @@
 //! A checkpoint stores the configuration it was written under. Resuming with another
 //! configuration is allowed only where the change cannot alter the trajectory:
 //! `[run]` (more steps, other output intervals). Anything in `[system]`, `[[types]]`,
-//! `[[pairs]]` or `[integrator]` changes the physics or the random numbers, and is
-//! refused with the keys that differ.
+//! `[[pairs]]`, `[integrator]` or `[flow]` changes the physics or the random numbers,
+//! and is refused with the keys that differ. `[analysis]` does not change the
+//! trajectory, but the checkpoint holds the accumulators it set up: a changed
+//! `[analysis]` could not continue them, so it is refused as well.
 
 use crate::config::Config;
 
 /// The keys (as dotted paths) whose values differ between two configurations, outside
-/// `[run]` and `version`.
+/// `[run]` and `version`: the physics and the measurements.
 pub fn physics_changes(stored: &Config, new: &Config) -> Vec<String> {
     let a = toml::Value::try_from(stored).expect("configurations serialise");
     let b = toml::Value::try_from(new).expect("configurations serialise");
     let mut out = vec![];
     if let (toml::Value::Table(a), toml::Value::Table(b)) = (a, b) {
-        for key in ["system", "types", "pairs", "integrator", "flow"] {
+        for key in ["system", "types", "pairs", "integrator", "flow", "analysis"] {
             diff(key, a.get(key), b.get(key), &mut out);
         }
     }
@@ -96,5 +98,19 @@ thermo_every = 10
         assert!(d[0].starts_with("pairs[0].dissipation.gamma_par"), "{d:?}");
         let dt = Config::parse(&BASE.replace("timestep = 0.01", "timestep = 0.02")).unwrap();
         assert!(physics_changes(&base, &dt)[0].starts_with("integrator.timestep"));
+    }
+
+    #[test]
+    fn measurements_may_not_change_but_defaults_are_no_change() {
+        let with = |a: &str| Config::parse(&format!("{BASE}\n[analysis]\n{a}\n")).unwrap();
+        let base = with("profile = { bins = 20 }");
+        // The default stated or not is the same measurement.
+        assert!(physics_changes(&base, &with("profile = {}")).is_empty());
+        assert_eq!(
+            physics_changes(&base, &with("profile = { bins = 10 }")),
+            vec!["analysis.profile.bins: 20 → 10".to_string()]
+        );
+        let d = physics_changes(&Config::parse(BASE).unwrap(), &base);
+        assert!(d.len() == 1 && d[0].starts_with("analysis: (absent)"), "{d:?}");
     }
 }

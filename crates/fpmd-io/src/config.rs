@@ -9,6 +9,9 @@ use fpmd_core::model::{Amplitude, Conservative, Dissipation, ModelSpec, NoiseFor
 use fpmd_core::simulation::{Integrator, Settings, SplitOrder};
 use serde::{Deserialize, Serialize};
 
+pub mod analysis;
+pub use analysis::{AnalysisConfig, AnalysisPlan};
+
 /// The configuration format version this program reads.
 pub const CONFIG_VERSION: u32 = 1;
 
@@ -44,6 +47,9 @@ pub struct Config {
     /// Driving: shear, body forces, Poiseuille (optional).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flow: Option<FlowConfig>,
+    /// Measurements during the production part of the run (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub analysis: Option<AnalysisConfig>,
     /// Run length and output intervals.
     pub run: RunConfig,
 }
@@ -553,6 +559,8 @@ pub struct Resolved {
     pub settings: Settings,
     /// The driving.
     pub flow: Flow,
+    /// What to measure (`None`: no `[analysis]` section).
+    pub analysis: Option<AnalysisPlan>,
     /// Things the user should know that do not stop the run.
     pub warnings: Vec<String>,
 }
@@ -817,6 +825,21 @@ impl Config {
             ));
         }
         let flow = self.resolve_flow(d, &periodic, max_cutoff)?;
+        let analysis = match &self.analysis {
+            None => None,
+            Some(a) => {
+                let context = analysis::Context {
+                    dimension: d,
+                    box_lengths: &s.box_lengths,
+                    periodic: &periodic,
+                    flow: &flow,
+                    kt: s.kt,
+                    types: self.types.len(),
+                    production: r.steps - r.equilibration,
+                };
+                Some(a.resolve(&context, &mut warnings)?)
+            }
+        };
         // Resolving the model checks pair coverage and noise consistency.
         fpmd_core::model::Model::new(&model_spec).map_err(|e| ConfigError(e.0))?;
         Ok(Resolved {
@@ -831,6 +854,7 @@ impl Config {
                 seed: s.seed,
             },
             flow,
+            analysis,
             warnings,
         })
     }

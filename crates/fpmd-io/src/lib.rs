@@ -3,12 +3,16 @@
 //! * [`config`]: the versioned TOML configuration and its validation;
 //! * [`thermo`]: `thermo.csv`; [`xyz`]: extended-XYZ trajectories;
 //! * [`checkpoint`]: exact, atomic, checksummed checkpoints;
-//! * [`summary`]: `summary.json`, means and standard errors of the thermo columns.
+//! * [`summary`]: `summary.json`, means and standard errors of the thermo columns;
+//! * [`measure`]: the measurements of `[analysis]` (profiles, correlation functions,
+//!   viscosities, g(r)), sampled during a run and written as CSV, PNG and summary
+//!   entries.
 #![warn(missing_docs)]
 
 pub mod checkpoint;
 pub mod compat;
 pub mod config;
+pub mod measure;
 pub mod setup;
 pub mod summary;
 pub mod thermo;

@@ -1,0 +1,432 @@
+//! `[analysis]`: what `fpmd run` measures during the production part of a run (the
+//! steps after `run.equilibration`), and its validation.
+//!
+//! Every measurement is optional. The keys say how often to sample (`every`, in steps),
+//! how finely to bin and how far to correlate; [`AnalysisConfig::resolve`] checks them
+//! against the box, the dimension and the driving of `[flow]`, and gives an
+//! [`AnalysisPlan`] for [`crate::measure`]. The correlation measurements (velocity and
+//! spin autocorrelation, mean-square displacement, Green–Kubo) are properties of the
+//! fluid at equilibrium, so they are refused when `[flow]` drives it; under shear the
+//! viscosity comes from the Lees–Edwards stress instead (always measured when
+//! `flow.shear_rate` is set).
+
+use super::{ConfigError, Flow};
+use fpmd_analysis::green_kubo::ShearComponents;
+use serde::{Deserialize, Serialize};
+
+fn err<T>(msg: impl Into<String>) -> Result<T, ConfigError> {
+    Err(ConfigError(msg.into()))
+}
+
+/// `[analysis]`.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AnalysisConfig {
+    /// Profiles along an axis: density, velocity, spin, temperature, shear stress.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile: Option<ProfileConfig>,
+    /// The radial distribution function g(r).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rdf: Option<RdfConfig>,
+    /// Velocity (and spin) autocorrelation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vacf: Option<VacfConfig>,
+    /// Mean-square displacement.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub msd: Option<MsdConfig>,
+    /// Green–Kubo viscosity.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub green_kubo: Option<GreenKuboConfig>,
+}
+
+/// `analysis.profile`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileConfig {
+    /// "x", "y" or "z" (default "y", the gradient axis of shear and Poiseuille flow).
+    #[serde(default = "default_axis")]
+    pub axis: String,
+    /// The number of slabs (default 20).
+    #[serde(default = "default_profile_bins")]
+    pub bins: usize,
+    /// Steps between samples (default 10).
+    #[serde(default = "default_profile_every")]
+    pub every: u64,
+    /// Whether to measure the shear-stress profile (default true).
+    #[serde(default = "default_true")]
+    pub stress: bool,
+}
+
+/// `analysis.rdf`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RdfConfig {
+    /// The largest distance, at most half the shortest box edge.
+    pub r_max: f64,
+    /// The number of distance bins (default 100).
+    #[serde(default = "default_rdf_bins")]
+    pub bins: usize,
+    /// Steps between samples (default 100).
+    #[serde(default = "default_rdf_every")]
+    pub every: u64,
+    /// Also the partial g_ab of every pair of types (default false).
+    #[serde(default)]
+    pub partial: bool,
+}
+
+/// `analysis.vacf`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VacfConfig {
+    /// The largest lag, in samples.
+    pub max_lag: usize,
+    /// Steps between samples (default 1).
+    #[serde(default = "default_one")]
+    pub every: u64,
+    /// Samples between time origins (default: max_lag / 20, rounded up).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_every: Option<usize>,
+}
+
+/// `analysis.msd`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MsdConfig {
+    /// The largest lag, in samples.
+    pub max_lag: usize,
+    /// Steps between samples (default 10).
+    #[serde(default = "default_profile_every")]
+    pub every: u64,
+    /// Samples between time origins (default: max_lag / 20, rounded up).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_every: Option<usize>,
+    /// The lags `[first, last]` of the straight-line fit (default: the second half).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<Vec<usize>>,
+}
+
+/// `analysis.green_kubo`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GreenKuboConfig {
+    /// The largest lag, in steps (the pressure tensor is sampled every step).
+    pub max_lag: usize,
+    /// "off-diagonal" (default) or "traceless".
+    #[serde(default = "default_components")]
+    pub components: String,
+}
+
+fn default_axis() -> String {
+    "y".into()
+}
+fn default_profile_bins() -> usize {
+    20
+}
+fn default_profile_every() -> u64 {
+    10
+}
+fn default_true() -> bool {
+    true
+}
+fn default_rdf_bins() -> usize {
+    100
+}
+fn default_rdf_every() -> u64 {
+    100
+}
+fn default_one() -> u64 {
+    1
+}
+fn default_components() -> String {
+    "off-diagonal".into()
+}
+
+/// What to measure, validated: the input of [`crate::measure::Measurements`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AnalysisPlan {
+    /// Profiles.
+    pub profile: Option<ProfilePlan>,
+    /// g(r).
+    pub rdf: Option<RdfPlan>,
+    /// Velocity and spin autocorrelation.
+    pub vacf: Option<CorrelationPlan>,
+    /// Mean-square displacement.
+    pub msd: Option<MsdPlan>,
+    /// Green–Kubo viscosity.
+    pub green_kubo: Option<GreenKuboPlan>,
+}
+
+/// Profiles along `axis`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProfilePlan {
+    /// 0 = x, 1 = y, 2 = z.
+    pub axis: usize,
+    /// Slabs.
+    pub bins: usize,
+    /// Steps between samples.
+    pub every: u64,
+    /// The shear-stress profile too.
+    pub stress: bool,
+}
+
+/// g(r).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RdfPlan {
+    /// The largest distance.
+    pub r_max: f64,
+    /// Bins.
+    pub bins: usize,
+    /// Steps between samples.
+    pub every: u64,
+    /// Types for the partial functions (1: the total only).
+    pub types: usize,
+}
+
+/// A correlation function on a grid of samples.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CorrelationPlan {
+    /// The largest lag, in samples.
+    pub max_lag: usize,
+    /// Steps between samples.
+    pub every: u64,
+    /// Samples between time origins.
+    pub origin_every: usize,
+}
+
+/// The mean-square displacement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MsdPlan {
+    /// The time grid.
+    pub grid: CorrelationPlan,
+    /// The fitted lags (None: the second half).
+    pub fit: Option<(usize, usize)>,
+}
+
+/// Green–Kubo.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GreenKuboPlan {
+    /// The largest lag, in steps.
+    pub max_lag: usize,
+    /// The components averaged.
+    pub components: ShearComponents,
+}
+
+/// What `[analysis]` is checked against.
+pub(super) struct Context<'a> {
+    pub dimension: usize,
+    pub box_lengths: &'a [f64],
+    pub periodic: &'a [bool; 3],
+    pub flow: &'a Flow,
+    pub kt: f64,
+    pub types: usize,
+    /// Steps after equilibration.
+    pub production: u64,
+}
+
+impl Context<'_> {
+    /// The `[flow]` key that drives the fluid out of equilibrium, if any.
+    fn driving(&self) -> Option<&'static str> {
+        if self.flow.shear_rate != 0.0 {
+            Some("flow.shear_rate")
+        } else if self.flow.poiseuille_force != 0.0 {
+            Some("flow.poiseuille_force")
+        } else if self.flow.body_force.iter().flatten().any(|&f| f != 0.0) {
+            Some("flow.body_force")
+        } else {
+            None
+        }
+    }
+
+    fn equilibrium(&self, key: &str, what: &str) -> Result<(), ConfigError> {
+        match self.driving() {
+            None => Ok(()),
+            Some(by) => err(format!(
+                "analysis.{key} needs an equilibrium run, but {by} drives the fluid: {what} is defined at \
+                 equilibrium (remove analysis.{key}, or run without [flow]){}",
+                if by == "flow.shear_rate" {
+                    "; under shear, summary.json gives the viscosity from the Lees–Edwards stress"
+                } else {
+                    ""
+                }
+            )),
+        }
+    }
+}
+
+fn at_least_one(key: &str, x: u64) -> Result<(), ConfigError> {
+    if x == 0 {
+        err(format!("{key} = 0: must be at least 1"))
+    } else {
+        Ok(())
+    }
+}
+
+/// The default spacing of time origins: about 20 origins within the largest lag.
+fn default_origin_every(max_lag: usize) -> usize {
+    max_lag.div_ceil(20).max(1)
+}
+
+impl AnalysisConfig {
+    /// Validate against the system; `warnings` gets what does not stop the run.
+    pub(super) fn resolve(&self, c: &Context<'_>, warnings: &mut Vec<String>) -> Result<AnalysisPlan, ConfigError> {
+        let d = c.dimension;
+        let mut plan = AnalysisPlan::default();
+        let short = |key: &str, steps: u64, warnings: &mut Vec<String>| {
+            if steps > c.production {
+                warnings.push(format!(
+                    "{key} spans {steps} steps, more than the {} steps after run.equilibration: the longest lags \
+                     will have no samples",
+                    c.production
+                ));
+            }
+        };
+
+        if let Some(p) = &self.profile {
+            let axis = match p.axis.as_str() {
+                "x" => 0,
+                "y" => 1,
+                "z" => 2,
+                other => {
+                    return err(format!(
+                        "analysis.profile.axis = \"{other}\": allowed are \"x\", \"y\"{}",
+                        if d == 3 { " and \"z\"" } else { " (a 2D box has no z)" }
+                    ))
+                }
+            };
+            if axis >= d {
+                return err(format!(
+                    "analysis.profile.axis = \"{}\": a {d}D box has only the axes {}",
+                    p.axis,
+                    if d == 2 {
+                        "\"x\" and \"y\""
+                    } else {
+                        "\"x\", \"y\" and \"z\""
+                    }
+                ));
+            }
+            at_least_one("analysis.profile.bins", p.bins as u64)?;
+            at_least_one("analysis.profile.every", p.every)?;
+            plan.profile = Some(ProfilePlan {
+                axis,
+                bins: p.bins,
+                every: p.every,
+                stress: p.stress,
+            });
+        }
+
+        if let Some(r) = &self.rdf {
+            if !(r.r_max > 0.0 && r.r_max.is_finite()) {
+                return err(format!("analysis.rdf.r_max = {}: must be a finite number > 0", r.r_max));
+            }
+            for k in 0..d {
+                if !c.periodic[k] {
+                    return err(format!(
+                        "analysis.rdf needs a periodic box, but system.boundary makes {} open",
+                        ["x", "y", "z"][k]
+                    ));
+                }
+                let half = 0.5 * c.box_lengths[k];
+                if r.r_max > half {
+                    return err(format!(
+                        "analysis.rdf.r_max = {}: must be at most half the box edge along {} \
+                         (system.box[{k}] / 2 = {half})",
+                        r.r_max,
+                        ["x", "y", "z"][k]
+                    ));
+                }
+            }
+            if c.flow.shear_rate != 0.0 {
+                return err(
+                    "analysis.rdf is not available under flow.shear_rate: its pair search assumes unshifted \
+                     periodic images, and Lees–Edwards images are shifted",
+                );
+            }
+            at_least_one("analysis.rdf.bins", r.bins as u64)?;
+            at_least_one("analysis.rdf.every", r.every)?;
+            plan.rdf = Some(RdfPlan {
+                r_max: r.r_max,
+                bins: r.bins,
+                every: r.every,
+                types: if r.partial { c.types } else { 1 },
+            });
+        }
+
+        if let Some(v) = &self.vacf {
+            at_least_one("analysis.vacf.max_lag", v.max_lag as u64)?;
+            at_least_one("analysis.vacf.every", v.every)?;
+            if let Some(o) = v.origin_every {
+                at_least_one("analysis.vacf.origin_every", o as u64)?;
+            }
+            c.equilibrium(
+                "vacf",
+                "the self-diffusion coefficient from the velocity autocorrelation",
+            )?;
+            short("analysis.vacf (max_lag × every)", v.max_lag as u64 * v.every, warnings);
+            plan.vacf = Some(CorrelationPlan {
+                max_lag: v.max_lag,
+                every: v.every,
+                origin_every: v.origin_every.unwrap_or(default_origin_every(v.max_lag)),
+            });
+        }
+
+        if let Some(m) = &self.msd {
+            at_least_one("analysis.msd.max_lag", m.max_lag as u64)?;
+            at_least_one("analysis.msd.every", m.every)?;
+            if let Some(o) = m.origin_every {
+                at_least_one("analysis.msd.origin_every", o as u64)?;
+            }
+            let fit = match &m.fit {
+                None => None,
+                Some(f) => match f[..] {
+                    [a, b] if a < b && b <= m.max_lag => Some((a, b)),
+                    _ => {
+                        return err(format!(
+                            "analysis.msd.fit = {f:?}: give two lags [first, last] with first < last ≤ max_lag = {}",
+                            m.max_lag
+                        ))
+                    }
+                },
+            };
+            c.equilibrium("msd", "self-diffusion")?;
+            short("analysis.msd (max_lag × every)", m.max_lag as u64 * m.every, warnings);
+            plan.msd = Some(MsdPlan {
+                grid: CorrelationPlan {
+                    max_lag: m.max_lag,
+                    every: m.every,
+                    origin_every: m.origin_every.unwrap_or(default_origin_every(m.max_lag)),
+                },
+                fit,
+            });
+        }
+
+        if let Some(g) = &self.green_kubo {
+            at_least_one("analysis.green_kubo.max_lag", g.max_lag as u64)?;
+            let components = match g.components.as_str() {
+                "off-diagonal" => ShearComponents::OffDiagonal,
+                "traceless" => ShearComponents::Traceless,
+                other => {
+                    return err(format!(
+                        "analysis.green_kubo.components = \"{other}\": allowed are \"off-diagonal\" (P_xy, or \
+                         P_xy, P_xz, P_yz; default) and \"traceless\" (the whole traceless symmetric part)"
+                    ))
+                }
+            };
+            c.equilibrium("green_kubo", "the Green–Kubo viscosity")?;
+            if c.kt <= 0.0 {
+                return err("analysis.green_kubo needs system.kT > 0 (η = V/kT ∫⟨P_xy(0) P_xy(t)⟩ dt)");
+            }
+            if (0..d).any(|k| !c.periodic[k]) {
+                return err(
+                    "analysis.green_kubo needs a periodic box (the pressure tensor of an open box is not that \
+                     of a bulk fluid)",
+                );
+            }
+            short("analysis.green_kubo.max_lag", g.max_lag as u64, warnings);
+            plan.green_kubo = Some(GreenKuboPlan {
+                max_lag: g.max_lag,
+                components,
+            });
+        }
+        Ok(plan)
+    }
+}

@@ -1,0 +1,1057 @@
+//! Measurements during a run: the accumulators of `fpmd-analysis`, sampled from a
+//! [`Simulation`] at the steps `[analysis]` asks for, finished into CSV tables, PNG
+//! plots and the `"analysis"` block of `summary.json`.
+//!
+//! Sampling starts after `run.equilibration` (as the statistics of `summary.json`):
+//! a measurement with `every = k` samples the steps `s > equilibration` with
+//! `s mod k = 0`. Per-particle data go to the accumulators in tag order.
+//!
+//! * **Profile** ([`fpmd_analysis::profile`]): density, velocity, spin, temperature
+//!   and, with `stress`, the shear stress `P_{x a} = (Π_{x a} + Π_{a x})/2` across the
+//!   profile axis a (x is the flow direction of `[flow]`; for a = y the shear stress
+//!   `P_xy`), per particle `s_i = m_i v'_{i,x} v'_{i,a} + (S_i^{xa} + S_i^{ax})/2`
+//!   with `S_i = ½ Σ_j r_ij ⊗ F_ij` the particle's share of the pair virial
+//!   ([`Simulation::particle_stress`], which needs the virial on the sampling step)
+//!   and `v'` the peculiar velocity `v − γ̇ (y − L_y/2) x̂` under shear (MODEL.md §6),
+//!   so that `Σ_i s_i = V P_{xa}`.
+//! * **Lees–Edwards viscosity**, whenever `flow.shear_rate = γ̇` is set (with or
+//!   without `[analysis]`): `η = −⟨P_xy⟩ / γ̇` ([`fpmd_analysis::fit`]) from the
+//!   pressure tensor of the thermo rows after equilibration.
+//! * **Shear rate** from a straight-line fit of the `v_x(y)` profile (shear, profile
+//!   along y), and the **mean spin** of the particles that have spin, sampled at the
+//!   thermo rows, compared under shear with half the vorticity, `ω_z = −γ̇/2`.
+//! * **Poiseuille viscosity** (`flow.poiseuille_force = g`, profile along y): the
+//!   periodic Poiseuille fit of `v_x(y)` with a free offset, mass density `ρ = n m` and
+//!   acceleration `g/m`; only when every type has the same mass m.
+//! * **g(r)**, with its first peak (the largest g, refined by a parabola through the
+//!   three bins around it); **velocity and spin autocorrelation** (self-diffusion
+//!   `D = (1/d) ∫⟨v(0)·v(t)⟩dt`, decay times); **mean-square displacement** (D from its
+//!   slope); **Green–Kubo** viscosity from the full pressure tensor of every step.
+//!
+//! The state of every accumulator serialises ([`Measurements::state`]) into the
+//! checkpoint, and [`Measurements::restore`] continues it exactly, so a resumed run
+//! writes the same tables and summary as one that never stopped.
+
+use crate::config::{AnalysisPlan, Resolved};
+use crate::summary::finite;
+use fpmd_analysis::blocks::ScalarSeries;
+use fpmd_analysis::correlation::{Autocorrelation, CorrelationResult, CorrelationSettings};
+use fpmd_analysis::fit::PoiseuilleSettings;
+use fpmd_analysis::fit::{fit_line, fit_periodic_poiseuille, lees_edwards_viscosity, LinearFit, PoiseuilleFit};
+use fpmd_analysis::green_kubo::{GreenKubo, GreenKuboResult, GreenKuboSettings, ShearComponents};
+use fpmd_analysis::msd::{DiffusionFit, Msd, MsdResult};
+use fpmd_analysis::plot::{correlation_plot, profile_plot, rdf_plot, Axes, Points, Reference};
+use fpmd_analysis::profile::{Masses, Profile, ProfileResult, ProfileSample, ProfileSettings};
+use fpmd_analysis::rdf::{Rdf, RdfResult, RdfSettings};
+use fpmd_analysis::split_estimates;
+use fpmd_core::math::{Dim, VectorOps};
+use fpmd_core::observe::Thermo;
+use fpmd_core::simulation::Simulation;
+use fpmd_core::stats::Estimate;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Map, Value};
+use std::path::Path;
+
+/// Every file the measurements may write in a run folder (a fresh run removes those of
+/// an earlier one).
+pub const OUTPUT_FILES: &[&str] = &[
+    "profile.csv",
+    "profile_velocity.png",
+    "profile_density.png",
+    "profile_temperature.png",
+    "profile_spin.png",
+    "profile_stress.png",
+    "rdf.csv",
+    "rdf.png",
+    "vacf.csv",
+    "vacf.png",
+    "spin_acf.csv",
+    "spin_acf.png",
+    "msd.csv",
+    "msd.png",
+    "green_kubo.csv",
+    "green_kubo.png",
+];
+
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// What the measurements need to know of the run besides their own state (rebuilt
+/// from the configuration on resume, never stored).
+#[derive(Clone, Debug, Default)]
+struct Context {
+    equilibration: u64,
+    shear_rate: f64,
+    poiseuille_force: f64,
+    /// Mass of each type.
+    masses: Vec<f64>,
+    /// Whether each type has spin.
+    spinning: Vec<bool>,
+    /// Particles of each type.
+    counts: Vec<usize>,
+    number_density: f64,
+    timestep: f64,
+    box_lengths: Vec<f64>,
+}
+
+/// The accumulators of a run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct Measurements<D: Dim> {
+    plan: AnalysisPlan,
+    sheared: bool,
+    profile: Option<Profile<D>>,
+    rdf: Option<Rdf<D>>,
+    vacf: Option<Autocorrelation<D::Vector>>,
+    spin_acf: Option<Autocorrelation<D::Spin>>,
+    msd: Option<Msd<D>>,
+    green_kubo: Option<GreenKubo<D>>,
+    /// `(Π_xy + Π_yx)/2` at the thermo rows, under shear.
+    shear_stress: Option<ScalarSeries>,
+    /// The mean spin of the spinning particles at the thermo rows, per component.
+    mean_spin: Vec<ScalarSeries>,
+    #[serde(skip)]
+    context: Context,
+}
+
+fn context(resolved: &Resolved, equilibration: u64) -> Context {
+    let spec = &resolved.model_spec;
+    Context {
+        equilibration,
+        shear_rate: resolved.flow.shear_rate,
+        poiseuille_force: resolved.flow.poiseuille_force,
+        masses: spec.types.iter().map(|t| t.mass).collect(),
+        spinning: spec.types.iter().map(|t| t.inertia.is_some()).collect(),
+        counts: resolved.counts.clone(),
+        number_density: spec.number_density,
+        timestep: resolved.settings.timestep,
+        box_lengths: resolved.box_lengths.clone(),
+    }
+}
+
+/// `values` re-ordered by tag (`index[tag]` is the storage index).
+fn by_tag<T: Copy>(values: &[T], index: &[usize]) -> Vec<T> {
+    index.iter().map(|&k| values[k]).collect()
+}
+
+/// Whether a run of `resolved` measures anything: with `[analysis]`, or under shear.
+pub fn wanted(resolved: &Resolved) -> bool {
+    resolved.analysis.is_some() || resolved.flow.shear_rate != 0.0
+}
+
+impl<D: Dim> Measurements<D> {
+    /// The measurements of a run of `resolved` starting now, or `None` when it measures
+    /// nothing ([`wanted`]).
+    pub fn new(resolved: &Resolved, equilibration: u64, sim: &Simulation<D>) -> Result<Option<Self>, String> {
+        if !wanted(resolved) {
+            return Ok(None);
+        }
+        let sheared = resolved.flow.shear_rate != 0.0;
+        let plan = resolved.analysis.clone().unwrap_or_default();
+        let context = context(resolved, equilibration);
+        let n = sim.particles.len();
+        let dt = context.timestep;
+        let fail = |e: fpmd_analysis::SettingError| format!("analysis: {e}");
+        let profile = match &plan.profile {
+            None => None,
+            Some(p) => Some(
+                Profile::new(ProfileSettings {
+                    axis: p.axis,
+                    nbins: p.bins,
+                    stress: p.stress,
+                })
+                .map_err(fail)?,
+            ),
+        };
+        let rdf = match &plan.rdf {
+            None => None,
+            Some(r) => Some(
+                Rdf::new(
+                    RdfSettings {
+                        r_max: r.r_max,
+                        nbins: r.bins,
+                        types: r.types,
+                    },
+                    &sim.sim_box,
+                )
+                .map_err(fail)?,
+            ),
+        };
+        let spinning = sim
+            .particles
+            .types
+            .iter()
+            .filter(|&&t| context.spinning[t as usize])
+            .count();
+        let (vacf, spin_acf) = match &plan.vacf {
+            None => (None, None),
+            Some(v) => {
+                let grid = CorrelationSettings {
+                    max_lag: v.max_lag,
+                    origin_every: v.origin_every,
+                    interval: v.every as f64 * dt,
+                };
+                let spin = if spinning > 0 {
+                    Some(Autocorrelation::new(spinning, grid.clone()).map_err(fail)?)
+                } else {
+                    None
+                };
+                (Some(Autocorrelation::new(n, grid).map_err(fail)?), spin)
+            }
+        };
+        let msd = match &plan.msd {
+            None => None,
+            Some(m) => Some(
+                Msd::new(
+                    n,
+                    CorrelationSettings {
+                        max_lag: m.grid.max_lag,
+                        origin_every: m.grid.origin_every,
+                        interval: m.grid.every as f64 * dt,
+                    },
+                )
+                .map_err(fail)?,
+            ),
+        };
+        let green_kubo = match &plan.green_kubo {
+            None => None,
+            Some(g) => Some(
+                GreenKubo::new(GreenKuboSettings {
+                    volume: sim.sim_box.volume(),
+                    kt: sim.model.kt,
+                    timestep: dt,
+                    sample_every: 1,
+                    max_lag: g.max_lag,
+                    components: g.components,
+                    includes_random_stress: sim.model.kt > 0.0,
+                })
+                .map_err(fail)?,
+            ),
+        };
+        let mean_spin = if spinning > 0 {
+            (0..D::SPIN_DOF).map(|_| ScalarSeries::new()).collect()
+        } else {
+            vec![]
+        };
+        Ok(Some(Measurements {
+            plan,
+            sheared,
+            profile,
+            rdf,
+            vacf,
+            spin_acf,
+            msd,
+            green_kubo,
+            shear_stress: sheared.then(ScalarSeries::new),
+            mean_spin,
+            context,
+        }))
+    }
+
+    /// The measurements stored in a checkpoint ([`Measurements::state`]), continued
+    /// under `resolved` (which must ask for the same measurements).
+    pub fn restore(resolved: &Resolved, equilibration: u64, state: &str) -> Result<Self, String> {
+        let mut m: Self = serde_json::from_str(state)
+            .map_err(|e| format!("the checkpoint's measurement state does not decode (corrupted): {e}"))?;
+        let plan = resolved.analysis.clone().unwrap_or_default();
+        let sheared = resolved.flow.shear_rate != 0.0;
+        if m.plan != plan || m.sheared != sheared {
+            return Err(
+                "the checkpoint's measurements were set up for another [analysis] or [flow] than the \
+                 configuration's"
+                    .into(),
+            );
+        }
+        m.context = context(resolved, equilibration);
+        Ok(m)
+    }
+
+    /// The state of every accumulator, as JSON, for the checkpoint.
+    pub fn state(&self) -> String {
+        serde_json::to_string(self).expect("the measurement state serialises")
+    }
+
+    /// Set up the simulation for the measurements (per-particle stress for the
+    /// stress profile).
+    pub fn prepare(&self, sim: &mut Simulation<D>) {
+        if self.plan.profile.as_ref().is_some_and(|p| p.stress) {
+            sim.request_particle_stress(true);
+        }
+    }
+
+    /// Whether the step that ends at `step` must compute the virial
+    /// (`sim.step(true)`) for the measurements.
+    pub fn needs_virial(&self, step: u64) -> bool {
+        if step <= self.context.equilibration {
+            return false;
+        }
+        self.green_kubo.is_some()
+            || self
+                .plan
+                .profile
+                .as_ref()
+                .is_some_and(|p| p.stress && step.is_multiple_of(p.every))
+    }
+
+    /// Sample what is due after a step. `thermo_row` is the thermo of this step when a
+    /// thermo row was written (the Lees–Edwards stress and the mean spin are sampled
+    /// there).
+    ///
+    /// # Panics
+    /// If a stress profile is due and the step did not compute the per-particle stress
+    /// ([`Measurements::prepare`] and [`Measurements::needs_virial`] make sure it did).
+    pub fn observe(&mut self, sim: &Simulation<D>, thermo_row: Option<&Thermo>) {
+        let step = sim.step;
+        if step <= self.context.equilibration {
+            return;
+        }
+        if let Some(t) = thermo_row {
+            if let Some(s) = &mut self.shear_stress {
+                s.push(0.5 * (t.pressure_tensor[0][1] + t.pressure_tensor[1][0]));
+            }
+            if !self.mean_spin.is_empty() {
+                let p = &sim.particles;
+                let mut sum = D::Spin::zero();
+                let mut count = 0usize;
+                for (w, &ty) in p.spins.iter().zip(&p.types) {
+                    if self.context.spinning[ty as usize] {
+                        sum += *w;
+                        count += 1;
+                    }
+                }
+                for (k, s) in self.mean_spin.iter_mut().enumerate() {
+                    s.push(sum[k] / count as f64);
+                }
+            }
+        }
+        if let Some(gk) = &mut self.green_kubo {
+            match thermo_row {
+                Some(t) => gk.sample(&t.pressure_tensor),
+                None => gk.sample(&sim.thermo().pressure_tensor),
+            }
+        }
+        let due = |every: u64| step.is_multiple_of(every);
+        let profile_due = self.plan.profile.as_ref().is_some_and(|p| due(p.every));
+        let rdf_due = self.plan.rdf.as_ref().is_some_and(|r| due(r.every));
+        let vacf_due = self.plan.vacf.as_ref().is_some_and(|v| due(v.every));
+        let msd_due = self.plan.msd.as_ref().is_some_and(|m| due(m.grid.every));
+        if !(profile_due || rdf_due || vacf_due || msd_due) {
+            return;
+        }
+        let p = &sim.particles;
+        let index = p.index_by_tag();
+        let types = by_tag(&p.types, &index);
+        if profile_due {
+            self.sample_profile(sim, &index, &types);
+        }
+        if rdf_due {
+            let positions = by_tag(&p.positions, &index);
+            if let Some(rdf) = &mut self.rdf {
+                rdf.sample(&sim.sim_box, &positions, Some(&types));
+            }
+        }
+        if vacf_due {
+            if let Some(v) = &mut self.vacf {
+                v.sample(&by_tag(&p.velocities, &index));
+            }
+            if let Some(w) = &mut self.spin_acf {
+                let spins: Vec<D::Spin> = index
+                    .iter()
+                    .filter(|&&k| self.context.spinning[p.types[k] as usize])
+                    .map(|&k| p.spins[k])
+                    .collect();
+                w.sample(&spins);
+            }
+        }
+        if msd_due {
+            if let Some(m) = &mut self.msd {
+                let unwrapped: Vec<D::Vector> = index
+                    .iter()
+                    .map(|&k| {
+                        let mut r = p.positions[k];
+                        for a in 0..D::D {
+                            r[a] += p.images[k][a] as f64 * sim.sim_box.lengths[a];
+                        }
+                        r
+                    })
+                    .collect();
+                m.sample(&unwrapped);
+            }
+        }
+    }
+
+    fn sample_profile(&mut self, sim: &Simulation<D>, index: &[usize], types: &[u32]) {
+        let Some(profile) = &mut self.profile else { return };
+        let p = &sim.particles;
+        let axis = profile.settings().axis;
+        let stress: Option<Vec<f64>> = profile.settings().stress.then(|| {
+            let virial = sim.particle_stress().expect(
+                "a stress profile sample needs the per-particle stress of its step: call \
+                 Measurements::prepare, and step(true) where Measurements::needs_virial says so",
+            );
+            let b = &sim.sim_box;
+            let inv_m = sim.inverse_masses();
+            index
+                .iter()
+                .map(|&k| {
+                    let mut v = p.velocities[k];
+                    if b.is_sheared() {
+                        v[0] -= b.streaming_velocity(p.positions[k][1]);
+                    }
+                    let m = 1.0 / inv_m[p.types[k] as usize];
+                    let s = &virial[k];
+                    m * v[0] * v[axis] + 0.5 * (s[0][axis] + s[axis][0])
+                })
+                .collect()
+        });
+        let positions = by_tag(&p.positions, index);
+        let velocities = by_tag(&p.velocities, index);
+        let spins = by_tag(&p.spins, index);
+        let sample = ProfileSample {
+            positions: &positions,
+            velocities: &velocities,
+            spins: &spins,
+            masses: Masses::ByType {
+                types,
+                masses: &self.context.masses,
+            },
+            stress: stress.as_deref(),
+        };
+        profile.sample(&sim.sim_box, &sample);
+    }
+
+    /// Finish every measurement: the results, ready to be written.
+    pub fn report(&self) -> Report {
+        let c = &self.context;
+        let mut notes = vec![];
+        let profile = self.profile.as_ref().filter(|p| p.samples() > 0).map(|p| p.finish());
+        if self.profile.as_ref().is_some_and(|p| p.samples() == 0) {
+            notes.push(self.no_samples("profile"));
+        }
+        let profile_axis = self.plan.profile.as_ref().map(|p| p.axis);
+        let shear_fit = match (&profile, self.sheared) {
+            (Some(p), true) if p.axis == 1 => {
+                let (v, e) = split_estimates(&p.velocity[0]);
+                match fit_line(&p.centres, &v, &e) {
+                    Ok(f) => Some(f),
+                    Err(e) => {
+                        notes.push(format!("shear rate from the profile: no fit ({e})"));
+                        None
+                    }
+                }
+            }
+            (Some(_), true) => {
+                notes.push("shear rate from the profile: needs analysis.profile.axis = \"y\"".into());
+                None
+            }
+            _ => None,
+        };
+        let poiseuille = match (&profile, c.poiseuille_force != 0.0) {
+            (Some(p), true) if p.axis == 1 => self.poiseuille_fit(p, &mut notes),
+            (Some(_), true) => {
+                notes.push("Poiseuille viscosity: needs analysis.profile.axis = \"y\"".into());
+                None
+            }
+            _ => None,
+        };
+        let lees_edwards = self.shear_stress.as_ref().map(|s| {
+            let pressure = s.estimate();
+            let rate = Estimate {
+                mean: c.shear_rate,
+                stderr: 0.0,
+                samples: 1,
+            };
+            (pressure, lees_edwards_viscosity(pressure, rate))
+        });
+        let rdf = self.rdf.as_ref().filter(|r| r.samples() > 0).map(|r| r.finish());
+        if self.rdf.as_ref().is_some_and(|r| r.samples() == 0) {
+            notes.push(self.no_samples("rdf"));
+        }
+        let vacf = self.vacf.as_ref().filter(|v| v.samples() > 0).map(|v| v.finish());
+        if self.vacf.as_ref().is_some_and(|v| v.samples() == 0) {
+            notes.push(self.no_samples("vacf"));
+        }
+        let spin_acf = self.spin_acf.as_ref().filter(|v| v.samples() > 0).map(|v| v.finish());
+        let msd = self.msd.as_ref().filter(|m| m.samples() > 0).map(|m| {
+            let r = m.finish();
+            let lags = self.plan.msd.as_ref().and_then(|p| p.fit).map(|(a, b)| a..=b);
+            let fit = r.diffusion(lags).map_err(|e| e.0);
+            (r, fit)
+        });
+        if self.msd.as_ref().is_some_and(|m| m.samples() == 0) {
+            notes.push(self.no_samples("msd"));
+        }
+        let green_kubo = self.green_kubo.as_ref().filter(|g| g.samples() > 0).map(|g| g.finish());
+        if self.green_kubo.as_ref().is_some_and(|g| g.samples() == 0) {
+            notes.push(self.no_samples("green_kubo"));
+        }
+        Report {
+            dimension: D::D,
+            equilibration: c.equilibration,
+            shear_rate: c.shear_rate,
+            profile_axis,
+            profile,
+            shear_fit,
+            poiseuille,
+            lees_edwards,
+            mean_spin: self.mean_spin.iter().map(|s| s.estimate()).collect(),
+            rdf,
+            vacf,
+            spin_acf,
+            msd,
+            green_kubo,
+            notes,
+        }
+    }
+
+    fn no_samples(&self, what: &str) -> String {
+        format!(
+            "{what}: no samples (sampling starts after run.equilibration = {} steps)",
+            self.context.equilibration
+        )
+    }
+
+    fn poiseuille_fit(&self, p: &ProfileResult, notes: &mut Vec<String>) -> Option<PoiseuilleFit> {
+        let c = &self.context;
+        let present: Vec<f64> = c
+            .masses
+            .iter()
+            .zip(&c.counts)
+            .filter(|(_, &n)| n > 0)
+            .map(|(&m, _)| m)
+            .collect();
+        let m = present[0];
+        if present.iter().any(|&x| x != m) {
+            notes.push(
+                "Poiseuille viscosity: not fitted, since the types have different masses (the force g per \
+                 particle gives each type another acceleration g/m)"
+                    .into(),
+            );
+            return None;
+        }
+        let (v, e) = split_estimates(&p.velocity[0]);
+        let settings = PoiseuilleSettings {
+            length: c.box_lengths[1],
+            mass_density: c.number_density * m,
+            acceleration: c.poiseuille_force / m,
+            offset: true,
+            slip: false,
+            exclude: 0.0,
+        };
+        match fit_periodic_poiseuille(&p.centres, &v, &e, &settings) {
+            Ok(f) => Some(f),
+            Err(e) => {
+                notes.push(format!("Poiseuille viscosity: no fit ({e})"));
+                None
+            }
+        }
+    }
+}
+
+/// The finished measurements of a run: tables, plots, summary entries.
+#[derive(Clone, Debug)]
+pub struct Report {
+    dimension: usize,
+    equilibration: u64,
+    shear_rate: f64,
+    profile_axis: Option<usize>,
+    profile: Option<ProfileResult>,
+    shear_fit: Option<LinearFit>,
+    poiseuille: Option<PoiseuilleFit>,
+    /// `⟨P_xy⟩` and `η`.
+    lees_edwards: Option<(Estimate, Estimate)>,
+    mean_spin: Vec<Estimate>,
+    rdf: Option<RdfResult>,
+    vacf: Option<CorrelationResult>,
+    spin_acf: Option<CorrelationResult>,
+    msd: Option<(MsdResult, Result<DiffusionFit, String>)>,
+    green_kubo: Option<GreenKuboResult>,
+    notes: Vec<String>,
+}
+
+/// An estimate as JSON: mean, standard error (null when not finite) and samples.
+pub fn estimate_json(e: &Estimate) -> Value {
+    json!({ "mean": finite(e.mean), "stderr": finite(e.stderr), "samples": e.samples })
+}
+
+/// `mean ± stderr` with the error to two significant digits.
+pub fn plus_minus(e: &Estimate) -> String {
+    if !e.mean.is_finite() {
+        return "n/a".into();
+    }
+    if !(e.stderr.is_finite() && e.stderr > 0.0) {
+        return format!("{:.6} (no error estimate)", e.mean);
+    }
+    let decimals = (1.0 - e.stderr.log10().floor()).clamp(0.0, 12.0) as usize;
+    format!("{:.*} ± {:.*}", decimals, e.mean, decimals, e.stderr)
+}
+
+/// The first peak of g(r): the bin of the largest g, refined by the parabola through
+/// it and its two neighbours; returns (position, height).
+fn first_peak(g: &[f64], r: &[f64], dr: f64) -> (f64, f64) {
+    let Some(k) = (0..g.len())
+        .filter(|&k| g[k].is_finite())
+        .max_by(|&a, &b| g[a].total_cmp(&g[b]))
+    else {
+        return (f64::NAN, f64::NAN);
+    };
+    if k == 0 || k + 1 >= g.len() {
+        return (r[k], g[k]);
+    }
+    let (a, b, c) = (g[k - 1], g[k], g[k + 1]);
+    let curvature = a - 2.0 * b + c;
+    if curvature.is_nan() || curvature >= 0.0 {
+        return (r[k], b);
+    }
+    let shift = 0.5 * (a - c) / curvature;
+    (r[k] + shift * dr, b - 0.25 * (a - c) * shift)
+}
+
+impl Report {
+    /// The `"analysis"` object of `summary.json`.
+    pub fn summary(&self) -> Value {
+        let mut out = Map::new();
+        out.insert("equilibration".into(), json!(self.equilibration));
+        if let Some((pressure, eta)) = &self.lees_edwards {
+            out.insert(
+                "lees_edwards".into(),
+                json!({
+                    "shear_rate": self.shear_rate,
+                    "pressure_xy": estimate_json(pressure),
+                    "viscosity": estimate_json(eta),
+                }),
+            );
+        }
+        if let Some(p) = &self.profile {
+            let mut o = Map::new();
+            o.insert("axis".into(), json!(AXES[p.axis]));
+            o.insert("bins".into(), json!(p.centres.len()));
+            o.insert("samples".into(), json!(p.samples));
+            if let Some(f) = &self.shear_fit {
+                o.insert(
+                    "shear_rate".into(),
+                    json!({
+                        "fit": estimate_json(&f.slope),
+                        "imposed": self.shear_rate,
+                        "chi2_per_dof": finite(f.chi2_per_dof),
+                    }),
+                );
+            }
+            if let Some(f) = &self.poiseuille {
+                o.insert(
+                    "poiseuille".into(),
+                    json!({
+                        "viscosity": estimate_json(&f.viscosity),
+                        "amplitude": estimate_json(&f.amplitude),
+                        "offset": f.offset.as_ref().map(estimate_json),
+                        "chi2_per_dof": finite(f.chi2_per_dof),
+                    }),
+                );
+            }
+            out.insert("profile".into(), Value::Object(o));
+        }
+        if !self.mean_spin.is_empty() {
+            let mut o = Map::new();
+            for (k, e) in self.mean_spin.iter().enumerate() {
+                o.insert(format!("omega_{}", self.spin_axis(k)), estimate_json(e));
+            }
+            if self.shear_rate != 0.0 {
+                o.insert("expected_omega_z".into(), json!(-0.5 * self.shear_rate));
+            }
+            out.insert("mean_spin".into(), Value::Object(o));
+        }
+        if let Some(g) = &self.green_kubo {
+            out.insert(
+                "green_kubo".into(),
+                json!({
+                    "viscosity": estimate_json(&g.viscosity),
+                    "components": match g.components {
+                        ShearComponents::OffDiagonal => "off-diagonal",
+                        ShearComponents::Traceless => "traceless",
+                    },
+                    "max_lag_time": g.times().last().copied().unwrap_or(0.0),
+                }),
+            );
+        }
+        if let Some((r, fit)) = &self.msd {
+            let mut o = Map::new();
+            o.insert("samples".into(), json!(r.blocks.samples));
+            match fit {
+                Ok(f) => {
+                    o.insert("diffusion".into(), estimate_json(&f.coefficient));
+                    o.insert("fit_lags".into(), json!([f.lags.0, f.lags.1]));
+                }
+                Err(e) => {
+                    o.insert("diffusion".into(), Value::Null);
+                    o.insert("note".into(), json!(e));
+                }
+            }
+            out.insert("msd".into(), Value::Object(o));
+        }
+        if let Some(v) = &self.vacf {
+            out.insert(
+                "vacf".into(),
+                json!({
+                    "diffusion": estimate_json(&v.self_diffusion()),
+                    "decay_time": estimate_json(&v.decay_time),
+                    "samples": v.blocks.samples,
+                }),
+            );
+        }
+        if let Some(w) = &self.spin_acf {
+            out.insert(
+                "spin_acf".into(),
+                json!({
+                    "decay_time": estimate_json(&w.decay_time),
+                    "fitted_decay_time": estimate_json(&w.fitted_decay_time),
+                    "samples": w.blocks.samples,
+                }),
+            );
+        }
+        if let Some(r) = &self.rdf {
+            let (position, height) = self.rdf_peak(r);
+            out.insert(
+                "rdf".into(),
+                json!({
+                    "first_peak": { "position": estimate_json(&position), "height": estimate_json(&height) },
+                    "samples": r.blocks.samples,
+                }),
+            );
+        }
+        if !self.notes.is_empty() {
+            out.insert("notes".into(), json!(self.notes));
+        }
+        Value::Object(out)
+    }
+
+    fn spin_axis(&self, k: usize) -> &'static str {
+        if self.dimension == 2 {
+            "z"
+        } else {
+            AXES[k]
+        }
+    }
+
+    fn rdf_peak(&self, r: &RdfResult) -> (Estimate, Estimate) {
+        let n = r.r.len();
+        let (centres, dr) = (&r.r, r.bin_width);
+        let position = r.blocks.functional(|g| first_peak(&g[..n], centres, dr).0);
+        let height = r.blocks.functional(|g| first_peak(&g[..n], centres, dr).1);
+        (position, height)
+    }
+
+    /// A few lines for the user, one per result.
+    pub fn lines(&self) -> Vec<String> {
+        let mut out = vec![format!(
+            "measurements (after {} equilibration steps):",
+            self.equilibration
+        )];
+        let mut line = |what: &str, value: String| out.push(format!("  {what:<28} {value}"));
+        if let Some((pressure, eta)) = &self.lees_edwards {
+            line(
+                "viscosity, Lees–Edwards",
+                format!(
+                    "η = {}  (γ̇ = {}, ⟨P_xy⟩ = {})",
+                    plus_minus(eta),
+                    self.shear_rate,
+                    plus_minus(pressure)
+                ),
+            );
+        }
+        if let Some(f) = &self.shear_fit {
+            line(
+                "shear rate, profile fit",
+                format!(
+                    "γ̇ = {}  (imposed {}, χ²/dof = {:.2})",
+                    plus_minus(&f.slope),
+                    self.shear_rate,
+                    f.chi2_per_dof
+                ),
+            );
+        }
+        if !self.mean_spin.is_empty() {
+            let parts: Vec<String> = self
+                .mean_spin
+                .iter()
+                .enumerate()
+                .map(|(k, e)| format!("ω_{} = {}", self.spin_axis(k), plus_minus(e)))
+                .collect();
+            let expected = if self.shear_rate != 0.0 {
+                format!("  (−γ̇/2 = {})", -0.5 * self.shear_rate)
+            } else {
+                String::new()
+            };
+            line("mean spin", parts.join(", ") + &expected);
+        }
+        if let Some(f) = &self.poiseuille {
+            line(
+                "viscosity, Poiseuille fit",
+                format!("η = {}  (χ²/dof = {:.2})", plus_minus(&f.viscosity), f.chi2_per_dof),
+            );
+        }
+        if let Some(g) = &self.green_kubo {
+            line("viscosity, Green–Kubo", format!("η = {}", plus_minus(&g.viscosity)));
+        }
+        if let Some((_, Ok(f))) = &self.msd {
+            line("self-diffusion, MSD", format!("D = {}", plus_minus(&f.coefficient)));
+        }
+        if let Some(v) = &self.vacf {
+            line(
+                "self-diffusion, VACF",
+                format!("D = {}", plus_minus(&v.self_diffusion())),
+            );
+        }
+        if let Some(w) = &self.spin_acf {
+            line("spin decay time", format!("τ = {}", plus_minus(&w.decay_time)));
+        }
+        if let Some(r) = &self.rdf {
+            let (position, height) = self.rdf_peak(r);
+            line(
+                "g(r) first peak",
+                format!("r = {}, g = {}", plus_minus(&position), plus_minus(&height)),
+            );
+        }
+        for n in &self.notes {
+            out.push(format!("  note: {n}"));
+        }
+        out
+    }
+
+    /// Write the tables and plots into `dir`; returns notes on plots that could not be
+    /// drawn (a table that cannot be written is an error).
+    pub fn write_files(&self, dir: &Path) -> Result<Vec<String>, String> {
+        let mut notes = vec![];
+        let table = |name: &str, write: &dyn Fn(std::io::BufWriter<std::fs::File>) -> std::io::Result<()>| {
+            let path = dir.join(name);
+            let f = std::fs::File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+            write(std::io::BufWriter::new(f)).map_err(|e| format!("cannot write {}: {e}", path.display()))
+        };
+        let mut plotted = |r: Result<(), fpmd_analysis::plot::PlotError>, name: &str| {
+            if let Err(e) = r {
+                notes.push(format!("{name}: not drawn ({e})"));
+            }
+        };
+        if let Some(p) = &self.profile {
+            table("profile.csv", &|w| p.write_csv(w))?;
+            for (name, r) in self.profile_plots(dir, p) {
+                plotted(r, name);
+            }
+        }
+        if let Some(r) = &self.rdf {
+            table("rdf.csv", &|w| r.write_csv(w))?;
+            plotted(
+                rdf_plot(&dir.join("rdf.png"), "Radial distribution function", r),
+                "rdf.png",
+            );
+        }
+        if let Some(v) = &self.vacf {
+            table("vacf.csv", &|w| v.write_csv(w))?;
+            let r = correlation_png(
+                &dir.join("vacf.png"),
+                "Velocity autocorrelation",
+                "⟨v(0)·v(t)⟩ / ⟨v²⟩",
+                v,
+            );
+            plotted(r, "vacf.png");
+        }
+        if let Some(w) = &self.spin_acf {
+            table("spin_acf.csv", &|out| w.write_csv(out))?;
+            let r = correlation_png(
+                &dir.join("spin_acf.png"),
+                "Spin autocorrelation",
+                "⟨ω(0)·ω(t)⟩ / ⟨ω²⟩",
+                w,
+            );
+            plotted(r, "spin_acf.png");
+        }
+        if let Some((m, fit)) = &self.msd {
+            table("msd.csv", &|w| m.write_csv(w))?;
+            let (y, e) = split_estimates(&m.msd);
+            let two_d = 2.0 * m.dimension as f64;
+            let line = fit
+                .as_ref()
+                .ok()
+                .map(|f| (two_d * f.coefficient.mean, f.intercept.mean, plus_minus(&f.coefficient)));
+            let f = line.as_ref().map(|(a, b, _)| move |t: f64| a * t + b);
+            let label = line.as_ref().map(|l| format!("fit, D = {}", l.2)).unwrap_or_default();
+            let reference = f.as_ref().map(|f| Reference { label: &label, f });
+            let r = correlation_plot(
+                &dir.join("msd.png"),
+                &Axes {
+                    title: "Mean-square displacement",
+                    x_label: "t",
+                    y_label: "⟨|r(t) − r(0)|²⟩",
+                },
+                &Points {
+                    x: &m.times(),
+                    y: &y,
+                    err: Some(&e),
+                    label: "measured",
+                },
+                reference.as_ref(),
+            );
+            plotted(r, "msd.png");
+        }
+        if let Some(g) = &self.green_kubo {
+            table("green_kubo.csv", &|w| g.write_csv(w))?;
+            let (y, e) = split_estimates(&g.running_viscosity);
+            let label = format!("η = {}", plus_minus(&g.viscosity));
+            let r = correlation_plot(
+                &dir.join("green_kubo.png"),
+                &Axes {
+                    title: "Green–Kubo viscosity",
+                    x_label: "t",
+                    y_label: "η(t) = V/kT ∫₀ᵗ ⟨P(0) P(s)⟩ ds",
+                },
+                &Points {
+                    x: &g.times(),
+                    y: &y,
+                    err: Some(&e),
+                    label: &label,
+                },
+                None,
+            );
+            plotted(r, "green_kubo.png");
+        }
+        Ok(notes)
+    }
+
+    fn profile_plots(
+        &self,
+        dir: &Path,
+        p: &ProfileResult,
+    ) -> Vec<(&'static str, Result<(), fpmd_analysis::plot::PlotError>)> {
+        let axis = AXES[self.profile_axis.unwrap_or(p.axis)];
+        let mut out = vec![];
+        let mut draw =
+            |name: &'static str, title: &str, y_label: &str, e: &[Estimate], reference: Option<&Reference>| {
+                let (y, err) = split_estimates(e);
+                let r = profile_plot(
+                    &dir.join(name),
+                    &Axes {
+                        title,
+                        x_label: axis,
+                        y_label,
+                    },
+                    &Points {
+                        x: &p.centres,
+                        y: &y,
+                        err: Some(&err),
+                        label: "measured",
+                    },
+                    reference,
+                );
+                out.push((name, r));
+            };
+        // The velocity along the flow direction x, with the fit that applies.
+        let line = self.shear_fit.as_ref().map(|f| (f.slope.mean, f.intercept.mean));
+        let line_f = line.map(|(a, b)| move |y: f64| a * y + b);
+        let line_label = self
+            .shear_fit
+            .as_ref()
+            .map(|f| format!("fit, γ̇ = {}", plus_minus(&f.slope)))
+            .unwrap_or_default();
+        let parabola = self.poiseuille.clone().map(|f| move |y: f64| f.velocity(y));
+        let parabola_label = self
+            .poiseuille
+            .as_ref()
+            .map(|f| format!("Poiseuille fit, η = {}", plus_minus(&f.viscosity)))
+            .unwrap_or_default();
+        let reference = match (&line_f, &parabola) {
+            (Some(f), _) => Some(Reference { label: &line_label, f }),
+            (None, Some(f)) => Some(Reference {
+                label: &parabola_label,
+                f,
+            }),
+            _ => None,
+        };
+        draw(
+            "profile_velocity.png",
+            "Velocity profile",
+            "v_x",
+            &p.velocity[0],
+            reference.as_ref(),
+        );
+        draw("profile_density.png", "Number density", "n", &p.density, None);
+        draw(
+            "profile_temperature.png",
+            "Kinetic temperature",
+            "kT",
+            &p.temperature,
+            None,
+        );
+        if !self.mean_spin.is_empty() {
+            let half_vorticity = -0.5 * self.shear_rate;
+            let constant = move |_: f64| half_vorticity;
+            let spin_ref = (self.shear_rate != 0.0).then_some(Reference {
+                label: "−γ̇/2",
+                f: &constant,
+            });
+            let last = p.spin.len() - 1;
+            draw("profile_spin.png", "Mean spin", "ω_z", &p.spin[last], spin_ref.as_ref());
+        }
+        if let Some(s) = &p.stress {
+            let label = format!("(Π_x{axis} + Π_{axis}x)/2");
+            draw("profile_stress.png", "Shear stress", &label, s, None);
+        }
+        out
+    }
+}
+
+/// A normalised correlation function with its exponential fit.
+fn correlation_png(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    c: &CorrelationResult,
+) -> Result<(), fpmd_analysis::plot::PlotError> {
+    let (y, e) = split_estimates(&c.normalized);
+    let tau = c.fitted_decay_time.mean;
+    let exp = move |t: f64| (-t / tau).exp();
+    let label = format!("exp(−t/τ), τ = {}", plus_minus(&c.fitted_decay_time));
+    let reference = tau.is_finite().then(|| Reference { label: &label, f: &exp });
+    correlation_plot(
+        path,
+        &Axes {
+            title,
+            x_label: "t",
+            y_label,
+        },
+        &Points {
+            x: &c.times(),
+            y: &y,
+            err: Some(&e),
+            label: "measured",
+        },
+        reference.as_ref(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_are_written_to_two_digits() {
+        let e = |mean, stderr| Estimate {
+            mean,
+            stderr,
+            samples: 10,
+        };
+        assert_eq!(plus_minus(&e(2.34567, 0.0123)), "2.346 ± 0.012");
+        assert_eq!(plus_minus(&e(123.4, 5.0)), "123.4 ± 5.0");
+        assert_eq!(plus_minus(&e(1234.0, 56.0)), "1234 ± 56");
+        assert_eq!(plus_minus(&e(f64::NAN, 1.0)), "n/a");
+    }
+
+    #[test]
+    fn the_peak_of_a_parabola_is_found_between_bins() {
+        let dr = 0.1;
+        let r: Vec<f64> = (0..20).map(|k| (k as f64 + 0.5) * dr).collect();
+        let g: Vec<f64> = r.iter().map(|&x| 2.0 - (x - 0.87) * (x - 0.87)).collect();
+        let (at, height) = first_peak(&g, &r, dr);
+        assert!(
+            (at - 0.87).abs() < 1e-12 && (height - 2.0).abs() < 1e-12,
+            "{at} {height}"
+        );
+    }
+}
