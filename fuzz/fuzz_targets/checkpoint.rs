@@ -1,6 +1,7 @@
 //! Any bytes given as a checkpoint give a state or an error, never a panic.
 #![no_main]
 use fpmd_core::math::{D2, D3};
+use fpmd_io::measure::Measurements;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
@@ -22,6 +23,13 @@ fn check(data: &[u8]) {
                     2 => fpmd_io::setup::from_checkpoint::<D2>(&resolved, &ck).map(|_| ()),
                     _ => fpmd_io::setup::from_checkpoint::<D3>(&resolved, &ck).map(|_| ()),
                 };
+                // The measurement state is decoded defensively too.
+                if fpmd_io::measure::wanted(&resolved) {
+                    let _ = match resolved.model_spec.dimension {
+                        2 => Measurements::<D2>::restore(&resolved, 0, &ck.measurements).map(|_| ()),
+                        _ => Measurements::<D3>::restore(&resolved, 0, &ck.measurements).map(|_| ()),
+                    };
+                }
             }
         }
     }
