@@ -17,12 +17,19 @@
 //! * **Lees–Edwards viscosity**, whenever `flow.shear_rate = γ̇` is set (with or
 //!   without `[analysis]`): `η = −⟨P_xy⟩ / γ̇` ([`fpmd_analysis::fit`]) from the
 //!   pressure tensor of the thermo rows after equilibration.
-//! * **Shear rate** from a straight-line fit of the `v_x(y)` profile (shear, profile
-//!   along y), and the **mean spin** of the particles that have spin, sampled at the
-//!   thermo rows, compared under shear with half the vorticity, `ω_z = −γ̇/2`.
-//! * **Poiseuille viscosity** (`flow.poiseuille_force = g`, profile along y): the
-//!   periodic Poiseuille fit of `v_x(y)` with a free offset, mass density `ρ = n m` and
-//!   acceleration `g/m`; only when every type has the same mass m.
+//! * **Flow fits** of the `v_x(y)` profile (profile along y): under shear the straight
+//!   line `v_x = γ̇_fit (y − L_y/2) + u_0`, for `flow.poiseuille_force = g` the periodic
+//!   Poiseuille shape `v_x = A f(y) + c` of [`fpmd_analysis::fit`] with
+//!   `η = n g / (2A)` (n the number density: every particle feels g, so the force
+//!   density is n g whatever the masses). The two parameters are fitted to every
+//!   sampled profile (mass-weighted least squares over the particles, i.e. infinitely
+//!   thin slabs) and averaged over samples, with block-averaged errors: the error bars
+//!   of the slabs are not independent (the slowest shear modes move many slabs at
+//!   once), so a fit of the time-averaged profile with independent slab errors would
+//!   understate the error. `χ²/dof` compares the fitted curve with the time-averaged
+//!   profile and its error bars, a check of the shape.
+//! * **Mean spin** of the particles that have spin, sampled at the thermo rows,
+//!   compared under shear with half the vorticity, `ω_z = −γ̇/2`.
 //! * **g(r)**, with its first peak (the largest g, refined by a parabola through the
 //!   three bins around it); **velocity and spin autocorrelation** (self-diffusion
 //!   `D = (1/d) ∫⟨v(0)·v(t)⟩dt`, decay times); **mean-square displacement** (D from its
@@ -36,8 +43,7 @@ use crate::config::{AnalysisPlan, Resolved};
 use crate::summary::finite;
 use fpmd_analysis::blocks::ScalarSeries;
 use fpmd_analysis::correlation::{Autocorrelation, CorrelationResult, CorrelationSettings};
-use fpmd_analysis::fit::PoiseuilleSettings;
-use fpmd_analysis::fit::{fit_line, fit_periodic_poiseuille, lees_edwards_viscosity, LinearFit, PoiseuilleFit};
+use fpmd_analysis::fit::{lees_edwards_viscosity, poiseuille_shape};
 use fpmd_analysis::green_kubo::{GreenKubo, GreenKuboResult, GreenKuboSettings, ShearComponents};
 use fpmd_analysis::msd::{DiffusionFit, Msd, MsdResult};
 use fpmd_analysis::plot::{correlation_plot, profile_plot, rdf_plot, Axes, Points, Reference};
@@ -86,8 +92,6 @@ struct Context {
     masses: Vec<f64>,
     /// Whether each type has spin.
     spinning: Vec<bool>,
-    /// Particles of each type.
-    counts: Vec<usize>,
     number_density: f64,
     timestep: f64,
     box_lengths: Vec<f64>,
@@ -107,6 +111,8 @@ pub struct Measurements<D: Dim> {
     green_kubo: Option<GreenKubo<D>>,
     /// `(Π_xy + Π_yx)/2` at the thermo rows, under shear.
     shear_stress: Option<ScalarSeries>,
+    /// The two parameters of the flow fit of each sampled profile ([`FlowKind`]).
+    flow_fit: Option<Vec<ScalarSeries>>,
     /// The mean spin of the spinning particles at the thermo rows, per component.
     mean_spin: Vec<ScalarSeries>,
     #[serde(skip)]
@@ -121,7 +127,6 @@ fn context(resolved: &Resolved, equilibration: u64) -> Context {
         poiseuille_force: resolved.flow.poiseuille_force,
         masses: spec.types.iter().map(|t| t.mass).collect(),
         spinning: spec.types.iter().map(|t| t.inertia.is_some()).collect(),
-        counts: resolved.counts.clone(),
         number_density: spec.number_density,
         timestep: resolved.settings.timestep,
         box_lengths: resolved.box_lengths.clone(),
@@ -227,6 +232,8 @@ impl<D: Dim> Measurements<D> {
                 .map_err(fail)?,
             ),
         };
+        let flow_fit = (plan.profile.as_ref().is_some_and(|p| p.axis == 1) && flow_kind(&context).is_some())
+            .then(|| vec![ScalarSeries::new(), ScalarSeries::new()]);
         let mean_spin = if spinning > 0 {
             (0..D::SPIN_DOF).map(|_| ScalarSeries::new()).collect()
         } else {
@@ -242,6 +249,7 @@ impl<D: Dim> Measurements<D> {
             msd,
             green_kubo,
             shear_stress: sheared.then(ScalarSeries::new),
+            flow_fit,
             mean_spin,
             context,
         }))
@@ -417,6 +425,16 @@ impl<D: Dim> Measurements<D> {
             stress: stress.as_deref(),
         };
         profile.sample(&sim.sim_box, &sample);
+        if let (Some(series), Some(kind)) = (&mut self.flow_fit, flow_kind(&self.context)) {
+            let ly = sim.sim_box.lengths[1];
+            let basis = |y: f64| kind.basis(y.rem_euclid(ly), ly);
+            let masses = |i: usize| self.context.masses[types[i] as usize];
+            if let Some(params) = fit_sample(&positions, &velocities, masses, basis) {
+                for (s, x) in series.iter_mut().zip(params) {
+                    s.push(x);
+                }
+            }
+        }
     }
 
     /// Finish every measurement: the results, ready to be written.
@@ -428,27 +446,32 @@ impl<D: Dim> Measurements<D> {
             notes.push(self.no_samples("profile"));
         }
         let profile_axis = self.plan.profile.as_ref().map(|p| p.axis);
-        let shear_fit = match (&profile, self.sheared) {
-            (Some(p), true) if p.axis == 1 => {
-                let (v, e) = split_estimates(&p.velocity[0]);
-                match fit_line(&p.centres, &v, &e) {
-                    Ok(f) => Some(f),
-                    Err(e) => {
-                        notes.push(format!("shear rate from the profile: no fit ({e})"));
-                        None
+        let flow_fit = match (&profile, flow_kind(c)) {
+            (Some(p), Some(kind)) if p.axis == 1 => self.flow_fit.as_ref().map(|series| {
+                let ly = c.box_lengths[1];
+                let parameters = [series[0].estimate(), series[1].estimate()];
+                let viscosity = (kind == FlowKind::Poiseuille).then(|| {
+                    let a = parameters[0];
+                    let eta = c.number_density * c.poiseuille_force / (2.0 * a.mean);
+                    Estimate {
+                        mean: eta,
+                        stderr: (eta * a.stderr / a.mean).abs(),
+                        samples: a.samples,
                     }
+                });
+                let curve = |y: f64| parameters[0].mean * kind.basis(y, ly) + parameters[1].mean;
+                FlowFit {
+                    kind,
+                    parameters,
+                    viscosity,
+                    chi2_per_dof: chi2_per_dof(&p.centres, &p.velocity[0], curve, 2),
+                    length: ly,
                 }
-            }
-            (Some(_), true) => {
-                notes.push("shear rate from the profile: needs analysis.profile.axis = \"y\"".into());
-                None
-            }
-            _ => None,
-        };
-        let poiseuille = match (&profile, c.poiseuille_force != 0.0) {
-            (Some(p), true) if p.axis == 1 => self.poiseuille_fit(p, &mut notes),
-            (Some(_), true) => {
-                notes.push("Poiseuille viscosity: needs analysis.profile.axis = \"y\"".into());
+            }),
+            (Some(_), Some(_)) => {
+                notes.push(
+                    "flow fit of the velocity profile: needs analysis.profile.axis = \"y\", the gradient axis".into(),
+                );
                 None
             }
             _ => None,
@@ -490,8 +513,7 @@ impl<D: Dim> Measurements<D> {
             shear_rate: c.shear_rate,
             profile_axis,
             profile,
-            shear_fit,
-            poiseuille,
+            flow_fit,
             lees_edwards,
             mean_spin: self.mean_spin.iter().map(|s| s.estimate()).collect(),
             rdf,
@@ -509,41 +531,88 @@ impl<D: Dim> Measurements<D> {
             self.context.equilibration
         )
     }
+}
 
-    fn poiseuille_fit(&self, p: &ProfileResult, notes: &mut Vec<String>) -> Option<PoiseuilleFit> {
-        let c = &self.context;
-        let present: Vec<f64> = c
-            .masses
-            .iter()
-            .zip(&c.counts)
-            .filter(|(_, &n)| n > 0)
-            .map(|(&m, _)| m)
-            .collect();
-        let m = present[0];
-        if present.iter().any(|&x| x != m) {
-            notes.push(
-                "Poiseuille viscosity: not fitted, since the types have different masses (the force g per \
-                 particle gives each type another acceleration g/m)"
-                    .into(),
-            );
-            return None;
+/// The shape of the flow that the profile is fitted to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum FlowKind {
+    /// `v_x = γ̇ (y − L/2) + u_0`.
+    Shear,
+    /// `v_x = A f(y) + c`, f the periodic Poiseuille shape.
+    Poiseuille,
+}
+
+impl FlowKind {
+    /// The function of y multiplying the first parameter.
+    fn basis(self, y: f64, length: f64) -> f64 {
+        match self {
+            FlowKind::Shear => y - 0.5 * length,
+            FlowKind::Poiseuille => poiseuille_shape(y, length),
         }
-        let (v, e) = split_estimates(&p.velocity[0]);
-        let settings = PoiseuilleSettings {
-            length: c.box_lengths[1],
-            mass_density: c.number_density * m,
-            acceleration: c.poiseuille_force / m,
-            offset: true,
-            slip: false,
-            exclude: 0.0,
-        };
-        match fit_periodic_poiseuille(&p.centres, &v, &e, &settings) {
-            Ok(f) => Some(f),
-            Err(e) => {
-                notes.push(format!("Poiseuille viscosity: no fit ({e})"));
-                None
-            }
-        }
+    }
+}
+
+fn flow_kind(c: &Context) -> Option<FlowKind> {
+    if c.shear_rate != 0.0 {
+        Some(FlowKind::Shear)
+    } else if c.poiseuille_force != 0.0 {
+        Some(FlowKind::Poiseuille)
+    } else {
+        None
+    }
+}
+
+/// Mass-weighted least squares `v_x ≈ p0 b(y) + p1` over the particles of one sample.
+fn fit_sample<V: VectorOps>(
+    positions: &[V],
+    velocities: &[V],
+    mass: impl Fn(usize) -> f64,
+    basis: impl Fn(f64) -> f64,
+) -> Option<[f64; 2]> {
+    let (mut sbb, mut sb, mut sm, mut sbu, mut su) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..positions.len() {
+        let (m, b, u) = (mass(i), basis(positions[i][1]), velocities[i][0]);
+        sbb += m * b * b;
+        sb += m * b;
+        sm += m;
+        sbu += m * b * u;
+        su += m * u;
+    }
+    let det = sbb * sm - sb * sb;
+    (det > 0.0).then(|| [(sbu * sm - sb * su) / det, (sbb * su - sb * sbu) / det])
+}
+
+/// `χ²` per degree of freedom of `curve` against a profile with error bars, over the
+/// slabs with a positive error (`fitted` parameters).
+fn chi2_per_dof(x: &[f64], y: &[Estimate], curve: impl Fn(f64) -> f64, fitted: usize) -> f64 {
+    let used: Vec<f64> = x
+        .iter()
+        .zip(y)
+        .filter(|(_, e)| e.mean.is_finite() && e.stderr.is_finite() && e.stderr > 0.0)
+        .map(|(&x, e)| ((e.mean - curve(x)) / e.stderr).powi(2))
+        .collect();
+    if used.len() <= fitted {
+        f64::NAN
+    } else {
+        used.iter().sum::<f64>() / (used.len() - fitted) as f64
+    }
+}
+
+/// A fit of the `v_x(y)` profile.
+#[derive(Clone, Debug)]
+struct FlowFit {
+    kind: FlowKind,
+    /// γ̇ and u_0 (shear), or A and c (Poiseuille).
+    parameters: [Estimate; 2],
+    /// `n g / (2A)` (Poiseuille).
+    viscosity: Option<Estimate>,
+    chi2_per_dof: f64,
+    length: f64,
+}
+
+impl FlowFit {
+    fn velocity(&self, y: f64) -> f64 {
+        self.parameters[0].mean * self.kind.basis(y, self.length) + self.parameters[1].mean
     }
 }
 
@@ -555,8 +624,7 @@ pub struct Report {
     shear_rate: f64,
     profile_axis: Option<usize>,
     profile: Option<ProfileResult>,
-    shear_fit: Option<LinearFit>,
-    poiseuille: Option<PoiseuilleFit>,
+    flow_fit: Option<FlowFit>,
     /// `⟨P_xy⟩` and `η`.
     lees_edwards: Option<(Estimate, Estimate)>,
     mean_spin: Vec<Estimate>,
@@ -607,6 +675,36 @@ fn first_peak(g: &[f64], r: &[f64], dr: f64) -> (f64, f64) {
 }
 
 impl Report {
+    /// The profiles, when measured and sampled.
+    pub fn profile(&self) -> Option<&ProfileResult> {
+        self.profile.as_ref()
+    }
+
+    /// g(r), when measured and sampled.
+    pub fn rdf(&self) -> Option<&RdfResult> {
+        self.rdf.as_ref()
+    }
+
+    /// The velocity autocorrelation, when measured and sampled.
+    pub fn vacf(&self) -> Option<&CorrelationResult> {
+        self.vacf.as_ref()
+    }
+
+    /// The spin autocorrelation, when measured and sampled (and some type has spin).
+    pub fn spin_acf(&self) -> Option<&CorrelationResult> {
+        self.spin_acf.as_ref()
+    }
+
+    /// The mean-square displacement, when measured and sampled.
+    pub fn msd(&self) -> Option<&MsdResult> {
+        self.msd.as_ref().map(|m| &m.0)
+    }
+
+    /// The Green–Kubo viscosity, when measured and sampled.
+    pub fn green_kubo(&self) -> Option<&GreenKuboResult> {
+        self.green_kubo.as_ref()
+    }
+
     /// The `"analysis"` object of `summary.json`.
     pub fn summary(&self) -> Value {
         let mut out = Map::new();
@@ -626,26 +724,27 @@ impl Report {
             o.insert("axis".into(), json!(AXES[p.axis]));
             o.insert("bins".into(), json!(p.centres.len()));
             o.insert("samples".into(), json!(p.samples));
-            if let Some(f) = &self.shear_fit {
-                o.insert(
-                    "shear_rate".into(),
-                    json!({
-                        "fit": estimate_json(&f.slope),
-                        "imposed": self.shear_rate,
+            if let Some(f) = &self.flow_fit {
+                let [a, b] = &f.parameters;
+                let fit = match f.kind {
+                    FlowKind::Shear => json!({
+                        "shear_rate": estimate_json(a),
+                        "imposed_shear_rate": self.shear_rate,
+                        "velocity_at_centre": estimate_json(b),
                         "chi2_per_dof": finite(f.chi2_per_dof),
                     }),
-                );
-            }
-            if let Some(f) = &self.poiseuille {
-                o.insert(
-                    "poiseuille".into(),
-                    json!({
-                        "viscosity": estimate_json(&f.viscosity),
-                        "amplitude": estimate_json(&f.amplitude),
-                        "offset": f.offset.as_ref().map(estimate_json),
+                    FlowKind::Poiseuille => json!({
+                        "viscosity": f.viscosity.as_ref().map(estimate_json),
+                        "amplitude": estimate_json(a),
+                        "offset": estimate_json(b),
                         "chi2_per_dof": finite(f.chi2_per_dof),
                     }),
-                );
+                };
+                let key = match f.kind {
+                    FlowKind::Shear => "shear_fit",
+                    FlowKind::Poiseuille => "poiseuille_fit",
+                };
+                o.insert(key.into(), fit);
             }
             out.insert("profile".into(), Value::Object(o));
         }
@@ -757,12 +856,12 @@ impl Report {
                 ),
             );
         }
-        if let Some(f) = &self.shear_fit {
+        if let Some(f) = self.flow_fit.as_ref().filter(|f| f.kind == FlowKind::Shear) {
             line(
                 "shear rate, profile fit",
                 format!(
                     "γ̇ = {}  (imposed {}, χ²/dof = {:.2})",
-                    plus_minus(&f.slope),
+                    plus_minus(&f.parameters[0]),
                     self.shear_rate,
                     f.chi2_per_dof
                 ),
@@ -782,10 +881,11 @@ impl Report {
             };
             line("mean spin", parts.join(", ") + &expected);
         }
-        if let Some(f) = &self.poiseuille {
+        if let Some(f) = self.flow_fit.as_ref().filter(|f| f.kind == FlowKind::Poiseuille) {
+            let eta = f.viscosity.as_ref().map_or("n/a".into(), plus_minus);
             line(
                 "viscosity, Poiseuille fit",
-                format!("η = {}  (χ²/dof = {:.2})", plus_minus(&f.viscosity), f.chi2_per_dof),
+                format!("η = {eta}  (χ²/dof = {:.2})", f.chi2_per_dof),
             );
         }
         if let Some(g) = &self.green_kubo {
@@ -943,27 +1043,15 @@ impl Report {
                 out.push((name, r));
             };
         // The velocity along the flow direction x, with the fit that applies.
-        let line = self.shear_fit.as_ref().map(|f| (f.slope.mean, f.intercept.mean));
-        let line_f = line.map(|(a, b)| move |y: f64| a * y + b);
-        let line_label = self
-            .shear_fit
-            .as_ref()
-            .map(|f| format!("fit, γ̇ = {}", plus_minus(&f.slope)))
-            .unwrap_or_default();
-        let parabola = self.poiseuille.clone().map(|f| move |y: f64| f.velocity(y));
-        let parabola_label = self
-            .poiseuille
-            .as_ref()
-            .map(|f| format!("Poiseuille fit, η = {}", plus_minus(&f.viscosity)))
-            .unwrap_or_default();
-        let reference = match (&line_f, &parabola) {
-            (Some(f), _) => Some(Reference { label: &line_label, f }),
-            (None, Some(f)) => Some(Reference {
-                label: &parabola_label,
-                f,
-            }),
-            _ => None,
-        };
+        let fit_label = self.flow_fit.as_ref().map_or(String::new(), |f| match f.kind {
+            FlowKind::Shear => format!("fit, γ̇ = {}", plus_minus(&f.parameters[0])),
+            FlowKind::Poiseuille => format!(
+                "Poiseuille fit, η = {}",
+                f.viscosity.as_ref().map_or("n/a".into(), plus_minus)
+            ),
+        });
+        let fit_curve = self.flow_fit.clone().map(|f| move |y: f64| f.velocity(y));
+        let reference = fit_curve.as_ref().map(|f| Reference { label: &fit_label, f });
         draw(
             "profile_velocity.png",
             "Velocity profile",
