@@ -1079,7 +1079,14 @@ impl Report {
         }
         if let Some(s) = &p.stress {
             let label = format!("(Π_x{axis} + Π_{axis}x)/2");
-            draw("profile_stress.png", "Shear stress", &label, s, None);
+            // Under shear, the mean over the box from the thermo rows.
+            let mean = self.lees_edwards.filter(|_| axis == "y").map(|(pxy, _)| pxy.mean);
+            let level = move |_: f64| mean.unwrap_or(f64::NAN);
+            let box_mean = mean.map(|_| Reference {
+                label: "⟨P_xy⟩ of the box",
+                f: &level,
+            });
+            draw("profile_stress.png", "Shear stress", &label, s, box_mean.as_ref());
         }
         out
     }
