@@ -160,8 +160,10 @@ fn every_measurement_writes_its_table_plot_and_summary_entry() {
     let a = &summary(&out)["analysis"];
     assert_eq!(a["equilibration"], 100);
     assert_eq!(a["profile"]["samples"], 180);
-    let (eta, _) = estimate(&a["green_kubo"]["viscosity"], "green_kubo");
-    assert!(eta > 0.0);
+    // A run this short only checks the plumbing (a finite value with an error bar):
+    // the Green–Kubo integral is checked against known answers in fpmd-analysis and
+    // against the other two viscosities in studies/viscosity.py.
+    estimate(&a["green_kubo"]["viscosity"], "green_kubo");
     let (d_msd, e_msd) = estimate(&a["msd"]["diffusion"], "msd");
     let (d_vacf, e_vacf) = estimate(&a["vacf"]["diffusion"], "vacf");
     // Two routes to the same self-diffusion coefficient.
