@@ -292,8 +292,7 @@ impl PySimulation {
                 write(TRAJECTORY, frame.as_bytes())?;
             }
         }
-        let bytes = with_sim!(&self.inner, s => checkpoint::encode(s, &config_text, offsets));
-        checkpoint::write_atomic(path, &bytes)
+        with_sim!(&self.inner, s => checkpoint::write_checkpoint(path, s, &config_text, offsets, ""))
             .map_err(|e| os_error(&e, format!("cannot write the checkpoint {}: {e}", path.display())))
     }
 

@@ -445,8 +445,7 @@ fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
             trajectory: x.as_ref().map_or(0, |x| x.len),
         };
         let state = m.as_ref().map(|m| m.state()).unwrap_or_default();
-        let bytes = checkpoint::encode_with_measurements(sim, &config_text, offsets, &state);
-        checkpoint::write_atomic(&ckpt_path, &bytes)
+        checkpoint::write_checkpoint(&ckpt_path, sim, &config_text, offsets, &state)
             .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())))
     };
     if matches!(job.start, Start::Fresh) {

@@ -63,8 +63,9 @@ pub struct Checkpoint {
     state: Vec<u8>,
 }
 
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+fn fnv1a64_update(mut h: u64, bytes: &[u8]) -> u64 {
     for &b in bytes {
         h ^= b as u64;
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
@@ -72,27 +73,51 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
     h
 }
 
-struct Writer(Vec<u8>);
-impl Writer {
-    fn u32(&mut self, x: u32) {
-        self.0.extend_from_slice(&x.to_le_bytes());
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    fnv1a64_update(FNV_OFFSET, bytes)
+}
+
+/// The payload encoder: writes to any sink, counting the bytes and hashing them as it
+/// goes, so that a checkpoint can be streamed to its file without a copy of the state
+/// in memory.
+struct Writer<W: Write> {
+    out: W,
+    len: u64,
+    hash: u64,
+}
+impl<W: Write> Writer<W> {
+    fn new(out: W) -> Self {
+        Writer {
+            out,
+            len: 0,
+            hash: FNV_OFFSET,
+        }
     }
-    fn u64(&mut self, x: u64) {
-        self.0.extend_from_slice(&x.to_le_bytes());
+    fn bytes(&mut self, b: &[u8]) -> std::io::Result<()> {
+        self.len += b.len() as u64;
+        self.hash = fnv1a64_update(self.hash, b);
+        self.out.write_all(b)
     }
-    fn f64(&mut self, x: f64) {
-        self.0.extend_from_slice(&x.to_bits().to_le_bytes());
+    fn u32(&mut self, x: u32) -> std::io::Result<()> {
+        self.bytes(&x.to_le_bytes())
     }
-    fn str(&mut self, s: &str) {
-        self.u64(s.len() as u64);
-        self.0.extend_from_slice(s.as_bytes());
+    fn u64(&mut self, x: u64) -> std::io::Result<()> {
+        self.bytes(&x.to_le_bytes())
     }
-    fn vectors<V: VectorOps>(&mut self, v: &[V]) {
+    fn f64(&mut self, x: f64) -> std::io::Result<()> {
+        self.bytes(&x.to_bits().to_le_bytes())
+    }
+    fn str(&mut self, s: &str) -> std::io::Result<()> {
+        self.u64(s.len() as u64)?;
+        self.bytes(s.as_bytes())
+    }
+    fn vectors<V: VectorOps>(&mut self, v: &[V]) -> std::io::Result<()> {
         for x in v {
             for k in 0..V::LEN {
-                self.f64(x[k]);
+                self.f64(x[k])?;
             }
         }
+        Ok(())
     }
 }
 
@@ -144,57 +169,95 @@ pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets)
 }
 
 /// Encode a checkpoint of `sim` with the state of its measurements
-/// ([`crate::measure::Measurements::state`]; empty: none).
+/// ([`crate::measure::Measurements::state`]; empty: none), in memory.
+/// [`write_checkpoint`] streams the same bytes to a file instead.
 pub fn encode_with_measurements<D: Dim>(
     sim: &Simulation<D>,
     config: &str,
     offsets: OutputOffsets,
     measurements: &str,
 ) -> Vec<u8> {
-    // Borrowed, not cloned: a checkpoint must not double the memory of a run.
-    let p = &sim.particles;
-    let per_particle = (4 * D::D + 2 * D::SPIN_DOF) * 8 + 20;
-    let mut w = Writer(Vec::with_capacity(
-        28 + p.len() * per_particle + config.len() + measurements.len() + 128,
-    ));
-    w.0.resize(28, 0); // the header, filled in at the end
-    w.str(env!("CARGO_PKG_VERSION"));
-    w.str(config);
-    w.u32(D::D as u32);
-    w.u64(sim.step);
-    w.u64(offsets.thermo);
-    w.u64(offsets.trajectory);
-    w.str(measurements);
-    w.u64(p.len() as u64);
-    w.vectors(&p.positions);
-    w.vectors(&p.velocities);
-    w.vectors(&p.spins);
-    for &t in &p.types {
-        w.u32(t);
-    }
-    for &t in &p.tags {
-        w.u32(t);
-    }
-    for im in &p.images {
-        for &k in im {
-            w.u32(k as u32);
-        }
-    }
-    w.vectors(sim.forces());
-    w.vectors(sim.torques());
-    let mut out = w.0;
-    let header = header(&out[28..]);
+    let mut w = Writer::new(vec![0u8; 28]);
+    payload(&mut w, sim, config, offsets, measurements).expect("writing to memory cannot fail");
+    let header = header_of(w.len, w.hash);
+    let mut out = w.out;
     out[..28].copy_from_slice(&header);
     out
 }
 
-fn header(payload: &[u8]) -> [u8; 28] {
+/// Write a checkpoint of `sim` to `path` atomically (a temporary file in the same
+/// folder, synced, renamed over `path`), streaming the state: the memory of a run does
+/// not grow while its checkpoint is written. The bytes are those of
+/// [`encode_with_measurements`].
+pub fn write_checkpoint<D: Dim>(
+    path: &Path,
+    sim: &Simulation<D>,
+    config: &str,
+    offsets: OutputOffsets,
+    measurements: &str,
+) -> std::io::Result<()> {
+    use std::io::{Seek, SeekFrom};
+    write_atomic_with(path, |file| {
+        let mut w = Writer::new(std::io::BufWriter::with_capacity(1 << 20, &mut *file));
+        w.bytes(&[0u8; 28])?;
+        // The placeholder header is not part of the payload's length or checksum.
+        (w.len, w.hash) = (0, FNV_OFFSET);
+        payload(&mut w, sim, config, offsets, measurements)?;
+        let (len, hash) = (w.len, w.hash);
+        w.out.flush()?;
+        drop(w);
+        file.seek(SeekFrom::Start(0))?;
+        file.write_all(&header_of(len, hash))
+    })
+}
+
+/// The payload, in the order of the module docs.
+fn payload<D: Dim, W: Write>(
+    w: &mut Writer<W>,
+    sim: &Simulation<D>,
+    config: &str,
+    offsets: OutputOffsets,
+    measurements: &str,
+) -> std::io::Result<()> {
+    // Borrowed, not cloned: a checkpoint must not double the memory of a run.
+    let p = &sim.particles;
+    w.str(env!("CARGO_PKG_VERSION"))?;
+    w.str(config)?;
+    w.u32(D::D as u32)?;
+    w.u64(sim.step)?;
+    w.u64(offsets.thermo)?;
+    w.u64(offsets.trajectory)?;
+    w.str(measurements)?;
+    w.u64(p.len() as u64)?;
+    w.vectors(&p.positions)?;
+    w.vectors(&p.velocities)?;
+    w.vectors(&p.spins)?;
+    for &t in &p.types {
+        w.u32(t)?;
+    }
+    for &t in &p.tags {
+        w.u32(t)?;
+    }
+    for im in &p.images {
+        for &k in im {
+            w.u32(k as u32)?;
+        }
+    }
+    w.vectors(sim.forces())?;
+    w.vectors(sim.torques())
+}
+
+fn header_of(len: u64, hash: u64) -> [u8; 28] {
     let mut h = [0u8; 28];
     h[..8].copy_from_slice(MAGIC);
     h[8..12].copy_from_slice(&FORMAT.to_le_bytes());
-    h[12..20].copy_from_slice(&(payload.len() as u64).to_le_bytes());
-    h[20..28].copy_from_slice(&fnv1a64(payload).to_le_bytes());
+    h[12..20].copy_from_slice(&len.to_le_bytes());
+    h[20..28].copy_from_slice(&hash.to_le_bytes());
     h
+}
+
+fn header(payload: &[u8]) -> [u8; 28] {
+    header_of(payload.len() as u64, fnv1a64(payload))
 }
 
 /// A payload with the header (magic, format, length, checksum) in front: a complete
@@ -209,6 +272,12 @@ pub fn seal(payload: &[u8]) -> Vec<u8> {
 
 /// Write `bytes` to `path` atomically: a temporary file, synced, renamed over `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// Fill a temporary file in the folder of `path` with `fill`, sync it and rename it
+/// over `path`; on any error the temporary file is removed and `path` is untouched.
+fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>) -> std::io::Result<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -218,12 +287,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp"));
-    {
+    let written = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    if let Err(e) = std::fs::rename(&tmp, path) {
+        fill(&mut f)?;
+        f.sync_all()
+    })();
+    if let Err(e) = written.and_then(|_| std::fs::rename(&tmp, path)) {
         let _ = std::fs::remove_file(&tmp);
         return Err(e);
     }
@@ -350,31 +419,31 @@ mod tests {
 
     /// The payload of `sample` in a given format (1 also stores reference positions).
     fn sample_payload(format: u32) -> Vec<u8> {
-        let mut w2 = Writer(vec![]);
-        w2.str("0.1.0");
-        w2.str("version = 1");
-        w2.u32(2);
-        w2.u64(7);
-        w2.u64(100);
-        w2.u64(0);
+        let mut w2 = Writer::new(vec![]);
+        w2.str("0.1.0").unwrap();
+        w2.str("version = 1").unwrap();
+        w2.u32(2).unwrap();
+        w2.u64(7).unwrap();
+        w2.u64(100).unwrap();
+        w2.u64(0).unwrap();
         if format >= 3 {
-            w2.str("{\"x\":1}"); // measurement state
+            w2.str("{\"x\":1}").unwrap(); // measurement state
         }
-        w2.u64(1); // one particle
-        w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]); // positions
-        w2.vectors(&[fpmd_core::math::Vect([1.0, -1.0])]); // velocities
-        w2.vectors(&[fpmd_core::math::Vect([0.3])]); // spins
-        w2.u32(0); // type
-        w2.u32(0); // tag
+        w2.u64(1).unwrap(); // one particle
+        w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]).unwrap(); // positions
+        w2.vectors(&[fpmd_core::math::Vect([1.0, -1.0])]).unwrap(); // velocities
+        w2.vectors(&[fpmd_core::math::Vect([0.3])]).unwrap(); // spins
+        w2.u32(0).unwrap(); // type
+        w2.u32(0).unwrap(); // tag
         for _ in 0..3 {
-            w2.u32(0); // image
+            w2.u32(0).unwrap(); // image
         }
-        w2.vectors(&[fpmd_core::math::Vect([0.0, 0.0])]); // forces
-        w2.vectors(&[fpmd_core::math::Vect([0.0])]); // torques
+        w2.vectors(&[fpmd_core::math::Vect([0.0, 0.0])]).unwrap(); // forces
+        w2.vectors(&[fpmd_core::math::Vect([0.0])]).unwrap(); // torques
         if format == 1 {
-            w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]); // reference positions
+            w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]).unwrap(); // reference positions
         }
-        w2.0
+        w2.out
     }
 
     /// A payload sealed under an older format number.
@@ -382,6 +451,56 @@ mod tests {
         let mut old = seal(&sample_payload(format));
         old[8..12].copy_from_slice(&format.to_le_bytes());
         old
+    }
+
+    /// The streamed file holds exactly the bytes of the in-memory encoding.
+    #[test]
+    fn a_streamed_checkpoint_equals_the_encoded_one() {
+        use fpmd_core::prelude::*;
+        let spec = ModelSpec {
+            dimension: 2,
+            kt: 1.0,
+            number_density: 3.0,
+            types: vec![ParticleType {
+                name: "a".into(),
+                mass: 1.0,
+                inertia: Some(0.1),
+            }],
+            pairs: vec![PairSpec {
+                types: (0, 0),
+                cutoff: 1.0,
+                conservative: Conservative::Dpd { a: 25.0 },
+                dissipation: Dissipation::Friction {
+                    gamma_par: 4.5,
+                    gamma_perp: 4.5,
+                    weight_par: Weight::Power { s: 2.0 },
+                    weight_perp: Weight::Power { s: 2.0 },
+                },
+            }],
+        };
+        let model = Model::new(&spec).unwrap();
+        let b = SimBox::<D2>::new(Vect([6.0, 6.0]), [true; 3]);
+        let p = random_particles(&model, &b, &[108], 3);
+        let settings = Settings {
+            timestep: 0.01,
+            integrator: Integrator::DpdVelocityVerlet { lambda: 0.5 },
+            noise_form: NoiseForm::Projected,
+            seed: 3,
+        };
+        let mut sim = Simulation::new(model, b, p, settings);
+        sim.run(5).unwrap();
+        let offsets = OutputOffsets {
+            thermo: 12,
+            trajectory: 34,
+        };
+        let dir = std::env::temp_dir().join(format!("fpmd-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("checkpoint");
+        write_checkpoint(&path, &sim, "version = 1", offsets, "{}").unwrap();
+        let streamed = std::fs::read(&path).unwrap();
+        assert_eq!(streamed, encode_with_measurements(&sim, "version = 1", offsets, "{}"));
+        assert!(decode(&streamed).unwrap().snapshot::<D2>().is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -438,16 +557,16 @@ mod tests {
     #[test]
     fn a_state_that_passes_the_checksum_but_is_inconsistent_is_refused() {
         // A particle count larger than the data, sealed with a valid checksum.
-        let mut w = Writer(vec![]);
-        w.str("0.1.0");
-        w.str("version = 1");
-        w.u32(2);
-        w.u64(0);
-        w.u64(0);
-        w.u64(0);
-        w.str("");
-        w.u64(1 << 40);
-        let ck = decode(&seal(&w.0)).unwrap();
+        let mut w = Writer::new(vec![]);
+        w.str("0.1.0").unwrap();
+        w.str("version = 1").unwrap();
+        w.u32(2).unwrap();
+        w.u64(0).unwrap();
+        w.u64(0).unwrap();
+        w.u64(0).unwrap();
+        w.str("").unwrap();
+        w.u64(1 << 40).unwrap();
+        let ck = decode(&seal(&w.out)).unwrap();
         assert!(ck.snapshot::<D2>().unwrap_err().contains("particle count"));
     }
 }
