@@ -19,7 +19,7 @@ estimates of docs/kinetic-theory.md, with g = 1 and with the measured g(r)) and
 docs/viscosity.json, and copies the profile plots fpmd drew into docs/viscosity/.
 
     cargo build --release
-    python3 studies/viscosity.py          # about 25 minutes on 2 cores
+    python3 studies/viscosity.py          # about 20 minutes on 2 cores
     python3 studies/viscosity.py --quick  # a 2-minute smoke test (numbers not converged)
 
 Every number comes from the run folders under studies/runs/viscosity/ (kept), so the
@@ -43,6 +43,9 @@ RHO, KT, A, GAMMA, S = 3.0, 1.0, 25.0, 4.5, 2.0
 DT = 0.04
 SHEAR_RATE = 0.5
 POISEUILLE_FORCE = 0.02
+# The channel flow starts from rest and develops over ~ρ (L_y/2)²/(π² η) ≈ 35 time
+# units: 200 time units before measuring.
+POISEUILLE_EQUILIBRATION = 5000
 
 FLUIDS = {
     "dpd": dict(name="Groot-Warren DPD", inertia='"frozen"', gamma_perp=0.0),
@@ -166,7 +169,7 @@ def main():
                 analysis="""rdf = { r_max = 3.0, bins = 150, every = 200 }
 vacf = { max_lag = 100, every = 1 }
 msd = { max_lag = 100, every = 5 }
-green_kubo = { max_lag = 250 }""",
+green_kubo = { max_lag = 50 }""",
             ),
         )
         rdf = read_rdf(folder)
@@ -175,7 +178,7 @@ green_kubo = { max_lag = 250 }""",
             config(
                 fluid,
                 "[10.0, 10.0, 10.0]",
-                steps(60000),
+                steps(20000),
                 eq,
                 12,
                 flow=f"[flow]\nshear_rate = {SHEAR_RATE}\n",
@@ -186,9 +189,9 @@ green_kubo = { max_lag = 250 }""",
             f"{fluid}_poiseuille",
             config(
                 fluid,
-                "[10.0, 20.0, 10.0]",
-                steps(40000),
-                eq,
+                "[10.0, 20.0, 5.0]",
+                POISEUILLE_EQUILIBRATION + int(25000 * q),
+                POISEUILLE_EQUILIBRATION,
                 13,
                 flow=f"[flow]\npoiseuille_force = {POISEUILLE_FORCE}\n",
                 analysis='profile = { axis = "y", bins = 40, every = 10 }',
@@ -213,7 +216,7 @@ green_kubo = { max_lag = 250 }""",
             theory_measured_g=kinetic_theory(fluid, rdf),
         )
         if "mean_spin" in a_sh:
-            r["mean_spin_z"] = est(a_sh["mean_spin"]["z"])
+            r["mean_spin_z"] = est(a_sh["mean_spin"]["omega_z"])
             r["spin_decay_time"] = est(a_eq["spin_acf"]["decay_time"])
         results[fluid] = r
         dest = os.path.join(DOCS, "viscosity")
@@ -234,7 +237,7 @@ def write(results, quick):
         "Made by `python3 studies/viscosity.py` (see its docstring for the runs); numbers in",
         "[viscosity.json](viscosity.json). ρ = 3, a = 25, γ = 4.5, kT = 1, r_c = 1, s = 2,",
         f"pair-split integrator at dt = {DT}; box 10³ (N = 3000) at equilibrium and under shear",
-        f"(γ̇ = {SHEAR_RATE}), 10 × 20 × 10 (N = 6000) for Poiseuille (g = {POISEUILLE_FORCE}).",
+        f"(γ̇ = {SHEAR_RATE}), 10 × 20 × 5 (N = 3000) for Poiseuille (g = {POISEUILLE_FORCE}).",
         "Errors are one standard error (block averages).",
         "",
         "## Viscosity",

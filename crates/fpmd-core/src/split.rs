@@ -201,31 +201,38 @@ unsafe fn pair_update<D: Dim>(
     let ue = u.dot(e);
     let upar = e * ue;
     let uperp = u - upar;
-    let xi = if kt > 0.0 {
-        rng.pair_normals(s.step, s.stage, 0, fx.tags[i], fx.tags[j])
+    // The noise: for a central pair only its component along e matters, a standard
+    // normal of its own (one draw); otherwise D normals projected on e and across it.
+    let (xpar, xperp) = if kt == 0.0 {
+        (0.0, D::Vector::zero())
+    } else if pm.central {
+        (
+            rng.pair_normal(s.step, s.stage, 0, fx.tags[i], fx.tags[j]),
+            D::Vector::zero(),
+        )
     } else {
-        [0.0; 4]
+        let xi = rng.pair_normals(s.step, s.stage, 0, fx.tags[i], fx.tags[j]);
+        let mut x = D::Vector::zero();
+        for k in 0..D::D {
+            x[k] = xi[k];
+        }
+        let xpar = x.dot(e);
+        (xpar, x - e * xpar)
     };
-    let mut x = D::Vector::zero();
-    for k in 0..D::D {
-        x[k] = xi[k];
-    }
-    let xpar = x.dot(e);
-    let xperp = x - e * xpar;
-    // Parallel component.
+    // Each component: u' - u = u (e^{-λh} - 1) + sqrt(kT Mob (1 - e^{-2λh})) ξ, from one
+    // expm1: with m = e^{-λh} - 1, 1 - e^{-2λh} = -m (2 + m).
+    let relax = |lam: f64, mob: f64| {
+        let m = (-lam).exp_m1();
+        (m, (kt * mob * (-m * (2.0 + m))).max(0.0).sqrt())
+    };
     let fpar = pm.friction_par.value(r, pm.cutoff);
-    let lam = fpar * mob_par * s.h;
-    let decay = (-lam).exp();
-    let amp = (kt * mob_par * (-(-2.0 * lam).exp_m1())).max(0.0).sqrt();
-    let j_det_par = upar * ((decay - 1.0) / mob_par);
-    let j_rand_par = e * (amp * xpar / mob_par);
-    let (mut j_det, mut j_rand) = (j_det_par, j_rand_par);
+    let (m, amp) = relax(fpar * mob_par * s.h, mob_par);
+    let mut j_det = upar * (m / mob_par);
+    let mut j_rand = e * (amp * xpar / mob_par);
     if !pm.central {
         let fperp = pm.friction_perp.value(r, pm.cutoff);
-        let lam = fperp * mob_perp * s.h;
-        let decay = (-lam).exp();
-        let amp = (kt * mob_perp * (-(-2.0 * lam).exp_m1())).max(0.0).sqrt();
-        j_det += uperp * ((decay - 1.0) / mob_perp);
+        let (m, amp) = relax(fperp * mob_perp * s.h, mob_perp);
+        j_det += uperp * (m / mob_perp);
         j_rand += xperp * (amp / mob_perp);
     }
     let jimp = j_det + j_rand;
