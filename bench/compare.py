@@ -19,8 +19,8 @@ What it does:
    program under test (``--fpmd PATH`` benchmarks another binary instead).
 3. Runs the same systems in both codes: Groot-Warren DPD (rho = 3, a = 25, gamma = 4.5,
    kT = 1, rc = 1, dt = 0.04, mass 1, uniformly random start, cubic periodic box of
-   edge (N/3)^(1/3), neighbour skin 0.3 rebuilt when any particle has moved more than
-   half the skin) at N = 24 000 and 192 000; transverse DPD (LAMMPS ``dpd/ext``,
+   edge (N/3)^(1/3); LAMMPS with a neighbour skin of 0.3 rebuilt when any particle has
+   moved more than half the skin, fpmd with its cell list rebuilt every step) at N = 24 000 and 192 000; transverse DPD (LAMMPS ``dpd/ext``,
    gamma_par = gamma_perp = 4.5, s = 1, which is fpmd's s_par = s_perp = 2 with frozen
    spins) at N = 24 000; and fpmd's fluid particle model with spin (inertia 0.1,
    gamma_par = gamma_perp = 4.5) at N = 24 000, against fpmd's own DPD. Each code runs
@@ -514,7 +514,6 @@ dissipation = {{ kind = "friction", {dissipation} }}
 kind = "dpd-vv"
 timestep = {dt}
 lambda = 0.5
-skin = {SKIN}
 
 [run]
 steps = {steps}
@@ -583,7 +582,7 @@ def _fpmd_timed(
         "steps": steps,
         "loop_time_s": wall,
         "particle_steps_per_s": perf["particle_steps_per_second"],
-        "neighbor_builds": perf.get("neighbor_builds"),
+        "neighbor_builds": perf.get("cell_sorts"),
         "sections_s": {
             "Neigh": perf.get("neighbor_s", float("nan")),
             "Forces": perf.get("forces_s", float("nan")),

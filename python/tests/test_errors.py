@@ -14,7 +14,7 @@ DPD = CONFIGS["dpd_3d"]
 BAD = {
     "unknown_key": DPD.replace("kT = 1.0", "kT = 1.0\ntemperature = 2.0"),
     "negative_gamma": DPD.replace("gamma_par = 4.5", "gamma_par = -4.5"),
-    "long_cutoff": DPD.replace("cutoff = 1.0", "cutoff = 2.9"),
+    "long_cutoff": DPD.replace("cutoff = 1.0", "cutoff = 3.5"),
     "wrong_type": DPD.replace("gamma_par = 4.5", 'gamma_par = "4.5"'),
     "bad_kind": DPD.replace('kind = "dpd-vv"', 'kind = "verlet"'),
     "missing_pair": DPD.replace('types = ["fluid", "fluid"]', 'types = ["fluid", "water"]'),

@@ -160,6 +160,20 @@ pub struct BlockPairs<D: Dim> {
 }
 
 impl<D: Dim> BlockPairs<D> {
+    fn empty() -> Self {
+        let none = Partner {
+            range: (0, 0),
+            same: false,
+            shift: D::Vector::zero(),
+            vshift: D::Vector::zero(),
+        };
+        BlockPairs {
+            rows: [((0, 0), 0, 0); 4],
+            nrows: 0,
+            partners: [none; 14],
+        }
+    }
+
     /// The rows in their fixed order: a cell's particle range and its partners.
     #[inline(always)]
     pub fn rows(&self) -> impl Iterator<Item = ((usize, usize), &[Partner<D>])> {
@@ -275,17 +289,7 @@ impl CellList {
                 *slot_cell = Some(g.index(c));
             }
         }
-        let none = Partner {
-            range: (0, 0),
-            same: false,
-            shift: D::Vector::zero(),
-            vshift: D::Vector::zero(),
-        };
-        let mut out = BlockPairs {
-            rows: [((0, 0), 0, 0); 4],
-            nrows: 0,
-            partners: [none; 14],
-        };
+        let mut out = BlockPairs::empty();
         let mut np = 0;
         for a in 0..slots {
             let Some(ca) = cell[a] else { continue };
@@ -326,17 +330,7 @@ impl CellList {
     fn shear_boundary<D: Dim>(&self, x: usize, z: usize, offset: f64, velocity: f64) -> BlockPairs<D> {
         let g = &self.grid;
         let top = g.counts[1] - 1;
-        let none = Partner {
-            range: (0, 0),
-            same: false,
-            shift: D::Vector::zero(),
-            vshift: D::Vector::zero(),
-        };
-        let mut out = BlockPairs {
-            rows: [((0, 0), 0, 0); 4],
-            nrows: 0,
-            partners: [none; 14],
-        };
+        let mut out = BlockPairs::empty();
         let ca = g.index([x, top, z]);
         let ra = (self.starts[ca], self.starts[ca + 1]);
         if ra.0 == ra.1 {
