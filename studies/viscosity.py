@@ -42,6 +42,9 @@ DOCS = os.path.join(ROOT, "docs")
 RHO, KT, A, GAMMA, S = 3.0, 1.0, 25.0, 4.5, 2.0
 DT = 0.04
 SHEAR_RATE = 0.5
+# Viscous heating warms the sheared fluid (T = 1.038 at 0.5 against 1.009 at rest for
+# Groot-Warren DPD): the comparison of methods uses the slower rate.
+SLOW_SHEAR_RATE = 0.25
 POISEUILLE_FORCE = 0.02
 # The channel flow starts from rest and develops over ~ρ (L_y/2)²/(π² η) ≈ 35 time
 # units: 200 time units before measuring.
@@ -98,11 +101,15 @@ def run(name, text):
     with open(path, "w") as f:
         f.write(text)
     summary = os.path.join(folder, "summary.json")
-    if os.path.exists(summary) and open(os.path.join(folder, "config.toml")).read() == open(path).read():
+    # A run is reused when it finished with exactly this configuration.
+    done = os.path.join(RUNS, name + ".done")
+    if os.path.exists(summary) and os.path.exists(done) and open(done).read() == text:
         print(f"  {name}: cached", flush=True)
     else:
         print(f"  {name}: running", flush=True)
         subprocess.run([FPMD, "run", path, "--output", folder, "--force"], check=True, stdout=subprocess.DEVNULL)
+        with open(done, "w") as f:
+            f.write(text)
     with open(summary) as f:
         return folder, json.load(f)
 
@@ -117,6 +124,13 @@ def read_rdf(folder):
     r = [float(x["r"]) for x in rows]
     g = [float(x["g"]) for x in rows]
     return r, g
+
+
+def profile_temperature(folder):
+    """The mean of the slab temperatures (each relative to its slab's own flow)."""
+    with open(os.path.join(folder, "profile.csv")) as f:
+        t = [float(r["temperature"]) for r in csv.DictReader(f)]
+    return sum(t) / len(t)
 
 
 def kinetic_theory(fluid, rdf=None):
@@ -167,7 +181,7 @@ def main():
                 eq,
                 11,
                 analysis="""rdf = { r_max = 3.0, bins = 150, every = 200 }
-vacf = { max_lag = 100, every = 1 }
+vacf = { max_lag = 500, every = 1 }
 msd = { max_lag = 100, every = 5 }
 green_kubo = { max_lag = 50 }""",
             ),
@@ -185,26 +199,57 @@ green_kubo = { max_lag = 50 }""",
                 analysis='profile = { axis = "y", bins = 20, every = 10 }',
             ),
         )
+        _, slow = run(
+            f"{fluid}_shear_slow",
+            config(
+                fluid,
+                "[10.0, 10.0, 10.0]",
+                steps(40000),
+                eq,
+                14,
+                flow=f"[flow]\nshear_rate = {SLOW_SHEAR_RATE}\n",
+                analysis='profile = { axis = "y", bins = 20, every = 10 }',
+            ),
+        )
         pfolder, pois = run(
             f"{fluid}_poiseuille",
             config(
                 fluid,
-                "[10.0, 20.0, 5.0]",
+                "[10.0, 20.0, 10.0]",
                 POISEUILLE_EQUILIBRATION + int(25000 * q),
                 POISEUILLE_EQUILIBRATION,
-                13,
+                23,
                 flow=f"[flow]\npoiseuille_force = {POISEUILLE_FORCE}\n",
                 analysis='profile = { axis = "y", bins = 40, every = 10 }',
             ),
         )
-        a_eq, a_sh, a_po = equil["analysis"], shear["analysis"], pois["analysis"]
+        if fluid == "dpd":
+            # The same in a box only 5 cutoffs thick along z: a finite-size check.
+            _, thin = run(
+                "dpd_poiseuille_thin",
+                config(
+                    fluid,
+                    "[10.0, 20.0, 5.0]",
+                    POISEUILLE_EQUILIBRATION + int(25000 * q),
+                    POISEUILLE_EQUILIBRATION,
+                    13,
+                    flow=f"[flow]\npoiseuille_force = {POISEUILLE_FORCE}\n",
+                    analysis='profile = { axis = "y", bins = 40, every = 10 }',
+                ),
+            )
+            thin_eta = est(thin["analysis"]["profile"]["poiseuille_fit"]["viscosity"])
+        a_eq, a_sh, a_po, a_sl = equil["analysis"], shear["analysis"], pois["analysis"], slow["analysis"]
         stats = lambda s, k: est(s["statistics"].get(k))
         r = dict(
             name=FLUIDS[fluid]["name"],
             temperature=stats(equil, "temperature"),
             pressure=stats(equil, "pressure"),
             eta_green_kubo=est(a_eq["green_kubo"]["viscosity"]),
-            eta_lees_edwards=est(a_sh["lees_edwards"]["viscosity"]),
+            eta_lees_edwards=est(a_sl["lees_edwards"]["viscosity"]),
+            eta_lees_edwards_fast=est(a_sh["lees_edwards"]["viscosity"]),
+            slow_temperature=stats(slow, "temperature"),
+            slow_shear_rate_fit=est(a_sl["profile"]["shear_fit"]["shear_rate"]),
+            poiseuille_temperature=profile_temperature(pfolder),
             eta_poiseuille=est(a_po["profile"]["poiseuille_fit"]["viscosity"]),
             poiseuille_chi2=a_po["profile"]["poiseuille_fit"].get("chi2_per_dof"),
             shear_rate_fit=est(a_sh["profile"]["shear_fit"]["shear_rate"]),
@@ -215,8 +260,11 @@ green_kubo = { max_lag = 50 }""",
             theory_g1=kinetic_theory(fluid),
             theory_measured_g=kinetic_theory(fluid, rdf),
         )
+        if fluid == "dpd":
+            r["eta_poiseuille_thin_box"] = thin_eta
         if "mean_spin" in a_sh:
             r["mean_spin_z"] = est(a_sh["mean_spin"]["omega_z"])
+            r["slow_mean_spin_z"] = est(a_sl["mean_spin"]["omega_z"])
             r["spin_decay_time"] = est(a_eq["spin_acf"]["decay_time"])
         results[fluid] = r
         dest = os.path.join(DOCS, "viscosity")
@@ -237,12 +285,12 @@ def write(results, quick):
         "Made by `python3 studies/viscosity.py` (see its docstring for the runs); numbers in",
         "[viscosity.json](viscosity.json). ρ = 3, a = 25, γ = 4.5, kT = 1, r_c = 1, s = 2,",
         f"pair-split integrator at dt = {DT}; box 10³ (N = 3000) at equilibrium and under shear",
-        f"(γ̇ = {SHEAR_RATE}), 10 × 20 × 5 (N = 3000) for Poiseuille (g = {POISEUILLE_FORCE}).",
+        f"(γ̇ = {SLOW_SHEAR_RATE} and {SHEAR_RATE}), 10 × 20 × 10 (N = 6000) for Poiseuille (g = {POISEUILLE_FORCE}).",
         "Errors are one standard error (block averages).",
         "",
         "## Viscosity",
         "",
-        "| fluid | Lees–Edwards | Poiseuille | Green–Kubo | kinetic theory, g = 1 | with measured g(r) |",
+        f"| fluid | Lees–Edwards (γ̇ = {SLOW_SHEAR_RATE}) | Poiseuille | Green–Kubo | kinetic theory, g = 1 | with measured g(r) |",
         "|---|---|---|---|---|---|",
     ]
     for r in results.values():
@@ -250,6 +298,29 @@ def write(results, quick):
             f"| {r['name']} | {fmt(*r['eta_lees_edwards'])} | {fmt(*r['eta_poiseuille'])} | "
             f"{fmt(*r['eta_green_kubo'])} | {r['theory_g1']['eta']:.3f} | {r['theory_measured_g']['eta']:.3f} |"
         )
+    lines += [
+        "",
+        "The temperature of each measurement (kinetic, relative to the local flow; kT = 1 is set),",
+        f"and Lees–Edwards at the faster rate γ̇ = {SHEAR_RATE}, where viscous heating is larger:",
+        "",
+        f"| fluid | T at rest (Green–Kubo) | T, Lees–Edwards γ̇ = {SLOW_SHEAR_RATE} | T, Poiseuille (slab mean) | "
+        f"T, γ̇ = {SHEAR_RATE} | η, Lees–Edwards γ̇ = {SHEAR_RATE} |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results.values():
+        lines.append(
+            f"| {r['name']} | {fmt(*r['temperature'], 4)} | {fmt(*r['slow_temperature'], 4)} | "
+            f"{r['poiseuille_temperature']:.4f} | {fmt(*r['shear_temperature'], 4)} | {fmt(*r['eta_lees_edwards_fast'])} |"
+        )
+    for r in results.values():
+        if "eta_poiseuille_thin_box" in r:
+            lines += [
+                "",
+                f"Finite size: the same Poiseuille run of {r['name']} in a box only 5 thick along z",
+                f"(10 × 20 × 5, N = 3000) gives η = {fmt(*r['eta_poiseuille_thin_box'])}, "
+                f"{100 * (r['eta_poiseuille_thin_box'][0] / r['eta_poiseuille'][0] - 1):+.1f} % from the 10 × 20 × 10 box:",
+                "a box a few cutoffs thick across the flow changes the result, so the table uses the thicker one.",
+            ]
     lines += [
         "",
         "Agreement between the methods (difference over its standard error, and in percent):",
@@ -270,29 +341,46 @@ def write(results, quick):
         "",
         "## Self-diffusion, shear profile and spin",
         "",
-        "| fluid | D (MSD) | D (VACF) | D kinetic theory g = 1 / measured g | profile slope (γ̇ = 0.5) | ⟨ω_z⟩ under shear (−γ̇/2 = −0.25) | spin decay time |",
-        "|---|---|---|---|---|---|---|",
+        "| fluid | D (MSD) | D (VACF) | D kinetic theory g = 1 / measured g | spin decay time |",
+        "|---|---|---|---|---|",
     ]
     for r in results.values():
-        spin = fmt(*r["mean_spin_z"], 4) if "mean_spin_z" in r else "frozen"
         decay = fmt(*r["spin_decay_time"], 4) if "spin_decay_time" in r else "–"
         lines.append(
             f"| {r['name']} | {fmt(*r['diffusion_msd'], 4)} | {fmt(*r['diffusion_vacf'], 4)} | "
-            f"{r['theory_g1']['diffusion']:.3f} / {r['theory_measured_g']['diffusion']:.3f} | "
-            f"{fmt(*r['shear_rate_fit'], 4)} | {spin} | {decay} |"
+            f"{r['theory_g1']['diffusion']:.3f} / {r['theory_measured_g']['diffusion']:.3f} | {decay} |"
         )
     lines += [
         "",
-        "| fluid | T (equilibrium) | P | T under shear (peculiar) | g(r) first peak | Poiseuille χ²/dof |",
-        "|---|---|---|---|---|---|",
+        "Under shear: the slope of the measured velocity profile against the imposed γ̇, and the",
+        "mean spin against half the vorticity, −γ̇/2:",
+        "",
+        "| fluid | γ̇ | profile slope | ⟨ω_z⟩ | −γ̇/2 |",
+        "|---|---|---|---|---|",
+    ]
+    for r in results.values():
+        for rate, slope, spin in [
+            (SLOW_SHEAR_RATE, r["slow_shear_rate_fit"], r.get("slow_mean_spin_z")),
+            (SHEAR_RATE, r["shear_rate_fit"], r.get("mean_spin_z")),
+        ]:
+            spin = fmt(*spin, 4) if spin else "frozen"
+            lines.append(f"| {r['name']} | {rate} | {fmt(*slope, 4)} | {spin} | {-rate / 2} |")
+    lines += [
+        "",
+        "D (VACF) is the integral of ⟨v(0)·v(t)⟩/3 up to t = 20 (500 steps); D (MSD) the slope of",
+        "a line through the MSD from t = 10 to 20. The velocity autocorrelation has a slow",
+        "hydrodynamic tail (∝ t^-3/2 in 3D), so a shorter window reads low: cut at t = 4 the",
+        "VACF gave 0.2955 ± 0.0004 for Groot–Warren DPD against 0.3002 ± 0.0005 from the MSD.",
+        "Both are for this periodic box (L = 10); the infinite-system value is higher by about",
+        "2.837 kT/(6π η L) (Yeh & Hummer 2004), ≈ 0.018 here.",
+        "",
+        "| fluid | P at rest | g(r) first peak | Poiseuille χ²/dof |",
+        "|---|---|---|---|",
     ]
     for r in results.values():
         chi2 = r["poiseuille_chi2"]
         chi2 = f"{chi2:.2f}" if chi2 is not None else "–"
-        lines.append(
-            f"| {r['name']} | {fmt(*r['temperature'], 4)} | {fmt(*r['pressure'], 3)} | "
-            f"{fmt(*r['shear_temperature'], 4)} | {fmt(*r['rdf_peak'], 3)} | {chi2} |"
-        )
+        lines.append(f"| {r['name']} | {fmt(*r['pressure'], 3)} | {fmt(*r['rdf_peak'], 3)} | {chi2} |")
     lines += ["", "Kinetic-theory parts (docs/kinetic-theory.md), g = 1 and measured g(r):", ""]
     for r in results.values():
         for label, t in [("g = 1", r["theory_g1"]), ("measured g", r["theory_measured_g"])]:

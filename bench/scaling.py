@@ -1,0 +1,149 @@
+#!/usr/bin/env python3
+"""Cost per particle-step and memory per particle from N = 10^4 to 10^7 (FPM with spin).
+
+The fluid particle model with spin (rho = 3, a = 25, gamma_par = gamma_perp = 4.5,
+I = 0.1, kT = 1, dt = 0.04, dpd-vv) in cubic periodic boxes of N = 10^4, 10^5, 10^6 and
+10^7 particles, from a random start: `--warmup` steps (default 20), then `--steps` timed
+steps (default 20) resumed from the warm-up's checkpoint on 1 and 2 threads. The table:
+particle-steps per second and nanoseconds per particle-step (the step loop only, from
+summary.json) and the peak resident memory of each process (ru_maxrss) per particle.
+
+    cargo build --release -p fpmd
+    python3 bench/scaling.py            # about 6 minutes on 2 cores (10^7 dominates)
+    python3 bench/scaling.py --largest 1000000
+
+Writes bench/SCALING.md (committed) and bench/results/scaling.json.
+"""
+import argparse
+import json
+import os
+import resource
+import shutil
+import subprocess
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+OUT = os.path.join(ROOT, "bench", "results")
+WORK = os.path.join(OUT, "scaling-work")
+
+CONFIG = """version = 1
+[system]
+dimension = 3
+box = [{l}, {l}, {l}]
+particles = {n}
+kT = 1.0
+seed = 3
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = 0.1
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = 25.0 }}
+dissipation = {{ kind = "friction", gamma_par = 4.5, gamma_perp = 4.5, s_par = 2.0, s_perp = 2.0 }}
+[integrator]
+kind = "dpd-vv"
+timestep = 0.04
+[run]
+steps = {steps}
+equilibration = 0
+thermo_every = {steps}
+checkpoint_every = {steps}
+"""
+
+
+def run(args):
+    """Run a command; return its wall time and peak RSS (bytes) from wait4."""
+    t0 = time.time()
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(p.pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"{' '.join(args)} failed: {p.stderr.read().decode()}")
+    return time.time() - t0, usage.ru_maxrss * 1024
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fpmd", default=os.path.join(ROOT, "target", "release", "fpmd"))
+    ap.add_argument("--warmup", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--largest", type=int, default=10_000_000)
+    args = ap.parse_args()
+    fpmd = os.path.join(OUT, "scaling-fpmd")
+    os.makedirs(WORK, exist_ok=True)
+    shutil.copy(args.fpmd, fpmd)
+    rows = []
+    n = 10_000
+    while n <= args.largest:
+        l = round((n / 3.0) ** (1 / 3), 6)
+        folder = os.path.join(WORK, f"n{n}")
+        shutil.rmtree(folder, ignore_errors=True)
+        os.makedirs(folder)
+        cfg = os.path.join(folder, "config.toml")
+        with open(cfg, "w") as f:
+            f.write(CONFIG.format(l=l, n=n, steps=args.warmup))
+        wall, rss_fresh = run([fpmd, "run", cfg, "--output", os.path.join(folder, "warmup"), "--force"])
+        for threads in [1, 2]:
+            out = os.path.join(folder, f"t{threads}")
+            shutil.copytree(os.path.join(folder, "warmup"), out)
+            wall, rss = run(
+                [
+                    fpmd,
+                    "run",
+                    "--resume",
+                    os.path.join(out, "checkpoint"),
+                    "--steps",
+                    str(args.warmup + args.steps),
+                    "--threads",
+                    str(threads),
+                ]
+            )
+            with open(os.path.join(out, "summary.json")) as f:
+                perf = json.load(f)["performance"]
+            rate = perf["particle_steps_per_second"]
+            rows.append(
+                dict(
+                    n=n,
+                    threads=threads,
+                    particle_steps_per_second=rate,
+                    ns_per_particle_step=1e9 / rate,
+                    peak_rss_bytes=rss,
+                    peak_rss_fresh_bytes=rss_fresh,
+                    bytes_per_particle=rss / n,
+                    wall_s=wall,
+                )
+            )
+            print(f"N = {n:>9}, {threads} thread(s): {rate / 1e6:.3f} M particle-steps/s, "
+                  f"{1e9 / rate:.0f} ns/particle-step, peak {rss / 2**20:.0f} MiB ({rss / n:.0f} B/particle)",
+                  flush=True)
+        shutil.rmtree(folder)
+        n *= 10
+    lines = [
+        "# Cost and memory per particle against N (FPM with spin, dt = 0.04)",
+        "",
+        f"`python3 bench/scaling.py` ({args.warmup} warm-up steps, {args.steps} timed steps resumed "
+        "from the warm-up's checkpoint; peak RSS of the resumed process).",
+        "",
+        "| N | threads | particle-steps/s | ns per particle-step | peak RSS (MiB) | bytes/particle |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['n']} | {r['threads']} | {r['particle_steps_per_second'] / 1e6:.3f} M | "
+            f"{r['ns_per_particle_step']:.0f} | {r['peak_rss_bytes'] / 2**20:.0f} | {r['bytes_per_particle']:.0f} |"
+        )
+    big = [r for r in rows if r["threads"] == 1]
+    if len(big) >= 2:
+        a, b = big[-2], big[-1]
+        marginal = (b["peak_rss_bytes"] - a["peak_rss_bytes"]) / (b["n"] - a["n"])
+        lines += ["", f"Marginal memory from N = {a['n']} to {b['n']}: {marginal:.0f} bytes/particle."]
+    with open(os.path.join(ROOT, "bench", "SCALING.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    with open(os.path.join(OUT, "scaling.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
