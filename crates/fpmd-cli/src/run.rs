@@ -388,9 +388,13 @@ fn build_measurements<D: Dim>(job: &Job, sim: &Simulation<D>) -> Result<Option<M
     }
 }
 
-fn execute<D: Dim>(job: Job) -> Result<(), CliError> {
+fn execute<D: Dim>(mut job: Job) -> Result<(), CliError> {
     let mut sim = build_simulation::<D>(&job)?;
     let mut measures = build_measurements(&job, &sim)?;
+    if let Start::Resume(ck) = &mut job.start {
+        // The state now lives in `sim`: keep only the checkpoint's metadata.
+        ck.release_state();
+    }
     if let Some(m) = &measures {
         m.prepare(&mut sim);
     }

@@ -304,6 +304,21 @@ fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut std::fs::File) -> std::
 
 /// Decode checkpoint bytes (header, checksum, metadata).
 pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
+    let (mut ck, start) = decode_metadata(bytes)?;
+    ck.state = bytes[start..].to_vec();
+    Ok(ck)
+}
+
+/// [`decode`] of bytes it may keep: the state stays in `bytes`, without a copy.
+fn decode_owned(mut bytes: Vec<u8>) -> Result<Checkpoint, String> {
+    let (mut ck, start) = decode_metadata(&bytes)?;
+    bytes.drain(..start);
+    ck.state = bytes;
+    Ok(ck)
+}
+
+/// The header, checksum and metadata of a checkpoint, and where its state starts.
+fn decode_metadata(bytes: &[u8]) -> Result<(Checkpoint, usize), String> {
     if bytes.len() < 28 || &bytes[..8] != MAGIC {
         return Err("this is not an fpmd checkpoint (wrong magic bytes)".into());
     }
@@ -341,26 +356,35 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
         trajectory: r.u64()?,
     };
     let measurements = if format >= 3 { r.str()? } else { String::new() };
-    Ok(Checkpoint {
-        program_version,
-        config,
-        dimension,
-        step,
-        offsets,
-        measurements,
-        format,
-        state: payload[r.at..].to_vec(),
-    })
+    Ok((
+        Checkpoint {
+            program_version,
+            config,
+            dimension,
+            step,
+            offsets,
+            measurements,
+            format,
+            state: vec![],
+        },
+        28 + r.at,
+    ))
 }
 
 /// Read and check a checkpoint file.
 pub fn read(path: &Path) -> Result<Checkpoint, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read the checkpoint {}: {e}", path.display()))?;
-    decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+    decode_owned(bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 impl Checkpoint {
-    /// The state, for dimension `D` (which must match).
+    /// Free the encoded state (after [`Checkpoint::snapshot`]): the metadata stay.
+    pub fn release_state(&mut self) {
+        self.state = Vec::new();
+    }
+
+    /// The state, for dimension `D` (which must match); [`Checkpoint::release_state`]
+    /// frees the encoded bytes once it is no longer needed.
     pub fn snapshot<D: Dim>(&self) -> Result<Snapshot<D>, String> {
         if self.dimension != D::D {
             return Err(format!("the checkpoint is {}D, not {}D", self.dimension, D::D));
