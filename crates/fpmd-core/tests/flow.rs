@@ -22,15 +22,21 @@ fn pair_split() -> Integrator {
 }
 
 /// A 2D FPM fluid with spin (I = 0.1, γ_par = γ_perp = 4.5, a = 25, ρ = 4) in a
-/// 24 × 24 box sheared at γ̇ = 0.4: over the last steps, the slope of v_x(y) from a
+/// 48 × 6 box sheared at γ̇ = 0.4: over the last steps, the slope of v_x(y) from a
 /// least-squares line through 12 bins, and the mean spin, per sample; then the block
 /// averages of both against γ̇ and -γ̇/2.
+///
+/// The box is short along y on purpose: the slowest shear mode relaxes in about
+/// L_y²/(4π² ν) (ν = η/ρ ≈ 0.25), 3.6 time units here, so the 3000 sampled steps
+/// span about 16 of them and the block error is trustworthy. In a 24 × 24 box that
+/// time is 58 units, longer than the run, and the error bar came out ten times too
+/// small.
 #[test]
 fn steady_shear_has_a_linear_profile_and_spin_at_half_the_vorticity() {
     let rate = 0.4;
     let model = fpm_model(2, 1.0, 4.0, 25.0, 4.5, Some(0.1));
-    let b = SimBox::<D2>::new(Vect([24.0, 24.0]), [true; 3]).sheared(rate);
-    let n = (24.0 * 24.0 * 4.0) as usize;
+    let b = SimBox::<D2>::new(Vect([48.0, 6.0]), [true; 3]).sheared(rate);
+    let n = (48.0 * 6.0 * 4.0) as usize;
     let p = random_particles(&model, &b, &[n], 71);
     let mut set = settings(0.02, 0.5, NoiseForm::Projected, 71);
     set.integrator = pair_split();
@@ -38,7 +44,7 @@ fn steady_shear_has_a_linear_profile_and_spin_at_half_the_vorticity() {
     sim.run(300).unwrap();
     let bins = 12;
     let (mut slopes, mut spins) = (vec![], vec![]);
-    for _ in 0..300 {
+    for _ in 0..600 {
         sim.run(5).unwrap();
         let ly = sim.sim_box.lengths[1];
         let (mut sum, mut count) = (vec![0.0; bins], vec![0.0; bins]);
