@@ -50,7 +50,7 @@ esac
 phase "the fpmd command"
 cargo build --release -p fpmd --manifest-path "$repo/Cargo.toml"
 mkdir -p "$here/target/cli"
-cp "$repo/target/release/fpmd" "$here/target/cli/fpmd.tmp"
+cp "${CARGO_TARGET_DIR:-$repo/target}/release/fpmd" "$here/target/cli/fpmd.tmp"
 mv "$here/target/cli/fpmd.tmp" "$here/target/cli/fpmd"
 export FPMD_BIN="$here/target/cli/fpmd"
 
