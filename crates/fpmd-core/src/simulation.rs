@@ -328,6 +328,14 @@ impl<D: Dim> Simulation<D> {
         (self.stress_wanted && self.particle_stress.len() == self.particles.len()).then_some(&self.particle_stress[..])
     }
 
+    /// Give the per-particle stress a slot per particle before an evaluation that
+    /// adds to it (evaluations outside `step`, e.g. `recompute_forces`, start from none).
+    fn size_particle_stress(&mut self, want_virial: bool) {
+        if want_virial && self.stress_wanted && self.particle_stress.len() != self.particles.len() {
+            self.particle_stress = vec![[[0.0; 3]; 3]; self.particles.len()];
+        }
+    }
+
     /// The external forces.
     pub fn external_forces(&self) -> &ExternalForces<D> {
         &self.external
@@ -423,6 +431,7 @@ impl<D: Dim> Simulation<D> {
         }
         self.timings.integration += t0.elapsed();
         let t1 = Instant::now();
+        self.size_particle_stress(want_virial);
         let predicted = !self.predicted_velocities.is_empty();
         let input = ForceInput {
             model: &self.model,
@@ -441,9 +450,6 @@ impl<D: Dim> Simulation<D> {
             noise: self.noise(step, 0),
             conservative_only: self.settings.integrator.conservative_only(),
         };
-        if want_virial && self.stress_wanted && self.particle_stress.len() != self.particles.len() {
-            self.particle_stress = vec![[[0.0; 3]; 3]; self.particles.len()];
-        }
         let stress = (want_virial && self.stress_wanted).then_some(&mut self.particle_stress[..]);
         self.virial = compute_forces(
             &input,
@@ -570,9 +576,7 @@ impl<D: Dim> Simulation<D> {
     /// `weight` (the two half sweeps of the symmetric order are averaged).
     fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool, weight: f64) -> Option<Virial> {
         self.sort_by_cell();
-        if want_virial && self.stress_wanted && self.particle_stress.len() != self.particles.len() {
-            self.particle_stress = vec![[[0.0; 3]; 3]; self.particles.len()];
-        }
+        self.size_particle_stress(want_virial);
         let t0 = Instant::now();
         let ctx = crate::split::SweepContext {
             model: &self.model,

@@ -163,11 +163,6 @@ impl<'a> Reader<'a> {
     }
 }
 
-/// Encode a checkpoint of `sim`, with no measurement state.
-pub fn encode<D: Dim>(sim: &Simulation<D>, config: &str, offsets: OutputOffsets) -> Vec<u8> {
-    encode_with_measurements(sim, config, offsets, "")
-}
-
 /// Encode a checkpoint of `sim` with the state of its measurements
 /// ([`crate::measure::Measurements::state`]; empty: none), in memory.
 /// [`write_checkpoint`] streams the same bytes to a file instead.
@@ -436,7 +431,7 @@ mod tests {
     use super::*;
     use fpmd_core::math::D2;
 
-    /// A hand-built 2D checkpoint of one particle, in the order of `encode`.
+    /// A hand-built 2D checkpoint of one particle, in the order of `payload`.
     fn sample() -> Vec<u8> {
         seal(&sample_payload(FORMAT))
     }
