@@ -1,5 +1,6 @@
 //! The `fpmd` command: `fpmd run` and `fpmd check`.
 
+mod parallel;
 mod run;
 
 use clap::{Parser, Subcommand};
@@ -50,6 +51,10 @@ pub struct RunArgs {
     /// Overwrite an output folder that already holds a run.
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
+    /// Under MPI, the grid of ranks along x, y and z, as PXxPYxPZ (default: chosen
+    /// for the least communication). Results do not depend on it.
+    #[arg(long, value_name = "PXxPYxPZ")]
+    pub rank_grid: Option<String>,
 }
 
 /// An error for the user, with the exit code it implies.
@@ -87,10 +92,18 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    let mut ranks = parallel::Ranks::start();
     let result = match cli.command {
-        Command::Run(args) => run::run(args),
+        Command::Run(args) => run::run(args, &mut ranks),
         Command::Check { config } => run::check(&config),
     };
+    // Rank 0 speaks for a split run; the others only exit with its code.
+    if ranks.rank != 0 {
+        return match result {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => ExitCode::from(e.code),
+        };
+    }
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.code >= 128 => {

@@ -1,6 +1,8 @@
 //! `fpmd run` and `fpmd check`: from files to a simulation and back.
 
+use crate::parallel::Ranks;
 use crate::{CliError, RunArgs};
+use fpmd_core::domain::{CommStats, Decomposition};
 use fpmd_core::math::{Dim, D2, D3};
 use fpmd_core::model::Model;
 use fpmd_core::simulation::Simulation;
@@ -142,10 +144,12 @@ struct Job {
     dir: PathBuf,
     start: Start,
     threads: usize,
+    /// The rank grid asked for with --rank-grid.
+    rank_grid: Option<[usize; 3]>,
 }
 
 /// `fpmd run`.
-pub fn run(args: RunArgs) -> Result<(), CliError> {
+pub fn run(args: RunArgs, ranks: &mut Ranks) -> Result<(), CliError> {
     if let Some(t) = args.threads {
         if t == 0 {
             return Err(CliError::input("--threads 0: give at least 1 thread"));
@@ -156,17 +160,51 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             .map_err(|e| CliError::run(format!("cannot start {t} threads: {e}")))?;
     }
     let threads = rayon::current_num_threads();
-    let job = match &args.resume {
+    let rank_grid = args.rank_grid.as_deref().map(parse_rank_grid).transpose()?;
+    if let Some(g) = rank_grid {
+        if g.iter().product::<usize>() != ranks.size {
+            return Err(CliError::input(format!(
+                "--rank-grid {}x{}x{} has {} ranks, but the run has {} (the number of MPI processes)",
+                g[0],
+                g[1],
+                g[2],
+                g.iter().product::<usize>(),
+                ranks.size
+            )));
+        }
+    }
+    let root = ranks.rank == 0;
+    let mut job = match &args.resume {
         Some(path) => prepare_resume(path, &args, threads)?,
-        None => prepare_fresh(&args, threads)?,
+        None => prepare_fresh(&args, threads, root)?,
     };
+    job.rank_grid = rank_grid;
     match job.resolved.model_spec.dimension {
-        2 => execute::<D2>(job),
-        _ => execute::<D3>(job),
+        2 => execute::<D2>(job, ranks),
+        _ => execute::<D3>(job, ranks),
     }
 }
 
-fn prepare_fresh(args: &RunArgs, threads: usize) -> Result<Job, CliError> {
+/// `PXxPYxPZ` (or `PXxPY` in 2D).
+fn parse_rank_grid(s: &str) -> Result<[usize; 3], CliError> {
+    let bad = || {
+        CliError::input(format!(
+            "--rank-grid {s}: give the ranks along each axis as PXxPYxPZ, e.g. 2x1x1 (each at least 1)"
+        ))
+    };
+    let parts: Vec<usize> = s
+        .split('x')
+        .map(|p| p.trim().parse::<usize>().map_err(|_| bad()))
+        .collect::<Result<_, _>>()?;
+    if parts.is_empty() || parts.len() > 3 || parts.contains(&0) {
+        return Err(bad());
+    }
+    let mut g = [1; 3];
+    g[..parts.len()].copy_from_slice(&parts);
+    Ok(g)
+}
+
+fn prepare_fresh(args: &RunArgs, threads: usize, root: bool) -> Result<Job, CliError> {
     let path = args
         .config
         .as_ref()
@@ -195,13 +233,16 @@ fn prepare_fresh(args: &RunArgs, threads: usize) -> Result<Job, CliError> {
             PathBuf::from("runs").join(stem)
         }
     };
-    prepare_output_dir(&dir, args.force)?;
+    if root {
+        prepare_output_dir(&dir, args.force)?;
+    }
     Ok(Job {
         config,
         resolved,
         dir,
         start: Start::Fresh,
         threads,
+        rank_grid: None,
     })
 }
 
@@ -294,6 +335,7 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
         dir,
         start: Start::Resume(Box::new(ck)),
         threads,
+        rank_grid: None,
     })
 }
 
@@ -357,10 +399,20 @@ impl Output {
     }
 }
 
-fn build_simulation<D: Dim>(job: &Job) -> Result<Simulation<D>, CliError> {
+fn build_simulation<D: Dim>(job: &Job, ranks: &mut Ranks) -> Result<Simulation<D>, CliError> {
+    let Some(transport) = ranks.transport.take() else {
+        return match &job.start {
+            Start::Fresh => setup::fresh(&job.resolved).map_err(CliError::input),
+            Start::Resume(ck) => setup::from_checkpoint(&job.resolved, ck).map_err(CliError::input),
+        };
+    };
+    let dec = Decomposition::new(transport, job.rank_grid);
     match &job.start {
-        Start::Fresh => setup::fresh(&job.resolved).map_err(CliError::input),
-        Start::Resume(ck) => setup::from_checkpoint(&job.resolved, ck).map_err(CliError::input),
+        Start::Fresh => setup::fresh_decomposed(&job.resolved, dec).map_err(CliError::input),
+        Start::Resume(ck) => {
+            let root = (ranks.rank == 0).then_some(&**ck);
+            setup::from_checkpoint_decomposed(&job.resolved, root, ck.step, dec).map_err(CliError::input)
+        }
     }
 }
 
@@ -388,53 +440,91 @@ fn build_measurements<D: Dim>(job: &Job, sim: &Simulation<D>) -> Result<Option<M
     }
 }
 
-fn execute<D: Dim>(mut job: Job) -> Result<(), CliError> {
-    let mut sim = build_simulation::<D>(&job)?;
-    let mut measures = build_measurements(&job, &sim)?;
+/// The whole state on rank 0 of a split run (`None` on the others); every rank
+/// calls this together. One process needs no copy: `None` there too, and the
+/// simulation itself is the view.
+fn gather_view<D: Dim>(sim: &mut Simulation<D>) -> Option<Simulation<D>> {
+    sim.decomposition()?;
+    let g = sim.gather()?;
+    Some(sim.mirror(g))
+}
+
+/// Rank 0's word for this step, the same on every rank of a split run.
+fn agree<D: Dim>(sim: &mut Simulation<D>, words: [f64; 3]) -> [f64; 3] {
+    match sim.decomposition_mut() {
+        None => words,
+        Some(dec) => {
+            let w = dec.broadcast(words.to_vec());
+            [w[0], w[1], w[2]]
+        }
+    }
+}
+
+fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
+    let root = ranks.rank == 0;
+    let mut sim = build_simulation::<D>(&job, ranks)?;
     if let Start::Resume(ck) = &mut job.start {
         // The state now lives in `sim`: keep only the checkpoint's metadata.
         ck.release_state();
     }
+    // A split run keeps the whole state on rank 0 only when it is written out.
+    let mut mirror = gather_view(&mut sim);
+    let mut measures = if root {
+        build_measurements(&job, mirror.as_ref().unwrap_or(&sim))?
+    } else {
+        None
+    };
     if let Some(m) = &measures {
         m.prepare(&mut sim);
     }
+    let asked = sim.particle_stress_requested() as u8 as f64;
+    let stress = agree(&mut sim, [asked, 0.0, 0.0])[0] == 1.0;
+    sim.request_particle_stress(stress);
     let run = &job.config.run;
     let total = run.steps;
     let dir = &job.dir;
     let d = D::D;
     let config_text = job.config.to_toml();
     let traj_every = run.trajectory_every;
-    let (mut thermo_out, mut traj_out) = match &job.start {
-        Start::Fresh => {
-            // Tables and plots of an earlier run in this folder (--force) would mislead.
-            for f in measure::OUTPUT_FILES {
-                let _ = std::fs::remove_file(dir.join(f));
+    let ckpt_path = dir.join(CHECKPOINT);
+    let ckpt_every = job.config.checkpoint_every();
+    let first_step = sim.step;
+    if !root {
+        return follow(&mut sim, total);
+    }
+    let (mut thermo_out, mut traj_out) = {
+        let view = mirror.as_ref().unwrap_or(&sim);
+        match &job.start {
+            Start::Fresh => {
+                // Tables and plots of an earlier run in this folder (--force) would mislead.
+                for f in measure::OUTPUT_FILES {
+                    let _ = std::fs::remove_file(dir.join(f));
+                }
+                std::fs::write(dir.join(CONFIG_COPY), &config_text)
+                    .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
+                let mut t = Output::create(dir.join(THERMO))?;
+                t.write(&thermo::header(d))?;
+                t.write(&thermo::row(&view.thermo(), d))?;
+                let traj = if traj_every > 0 {
+                    let mut x = Output::create(dir.join(TRAJECTORY))?;
+                    x.write(&xyz::frame(view))?;
+                    Some(x)
+                } else {
+                    None
+                };
+                (t, traj)
             }
-            std::fs::write(dir.join(CONFIG_COPY), &config_text)
-                .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
-            let mut t = Output::create(dir.join(THERMO))?;
-            t.write(&thermo::header(d))?;
-            t.write(&thermo::row(&sim.thermo(), d))?;
-            let traj = if traj_every > 0 {
-                let mut x = Output::create(dir.join(TRAJECTORY))?;
-                x.write(&xyz::frame(&sim))?;
-                Some(x)
-            } else {
-                None
-            };
-            (t, traj)
-        }
-        Start::Resume(ck) => {
-            let t = Output::resume(dir.join(THERMO), ck.offsets.thermo)?;
-            let traj = if traj_every > 0 {
-                Some(Output::resume(dir.join(TRAJECTORY), ck.offsets.trajectory)?)
-            } else {
-                None
-            };
-            (t, traj)
+            Start::Resume(ck) => {
+                let t = Output::resume(dir.join(THERMO), ck.offsets.thermo)?;
+                let traj = if traj_every > 0 {
+                    Some(Output::resume(dir.join(TRAJECTORY), ck.offsets.trajectory)?)
+                } else {
+                    None
+                };
+                (t, traj)
+            }
         }
     };
-    let ckpt_path = dir.join(CHECKPOINT);
     let save = |sim: &Simulation<D>,
                 m: &Option<Measurements<D>>,
                 t: &mut Output,
@@ -453,9 +543,13 @@ fn execute<D: Dim>(mut job: Job) -> Result<(), CliError> {
             .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())))
     };
     if matches!(job.start, Start::Fresh) {
-        save(&sim, &measures, &mut thermo_out, &mut traj_out)?;
+        save(
+            mirror.as_ref().unwrap_or(&sim),
+            &measures,
+            &mut thermo_out,
+            &mut traj_out,
+        )?;
     }
-    let first_step = sim.step;
     let progress = if std::io::stderr().is_terminal() && total > first_step {
         let pb = ProgressBar::new(total - first_step);
         pb.set_style(
@@ -466,13 +560,18 @@ fn execute<D: Dim>(mut job: Job) -> Result<(), CliError> {
     } else {
         None
     };
-    let ckpt_every = job.config.checkpoint_every();
     let signal = watch_signals()?;
     let wall = Instant::now();
     while sim.step < total {
         let next = sim.step + 1;
         let thermo_now = next % run.thermo_every == 0;
+        let traj_now = traj_out.is_some() && next % traj_every == 0;
+        let ckpt_now = next % ckpt_every == 0 || next == total;
         let virial = thermo_now || measures.as_ref().is_some_and(|m| m.needs_virial(next));
+        let observe_now = measures.as_ref().is_some_and(|m| m.needs_state(next));
+        let caught = signal.load(Ordering::Relaxed);
+        let gather_now = thermo_now || traj_now || ckpt_now || observe_now || caught != 0;
+        agree(&mut sim, [virial as u8 as f64, gather_now as u8 as f64, caught as f64]);
         if let Err(e) = sim.step(virial) {
             let _ = thermo_out.flush();
             if let Some(x) = traj_out.as_mut() {
@@ -483,43 +582,39 @@ fn execute<D: Dim>(mut job: Job) -> Result<(), CliError> {
                 ckpt_path.display()
             )));
         }
-        let row = thermo_now.then(|| sim.thermo());
+        if gather_now {
+            mirror = gather_view(&mut sim);
+        }
+        let view = mirror.as_ref().filter(|_| gather_now).unwrap_or(&sim);
+        let row = thermo_now.then(|| view.thermo());
         if let Some(t) = &row {
             thermo_out.write(&thermo::row(t, d))?;
         }
         if let Some(m) = measures.as_mut() {
-            m.observe(&sim, row.as_ref());
-        }
-        if let Some(x) = traj_out.as_mut() {
-            if next % traj_every == 0 {
-                x.write(&xyz::frame(&sim))?;
+            if view.decomposition().is_none() {
+                m.observe(view, row.as_ref());
             }
         }
-        if next % ckpt_every == 0 || next == total {
-            save(&sim, &measures, &mut thermo_out, &mut traj_out)?;
+        if let Some(x) = traj_out.as_mut() {
+            if traj_now {
+                x.write(&xyz::frame(view))?;
+            }
+        }
+        if ckpt_now {
+            save(view, &measures, &mut thermo_out, &mut traj_out)?;
         }
         if let Some(pb) = &progress {
             pb.inc(1);
         }
-        let caught = signal.load(Ordering::Relaxed);
         if caught != 0 && sim.step < total {
-            save(&sim, &measures, &mut thermo_out, &mut traj_out)?;
+            save(view, &measures, &mut thermo_out, &mut traj_out)?;
             if let Some(pb) = &progress {
                 pb.finish_and_clear();
             }
             let elapsed = wall.elapsed().as_secs_f64();
-            write_summary(&job, &sim, measures.as_ref(), elapsed, sim.step - first_step)?;
-            let name = if caught == SIGINT as usize { "SIGINT" } else { "SIGTERM" };
-            return Err(CliError {
-                message: format!(
-                    "stopped by {name} at step {} of {total}; the checkpoint {} holds that step: continue with \
-                     `fpmd run --resume {}`",
-                    sim.step,
-                    ckpt_path.display(),
-                    ckpt_path.display()
-                ),
-                code: 128 + caught as u8,
-            });
+            let par = (ranks.size, sim.decomposition().map(|d| d.comm_stats()));
+            write_summary(&job, view, measures.as_ref(), elapsed, sim.step - first_step, par)?;
+            return Err(stopped_by(caught, sim.step, total, &ckpt_path));
         }
     }
     if let Some(pb) = progress {
@@ -527,7 +622,9 @@ fn execute<D: Dim>(mut job: Job) -> Result<(), CliError> {
     }
     thermo_out.flush()?;
     let elapsed = wall.elapsed().as_secs_f64();
-    if let Some(lines) = write_summary(&job, &sim, measures.as_ref(), elapsed, sim.step - first_step)? {
+    let view = mirror.as_ref().unwrap_or(&sim);
+    let par = (ranks.size, sim.decomposition().map(|d| d.comm_stats()));
+    if let Some(lines) = write_summary(&job, view, measures.as_ref(), elapsed, sim.step - first_step, par)? {
         println!("{}", lines.join("\n"));
     }
     if !std::io::stderr().is_terminal() {
@@ -536,10 +633,43 @@ fn execute<D: Dim>(mut job: Job) -> Result<(), CliError> {
     eprintln!(
         "done: {} steps of {} particles in {:.1} s; outputs in {}",
         sim.step - first_step,
-        sim.particles.len(),
+        view.particles.len(),
         elapsed,
         dir.display()
     );
+    Ok(())
+}
+
+/// The error that ends a run stopped by a signal (the checkpoint holds its step).
+fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliError {
+    let name = if caught == SIGINT as usize { "SIGINT" } else { "SIGTERM" };
+    CliError {
+        message: format!(
+            "stopped by {name} at step {step} of {total}; the checkpoint {} holds that step: continue with \
+             `fpmd run --resume {}`",
+            ckpt_path.display(),
+            ckpt_path.display()
+        ),
+        code: 128 + caught as u8,
+    }
+}
+
+/// The loop of a rank other than 0 in a split run: step as rank 0 says, and take
+/// part in its gathers.
+fn follow<D: Dim>(sim: &mut Simulation<D>, total: u64) -> Result<(), CliError> {
+    while sim.step < total {
+        let [virial, gather_now, caught] = agree(sim, [0.0; 3]);
+        sim.step(virial == 1.0).map_err(|e| CliError::run(e.to_string()))?;
+        if gather_now == 1.0 {
+            gather_view(sim);
+        }
+        if caught != 0.0 && sim.step < total {
+            return Err(CliError {
+                message: String::new(),
+                code: 128 + caught as u8,
+            });
+        }
+    }
     Ok(())
 }
 
@@ -568,6 +698,7 @@ fn write_summary<D: Dim>(
     measures: Option<&Measurements<D>>,
     elapsed: f64,
     steps: u64,
+    (ranks, comm): (usize, Option<CommStats>),
 ) -> Result<Option<Vec<String>>, CliError> {
     let dir = &job.dir;
     let text = std::fs::read_to_string(dir.join(THERMO))
@@ -587,6 +718,7 @@ fn write_summary<D: Dim>(
         "timestep": job.resolved.settings.timestep,
         "seed": job.resolved.settings.seed,
         "threads": job.threads,
+        "ranks": ranks,
         "statistics": stats,
         "model": {
             "kT": sim.model.kt,
@@ -603,6 +735,16 @@ fn write_summary<D: Dim>(
             "cell_sorts": sim.cell_sorts(),
         },
     });
+    if let Some(c) = comm {
+        // Rank 0's share: the time in the collectives includes waiting for the others.
+        value["performance"]["communication"] = json!({
+            "rank": 0,
+            "exchanges": c.exchanges,
+            "messages": c.messages,
+            "bytes_sent": c.bytes,
+            "seconds": c.seconds,
+        });
+    }
     let lines = match measures {
         None => None,
         Some(m) => {

@@ -142,9 +142,11 @@ fn bench_neighbor(c: &mut Criterion) {
     let mut group = c.benchmark_group("neighbor");
     group.throughput(Throughput::Elements(n as u64));
     group.sample_size(20);
-    // Binning and the stable counting sort by cell, done once per force evaluation.
+    // Binning and the counting sort by cell (by tag inside a cell), done once per
+    // force evaluation.
+    let tags: Vec<u32> = (0..n as u32).collect();
     group.bench_function("cell_sort_24000", |b| {
-        b.iter(|| black_box(CellList::sorted::<D3>(black_box(&positions), &sim_box, 1.0)))
+        b.iter(|| black_box(CellList::sorted::<D3>(black_box(&positions), &tags, &sim_box, 1.0)))
     });
     group.finish();
 }

@@ -7,8 +7,10 @@
 //!
 //! - The box is cut into cells of edge ≥ the largest cutoff, with an even number
 //!   (≥ 4) of cells along each periodic axis, or a single cell there (small boxes).
-//!   Particles are stored sorted by cell (a stable counting sort, redone whenever the
-//!   positions have changed), so a cell is a contiguous range of the arrays.
+//!   Particles are stored sorted by cell and, inside a cell, by tag (redone whenever
+//!   the positions have changed), so a cell is a contiguous range of the arrays and
+//!   the storage order depends on nothing but the positions and the tags: not on
+//!   history, threads or how the box is split between processes ([`crate::domain`]).
 //! - A pair belongs to the 2×…×2 *block* of cells whose lowest corner is the per-axis
 //!   minimum of its two cells (periodically). A block owns the cell pairs `(a, b)` of
 //!   its 2^D slots with `a & b == 0` (no axis on which both are at offset 1): the cell
@@ -37,22 +39,91 @@ pub const BLOCK_GROUP: usize = 8;
 /// reason.
 pub const CHUNK: usize = 512;
 
+/// What sizes the cell grid besides the box: the number of particles and their
+/// extent along each axis (used along open axes). Spans of parts of the system merge
+/// exactly ([`GridSpan::merge`]), so processes that each hold a part build the grid
+/// of the whole.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridSpan {
+    /// The number of particles.
+    pub count: usize,
+    /// The smallest coordinate along each axis.
+    pub lo: [f64; 3],
+    /// The largest coordinate along each axis.
+    pub hi: [f64; 3],
+}
+
+impl GridSpan {
+    /// The span of `positions`.
+    pub fn of<D: Dim>(positions: &[D::Vector]) -> Self {
+        let mut s = GridSpan {
+            count: positions.len(),
+            lo: [f64::INFINITY; 3],
+            hi: [f64::NEG_INFINITY; 3],
+        };
+        for x in positions {
+            for k in 0..D::D {
+                s.lo[k] = s.lo[k].min(x[k]);
+                s.hi[k] = s.hi[k].max(x[k]);
+            }
+        }
+        s
+    }
+
+    /// The span of the union of two sets (exact: counts add, bounds are min and max).
+    pub fn merge(&self, o: &GridSpan) -> GridSpan {
+        let mut s = *self;
+        s.count += o.count;
+        for k in 0..3 {
+            s.lo[k] = s.lo[k].min(o.lo[k]);
+            s.hi[k] = s.hi[k].max(o.hi[k]);
+        }
+        s
+    }
+}
+
+/// A box of cells `lo[k]..hi[k]` along each axis: the cells one process owns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CellRange {
+    /// The first cell along each axis.
+    pub lo: [usize; 3],
+    /// One past the last cell along each axis.
+    pub hi: [usize; 3],
+}
+
+impl CellRange {
+    /// Whether the cell at `c` lies in the range.
+    #[inline(always)]
+    pub fn contains(&self, c: [usize; 3]) -> bool {
+        (0..3).all(|k| c[k] >= self.lo[k] && c[k] < self.hi[k])
+    }
+}
+
+/// Where a colour hook is called: before the blocks of a colour run, or after.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pass {
+    /// Before the blocks of the colour.
+    Before,
+    /// After them.
+    After,
+}
+
 /// The cell grid: cells of edge ≥ the largest cutoff.
 #[derive(Clone, Debug, PartialEq)]
-struct Grid {
-    counts: [usize; 3],
+pub(crate) struct Grid {
+    pub(crate) counts: [usize; 3],
     origin: [f64; 3],
     inv_size: [f64; 3],
     /// Periodic with more than one cell: neighbours across the edge wrap (in the
     /// block pass; the sheared y boundary has a pass of its own).
-    wraps: [bool; 3],
+    pub(crate) wraps: [bool; 3],
     lengths: [f64; 3],
     /// Lees–Edwards with more than one cell along y: `(δ, γ̇ L_y)`.
     shear: Option<(f64, f64)>,
 }
 
 impl Grid {
-    fn new<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, cutoff: f64) -> Self {
+    pub(crate) fn new<D: Dim>(span: &GridSpan, sim_box: &SimBox<D>, cutoff: f64) -> Self {
         let mut g = Grid {
             counts: [1; 3],
             origin: [0.0; 3],
@@ -62,18 +133,14 @@ impl Grid {
             shear: None,
         };
         // At most about N cells in all (open boxes that spread out).
-        let cap = (positions.len() as f64).powf(1.0 / D::D as f64).max(1.0);
+        let cap = (span.count as f64).powf(1.0 / D::D as f64).max(1.0);
         for k in 0..D::D {
             let (lo, extent) = if sim_box.periodic[k] {
                 (0.0, sim_box.lengths[k])
-            } else if positions.is_empty() {
+            } else if span.count == 0 {
                 (0.0, 1.0)
             } else {
-                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-                for x in positions {
-                    lo = lo.min(x[k]);
-                    hi = hi.max(x[k]);
-                }
+                let (lo, hi) = (span.lo[k], span.hi[k]);
                 (lo, (hi - lo).max(cutoff) * (1.0 + 1e-12))
             };
             let mut n = (extent / cutoff).floor().clamp(1.0, cap) as usize;
@@ -104,31 +171,80 @@ impl Grid {
         g
     }
 
-    fn total(&self) -> usize {
+    pub(crate) fn total(&self) -> usize {
         self.counts[0] * self.counts[1] * self.counts[2]
     }
 
     #[inline(always)]
-    fn cell_of<D: Dim>(&self, x: D::Vector) -> usize {
+    pub(crate) fn coords_of<D: Dim>(&self, x: D::Vector) -> [usize; 3] {
         let mut c = [0usize; 3];
         for k in 0..D::D {
             // Truncation is the floor here: the argument is clamped at 0 first.
             let v = ((x[k] - self.origin[k]) * self.inv_size[k]).max(0.0) as usize;
             c[k] = v.min(self.counts[k] - 1);
         }
-        self.index(c)
+        c
     }
 
     #[inline(always)]
-    fn index(&self, c: [usize; 3]) -> usize {
+    pub(crate) fn cell_of<D: Dim>(&self, x: D::Vector) -> usize {
+        self.index(self.coords_of::<D>(x))
+    }
+
+    #[inline(always)]
+    pub(crate) fn index(&self, c: [usize; 3]) -> usize {
         (c[2] * self.counts[1] + c[1]) * self.counts[0] + c[0]
+    }
+
+    /// The coordinates of cell `i`.
+    #[inline(always)]
+    pub(crate) fn coords(&self, i: usize) -> [usize; 3] {
+        let x = i % self.counts[0];
+        let y = (i / self.counts[0]) % self.counts[1];
+        [x, y, i / (self.counts[0] * self.counts[1])]
+    }
+
+    /// The colours that exist: a colour's bit k is the parity of the block corners
+    /// along k, and only bit 0 exists along an axis of one cell.
+    pub(crate) fn colour_ids<D: Dim>(&self) -> Vec<usize> {
+        (0..1usize << D::D)
+            .filter(|&c| (0..D::D).all(|k| self.counts[k] > 1 || (c >> k) & 1 == 0))
+            .collect()
+    }
+
+    /// The cell at slot `s` (a bit per axis: +1 along it) of the block at `corner`,
+    /// and whether the slot exists (not past an open edge or along a one-cell axis);
+    /// with the periodic shift of its image.
+    pub(crate) fn slot<D: Dim>(&self, corner: [usize; 3], s: usize) -> Option<([usize; 3], D::Vector)> {
+        let mut c = corner;
+        let mut shift = D::Vector::zero();
+        for k in 0..D::D {
+            if (s >> k) & 1 == 0 {
+                continue;
+            }
+            if self.counts[k] == 1 {
+                return None;
+            }
+            c[k] += 1;
+            if c[k] == self.counts[k] {
+                if self.wraps[k] {
+                    c[k] = 0;
+                    shift[k] = self.lengths[k];
+                } else {
+                    return None;
+                }
+            }
+        }
+        Some((c, shift))
     }
 }
 
 /// Particles binned by cell, for a storage order sorted by cell.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CellList {
-    grid: Grid,
+    pub(crate) grid: Grid,
+    /// Only the blocks whose corner lies here are visited (None: all).
+    domain: Option<CellRange>,
     /// Cell c holds the particles `starts[c]..starts[c + 1]` of the storage order.
     starts: Vec<usize>,
     /// Some periodic axis has a single cell: pairs need the minimum image.
@@ -185,9 +301,30 @@ impl<D: Dim> BlockPairs<D> {
 
 impl CellList {
     /// Bin `positions` into cells of edge ≥ `cutoff`; return the list for the sorted
-    /// order and that order (new index k holds old index `order[k]`; stable).
-    pub fn sorted<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>, cutoff: f64) -> (CellList, Vec<usize>) {
-        let grid = Grid::new(positions, sim_box, cutoff);
+    /// order and that order (new index k holds old index `order[k]`): by cell, and by
+    /// tag inside a cell.
+    pub fn sorted<D: Dim>(
+        positions: &[D::Vector],
+        tags: &[u32],
+        sim_box: &SimBox<D>,
+        cutoff: f64,
+    ) -> (CellList, Vec<usize>) {
+        Self::sorted_in::<D>(positions, tags, &GridSpan::of::<D>(positions), sim_box, cutoff, None)
+    }
+
+    /// As [`CellList::sorted`], for a grid sized by `span` (the whole system's, when
+    /// these positions are one process's part) and visiting only the blocks whose
+    /// corner lies in `domain`.
+    pub fn sorted_in<D: Dim>(
+        positions: &[D::Vector],
+        tags: &[u32],
+        span: &GridSpan,
+        sim_box: &SimBox<D>,
+        cutoff: f64,
+        domain: Option<CellRange>,
+    ) -> (CellList, Vec<usize>) {
+        assert_eq!(positions.len(), tags.len(), "a tag per position");
+        let grid = Grid::new(span, sim_box, cutoff);
         let cell_of: Vec<u32> = positions
             .par_iter()
             .with_min_len(CHUNK)
@@ -204,18 +341,38 @@ impl CellList {
         let mut fill = starts[..total].to_vec();
         let mut order = vec![0usize; positions.len()];
         for (i, &c) in cell_of.iter().enumerate() {
-            order[fill[c as usize]] = i;
-            fill[c as usize] += 1;
+            let slot = &mut fill[c as usize];
+            // Insertion by tag: cells hold a few particles, mostly in order already.
+            let first = starts[c as usize];
+            let mut k = *slot;
+            while k > first && tags[order[k - 1]] > tags[i] {
+                order[k] = order[k - 1];
+                k -= 1;
+            }
+            order[k] = i;
+            *slot += 1;
         }
         let needs_image = (0..D::D).any(|k| sim_box.periodic[k] && grid.counts[k] == 1);
         (
             CellList {
                 grid,
+                domain,
                 starts,
                 needs_image,
             },
             order,
         )
+    }
+
+    /// The particle range of cell `c`.
+    #[inline(always)]
+    pub(crate) fn range(&self, c: usize) -> (usize, usize) {
+        (self.starts[c], self.starts[c + 1])
+    }
+
+    /// The cell that holds stored particle `i`.
+    pub(crate) fn cell_holding(&self, i: usize) -> usize {
+        self.starts.partition_point(|&s| s <= i) - 1
     }
 
     /// Whether pair separations need the minimum image (a periodic axis with one cell).
@@ -234,24 +391,29 @@ impl CellList {
         self.len() == 0
     }
 
-    /// The block corners of each colour, in order: `(colour, corners)`.
-    fn colours<D: Dim>(&self) -> Vec<Vec<[usize; 3]>> {
+    /// The block corners of each colour, in order: `(colour, corners)`; only those in
+    /// the domain, if there is one.
+    fn colours<D: Dim>(&self) -> Vec<(usize, Vec<[usize; 3]>)> {
         let g = &self.grid;
+        let all = CellRange {
+            lo: [0; 3],
+            hi: g.counts,
+        };
+        let d = self.domain.unwrap_or(all);
         let mut out = vec![];
-        for colour in 0..1usize << D::D {
+        for colour in g.colour_ids::<D>() {
             let bit = |k: usize| (colour >> k) & 1;
-            if (0..D::D).any(|k| g.counts[k] == 1 && bit(k) == 1) {
-                continue; // a single cell along k: only colour bit 0 exists there
-            }
+            // The first corner of this parity at or after lo.
+            let from = |k: usize| d.lo[k] + ((d.lo[k] + bit(k)) & 1);
             let mut corners = vec![];
-            for z in (bit(2)..g.counts[2]).step_by(2) {
-                for y in (bit(1)..g.counts[1]).step_by(2) {
-                    for x in (bit(0)..g.counts[0]).step_by(2) {
+            for z in (from(2)..d.hi[2].min(g.counts[2])).step_by(2) {
+                for y in (from(1)..d.hi[1].min(g.counts[1])).step_by(2) {
+                    for x in (from(0)..d.hi[0].min(g.counts[0])).step_by(2) {
                         corners.push([x, y, z]);
                     }
                 }
             }
-            out.push(corners);
+            out.push((colour, corners));
         }
         out
     }
@@ -263,30 +425,10 @@ impl CellList {
         // Each slot's cell (None past an open edge) and the periodic shift of its image.
         let mut cell = [None; 8];
         let mut shift = [D::Vector::zero(); 8];
-        for (s, slot_cell) in cell.iter_mut().enumerate().take(slots) {
-            let mut c = corner;
-            let mut ok = true;
-            for k in 0..D::D {
-                if (s >> k) & 1 == 0 {
-                    continue;
-                }
-                if g.counts[k] == 1 {
-                    ok = false;
-                    break;
-                }
-                c[k] += 1;
-                if c[k] == g.counts[k] {
-                    if g.wraps[k] {
-                        c[k] = 0;
-                        shift[s][k] = g.lengths[k];
-                    } else {
-                        ok = false;
-                        break;
-                    }
-                }
-            }
-            if ok {
-                *slot_cell = Some(g.index(c));
+        for s in 0..slots {
+            if let Some((c, sh)) = g.slot::<D>(corner, s) {
+                cell[s] = Some(g.index(c));
+                shift[s] = sh;
             }
         }
         let mut out = BlockPairs::empty();
@@ -416,8 +558,22 @@ impl CellList {
         I: Fn() -> A + Sync,
         F: Fn(&mut A, &BlockPairs<D>) + Sync,
     {
+        self.for_each_block_hooked(init, visit, &mut |_, _| {})
+    }
+
+    /// As [`CellList::for_each_block`], calling `hook(colour, pass)` before and after
+    /// the blocks of each colour (while no block runs): where processes that share the
+    /// system exchange what the colour reads and writes ([`crate::domain`]).
+    pub fn for_each_block_hooked<D, A, I, F>(&self, init: I, visit: F, hook: &mut dyn FnMut(usize, Pass)) -> Vec<A>
+    where
+        D: Dim,
+        A: Send,
+        I: Fn() -> A + Sync,
+        F: Fn(&mut A, &BlockPairs<D>) + Sync,
+    {
         let mut out = vec![];
-        for corners in self.colours::<D>() {
+        for (colour, corners) in self.colours::<D>() {
+            hook(colour, Pass::Before);
             let parts: Vec<A> = corners
                 .par_chunks(BLOCK_GROUP)
                 .map(|group| {
@@ -428,9 +584,14 @@ impl CellList {
                     acc
                 })
                 .collect();
+            hook(colour, Pass::After);
             out.extend(parts);
         }
         if let Some((offset, velocity)) = self.grid.shear {
+            assert!(
+                self.domain.is_none(),
+                "Lees–Edwards boundaries are not split between processes"
+            );
             // The sheared boundary, serially (its cells overlap the blocks'; it is a
             // small share of the pairs, 1/n_y).
             let g = &self.grid;
@@ -477,6 +638,16 @@ impl<T> SharedMut<T> {
     pub unsafe fn at(&self, i: usize) -> &mut T {
         debug_assert!(i < self.len);
         &mut *self.ptr.add(i)
+    }
+
+    /// The number of elements.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
     }
 }
 
@@ -539,7 +710,8 @@ mod tests {
                 x
             })
             .collect();
-        let (cells, order) = CellList::sorted::<D>(&pos, &b, cutoff);
+        let tags: Vec<u32> = (0..n as u32).collect();
+        let (cells, order) = CellList::sorted::<D>(&pos, &tags, &b, cutoff);
         pos = order.iter().map(|&k| pos[k]).collect();
         let mut want = vec![];
         for i in 0..n {
@@ -551,7 +723,7 @@ mod tests {
             }
         }
         let mut seen = vec![];
-        for corners in cells.colours::<D>() {
+        for (_, corners) in cells.colours::<D>() {
             // Within a colour, each particle belongs to at most one block.
             let mut owner = vec![usize::MAX; n];
             for (bi, &corner) in corners.iter().enumerate() {
@@ -632,8 +804,9 @@ mod tests {
         }
     }
 
+    /// The order is by cell, then by tag, whatever order the particles come in.
     #[test]
-    fn sorting_is_stable_and_idempotent() {
+    fn sorting_is_canonical_and_idempotent() {
         let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]);
         let rng = Rng::new(9, Stream::InitialPositions);
         let pos: Vec<Vect<3>> = (0..500u32)
@@ -642,9 +815,24 @@ mod tests {
                 Vect([6.0 * u[0], 6.0 * u[1], 6.0 * u[2]])
             })
             .collect();
-        let (_, order) = CellList::sorted::<D3>(&pos, &b, 1.0);
+        let tags: Vec<u32> = (0..500).collect();
+        let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
         let sorted: Vec<Vect<3>> = order.iter().map(|&k| pos[k]).collect();
-        let (_, again) = CellList::sorted::<D3>(&sorted, &b, 1.0);
+        let sorted_tags: Vec<u32> = order.iter().map(|&k| tags[k]).collect();
+        for c in 0..cells.grid.total() {
+            let (a, e) = cells.range(c);
+            assert!(
+                sorted_tags[a..e].windows(2).all(|w| w[0] < w[1]),
+                "cell {c} not in tag order"
+            );
+        }
+        let (_, again) = CellList::sorted::<D3>(&sorted, &sorted_tags, &b, 1.0);
         assert_eq!(again, (0..500).collect::<Vec<_>>());
+        // Reversed input: the same storage order.
+        let rev_pos: Vec<Vect<3>> = pos.iter().rev().copied().collect();
+        let rev_tags: Vec<u32> = tags.iter().rev().copied().collect();
+        let (_, order_rev) = CellList::sorted::<D3>(&rev_pos, &rev_tags, &b, 1.0);
+        let from_rev: Vec<u32> = order_rev.iter().map(|&k| rev_tags[k]).collect();
+        assert_eq!(from_rev, sorted_tags);
     }
 }

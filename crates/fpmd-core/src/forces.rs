@@ -4,10 +4,13 @@
 //! [`crate::model::pair_force`] inlined. Each pair is computed once, from the cell list
 //! ([`crate::cells`]), and its force is added to i and subtracted from j (its torque
 //! added to both), in the fixed block order of [`CellList::for_each_block`]; the
-//! virial and the potential energy are summed per block group and then over groups in
-//! order, so the result is bit-identical for any number of threads.
+//! virial and the potential energy are summed per block and the blocks' sums added
+//! exactly ([`crate::exact`]), so the result is bit-identical for any number of
+//! threads and any split of the box between processes.
 
-use crate::cells::{CellList, Partner, SharedMut, CHUNK};
+use crate::cells::{CellList, Partner, Pass, SharedMut, CHUNK};
+use crate::domain::{Decomposition, Field};
+use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
 use crate::system::{Particles, SimBox};
@@ -27,19 +30,6 @@ pub struct Virial {
     pub random: Tensor,
     /// `Σ_pairs V(r_ij)`.
     pub potential_energy: f64,
-}
-
-impl Virial {
-    fn add(&mut self, o: &Virial) {
-        for a in 0..3 {
-            for b in 0..3 {
-                self.conservative[a][b] += o.conservative[a][b];
-                self.dissipative[a][b] += o.dissipative[a][b];
-                self.random[a][b] += o.random[a][b];
-            }
-        }
-        self.potential_energy += o.potential_energy;
-    }
 }
 
 #[inline(always)]
@@ -82,6 +72,21 @@ pub fn compute_forces<D: Dim>(
     want_virial: bool,
     stress: Option<&mut [Tensor]>,
 ) -> Option<Virial> {
+    compute_forces_exact(input, particles, forces, torques, want_virial, stress, None).map(|v| v.value())
+}
+
+/// [`compute_forces`] with the virial as an exact sum, on one process's part of the
+/// system when `decomposition` is given: its blocks only, with the colour-by-colour
+/// exchange of the forces, torques and stresses of the cells it shares.
+pub(crate) fn compute_forces_exact<D: Dim>(
+    input: &ForceInput<'_, D>,
+    particles: &Particles<D>,
+    forces: &mut [D::Vector],
+    torques: &mut [D::Spin],
+    want_virial: bool,
+    stress: Option<&mut [Tensor]>,
+    mut decomposition: Option<&mut Decomposition>,
+) -> Option<ExactVirial> {
     let n = particles.len();
     assert_eq!(input.cells.len(), n, "cell list out of date");
     // The raw writes below rely on every array having a slot per particle.
@@ -100,18 +105,28 @@ pub fn compute_forces<D: Dim>(
         torques: SharedMut::new(torques),
         stress: stress.filter(|_| want_virial).map(SharedMut::new),
     };
+    let mut fields = vec![Field::Vector(out.forces), Field::Spin(out.torques)];
+    if let Some(st) = out.stress {
+        fields.push(Field::Tensor(st));
+    }
+    let mut exchange = |colour: usize, pass: Pass| {
+        if let Some(d) = decomposition.as_deref_mut() {
+            // SAFETY: called between colours, while no block runs.
+            unsafe { d.exchange::<D>(input.cells, colour, pass, &fields) };
+        }
+    };
     let parts = match (want_virial, input.conservative_only) {
-        (false, false) => visit::<D, false, false>(input, particles, out),
-        (true, false) => visit::<D, true, false>(input, particles, out),
-        (false, true) => visit::<D, false, true>(input, particles, out),
-        (true, true) => visit::<D, true, true>(input, particles, out),
+        (false, false) => visit::<D, false, false>(input, particles, out, &mut exchange),
+        (true, false) => visit::<D, true, false>(input, particles, out, &mut exchange),
+        (false, true) => visit::<D, false, true>(input, particles, out, &mut exchange),
+        (true, true) => visit::<D, true, true>(input, particles, out, &mut exchange),
     };
     if !want_virial {
         return None;
     }
-    let mut total = Virial::default();
+    let mut total = ExactVirial::default();
     for p in &parts {
-        total.add(p);
+        total.merge(p);
     }
     Some(total)
 }
@@ -144,16 +159,23 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input: &ForceInput<'_, D>,
     p: &Particles<D>,
     out: Outputs<D>,
-) -> Vec<Virial> {
-    input
-        .cells
-        .for_each_block::<D, Virial, _, _>(Virial::default, |vir, block| {
+    hook: &mut dyn FnMut(usize, Pass),
+) -> Vec<ExactVirial> {
+    input.cells.for_each_block_hooked::<D, ExactVirial, _, _>(
+        ExactVirial::default,
+        |total, block| {
+            let mut vir = Virial::default();
             for (cell, partners) in block.rows() {
                 // SAFETY: a block writes only to the particles of its own cells
                 // (`CellList::for_each_block`).
-                unsafe { row::<D, VIRIAL, CONSERVATIVE>(input, p, out, cell, partners, vir) };
+                unsafe { row::<D, VIRIAL, CONSERVATIVE>(input, p, out, cell, partners, &mut vir) };
             }
-        })
+            if VIRIAL {
+                total.add(&vir);
+            }
+        },
+        hook,
+    )
 }
 
 /// Every pair between the particles of one cell and its partner cells in a block:

@@ -47,6 +47,8 @@
 #![warn(missing_docs)]
 
 pub mod cells;
+pub mod domain;
+pub mod exact;
 pub mod forces;
 pub mod math;
 pub mod model;

@@ -16,7 +16,9 @@
 //! momentum is conserved to round-off in an open box (MODEL.md §3).
 
 use crate::cells::{CellList, CHUNK};
-use crate::forces::{compute_forces, ForceInput, Tensor, Virial};
+use crate::domain::{Carried, Decomposition};
+use crate::exact::ExactVirial;
+use crate::forces::{compute_forces_exact, ForceInput, Tensor, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::{Rng, Stream};
@@ -170,6 +172,14 @@ impl<D: Dim> ExternalForces<D> {
     }
 }
 
+/// A split run's whole state on rank 0: see [`Simulation::gather`].
+pub struct Gathered<D: Dim> {
+    /// As [`Simulation::snapshot`] would give on one process.
+    pub snapshot: Snapshot<D>,
+    /// The per-particle stresses, in the same order, when they were summed.
+    pub particle_stress: Option<Vec<Tensor>>,
+}
+
 /// Everything needed to continue a run exactly: see [`Simulation::snapshot`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Snapshot<D: Dim> {
@@ -213,6 +223,10 @@ pub struct Simulation<D: Dim> {
     inv_mass: Vec<f64>,
     inv_inertia: Vec<f64>,
     virial: Option<Virial>,
+    /// This process's part of a run split between processes ([`crate::domain`]).
+    decomposition: Option<Decomposition>,
+    /// Whether the current step sums per-particle stresses (the same on every rank).
+    stress_live: bool,
     /// Time spent per stage.
     pub timings: Timings,
 }
@@ -248,7 +262,7 @@ impl<D: Dim> Simulation<D> {
         let n = particles.len();
         let inv_mass = model.types.iter().map(|t| 1.0 / t.mass).collect();
         let inv_inertia = model.types.iter().map(|t| t.inertia.map_or(0.0, |i| 1.0 / i)).collect();
-        let (cells, _) = CellList::sorted::<D>(&[], &sim_box, model.max_cutoff);
+        let (cells, _) = CellList::sorted::<D>(&[], &[], &sim_box, model.max_cutoff);
         Simulation {
             model,
             sim_box,
@@ -269,8 +283,165 @@ impl<D: Dim> Simulation<D> {
             inv_mass,
             inv_inertia,
             virial: None,
+            decomposition: None,
+            stress_live: false,
             timings: Timings::default(),
         }
+    }
+
+    /// This rank's part of a run split between ranks ([`crate::domain`]), at step 0:
+    /// each particle of `particles` (any share of the system on each rank, e.g. all
+    /// on rank 0 and none elsewhere) goes to the rank that owns its cell, and the
+    /// initial forces are computed. Every rank calls this together. Fails (on every
+    /// rank alike) if the ranks do not fit the box.
+    pub fn new_decomposed(
+        model: Model,
+        sim_box: SimBox<D>,
+        mut particles: Particles<D>,
+        settings: Settings,
+        decomposition: Decomposition,
+    ) -> Result<Self, String> {
+        for (x, image) in particles.positions.iter_mut().zip(particles.images.iter_mut()) {
+            sim_box.wrap(x, image);
+        }
+        let mut sim = Self::bare(model, sim_box, particles, settings, 0);
+        sim.decomposition = Some(decomposition);
+        sim.first_distribution()?;
+        sim.evaluate_forces(0, true);
+        Ok(sim)
+    }
+
+    /// As [`Simulation::from_snapshot`], on one rank of a split run: each rank gives
+    /// any share of the snapshot's particles (with their forces and torques).
+    pub fn from_snapshot_decomposed(
+        model: Model,
+        sim_box: SimBox<D>,
+        snapshot: Snapshot<D>,
+        settings: Settings,
+        decomposition: Decomposition,
+    ) -> Result<Self, String> {
+        let mut sim = Self::from_snapshot(model, sim_box, snapshot, settings);
+        sim.decomposition = Some(decomposition);
+        sim.first_distribution()?;
+        Ok(sim)
+    }
+
+    fn first_distribution(&mut self) -> Result<(), String> {
+        self.cells_current = false;
+        self.try_sort_by_cell()
+    }
+
+    /// The decomposition, when this is one rank's part of a split run.
+    pub fn decomposition(&self) -> Option<&Decomposition> {
+        self.decomposition.as_ref()
+    }
+
+    /// The decomposition, to exchange outputs over (see [`Simulation::gather`]).
+    pub fn decomposition_mut(&mut self) -> Option<&mut Decomposition> {
+        self.decomposition.as_mut()
+    }
+
+    /// In a split run, the whole system as one process would hold it, on rank 0
+    /// (`None` on the others; every rank calls this together): the particles in
+    /// the same storage order, with forces, torques, per-particle stresses and the
+    /// virial, ready for the observers and for checkpoints. Without a decomposition,
+    /// a copy of this simulation's state.
+    pub fn gather(&mut self) -> Option<Gathered<D>> {
+        let Some(dec) = self.decomposition.as_mut() else {
+            return Some(Gathered {
+                snapshot: self.snapshot(),
+                particle_stress: self.particle_stress().map(|s| s.to_vec()),
+            });
+        };
+        let with_stress = self.stress_wanted && self.particle_stress.len() == self.particles.len();
+        let any_stress = dec
+            .all_gather(vec![with_stress as u8 as f64])
+            .iter()
+            .all(|w| w[0] == 1.0);
+        let mut stress = if any_stress {
+            std::mem::take(&mut self.particle_stress)
+        } else {
+            vec![]
+        };
+        let mut data = vec![];
+        let mut p = self.particles.clone();
+        let mut forces = self.forces.clone();
+        let mut torques = self.torques.clone();
+        let mine: Vec<bool> = (0..self.particles.len()).map(|i| dec.owns(i)).collect();
+        {
+            let mut c = Carried {
+                particles: &mut p,
+                forces: &mut forces,
+                torques: &mut torques,
+                stress: &mut stress.clone(),
+                with_stress: any_stress,
+            };
+            c.retain(&mine);
+            c.pack_all(&mut data);
+        }
+        if any_stress {
+            self.particle_stress = std::mem::take(&mut stress);
+        }
+        let span = dec.span();
+        let all = dec.gather_to_root(data)?;
+        let mut whole = Particles::<D>::new(0);
+        let (mut f, mut t, mut st) = (vec![], vec![], vec![]);
+        {
+            let mut c = Carried {
+                particles: &mut whole,
+                forces: &mut f,
+                torques: &mut t,
+                stress: &mut st,
+                with_stress: any_stress,
+            };
+            for part in &all {
+                c.unpack_owned(part);
+            }
+        }
+        let span = span.unwrap_or_else(|| crate::cells::GridSpan::of::<D>(&whole.positions));
+        let (_, order) = CellList::sorted_in::<D>(
+            &whole.positions,
+            &whole.tags,
+            &span,
+            &self.sim_box,
+            self.model.max_cutoff,
+            None,
+        );
+        whole.permute(&order);
+        permute(&mut f, &order);
+        permute(&mut t, &order);
+        if any_stress {
+            permute(&mut st, &order);
+        }
+        Some(Gathered {
+            snapshot: Snapshot {
+                step: self.step,
+                particles: whole,
+                forces: f,
+                torques: t,
+            },
+            particle_stress: any_stress.then_some(st),
+        })
+    }
+
+    /// A simulation that holds a gathered state (for its observers and checkpoint):
+    /// the virial and the per-particle stresses given, the rest as in `self`.
+    pub fn mirror(&self, gathered: Gathered<D>) -> Simulation<D> {
+        let mut m = Self::from_snapshot(
+            self.model.clone(),
+            self.sim_box.clone(),
+            gathered.snapshot,
+            self.settings,
+        );
+        m.virial = self.virial;
+        m.external = self.external.clone();
+        m.stress_wanted = self.stress_wanted;
+        if let Some(st) = gathered.particle_stress {
+            m.particle_stress = st;
+        }
+        m.sorts = self.sorts;
+        m.timings = self.timings;
+        m
     }
 
     /// Recompute forces, torques and the virial for the current state at the current
@@ -284,6 +455,7 @@ impl<D: Dim> Simulation<D> {
         self.forces.resize(n, D::Vector::zero());
         self.torques.resize(n, D::Spin::zero());
         self.cells_current = false;
+        self.stress_live = self.stress_wanted;
         self.evaluate_forces(self.step, true);
     }
 
@@ -302,6 +474,7 @@ impl<D: Dim> Simulation<D> {
     pub fn set_external_forces(&mut self, external: ExternalForces<D>) {
         self.external = external;
         self.cells_current = false;
+        self.stress_live = self.stress_wanted;
         self.evaluate_forces_predicted(self.step, true, None);
     }
 
@@ -318,6 +491,11 @@ impl<D: Dim> Simulation<D> {
         if !wanted {
             self.particle_stress = vec![];
         }
+    }
+
+    /// Whether steps that compute the virial also give each particle's share.
+    pub fn particle_stress_requested(&self) -> bool {
+        self.stress_wanted
     }
 
     /// Each particle's share of the pair virial of the last step that computed the
@@ -392,13 +570,53 @@ impl<D: Dim> Simulation<D> {
     }
 
     /// Sort the particles by cell (every per-particle array) and rebuild the cell
-    /// list, unless the positions are unchanged since the last sort.
+    /// list, unless the positions are unchanged since the last sort. In a split run,
+    /// first hand the particles that left this rank's cells to their new owners and
+    /// fetch the ghosts.
     fn sort_by_cell(&mut self) {
+        if let Err(e) = self.try_sort_by_cell() {
+            // Only a first distribution can fail (the rank grid is fixed after it).
+            panic!("{e}");
+        }
+    }
+
+    fn try_sort_by_cell(&mut self) -> Result<(), String> {
         if self.cells_current && self.cells.len() == self.particles.len() {
-            return;
+            return Ok(());
         }
         let t0 = Instant::now();
-        let (cells, order) = CellList::sorted::<D>(&self.particles.positions, &self.sim_box, self.model.max_cutoff);
+        let cutoff = self.model.max_cutoff;
+        let (cells, order) = match self.decomposition.as_mut() {
+            None => CellList::sorted::<D>(&self.particles.positions, &self.particles.tags, &self.sim_box, cutoff),
+            Some(dec) => {
+                let with_stress = self.stress_wanted && self.stress_live;
+                if with_stress {
+                    self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
+                }
+                let (span, domain) = dec.redistribute(
+                    &self.sim_box,
+                    cutoff,
+                    &mut Carried {
+                        particles: &mut self.particles,
+                        forces: &mut self.forces,
+                        torques: &mut self.torques,
+                        stress: &mut self.particle_stress,
+                        with_stress,
+                    },
+                )?;
+                if !with_stress {
+                    self.particle_stress.clear();
+                }
+                CellList::sorted_in::<D>(
+                    &self.particles.positions,
+                    &self.particles.tags,
+                    &span,
+                    &self.sim_box,
+                    cutoff,
+                    Some(domain),
+                )
+            }
+        };
         if order.iter().enumerate().any(|(k, &i)| k != i) {
             let (forces, torques, stress) = (&mut self.forces, &mut self.torques, &mut self.particle_stress);
             rayon::join(
@@ -411,10 +629,74 @@ impl<D: Dim> Simulation<D> {
                 },
             );
         }
+        if let Some(dec) = self.decomposition.as_mut() {
+            dec.mark_owned(&cells);
+        }
         self.cells = cells;
         self.cells_current = true;
         self.sorts += 1;
         self.timings.neighbors += t0.elapsed();
+        Ok(())
+    }
+
+    /// The virial of an evaluation: summed over the ranks of a split run.
+    fn total_virial(&mut self, v: Option<ExactVirial>) -> Option<Virial> {
+        let v = v?;
+        Some(match self.decomposition.as_mut() {
+            Some(dec) => dec.sum_virial(&v).value(),
+            None => v.value(),
+        })
+    }
+
+    /// Agree between the ranks of a split run on the first failure: the one one
+    /// process would report, at the smallest (cell, tag) of the storage order.
+    fn agree_on_failure(&mut self, local: Option<(usize, RunError)>) -> Result<(), RunError> {
+        let Some(dec) = self.decomposition.as_mut() else {
+            return local.map_or(Ok(()), |(_, e)| Err(e));
+        };
+        let mine = match &local {
+            None => vec![],
+            Some((i, e)) => {
+                let (kind, d, limit) = match e {
+                    RunError::NonFinite { .. } => (0.0, 0.0, 0.0),
+                    RunError::TooFast {
+                        displacement, limit, ..
+                    } => (1.0, *displacement, *limit),
+                };
+                let (step, tag) = match e {
+                    RunError::NonFinite { step, tag } | RunError::TooFast { step, tag, .. } => (*step, *tag),
+                };
+                vec![
+                    self.cells.cell_holding(*i) as f64,
+                    tag as f64,
+                    kind,
+                    d,
+                    limit,
+                    step as f64,
+                ]
+            }
+        };
+        let all = dec.all_gather(mine);
+        let first = all
+            .iter()
+            .filter(|w| !w.is_empty())
+            .min_by(|a, b| (a[0], a[1]).partial_cmp(&(b[0], b[1])).unwrap());
+        match first {
+            None => Ok(()),
+            Some(w) => Err(if w[2] == 0.0 {
+                RunError::NonFinite {
+                    step: w[5] as u64,
+                    tag: w[1] as u32,
+                }
+            } else {
+                RunError::TooFast {
+                    step: w[5] as u64,
+                    tag: w[1] as u32,
+                    displacement: w[3],
+                    limit: w[4],
+                }
+            }),
+        }
     }
 
     /// Evaluate forces at the current positions, with the predicted velocities
@@ -451,14 +733,16 @@ impl<D: Dim> Simulation<D> {
             conservative_only: self.settings.integrator.conservative_only(),
         };
         let stress = (want_virial && self.stress_wanted).then_some(&mut self.particle_stress[..]);
-        self.virial = compute_forces(
+        let exact = compute_forces_exact(
             &input,
             &self.particles,
             &mut self.forces,
             &mut self.torques,
             want_virial,
             stress,
+            self.decomposition.as_mut(),
         );
+        self.virial = self.total_virial(exact);
         if !self.external.is_none() {
             let ly = self.sim_box.lengths[1];
             let (ext, p) = (&self.external, &self.particles);
@@ -479,6 +763,7 @@ impl<D: Dim> Simulation<D> {
 
     /// Advance one step; compute the virial of the new forces if `want_virial`.
     pub fn step(&mut self, want_virial: bool) -> Result<(), RunError> {
+        self.stress_live = want_virial && self.stress_wanted;
         if want_virial && self.stress_wanted {
             self.particle_stress.clear();
             self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
@@ -592,7 +877,9 @@ impl<D: Dim> Simulation<D> {
             crate::split::Sweep { h, step, stage },
             want_virial,
             (want_virial && self.stress_wanted).then_some((&mut self.particle_stress[..], weight)),
+            self.decomposition.as_mut(),
         );
+        let v = self.total_virial(v);
         self.timings.forces += t0.elapsed();
         v
     }
@@ -640,6 +927,7 @@ impl<D: Dim> Simulation<D> {
         let limit = self.model.min_cutoff;
         let limit2 = limit * limit;
         let p = &mut self.particles;
+        let dec = self.decomposition.as_ref();
         let worst = p
             .positions
             .par_chunks_mut(CHUNK)
@@ -651,7 +939,7 @@ impl<D: Dim> Simulation<D> {
                 for k in 0..xs.len() {
                     let dx = vs[k] * h;
                     let d2 = dx.dot(dx);
-                    if (d2 > limit2 || d2.is_nan()) && worst.is_none() {
+                    if (d2 > limit2 || d2.is_nan()) && worst.is_none() && dec.is_none_or(|d| d.owns(c * CHUNK + k)) {
                         worst = Some((c * CHUNK + k, d2));
                     }
                     xs[k] += dx;
@@ -663,22 +951,24 @@ impl<D: Dim> Simulation<D> {
             .into_iter()
             .flatten()
             .next();
-        if let Some((i, d2)) = worst {
+        let failure = worst.map(|(i, d2)| {
             let tag = p.tags[i];
-            if !d2.is_finite() {
-                return Err(RunError::NonFinite {
+            let e = if !d2.is_finite() {
+                RunError::NonFinite {
                     step: self.step + 1,
                     tag,
-                });
-            }
-            return Err(RunError::TooFast {
-                step: self.step + 1,
-                tag,
-                displacement: d2.sqrt(),
-                limit,
-            });
-        }
-        Ok(())
+                }
+            } else {
+                RunError::TooFast {
+                    step: self.step + 1,
+                    tag,
+                    displacement: d2.sqrt(),
+                    limit,
+                }
+            };
+            (i, e)
+        });
+        self.agree_on_failure(failure)
     }
 
     fn predict(&mut self, h: f64) {
@@ -694,19 +984,23 @@ impl<D: Dim> Simulation<D> {
         }
     }
 
-    fn check_finite(&self) -> Result<(), RunError> {
+    fn check_finite(&mut self) -> Result<(), RunError> {
         let p = &self.particles;
-        let bad = (0..p.len())
-            .into_par_iter()
-            .with_min_len(CHUNK)
-            .find_first(|&i| !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite()));
-        match bad {
-            Some(i) => Err(RunError::NonFinite {
-                step: self.step,
-                tag: p.tags[i],
-            }),
-            None => Ok(()),
-        }
+        let dec = self.decomposition.as_ref();
+        let bad = (0..p.len()).into_par_iter().with_min_len(CHUNK).find_first(|&i| {
+            !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite())
+                && dec.is_none_or(|d| d.owns(i))
+        });
+        let failure = bad.map(|i| {
+            (
+                i,
+                RunError::NonFinite {
+                    step: self.step,
+                    tag: p.tags[i],
+                },
+            )
+        });
+        self.agree_on_failure(failure)
     }
 }
 

@@ -28,7 +28,9 @@
 //! colour share no particle, so their updates commute, and the parallel sweep is
 //! exactly the serial one, for any thread count.
 
-use crate::cells::{CellList, SharedMut};
+use crate::cells::{CellList, Pass, SharedMut};
+use crate::domain::{Decomposition, Field};
+use crate::exact::ExactVirial;
 use crate::forces::{Tensor, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::Model;
@@ -65,7 +67,8 @@ pub(crate) fn sweep<D: Dim>(
     s: Sweep,
     want_virial: bool,
     stress: Option<(&mut [Tensor], f64)>,
-) -> Option<Virial> {
+    mut decomposition: Option<&mut Decomposition>,
+) -> Option<ExactVirial> {
     assert_eq!(cells.len(), p.len(), "cell list out of date");
     assert!(stress.as_ref().is_none_or(|(st, _)| st.len() == p.len()));
     let rng = Rng::new(ctx.seed, Stream::PairNoise);
@@ -87,9 +90,21 @@ pub(crate) fn sweep<D: Dim>(
     let stress = stress
         .filter(|_| want_virial)
         .map(|(st, weight)| (SharedMut::new(st), weight));
-    let parts = cells.for_each_block::<D, (Tensor, Tensor), _, _>(
-        || ([[0.0; 3]; 3], [[0.0; 3]; 3]),
-        |(vir_d, vir_r), block| {
+    let mut fields = vec![Field::Vector(v), Field::Spin(w)];
+    if let Some((st, _)) = &stress {
+        fields.push(Field::Tensor(*st));
+    }
+    let mut exchange = |colour: usize, pass: Pass| {
+        if let Some(d) = decomposition.as_deref_mut() {
+            // SAFETY: called between colours, while no block runs.
+            unsafe { d.exchange::<D>(cells, colour, pass, &fields) };
+        }
+    };
+    let parts = cells.for_each_block_hooked::<D, ExactVirial, _, _>(
+        ExactVirial::default,
+        |total, block| {
+            let (mut vir_d, mut vir_r) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+            let (vir_d, vir_r) = (&mut vir_d, &mut vir_r);
             for ((a0, a1), partners) in block.rows() {
                 for i in a0..a1 {
                     for cp in partners {
@@ -114,19 +129,22 @@ pub(crate) fn sweep<D: Dim>(
                     }
                 }
             }
+            if want_virial {
+                total.add(&Virial {
+                    dissipative: *vir_d,
+                    random: *vir_r,
+                    ..Virial::default()
+                });
+            }
         },
+        &mut exchange,
     );
     if !want_virial {
         return None;
     }
-    let mut total = Virial::default();
-    for (d, r) in parts {
-        for a in 0..3 {
-            for b in 0..3 {
-                total.dissipative[a][b] += d[a][b];
-                total.random[a][b] += r[a][b];
-            }
-        }
+    let mut total = ExactVirial::default();
+    for p in &parts {
+        total.merge(p);
     }
     Some(total)
 }
@@ -270,9 +288,9 @@ mod tests {
         s: Sweep,
         want_virial: bool,
     ) -> Option<Virial> {
-        let (cells, order) = CellList::sorted::<D>(&p.positions, ctx.sim_box, ctx.model.max_cutoff);
+        let (cells, order) = CellList::sorted::<D>(&p.positions, &p.tags, ctx.sim_box, ctx.model.max_cutoff);
         assert!(order.iter().enumerate().all(|(k, &i)| k == i));
-        sweep(ctx, &cells, p, s, want_virial, None)
+        sweep(ctx, &cells, p, s, want_virial, None, None).map(|v| v.value())
     }
 
     fn ctx<'a, D: Dim>(

@@ -43,9 +43,10 @@ fn steady_shear_has_a_linear_profile_and_spin_at_half_the_vorticity() {
     let mut sim = Simulation::new(model, b, p, set);
     sim.run(300).unwrap();
     let bins = 12;
-    let (mut slopes, mut spins) = (vec![], vec![]);
+    let (mut slopes, mut spins, mut temps) = (vec![], vec![], vec![]);
     for _ in 0..600 {
         sim.run(5).unwrap();
+        temps.push(sim.thermo().temperature);
         let ly = sim.sim_box.lengths[1];
         let (mut sum, mut count) = (vec![0.0; bins], vec![0.0; bins]);
         let mut spin = 0.0;
@@ -105,9 +106,21 @@ fn steady_shear_has_a_linear_profile_and_spin_at_half_the_vorticity() {
         "the spin is too noisy to test: ± {}",
         spin.stderr
     );
-    // The peculiar temperature stays at kT (the thermostat removes the viscous heat).
-    let t = sim.thermo();
-    assert!((t.temperature - 1.0).abs() < 0.05, "temperature {}", t.temperature);
+    // The peculiar temperature stays near kT: the pair friction removes the viscous
+    // heat η γ̇² per volume, but only through a small excess temperature. Balancing
+    // the heating η γ̇²/ρ ≈ 0.06 per particle and time against the friction's
+    // relaxation rate of the kinetic energy, γ ρ ∫ w_D d²r ≈ 4.7, gives an excess of
+    // about 0.013 kT at this (large) shear rate; measured: 0.019 ± 0.004. So: the
+    // mean over the samples, against its block error (a single sample fluctuates by
+    // about 3 %), is not below kT and at most 0.03 kT above it.
+    let t = block_average(&temps);
+    eprintln!("temperature {} ± {}", t.mean, t.stderr);
+    assert!(
+        t.mean > 1.0 - 4.0 * t.stderr && t.mean < 1.03 && t.stderr < 0.01,
+        "temperature {} ± {} against kT = 1 plus a viscous-heating excess below 0.03",
+        t.mean,
+        t.stderr
+    );
 }
 
 fn sheared_run<D: Dim>(lengths: D::Vector, integrator: Integrator, threads: usize, steps: (u64, u64)) -> Vec<u64> {

@@ -343,11 +343,10 @@ fn snapshot_and_resume_is_bit_identical() {
     }
 }
 
-/// The storage order is bookkeeping: the same particles stored in another order are
-/// sorted by cell into another order within each cell, so the force sums run in
-/// another order, but the trajectory, keyed by tags, must be the same up to
-/// round-off. With λ ≠ 0.5 this catches predicted velocities left in the storage
-/// order of before a re-sort.
+/// The storage order is bookkeeping: particles are stored by cell and, inside a cell,
+/// by tag, so the same particles given in another order are stored in the same order
+/// after the first sort, and the trajectory is bitwise the same. With λ ≠ 0.5 this
+/// catches predicted velocities left in the storage order of before a re-sort.
 fn check_order_independence<D: Dim>(lengths: D::Vector, density: f64, lambda: f64) {
     let model = fpm_model(D::D, 1.0, density, 25.0, 4.5, Some(0.1));
     let b = SimBox::<D>::new(lengths, [true; 3]);
@@ -366,27 +365,13 @@ fn check_order_independence<D: Dim>(lengths: D::Vector, density: f64, lambda: f6
     let mut reversed = p.clone();
     let order: Vec<usize> = (0..n).rev().collect();
     reversed.permute(&order);
+    assert_ne!(reversed.tags, p.tags);
     let (a, c) = (run(p), run(reversed));
-    let (ia, ic) = (a.particles.index_by_tag(), c.particles.index_by_tag());
-    let mut worst: f64 = 0.0;
-    let mut same_order = true;
-    for t in 0..n {
-        let (i, j) = (ia[t], ic[t]);
-        same_order &= i == j;
-        let dv = a.particles.velocities[i] - c.particles.velocities[j];
-        let dw = a.particles.spins[i] - c.particles.spins[j];
-        let dx = b.minimum_image(a.particles.positions[i] - c.particles.positions[j]);
-        // Velocities in units of sqrt(kT/m) = 1, spins of sqrt(kT/I) = 3.2.
-        worst = worst
-            .max(dv.dot(dv).sqrt())
-            .max(dw.dot(dw).sqrt() / 3.2)
-            .max(dx.dot(dx).sqrt());
-    }
-    assert!(!same_order, "the two runs must store the particles differently");
-    assert!(
-        worst < 1e-10,
-        "D={} λ={lambda}: the storage order changed the trajectory by {worst:e}",
-        D::D
+    assert_eq!(a.particles.tags, c.particles.tags, "the storage order is canonical");
+    assert_same_state(
+        &a.particles,
+        &c.particles,
+        &format!("D={} λ={lambda}, reversed input", D::D),
     );
 }
 

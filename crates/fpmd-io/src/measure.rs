@@ -300,6 +300,21 @@ impl<D: Dim> Measurements<D> {
                 .is_some_and(|p| p.stress && step.is_multiple_of(p.every))
     }
 
+    /// Whether [`Measurements::observe`] reads the state after the step that ends at
+    /// `step`, besides what it takes from a thermo row (a split run gathers the state
+    /// only then).
+    pub fn needs_state(&self, step: u64) -> bool {
+        if step <= self.context.equilibration {
+            return false;
+        }
+        let due = |every: u64| step.is_multiple_of(every);
+        self.green_kubo.is_some()
+            || self.plan.profile.as_ref().is_some_and(|p| due(p.every))
+            || self.plan.rdf.as_ref().is_some_and(|r| due(r.every))
+            || self.plan.vacf.as_ref().is_some_and(|v| due(v.every))
+            || self.plan.msd.as_ref().is_some_and(|m| due(m.grid.every))
+    }
+
     /// Sample what is due after a step. `thermo_row` is the thermo of this step when a
     /// thermo row was written (the Lees–Edwards stress and the mean spin are sampled
     /// there).

@@ -5,9 +5,11 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
+use fpmd_core::domain::Decomposition;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
 use fpmd_core::simulation::{random_particles, ExternalForces, Simulation, Snapshot};
+use fpmd_core::system::Particles;
 use fpmd_core::system::SimBox;
 
 /// The box of a resolved configuration.
@@ -53,6 +55,52 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     let b = sim_box::<D>(r);
     let particles = random_particles(&model, &b, &r.counts, r.settings.seed);
     Ok(with_flow(Simulation::new(model, b, particles, r.settings), r))
+}
+
+/// One rank's part of a new split run ([`fpmd_core::domain`]): rank 0 makes the
+/// particles, exactly as [`fresh`] does, and the first distribution hands them out.
+/// Every rank calls this together.
+pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> Result<Simulation<D>, String> {
+    check_dimension::<D>(r)?;
+    let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
+    let b = sim_box::<D>(r);
+    let particles = if decomposition.rank() == 0 {
+        random_particles(&model, &b, &r.counts, r.settings.seed)
+    } else {
+        Particles::new(0)
+    };
+    let sim = Simulation::new_decomposed(model, b, particles, r.settings, decomposition)?;
+    Ok(with_flow(sim, r))
+}
+
+/// One rank's part of a split run continued from a checkpoint (read by rank 0; the
+/// others give `None`), on any number of ranks.
+pub fn from_checkpoint_decomposed<D: Dim>(
+    r: &Resolved,
+    ck: Option<&Checkpoint>,
+    step: u64,
+    decomposition: Decomposition,
+) -> Result<Simulation<D>, String> {
+    check_dimension::<D>(r)?;
+    let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
+    let snap: Snapshot<D> = match ck {
+        Some(ck) => {
+            let snap: Snapshot<D> = ck.snapshot()?;
+            let n: usize = r.counts.iter().sum();
+            if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
+                return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
+            }
+            snap
+        }
+        None => Snapshot {
+            step,
+            particles: Particles::new(0),
+            forces: vec![],
+            torques: vec![],
+        },
+    };
+    let sim = Simulation::from_snapshot_decomposed(model, sim_box::<D>(r), snap, r.settings, decomposition)?;
+    Ok(with_flow_resumed(sim, r))
 }
 
 /// The simulation stored in a checkpoint, continuing exactly.

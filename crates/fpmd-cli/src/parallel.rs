@@ -1,0 +1,117 @@
+//! The processes of a run: one, or the ranks of an MPI job (the `mpi` feature).
+//!
+//! Under `mpirun`/`srun` every rank runs `fpmd run` with the same arguments; rank 0
+//! reads and writes the files, the others only compute. The physics is split
+//! between them by [`fpmd_core::domain`], and everything rank 0 writes is byte for
+//! byte what one process writes.
+
+use fpmd_core::domain::Transport;
+
+/// This process's place in the run.
+pub struct Ranks {
+    /// The transport to the other ranks; `None` when the run is one process.
+    pub transport: Option<Box<dyn Transport>>,
+    /// This rank (0 for one process).
+    pub rank: usize,
+    /// The number of ranks.
+    pub size: usize,
+    /// Keeps MPI initialised until the end of the run.
+    #[cfg(feature = "mpi")]
+    _universe: Option<mpi::environment::Universe>,
+}
+
+impl Ranks {
+    /// One process, or the ranks of the MPI job this process was started in.
+    pub fn start() -> Ranks {
+        #[cfg(feature = "mpi")]
+        {
+            // MPI is called only from the main thread; rayon's threads never call it.
+            if let Some((universe, _)) = mpi::initialize_with_threading(mpi::Threading::Funneled) {
+                let t = mpi_transport::MpiTransport::new(&universe);
+                let (rank, size) = (t.rank(), t.size());
+                return Ranks {
+                    transport: (size > 1).then(|| Box::new(t) as Box<dyn Transport>),
+                    rank,
+                    size,
+                    _universe: Some(universe),
+                };
+            }
+        }
+        Ranks {
+            transport: None,
+            rank: 0,
+            size: 1,
+            #[cfg(feature = "mpi")]
+            _universe: None,
+        }
+    }
+}
+
+#[cfg(feature = "mpi")]
+mod mpi_transport {
+    use fpmd_core::domain::Transport;
+    use mpi::datatype::{Partition, PartitionMut};
+    use mpi::topology::{Communicator, SimpleCommunicator};
+    use mpi::traits::*;
+    use mpi::Count;
+
+    /// [`Transport`] over MPI's `MPI_Alltoall` (the counts) and `MPI_Alltoallv`.
+    pub struct MpiTransport {
+        world: SimpleCommunicator,
+        rank: usize,
+        size: usize,
+    }
+
+    // SAFETY: the communicator is used only through `&mut self`, from the thread that
+    // owns the simulation (MPI is initialised `Funneled`); `&self` methods read plain
+    // integers.
+    unsafe impl Send for MpiTransport {}
+    unsafe impl Sync for MpiTransport {}
+
+    impl MpiTransport {
+        pub fn new(universe: &mpi::environment::Universe) -> Self {
+            let world = universe.world();
+            let (rank, size) = (world.rank() as usize, world.size() as usize);
+            MpiTransport { world, rank, size }
+        }
+    }
+
+    impl Transport for MpiTransport {
+        fn rank(&self) -> usize {
+            self.rank
+        }
+
+        fn size(&self) -> usize {
+            self.size
+        }
+
+        fn all_to_all(&mut self, mut send: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+            assert_eq!(send.len(), self.size, "a message per rank");
+            send[self.rank].clear();
+            let counts: Vec<Count> = send.iter().map(|m| m.len() as Count).collect();
+            let mut recv_counts = vec![0 as Count; self.size];
+            self.world.all_to_all_into(&counts[..], &mut recv_counts[..]);
+            let displs = |c: &[Count]| -> Vec<Count> {
+                c.iter()
+                    .scan(0, |at, &n| {
+                        let d = *at;
+                        *at += n;
+                        Some(d)
+                    })
+                    .collect()
+            };
+            let flat: Vec<f64> = send.concat();
+            let (sd, rd) = (displs(&counts), displs(&recv_counts));
+            let total: Count = recv_counts.iter().sum();
+            let mut recv = vec![0.0f64; total as usize];
+            {
+                let p = Partition::new(&flat[..], &counts[..], &sd[..]);
+                let mut q = PartitionMut::new(&mut recv[..], &recv_counts[..], &rd[..]);
+                self.world.all_to_all_varcount_into(&p, &mut q);
+            }
+            (0..self.size)
+                .map(|r| recv[rd[r] as usize..(rd[r] + recv_counts[r]) as usize].to_vec())
+                .collect()
+        }
+    }
+}

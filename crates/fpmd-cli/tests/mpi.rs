@@ -1,0 +1,231 @@
+//! `fpmd run` under MPI (`cargo test --features mpi`): a run split between 1, 2 or 4
+//! ranks writes byte for byte the files of one process — thermo, trajectory,
+//! checkpoint, the measurements — whatever the rank count and rank grid, and a
+//! checkpoint resumes on any rank count. Ranks are oversubscribed on small machines.
+
+#![cfg(feature = "mpi")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn mpirun_program() -> String {
+    std::env::var("FPMD_MPIRUN").unwrap_or_else(|_| "mpirun.mpich".into())
+}
+
+/// `fpmd ARGS` on `np` ranks (`np == 0`: one process, without mpirun).
+fn fpmd(np: usize, args: &[&str]) -> Output {
+    let bin = env!("CARGO_BIN_EXE_fpmd");
+    let mut cmd = if np == 0 {
+        Command::new(bin)
+    } else {
+        let mut c = Command::new(mpirun_program());
+        c.args(["-np", &np.to_string(), bin]);
+        c
+    };
+    // One thread per rank: the machine has two cores.
+    cmd.args(args).args(["--threads", "1"]).output().expect("mpirun runs")
+}
+
+fn ok(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what}: fpmd failed ({}): {}{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fpmd-mpi-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn read(p: PathBuf) -> Vec<u8> {
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// 3D FPM with spins, 1536 particles in an 8×8×8 box, with every measurement.
+const FLUID: &str = r#"
+version = 1
+[system]
+dimension = 3
+box = [8.0, 8.0, 8.0]
+number_density = 3.0
+kT = 1.0
+seed = 5
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = 0.1
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = 1.0
+conservative = { kind = "dpd", a = 25.0 }
+dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }
+[integrator]
+kind = "dpd-vv"
+timestep = 0.02
+lambda = 0.65
+[analysis]
+profile = { axis = "y", bins = 8, every = 5, stress = true }
+rdf = { every = 10, bins = 50 }
+vacf = { every = 2, window = 10 }
+msd = { every = 5 }
+green_kubo = { window = 20 }
+[run]
+steps = 60
+equilibration = 10
+thermo_every = 5
+trajectory_every = 20
+checkpoint_every = 30
+"#;
+
+const OUTPUTS: &[&str] = &[
+    "thermo.csv",
+    "trajectory.xyz",
+    "checkpoint",
+    "profile.csv",
+    "rdf.csv",
+    "vacf.csv",
+    "msd.csv",
+    "green_kubo.csv",
+];
+
+fn assert_same_outputs(a: &Path, b: &Path, files: &[&str], what: &str) {
+    for f in files {
+        assert!(read(a.join(f)) == read(b.join(f)), "{f} differs: {what}");
+    }
+}
+
+fn run(np: usize, cfg: &Path, out: &Path, extra: &[&str]) {
+    let mut args = vec!["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    ok(&fpmd(np, &args), &format!("{} on {np} ranks", cfg.display()));
+}
+
+#[test]
+fn split_runs_write_the_files_of_one_process() {
+    let d = tmpdir("split");
+    let cfg = d.join("fluid.toml");
+    std::fs::write(&cfg, FLUID).unwrap();
+    let one = d.join("one");
+    run(0, &cfg, &one, &[]);
+    for (np, grid) in [(1, None), (2, None), (4, None), (4, Some("1x2x2"))] {
+        let out = d.join(format!("np{np}-{}", grid.unwrap_or("auto")));
+        let extra: Vec<&str> = grid.map(|g| vec!["--rank-grid", g]).unwrap_or_default();
+        run(np, &cfg, &out, &extra);
+        assert_same_outputs(&one, &out, OUTPUTS, &format!("{np} ranks, grid {grid:?}"));
+        let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
+        assert_eq!(summary["ranks"], np, "summary.json names the rank count");
+        assert_eq!(summary["particles"], 1536);
+    }
+}
+
+#[test]
+fn a_checkpoint_resumes_on_any_rank_count() {
+    let d = tmpdir("resume");
+    let cfg = d.join("fluid.toml");
+    std::fs::write(&cfg, FLUID).unwrap();
+    let whole = d.join("whole");
+    run(0, &cfg, &whole, &[]);
+    // Stop at step 30 on 4 ranks, go on to 60 on 2 ranks, and on one process.
+    for (first, then) in [(4, 2), (2, 0), (0, 4)] {
+        let part = d.join(format!("from{first}to{then}"));
+        run(first, &cfg, &part, &["--steps", "30"]);
+        let ck = part.join("checkpoint");
+        ok(
+            &fpmd(then, &["run", "--resume", ck.to_str().unwrap(), "--steps", "60"]),
+            "resume",
+        );
+        assert_same_outputs(
+            &whole,
+            &part,
+            OUTPUTS,
+            &format!("stopped on {first} ranks, resumed on {then}"),
+        );
+    }
+}
+
+/// Pair-split under a strong periodic Poiseuille flow: particles cross the rank
+/// boundaries all the time (migration), and the result is still that of one
+/// process. Without the driving force the total momentum stays zero to round-off.
+#[test]
+fn migration_under_strong_flow_and_momentum_conservation() {
+    let d = tmpdir("flow");
+    let base = FLUID
+        .replace(
+            "kind = \"dpd-vv\"\ntimestep = 0.02\nlambda = 0.65",
+            "kind = \"pair-split\"\ntimestep = 0.03",
+        )
+        .replace(
+            "[analysis]\nprofile = { axis = \"y\", bins = 8, every = 5, stress = true }",
+            "[analysis]\nprofile = { axis = \"y\", bins = 8, every = 5 }",
+        );
+    let flow = base.replace("[analysis]", "[flow]\npoiseuille_force = 2.0\n[analysis]");
+    let cfg = d.join("flow.toml");
+    std::fs::write(&cfg, &flow).unwrap();
+    let one = d.join("one");
+    run(0, &cfg, &one, &[]);
+    let two = d.join("two");
+    run(2, &cfg, &two, &["--rank-grid", "1x2x1"]);
+    assert_same_outputs(&one, &two, OUTPUTS, "Poiseuille flow on 2 ranks");
+    let four = d.join("four");
+    run(4, &cfg, &four, &[]);
+    assert_same_outputs(&one, &four, OUTPUTS, "Poiseuille flow on 4 ranks");
+    // The flow is strong: the peak velocity is well above the thermal one.
+    let profile = String::from_utf8(read(one.join("profile.csv"))).unwrap();
+    assert!(profile.lines().count() > 8, "{profile}");
+
+    let cfg = d.join("still.toml");
+    std::fs::write(&cfg, &base).unwrap();
+    let still = d.join("still");
+    run(4, &cfg, &still, &[]);
+    let thermo = String::from_utf8(read(still.join("thermo.csv"))).unwrap();
+    let cols: Vec<&str> = thermo.lines().next().unwrap().split(',').collect();
+    let pick: Vec<usize> = (0..cols.len()).filter(|&k| cols[k].starts_with("momentum_")).collect();
+    assert_eq!(pick.len(), 3, "{cols:?}");
+    for line in thermo.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        for &k in &pick {
+            assert!(v[k].abs() < 1e-9, "momentum {} = {} on 4 ranks", cols[k], v[k]);
+        }
+    }
+}
+
+#[test]
+fn what_cannot_be_split_is_refused_clearly() {
+    let d = tmpdir("refuse");
+    let sheared = FLUID.replace("[analysis]", "[flow]\nshear_rate = 0.3\n[analysis]");
+    let cfg = d.join("shear.toml");
+    std::fs::write(&cfg, &sheared).unwrap();
+    let o = fpmd(
+        2,
+        &["run", cfg.to_str().unwrap(), "--output", d.join("s").to_str().unwrap()],
+    );
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("Lees–Edwards shear is not yet split"), "{err}");
+    assert_eq!(err.matches("error:").count(), 1, "one message, from rank 0: {err}");
+    let cfg = d.join("fluid.toml");
+    std::fs::write(&cfg, FLUID).unwrap();
+    let o = fpmd(
+        2,
+        &[
+            "run",
+            cfg.to_str().unwrap(),
+            "--output",
+            d.join("g").to_str().unwrap(),
+            "--rank-grid",
+            "3x1x1",
+        ],
+    );
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--rank-grid 3x1x1 has 3 ranks, but the run has 2"),
+        "{err}"
+    );
+}

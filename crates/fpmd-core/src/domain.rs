@@ -1,0 +1,845 @@
+//! Splitting the system between processes: spatial domain decomposition.
+//!
+//! The processes ("ranks") form a grid `P_x × P_y × P_z`; each owns a box of whole
+//! cells of the global cell grid ([`crate::cells`]), cut at even cell indices so that
+//! every rank has its share of each block colour. A particle belongs to the rank that
+//! owns its cell. A rank holds its own particles and, as *ghosts*, copies of the
+//! particles in the other ranks' cells that its blocks reach (one cell layer beyond
+//! its upper faces), all in global coordinates: the periodic shifts of the global
+//! block structure apply unchanged.
+//!
+//! **Exactness.** Every rank visits the blocks whose corner it owns, colour by
+//! colour, as one process would. Blocks of one colour share no cell, so in a colour
+//! each particle is written by one block only, on one rank. Before a colour, the
+//! owners send the current values (forces and torques, or velocities and spins in the
+//! pair sweep, and stresses) of the cells the colour's foreign blocks will touch;
+//! after it, the ranks send back what they wrote, and the owners take it as it is.
+//! Each particle therefore receives exactly the floating-point operations, in exactly
+//! the order, of a single process: with the storage order canonical (by cell, then
+//! tag) and the virial summed exactly ([`crate::exact`]), a run gives bit-identical
+//! results on any number of ranks and threads. The cost is two small messages per
+//! colour and per neighbour (16 per evaluation in 3D) instead of two.
+//!
+//! **Transport.** Everything goes through one collective, [`Transport::all_to_all`].
+//! The `mpi` feature of the `fpmd` command implements it over MPI; [`LocalTransport`]
+//! runs ranks as threads of one process, which is how the tests check the exactness
+//! without MPI.
+
+use crate::cells::{CellList, CellRange, Grid, GridSpan, Pass, SharedMut};
+use crate::exact::{ExactSum, ExactVirial};
+use crate::forces::Tensor;
+use crate::math::{Dim, VectorOps};
+use crate::system::{Particles, SimBox};
+use std::sync::{Arc, Barrier, Mutex};
+
+/// Message passing between the ranks of one run.
+pub trait Transport: Send + Sync {
+    /// This rank, in `0..size()`.
+    fn rank(&self) -> usize;
+    /// The number of ranks.
+    fn size(&self) -> usize;
+    /// Every rank calls this together: `send[r]` goes to rank r (the entry for this
+    /// rank is ignored); returns what each rank sent to this one, by rank.
+    fn all_to_all(&mut self, send: Vec<Vec<f64>>) -> Vec<Vec<f64>>;
+}
+
+/// Ranks as threads of one process, sharing a mailbox: for tests, and for checking a
+/// decomposition on one machine without MPI.
+pub struct LocalTransport {
+    rank: usize,
+    size: usize,
+    /// `mail[to][from]`.
+    mail: Arc<Mutex<Vec<Vec<Vec<f64>>>>>,
+    barrier: Arc<Barrier>,
+}
+
+impl LocalTransport {
+    /// The transports of `size` ranks, one for each thread.
+    pub fn group(size: usize) -> Vec<LocalTransport> {
+        let mail = Arc::new(Mutex::new(vec![vec![vec![]; size]; size]));
+        let barrier = Arc::new(Barrier::new(size));
+        (0..size)
+            .map(|rank| LocalTransport {
+                rank,
+                size,
+                mail: mail.clone(),
+                barrier: barrier.clone(),
+            })
+            .collect()
+    }
+}
+
+impl Transport for LocalTransport {
+    fn rank(&self) -> usize {
+        self.rank
+    }
+
+    fn size(&self) -> usize {
+        self.size
+    }
+
+    fn all_to_all(&mut self, send: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+        assert_eq!(send.len(), self.size, "a message per rank");
+        {
+            let mut mail = self.mail.lock().unwrap();
+            for (to, m) in send.into_iter().enumerate() {
+                if to != self.rank {
+                    mail[to][self.rank] = m;
+                }
+            }
+        }
+        self.barrier.wait();
+        let out = std::mem::replace(&mut self.mail.lock().unwrap()[self.rank], vec![vec![]; self.size]);
+        // Nobody writes to this rank's mailbox again before every rank has read its own.
+        self.barrier.wait();
+        out
+    }
+}
+
+/// The grid of ranks along each axis that fits `size` ranks on a cell grid of
+/// `cells` cells: the factorisation with the least ghost surface (`Σ_k P_k / n_k`),
+/// each axis having at least one block (two cells) per rank. `None` if no
+/// factorisation fits.
+pub fn choose_rank_grid(size: usize, cells: [usize; 3], dimension: usize) -> Option<[usize; 3]> {
+    let blocks = |k: usize| cells[k].div_ceil(2);
+    let mut best: Option<([usize; 3], f64)> = None;
+    for px in 1..=size {
+        if size % px != 0 {
+            continue;
+        }
+        for py in 1..=size / px {
+            if (size / px) % py != 0 {
+                continue;
+            }
+            let pz = size / px / py;
+            let p = [px, py, pz];
+            if (dimension..3).any(|k| p[k] != 1) || (0..3).any(|k| p[k] > blocks(k)) {
+                continue;
+            }
+            let cost: f64 = (0..dimension).map(|k| p[k] as f64 / cells[k] as f64).sum();
+            if best.is_none_or(|(_, c)| cost < c - 1e-12) {
+                best = Some((p, cost));
+            }
+        }
+    }
+    best.map(|(p, _)| p)
+}
+
+/// What a rank has sent so far, and the time it spent in the collective.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CommStats {
+    /// Calls of [`Transport::all_to_all`].
+    pub exchanges: u64,
+    /// Messages sent (non-empty ones, to other ranks).
+    pub messages: u64,
+    /// Bytes sent to other ranks.
+    pub bytes: u64,
+    /// Wall time inside the collective (waiting for the other ranks included).
+    pub seconds: f64,
+}
+
+/// One exchange list: the cells of one colour shared with one other rank.
+type Lists = Vec<Vec<Vec<usize>>>;
+
+/// What a rank exchanges on a given cell grid.
+struct Plan {
+    counts: [usize; 3],
+    wraps: [bool; 3],
+    /// The first cell of each rank along each axis (P_k + 1 entries).
+    bounds: [Vec<usize>; 3],
+    /// The rank coordinate of each cell index along each axis.
+    axis_owner: [Vec<usize>; 3],
+    domain: CellRange,
+    /// `touched[colour][r]`: my cells that rank r's blocks of that colour touch.
+    touched: Lists,
+    /// `ghost[colour][r]`: rank r's cells that my blocks of that colour touch.
+    ghost: Lists,
+    /// Whether any rank exchanges anything in each colour.
+    active: Vec<bool>,
+    /// For each of my cells (dense over the domain), the ranks that need its
+    /// particles as ghosts: `ghost_to[starts[c]..starts[c + 1]]`.
+    ghost_starts: Vec<usize>,
+    ghost_to: Vec<usize>,
+}
+
+/// One rank's part in a decomposed run: the rank grid, the exchange plan of the
+/// current cell grid, and which stored particles it owns.
+pub struct Decomposition {
+    transport: Box<dyn Transport>,
+    /// The rank grid, once chosen.
+    dims: Option<[usize; 3]>,
+    plan: Option<Plan>,
+    /// The grid span of the whole system at the last redistribution.
+    span: Option<GridSpan>,
+    /// Per stored particle (storage order of the current cell list): owned, or a
+    /// ghost.
+    owned: Vec<bool>,
+    /// Ghost-layer statistics of the last redistribution: `(ghosts, owned)`.
+    last_counts: (usize, usize),
+    stats: CommStats,
+}
+
+/// A per-particle array that the colour exchange sends and receives.
+pub(crate) enum Field<D: Dim> {
+    /// Vectors (forces, velocities).
+    Vector(SharedMut<D::Vector>),
+    /// Spins (torques, angular velocities).
+    Spin(SharedMut<D::Spin>),
+    /// Tensors (per-particle stress).
+    Tensor(SharedMut<Tensor>),
+}
+
+impl<D: Dim> Field<D> {
+    /// # Safety
+    /// No other reference to element `i` may be live.
+    unsafe fn pack(&self, i: usize, out: &mut Vec<f64>) {
+        match self {
+            Field::Vector(v) => out.extend((0..D::D).map(|k| v.at(i)[k])),
+            Field::Spin(w) => out.extend((0..D::SPIN_DOF).map(|k| w.at(i)[k])),
+            Field::Tensor(t) => out.extend(t.at(i).iter().flatten()),
+        }
+    }
+
+    /// # Safety
+    /// As for [`Field::pack`].
+    unsafe fn unpack(&self, i: usize, data: &[f64], at: &mut usize) {
+        match self {
+            Field::Vector(v) => {
+                for k in 0..D::D {
+                    v.at(i)[k] = data[*at + k];
+                }
+                *at += D::D;
+            }
+            Field::Spin(w) => {
+                for k in 0..D::SPIN_DOF {
+                    w.at(i)[k] = data[*at + k];
+                }
+                *at += D::SPIN_DOF;
+            }
+            Field::Tensor(t) => {
+                let t = t.at(i);
+                for a in 0..3 {
+                    for b in 0..3 {
+                        t[a][b] = data[*at + 3 * a + b];
+                    }
+                }
+                *at += 9;
+            }
+        }
+    }
+}
+
+/// The state a particle carries from rank to rank.
+pub(crate) struct Carried<'a, D: Dim> {
+    pub particles: &'a mut Particles<D>,
+    pub forces: &'a mut Vec<D::Vector>,
+    pub torques: &'a mut Vec<D::Spin>,
+    /// The per-particle stresses, carried when `with_stress` (the same on every rank).
+    pub stress: &'a mut Vec<Tensor>,
+    pub with_stress: bool,
+}
+
+impl<D: Dim> Carried<'_, D> {
+    fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    fn pack(&self, i: usize, out: &mut Vec<f64>) {
+        let p = &*self.particles;
+        out.push(p.tags[i] as f64);
+        out.push(p.types[i] as f64);
+        out.extend(p.images[i].iter().map(|&m| m as f64));
+        out.extend((0..D::D).map(|k| p.positions[i][k]));
+        out.extend((0..D::D).map(|k| p.velocities[i][k]));
+        out.extend((0..D::SPIN_DOF).map(|k| p.spins[i][k]));
+        out.extend((0..D::D).map(|k| self.forces[i][k]));
+        out.extend((0..D::SPIN_DOF).map(|k| self.torques[i][k]));
+        if self.with_stress {
+            out.extend(self.stress[i].iter().flatten());
+        }
+    }
+
+    fn record_len(&self) -> usize {
+        5 + 3 * D::D + 2 * D::SPIN_DOF + if self.with_stress { 9 } else { 0 }
+    }
+
+    /// Append the particles of `data` (records of [`Carried::pack`]); ghosts get a
+    /// zero stress (the colour exchange fills it before it is read).
+    fn unpack_all(&mut self, data: &[f64], ghost: bool) {
+        let len = self.record_len();
+        assert_eq!(data.len() % len, 0, "particle records out of step between ranks");
+        fn take<V: VectorOps>(r: &[f64], at: &mut usize, n: usize) -> V {
+            let mut v = V::zero();
+            for k in 0..n {
+                v[k] = r[*at + k];
+            }
+            *at += n;
+            v
+        }
+        for r in data.chunks_exact(len) {
+            let p = &mut *self.particles;
+            p.tags.push(r[0] as u32);
+            p.types.push(r[1] as u32);
+            p.images.push([r[2] as i32, r[3] as i32, r[4] as i32]);
+            let mut at = 5;
+            p.positions.push(take(r, &mut at, D::D));
+            p.velocities.push(take(r, &mut at, D::D));
+            p.spins.push(take(r, &mut at, D::SPIN_DOF));
+            self.forces.push(take(r, &mut at, D::D));
+            self.torques.push(take(r, &mut at, D::SPIN_DOF));
+            if self.with_stress {
+                let mut t = [[0.0; 3]; 3];
+                if !ghost {
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            t[a][b] = r[at + 3 * a + b];
+                        }
+                    }
+                }
+                self.stress.push(t);
+            }
+        }
+    }
+
+    /// Every particle's record, in storage order.
+    pub(crate) fn pack_all(&self, out: &mut Vec<f64>) {
+        for i in 0..self.len() {
+            self.pack(i, out);
+        }
+    }
+
+    /// Append owned particles (with their stresses) from [`Carried::pack_all`].
+    pub(crate) fn unpack_owned(&mut self, data: &[f64]) {
+        self.unpack_all(data, false);
+    }
+
+    /// Keep the particles where `keep` is true, in order.
+    pub(crate) fn retain(&mut self, keep: &[bool]) {
+        fn filter<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut k = 0;
+            v.retain(|_| {
+                k += 1;
+                keep[k - 1]
+            });
+        }
+        let p = &mut *self.particles;
+        filter(&mut p.positions, keep);
+        filter(&mut p.velocities, keep);
+        filter(&mut p.spins, keep);
+        filter(&mut p.types, keep);
+        filter(&mut p.tags, keep);
+        filter(&mut p.images, keep);
+        filter(self.forces, keep);
+        filter(self.torques, keep);
+        if self.with_stress {
+            filter(self.stress, keep);
+        }
+    }
+}
+
+impl Decomposition {
+    /// A rank's part in a decomposed run, over `transport`; the rank grid `dims`, or
+    /// `None` to choose it from the first cell grid.
+    pub fn new(transport: Box<dyn Transport>, dims: Option<[usize; 3]>) -> Self {
+        Decomposition {
+            transport,
+            dims,
+            plan: None,
+            span: None,
+            owned: vec![],
+            last_counts: (0, 0),
+            stats: CommStats::default(),
+        }
+    }
+
+    /// What this rank has sent so far.
+    pub fn comm_stats(&self) -> CommStats {
+        self.stats
+    }
+
+    /// The collective, counted.
+    fn all_to_all(transport: &mut dyn Transport, stats: &mut CommStats, send: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+        let me = transport.rank();
+        stats.exchanges += 1;
+        for (r, m) in send.iter().enumerate() {
+            if r != me && !m.is_empty() {
+                stats.messages += 1;
+                stats.bytes += 8 * m.len() as u64;
+            }
+        }
+        let t0 = std::time::Instant::now();
+        let got = transport.all_to_all(send);
+        stats.seconds += t0.elapsed().as_secs_f64();
+        got
+    }
+
+    /// This rank.
+    pub fn rank(&self) -> usize {
+        self.transport.rank()
+    }
+
+    /// The number of ranks.
+    pub fn size(&self) -> usize {
+        self.transport.size()
+    }
+
+    /// The rank grid (once the first cell grid is known).
+    pub fn dims(&self) -> Option<[usize; 3]> {
+        self.dims
+    }
+
+    /// Ghosts and owned particles on this rank at the last redistribution.
+    pub fn ghost_counts(&self) -> (usize, usize) {
+        self.last_counts
+    }
+
+    /// Whether stored particle `i` is this rank's own (not a ghost).
+    #[inline(always)]
+    pub(crate) fn owns(&self, i: usize) -> bool {
+        self.owned.get(i).copied().unwrap_or(true)
+    }
+
+    /// The grid span of the whole system at the last redistribution.
+    pub(crate) fn span(&self) -> Option<GridSpan> {
+        self.span
+    }
+
+    /// The same values on every rank, from each rank's `mine`: `all[r]` is rank r's.
+    pub fn all_gather(&mut self, mine: Vec<f64>) -> Vec<Vec<f64>> {
+        let size = self.size();
+        let me = self.rank();
+        let mut all = Self::all_to_all(&mut *self.transport, &mut self.stats, vec![mine.clone(); size]);
+        all[me] = mine;
+        all
+    }
+
+    /// Every rank's `mine` on rank 0 (`Some` there, `None` elsewhere).
+    pub fn gather_to_root(&mut self, mine: Vec<f64>) -> Option<Vec<Vec<f64>>> {
+        let size = self.size();
+        let me = self.rank();
+        let mut send = vec![vec![]; size];
+        if me != 0 {
+            send[0] = mine.clone();
+        }
+        let mut all = Self::all_to_all(&mut *self.transport, &mut self.stats, send);
+        if me == 0 {
+            all[0] = mine;
+            Some(all)
+        } else {
+            None
+        }
+    }
+
+    /// Rank 0's `data` on every rank.
+    pub fn broadcast(&mut self, data: Vec<f64>) -> Vec<f64> {
+        let size = self.size();
+        let send = if self.rank() == 0 {
+            vec![data.clone(); size]
+        } else {
+            vec![vec![]; size]
+        };
+        let got = Self::all_to_all(&mut *self.transport, &mut self.stats, send);
+        if self.rank() == 0 {
+            data
+        } else {
+            got.into_iter().next().unwrap_or_default()
+        }
+    }
+
+    /// The exact sum over ranks of a virial.
+    pub(crate) fn sum_virial(&mut self, v: &ExactVirial) -> ExactVirial {
+        let words: Vec<f64> = v.sums().iter().flat_map(|s| s.to_words()).map(f64::from_bits).collect();
+        let mut total = ExactVirial::default();
+        for w in self.all_gather(words) {
+            let sums: Vec<ExactSum> = w
+                .chunks_exact(2)
+                .map(|c| ExactSum::from_words([c[0].to_bits(), c[1].to_bits()]))
+                .collect();
+            total.merge(&ExactVirial::from_sums(&sums));
+        }
+        total
+    }
+
+    /// The grid span of the union of every rank's `local` span.
+    fn global_span(&mut self, local: GridSpan) -> GridSpan {
+        let mut mine = vec![local.count as f64];
+        mine.extend(local.lo);
+        mine.extend(local.hi);
+        let mut s = GridSpan {
+            count: 0,
+            lo: [f64::INFINITY; 3],
+            hi: [f64::NEG_INFINITY; 3],
+        };
+        for w in self.all_gather(mine) {
+            s = s.merge(&GridSpan {
+                count: w[0] as usize,
+                lo: [w[1], w[2], w[3]],
+                hi: [w[4], w[5], w[6]],
+            });
+        }
+        s
+    }
+
+    /// Drop the ghosts, send every particle to the rank that owns its cell and fetch
+    /// the ghosts of the new positions; return the global grid span and this rank's
+    /// cells, for sorting the result by cell ([`Decomposition::mark_owned`] after).
+    /// A particle given to one rank only at the start is sent on the same way.
+    pub(crate) fn redistribute<D: Dim>(
+        &mut self,
+        sim_box: &SimBox<D>,
+        cutoff: f64,
+        c: &mut Carried<'_, D>,
+    ) -> Result<(GridSpan, CellRange), String> {
+        let me = self.rank();
+        let size = self.size();
+        // 1. Drop the ghosts.
+        if self.owned.len() == c.len() && self.owned.iter().any(|o| !o) {
+            let keep = std::mem::take(&mut self.owned);
+            c.retain(&keep);
+        }
+        self.owned.clear();
+        // 2. The grid of the whole system, and the plan for it.
+        let span = self.global_span(GridSpan::of::<D>(&c.particles.positions));
+        let grid = Grid::new(&span, sim_box, cutoff);
+        if sim_box.is_sheared() && size > 1 {
+            return Err(
+                "Lees–Edwards shear is not yet split between MPI ranks: run a sheared system on one rank \
+                 (with threads)"
+                    .into(),
+            );
+        }
+        self.ensure_plan::<D>(&grid)?;
+        let Decomposition {
+            transport, plan, stats, ..
+        } = self;
+        let plan = plan.as_ref().expect("plan");
+        // 3. Migration.
+        let mut send = vec![vec![]; size];
+        let mut keep = vec![true; c.len()];
+        let mut moved = false;
+        for i in 0..c.len() {
+            let r = rank_of(plan, grid.coords_of::<D>(c.particles.positions[i]));
+            if r != me {
+                c.pack(i, &mut send[r]);
+                keep[i] = false;
+                moved = true;
+            }
+        }
+        if moved {
+            c.retain(&keep);
+        }
+        let got = Self::all_to_all(&mut **transport, stats, send);
+        for (r, data) in got.iter().enumerate() {
+            if r != me {
+                c.unpack_all(data, false);
+            }
+        }
+        // 4. Ghosts: copies of my particles in the cells other ranks' blocks reach.
+        let d = plan.domain;
+        let width = [d.hi[0] - d.lo[0], d.hi[1] - d.lo[1], d.hi[2] - d.lo[2]];
+        let mut send = vec![vec![]; size];
+        let owned_now = c.len();
+        for i in 0..owned_now {
+            let cc = grid.coords_of::<D>(c.particles.positions[i]);
+            debug_assert!(d.contains(cc));
+            let local = (cc[0] - d.lo[0]) + width[0] * ((cc[1] - d.lo[1]) + width[1] * (cc[2] - d.lo[2]));
+            for &r in &plan.ghost_to[plan.ghost_starts[local]..plan.ghost_starts[local + 1]] {
+                c.pack(i, &mut send[r]);
+            }
+        }
+        let got = Self::all_to_all(&mut **transport, stats, send);
+        for (r, data) in got.iter().enumerate() {
+            if r != me {
+                c.unpack_all(data, true);
+            }
+        }
+        self.last_counts = (c.len() - owned_now, owned_now);
+        self.span = Some(span);
+        Ok((span, d))
+    }
+
+    /// Record which stored particles are owned, for the storage order of `cells`.
+    pub(crate) fn mark_owned(&mut self, cells: &CellList) {
+        let plan = self.plan.as_ref().expect("plan");
+        let g = &cells.grid;
+        self.owned.clear();
+        self.owned.resize(cells.len(), false);
+        for c in 0..g.total() {
+            if plan.domain.contains(g.coords(c)) {
+                let (a, e) = cells.range(c);
+                self.owned[a..e].iter_mut().for_each(|o| *o = true);
+            }
+        }
+    }
+
+    /// The plan for `grid`, made anew when the grid changed.
+    fn ensure_plan<D: Dim>(&mut self, grid: &Grid) -> Result<(), String> {
+        if let Some(p) = &self.plan {
+            if p.counts == grid.counts && p.wraps == grid.wraps {
+                return Ok(());
+            }
+        }
+        let size = self.size();
+        let dims = match self.dims {
+            Some(d) => d,
+            None => {
+                let d = choose_rank_grid(size, grid.counts, D::D).ok_or_else(|| {
+                    format!(
+                        "{size} ranks do not fit this box: it has {:?} cells of edge ≥ the cutoff, and each rank needs \
+                         at least 2 cells along every axis it is split along; use fewer ranks",
+                        &grid.counts[..D::D]
+                    )
+                })?;
+                self.dims = Some(d);
+                d
+            }
+        };
+        if dims.iter().product::<usize>() != size {
+            return Err(format!(
+                "the rank grid {dims:?} has {} ranks, but the run has {size}",
+                dims.iter().product::<usize>()
+            ));
+        }
+        self.plan = Some(make_plan::<D>(grid, dims, self.rank(), size));
+        Ok(())
+    }
+
+    /// Before a colour, fetch the current `fields` of the ghost cells its blocks
+    /// touch; after it, return what they wrote to the owners.
+    ///
+    /// # Safety
+    /// No block may run while this does (the fields are written through raw views).
+    pub(crate) unsafe fn exchange<D: Dim>(&mut self, cells: &CellList, colour: usize, pass: Pass, fields: &[Field<D>]) {
+        let me = self.rank();
+        let size = self.size();
+        let Decomposition {
+            transport, plan, stats, ..
+        } = self;
+        let Some(plan) = plan.as_ref() else { return };
+        if !plan.active.get(colour).copied().unwrap_or(false) {
+            return;
+        }
+        // Before: my touched cells go out, my ghost cells come in; after: the reverse.
+        let (out_lists, in_lists) = match pass {
+            Pass::Before => (&plan.touched[colour], &plan.ghost[colour]),
+            Pass::After => (&plan.ghost[colour], &plan.touched[colour]),
+        };
+        let mut send = vec![vec![]; size];
+        for r in 0..size {
+            if r == me {
+                continue;
+            }
+            for &cell in &out_lists[r] {
+                let (a, e) = cells.range(cell);
+                for i in a..e {
+                    for f in fields {
+                        f.pack(i, &mut send[r]);
+                    }
+                }
+            }
+        }
+        let got = Self::all_to_all(&mut **transport, stats, send);
+        for (r, data) in got.iter().enumerate() {
+            if r == me {
+                continue;
+            }
+            let mut at = 0;
+            for &cell in &in_lists[r] {
+                let (a, e) = cells.range(cell);
+                for i in a..e {
+                    for f in fields {
+                        f.unpack(i, data, &mut at);
+                    }
+                }
+            }
+            assert_eq!(at, data.len(), "colour exchange out of step between ranks {me} and {r}");
+        }
+    }
+}
+
+/// The rank that owns the cell at `c`.
+fn rank_of(plan: &Plan, c: [usize; 3]) -> usize {
+    let p = [
+        plan.axis_owner[0][c[0]],
+        plan.axis_owner[1][c[1]],
+        plan.axis_owner[2][c[2]],
+    ];
+    let dims = [
+        plan.bounds[0].len() - 1,
+        plan.bounds[1].len() - 1,
+        plan.bounds[2].len() - 1,
+    ];
+    p[0] + dims[0] * (p[1] + dims[1] * p[2])
+}
+
+fn make_plan<D: Dim>(grid: &Grid, dims: [usize; 3], me: usize, size: usize) -> Plan {
+    let counts = grid.counts;
+    let bounds: [Vec<usize>; 3] = std::array::from_fn(|k| {
+        let blocks = counts[k].div_ceil(2);
+        (0..=dims[k])
+            .map(|p| (2 * (p * blocks / dims[k])).min(counts[k]))
+            .collect()
+    });
+    let axis_owner: [Vec<usize>; 3] = std::array::from_fn(|k| {
+        let mut o = vec![0; counts[k]];
+        for p in 0..dims[k] {
+            for x in bounds[k][p]..bounds[k][p + 1] {
+                o[x] = p;
+            }
+        }
+        o
+    });
+    let domain_of = |r: usize| {
+        let p = [r % dims[0], (r / dims[0]) % dims[1], r / (dims[0] * dims[1])];
+        CellRange {
+            lo: std::array::from_fn(|k| bounds[k][p[k]]),
+            hi: std::array::from_fn(|k| bounds[k][p[k] + 1]),
+        }
+    };
+    let mut plan = Plan {
+        counts,
+        wraps: grid.wraps,
+        bounds: bounds.clone(),
+        axis_owner,
+        domain: domain_of(me),
+        touched: vec![],
+        ghost: vec![],
+        active: vec![],
+        ghost_starts: vec![],
+        ghost_to: vec![],
+    };
+    let ncol = 1usize << D::D;
+    let mut touched = vec![vec![vec![]; size]; ncol];
+    let mut ghost = vec![vec![vec![]; size]; ncol];
+    let mut active = vec![false; ncol];
+    // The foreign cells each rank's blocks touch: only corners on its upper faces can
+    // reach past its domain (a block spans the corner cell and the next).
+    for r in 0..size {
+        let d = domain_of(r);
+        if (0..3).any(|k| d.lo[k] >= d.hi[k]) {
+            continue;
+        }
+        for z in d.lo[2]..d.hi[2] {
+            for y in d.lo[1]..d.hi[1] {
+                let interior = (D::D < 3 || z + 1 < d.hi[2]) && y + 1 < d.hi[1];
+                let xs = if interior {
+                    d.hi[0] - 1..d.hi[0]
+                } else {
+                    d.lo[0]..d.hi[0]
+                };
+                for x in xs {
+                    let corner = [x, y, z];
+                    let colour = (x & 1) | (y & 1) << 1 | (z & 1) << 2;
+                    for s in 1..1usize << D::D {
+                        let Some((cell, _)) = grid.slot::<D>(corner, s) else {
+                            continue;
+                        };
+                        if d.contains(cell) {
+                            continue;
+                        }
+                        let owner = rank_of(&plan, cell);
+                        if owner == r {
+                            continue; // a periodic wrap onto its own cells
+                        }
+                        active[colour] = true;
+                        let index = grid.index(cell);
+                        if r == me {
+                            ghost[colour][owner].push(index);
+                        }
+                        if owner == me {
+                            touched[colour][r].push(index);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    for lists in touched.iter_mut().chain(ghost.iter_mut()) {
+        for l in lists.iter_mut() {
+            l.sort_unstable();
+            l.dedup();
+        }
+    }
+    // Ghost targets per cell of mine: the union over colours.
+    let d = plan.domain;
+    let width = [
+        d.hi[0].saturating_sub(d.lo[0]),
+        d.hi[1].saturating_sub(d.lo[1]),
+        d.hi[2].saturating_sub(d.lo[2]),
+    ];
+    let ncells = width[0] * width[1] * width[2];
+    let mut targets: Vec<Vec<usize>> = vec![vec![]; ncells];
+    for lists in &touched {
+        for (r, l) in lists.iter().enumerate() {
+            for &cell in l {
+                let c = grid.coords(cell);
+                let local = (c[0] - d.lo[0]) + width[0] * ((c[1] - d.lo[1]) + width[1] * (c[2] - d.lo[2]));
+                if !targets[local].contains(&r) {
+                    targets[local].push(r);
+                }
+            }
+        }
+    }
+    let mut starts = Vec::with_capacity(ncells + 1);
+    let mut to = vec![];
+    starts.push(0);
+    for t in &mut targets {
+        t.sort_unstable();
+        to.extend_from_slice(t);
+        starts.push(to.len());
+    }
+    plan.touched = touched;
+    plan.ghost = ghost;
+    plan.active = active;
+    plan.ghost_starts = starts;
+    plan.ghost_to = to;
+    plan
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rank_grids_fit_and_cut_the_long_axis() {
+        assert_eq!(choose_rank_grid(1, [20, 20, 20], 3), Some([1, 1, 1]));
+        assert_eq!(choose_rank_grid(2, [20, 10, 10], 3), Some([2, 1, 1]));
+        assert_eq!(choose_rank_grid(2, [10, 20, 10], 3), Some([1, 2, 1]));
+        assert_eq!(choose_rank_grid(4, [20, 20, 1], 2), Some([2, 2, 1]));
+        assert_eq!(choose_rank_grid(8, [20, 20, 20], 3), Some([2, 2, 2]));
+        // Each rank needs a block (two cells) along a split axis.
+        assert_eq!(choose_rank_grid(4, [4, 1, 1], 3), None);
+        assert_eq!(choose_rank_grid(2, [4, 1, 1], 3), Some([2, 1, 1]));
+        assert_eq!(choose_rank_grid(3, [4, 4, 4], 3), None);
+    }
+
+    #[test]
+    fn local_transport_delivers_by_rank() {
+        let group = LocalTransport::group(3);
+        let handles: Vec<_> = group
+            .into_iter()
+            .map(|mut t| {
+                std::thread::spawn(move || {
+                    let me = t.rank();
+                    let send = (0..3).map(|r| vec![(10 * me + r) as f64]).collect();
+                    let got = t.all_to_all(send);
+                    let again = t.all_to_all((0..3).map(|r| vec![r as f64; me]).collect());
+                    (me, got, again)
+                })
+            })
+            .collect();
+        for h in handles {
+            let (me, got, again) = h.join().unwrap();
+            for (r, m) in got.iter().enumerate() {
+                if r != me {
+                    assert_eq!(m, &vec![(10 * r + me) as f64]);
+                }
+            }
+            for (r, m) in again.iter().enumerate() {
+                if r != me {
+                    assert_eq!(m, &vec![me as f64; r]);
+                }
+            }
+        }
+    }
+}
