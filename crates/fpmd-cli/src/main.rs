@@ -64,6 +64,9 @@ pub struct CliError {
     pub message: String,
     /// 2 for bad input, 1 for a failed run.
     pub code: u8,
+    /// In a split run: every rank stops with this error together (otherwise rank 0
+    /// ends the job, whose other ranks would wait for it).
+    pub lockstep: bool,
 }
 
 impl CliError {
@@ -72,6 +75,7 @@ impl CliError {
         CliError {
             message: message.into(),
             code: 2,
+            lockstep: false,
         }
     }
     /// A run that failed.
@@ -79,7 +83,14 @@ impl CliError {
         CliError {
             message: message.into(),
             code: 1,
+            lockstep: false,
         }
+    }
+
+    /// The same error, met by every rank of a split run together.
+    pub fn in_lockstep(mut self) -> Self {
+        self.lockstep = true;
+        self
     }
 }
 
@@ -104,15 +115,20 @@ fn main() -> ExitCode {
             Err(e) => ExitCode::from(e.code),
         };
     }
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
+    let code = match &result {
+        Ok(()) => return ExitCode::SUCCESS,
         Err(e) if e.code >= 128 => {
             eprintln!("{}", e.message);
-            ExitCode::from(e.code)
+            e.code
         }
         Err(e) => {
             eprintln!("error: {}", e.message);
-            ExitCode::from(e.code)
+            e.code
         }
+    };
+    if result.as_ref().is_err_and(|e| !e.lockstep) {
+        // The other ranks may be waiting for this one: end the job.
+        ranks.abort(code);
     }
+    ExitCode::from(code)
 }

@@ -5,6 +5,7 @@
 //! between them by [`fpmd_core::domain`], and everything rank 0 writes is byte for
 //! byte what one process writes.
 
+use crate::CliError;
 use fpmd_core::domain::Transport;
 
 /// This process's place in the run.
@@ -44,6 +45,48 @@ impl Ranks {
             #[cfg(feature = "mpi")]
             _universe: None,
         }
+    }
+}
+
+impl Ranks {
+    /// Agree on how the preparation went: if it failed on any rank, every rank
+    /// returns the error of the lowest failed rank (so that rank 0 reports it), in
+    /// lockstep. One process returns `r` as it is.
+    pub fn agree<T>(&mut self, r: Result<T, CliError>) -> Result<T, CliError> {
+        let Some(t) = self.transport.as_mut() else { return r };
+        let mine = match &r {
+            Ok(_) => vec![],
+            Err(e) => std::iter::once(e.code as f64)
+                .chain(e.message.bytes().map(|b| b as f64))
+                .collect(),
+        };
+        let size = t.size();
+        let me = t.rank();
+        let mut all = t.all_to_all(vec![mine.clone(); size]);
+        all[me] = mine;
+        match all.iter().find(|m| !m.is_empty()) {
+            None => r,
+            Some(m) => {
+                let message =
+                    String::from_utf8_lossy(&m[1..].iter().map(|&b| b as u8).collect::<Vec<_>>()).into_owned();
+                Err(CliError {
+                    message,
+                    code: m[0] as u8,
+                    lockstep: true,
+                })
+            }
+        }
+    }
+
+    /// End the whole job at once (MPI_Abort), for a failure on this rank alone.
+    pub fn abort(&self, code: u8) {
+        #[cfg(feature = "mpi")]
+        if self.size > 1 {
+            if let Some(u) = &self._universe {
+                mpi::traits::Communicator::abort(&u.world(), code as i32);
+            }
+        }
+        let _ = code;
     }
 }
 

@@ -174,10 +174,11 @@ pub fn run(args: RunArgs, ranks: &mut Ranks) -> Result<(), CliError> {
         }
     }
     let root = ranks.rank == 0;
-    let mut job = match &args.resume {
-        Some(path) => prepare_resume(path, &args, threads)?,
-        None => prepare_fresh(&args, threads, root)?,
+    let job = match &args.resume {
+        Some(path) => prepare_resume(path, &args, threads),
+        None => prepare_fresh(&args, threads, root),
     };
+    let mut job = ranks.agree(job)?;
     job.rank_grid = rank_grid;
     match job.resolved.model_spec.dimension {
         2 => execute::<D2>(job, ranks),
@@ -407,13 +408,15 @@ fn build_simulation<D: Dim>(job: &Job, ranks: &mut Ranks) -> Result<Simulation<D
         };
     };
     let dec = Decomposition::new(transport, job.rank_grid);
+    // Every failure here is met by all ranks together (the setup agrees on them).
     match &job.start {
-        Start::Fresh => setup::fresh_decomposed(&job.resolved, dec).map_err(CliError::input),
+        Start::Fresh => setup::fresh_decomposed(&job.resolved, dec),
         Start::Resume(ck) => {
             let root = (ranks.rank == 0).then_some(&**ck);
-            setup::from_checkpoint_decomposed(&job.resolved, root, ck.step, dec).map_err(CliError::input)
+            setup::from_checkpoint_decomposed(&job.resolved, root, ck.step, dec)
         }
     }
+    .map_err(|e| CliError::input(e).in_lockstep())
 }
 
 /// The measurements of the run: new, or continued from the checkpoint.
@@ -580,7 +583,8 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             return Err(CliError::run(format!(
                 "{e}. The last good checkpoint is {} (it was not overwritten).",
                 ckpt_path.display()
-            )));
+            ))
+            .in_lockstep());
         }
         if gather_now {
             mirror = gather_view(&mut sim);
@@ -651,6 +655,7 @@ fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliErro
             ckpt_path.display()
         ),
         code: 128 + caught as u8,
+        lockstep: true,
     }
 }
 
@@ -659,7 +664,8 @@ fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliErro
 fn follow<D: Dim>(sim: &mut Simulation<D>, total: u64) -> Result<(), CliError> {
     while sim.step < total {
         let [virial, gather_now, caught] = agree(sim, [0.0; 3]);
-        sim.step(virial == 1.0).map_err(|e| CliError::run(e.to_string()))?;
+        sim.step(virial == 1.0)
+            .map_err(|e| CliError::run(e.to_string()).in_lockstep())?;
         if gather_now == 1.0 {
             gather_view(sim);
         }
@@ -667,6 +673,7 @@ fn follow<D: Dim>(sim: &mut Simulation<D>, total: u64) -> Result<(), CliError> {
             return Err(CliError {
                 message: String::new(),
                 code: 128 + caught as u8,
+                lockstep: true,
             });
         }
     }

@@ -71,10 +71,10 @@ timestep = 0.02
 lambda = 0.65
 [analysis]
 profile = { axis = "y", bins = 8, every = 5, stress = true }
-rdf = { every = 10, bins = 50 }
-vacf = { every = 2, window = 10 }
-msd = { every = 5 }
-green_kubo = { window = 20 }
+rdf = { r_max = 2.5, bins = 50, every = 10 }
+vacf = { max_lag = 10, every = 2 }
+msd = { max_lag = 8, every = 5 }
+green_kubo = { max_lag = 20 }
 [run]
 steps = 60
 equilibration = 10
@@ -98,6 +98,13 @@ fn assert_same_outputs(a: &Path, b: &Path, files: &[&str], what: &str) {
     for f in files {
         assert!(read(a.join(f)) == read(b.join(f)), "{f} differs: {what}");
     }
+}
+
+/// The configuration without its [analysis] table.
+fn without_analysis(config: &str) -> String {
+    let a = config.find("[analysis]").expect("an [analysis] table");
+    let b = config.find("[run]").expect("a [run] table");
+    format!("{}{}", &config[..a], &config[b..])
 }
 
 fn run(np: usize, cfg: &Path, out: &Path, extra: &[&str]) {
@@ -155,15 +162,14 @@ fn a_checkpoint_resumes_on_any_rank_count() {
 #[test]
 fn migration_under_strong_flow_and_momentum_conservation() {
     let d = tmpdir("flow");
-    let base = FLUID
-        .replace(
-            "kind = \"dpd-vv\"\ntimestep = 0.02\nlambda = 0.65",
-            "kind = \"pair-split\"\ntimestep = 0.03",
-        )
-        .replace(
-            "[analysis]\nprofile = { axis = \"y\", bins = 8, every = 5, stress = true }",
-            "[analysis]\nprofile = { axis = \"y\", bins = 8, every = 5 }",
-        );
+    let base = without_analysis(FLUID).replace(
+        "kind = \"dpd-vv\"\ntimestep = 0.02\nlambda = 0.65",
+        "kind = \"pair-split\"\ntimestep = 0.03",
+    );
+    let base = base.replace(
+        "[run]",
+        "[analysis]\nprofile = { axis = \"y\", bins = 8, every = 5 }\n[run]",
+    );
     let flow = base.replace("[analysis]", "[flow]\npoiseuille_force = 2.0\n[analysis]");
     let cfg = d.join("flow.toml");
     std::fs::write(&cfg, &flow).unwrap();
@@ -171,10 +177,11 @@ fn migration_under_strong_flow_and_momentum_conservation() {
     run(0, &cfg, &one, &[]);
     let two = d.join("two");
     run(2, &cfg, &two, &["--rank-grid", "1x2x1"]);
-    assert_same_outputs(&one, &two, OUTPUTS, "Poiseuille flow on 2 ranks");
+    let files = ["thermo.csv", "trajectory.xyz", "checkpoint", "profile.csv"];
+    assert_same_outputs(&one, &two, &files, "Poiseuille flow on 2 ranks");
     let four = d.join("four");
     run(4, &cfg, &four, &[]);
-    assert_same_outputs(&one, &four, OUTPUTS, "Poiseuille flow on 4 ranks");
+    assert_same_outputs(&one, &four, &files, "Poiseuille flow on 4 ranks");
     // The flow is strong: the peak velocity is well above the thermal one.
     let profile = String::from_utf8(read(one.join("profile.csv"))).unwrap();
     assert!(profile.lines().count() > 8, "{profile}");
@@ -198,7 +205,7 @@ fn migration_under_strong_flow_and_momentum_conservation() {
 #[test]
 fn what_cannot_be_split_is_refused_clearly() {
     let d = tmpdir("refuse");
-    let sheared = FLUID.replace("[analysis]", "[flow]\nshear_rate = 0.3\n[analysis]");
+    let sheared = without_analysis(FLUID).replace("[run]", "[flow]\nshear_rate = 0.3\n[run]");
     let cfg = d.join("shear.toml");
     std::fs::write(&cfg, &sheared).unwrap();
     let o = fpmd(

@@ -54,15 +54,16 @@ pub struct GridSpan {
 }
 
 impl GridSpan {
-    /// The span of `positions`.
-    pub fn of<D: Dim>(positions: &[D::Vector]) -> Self {
+    /// The span of `positions` in `sim_box`: bounds along its open axes only (the grid
+    /// does not read them along periodic ones).
+    pub fn of<D: Dim>(positions: &[D::Vector], sim_box: &SimBox<D>) -> Self {
         let mut s = GridSpan {
             count: positions.len(),
             lo: [f64::INFINITY; 3],
             hi: [f64::NEG_INFINITY; 3],
         };
-        for x in positions {
-            for k in 0..D::D {
+        for k in (0..D::D).filter(|&k| !sim_box.periodic[k]) {
+            for x in positions {
                 s.lo[k] = s.lo[k].min(x[k]);
                 s.hi[k] = s.hi[k].max(x[k]);
             }
@@ -309,7 +310,14 @@ impl CellList {
         sim_box: &SimBox<D>,
         cutoff: f64,
     ) -> (CellList, Vec<usize>) {
-        Self::sorted_in::<D>(positions, tags, &GridSpan::of::<D>(positions), sim_box, cutoff, None)
+        Self::sorted_in::<D>(
+            positions,
+            tags,
+            &GridSpan::of::<D>(positions, sim_box),
+            sim_box,
+            cutoff,
+            None,
+        )
     }
 
     /// As [`CellList::sorted`], for a grid sized by `span` (the whole system's, when
@@ -341,17 +349,38 @@ impl CellList {
         let mut fill = starts[..total].to_vec();
         let mut order = vec![0usize; positions.len()];
         for (i, &c) in cell_of.iter().enumerate() {
-            let slot = &mut fill[c as usize];
-            // Insertion by tag: cells hold a few particles, mostly in order already.
-            let first = starts[c as usize];
-            let mut k = *slot;
-            while k > first && tags[order[k - 1]] > tags[i] {
-                order[k] = order[k - 1];
-                k -= 1;
-            }
-            order[k] = i;
-            *slot += 1;
+            order[fill[c as usize]] = i;
+            fill[c as usize] += 1;
         }
+        // Inside each cell, by tag. The counting sort is stable and the particles come
+        // in the last storage order, so a cell is out of order only where particles
+        // arrived from other cells: check every cell (in parallel, over disjoint
+        // stretches of cells) and insertion-sort the few that are out of order.
+        let cells_per_chunk = (CHUNK / 4).max(1);
+        let mut pieces = Vec::with_capacity(total / cells_per_chunk + 1);
+        let mut rest: &mut [usize] = &mut order;
+        for c0 in (0..total).step_by(cells_per_chunk) {
+            let c1 = (c0 + cells_per_chunk).min(total);
+            let (piece, tail) = rest.split_at_mut(starts[c1] - starts[c0]);
+            pieces.push((c0, c1, piece));
+            rest = tail;
+        }
+        pieces.into_par_iter().for_each(|(c0, c1, piece)| {
+            let base = starts[c0];
+            for c in c0..c1 {
+                let cell = &mut piece[starts[c] - base..starts[c + 1] - base];
+                for k in 1..cell.len() {
+                    let moving = cell[k];
+                    let t = tags[moving];
+                    let mut m = k;
+                    while m > 0 && tags[cell[m - 1]] > t {
+                        cell[m] = cell[m - 1];
+                        m -= 1;
+                    }
+                    cell[m] = moving;
+                }
+            }
+        });
         let needs_image = (0..D::D).any(|k| sim_box.periodic[k] && grid.counts[k] == 1);
         (
             CellList {

@@ -499,7 +499,7 @@ impl Decomposition {
         }
         self.owned.clear();
         // 2. The grid of the whole system, and the plan for it.
-        let span = self.global_span(GridSpan::of::<D>(&c.particles.positions));
+        let span = self.global_span(GridSpan::of::<D>(&c.particles.positions, sim_box));
         let grid = Grid::new(&span, sim_box, cutoff);
         if sim_box.is_sheared() && size > 1 {
             return Err(

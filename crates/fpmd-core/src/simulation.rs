@@ -398,7 +398,7 @@ impl<D: Dim> Simulation<D> {
                 c.unpack_owned(part);
             }
         }
-        let span = span.unwrap_or_else(|| crate::cells::GridSpan::of::<D>(&whole.positions));
+        let span = span.unwrap_or_else(|| crate::cells::GridSpan::of::<D>(&whole.positions, &self.sim_box));
         let (_, order) = CellList::sorted_in::<D>(
             &whole.positions,
             &whole.tags,

@@ -83,21 +83,28 @@ pub fn from_checkpoint_decomposed<D: Dim>(
 ) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
-    let snap: Snapshot<D> = match ck {
-        Some(ck) => {
-            let snap: Snapshot<D> = ck.snapshot()?;
+    let mut decomposition = decomposition;
+    let snap: Result<Snapshot<D>, String> = match ck {
+        Some(ck) => ck.snapshot().and_then(|snap: Snapshot<D>| {
             let n: usize = r.counts.iter().sum();
             if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
                 return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
             }
-            snap
-        }
-        None => Snapshot {
+            Ok(snap)
+        }),
+        None => Ok(Snapshot {
             step,
             particles: Particles::new(0),
             forces: vec![],
             torques: vec![],
-        },
+        }),
+    };
+    // Rank 0 alone decodes the state: the others must hear if it failed.
+    let failed = decomposition.broadcast(vec![snap.is_err() as u8 as f64]);
+    let snap = match (snap, failed.first() == Some(&1.0)) {
+        (Ok(s), false) => s,
+        (Err(e), _) => return Err(e),
+        (Ok(_), true) => return Err("rank 0 could not decode the checkpoint".into()),
     };
     let sim = Simulation::from_snapshot_decomposed(model, sim_box::<D>(r), snap, r.settings, decomposition)?;
     Ok(with_flow_resumed(sim, r))
