@@ -12,8 +12,13 @@ fn mpirun_program() -> String {
     std::env::var("FPMD_MPIRUN").unwrap_or_else(|_| "mpirun.mpich".into())
 }
 
-/// `fpmd ARGS` on `np` ranks (`np == 0`: one process, without mpirun).
+/// `fpmd ARGS` on `np` ranks (`np == 0`: one process, without mpirun), one thread each.
 fn fpmd(np: usize, args: &[&str]) -> Output {
+    fpmd_threads(np, 1, args)
+}
+
+/// `fpmd ARGS` on `np` ranks of `threads` threads each.
+fn fpmd_threads(np: usize, threads: usize, args: &[&str]) -> Output {
     let bin = env!("CARGO_BIN_EXE_fpmd");
     let mut cmd = if np == 0 {
         Command::new(bin)
@@ -22,8 +27,10 @@ fn fpmd(np: usize, args: &[&str]) -> Output {
         c.args(["-np", &np.to_string(), bin]);
         c
     };
-    // One thread per rank: the machine has two cores.
-    cmd.args(args).args(["--threads", "1"]).output().expect("mpirun runs")
+    cmd.args(args)
+        .args(["--threads", &threads.to_string()])
+        .output()
+        .expect("mpirun runs")
 }
 
 fn ok(o: &Output, what: &str) {
@@ -129,6 +136,11 @@ fn split_runs_write_the_files_of_one_process() {
         assert_eq!(summary["ranks"], np, "summary.json names the rank count");
         assert_eq!(summary["particles"], 1536);
     }
+    // Threads inside the ranks (MPI × rayon).
+    let out = d.join("np2-threads2");
+    let args = ["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()];
+    ok(&fpmd_threads(2, 2, &args), "2 ranks of 2 threads");
+    assert_same_outputs(&one, &out, OUTPUTS, "2 ranks of 2 threads");
 }
 
 #[test]
@@ -202,37 +214,53 @@ fn migration_under_strong_flow_and_momentum_conservation() {
     }
 }
 
+/// Lees–Edwards shear with a stress profile: the same files on 2 and 4 ranks, split
+/// along the gradient (y) too.
 #[test]
-fn what_cannot_be_split_is_refused_clearly() {
-    let d = tmpdir("refuse");
-    let sheared = without_analysis(FLUID).replace("[run]", "[flow]\nshear_rate = 0.3\n[run]");
+fn a_sheared_run_is_the_same_on_any_rank_count() {
+    let d = tmpdir("shear");
+    let sheared = without_analysis(FLUID).replace(
+        "[run]",
+        "[flow]\nshear_rate = 0.3\n[analysis]\nprofile = { axis = \"y\", bins = 8, every = 5, stress = true }\n[run]",
+    );
     let cfg = d.join("shear.toml");
     std::fs::write(&cfg, &sheared).unwrap();
-    let o = fpmd(
-        2,
-        &["run", cfg.to_str().unwrap(), "--output", d.join("s").to_str().unwrap()],
-    );
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("Lees–Edwards shear is not yet split"), "{err}");
-    assert_eq!(err.matches("error:").count(), 1, "one message, from rank 0: {err}");
+    let one = d.join("one");
+    run(0, &cfg, &one, &[]);
+    let files = ["thermo.csv", "trajectory.xyz", "checkpoint", "profile.csv"];
+    for (np, grid) in [(2, "1x2x1"), (4, "2x2x1")] {
+        let out = d.join(format!("np{np}"));
+        run(np, &cfg, &out, &["--rank-grid", grid]);
+        assert_same_outputs(&one, &out, &files, &format!("sheared on {np} ranks ({grid})"));
+    }
+}
+
+#[test]
+fn bad_rank_grids_are_refused_clearly() {
+    let d = tmpdir("refuse");
     let cfg = d.join("fluid.toml");
     std::fs::write(&cfg, FLUID).unwrap();
-    let o = fpmd(
-        2,
-        &[
-            "run",
-            cfg.to_str().unwrap(),
-            "--output",
-            d.join("g").to_str().unwrap(),
-            "--rank-grid",
-            "3x1x1",
-        ],
-    );
+    let out = d.join("g");
+    let args = ["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()];
+    let o = fpmd(2, &[&args[..], &["--rank-grid", "3x1x1"]].concat());
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("--rank-grid 3x1x1 has 3 ranks, but the run has 2"),
         "{err}"
     );
+    assert_eq!(err.matches("error:").count(), 1, "one message, from rank 0: {err}");
+    // Two ranks along z of a 2D box, which has no z.
+    let two_d = FLUID
+        .replace("dimension = 3", "dimension = 2")
+        .replace("box = [8.0, 8.0, 8.0]", "box = [8.0, 8.0]");
+    let cfg2 = d.join("flat.toml");
+    std::fs::write(&cfg2, without_analysis(&two_d)).unwrap();
+    let args = ["run", cfg2.to_str().unwrap(), "--output", out.to_str().unwrap()];
+    let o = fpmd(2, &[&args[..], &["--rank-grid", "1x1x2"]].concat());
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("puts 2 ranks along z"), "{err}");
+    assert_eq!(err.matches("error:").count(), 1, "one message, from rank 0: {err}");
+    assert_eq!(o.status.code(), Some(2), "bad input: {err}");
 }

@@ -616,23 +616,41 @@ impl CellList {
             hook(colour, Pass::After);
             out.extend(parts);
         }
-        if let Some((offset, velocity)) = self.grid.shear {
-            assert!(
-                self.domain.is_none(),
-                "Lees–Edwards boundaries are not split between processes"
-            );
-            // The sheared boundary, serially (its cells overlap the blocks'; it is a
-            // small share of the pairs, 1/n_y).
-            let g = &self.grid;
+        // The sheared boundary, serially (its cells overlap the blocks'; it is a small
+        // share of the pairs, 1/n_y). A process's part of a split system leaves it to
+        // rank 0, which runs it on the boundary rows of all ranks
+        // ([`crate::domain::Decomposition::shear_rows_on_root`]).
+        if self.has_shear_rows() && self.domain.is_none() {
             let mut acc = init();
-            for z in 0..g.counts[2] {
-                for x in 0..g.counts[0] {
-                    visit(&mut acc, &self.shear_boundary::<D>(x, z, offset, velocity));
-                }
-            }
+            self.for_each_shear_row(|b| visit(&mut acc, b));
             out.push(acc);
         }
         out
+    }
+
+    /// Whether the grid has a sheared y boundary with a pass of its own.
+    pub(crate) fn has_shear_rows(&self) -> bool {
+        self.grid.shear.is_some()
+    }
+
+    /// The cells on either side of the sheared boundary (the bottom and the top row of
+    /// cells along y), whose pairs the Lees–Edwards pass visits.
+    pub(crate) fn is_shear_row(&self, cell: usize) -> bool {
+        let y = self.grid.coords(cell)[1];
+        self.grid.shear.is_some() && (y == 0 || y + 1 == self.grid.counts[1])
+    }
+
+    /// Run `visit` on the rows of the sheared boundary, serially, in their fixed order.
+    pub(crate) fn for_each_shear_row<D: Dim>(&self, mut visit: impl FnMut(&BlockPairs<D>)) {
+        let Some((offset, velocity)) = self.grid.shear else {
+            return;
+        };
+        let g = &self.grid;
+        for z in 0..g.counts[2] {
+            for x in 0..g.counts[0] {
+                visit(&self.shear_boundary::<D>(x, z, offset, velocity));
+            }
+        }
     }
 }
 
@@ -667,6 +685,15 @@ impl<T> SharedMut<T> {
     pub unsafe fn at(&self, i: usize) -> &mut T {
         debug_assert!(i < self.len);
         &mut *self.ptr.add(i)
+    }
+
+    /// A view of `v` that is only ever read through (the colour exchange packs from
+    /// it); `v` must outlive every use.
+    pub(crate) fn read_only(v: &[T]) -> Self {
+        SharedMut {
+            ptr: v.as_ptr() as *mut T,
+            len: v.len(),
+        }
     }
 
     /// The number of elements.

@@ -104,11 +104,11 @@ pub fn choose_rank_grid(size: usize, cells: [usize; 3], dimension: usize) -> Opt
     let blocks = |k: usize| cells[k].div_ceil(2);
     let mut best: Option<([usize; 3], f64)> = None;
     for px in 1..=size {
-        if size % px != 0 {
+        if !size.is_multiple_of(px) {
             continue;
         }
         for py in 1..=size / px {
-            if (size / px) % py != 0 {
+            if !(size / px).is_multiple_of(py) {
                 continue;
             }
             let pz = size / px / py;
@@ -227,6 +227,112 @@ impl<D: Dim> Field<D> {
             }
         }
     }
+}
+
+impl<D: Dim> Field<D> {
+    fn width(&self) -> usize {
+        match self {
+            Field::Vector(_) => D::D,
+            Field::Spin(_) => D::SPIN_DOF,
+            Field::Tensor(_) => 9,
+        }
+    }
+}
+
+/// Owned per-particle arrays of rank 0's copy of the sheared boundary rows.
+pub(crate) enum FieldData<D: Dim> {
+    Vector(Vec<D::Vector>),
+    Spin(Vec<D::Spin>),
+    Tensor(Vec<Tensor>),
+}
+
+impl<D: Dim> FieldData<D> {
+    fn like(f: &Field<D>) -> Self {
+        match f {
+            Field::Vector(_) => FieldData::Vector(vec![]),
+            Field::Spin(_) => FieldData::Spin(vec![]),
+            Field::Tensor(_) => FieldData::Tensor(vec![]),
+        }
+    }
+
+    fn push(&mut self, r: &[f64]) {
+        match self {
+            FieldData::Vector(v) => {
+                let mut x = D::Vector::zero();
+                for k in 0..D::D {
+                    x[k] = r[k];
+                }
+                v.push(x);
+            }
+            FieldData::Spin(v) => {
+                let mut x = D::Spin::zero();
+                for k in 0..D::SPIN_DOF {
+                    x[k] = r[k];
+                }
+                v.push(x);
+            }
+            FieldData::Tensor(v) => {
+                let mut t = [[0.0; 3]; 3];
+                for a in 0..3 {
+                    for b in 0..3 {
+                        t[a][b] = r[3 * a + b];
+                    }
+                }
+                v.push(t);
+            }
+        }
+    }
+
+    fn write(&self, i: usize, out: &mut [f64]) {
+        match self {
+            FieldData::Vector(v) => (0..D::D).for_each(|k| out[k] = v[i][k]),
+            FieldData::Spin(v) => (0..D::SPIN_DOF).for_each(|k| out[k] = v[i][k]),
+            FieldData::Tensor(v) => out[..9].copy_from_slice(&v[i].concat()),
+        }
+    }
+
+    fn permute(&mut self, order: &[usize]) {
+        match self {
+            FieldData::Vector(v) => crate::system::permute(v, order),
+            FieldData::Spin(v) => crate::system::permute(v, order),
+            FieldData::Tensor(v) => crate::system::permute(v, order),
+        }
+    }
+
+    /// The vectors (for a field made like a [`Field::Vector`]).
+    pub(crate) fn vectors(&mut self) -> &mut Vec<D::Vector> {
+        match self {
+            FieldData::Vector(v) => v,
+            _ => panic!("not a vector field"),
+        }
+    }
+
+    /// The spins (for a field made like a [`Field::Spin`]).
+    pub(crate) fn spins(&mut self) -> &mut Vec<D::Spin> {
+        match self {
+            FieldData::Spin(v) => v,
+            _ => panic!("not a spin field"),
+        }
+    }
+
+    /// The tensors (for a field made like a [`Field::Tensor`]).
+    pub(crate) fn tensors(&mut self) -> &mut Vec<Tensor> {
+        match self {
+            FieldData::Tensor(v) => v,
+            _ => panic!("not a tensor field"),
+        }
+    }
+}
+
+/// Rank 0's copy of the particles on either side of the sheared boundary of a split
+/// system, stored as one process would store them: the particles (positions, types,
+/// tags), the cell list, and the fields read (`read`) and written (`written`) by the
+/// Lees–Edwards pass, in the order they were given.
+pub(crate) struct ShearRows<D: Dim> {
+    pub particles: Particles<D>,
+    pub cells: CellList,
+    pub read: Vec<FieldData<D>>,
+    pub written: Vec<FieldData<D>>,
 }
 
 /// The state a particle carries from rank to rank.
@@ -501,13 +607,6 @@ impl Decomposition {
         // 2. The grid of the whole system, and the plan for it.
         let span = self.global_span(GridSpan::of::<D>(&c.particles.positions, sim_box));
         let grid = Grid::new(&span, sim_box, cutoff);
-        if sim_box.is_sheared() && size > 1 {
-            return Err(
-                "Lees–Edwards shear is not yet split between MPI ranks: run a sheared system on one rank \
-                 (with threads)"
-                    .into(),
-            );
-        }
         self.ensure_plan::<D>(&grid)?;
         let Decomposition {
             transport, plan, stats, ..
@@ -580,8 +679,27 @@ impl Decomposition {
             }
         }
         let size = self.size();
+        let first = self.plan.is_none();
         let dims = match self.dims {
-            Some(d) => d,
+            Some(d) => {
+                let blocks = |k: usize| grid.counts[k].div_ceil(2);
+                if first {
+                    if let Some(k) = (0..3).find(|&k| d[k] > blocks(k) || (k >= D::D && d[k] != 1)) {
+                        let axis = ["x", "y", "z"][k];
+                        return Err(format!(
+                            "the rank grid {}x{}x{} puts {} ranks along {axis}, but the box has {} cells of edge ≥ the \
+                             cutoff there, room for at most {} (each rank needs 2 cells along an axis it is split along)",
+                            d[0],
+                            d[1],
+                            d[2],
+                            d[k],
+                            grid.counts[k],
+                            if k < D::D { blocks(k) } else { 1 }
+                        ));
+                    }
+                }
+                d
+            }
             None => {
                 let d = choose_rank_grid(size, grid.counts, D::D).ok_or_else(|| {
                     format!(
@@ -602,6 +720,127 @@ impl Decomposition {
         }
         self.plan = Some(make_plan::<D>(grid, dims, self.rank(), size));
         Ok(())
+    }
+
+    /// The Lees–Edwards pass of a split system, run on rank 0 as one process runs it:
+    /// every rank sends its own particles of the two boundary rows of cells (position,
+    /// type, tag and the fields `read` and `written`), rank 0 stores them as one process
+    /// would, runs `pass` on them and sends the `written` fields back, which the owners
+    /// take as they are. Returns what `pass` returned, on rank 0.
+    pub(crate) fn shear_rows_on_root<D: Dim, R>(
+        &mut self,
+        cells: &CellList,
+        (positions, types, tags): (&[D::Vector], &[u32], &[u32]),
+        (sim_box, cutoff): (&SimBox<D>, f64),
+        (read, written): (&[Field<D>], &[Field<D>]),
+        pass: impl FnOnce(&mut ShearRows<D>) -> R,
+    ) -> Option<R> {
+        let me = self.rank();
+        let size = self.size();
+        let plan = self.plan.as_ref().expect("plan");
+        let g = &cells.grid;
+        // My particles of the boundary rows, in storage order.
+        let mut mine = vec![];
+        for c in 0..g.total() {
+            if cells.is_shear_row(c) && plan.domain.contains(g.coords(c)) {
+                let (a, e) = cells.range(c);
+                mine.extend(a..e);
+            }
+        }
+        let mut data = Vec::new();
+        for &i in &mine {
+            data.push(tags[i] as f64);
+            data.push(types[i] as f64);
+            data.extend((0..D::D).map(|k| positions[i][k]));
+            for f in read.iter().chain(written) {
+                // SAFETY: no block runs while the pass is prepared.
+                unsafe { f.pack(i, &mut data) };
+            }
+        }
+        let span = self.span.expect("a distribution before the Lees–Edwards pass");
+        let gathered = self.gather_to_root(data);
+        let read_w: usize = read.iter().map(|f| f.width()).sum();
+        let written_w: usize = written.iter().map(|f| f.width()).sum();
+        let record = 2 + D::D + read_w + written_w;
+        let (result, replies) = match gathered {
+            None => (None, vec![vec![]; size]),
+            Some(parts) => {
+                let mut p = Particles::<D>::new(0);
+                let mut rd: Vec<FieldData<D>> = read.iter().map(FieldData::like).collect();
+                let mut wr: Vec<FieldData<D>> = written.iter().map(FieldData::like).collect();
+                let mut origin = vec![];
+                for (r, part) in parts.iter().enumerate() {
+                    assert_eq!(part.len() % record, 0, "Lees–Edwards rows out of step");
+                    for (k, rec) in part.chunks_exact(record).enumerate() {
+                        p.tags.push(rec[0] as u32);
+                        p.types.push(rec[1] as u32);
+                        let mut x = D::Vector::zero();
+                        for a in 0..D::D {
+                            x[a] = rec[2 + a];
+                        }
+                        p.positions.push(x);
+                        p.velocities.push(D::Vector::zero());
+                        p.spins.push(D::Spin::zero());
+                        p.images.push([0; 3]);
+                        let mut at = 2 + D::D;
+                        for (fd, f) in rd.iter_mut().zip(read) {
+                            fd.push(&rec[at..]);
+                            at += f.width();
+                        }
+                        for (fd, f) in wr.iter_mut().zip(written) {
+                            fd.push(&rec[at..]);
+                            at += f.width();
+                        }
+                        origin.push((r, k));
+                    }
+                }
+                let (list, order) = CellList::sorted_in::<D>(&p.positions, &p.tags, &span, sim_box, cutoff, None);
+                p.permute(&order);
+                rd.iter_mut().for_each(|f| f.permute(&order));
+                wr.iter_mut().for_each(|f| f.permute(&order));
+                crate::system::permute(&mut origin, &order);
+                let mut rows = ShearRows {
+                    particles: p,
+                    cells: list,
+                    read: rd,
+                    written: wr,
+                };
+                let result = pass(&mut rows);
+                let mut replies: Vec<Vec<f64>> = parts
+                    .iter()
+                    .map(|part| vec![0.0; part.len() / record * written_w])
+                    .collect();
+                for (j, &(r, k)) in origin.iter().enumerate() {
+                    let mut at = k * written_w;
+                    for (fd, f) in rows.written.iter().zip(written) {
+                        fd.write(j, &mut replies[r][at..]);
+                        at += f.width();
+                    }
+                }
+                let own = std::mem::take(&mut replies[0]);
+                (Some(result), {
+                    replies[0] = own;
+                    replies
+                })
+            }
+        };
+        // Rank 0's own rows stay here; the others' go back.
+        let mut own = vec![];
+        let mut send = replies;
+        if me == 0 {
+            own = std::mem::take(&mut send[0]);
+        }
+        let got = Self::all_to_all(&mut *self.transport, &mut self.stats, send);
+        let back = if me == 0 { own } else { got[0].clone() };
+        assert_eq!(back.len(), mine.len() * written_w, "Lees–Edwards reply out of step");
+        let mut at = 0;
+        for &i in &mine {
+            for f in written {
+                // SAFETY: as above.
+                unsafe { f.unpack(i, &back, &mut at) };
+            }
+        }
+        result
     }
 
     /// Before a colour, fetch the current `fields` of the ghost cells its blocks

@@ -143,7 +143,7 @@ mod tests {
     #[test]
     fn order_does_not_matter() {
         let terms: Vec<f64> = (0..10_000)
-            .map(|k| ((k as f64 * 0.7548776662).fract() - 0.5) * 10f64.powi((k % 13) as i32 - 6))
+            .map(|k| ((k as f64 * 0.7548776662).fract() - 0.5) * 10f64.powi(k % 13 - 6))
             .collect();
         let mut fwd = ExactSum::default();
         for &t in &terms {

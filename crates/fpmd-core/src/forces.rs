@@ -9,7 +9,7 @@
 //! threads and any split of the box between processes.
 
 use crate::cells::{CellList, Partner, Pass, SharedMut, CHUNK};
-use crate::domain::{Decomposition, Field};
+use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
@@ -115,12 +115,34 @@ pub(crate) fn compute_forces_exact<D: Dim>(
             unsafe { d.exchange::<D>(input.cells, colour, pass, &fields) };
         }
     };
-    let parts = match (want_virial, input.conservative_only) {
+    let mut parts = match (want_virial, input.conservative_only) {
         (false, false) => visit::<D, false, false>(input, particles, out, &mut exchange),
         (true, false) => visit::<D, true, false>(input, particles, out, &mut exchange),
         (false, true) => visit::<D, false, true>(input, particles, out, &mut exchange),
         (true, true) => visit::<D, true, true>(input, particles, out, &mut exchange),
     };
+    if let Some(d) = decomposition.filter(|_| input.cells.has_shear_rows()) {
+        // The Lees–Edwards pass of a split system runs on rank 0 (`crate::domain`).
+        let read = [
+            Field::Vector(SharedMut::read_only(input.velocities)),
+            Field::Spin(SharedMut::read_only(input.spins)),
+        ];
+        let p = particles;
+        if let Some(v) = d.shear_rows_on_root::<D, ExactVirial>(
+            input.cells,
+            (&p.positions, &p.types, &p.tags),
+            (input.sim_box, input.model.max_cutoff),
+            (&read, &fields),
+            |rows| match (want_virial, input.conservative_only) {
+                (false, false) => shear_pass::<D, false, false>(input, rows),
+                (true, false) => shear_pass::<D, true, false>(input, rows),
+                (false, true) => shear_pass::<D, false, true>(input, rows),
+                (true, true) => shear_pass::<D, true, true>(input, rows),
+            },
+        ) {
+            parts.push(v);
+        }
+    }
     if !want_virial {
         return None;
     }
@@ -176,6 +198,49 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
         },
         hook,
     )
+}
+
+/// The Lees–Edwards rows of a split system on rank 0's copy of the boundary rows:
+/// read `[velocities, spins]`, written `[forces, torques, stresses?]`.
+fn shear_pass<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
+    input: &ForceInput<'_, D>,
+    rows: &mut ShearRows<D>,
+) -> ExactVirial {
+    let ShearRows {
+        particles,
+        cells,
+        read,
+        written,
+    } = rows;
+    let (vel, spin) = read.split_at_mut(1);
+    let (f, rest) = written.split_at_mut(1);
+    let (t, st) = rest.split_at_mut(1);
+    let out = Outputs {
+        forces: SharedMut::new(f[0].vectors()),
+        torques: SharedMut::new(t[0].spins()),
+        stress: st.first_mut().map(|s| SharedMut::new(s.tensors())),
+    };
+    let local = ForceInput {
+        model: input.model,
+        sim_box: input.sim_box,
+        cells,
+        velocities: vel[0].vectors(),
+        spins: spin[0].spins(),
+        noise: input.noise,
+        conservative_only: input.conservative_only,
+    };
+    let mut total = ExactVirial::default();
+    cells.for_each_shear_row::<D>(|block| {
+        let mut vir = Virial::default();
+        for (cell, partners) in block.rows() {
+            // SAFETY: one thread, and the arrays have a slot per particle.
+            unsafe { row::<D, VIRIAL, CONSERVATIVE>(&local, particles, out, cell, partners, &mut vir) };
+        }
+        if VIRIAL {
+            total.add(&vir);
+        }
+    });
+    total
 }
 
 /// Every pair between the particles of one cell and its partner cells in a block:

@@ -29,7 +29,7 @@
 //! exactly the serial one, for any thread count.
 
 use crate::cells::{CellList, Pass, SharedMut};
-use crate::domain::{Decomposition, Field};
+use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::forces::{Tensor, Virial};
 use crate::math::{Dim, VectorOps};
@@ -100,45 +100,65 @@ pub(crate) fn sweep<D: Dim>(
             unsafe { d.exchange::<D>(cells, colour, pass, &fields) };
         }
     };
-    let parts = cells.for_each_block_hooked::<D, ExactVirial, _, _>(
+    let mut parts = cells.for_each_block_hooked::<D, ExactVirial, _, _>(
         ExactVirial::default,
         |total, block| {
-            let (mut vir_d, mut vir_r) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
-            let (vir_d, vir_r) = (&mut vir_d, &mut vir_r);
-            for ((a0, a1), partners) in block.rows() {
-                for i in a0..a1 {
-                    for cp in partners {
-                        let j0 = if cp.same { i + 1 } else { cp.range.0 };
-                        for j in j0..cp.range.1 {
-                            // SAFETY: a block writes only to its own cells' particles.
-                            unsafe {
-                                pair_update::<D>(
-                                    ctx,
-                                    &fixed,
-                                    (i, j),
-                                    (cp.shift, cp.vshift),
-                                    (v, w),
-                                    &rng,
-                                    &s,
-                                    want_virial,
-                                    (vir_d, vir_r),
-                                    stress.as_ref(),
-                                )
-                            };
-                        }
-                    }
-                }
-            }
-            if want_virial {
-                total.add(&Virial {
-                    dissipative: *vir_d,
-                    random: *vir_r,
-                    ..Virial::default()
-                });
-            }
+            // SAFETY: a block writes only to its own cells' particles.
+            unsafe {
+                sweep_block(
+                    ctx,
+                    &fixed,
+                    block,
+                    (v, w),
+                    stress.as_ref(),
+                    (&rng, &s, want_virial),
+                    total,
+                )
+            };
         },
         &mut exchange,
     );
+    if let Some(d) = decomposition.filter(|_| cells.has_shear_rows()) {
+        // The Lees–Edwards pass of a split system runs on rank 0 (`crate::domain`).
+        let weight = stress.as_ref().map_or(1.0, |(_, w)| *w);
+        if let Some(vir) = d.shear_rows_on_root::<D, ExactVirial>(
+            cells,
+            (fixed.positions, fixed.types, fixed.tags),
+            (ctx.sim_box, ctx.model.max_cutoff),
+            (&[], &fields),
+            |rows| {
+                let ShearRows { particles, written, .. } = rows;
+                let local = Fixed {
+                    positions: &particles.positions,
+                    types: &particles.types,
+                    tags: &particles.tags,
+                    image: rows.cells.needs_image(),
+                };
+                let (vs, rest) = written.split_at_mut(1);
+                let (ws, st) = rest.split_at_mut(1);
+                let views = (SharedMut::new(vs[0].vectors()), SharedMut::new(ws[0].spins()));
+                let st = st.first_mut().map(|t| (SharedMut::new(t.tensors()), weight));
+                let mut total = ExactVirial::default();
+                rows.cells.for_each_shear_row::<D>(|block| {
+                    // SAFETY: one thread, and the arrays have a slot per particle.
+                    unsafe {
+                        sweep_block(
+                            ctx,
+                            &local,
+                            block,
+                            views,
+                            st.as_ref(),
+                            (&rng, &s, want_virial),
+                            &mut total,
+                        )
+                    };
+                });
+                total
+            },
+        ) {
+            parts.push(vir);
+        }
+    }
     if !want_virial {
         return None;
     }
@@ -147,6 +167,52 @@ pub(crate) fn sweep<D: Dim>(
         total.merge(p);
     }
     Some(total)
+}
+
+/// The pair updates of one block (or Lees–Edwards row), in order; its virial added
+/// to `total` when wanted.
+///
+/// # Safety
+/// No other thread may touch the block's particles meanwhile.
+#[inline(always)]
+unsafe fn sweep_block<D: Dim>(
+    ctx: &SweepContext<'_, D>,
+    fixed: &Fixed<'_, D>,
+    block: &crate::cells::BlockPairs<D>,
+    (v, w): (SharedMut<D::Vector>, SharedMut<D::Spin>),
+    stress: Option<&(SharedMut<Tensor>, f64)>,
+    (rng, s, want_virial): (&Rng, &Sweep, bool),
+    total: &mut ExactVirial,
+) {
+    let (mut vir_d, mut vir_r) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+    for ((a0, a1), partners) in block.rows() {
+        for i in a0..a1 {
+            for cp in partners {
+                let j0 = if cp.same { i + 1 } else { cp.range.0 };
+                for j in j0..cp.range.1 {
+                    pair_update::<D>(
+                        ctx,
+                        fixed,
+                        (i, j),
+                        (cp.shift, cp.vshift),
+                        (v, w),
+                        rng,
+                        s,
+                        want_virial,
+                        (&mut vir_d, &mut vir_r),
+                        stress,
+                    );
+                }
+            }
+        }
+    }
+    if want_virial {
+        total.add(&Virial {
+            dissipative: vir_d,
+            random: vir_r,
+            ..Virial::default()
+        });
+    }
 }
 
 /// What the sweep reads and never changes.

@@ -212,13 +212,81 @@ fn too_many_ranks_for_the_box_is_a_clear_error() {
         .map(|t| {
             let c = case.clone();
             std::thread::spawn(move || {
+                let mine = if fpmd_core::domain::Transport::rank(&t) == 0 {
+                    c.particles
+                } else {
+                    Particles::new(0)
+                };
                 let dec = Decomposition::new(Box::new(t), None);
-                Simulation::new_decomposed(c.model, c.sim_box, Particles::new(0), c.settings, dec).err()
+                Simulation::new_decomposed(c.model, c.sim_box, mine, c.settings, dec).err()
             })
         })
         .collect();
     for h in handles {
         let e = h.join().unwrap().expect("an error on every rank");
-        assert!(e.contains("3 ranks do not fit"), "{e}");
+        assert!(e.contains("3 ranks do not fit this box: it has [4, 4, 4] cells"), "{e}");
+    }
+}
+
+/// Lees–Edwards shear: the sheared boundary rows run on rank 0, in one process's order.
+#[test]
+fn lees_edwards_shear_is_the_same_on_any_rank_count() {
+    let sheared = |mut c: Case<D3>| {
+        c.sim_box = c.sim_box.clone().sheared(0.5);
+        c.particles = random_particles(&c.model, &c.sim_box, &[c.particles.len()], 13);
+        c
+    };
+    let case = sheared(fluid::<D3>(Vect([8.0, 8.0, 6.0]), [true; 3], VV, 20, true));
+    let one = run_one(&case);
+    for (ranks, dims) in [
+        (2, Some([2, 1, 1])),
+        (2, Some([1, 2, 1])),
+        (3, Some([1, 1, 3])),
+        (4, None),
+    ] {
+        let split = run_split(&case, ranks, dims);
+        assert_same(&one, &split, &format!("sheared DPD-VV on {ranks} ranks {dims:?}"));
+    }
+    let integrator = Integrator::PairSplit {
+        order: SplitOrder::Symmetric,
+        substeps: 1,
+    };
+    let case = sheared(fluid::<D3>(Vect([8.0, 8.0, 6.0]), [true; 3], integrator, 12, true));
+    let one = run_one(&case);
+    for (ranks, dims) in [(2, Some([1, 2, 1])), (4, Some([2, 2, 1]))] {
+        let split = run_split(&case, ranks, dims);
+        assert_same(&one, &split, &format!("sheared pair-split on {ranks} ranks {dims:?}"));
+    }
+    let mut case2 = fluid::<D2>(Vect([12.0, 10.0]), [true; 3], VV, 25, false);
+    case2.sim_box = case2.sim_box.clone().sheared(-0.7);
+    case2.particles = random_particles(&case2.model, &case2.sim_box, &[case2.particles.len()], 17);
+    let one = run_one(&case2);
+    for ranks in [2, 4] {
+        let split = run_split(&case2, ranks, None);
+        assert_same(&one, &split, &format!("sheared 2D on {ranks} ranks"));
+    }
+}
+
+#[test]
+fn a_rank_grid_the_box_cannot_take_is_a_clear_error() {
+    let case = fluid::<D3>(Vect([8.0, 8.0, 8.0]), [true; 3], VV, 1, false);
+    let handles: Vec<_> = LocalTransport::group(5)
+        .into_iter()
+        .map(|t| {
+            let c = case.clone();
+            std::thread::spawn(move || {
+                let mine = if fpmd_core::domain::Transport::rank(&t) == 0 {
+                    c.particles
+                } else {
+                    Particles::new(0)
+                };
+                let dec = Decomposition::new(Box::new(t), Some([1, 5, 1]));
+                Simulation::new_decomposed(c.model, c.sim_box, mine, c.settings, dec).err()
+            })
+        })
+        .collect();
+    for h in handles {
+        let e = h.join().unwrap().expect("an error on every rank");
+        assert!(e.contains("puts 5 ranks along y, but the box has 8 cells"), "{e}");
     }
 }
