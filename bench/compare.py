@@ -16,7 +16,11 @@ What it does:
    ``bench/.venv/bin/mpirun``.
 2. Builds fpmd (``cargo build --release -p fpmd``) and copies the binary to
    ``bench/.bin/fpmd``, so that a concurrent rebuild of ``target/`` cannot change the
-   program under test (``--fpmd PATH`` benchmarks another binary instead).
+   program under test (``--fpmd PATH`` benchmarks another binary instead); then, if
+   Debian's MPICH is installed (``mpicc.mpich``, ``mpirun.mpich``), the same with the
+   ``mpi`` feature (``MPICC=mpicc.mpich cargo build --release -p fpmd --features
+   mpi``) to ``bench/.bin/fpmd-mpi`` (``--fpmd-mpi PATH`` for another one). Both honour
+   ``CARGO_TARGET_DIR``.
 3. Runs the same systems in both codes: Groot-Warren DPD (rho = 3, a = 25, gamma = 4.5,
    kT = 1, rc = 1, dt = 0.04, mass 1, uniformly random start, cubic periodic box of
    edge (N/3)^(1/3); LAMMPS with a neighbour skin of 0.3 rebuilt when any particle has
@@ -25,7 +29,9 @@ What it does:
    spins) at N = 24 000; and fpmd's fluid particle model with spin (inertia 0.1,
    gamma_par = gamma_perp = 4.5) at N = 24 000, against fpmd's own DPD. Each code runs
    on 1 thread and on 2: LAMMPS serially, with OpenMP (``-sf omp -pk omp 2``) and with
-   MPI (``mpirun -np 2``); fpmd with ``--threads 1`` and ``--threads 2``.
+   MPI (``mpirun -np 2``); fpmd with ``--threads 1`` and ``--threads 2``, and (DPD only)
+   on 2 MPI ranks of 1 thread each (``mpirun.mpich -np 2 fpmd-mpi ... --threads 1``:
+   Debian's launcher, as the binary links Debian's libmpich, not the wheel's).
 4. Times only the steps after a warm-up (the random start relaxes over the first
    ~200 steps; at N = 192 000 the warm-up is cut to 50 steps to keep the benchmark
    short, so its temperature is still about 1% high there): LAMMPS runs ``run W``
@@ -36,13 +42,20 @@ What it does:
    which times the step loop only (as LAMMPS' loop time does; start-up, reading the
    checkpoint and the first neighbour build are outside both). fpmd gives the same
    trajectory whatever the thread count, so the 1- and 2-thread runs time identical
-   work.
+   work; the MPI runs resume the same checkpoint under ``mpirun.mpich -np 2`` (their
+   ``thermo.csv`` is checked to be the 1-thread run's, byte for byte).
 5. Measures the peak memory of every run: ``ru_maxrss`` from ``wait4`` of the process
-   (for ``mpirun``, the peak of the sum of the ranks' resident sets, sampled every
-   50 ms from /proc), divided by N; and the marginal memory per particle between
-   N = 24 000 and N = 192 000, which leaves out the fixed cost of code and libraries.
+   (for ``mpirun``, LAMMPS' or fpmd's, the peak of the sum of the ranks' resident sets,
+   sampled every 50 ms from /proc), divided by N; and the marginal memory per particle
+   between N = 24 000 and N = 192 000, which leaves out the fixed cost of code and
+   libraries.
 6. Reads the mean temperature and pressure over the timed steps (thermo rows every 50
-   steps after the warm-up) from the LAMMPS log and fpmd's ``thermo.csv``.
+   steps after the warm-up) from the LAMMPS log and fpmd's ``thermo.csv``; and, for
+   fpmd's MPI runs, rank 0's communication figures from ``summary.json``
+   (``performance.communication``): the counts (exchanges, messages, bytes) less those
+   of a resume of the same checkpoint for no steps (start-up only: the distribution of
+   the checkpoint, the first ghost exchange), which leaves exactly the timed steps';
+   the seconds as they are, start-up included, over the wall time of the step loop.
 7. Prints the tables and writes them to ``bench/results/latest.md`` (raw figures in
    ``bench/results/latest.json``, run folders in ``bench/results/work/``; a ``--quick``
    run writes ``latest-quick.md`` and ``.json`` instead).
@@ -60,7 +73,7 @@ autogroup and the process get the niceness, so that background jobs disturb it l
 Options: ``--steps T --warmup W`` (24 000-particle systems, default 200 and 200),
 ``--big-steps --big-warmup`` (192 000, default 50 and 50), ``--quick`` (N = 3000 and
 24 000, few steps: a test of the script, not a benchmark), ``--skip-lammps``,
-``--fpmd PATH``, ``--nice N``, ``--retries N``.
+``--skip-mpi``, ``--fpmd PATH``, ``--fpmd-mpi PATH``, ``--nice N``, ``--retries N``.
 """
 
 from __future__ import annotations
@@ -104,6 +117,8 @@ TARGETS = {
     "dpd1": 4.0,  # fpmd DPD 1 thread / LAMMPS pair_style dpd serial
     "dpd2_lammps": 4.0,  # fpmd DPD 2 threads / LAMMPS' better 2-process figure
     "dpd2_scaling": 1.8,  # fpmd 2 threads / fpmd 1 thread
+    "mpi2_scaling": 1.8,  # fpmd 2 MPI ranks / fpmd 1 thread
+    "mpi2_lammps": 4.0,  # fpmd 2 MPI ranks / LAMMPS mpirun -np 2
     "ext1": 4.0,  # fpmd transverse DPD / LAMMPS dpd/ext
     "fpm_cost": 1.6,  # fpmd FPM with spin / fpmd DPD, cost per step (at most)
     "bytes_per_particle": 200.0,  # at most
@@ -160,15 +175,35 @@ def lammps_env(lmp: dict, omp_threads: int) -> dict:
     return env
 
 
-def build_fpmd() -> Path:
-    log("building fpmd: cargo build --release -p fpmd")
-    subprocess.run(["cargo", "build", "--release", "-p", "fpmd"], cwd=ROOT, check=True)
+def cargo_target_dir() -> Path:
+    """Where cargo puts its build: ``CARGO_TARGET_DIR`` (relative to the checkout) or ``target/``."""
+    return ROOT / os.environ.get("CARGO_TARGET_DIR", "target")
+
+
+def build_fpmd(features: list[str] | None = None, name: str = "fpmd", env: dict | None = None) -> Path:
+    cmd = ["cargo", "build", "--release", "-p", "fpmd"] + (["--features", ",".join(features)] if features else [])
+    shown = " ".join(f"{k}={v}" for k, v in (env or {}).items())
+    log(f"building fpmd: {shown + ' ' if shown else ''}{' '.join(cmd)}")
+    subprocess.run(cmd, cwd=ROOT, check=True, env=dict(os.environ, **(env or {})))
     BIN.mkdir(parents=True, exist_ok=True)
-    dest = BIN / "fpmd"
-    tmp = BIN / "fpmd.tmp"
-    shutil.copy2(ROOT / "target" / "release" / "fpmd", tmp)
+    dest = BIN / name
+    tmp = BIN / f"{name}.tmp"
+    shutil.copy2(cargo_target_dir() / "release" / "fpmd", tmp)
     os.replace(tmp, dest)
     return dest
+
+
+def find_mpich(build: bool) -> tuple[dict | None, str]:
+    """Debian's MPICH, which fpmd's ``mpi`` feature builds against: its launcher (and,
+    to `build`, its compiler wrapper), or None and what is missing."""
+    mpirun, mpicc = shutil.which("mpirun.mpich"), shutil.which("mpicc.mpich")
+    need = [("mpirun.mpich", mpirun)] + ([("mpicc.mpich", mpicc)] if build else [])
+    missing = [name for name, path in need if not path]
+    if missing:
+        return None, " and ".join(missing) + " not found (Debian: apt-get install mpich libmpich-dev libclang-dev)"
+    out = subprocess.run([mpirun, "--version"], capture_output=True, text=True).stdout
+    m = re.search(r"Version:\s+(\S+)", out)
+    return {"mpirun": mpirun, "mpicc": mpicc, "version": f"MPICH {m.group(1) if m else 'unknown'}"}, ""
 
 
 def git_describe() -> str:
@@ -531,8 +566,19 @@ WARMUPS: list[dict] = []
 
 
 def run_fpmd(
-    fpmd: Path, model: str, n: int, warmup: int, steps: int, threads: list[int], nice: int, dt: float = DT
+    fpmd: Path,
+    model: str,
+    n: int,
+    warmup: int,
+    steps: int,
+    threads: list[int],
+    nice: int,
+    dt: float = DT,
+    mpi: dict | None = None,
 ) -> list[dict]:
+    """A fresh warm-up run, then its checkpoint resumed on each thread count and, with
+    `mpi` (``find_mpich``'s dict with the ``fpmd`` binary of the mpi feature and the
+    number of ``ranks``), on that many MPI ranks of 1 thread each."""
     tag = f"fpmd_{model}_{n}" + ("" if dt == DT else f"_dt{dt}")
     warm = WORK / f"{tag}_warmup"
     if warm.exists():
@@ -548,20 +594,85 @@ def run_fpmd(
     results = []
     for k in threads:
         results.append(best_of(lambda t: _fpmd_timed(fpmd, tag, out, model, n, warmup, steps, k, nice, dt, t)))
+    if mpi:
+        start = _fpmd_mpi_startup(mpi, tag, out, n, warmup, nice)
+        r = best_of(lambda t: _fpmd_timed(mpi["fpmd"], tag, out, model, n, warmup, steps, 1, nice, dt, t, mpi, start))
+        # A split run is bitwise one process's: the same thermo rows, to the last digit.
+        one = next((x for x in results if x["threads"] == 1), None)
+        if one:
+            mine, theirs = (Path(x["dir"]) / "run" / "thermo.csv" for x in (r, one))
+            r["thermo_as_1_thread"] = mine.read_bytes() == theirs.read_bytes()
+        results.append(r)
     return results
 
 
-def _fpmd_timed(
-    fpmd: Path, tag: str, out: Path, model: str, n: int, warmup: int, steps: int, k: int, nice: int, dt: float, t: int
-) -> dict:
-    d = WORK / (f"{tag}_t{k}" + (f"_try{t}" if t > 1 else ""))
+def _mpi_cmd(mpi: dict, fpmd: Path, args: list[str]) -> tuple[list[str], str]:
+    """The command line of fpmd under Debian's mpirun, and the ranks' process name
+    (for the sum of their resident sets)."""
+    return [mpi["mpirun"], "-np", str(mpi["ranks"]), str(fpmd)] + args, fpmd.name[:15]
+
+
+def _fpmd_mpi_startup(mpi: dict, tag: str, out: Path, n: int, warmup: int, nice: int) -> dict:
+    """The warm-up checkpoint resumed under mpirun for no steps: what the start-up
+    (the distribution of the checkpoint, the first ghost exchange and sort) adds to the
+    communication figures and cell sorts of a resumed split run."""
+    d = WORK / f"{tag}_mpi{mpi['ranks']}_startup"
     if d.exists():
         shutil.rmtree(d)
     d.mkdir(parents=True)
     shutil.copytree(out, d / "run")
-    cmd = [str(fpmd), "run", "--resume", "run/checkpoint", "--steps", str(warmup + steps), "--threads", str(k)]
+    args = ["run", "--resume", "run/checkpoint", "--steps", str(warmup), "--threads", "1"]
+    cmd, tree = _mpi_cmd(mpi, mpi["fpmd"], args)
+    proc = run_process(cmd, None, d, nice, tree_comm=tree)
+    if proc["rc"] != 0:
+        raise FpmdFailed(f"fpmd failed ({proc['rc']}) in {d}: {(d / 'stdout.txt').read_text()[-800:]}")
+    summary = json.loads((d / "run" / "summary.json").read_text())
+    perf = summary["performance"]
+    if summary.get("ranks") != mpi["ranks"] or "communication" not in perf:
+        raise RuntimeError(f"{mpi['fpmd']} did not run split on {mpi['ranks']} ranks (built without the mpi feature?)")
+    return {
+        "n": n,
+        "communication": perf["communication"],
+        "cell_sorts": perf.get("cell_sorts", 0),
+        "sections_s": {
+            "Neigh": perf.get("neighbor_s", 0.0),
+            "Forces": perf.get("forces_s", 0.0),
+            "Integrate": perf.get("integration_s", 0.0),
+        },
+        "wall_time_s": perf["wall_time_s"],
+        "peak_rss_bytes": proc["peak_rss_bytes"],
+        "process_wall_s": proc["process_wall_s"],
+        "dir": str(d),
+    }
+
+
+def _fpmd_timed(
+    fpmd: Path,
+    tag: str,
+    out: Path,
+    model: str,
+    n: int,
+    warmup: int,
+    steps: int,
+    k: int,
+    nice: int,
+    dt: float,
+    t: int,
+    mpi: dict | None = None,
+    start: dict | None = None,
+) -> dict:
+    """The checkpoint `out` resumed for `steps` steps on `k` threads (on each of
+    ``mpi["ranks"]`` MPI ranks with `mpi`; `start` is then ``_fpmd_mpi_startup``'s)."""
+    ranks = mpi["ranks"] if mpi else 1
+    d = WORK / (f"{tag}_" + (f"mpi{ranks}" if mpi else f"t{k}") + (f"_try{t}" if t > 1 else ""))
+    if d.exists():
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
+    shutil.copytree(out, d / "run")
+    args = ["run", "--resume", "run/checkpoint", "--steps", str(warmup + steps), "--threads", str(k)]
+    cmd, tree = _mpi_cmd(mpi, fpmd, args) if mpi else ([str(fpmd)] + args, None)
     load = loadavg()
-    proc = run_process(cmd, None, d, nice)
+    proc = run_process(cmd, None, d, nice, tree_comm=tree)
     if proc["rc"] != 0:
         msg = (d / "stdout.txt").read_text()[-800:]
         raise FpmdFailed(f"fpmd failed ({proc['rc']}) in {d}: {msg}")
@@ -569,13 +680,17 @@ def _fpmd_timed(
     perf = summary["performance"]
     if perf["steps_this_invocation"] != steps:
         raise RuntimeError(f"{d}: timed {perf['steps_this_invocation']} steps, not {steps}")
+    if summary.get("ranks", 1) != ranks:
+        raise RuntimeError(f"{d}: ran on {summary.get('ranks', 1)} ranks, not {ranks} (built without the mpi feature?)")
     with open(d / "run" / "thermo.csv") as f:
         rows = [r for r in csv.DictReader(f) if int(r["step"]) > warmup]
     wall = perf["wall_time_s"]
     res = {
         "code": "fpmd",
-        "variant": f"{k} thread" + ("s" if k > 1 else ""),
-        "threads": k,
+        "variant": f"MPI ×{ranks}" if mpi else f"{k} thread" + ("s" if k > 1 else ""),
+        # Threads of all ranks together (for the share of their time spent waiting).
+        "threads": k * ranks,
+        "ranks": ranks,
         "model": model,
         "n": n,
         "dt": dt,
@@ -599,8 +714,20 @@ def _fpmd_timed(
     }
     res.update(proc)
     # CPU use over the step loop: the process's CPU time less what start-up cost
-    # is not known, so this is CPU seconds over the process's wall time.
+    # is not known, so this is CPU seconds over the process's wall time (under mpirun,
+    # that of mpirun and all it started).
     res["cpu_use"] = proc["cpu_s"] / proc["process_wall_s"]
+    if mpi:
+        # Rank 0's figures count from its start. Less those of the start-up alone, the
+        # counts are exactly the timed steps' (they are deterministic); the seconds are
+        # not (the start-up's waits differ from run to run by as much as the timed
+        # steps' communication takes in a short run), so they stay as they are.
+        comm, comm0 = perf["communication"], start["communication"]
+        res["communication"] = comm
+        res["communication_startup"] = comm0
+        res["communication_steps"] = {x: comm[x] - comm0[x] for x in ("exchanges", "messages", "bytes_sent")}
+        res["neighbor_builds_startup"] = start["cell_sorts"]
+        res["startup_dir"] = start["dir"]
     return res
 
 
@@ -650,7 +777,10 @@ def verdict(value: float, target: float, at_most: bool = False) -> str:
 
 def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
     out = []
-    out.append(f"Measured {meta['date']} on {meta['machine']}; fpmd {meta['fpmd']}; LAMMPS {meta['lammps']}.")
+    out.append(
+        f"Measured {meta['date']} on {meta['machine']}; fpmd {meta['fpmd']}; LAMMPS {meta['lammps']}; "
+        f"fpmd's MPI runs: {meta['mpi']}."
+    )
     out.append(
         f"Timed steps: {meta['steps']} after {meta['warmup']} warm-up steps (N = {meta['n_small']}), "
         f"{meta['big_steps']} after {meta['big_warmup']} (N = {meta['n_big']}); dt = {DT}, thermo every "
@@ -668,7 +798,9 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
         system = names[r["model"]] + ("" if r.get("dt", DT) == DT else f" (dt {r['dt']})")
         builds = r.get("neighbor_builds")
         if builds is not None and r["code"] == "fpmd":
-            builds = builds - 1  # the build at start-up from the checkpoint
+            # The build at start-up from the checkpoint (under MPI, as many as a resume
+            # for no steps makes).
+            builds = builds - r.get("neighbor_builds_startup", 1)
         bps = f"{builds / r['steps']:.2f}" if builds is not None else "–"
         temp = pm(r["temperature"], r["temperature_err"], 4)
         if r["model"] == "fpm":
@@ -683,12 +815,13 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
     out.append("")
 
     def find(code, model, n, threads=None, variant=None, dt=DT):
+        # `threads`: those of one process (not the MPI runs).
         for r in runs:
             if (
                 r["code"] == code
                 and r["model"] == model
                 and r["n"] == n
-                and (threads is None or r["threads"] == threads)
+                and (threads is None or (r["threads"] == threads and r.get("ranks", 1) == 1))
                 and (variant is None or r["variant"] == variant)
                 and r.get("dt", DT) == dt
             ):
@@ -724,6 +857,24 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
         out.append(
             f"| DPD: fpmd 2 threads / fpmd 1 thread | {n} | {x:.2f} | ≥ {TARGETS['dpd2_scaling']} "
             f"| {verdict(x, TARGETS['dpd2_scaling'])} |"
+        )
+    for n in ns:
+        m = find("fpmd", "dpd", n, variant="MPI ×2")
+        if not m:
+            continue
+        x = rate(m) / rate(find("fpmd", "dpd", n, 1))
+        out.append(
+            f"| DPD: fpmd 2 MPI ranks / fpmd 1 thread | {n} | {x:.2f} | ≥ {TARGETS['mpi2_scaling']} "
+            f"| {verdict(x, TARGETS['mpi2_scaling'])} |"
+        )
+    for n in ns:
+        m = find("fpmd", "dpd", n, variant="MPI ×2")
+        if not m:
+            continue
+        x = rate(m) / rate(find("LAMMPS", "dpd", n, variant="MPI ×2"))
+        out.append(
+            f"| DPD, 2 MPI ranks: fpmd / LAMMPS `mpirun -np 2` | {n} | {x:.2f} | ≥ {TARGETS['mpi2_lammps']} "
+            f"| {verdict(x, TARGETS['mpi2_lammps'])} |"
         )
     n = meta["n_small"]
     x = rate(find("fpmd", "ext", n, 1)) / rate(find("LAMMPS", "ext", n, variant="1 process"))
@@ -762,7 +913,10 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
             f"| {b['peak_rss_bytes'] / meta['n_big']:.0f} | {marg:.0f} "
             f"| {verdict(marg, TARGETS['bytes_per_particle'], at_most=True)} |"
         )
-    for code, variants in (("fpmd", ("1 thread", "2 threads")), ("LAMMPS", ("1 process", "OpenMP ×2", "MPI ×2"))):
+    for code, variants in (
+        ("fpmd", ("1 thread", "2 threads", "MPI ×2")),
+        ("LAMMPS", ("1 process", "OpenMP ×2", "MPI ×2")),
+    ):
         for v in variants:
             s = find(code, "dpd", meta["n_small"], variant=v)
             b = find(code, "dpd", meta["n_big"], variant=v)
@@ -777,8 +931,36 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
             )
     out.append("")
 
+    split = [r for r in runs if r.get("communication_steps")]
+    if split:
+        out.append(
+            "Communication of fpmd's MPI runs, rank 0's `performance.communication` in summary.json. Per step: "
+            "less the counts of the same checkpoint resumed for no steps (the start-up: distributing the "
+            "checkpoint, the first exchanges), which are deterministic. Seconds: rank 0's time in the exchanges, "
+            "waiting for the other rank included, since its start (so the share of the step loop's wall time is "
+            "an upper bound); the start-up alone took the seconds of the last column in its own run."
+        )
+        out.append("")
+        out.append(
+            "| system | N | run on | exchanges/step | messages/step | kB sent/step | communication s | share "
+            "| start-up: MB sent, s | thermo = 1 thread's |"
+        )
+        out.append("|---|---|---|---:|---:|---:|---:|---:|---:|---|")
+        for r in split:
+            c, c0, k = r["communication_steps"], r["communication_startup"], r["steps"]
+            secs = r["communication"]["seconds"]
+            same = {True: "yes", False: "**no**", None: "–"}[r.get("thermo_as_1_thread")]
+            out.append(
+                f"| {names[r['model']]} | {r['n']} | {r['variant']} | {c['exchanges'] / k:.1f} "
+                f"| {c['messages'] / k:.1f} | {c['bytes_sent'] / k / 1e3:.1f} | {secs:.3f} "
+                f"| {100 * secs / r['loop_time_s']:.1f}% | {c0['bytes_sent'] / 1e6:.2f}, {c0['seconds']:.3f} "
+                f"| {same} |"
+            )
+        out.append("")
+
     out.append(
-        "Where the time of the timed steps goes (seconds; LAMMPS from its timing breakdown, fpmd from summary.json):"
+        "Where the time of the timed steps goes (seconds; LAMMPS from its timing breakdown, fpmd from summary.json; "
+        "for fpmd's MPI runs rank 0's, whose neighbour figure includes the start-up's first sort and exchanges):"
     )
     out.append("")
     out.append("| system | N | code | run on | loop s | neighbour | pair forces | integration / other |")
@@ -821,6 +1003,13 @@ def main() -> None:
         help="run again a run whose threads waited for a CPU > 10%% of the time, keep the faster (default 1)",
     )
     ap.add_argument("--fpmd", type=Path, help="benchmark this fpmd binary (default: build and copy to bench/.bin)")
+    ap.add_argument(
+        "--fpmd-mpi",
+        type=Path,
+        help="run the MPI rows with this fpmd binary, built with the mpi feature against Debian's MPICH "
+        "(default: build it and copy it to bench/.bin/fpmd-mpi)",
+    )
+    ap.add_argument("--skip-mpi", action="store_true", help="leave out fpmd's MPI runs")
     default_nice = -20 if hasattr(os, "geteuid") and os.geteuid() == 0 else 0
     ap.add_argument("--nice", type=int, default=default_nice, help="niceness of the runs (default -20 as root, else 0)")
     args = ap.parse_args()
@@ -843,10 +1032,26 @@ def main() -> None:
         log(f"warning: load average {load_start:.1f} on {os.cpu_count()} cores; timings will be disturbed")
     lmp = None if args.skip_lammps else ensure_lammps()
     fpmd = args.fpmd.resolve() if args.fpmd else build_fpmd()
+    notes: list[str] = []
+    mpi = None
+    if not args.skip_mpi:
+        mpich, missing = find_mpich(build=args.fpmd_mpi is None)
+        if mpich is None:
+            notes.append(f"fpmd's MPI rows are left out: {missing}.")
+            log(f"note: {notes[-1]}")
+        else:
+            binary = (
+                args.fpmd_mpi.resolve()
+                if args.fpmd_mpi
+                else build_fpmd(["mpi"], "fpmd-mpi", {"MPICC": os.environ.get("MPICC", "mpicc.mpich")})
+            )
+            # A binary without the mpi feature would run as two whole runs in one folder.
+            if b"MPI_Init" not in binary.read_bytes():
+                sys.exit(f"error: {binary} does not call MPI: not built with the mpi feature (--features mpi)")
+            mpi = dict(mpich, fpmd=binary, ranks=2)
     WORK.mkdir(parents=True, exist_ok=True)
 
     runs: list[dict] = []
-    notes: list[str] = []
     plan = [("dpd", n_small, args.warmup, args.steps), ("dpd", n_big, args.big_warmup, args.big_steps)]
     plan.append(("ext", n_small, args.warmup, args.steps))
     for model, n, w, s in plan:
@@ -858,10 +1063,13 @@ def main() -> None:
                     f"  {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} P={r['pressure']:.3f}"
                 )
                 runs.append(r)
-        log(f"fpmd {model} N={n}: {w} + {s} steps")
-        for r in run_fpmd(fpmd, model, n, w, s, [1, 2], args.nice):
+        split = mpi if model == "dpd" else None
+        log(f"fpmd {model} N={n}: {w} + {s} steps" + (f", also on {mpi['ranks']} MPI ranks" if split else ""))
+        for r in run_fpmd(fpmd, model, n, w, s, [1, 2], args.nice, mpi=split):
+            comm = r.get("communication")
             log(
                 f"  {r['variant']}: {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} P={r['pressure']:.3f}"
+                + (f", communication {100 * comm['seconds'] / r['loop_time_s']:.0f}% of the loop" if comm else "")
             )
             runs.append(r)
 
@@ -891,6 +1099,11 @@ def main() -> None:
         f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB",
         "fpmd": git_describe(),
         "lammps": lmp["version"] if lmp else "not run",
+        "mpi": (
+            f"{mpi['version']} (`{mpi['mpirun']} -np {mpi['ranks']}`, 1 thread per rank), {mpi['fpmd']}"
+            if mpi
+            else "not run"
+        ),
         "steps": args.steps,
         "warmup": args.warmup,
         "big_steps": args.big_steps,
@@ -909,6 +1122,13 @@ def main() -> None:
             "run again because other work took CPU time (the faster try counts): "
             + ", ".join(f"{r['code']} {r['model']} N={r['n']} {r['variant']}" for r in again)
             + "."
+        )
+    differ = [r for r in runs if r.get("thermo_as_1_thread") is False]
+    if differ:
+        notes.append(
+            "the thermo rows of "
+            + ", ".join(f"fpmd {r['model']} N={r['n']} {r['variant']}" for r in differ)
+            + " differ from those of the 1-thread run: a split run should be bitwise one process's."
         )
     busy = [r for r in runs if disturbed(r)]
     if busy:
