@@ -258,11 +258,26 @@ def _rss_kb(pid: int, comm: str) -> int:
     return 0
 
 
+def _hwm_kb(pid: int) -> int:
+    """The peak resident set of the program `pid` runs now (VmHWM: since its exec)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
 def run_process(cmd: list[str], env: dict | None, cwd: Path, nice: int, tree_comm: str | None = None) -> dict:
     """Run `cmd`; return wall, CPU seconds, peak RSS (bytes) and the exit code.
 
-    With `tree_comm`, the peak is that of the sum of the resident sets of the
-    descendants named `tree_comm` (the ranks under mpirun), sampled every 50 ms.
+    The peak is the program's VmHWM, sampled every 50 ms (the last sample before it
+    exits counts). Not the child's `ru_maxrss`: that includes the resident set of the
+    forked copy of this Python process before the exec (11–15 MB), a floor under every
+    small run. With `tree_comm`, the peak is that of the sum of the resident sets of
+    the descendants named `tree_comm` (the ranks under mpirun), sampled every 50 ms.
     """
 
     def lower_priority() -> None:
@@ -286,6 +301,7 @@ def run_process(cmd: list[str], env: dict | None, cwd: Path, nice: int, tree_com
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=stdout, stderr=subprocess.STDOUT, preexec_fn=lower_priority)
     peak_tree = [0]
+    peak_hwm = [0]
     done = threading.Event()
 
     reniced: set[int] = set()
@@ -321,6 +337,8 @@ def run_process(cmd: list[str], env: dict | None, cwd: Path, nice: int, tree_com
                         pass
             total = sum(_rss_kb(p, tree_comm) for p in kids)
             peak_tree[0] = max(peak_tree[0], total)
+            if not tree_comm:
+                peak_hwm[0] = max(peak_hwm[0], _hwm_kb(proc.pid))
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
@@ -330,7 +348,11 @@ def run_process(cmd: list[str], env: dict | None, cwd: Path, nice: int, tree_com
     sampler.join()
     proc.returncode = os.waitstatus_to_exitcode(status)
     stdout.close()
-    peak = peak_tree[0] * 1024 if tree_comm else ru.ru_maxrss * 1024
+    if tree_comm:
+        peak = peak_tree[0] * 1024
+    else:
+        # Runs shorter than a sample fall back on ru_maxrss (an overestimate).
+        peak = (peak_hwm[0] or ru.ru_maxrss) * 1024
     return {
         "rc": proc.returncode,
         "process_wall_s": wall,

@@ -123,7 +123,7 @@ def main() -> None:
     args = ap.parse_args()
     if shutil.which("mpirun.mpich") is None:
         sys.exit("error: mpirun.mpich not found (Debian: apt-get install mpich libmpich-dev libclang-dev)")
-    fpmd = args.fpmd or build()
+    fpmd = args.fpmd.resolve() if args.fpmd else build()
     rows = []
     for n in [int(x) for x in args.sizes.split(",")]:
         best = {}
