@@ -160,25 +160,37 @@ pub fn run(args: RunArgs, ranks: &mut Ranks) -> Result<(), CliError> {
             .map_err(|e| CliError::run(format!("cannot start {t} threads: {e}")))?;
     }
     let threads = rayon::current_num_threads();
-    let rank_grid = args.rank_grid.as_deref().map(parse_rank_grid).transpose()?;
-    if let Some(g) = rank_grid {
-        if g.iter().product::<usize>() != ranks.size {
-            return Err(CliError::input(format!(
-                "--rank-grid {}x{}x{} has {} ranks, but the run has {} (the number of MPI processes)",
-                g[0],
-                g[1],
-                g[2],
-                g.iter().product::<usize>(),
-                ranks.size
-            )));
-        }
-    }
     let root = ranks.rank == 0;
     let job = match &args.resume {
         Some(path) => prepare_resume(path, &args, threads),
         None => prepare_fresh(&args, threads, root),
     };
     let mut job = ranks.agree(job)?;
+    // --rank-grid, else run.rank_grid, else chosen when the box is known.
+    let (rank_grid, origin) = match args.rank_grid.as_deref() {
+        Some(g) => (Some(parse_rank_grid(g)?), "--rank-grid"),
+        None => (
+            job.config.run.rank_grid.as_ref().map(|g| {
+                let mut p = [1; 3];
+                p[..g.len()].copy_from_slice(g);
+                p
+            }),
+            "run.rank_grid",
+        ),
+    };
+    if let Some(g) = rank_grid {
+        if g.iter().product::<usize>() != ranks.size {
+            return Err(CliError::input(format!(
+                "{origin} {}x{}x{} has {} ranks, but the run has {} (the number of MPI processes)",
+                g[0],
+                g[1],
+                g[2],
+                g.iter().product::<usize>(),
+                ranks.size
+            ))
+            .in_lockstep());
+        }
+    }
     job.rank_grid = rank_grid;
     match job.resolved.model_spec.dimension {
         2 => execute::<D2>(job, ranks),

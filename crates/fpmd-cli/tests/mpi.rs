@@ -263,4 +263,14 @@ fn bad_rank_grids_are_refused_clearly() {
     assert!(err.contains("puts 2 ranks along z"), "{err}");
     assert_eq!(err.matches("error:").count(), 1, "one message, from rank 0: {err}");
     assert_eq!(o.status.code(), Some(2), "bad input: {err}");
+    // The grid in the configuration: used, and checked the same way.
+    let cfg3 = d.join("grid.toml");
+    std::fs::write(&cfg3, FLUID.replace("[run]\n", "[run]\nrank_grid = [1, 1, 4]\n")).unwrap();
+    let o = fpmd(2, &["run", cfg3.to_str().unwrap(), "--output", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("run.rank_grid 1x1x4 has 4 ranks, but the run has 2"),
+        "{err}"
+    );
+    assert_eq!(o.status.code(), Some(2), "bad input: {err}");
 }

@@ -538,6 +538,10 @@ pub struct RunConfig {
     /// Checkpoint interval (default: 10 × thermo_every; the end of the run always).
     #[serde(default)]
     pub checkpoint_every: Option<u64>,
+    /// Under MPI, the grid of ranks along each axis (default: chosen for the least
+    /// communication; `--rank-grid` overrides it). Results do not depend on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rank_grid: Option<Vec<usize>>,
 }
 
 fn default_thermo() -> u64 {
@@ -817,6 +821,13 @@ impl Config {
         }
         if r.checkpoint_every == Some(0) {
             return err("run.checkpoint_every = 0: must be at least 1");
+        }
+        if let Some(g) = &r.rank_grid {
+            if g.len() != d || g.contains(&0) {
+                return err(format!(
+                    "run.rank_grid = {g:?}: give the number of MPI ranks along each of the {d} axes, each at least 1"
+                ));
+            }
         }
         if r.equilibration > r.steps {
             return err(format!(
