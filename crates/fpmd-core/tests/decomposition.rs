@@ -204,10 +204,9 @@ fn two_dimensions_and_open_axes_are_the_same_on_any_rank_count() {
     assert_same(&one, &split, "3D open x, z, pair-split, on 2 ranks");
 }
 
-#[test]
-fn too_many_ranks_for_the_box_is_a_clear_error() {
-    let case = fluid::<D3>(Vect([4.0, 4.0, 4.0]), [true; 3], VV, 1, false);
-    let handles: Vec<_> = LocalTransport::group(3)
+/// The error every rank of a split start gives (rank 0 holding the particles).
+fn start_errors<D: Dim>(case: &Case<D>, ranks: usize, dims: Option<[usize; 3]>) -> Vec<String> {
+    let handles: Vec<_> = LocalTransport::group(ranks)
         .into_iter()
         .map(|t| {
             let c = case.clone();
@@ -217,14 +216,30 @@ fn too_many_ranks_for_the_box_is_a_clear_error() {
                 } else {
                     Particles::new(0)
                 };
-                let dec = Decomposition::new(Box::new(t), None);
+                let dec = Decomposition::new(Box::new(t), dims);
                 Simulation::new_decomposed(c.model, c.sim_box, mine, c.settings, dec).err()
             })
         })
         .collect();
-    for h in handles {
-        let e = h.join().unwrap().expect("an error on every rank");
+    handles
+        .into_iter()
+        .map(|h| h.join().unwrap().expect("an error on every rank"))
+        .collect()
+}
+
+#[test]
+fn too_many_ranks_for_the_box_is_a_clear_error() {
+    let case = fluid::<D3>(Vect([4.0, 4.0, 4.0]), [true; 3], VV, 1, false);
+    for e in start_errors(&case, 3, None) {
         assert!(e.contains("3 ranks do not fit this box: it has [4, 4, 4] cells"), "{e}");
+    }
+}
+
+#[test]
+fn a_rank_grid_the_box_cannot_take_is_a_clear_error() {
+    let case = fluid::<D3>(Vect([8.0, 8.0, 8.0]), [true; 3], VV, 1, false);
+    for e in start_errors(&case, 5, Some([1, 5, 1])) {
+        assert!(e.contains("puts 5 ranks along y, but the box has 8 cells"), "{e}");
     }
 }
 
@@ -264,29 +279,5 @@ fn lees_edwards_shear_is_the_same_on_any_rank_count() {
     for ranks in [2, 4] {
         let split = run_split(&case2, ranks, None);
         assert_same(&one, &split, &format!("sheared 2D on {ranks} ranks"));
-    }
-}
-
-#[test]
-fn a_rank_grid_the_box_cannot_take_is_a_clear_error() {
-    let case = fluid::<D3>(Vect([8.0, 8.0, 8.0]), [true; 3], VV, 1, false);
-    let handles: Vec<_> = LocalTransport::group(5)
-        .into_iter()
-        .map(|t| {
-            let c = case.clone();
-            std::thread::spawn(move || {
-                let mine = if fpmd_core::domain::Transport::rank(&t) == 0 {
-                    c.particles
-                } else {
-                    Particles::new(0)
-                };
-                let dec = Decomposition::new(Box::new(t), Some([1, 5, 1]));
-                Simulation::new_decomposed(c.model, c.sim_box, mine, c.settings, dec).err()
-            })
-        })
-        .collect();
-    for h in handles {
-        let e = h.join().unwrap().expect("an error on every rank");
-        assert!(e.contains("puts 5 ranks along y, but the box has 8 cells"), "{e}");
     }
 }
