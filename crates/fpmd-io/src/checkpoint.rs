@@ -26,7 +26,7 @@
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::simulation::{Simulation, Snapshot};
 use fpmd_core::system::Particles;
-use std::io::Write;
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"FPMDCKPT";
@@ -60,7 +60,32 @@ pub struct Checkpoint {
     /// The measurement state (JSON; empty: none, and always so before format 3).
     pub measurements: String,
     format: u32,
-    state: Vec<u8>,
+    state: State,
+}
+
+/// Where the encoded particle state is: in memory ([`decode`]), or still in the file
+/// ([`read`]), to be decoded from it without a copy of the whole file in memory.
+#[derive(Clone, Debug)]
+enum State {
+    Bytes(Vec<u8>),
+    File {
+        path: std::path::PathBuf,
+        /// Where the state starts in the file, and its length.
+        offset: u64,
+        len: u64,
+        /// The checksum of the payload before the state, and of the whole payload.
+        hash_before: u64,
+        sum: u64,
+    },
+}
+
+impl State {
+    fn len(&self) -> u64 {
+        match self {
+            State::Bytes(b) => b.len() as u64,
+            State::File { len, .. } => *len,
+        }
+    }
 }
 
 const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
@@ -121,34 +146,49 @@ impl<W: Write> Writer<W> {
     }
 }
 
-struct Reader<'a> {
-    data: &'a [u8],
-    at: usize,
+/// The payload decoder: reads from any source, hashing what it reads and never
+/// past `left` bytes, so that every length is checked before it is trusted.
+struct Reader<R: Read> {
+    src: R,
+    left: u64,
+    hash: u64,
 }
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
-        if self.data.len() - self.at < n {
+impl<R: Read> Reader<R> {
+    fn new(src: R, len: u64, hash: u64) -> Self {
+        Reader { src, left: len, hash }
+    }
+    fn fill(&mut self, buf: &mut [u8]) -> Result<(), String> {
+        if (buf.len() as u64) > self.left {
             return Err("the checkpoint ends early (truncated)".into());
         }
-        let s = &self.data[self.at..self.at + n];
-        self.at += n;
-        Ok(s)
+        self.src
+            .read_exact(buf)
+            .map_err(|e| format!("the checkpoint cannot be read to its end: {e}"))?;
+        self.left -= buf.len() as u64;
+        self.hash = fnv1a64_update(self.hash, buf);
+        Ok(())
     }
     fn u32(&mut self) -> Result<u32, String> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+        let mut b = [0; 4];
+        self.fill(&mut b)?;
+        Ok(u32::from_le_bytes(b))
     }
     fn u64(&mut self) -> Result<u64, String> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+        let mut b = [0; 8];
+        self.fill(&mut b)?;
+        Ok(u64::from_le_bytes(b))
     }
     fn f64(&mut self) -> Result<f64, String> {
         Ok(f64::from_bits(self.u64()?))
     }
     fn str(&mut self) -> Result<String, String> {
-        let n = self.u64()? as usize;
-        if n > self.data.len() {
+        let n = self.u64()?;
+        if n > self.left {
             return Err("the checkpoint holds an impossible string length (corrupted)".into());
         }
-        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| "the checkpoint holds invalid text (corrupted)".into())
+        let mut b = vec![0; n as usize];
+        self.fill(&mut b)?;
+        String::from_utf8(b).map_err(|_| "the checkpoint holds invalid text (corrupted)".into())
     }
     fn vectors<V: VectorOps>(&mut self, n: usize) -> Result<Vec<V>, String> {
         let mut out = Vec::with_capacity(n);
@@ -160,6 +200,15 @@ impl<'a> Reader<'a> {
             out.push(x);
         }
         Ok(out)
+    }
+    /// Hash the rest without keeping it.
+    fn skip_rest(&mut self) -> Result<(), String> {
+        let mut buf = vec![0u8; 1 << 16];
+        while self.left > 0 {
+            let n = (self.left as usize).min(buf.len());
+            self.fill(&mut buf[..n])?;
+        }
+        Ok(())
     }
 }
 
@@ -299,46 +348,51 @@ fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut std::fs::File) -> std::
 
 /// Decode checkpoint bytes (header, checksum, metadata).
 pub fn decode(bytes: &[u8]) -> Result<Checkpoint, String> {
-    let (mut ck, start) = decode_metadata(bytes)?;
-    ck.state = bytes[start..].to_vec();
-    Ok(ck)
-}
-
-/// [`decode`] of bytes it may keep: the state stays in `bytes`, without a copy.
-fn decode_owned(mut bytes: Vec<u8>) -> Result<Checkpoint, String> {
-    let (mut ck, start) = decode_metadata(&bytes)?;
-    bytes.drain(..start);
-    ck.state = bytes;
-    Ok(ck)
-}
-
-/// The header, checksum and metadata of a checkpoint, and where its state starts.
-fn decode_metadata(bytes: &[u8]) -> Result<(Checkpoint, usize), String> {
-    if bytes.len() < 28 || &bytes[..8] != MAGIC {
-        return Err("this is not an fpmd checkpoint (wrong magic bytes)".into());
+    let header = bytes.get(..28).ok_or_else(not_a_checkpoint)?;
+    let (format, len, sum) = check_header(header, bytes.len() as u64 - 28)?;
+    if fnv1a64(&bytes[28..]) != sum {
+        return Err(CHECKSUM.into());
     }
-    let format = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+    let mut r = Reader::new(&bytes[28..], len, FNV_OFFSET);
+    let mut ck = decode_metadata(&mut r, format)?;
+    let start = (28 + len - r.left) as usize;
+    ck.state = State::Bytes(bytes[start..].to_vec());
+    Ok(ck)
+}
+
+const CHECKSUM: &str = "the checkpoint's checksum does not match its contents (corrupted)";
+
+fn not_a_checkpoint() -> String {
+    "this is not an fpmd checkpoint (wrong magic bytes)".into()
+}
+
+/// Magic, format and length of the 28-byte header, against the `present` payload
+/// bytes; returns the format, the payload length and its checksum.
+fn check_header(h: &[u8], present: u64) -> Result<(u32, u64, u64), String> {
+    if h.len() < 28 || &h[..8] != MAGIC {
+        return Err(not_a_checkpoint());
+    }
+    let format = u32::from_le_bytes(h[8..12].try_into().unwrap());
     if !(OLDEST_FORMAT..=FORMAT).contains(&format) {
         return Err(format!(
             "checkpoint format {format} is not one of the formats {OLDEST_FORMAT} to {FORMAT} this fpmd reads"
         ));
     }
-    let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
-    let sum = u64::from_le_bytes(bytes[20..28].try_into().unwrap());
-    let payload = &bytes[28..];
-    if (payload.len() as u64) < len {
+    let len = u64::from_le_bytes(h[12..20].try_into().unwrap());
+    let sum = u64::from_le_bytes(h[20..28].try_into().unwrap());
+    if present < len {
         return Err(format!(
-            "the checkpoint is truncated: {} of {len} bytes of state are present",
-            payload.len()
+            "the checkpoint is truncated: {present} of {len} bytes of state are present"
         ));
     }
-    if payload.len() as u64 != len {
+    if present != len {
         return Err("the checkpoint has trailing bytes after its state (corrupted)".into());
     }
-    if fnv1a64(payload) != sum {
-        return Err("the checkpoint's checksum does not match its contents (corrupted)".into());
-    }
-    let mut r = Reader { data: payload, at: 0 };
+    Ok((format, len, sum))
+}
+
+/// The metadata at the start of a payload.
+fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint, String> {
     let program_version = r.str()?;
     let config = r.str()?;
     let dimension = r.u32()? as usize;
@@ -351,47 +405,107 @@ fn decode_metadata(bytes: &[u8]) -> Result<(Checkpoint, usize), String> {
         trajectory: r.u64()?,
     };
     let measurements = if format >= 3 { r.str()? } else { String::new() };
-    Ok((
-        Checkpoint {
-            program_version,
-            config,
-            dimension,
-            step,
-            offsets,
-            measurements,
-            format,
-            state: vec![],
-        },
-        28 + r.at,
-    ))
+    Ok(Checkpoint {
+        program_version,
+        config,
+        dimension,
+        step,
+        offsets,
+        measurements,
+        format,
+        state: State::Bytes(vec![]),
+    })
 }
 
-/// Read and check a checkpoint file.
+/// Read and check a checkpoint file: its header, metadata and checksum (the whole
+/// file is read once, in pieces); the particle state stays in the file until
+/// [`Checkpoint::snapshot`] decodes it from there.
 pub fn read(path: &Path) -> Result<Checkpoint, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read the checkpoint {}: {e}", path.display()))?;
-    decode_owned(bytes).map_err(|e| format!("{}: {e}", path.display()))
+    let open = || std::fs::File::open(path).map_err(|e| format!("cannot read the checkpoint {}: {e}", path.display()));
+    let at = |e: String| format!("{}: {e}", path.display());
+    let mut f = std::io::BufReader::new(open()?);
+    let size = f.get_ref().metadata().map(|m| m.len()).unwrap_or(0);
+    let mut header = [0u8; 28];
+    if size < 28 {
+        return Err(at(not_a_checkpoint()));
+    }
+    f.read_exact(&mut header)
+        .map_err(|e| at(format!("cannot read the header: {e}")))?;
+    let (format, len, sum) = check_header(&header, size - 28).map_err(at)?;
+    let mut r = Reader::new(f, len, FNV_OFFSET);
+    let mut ck = match decode_metadata(&mut r, format) {
+        Ok(ck) => ck,
+        Err(e) => {
+            // Say "corrupted" by the checksum when it fails, as `decode` does.
+            let mut whole = Reader::new(std::io::BufReader::new(open()?), len + 28, 0);
+            let mut h = [0u8; 28];
+            whole.fill(&mut h).map_err(at)?;
+            whole.hash = FNV_OFFSET;
+            whole.skip_rest().map_err(at)?;
+            return Err(at(if whole.hash != sum { CHECKSUM.into() } else { e }));
+        }
+    };
+    let (hash_before, left) = (r.hash, r.left);
+    r.skip_rest().map_err(at)?;
+    if r.hash != sum {
+        return Err(at(CHECKSUM.into()));
+    }
+    ck.state = State::File {
+        path: path.to_path_buf(),
+        offset: 28 + len - left,
+        len: left,
+        hash_before,
+        sum,
+    };
+    Ok(ck)
 }
 
 impl Checkpoint {
     /// Free the encoded state (after [`Checkpoint::snapshot`]): the metadata stay.
     pub fn release_state(&mut self) {
-        self.state = Vec::new();
+        self.state = State::Bytes(Vec::new());
     }
 
     /// The state, for dimension `D` (which must match); [`Checkpoint::release_state`]
-    /// frees the encoded bytes once it is no longer needed.
+    /// frees the encoded bytes once it is no longer needed. A checkpoint [`read`] from
+    /// a file is decoded from the file, checked against its checksum again (the file
+    /// must not have changed since).
     pub fn snapshot<D: Dim>(&self) -> Result<Snapshot<D>, String> {
         if self.dimension != D::D {
             return Err(format!("the checkpoint is {}D, not {}D", self.dimension, D::D));
         }
-        let mut r = Reader {
-            data: &self.state,
-            at: 0,
-        };
+        match &self.state {
+            State::Bytes(b) => self
+                .decode_state(Reader::new(&b[..], b.len() as u64, 0))
+                .map(|(s, _)| s),
+            State::File {
+                path,
+                offset,
+                len,
+                hash_before,
+                sum,
+            } => {
+                let at = |e: String| format!("{}: {e}", path.display());
+                let mut f =
+                    std::fs::File::open(path).map_err(|e| at(format!("cannot read the checkpoint again: {e}")))?;
+                f.seek(SeekFrom::Start(*offset))
+                    .map_err(|e| at(format!("cannot seek in the checkpoint: {e}")))?;
+                let r = Reader::new(std::io::BufReader::new(f), *len, *hash_before);
+                let (snap, hash) = self.decode_state(r).map_err(at)?;
+                if hash != *sum {
+                    return Err(at("the checkpoint changed while it was being read".into()));
+                }
+                Ok(snap)
+            }
+        }
+    }
+
+    /// Decode the particle state; returns it and the reader's final hash.
+    fn decode_state<D: Dim, R: Read>(&self, mut r: Reader<R>) -> Result<(Snapshot<D>, u64), String> {
         let n = r.u64()? as usize;
         let position_like = if self.format == 1 { 4 } else { 3 };
         let per = (position_like * D::D + 2 * D::SPIN_DOF) * 8 + 20;
-        if n.saturating_mul(per) > self.state.len() {
+        if (n as u64).saturating_mul(per as u64) > self.state.len() {
             return Err("the checkpoint's particle count does not match its size (corrupted)".into());
         }
         let mut p = Particles::<D>::new(0);
@@ -408,7 +522,7 @@ impl Checkpoint {
         if self.format == 1 {
             let _reference_positions: Vec<D::Vector> = r.vectors(n)?;
         }
-        if r.at != self.state.len() {
+        if r.left != 0 {
             return Err("the checkpoint has bytes left after its state (corrupted)".into());
         }
         let mut seen = vec![false; n];
@@ -417,12 +531,15 @@ impl Checkpoint {
                 return Err("the checkpoint's particle tags are not a permutation (corrupted)".into());
             }
         }
-        Ok(Snapshot {
-            step: self.step,
-            particles: p,
-            forces,
-            torques,
-        })
+        Ok((
+            Snapshot {
+                step: self.step,
+                particles: p,
+                forces,
+                torques,
+            },
+            r.hash,
+        ))
     }
 }
 
@@ -518,7 +635,35 @@ mod tests {
         write_checkpoint(&path, &sim, "version = 1", offsets, "{}").unwrap();
         let streamed = std::fs::read(&path).unwrap();
         assert_eq!(streamed, encode_with_measurements(&sim, "version = 1", offsets, "{}"));
-        assert!(decode(&streamed).unwrap().snapshot::<D2>().is_ok());
+        let from_bytes = decode(&streamed).unwrap().snapshot::<D2>().unwrap();
+        // Read from the file, decoded from the file: the same state.
+        let ck = read(&path).unwrap();
+        assert_eq!((ck.step, ck.offsets, ck.measurements.as_str()), (5, offsets, "{}"));
+        assert_eq!(format!("{:?}", ck.snapshot::<D2>().unwrap()), format!("{from_bytes:?}"));
+        // A file changed between reading its metadata and decoding its state.
+        let mut changed = streamed.clone();
+        let k = changed.len() - 3;
+        changed[k] ^= 1;
+        std::fs::write(&path, &changed).unwrap();
+        assert!(ck
+            .snapshot::<D2>()
+            .unwrap_err()
+            .contains("changed while it was being read"));
+        // Files cut short or corrupted are refused by `read` as by `decode`.
+        for cut in [0, 10, 27, 28, streamed.len() / 2, streamed.len() - 1] {
+            std::fs::write(&path, &streamed[..cut]).unwrap();
+            let e = read(&path).unwrap_err();
+            assert!(
+                e.contains("truncated") || e.contains("not an fpmd checkpoint"),
+                "cut {cut}: {e}"
+            );
+        }
+        for k in [30, 200, streamed.len() / 2, streamed.len() - 1] {
+            let mut bad = streamed.clone();
+            bad[k] ^= 0x10;
+            std::fs::write(&path, &bad).unwrap();
+            assert!(read(&path).unwrap_err().contains("checksum"), "byte {k}");
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
