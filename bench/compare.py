@@ -52,10 +52,12 @@ What it does:
 6. Reads the mean temperature and pressure over the timed steps (thermo rows every 50
    steps after the warm-up) from the LAMMPS log and fpmd's ``thermo.csv``; and, for
    fpmd's MPI runs, rank 0's communication figures from ``summary.json``
-   (``performance.communication``): the counts (exchanges, messages, bytes) less those
-   of a resume of the same checkpoint for no steps (start-up only: the distribution of
-   the checkpoint, the first ghost exchange), which leaves exactly the timed steps';
-   the seconds as they are, start-up included, over the wall time of the step loop.
+   (``performance.communication``, which counts the step loop only, as its wall time
+   does): the counts (exchanges, messages, bytes) and seconds over the timed steps.
+   A resume of the same checkpoint for no steps is run too: its figures (zero for the
+   loop; nonzero only with an fpmd older than the loop-only counters, whose figures
+   counted from the start) are subtracted from the counts, and it gives the start-up's
+   cell sorts.
 7. Prints the tables and writes them to ``bench/results/latest.md`` (raw figures in
    ``bench/results/latest.json``, run folders in ``bench/results/work/``; a ``--quick``
    run writes ``latest-quick.md`` and ``.json`` instead).
@@ -740,10 +742,9 @@ def _fpmd_timed(
     # that of mpirun and all it started).
     res["cpu_use"] = proc["cpu_s"] / proc["process_wall_s"]
     if mpi:
-        # Rank 0's figures count from its start. Less those of the start-up alone, the
-        # counts are exactly the timed steps' (they are deterministic); the seconds are
-        # not (the start-up's waits differ from run to run by as much as the timed
-        # steps' communication takes in a short run), so they stay as they are.
+        # Rank 0's figures cover the step loop (an older fpmd counted from its start:
+        # less the start-up run's counts, which are deterministic, they are the timed
+        # steps' either way; its seconds are not subtracted, start-up waits vary).
         comm, comm0 = perf["communication"], start["communication"]
         res["communication"] = comm
         res["communication_startup"] = comm0
@@ -956,11 +957,10 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
     split = [r for r in runs if r.get("communication_steps")]
     if split:
         out.append(
-            "Communication of fpmd's MPI runs, rank 0's `performance.communication` in summary.json. Per step: "
-            "less the counts of the same checkpoint resumed for no steps (the start-up: distributing the "
-            "checkpoint, the first exchanges), which are deterministic. Seconds: rank 0's time in the exchanges, "
-            "waiting for the other rank included, since its start (so the share of the step loop's wall time is "
-            "an upper bound); the start-up alone took the seconds of the last column in its own run."
+            "Communication of fpmd's MPI runs, rank 0's `performance.communication` in summary.json, over the "
+            "step loop. Seconds: rank 0's time in the exchanges, waiting for the other rank included (so the "
+            "share is an upper bound of the transfer time). The last column but one is what the same checkpoint "
+            "resumed for no steps reports (zero: the start-up is not counted)."
         )
         out.append("")
         out.append(

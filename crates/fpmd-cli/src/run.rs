@@ -577,6 +577,9 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     };
     let signal = watch_signals()?;
     let wall = Instant::now();
+    // The step loop's communication, without the start-up's (distribution, first forces).
+    let comm_start = sim.decomposition().map(|d| d.comm_stats()).unwrap_or_default();
+    let comm_of = |sim: &Simulation<D>| sim.decomposition().map(|d| d.comm_stats().since(&comm_start));
     while sim.step < total {
         let next = sim.step + 1;
         let thermo_now = next % run.thermo_every == 0;
@@ -599,6 +602,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             .in_lockstep());
         }
         if gather_now {
+            drop(mirror.take()); // one copy of the whole state at a time
             mirror = gather_view(&mut sim);
         }
         let view = mirror.as_ref().filter(|_| gather_now).unwrap_or(&sim);
@@ -628,7 +632,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
                 pb.finish_and_clear();
             }
             let elapsed = wall.elapsed().as_secs_f64();
-            let par = (ranks.size, sim.decomposition().map(|d| d.comm_stats()));
+            let par = (ranks.size, comm_of(&sim));
             write_summary(&job, view, measures.as_ref(), elapsed, sim.step - first_step, par)?;
             return Err(stopped_by(caught, sim.step, total, &ckpt_path));
         }
@@ -639,7 +643,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     thermo_out.flush()?;
     let elapsed = wall.elapsed().as_secs_f64();
     let view = mirror.as_ref().unwrap_or(&sim);
-    let par = (ranks.size, sim.decomposition().map(|d| d.comm_stats()));
+    let par = (ranks.size, comm_of(&sim));
     if let Some(lines) = write_summary(&job, view, measures.as_ref(), elapsed, sim.step - first_step, par)? {
         println!("{}", lines.join("\n"));
     }
@@ -755,7 +759,8 @@ fn write_summary<D: Dim>(
         },
     });
     if let Some(c) = comm {
-        // Rank 0's share: the time in the collectives includes waiting for the others.
+        // Rank 0's share, over the step loop (as wall_time_s): the time in the
+        // collectives includes waiting for the others.
         value["performance"]["communication"] = json!({
             "rank": 0,
             "exchanges": c.exchanges,

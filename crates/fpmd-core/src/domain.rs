@@ -138,6 +138,18 @@ pub struct CommStats {
     pub seconds: f64,
 }
 
+impl CommStats {
+    /// What was sent after `earlier`.
+    pub fn since(&self, earlier: &CommStats) -> CommStats {
+        CommStats {
+            exchanges: self.exchanges - earlier.exchanges,
+            messages: self.messages - earlier.messages,
+            bytes: self.bytes - earlier.bytes,
+            seconds: self.seconds - earlier.seconds,
+        }
+    }
+}
+
 /// One exchange list: the cells of one colour shared with one other rank.
 type Lists = Vec<Vec<Vec<usize>>>;
 
@@ -407,9 +419,9 @@ impl<D: Dim> Carried<'_, D> {
         }
     }
 
-    /// Every particle's record, in storage order.
-    pub(crate) fn pack_all(&self, out: &mut Vec<f64>) {
-        for i in 0..self.len() {
+    /// The records of the particles where `keep(i)`, in storage order.
+    pub(crate) fn pack_where(&self, keep: impl Fn(usize) -> bool, out: &mut Vec<f64>) {
+        for i in (0..self.len()).filter(|&i| keep(i)) {
             self.pack(i, out);
         }
     }

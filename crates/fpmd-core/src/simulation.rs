@@ -358,29 +358,17 @@ impl<D: Dim> Simulation<D> {
             .all_gather(vec![with_stress as u8 as f64])
             .iter()
             .all(|w| w[0] == 1.0);
-        let mut stress = if any_stress {
-            std::mem::take(&mut self.particle_stress)
-        } else {
-            vec![]
-        };
+        // This rank's own particles, packed in storage order (no copy of the arrays).
         let mut data = vec![];
-        let mut p = self.particles.clone();
-        let mut forces = self.forces.clone();
-        let mut torques = self.torques.clone();
-        let mine: Vec<bool> = (0..self.particles.len()).map(|i| dec.owns(i)).collect();
         {
-            let mut c = Carried {
-                particles: &mut p,
-                forces: &mut forces,
-                torques: &mut torques,
-                stress: &mut stress.clone(),
+            let c = Carried {
+                particles: &mut self.particles,
+                forces: &mut self.forces,
+                torques: &mut self.torques,
+                stress: &mut self.particle_stress,
                 with_stress: any_stress,
             };
-            c.retain(&mine);
-            c.pack_all(&mut data);
-        }
-        if any_stress {
-            self.particle_stress = std::mem::take(&mut stress);
+            c.pack_where(|i| dec.owns(i), &mut data);
         }
         let span = dec.span();
         let all = dec.gather_to_root(data)?;
