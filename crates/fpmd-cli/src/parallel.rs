@@ -156,5 +156,28 @@ mod mpi_transport {
                 .map(|r| recv[rd[r] as usize..(rd[r] + recv_counts[r]) as usize].to_vec())
                 .collect()
         }
+
+        /// Non-blocking sends and receives with the neighbours only: all receives
+        /// posted, then all sends, then every request waited for.
+        fn exchange_with(&mut self, send: Vec<(usize, Vec<f64>)>, recv: &[(usize, usize)]) -> Vec<Vec<f64>> {
+            let mut bufs: Vec<Vec<f64>> = recv.iter().map(|&(_, n)| vec![0.0; n]).collect();
+            mpi::request::scope(|scope| {
+                let mut requests = Vec::with_capacity(recv.len() + send.len());
+                for (buf, &(r, _)) in bufs.iter_mut().zip(recv) {
+                    requests.push(
+                        self.world
+                            .process_at_rank(r as i32)
+                            .immediate_receive_into(scope, &mut buf[..]),
+                    );
+                }
+                for (r, m) in &send {
+                    requests.push(self.world.process_at_rank(*r as i32).immediate_send(scope, &m[..]));
+                }
+                for q in requests {
+                    q.wait();
+                }
+            });
+            bufs
+        }
     }
 }

@@ -41,6 +41,31 @@ pub trait Transport: Send + Sync {
     /// Every rank calls this together: `send[r]` goes to rank r (the entry for this
     /// rank is ignored); returns what each rank sent to this one, by rank.
     fn all_to_all(&mut self, send: Vec<Vec<f64>>) -> Vec<Vec<f64>>;
+
+    /// Point to point, with known lengths: send each `(rank, data)` of `send` and
+    /// receive from each `(rank, len)` of `recv` exactly `len` values; returns what
+    /// came, in the order of `recv`. Every rank calls this together, with lists that
+    /// match (what r sends s, s expects from r, with that length). The default goes
+    /// through [`Transport::all_to_all`]; MPI sends to the neighbours only.
+    fn exchange_with(&mut self, send: Vec<(usize, Vec<f64>)>, recv: &[(usize, usize)]) -> Vec<Vec<f64>> {
+        let mut out = vec![vec![]; self.size()];
+        for (r, m) in send {
+            out[r] = m;
+        }
+        let mut got = self.all_to_all(out);
+        recv.iter()
+            .map(|&(r, len)| {
+                let m = std::mem::take(&mut got[r]);
+                assert_eq!(
+                    m.len(),
+                    len,
+                    "a message of {} values from rank {r}, {len} expected",
+                    m.len()
+                );
+                m
+            })
+            .collect()
+    }
 }
 
 /// Ranks as threads of one process, sharing a mailbox: for tests, and for checking a
@@ -475,6 +500,24 @@ impl Decomposition {
         self.stats
     }
 
+    /// Point to point, counted.
+    fn exchange_with(
+        transport: &mut dyn Transport,
+        stats: &mut CommStats,
+        send: Vec<(usize, Vec<f64>)>,
+        recv: &[(usize, usize)],
+    ) -> Vec<Vec<f64>> {
+        stats.exchanges += 1;
+        for (_, m) in &send {
+            stats.messages += 1;
+            stats.bytes += 8 * m.len() as u64;
+        }
+        let t0 = std::time::Instant::now();
+        let got = transport.exchange_with(send, recv);
+        stats.seconds += t0.elapsed().as_secs_f64();
+        got
+    }
+
     /// The collective, counted.
     fn all_to_all(transport: &mut dyn Transport, stats: &mut CommStats, send: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
         let me = transport.rank();
@@ -875,25 +918,30 @@ impl Decomposition {
             Pass::Before => (&plan.touched[colour], &plan.ghost[colour]),
             Pass::After => (&plan.ghost[colour], &plan.touched[colour]),
         };
-        let mut send = vec![vec![]; size];
-        for r in 0..size {
-            if r == me {
-                continue;
-            }
+        // Both sides walk the same cells in the same order: the lengths are known.
+        let width: usize = fields.iter().map(|f| f.width()).sum();
+        let mut send = vec![];
+        for r in (0..size).filter(|&r| r != me && !out_lists[r].is_empty()) {
+            let mut m = vec![];
             for &cell in &out_lists[r] {
                 let (a, e) = cells.range(cell);
                 for i in a..e {
                     for f in fields {
-                        f.pack(i, &mut send[r]);
+                        f.pack(i, &mut m);
                     }
                 }
             }
+            send.push((r, m));
         }
-        let got = Self::all_to_all(&mut **transport, stats, send);
-        for (r, data) in got.iter().enumerate() {
-            if r == me {
-                continue;
-            }
+        let recv: Vec<(usize, usize)> = (0..size)
+            .filter(|&r| r != me && !in_lists[r].is_empty())
+            .map(|r| {
+                let n: usize = in_lists[r].iter().map(|&c| cells.range(c).1 - cells.range(c).0).sum();
+                (r, n * width)
+            })
+            .collect();
+        let got = Self::exchange_with(&mut **transport, stats, send, &recv);
+        for (&(r, _), data) in recv.iter().zip(&got) {
             let mut at = 0;
             for &cell in &in_lists[r] {
                 let (a, e) = cells.range(cell);
@@ -903,7 +951,7 @@ impl Decomposition {
                     }
                 }
             }
-            assert_eq!(at, data.len(), "colour exchange out of step between ranks {me} and {r}");
+            debug_assert_eq!(at, data.len(), "colour exchange out of step between ranks {me} and {r}");
         }
     }
 }
