@@ -186,11 +186,12 @@ def build_fpmd(features: list[str] | None = None, name: str = "fpmd", env: dict 
     cmd = ["cargo", "build", "--release", "-p", "fpmd"] + (["--features", ",".join(features)] if features else [])
     shown = " ".join(f"{k}={v}" for k, v in (env or {}).items())
     log(f"building fpmd: {shown + ' ' if shown else ''}{' '.join(cmd)}")
-    subprocess.run(cmd, cwd=ROOT, check=True, env=dict(os.environ, **(env or {})))
+    full = dict(os.environ, **(env or {}))
+    subprocess.run(cmd, cwd=ROOT, check=True, env=full)
     BIN.mkdir(parents=True, exist_ok=True)
     dest = BIN / name
     tmp = BIN / f"{name}.tmp"
-    shutil.copy2(cargo_target_dir() / "release" / "fpmd", tmp)
+    shutil.copy2(ROOT / full.get("CARGO_TARGET_DIR", "target") / "release" / "fpmd", tmp)
     os.replace(tmp, dest)
     return dest
 
@@ -1053,8 +1054,8 @@ def main() -> None:
     if load_start > 1.5:
         log(f"warning: load average {load_start:.1f} on {os.cpu_count()} cores; timings will be disturbed")
     lmp = None if args.skip_lammps else ensure_lammps()
-    fpmd = args.fpmd.resolve() if args.fpmd else build_fpmd()
     notes: list[str] = []
+    fpmd = args.fpmd.resolve() if args.fpmd else build_fpmd()
     mpi = None
     if not args.skip_mpi:
         mpich, missing = find_mpich(build=args.fpmd_mpi is None)
