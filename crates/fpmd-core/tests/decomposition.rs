@@ -47,8 +47,8 @@ struct Case<D: Dim> {
     stress: bool,
 }
 
-fn run_one<D: Dim>(c: &Case<D>) -> Outcome<D> {
-    let mut sim = Simulation::new(c.model.clone(), c.sim_box.clone(), c.particles.clone(), c.settings);
+/// Run the case's steps, the virial on every third and the last; its bits.
+fn drive<D: Dim>(sim: &mut Simulation<D>, c: &Case<D>) -> Vec<[u64; 28]> {
     sim.request_particle_stress(c.stress);
     let mut virials = vec![];
     for k in 0..c.steps {
@@ -58,6 +58,12 @@ fn run_one<D: Dim>(c: &Case<D>) -> Outcome<D> {
             virials.push(virial_bits(sim.virial().unwrap()));
         }
     }
+    virials
+}
+
+fn run_one<D: Dim>(c: &Case<D>) -> Outcome<D> {
+    let mut sim = Simulation::new(c.model.clone(), c.sim_box.clone(), c.particles.clone(), c.settings);
+    let virials = drive(&mut sim, c);
     Outcome {
         stress: sim.particle_stress().map(|s| s.to_vec()),
         snapshot: sim.snapshot(),
@@ -81,15 +87,7 @@ fn run_split<D: Dim>(c: &Case<D>, ranks: usize, dims: Option<[usize; 3]>) -> Out
                 let dec = Decomposition::new(Box::new(t), dims);
                 let mut sim = Simulation::new_decomposed(c.model.clone(), c.sim_box.clone(), mine, c.settings, dec)
                     .expect("the ranks fit");
-                sim.request_particle_stress(c.stress);
-                let mut virials = vec![];
-                for k in 0..c.steps {
-                    let want = k % 3 == 2 || k + 1 == c.steps;
-                    sim.step(want).unwrap();
-                    if want {
-                        virials.push(virial_bits(sim.virial().unwrap()));
-                    }
-                }
+                let virials = drive(&mut sim, &c);
                 sim.gather().map(|g| Outcome {
                     snapshot: g.snapshot,
                     virials,
