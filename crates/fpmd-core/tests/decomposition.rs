@@ -279,3 +279,19 @@ fn lees_edwards_shear_is_the_same_on_any_rank_count() {
         assert_same(&one, &split, &format!("sheared 2D on {ranks} ranks"));
     }
 }
+
+/// Thin splits: one block per rank along x (4 cells, 2 ranks), and a box too thin
+/// along z for cells there (the minimum image along z) split along x and y.
+#[test]
+fn thin_domains_and_one_cell_axes_are_the_same_on_any_rank_count() {
+    let case = fluid::<D3>(Vect([4.0, 8.0, 8.0]), [true; 3], VV, 15, true);
+    let one = run_one(&case);
+    let split = run_split(&case, 2, Some([2, 1, 1]));
+    assert_same(&one, &split, "one block per rank along x");
+    let case = fluid::<D3>(Vect([8.0, 8.0, 2.5]), [true; 3], VV, 15, false);
+    let one = run_one(&case);
+    for (ranks, dims) in [(4, Some([2, 2, 1])), (2, None)] {
+        let split = run_split(&case, ranks, dims);
+        assert_same(&one, &split, &format!("one cell along z, {ranks} ranks {dims:?}"));
+    }
+}
