@@ -123,7 +123,37 @@ pub fn check(path: &Path) -> Result<(), CliError> {
             est.limit()
         );
     }
+    println!("{}", rank_advice(&resolved, &model, n));
     Ok(())
+}
+
+/// How far the box can be split between MPI ranks (docs/parallel.md).
+fn rank_advice(resolved: &Resolved, model: &Model, n: usize) -> String {
+    fn advice<D: Dim>(resolved: &Resolved, model: &Model, n: usize) -> String {
+        let b = setup::sim_box::<D>(resolved);
+        let cells = fpmd_core::domain::cell_counts(&b, n, model.max_cutoff);
+        let most: Vec<usize> = (0..D::D).map(|k| cells[k].div_ceil(2)).collect();
+        let names = ["x", "y", "z"];
+        let per_axis: Vec<String> = (0..D::D).map(|k| format!("{} along {}", most[k], names[k])).collect();
+        let worth = if n < 30_000 {
+            "this system is best run as one process, with threads".to_string()
+        } else {
+            format!("up to about {} ranks for this system", n / 15_000)
+        };
+        format!(
+            "MPI: cells of edge ≥ {} make a {} grid, so a split run takes at most {} ranks ({}); the exchange \
+             stays under 10 % of a step above about 15 000 particles per rank on the machine measured in \
+             docs/parallel.md: {worth}",
+            model.max_cutoff,
+            (0..D::D).map(|k| cells[k].to_string()).collect::<Vec<_>>().join(" × "),
+            most.iter().product::<usize>(),
+            per_axis.join(", "),
+        )
+    }
+    match resolved.model_spec.dimension {
+        2 => advice::<D2>(resolved, model, n),
+        _ => advice::<D3>(resolved, model, n),
+    }
 }
 
 fn boundary_words(periodic: &[bool; 3], d: usize) -> String {

@@ -175,6 +175,21 @@ impl CommStats {
     }
 }
 
+/// The cells of the grid a periodic box of these lengths is cut into for `n`
+/// particles (open axes count their initial extent, the box length): what bounds the
+/// rank grid ([`choose_rank_grid`]: at most `cells / 2` ranks along an axis).
+pub fn cell_counts<D: Dim>(sim_box: &SimBox<D>, n: usize, cutoff: f64) -> [usize; 3] {
+    let mut span = GridSpan {
+        count: n,
+        lo: [0.0; 3],
+        hi: [0.0; 3],
+    };
+    for k in 0..D::D {
+        span.hi[k] = sim_box.lengths[k];
+    }
+    Grid::new(&span, sim_box, cutoff).counts
+}
+
 /// One exchange list: the cells of one colour shared with one other rank.
 type Lists = Vec<Vec<Vec<usize>>>;
 
