@@ -194,7 +194,7 @@ fn migration_under_strong_flow_and_momentum_conservation() {
     let four = d.join("four");
     run(4, &cfg, &four, &[]);
     assert_same_outputs(&one, &four, &files, "Poiseuille flow on 4 ranks");
-    // The flow is strong: the peak velocity is well above the thermal one.
+    // The velocity profile of the flow was measured and written.
     let profile = String::from_utf8(read(one.join("profile.csv"))).unwrap();
     assert!(profile.lines().count() > 8, "{profile}");
 

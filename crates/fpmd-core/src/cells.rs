@@ -695,16 +695,6 @@ impl<T> SharedMut<T> {
             len: v.len(),
         }
     }
-
-    /// The number of elements.
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
 }
 
 #[cfg(test)]

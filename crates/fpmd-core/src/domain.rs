@@ -226,9 +226,29 @@ pub struct Decomposition {
     /// Per stored particle (storage order of the current cell list): owned, or a
     /// ghost.
     owned: Vec<bool>,
-    /// Ghost-layer statistics of the last redistribution: `(ghosts, owned)`.
-    last_counts: (usize, usize),
     stats: CommStats,
+}
+
+/// The `n` components at `r[*at..]` as a vector (or spin); advances `at`.
+fn take<V: VectorOps>(r: &[f64], at: &mut usize, n: usize) -> V {
+    let mut v = V::zero();
+    for k in 0..n {
+        v[k] = r[*at + k];
+    }
+    *at += n;
+    v
+}
+
+/// The 9 components at `r[*at..]` as a tensor, row by row; advances `at`.
+fn take_tensor(r: &[f64], at: &mut usize) -> Tensor {
+    let mut t = [[0.0; 3]; 3];
+    for a in 0..3 {
+        for b in 0..3 {
+            t[a][b] = r[*at + 3 * a + b];
+        }
+    }
+    *at += 9;
+    t
 }
 
 /// A per-particle array that the colour exchange sends and receives.
@@ -256,27 +276,9 @@ impl<D: Dim> Field<D> {
     /// As for [`Field::pack`].
     unsafe fn unpack(&self, i: usize, data: &[f64], at: &mut usize) {
         match self {
-            Field::Vector(v) => {
-                for k in 0..D::D {
-                    v.at(i)[k] = data[*at + k];
-                }
-                *at += D::D;
-            }
-            Field::Spin(w) => {
-                for k in 0..D::SPIN_DOF {
-                    w.at(i)[k] = data[*at + k];
-                }
-                *at += D::SPIN_DOF;
-            }
-            Field::Tensor(t) => {
-                let t = t.at(i);
-                for a in 0..3 {
-                    for b in 0..3 {
-                        t[a][b] = data[*at + 3 * a + b];
-                    }
-                }
-                *at += 9;
-            }
+            Field::Vector(v) => *v.at(i) = take(data, at, D::D),
+            Field::Spin(w) => *w.at(i) = take(data, at, D::SPIN_DOF),
+            Field::Tensor(t) => *t.at(i) = take_tensor(data, at),
         }
     }
 }
@@ -309,29 +311,9 @@ impl<D: Dim> FieldData<D> {
 
     fn push(&mut self, r: &[f64]) {
         match self {
-            FieldData::Vector(v) => {
-                let mut x = D::Vector::zero();
-                for k in 0..D::D {
-                    x[k] = r[k];
-                }
-                v.push(x);
-            }
-            FieldData::Spin(v) => {
-                let mut x = D::Spin::zero();
-                for k in 0..D::SPIN_DOF {
-                    x[k] = r[k];
-                }
-                v.push(x);
-            }
-            FieldData::Tensor(v) => {
-                let mut t = [[0.0; 3]; 3];
-                for a in 0..3 {
-                    for b in 0..3 {
-                        t[a][b] = r[3 * a + b];
-                    }
-                }
-                v.push(t);
-            }
+            FieldData::Vector(v) => v.push(take(r, &mut 0, D::D)),
+            FieldData::Spin(v) => v.push(take(r, &mut 0, D::SPIN_DOF)),
+            FieldData::Tensor(v) => v.push(take_tensor(r, &mut 0)),
         }
     }
 
@@ -423,17 +405,9 @@ impl<D: Dim> Carried<'_, D> {
 
     /// Append the particles of `data` (records of [`Carried::pack`]); ghosts get a
     /// zero stress (the colour exchange fills it before it is read).
-    fn unpack_all(&mut self, data: &[f64], ghost: bool) {
+    pub(crate) fn unpack_all(&mut self, data: &[f64], ghost: bool) {
         let len = self.record_len();
         assert_eq!(data.len() % len, 0, "particle records out of step between ranks");
-        fn take<V: VectorOps>(r: &[f64], at: &mut usize, n: usize) -> V {
-            let mut v = V::zero();
-            for k in 0..n {
-                v[k] = r[*at + k];
-            }
-            *at += n;
-            v
-        }
         for r in data.chunks_exact(len) {
             let p = &mut *self.particles;
             p.tags.push(r[0] as u32);
@@ -446,15 +420,8 @@ impl<D: Dim> Carried<'_, D> {
             self.forces.push(take(r, &mut at, D::D));
             self.torques.push(take(r, &mut at, D::SPIN_DOF));
             if self.with_stress {
-                let mut t = [[0.0; 3]; 3];
-                if !ghost {
-                    for a in 0..3 {
-                        for b in 0..3 {
-                            t[a][b] = r[at + 3 * a + b];
-                        }
-                    }
-                }
-                self.stress.push(t);
+                let t = take_tensor(r, &mut at);
+                self.stress.push(if ghost { [[0.0; 3]; 3] } else { t });
             }
         }
     }
@@ -464,11 +431,6 @@ impl<D: Dim> Carried<'_, D> {
         for i in (0..self.len()).filter(|&i| keep(i)) {
             self.pack(i, out);
         }
-    }
-
-    /// Append owned particles (with their stresses) from [`Carried::pack_all`].
-    pub(crate) fn unpack_owned(&mut self, data: &[f64]) {
-        self.unpack_all(data, false);
     }
 
     /// Keep the particles where `keep` is true, in order.
@@ -505,7 +467,6 @@ impl Decomposition {
             plan: None,
             span: None,
             owned: vec![],
-            last_counts: (0, 0),
             stats: CommStats::default(),
         }
     }
@@ -562,11 +523,6 @@ impl Decomposition {
     /// The rank grid (once the first cell grid is known).
     pub fn dims(&self) -> Option<[usize; 3]> {
         self.dims
-    }
-
-    /// Ghosts and owned particles on this rank at the last redistribution.
-    pub fn ghost_counts(&self) -> (usize, usize) {
-        self.last_counts
     }
 
     /// Whether stored particle `i` is this rank's own (not a ghost).
@@ -675,7 +631,11 @@ impl Decomposition {
         }
         self.owned.clear();
         // 2. The grid of the whole system, and the plan for it.
-        let span = self.global_span(GridSpan::of::<D>(&c.particles.positions, sim_box));
+        // The span changes only along open axes (the particle count is conserved).
+        let span = match self.span {
+            Some(s) if (0..D::D).all(|k| sim_box.periodic[k]) => s,
+            _ => self.global_span(GridSpan::of::<D>(&c.particles.positions, sim_box)),
+        };
         let grid = Grid::new(&span, sim_box, cutoff);
         self.ensure_plan::<D>(&grid)?;
         let Decomposition {
@@ -722,7 +682,6 @@ impl Decomposition {
                 c.unpack_all(data, true);
             }
         }
-        self.last_counts = (c.len() - owned_now, owned_now);
         self.span = Some(span);
         Ok((span, d))
     }

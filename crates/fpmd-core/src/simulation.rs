@@ -234,13 +234,18 @@ pub struct Simulation<D: Dim> {
 impl<D: Dim> Simulation<D> {
     /// A simulation of `particles` at step 0: sorts them by cell and computes the
     /// initial forces.
-    pub fn new(model: Model, sim_box: SimBox<D>, mut particles: Particles<D>, settings: Settings) -> Self {
+    pub fn new(model: Model, sim_box: SimBox<D>, particles: Particles<D>, settings: Settings) -> Self {
+        let mut sim = Self::fresh(model, sim_box, particles, settings);
+        sim.evaluate_forces(0, true);
+        sim
+    }
+
+    /// At step 0, the positions wrapped into the box; no forces yet.
+    fn fresh(model: Model, sim_box: SimBox<D>, mut particles: Particles<D>, settings: Settings) -> Self {
         for (x, image) in particles.positions.iter_mut().zip(particles.images.iter_mut()) {
             sim_box.wrap(x, image);
         }
-        let mut sim = Self::bare(model, sim_box, particles, settings, 0);
-        sim.evaluate_forces(0, true);
-        sim
+        Self::bare(model, sim_box, particles, settings, 0)
     }
 
     /// Continue exactly from a snapshot taken by [`Simulation::snapshot`].
@@ -297,14 +302,11 @@ impl<D: Dim> Simulation<D> {
     pub fn new_decomposed(
         model: Model,
         sim_box: SimBox<D>,
-        mut particles: Particles<D>,
+        particles: Particles<D>,
         settings: Settings,
         decomposition: Decomposition,
     ) -> Result<Self, String> {
-        for (x, image) in particles.positions.iter_mut().zip(particles.images.iter_mut()) {
-            sim_box.wrap(x, image);
-        }
-        let mut sim = Self::bare(model, sim_box, particles, settings, 0);
+        let mut sim = Self::fresh(model, sim_box, particles, settings);
         sim.decomposition = Some(decomposition);
         sim.first_distribution()?;
         sim.evaluate_forces(0, true);
@@ -354,7 +356,7 @@ impl<D: Dim> Simulation<D> {
             });
         };
         let with_stress = self.stress_wanted && self.particle_stress.len() == self.particles.len();
-        let any_stress = dec
+        let all_stress = dec
             .all_gather(vec![with_stress as u8 as f64])
             .iter()
             .all(|w| w[0] == 1.0);
@@ -366,7 +368,7 @@ impl<D: Dim> Simulation<D> {
                 forces: &mut self.forces,
                 torques: &mut self.torques,
                 stress: &mut self.particle_stress,
-                with_stress: any_stress,
+                with_stress: all_stress,
             };
             c.pack_where(|i| dec.owns(i), &mut data);
         }
@@ -380,10 +382,10 @@ impl<D: Dim> Simulation<D> {
                 forces: &mut f,
                 torques: &mut t,
                 stress: &mut st,
-                with_stress: any_stress,
+                with_stress: all_stress,
             };
             for part in &all {
-                c.unpack_owned(part);
+                c.unpack_all(part, false);
             }
         }
         let span = span.unwrap_or_else(|| crate::cells::GridSpan::of::<D>(&whole.positions, &self.sim_box));
@@ -398,7 +400,7 @@ impl<D: Dim> Simulation<D> {
         whole.permute(&order);
         permute(&mut f, &order);
         permute(&mut t, &order);
-        if any_stress {
+        if all_stress {
             permute(&mut st, &order);
         }
         Some(Gathered {
@@ -408,7 +410,7 @@ impl<D: Dim> Simulation<D> {
                 forces: f,
                 torques: t,
             },
-            particle_stress: any_stress.then_some(st),
+            particle_stress: all_stress.then_some(st),
         })
     }
 

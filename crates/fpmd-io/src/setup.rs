@@ -85,13 +85,7 @@ pub fn from_checkpoint_decomposed<D: Dim>(
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let mut decomposition = decomposition;
     let snap: Result<Snapshot<D>, String> = match ck {
-        Some(ck) => ck.snapshot().and_then(|snap: Snapshot<D>| {
-            let n: usize = r.counts.iter().sum();
-            if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
-                return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
-            }
-            Ok(snap)
-        }),
+        Some(ck) => checked_snapshot::<D>(r, &model, ck),
         None => Ok(Snapshot {
             step,
             particles: Particles::new(0),
@@ -114,15 +108,21 @@ pub fn from_checkpoint_decomposed<D: Dim>(
 pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
+    let snap = checked_snapshot::<D>(r, &model, ck)?;
+    Ok(with_flow_resumed(
+        Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings),
+        r,
+    ))
+}
+
+/// The checkpoint's state, checked against its configuration.
+fn checked_snapshot<D: Dim>(r: &Resolved, model: &Model, ck: &Checkpoint) -> Result<Snapshot<D>, String> {
     let snap: Snapshot<D> = ck.snapshot()?;
     let n: usize = r.counts.iter().sum();
     if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
         return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
     }
-    Ok(with_flow_resumed(
-        Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings),
-        r,
-    ))
+    Ok(snap)
 }
 
 /// A resumed run keeps the forces of its checkpoint (they carry that step's noise and
