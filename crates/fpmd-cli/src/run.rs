@@ -180,14 +180,19 @@ struct Job {
 
 /// `fpmd run`.
 pub fn run(args: RunArgs, ranks: &mut Ranks) -> Result<(), CliError> {
-    if let Some(t) = args.threads {
-        if t == 0 {
-            return Err(CliError::input("--threads 0: give at least 1 thread"));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build_global()
-            .map_err(|e| CliError::run(format!("cannot start {t} threads: {e}")))?;
+    if args.threads == Some(0) {
+        return Err(CliError::input("--threads 0: give at least 1 thread"));
+    }
+    // The main thread is one of the pool's workers: a parallel loop then starts on it,
+    // instead of waking a worker and sleeping until that one is done, which on one
+    // thread cost a quarter of the step time (bench/README.md, change 10). MPI calls
+    // stay on the main thread.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .use_current_thread()
+        .build_global();
+    if let (Err(e), Some(t)) = (pool, args.threads) {
+        return Err(CliError::run(format!("cannot start {t} threads: {e}")));
     }
     let threads = rayon::current_num_threads();
     let root = ranks.rank == 0;
