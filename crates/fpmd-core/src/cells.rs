@@ -30,6 +30,8 @@
 use crate::math::{Dim, VectorOps};
 use crate::system::SimBox;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// Blocks per unit of parallel work: fixed, so that per-group sums do not depend on
 /// the thread count.
@@ -587,34 +589,66 @@ impl CellList {
         I: Fn() -> A + Sync,
         F: Fn(&mut A, &BlockPairs<D>) + Sync,
     {
-        self.for_each_block_hooked(init, visit, &mut |_, _| {})
+        self.for_each_block_hooked(init, visit, None)
     }
 
     /// As [`CellList::for_each_block`], calling `hook(colour, pass)` before and after
-    /// the blocks of each colour (while no block runs): where processes that share the
-    /// system exchange what the colour reads and writes ([`crate::domain`]).
-    pub fn for_each_block_hooked<D, A, I, F>(&self, init: I, visit: F, hook: &mut dyn FnMut(usize, Pass)) -> Vec<A>
+    /// the blocks of each colour (while no block runs), if given: where processes that
+    /// share the system exchange what the colour reads and writes ([`crate::domain`]).
+    ///
+    /// Without a hook and with more than one thread, the colours run in one team of
+    /// all the pool's threads ([`rayon::broadcast`]): each takes the next group of the
+    /// colour until none is left, then waits for the others at a barrier that spins
+    /// and yields but never sleeps. A parallel loop per colour let the thread that
+    /// finished first fall asleep while the other worked off its last group, and on a
+    /// virtual machine waking it again cost more than the wait (bench/README.md,
+    /// change 11). Which thread runs a group changes nothing: the groups are fixed,
+    /// and their accumulators come back in group order.
+    pub fn for_each_block_hooked<D, A, I, F>(
+        &self,
+        init: I,
+        visit: F,
+        hook: Option<&mut dyn FnMut(usize, Pass)>,
+    ) -> Vec<A>
     where
         D: Dim,
         A: Send,
         I: Fn() -> A + Sync,
         F: Fn(&mut A, &BlockPairs<D>) + Sync,
     {
+        let colours = self.colours::<D>();
+        let group = |acc: &mut A, corners: &[[usize; 3]]| {
+            for &corner in corners {
+                visit(acc, &self.block::<D>(corner));
+            }
+        };
         let mut out = vec![];
-        for (colour, corners) in self.colours::<D>() {
-            hook(colour, Pass::Before);
-            let parts: Vec<A> = corners
-                .par_chunks(BLOCK_GROUP)
-                .map(|group| {
-                    let mut acc = init();
-                    for &corner in group {
-                        visit(&mut acc, &self.block::<D>(corner));
+        match hook {
+            Some(hook) => {
+                for (colour, corners) in &colours {
+                    hook(*colour, Pass::Before);
+                    let parts: Vec<A> = corners
+                        .par_chunks(BLOCK_GROUP)
+                        .map(|g| {
+                            let mut acc = init();
+                            group(&mut acc, g);
+                            acc
+                        })
+                        .collect();
+                    hook(*colour, Pass::After);
+                    out.extend(parts);
+                }
+            }
+            None if rayon::current_num_threads() == 1 => {
+                for (_, corners) in &colours {
+                    for g in corners.chunks(BLOCK_GROUP) {
+                        let mut acc = init();
+                        group(&mut acc, g);
+                        out.push(acc);
                     }
-                    acc
-                })
-                .collect();
-            hook(colour, Pass::After);
-            out.extend(parts);
+                }
+            }
+            None => out = team(&colours, &init, &group),
         }
         // The sheared boundary, serially (its cells overlap the blocks'; it is a small
         // share of the pairs, 1/n_y). A process's part of a split system leaves it to
@@ -652,6 +686,73 @@ impl CellList {
             }
         }
     }
+}
+
+/// The groups of every colour, run by all the pool's threads together (see
+/// [`CellList::for_each_block_hooked`]); the accumulators in (colour, group) order.
+fn team<A, I, G>(colours: &[(usize, Vec<[usize; 3]>)], init: &I, group: &G) -> Vec<A>
+where
+    A: Send,
+    I: Fn() -> A + Sync,
+    G: Fn(&mut A, &[[usize; 3]]) + Sync,
+{
+    let groups: Vec<usize> = colours.iter().map(|(_, c)| c.len().div_ceil(BLOCK_GROUP)).collect();
+    let slots: Vec<Vec<Mutex<Option<A>>>> = groups
+        .iter()
+        .map(|&n| (0..n).map(|_| Mutex::new(None)).collect())
+        .collect();
+    let next: Vec<AtomicUsize> = colours.iter().map(|_| AtomicUsize::new(0)).collect();
+    // Threads that have finished each colour so far, summed over colours; and whether
+    // one of them panicked (then nobody waits for it).
+    let arrived = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let result = rayon::broadcast(|ctx| {
+        let work = std::panic::AssertUnwindSafe(|| {
+            for (c, (_, corners)) in colours.iter().enumerate() {
+                loop {
+                    let g = next[c].fetch_add(1, Ordering::Relaxed);
+                    if g >= groups[c] {
+                        break;
+                    }
+                    let mut acc = init();
+                    let end = (BLOCK_GROUP * (g + 1)).min(corners.len());
+                    group(&mut acc, &corners[BLOCK_GROUP * g..end]);
+                    *slots[c][g].lock().unwrap_or_else(|e| e.into_inner()) = Some(acc);
+                }
+                // The barrier: the next colour's blocks share cells with this one's.
+                // The Release/Acquire pair makes this colour's writes visible to all.
+                arrived.fetch_add(1, Ordering::AcqRel);
+                let target = (c + 1) * ctx.num_threads();
+                let mut spins = 0u32;
+                while arrived.load(Ordering::Acquire) < target {
+                    if failed.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    if spins < 1 << 12 {
+                        spins += 1;
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::yield_now();
+                    }
+                }
+            }
+        });
+        std::panic::catch_unwind(work).inspect_err(|_| failed.store(true, Ordering::Relaxed))
+    });
+    for r in result {
+        if let Err(e) = r {
+            std::panic::resume_unwind(e);
+        }
+    }
+    slots
+        .into_iter()
+        .flatten()
+        .map(|m| {
+            m.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .expect("every group ran")
+        })
+        .collect()
 }
 
 /// A raw view of a per-particle array that blocks write to in parallel.
@@ -880,5 +981,80 @@ mod tests {
         let (_, order_rev) = CellList::sorted::<D3>(&rev_pos, &rev_tags, &b, 1.0);
         let from_rev: Vec<u32> = order_rev.iter().map(|&k| rev_tags[k]).collect();
         assert_eq!(from_rev, sorted_tags);
+    }
+
+    /// 600 particles in an 8³ box of unit cells: 64 blocks, 8 groups of 8 per colour.
+    fn team_fixture() -> (CellList, Vec<Vect<3>>) {
+        let b = SimBox::<D3>::new(Vect([8.0, 8.0, 8.0]), [true; 3]);
+        let rng = Rng::new(4, Stream::InitialPositions);
+        let pos: Vec<Vect<3>> = (0..600u32)
+            .map(|t| {
+                let u = rng.particle_uniforms(0, 0, 0, t);
+                Vect([8.0 * u[0], 8.0 * u[1], 8.0 * u[2]])
+            })
+            .collect();
+        let tags: Vec<u32> = (0..600).collect();
+        let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
+        (cells, order.iter().map(|&k| pos[k]).collect())
+    }
+
+    /// The team of threads hands back the same accumulators, in the same order, as
+    /// one thread, and the colours do not overlap: a block's cells are marked busy
+    /// while it runs, and no other block may find them busy.
+    #[test]
+    fn team_of_threads_gives_one_threads_groups() {
+        let (cells, pos) = team_fixture();
+        let busy: Vec<AtomicBool> = (0..pos.len()).map(|_| AtomicBool::new(false)).collect();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                cells.for_each_block::<D3, Vec<(usize, usize)>, _, _>(Vec::new, |acc, block| {
+                    for ((a0, a1), partners) in block.rows() {
+                        let mut mine: Vec<usize> = (a0..a1).collect();
+                        mine.extend(partners.iter().flat_map(|p| p.range.0..p.range.1));
+                        mine.sort_unstable();
+                        mine.dedup();
+                        for &k in &mine {
+                            assert!(
+                                !busy[k].swap(true, Ordering::SeqCst),
+                                "particle {k} in two blocks at once"
+                            );
+                        }
+                        std::thread::yield_now();
+                        for &k in &mine {
+                            busy[k].store(false, Ordering::SeqCst);
+                        }
+                        acc.push((a0, a1));
+                    }
+                })
+            })
+        };
+        let one = run(1);
+        assert_eq!(one.len(), 8 * 8, "8 colours of 8 groups");
+        for threads in [2, 3, 4] {
+            assert_eq!(run(threads), one, "{threads} threads");
+        }
+    }
+
+    /// A panic in one block reaches the caller; the other threads do not wait for the
+    /// thread that panicked.
+    #[test]
+    fn a_panic_in_a_block_reaches_the_caller() {
+        let (cells, _) = team_fixture();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            pool.install(|| {
+                cells.for_each_block::<D3, (), _, _>(
+                    || (),
+                    |_, block| {
+                        if block.rows().any(|((a0, _), _)| a0 == 0) {
+                            panic!("block of particle 0");
+                        }
+                    },
+                )
+            })
+        }));
+        let message = caught.expect_err("the panic came back");
+        assert_eq!(message.downcast_ref::<&str>(), Some(&"block of particle 0"));
     }
 }

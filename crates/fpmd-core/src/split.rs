@@ -94,12 +94,14 @@ pub(crate) fn sweep<D: Dim>(
     if let Some((st, _)) = &stress {
         fields.push(Field::Tensor(*st));
     }
+    let split = decomposition.is_some();
     let mut exchange = |colour: usize, pass: Pass| {
         if let Some(d) = decomposition.as_deref_mut() {
             // SAFETY: called between colours, while no block runs.
             unsafe { d.exchange::<D>(cells, colour, pass, &fields) };
         }
     };
+    let hook: Option<&mut dyn FnMut(usize, Pass)> = if split { Some(&mut exchange) } else { None };
     let mut parts = cells.for_each_block_hooked::<D, ExactVirial, _, _>(
         ExactVirial::default,
         |total, block| {
@@ -116,7 +118,7 @@ pub(crate) fn sweep<D: Dim>(
                 )
             };
         },
-        &mut exchange,
+        hook,
     );
     if let Some(d) = decomposition.filter(|_| cells.has_shear_rows()) {
         // The Lees–Edwards pass of a split system runs on rank 0 (`crate::domain`).
