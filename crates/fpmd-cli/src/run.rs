@@ -183,19 +183,16 @@ pub fn run(args: RunArgs, ranks: &mut Ranks) -> Result<(), CliError> {
     if args.threads == Some(0) {
         return Err(CliError::input("--threads 0: give at least 1 thread"));
     }
-    // On one thread the main thread is the pool's only worker, so that a parallel
-    // loop runs on it instead of waking a worker and sleeping until that one is done,
-    // which cost a quarter of the step time (bench/README.md, change 10). With more
-    // threads the main thread stays outside the pool: making it a worker there too
-    // measured no better, and perhaps 5–10 % worse, on two threads.
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let mut builder = rayon::ThreadPoolBuilder::new().num_threads(args.threads.unwrap_or(0));
-    if threads == 1 {
-        builder = builder.use_current_thread();
-    }
-    if let (Err(e), Some(t)) = (builder.build_global(), args.threads) {
+    // The main thread is one of the pool's workers: a parallel loop then starts on it,
+    // instead of waking a worker and sleeping until that one is done: on one thread
+    // that cost a quarter of the step time, and on two it made 50 sleeps and wake-ups
+    // per step instead of 11 (bench/README.md, change 10). MPI calls stay on the main
+    // thread.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .use_current_thread()
+        .build_global();
+    if let (Err(e), Some(t)) = (pool, args.threads) {
         return Err(CliError::run(format!("cannot start {t} threads: {e}")));
     }
     let threads = rayon::current_num_threads();
