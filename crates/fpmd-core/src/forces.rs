@@ -255,11 +255,31 @@ unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input: &ForceInput<'_, D>,
     p: &Particles<D>,
     out: Outputs<D>,
+    cell: (usize, usize),
+    partners: &[Partner<D>],
+    vir: &mut Virial,
+) {
+    // The minimum-image test out of the candidate loop (most boxes need none).
+    if input.cells.needs_image() {
+        row_in::<D, VIRIAL, CONSERVATIVE, true>(input, p, out, cell, partners, vir)
+    } else {
+        row_in::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, cell, partners, vir)
+    }
+}
+
+/// [`row`], with (`IMAGE`) or without the minimum image of each separation.
+///
+/// # Safety
+/// As for [`row`].
+#[inline(always)]
+unsafe fn row_in<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const IMAGE: bool>(
+    input: &ForceInput<'_, D>,
+    p: &Particles<D>,
+    out: Outputs<D>,
     (a0, a1): (usize, usize),
     partners: &[Partner<D>],
     vir: &mut Virial,
 ) {
-    let image = input.cells.needs_image();
     let (pos, vel, spin) = (&p.positions[..], input.velocities, input.spins);
     let (types, tags) = (&p.types[..], &p.tags[..]);
     // Most candidates lie beyond every cutoff: test against the largest first, and
@@ -281,7 +301,7 @@ unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
             for (k, &xj) in pos[first..b1].iter().enumerate() {
                 let mut rij = xs - xj;
                 let mut vsi = vs;
-                if image {
+                if IMAGE {
                     let (d, crossings) = input.sim_box.minimum_image_sheared(rij);
                     rij = d;
                     if crossings != 0 {

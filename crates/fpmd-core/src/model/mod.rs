@@ -94,6 +94,15 @@ impl Radial {
         self.terms.is_empty()
     }
 
+    /// `(c, s)` if the function is `c (1 - r/r_c)^s` (zero: `c = 0`, `s = 1`).
+    fn as_power(&self) -> Option<(f64, f64)> {
+        match self.terms.as_slice() {
+            [] => Some((0.0, 1.0)),
+            [(c, Shape::Weight(Weight::Power { s }))] => Some((*c, *s)),
+            _ => None,
+        }
+    }
+
     /// The value at `r ≤ cutoff`.
     #[inline(always)]
     pub fn value(&self, r: f64, cutoff: f64) -> f64 {
@@ -281,6 +290,23 @@ pub struct PairModel {
     pub frictionless: bool,
     /// Whether `f_perp` is identically zero (standard DPD: spins decouple).
     pub central: bool,
+    /// The same model in the closed form of DPD, when it has it: central, and both
+    /// `F(r)` and `f_par(r)` powers of `1 - r/r_c` (the pair loop's fast path).
+    pub power_dpd: Option<PowerDpd>,
+}
+
+/// `F(r) = a x` and `f_par(r) = γ x^s` with `x = 1 - r/r_c`, no `f_perp`: standard
+/// DPD and its generalised weights. [`pair_force`] evaluates it in closed form, with
+/// the same operations in the same order as the general form, so the result is the
+/// same to the bit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PowerDpd {
+    /// The repulsion `a` (zero without a conservative force).
+    pub a: f64,
+    /// The friction `γ`.
+    pub gamma: f64,
+    /// The exponent `s` of the friction weight.
+    pub s: f64,
 }
 
 impl PairModel {
@@ -375,6 +401,11 @@ impl PairModel {
         };
         let frictionless = friction_par.is_zero() && friction_perp.is_zero();
         let central = friction_perp.is_zero();
+        let power_dpd = match (conservative.force.as_power(), friction_par.as_power()) {
+            // `a x^1` only: the closed form writes the force as `a x`.
+            (Some((a, 1.0)), Some((gamma, s))) if central && !frictionless => Some(PowerDpd { a, gamma, s }),
+            _ => None,
+        };
         let pm = PairModel {
             cutoff: rc,
             conservative,
@@ -385,6 +416,7 @@ impl PairModel {
             mass,
             frictionless,
             central,
+            power_dpd,
         };
         if kt > 0.0 {
             pm.check_noise_consistency()?;

@@ -18,7 +18,8 @@
 //! `i ↔ j` in floating point (negation is exact), so a pair computed from either side
 //! gives forces that are bitwise negatives of each other.
 
-use super::PairModel;
+use super::weight::power;
+use super::{PairModel, PowerDpd};
 use crate::math::{Dim, VectorOps};
 use crate::rng::Rng;
 
@@ -114,6 +115,11 @@ pub fn pair_force<D: Dim>(
     let rc = pm.cutoff;
     let r = r2.sqrt();
     let e = rij * (1.0 / r);
+    if let Some(k) = &pm.power_dpd {
+        if noise.scale == 0.0 || noise.form == NoiseForm::Projected {
+            return power_dpd::<D>(k, r / rc, e, vij, noise, tag_i, tag_j);
+        }
+    }
     let fc = pm.conservative.force.value(r, rc);
     let conservative = e * fc;
     if pm.frictionless {
@@ -148,6 +154,34 @@ pub fn pair_force<D: Dim>(
     PairTerms {
         conservative,
         dissipative,
+        random,
+    }
+}
+
+/// [`pair_force`] for a model of the closed DPD form, at `q = r/r_c`, with the
+/// projected noise: the same operations in the same order as the general path (the
+/// radial functions are `c w(r)` with `w = (1 - q)^s`), without looking them up.
+#[inline(always)]
+fn power_dpd<D: Dim>(
+    k: &PowerDpd,
+    q: f64,
+    e: D::Vector,
+    vij: D::Vector,
+    noise: &NoiseSource,
+    tag_i: u32,
+    tag_j: u32,
+) -> PairTerms<D> {
+    let x = 1.0 - q;
+    let fpar = k.gamma * power(x, k.s);
+    let random = if noise.scale == 0.0 {
+        D::Vector::zero()
+    } else {
+        let xe = noise.rng.pair_normal(noise.step, noise.stage, 0, tag_i, tag_j);
+        e * (noise.scale * fpar.max(0.0).sqrt() * xe)
+    };
+    PairTerms {
+        conservative: e * (k.a * x),
+        dissipative: e * vij.dot(e) * -fpar,
         random,
     }
 }

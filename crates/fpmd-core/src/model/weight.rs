@@ -155,7 +155,7 @@ impl Weight {
 
 /// `x^s` for `x ∈ [0, 1]`, exact and fast for the common integer exponents.
 #[inline(always)]
-fn power(x: f64, s: f64) -> f64 {
+pub(crate) fn power(x: f64, s: f64) -> f64 {
     if s == 2.0 {
         x * x
     } else if s == 1.0 {
