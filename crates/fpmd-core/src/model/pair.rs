@@ -298,4 +298,100 @@ mod tests {
             }
         }
     }
+
+    /// The closed DPD form gives the general path's terms to the bit, for the weights
+    /// it takes, with and without a conservative force and noise, in 2D and 3D; and
+    /// models it does not take (a transverse friction, a non-power weight) go without.
+    #[test]
+    fn closed_dpd_form_is_the_general_form_to_the_bit() {
+        let spec = |a: f64, s: f64, rc: f64| PairSpec {
+            types: (0, 0),
+            cutoff: rc,
+            conservative: if a == 0.0 {
+                Conservative::None
+            } else {
+                Conservative::Dpd { a }
+            },
+            dissipation: Dissipation::Friction {
+                gamma_par: 4.5,
+                gamma_perp: 0.0,
+                weight_par: Weight::Power { s },
+                weight_perp: Weight::Power { s: 2.0 },
+            },
+        };
+        let rng = Rng::new(8, Stream::InitialVelocities);
+        let mut checked = 0;
+        for (a, s, rc) in [
+            (25.0, 2.0, 1.0),
+            (0.0, 2.0, 1.0),
+            (18.75, 1.0, 1.3),
+            (25.0, 0.5, 0.9),
+            (3.0, 0.37, 1.0),
+        ] {
+            for scale in [0.0, 7.0] {
+                let noise = NoiseSource {
+                    rng: Rng::new(3, Stream::PairNoise),
+                    step: 5,
+                    stage: 1,
+                    scale,
+                    form: NoiseForm::Projected,
+                };
+                for (d, dim) in [(3usize, 3), (2, 2)] {
+                    let fast = PairModel::new(&spec(a, s, rc), d, 1.0, 3.0, 1.0).unwrap();
+                    assert!(fast.power_dpd.is_some(), "a = {a}, s = {s}");
+                    let general = PairModel {
+                        power_dpd: None,
+                        ..fast.clone()
+                    };
+                    for k in 0..200u32 {
+                        let u = rng.particle_uniforms(0, 0, 0, k);
+                        let w = rng.particle_uniforms(0, 0, 1, k);
+                        let r3 = Vect([u[0] - 0.5, u[1] - 0.5, u[2] - 0.5]) * (1.1 * rc);
+                        let v3 = Vect([w[0] - 0.5, w[1] - 0.5, w[2] - 0.5]) * 4.0;
+                        if dim == 3 {
+                            let r2 = r3.norm2();
+                            if r2 >= rc * rc || r2 == 0.0 {
+                                continue;
+                            }
+                            let f = pair_force::<D3>(&fast, r3, r2, v3, Vect([0.0; 3]), &noise, k, k + 1);
+                            let g = pair_force::<D3>(&general, r3, r2, v3, Vect([0.0; 3]), &noise, k, k + 1);
+                            assert_eq!(
+                                (f.conservative, f.dissipative, f.random),
+                                (g.conservative, g.dissipative, g.random),
+                                "3D a = {a}, s = {s}, pair {k}"
+                            );
+                        } else {
+                            let (r, v) = (Vect([r3[0], r3[1]]), Vect([v3[0], v3[1]]));
+                            let r2 = r.norm2();
+                            if r2 >= rc * rc || r2 == 0.0 {
+                                continue;
+                            }
+                            let f = pair_force::<D2>(&fast, r, r2, v, Vect([0.0]), &noise, k, k + 1);
+                            let g = pair_force::<D2>(&general, r, r2, v, Vect([0.0]), &noise, k, k + 1);
+                            assert_eq!(
+                                (f.conservative, f.dissipative, f.random),
+                                (g.conservative, g.dissipative, g.random),
+                                "2D a = {a}, s = {s}, pair {k}"
+                            );
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 2000, "{checked} pairs");
+        let mut transverse = spec(25.0, 2.0, 1.0);
+        if let Dissipation::Friction { gamma_perp, .. } = &mut transverse.dissipation {
+            *gamma_perp = 4.5;
+        }
+        assert!(PairModel::new(&transverse, 3, 1.0, 3.0, 1.0)
+            .unwrap()
+            .power_dpd
+            .is_none());
+        let mut lucy = spec(25.0, 2.0, 1.0);
+        if let Dissipation::Friction { weight_par, .. } = &mut lucy.dissipation {
+            *weight_par = Weight::Lucy;
+        }
+        assert!(PairModel::new(&lucy, 3, 1.0, 3.0, 1.0).unwrap().power_dpd.is_none());
+    }
 }
