@@ -41,6 +41,12 @@ pub const BLOCK_GROUP: usize = 8;
 /// reason.
 pub const CHUNK: usize = 512;
 
+/// The fewest particles one thread takes in a cheap per-particle loop (a kick, a
+/// drift, zeroing the forces): a loop over fewer runs on one thread, because waking
+/// a second one costs more than the loop (tens of microseconds on a virtual machine,
+/// against about 2 ns per particle). Results do not depend on it.
+pub const MIN_SPLIT: usize = 16 * 1024;
+
 /// What sizes the cell grid besides the box: the number of particles and their
 /// extent along each axis (used along open axes). Spans of parts of the system merge
 /// exactly ([`GridSpan::merge`]), so processes that each hold a part build the grid
@@ -337,7 +343,7 @@ impl CellList {
         let grid = Grid::new(span, sim_box, cutoff);
         let cell_of: Vec<u32> = positions
             .par_iter()
-            .with_min_len(CHUNK)
+            .with_min_len(MIN_SPLIT)
             .map(|&x| grid.cell_of::<D>(x) as u32)
             .collect();
         let total = grid.total();
