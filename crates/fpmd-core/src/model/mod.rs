@@ -290,23 +290,28 @@ pub struct PairModel {
     pub frictionless: bool,
     /// Whether `f_perp` is identically zero (standard DPD: spins decouple).
     pub central: bool,
-    /// The same model in the closed form of DPD, when it has it: central, and both
-    /// `F(r)` and `f_par(r)` powers of `1 - r/r_c` (the pair loop's fast path).
-    pub power_dpd: Option<PowerDpd>,
+    /// The radial functions in closed form, when all are powers of `1 - r/r_c` (the
+    /// pair loop's fast path; DPD and transverse DPD have it).
+    pub power_form: Option<PowerForm>,
 }
 
-/// `F(r) = a x` and `f_par(r) = γ x^s` with `x = 1 - r/r_c`, no `f_perp`: standard
-/// DPD and its generalised weights. [`pair_force`] evaluates it in closed form, with
-/// the same operations in the same order as the general form, so the result is the
-/// same to the bit.
+/// `F(r) = a x`, `f_par(r) = γ_par x^s_par` and `f_perp(r) = γ_perp x^s_perp` with
+/// `x = 1 - r/r_c`: DPD, transverse DPD and their generalised weights.
+/// [`pair_force`] evaluates them in closed form with the same operations in the same
+/// order as the general form (`c w(r)`, `w = x^s`), so the result is the same to the
+/// bit.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PowerDpd {
+pub struct PowerForm {
     /// The repulsion `a` (zero without a conservative force).
     pub a: f64,
-    /// The friction `γ`.
-    pub gamma: f64,
-    /// The exponent `s` of the friction weight.
-    pub s: f64,
+    /// `γ_par` (zero without).
+    pub gamma_par: f64,
+    /// The exponent of the parallel friction weight.
+    pub s_par: f64,
+    /// `γ_perp` (zero without).
+    pub gamma_perp: f64,
+    /// The exponent of the perpendicular friction weight.
+    pub s_perp: f64,
 }
 
 impl PairModel {
@@ -401,9 +406,19 @@ impl PairModel {
         };
         let frictionless = friction_par.is_zero() && friction_perp.is_zero();
         let central = friction_perp.is_zero();
-        let power_dpd = match (conservative.force.as_power(), friction_par.as_power()) {
+        let power_form = match (
+            conservative.force.as_power(),
+            friction_par.as_power(),
+            friction_perp.as_power(),
+        ) {
             // `a x^1` only: the closed form writes the force as `a x`.
-            (Some((a, 1.0)), Some((gamma, s))) if central && !frictionless => Some(PowerDpd { a, gamma, s }),
+            (Some((a, 1.0)), Some((gamma_par, s_par)), Some((gamma_perp, s_perp))) => Some(PowerForm {
+                a,
+                gamma_par,
+                s_par,
+                gamma_perp,
+                s_perp,
+            }),
             _ => None,
         };
         let pm = PairModel {
@@ -416,7 +431,7 @@ impl PairModel {
             mass,
             frictionless,
             central,
-            power_dpd,
+            power_form,
         };
         if kt > 0.0 {
             pm.check_noise_consistency()?;

@@ -19,7 +19,7 @@
 //! gives forces that are bitwise negatives of each other.
 
 use super::weight::power;
-use super::{PairModel, PowerDpd};
+use super::PairModel;
 use crate::math::{Dim, VectorOps};
 use crate::rng::Rng;
 
@@ -115,12 +115,25 @@ pub fn pair_force<D: Dim>(
     let rc = pm.cutoff;
     let r = r2.sqrt();
     let e = rij * (1.0 / r);
-    if let Some(k) = &pm.power_dpd {
-        if noise.scale == 0.0 || noise.form == NoiseForm::Projected {
-            return power_dpd::<D>(k, r / rc, e, vij, noise, tag_i, tag_j);
+    // The radial functions: in closed form for powers of 1 - r/r_c, with the same
+    // operations as their general form (the same bits), else looked up.
+    let (fc, fpar, fperp) = match &pm.power_form {
+        Some(k) => {
+            let x = 1.0 - r / rc;
+            let fperp = if pm.central {
+                0.0
+            } else {
+                k.gamma_perp * power(x, k.s_perp)
+            };
+            (k.a * x, k.gamma_par * power(x, k.s_par), fperp)
         }
-    }
-    let fc = pm.conservative.force.value(r, rc);
+        None if pm.frictionless => (pm.conservative.force.value(r, rc), 0.0, 0.0),
+        None => (
+            pm.conservative.force.value(r, rc),
+            pm.friction_par.value(r, rc),
+            if pm.central { 0.0 } else { pm.friction_perp.value(r, rc) },
+        ),
+    };
     let conservative = e * fc;
     if pm.frictionless {
         return PairTerms {
@@ -129,7 +142,6 @@ pub fn pair_force<D: Dim>(
             random: D::Vector::zero(),
         };
     }
-    let fpar = pm.friction_par.value(r, rc);
     let u = if pm.central {
         vij
     } else {
@@ -137,7 +149,6 @@ pub fn pair_force<D: Dim>(
     };
     let ue = u.dot(e);
     let upar = e * ue;
-    let fperp = if pm.central { 0.0 } else { pm.friction_perp.value(r, rc) };
     let dissipative = if pm.central {
         upar * -fpar
     } else {
@@ -154,34 +165,6 @@ pub fn pair_force<D: Dim>(
     PairTerms {
         conservative,
         dissipative,
-        random,
-    }
-}
-
-/// [`pair_force`] for a model of the closed DPD form, at `q = r/r_c`, with the
-/// projected noise: the same operations in the same order as the general path (the
-/// radial functions are `c w(r)` with `w = (1 - q)^s`), without looking them up.
-#[inline(always)]
-fn power_dpd<D: Dim>(
-    k: &PowerDpd,
-    q: f64,
-    e: D::Vector,
-    vij: D::Vector,
-    noise: &NoiseSource,
-    tag_i: u32,
-    tag_j: u32,
-) -> PairTerms<D> {
-    let x = 1.0 - q;
-    let fpar = k.gamma * power(x, k.s);
-    let random = if noise.scale == 0.0 {
-        D::Vector::zero()
-    } else {
-        let xe = noise.rng.pair_normal(noise.step, noise.stage, 0, tag_i, tag_j);
-        e * (noise.scale * fpar.max(0.0).sqrt() * xe)
-    };
-    PairTerms {
-        conservative: e * (k.a * x),
-        dissipative: e * vij.dot(e) * -fpar,
         random,
     }
 }
@@ -299,12 +282,12 @@ mod tests {
         }
     }
 
-    /// The closed DPD form gives the general path's terms to the bit, for the weights
-    /// it takes, with and without a conservative force and noise, in 2D and 3D; and
-    /// models it does not take (a transverse friction, a non-power weight) go without.
+    /// The closed form of power weights gives the general path's terms to the bit,
+    /// for central and transverse friction, with and without a conservative force and
+    /// noise, in 2D and 3D; a model with another weight goes without it.
     #[test]
-    fn closed_dpd_form_is_the_general_form_to_the_bit() {
-        let spec = |a: f64, s: f64, rc: f64| PairSpec {
+    fn closed_power_form_is_the_general_form_to_the_bit() {
+        let spec = |a: f64, s: f64, rc: f64, gamma_perp: f64| PairSpec {
             types: (0, 0),
             cutoff: rc,
             conservative: if a == 0.0 {
@@ -314,9 +297,9 @@ mod tests {
             },
             dissipation: Dissipation::Friction {
                 gamma_par: 4.5,
-                gamma_perp: 0.0,
+                gamma_perp,
                 weight_par: Weight::Power { s },
-                weight_perp: Weight::Power { s: 2.0 },
+                weight_perp: Weight::Power { s: 1.5 },
             },
         };
         let rng = Rng::new(8, Stream::InitialVelocities);
@@ -328,7 +311,7 @@ mod tests {
             (25.0, 0.5, 0.9),
             (3.0, 0.37, 1.0),
         ] {
-            for scale in [0.0, 7.0] {
+            for (gamma_perp, scale) in [(0.0, 0.0), (0.0, 7.0), (3.0, 0.0), (3.0, 7.0)] {
                 let noise = NoiseSource {
                     rng: Rng::new(3, Stream::PairNoise),
                     step: 5,
@@ -336,11 +319,11 @@ mod tests {
                     scale,
                     form: NoiseForm::Projected,
                 };
-                for (d, dim) in [(3usize, 3), (2, 2)] {
-                    let fast = PairModel::new(&spec(a, s, rc), d, 1.0, 3.0, 1.0).unwrap();
-                    assert!(fast.power_dpd.is_some(), "a = {a}, s = {s}");
+                for d in [3usize, 2] {
+                    let fast = PairModel::new(&spec(a, s, rc, gamma_perp), d, 1.0, 3.0, 1.0).unwrap();
+                    assert!(fast.power_form.is_some(), "a = {a}, s = {s}");
                     let general = PairModel {
-                        power_dpd: None,
+                        power_form: None,
                         ..fast.clone()
                     };
                     for k in 0..200u32 {
@@ -348,17 +331,19 @@ mod tests {
                         let w = rng.particle_uniforms(0, 0, 1, k);
                         let r3 = Vect([u[0] - 0.5, u[1] - 0.5, u[2] - 0.5]) * (1.1 * rc);
                         let v3 = Vect([w[0] - 0.5, w[1] - 0.5, w[2] - 0.5]) * 4.0;
-                        if dim == 3 {
-                            let r2 = r3.norm2();
+                        let terms = |t: PairTerms<D3>| (t.conservative, t.dissipative, t.random);
+                        let terms2 = |t: PairTerms<D2>| (t.conservative, t.dissipative, t.random);
+                        if d == 3 {
+                            let (r2, spin) = (r3.norm2(), Vect([w[3], -w[2], 0.5 * w[1]]));
                             if r2 >= rc * rc || r2 == 0.0 {
                                 continue;
                             }
-                            let f = pair_force::<D3>(&fast, r3, r2, v3, Vect([0.0; 3]), &noise, k, k + 1);
-                            let g = pair_force::<D3>(&general, r3, r2, v3, Vect([0.0; 3]), &noise, k, k + 1);
+                            let f = pair_force::<D3>(&fast, r3, r2, v3, spin, &noise, k, k + 1);
+                            let g = pair_force::<D3>(&general, r3, r2, v3, spin, &noise, k, k + 1);
                             assert_eq!(
-                                (f.conservative, f.dissipative, f.random),
-                                (g.conservative, g.dissipative, g.random),
-                                "3D a = {a}, s = {s}, pair {k}"
+                                terms(f),
+                                terms(g),
+                                "3D a = {a}, s = {s}, γ_perp = {gamma_perp}, pair {k}"
                             );
                         } else {
                             let (r, v) = (Vect([r3[0], r3[1]]), Vect([v3[0], v3[1]]));
@@ -366,12 +351,12 @@ mod tests {
                             if r2 >= rc * rc || r2 == 0.0 {
                                 continue;
                             }
-                            let f = pair_force::<D2>(&fast, r, r2, v, Vect([0.0]), &noise, k, k + 1);
-                            let g = pair_force::<D2>(&general, r, r2, v, Vect([0.0]), &noise, k, k + 1);
+                            let f = pair_force::<D2>(&fast, r, r2, v, Vect([w[3]]), &noise, k, k + 1);
+                            let g = pair_force::<D2>(&general, r, r2, v, Vect([w[3]]), &noise, k, k + 1);
                             assert_eq!(
-                                (f.conservative, f.dissipative, f.random),
-                                (g.conservative, g.dissipative, g.random),
-                                "2D a = {a}, s = {s}, pair {k}"
+                                terms2(f),
+                                terms2(g),
+                                "2D a = {a}, s = {s}, γ_perp = {gamma_perp}, pair {k}"
                             );
                         }
                         checked += 1;
@@ -379,19 +364,11 @@ mod tests {
                 }
             }
         }
-        assert!(checked > 2000, "{checked} pairs");
-        let mut transverse = spec(25.0, 2.0, 1.0);
-        if let Dissipation::Friction { gamma_perp, .. } = &mut transverse.dissipation {
-            *gamma_perp = 4.5;
-        }
-        assert!(PairModel::new(&transverse, 3, 1.0, 3.0, 1.0)
-            .unwrap()
-            .power_dpd
-            .is_none());
-        let mut lucy = spec(25.0, 2.0, 1.0);
+        assert!(checked > 4000, "{checked} pairs");
+        let mut lucy = spec(25.0, 2.0, 1.0, 0.0);
         if let Dissipation::Friction { weight_par, .. } = &mut lucy.dissipation {
             *weight_par = Weight::Lucy;
         }
-        assert!(PairModel::new(&lucy, 3, 1.0, 3.0, 1.0).unwrap().power_dpd.is_none());
+        assert!(PairModel::new(&lucy, 3, 1.0, 3.0, 1.0).unwrap().power_form.is_none());
     }
 }
