@@ -612,6 +612,8 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         None
     };
     let signal = watch_signals()?;
+    // The other threads wait for work by spinning until the run ends (fpmd_core::threads).
+    let _awake = fpmd_core::threads::KeepAwake::start();
     let wall = Instant::now();
     // The step loop's communication, without the start-up's (distribution, first forces).
     let comm_start = sim.decomposition().map(|d| d.comm_stats()).unwrap_or_default();
@@ -714,6 +716,7 @@ fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliErro
 /// The loop of a rank other than 0 in a split run: step as rank 0 says, and take
 /// part in its gathers.
 fn follow<D: Dim>(sim: &mut Simulation<D>, total: u64) -> Result<(), CliError> {
+    let _awake = fpmd_core::threads::KeepAwake::start();
     while sim.step < total {
         let [virial, gather_now, caught] = agree(sim, [0.0; 3]);
         sim.step(virial == 1.0)

@@ -41,12 +41,6 @@ pub const BLOCK_GROUP: usize = 8;
 /// reason.
 pub const CHUNK: usize = 512;
 
-/// The fewest particles one thread takes in a cheap per-particle loop (a kick, a
-/// drift, zeroing the forces): a loop over fewer runs on one thread, because waking
-/// a second one costs more than the loop (tens of microseconds on a virtual machine,
-/// against about 2 ns per particle). Results do not depend on it.
-pub const MIN_SPLIT: usize = 16 * 1024;
-
 /// What sizes the cell grid besides the box: the number of particles and their
 /// extent along each axis (used along open axes). Spans of parts of the system merge
 /// exactly ([`GridSpan::merge`]), so processes that each hold a part build the grid
@@ -343,7 +337,7 @@ impl CellList {
         let grid = Grid::new(span, sim_box, cutoff);
         let cell_of: Vec<u32> = positions
             .par_iter()
-            .with_min_len(MIN_SPLIT)
+            .with_min_len(CHUNK)
             .map(|&x| grid.cell_of::<D>(x) as u32)
             .collect();
         let total = grid.total();
@@ -603,13 +597,16 @@ impl CellList {
     /// share the system exchange what the colour reads and writes ([`crate::domain`]).
     ///
     /// Without a hook and with more than one thread, the colours run in one team of
-    /// all the pool's threads ([`rayon::broadcast`]): each takes the next group of the
-    /// colour until none is left, then waits for the others at a barrier that spins
-    /// and yields but never sleeps. A parallel loop per colour let the thread that
-    /// finished first fall asleep while the other worked off its last group, and on a
-    /// virtual machine waking it again cost more than the wait (bench/README.md,
-    /// change 11). Which thread runs a group changes nothing: the groups are fixed,
-    /// and their accumulators come back in group order.
+    /// all the pool's threads ([`rayon::broadcast`]): thread t of T takes the t-th
+    /// T-th of every colour's groups, then waits for the others at a barrier that
+    /// spins and yields but never sleeps. A parallel loop per colour let the thread
+    /// that finished first fall asleep while the other worked off its last group (on
+    /// a virtual machine waking it cost more than the wait), and the same share of
+    /// every colour keeps a thread's particles in its own cache: handing out groups
+    /// first come, first served made the two threads of the benchmark write to each
+    /// other's particles in turn, and cost a quarter of the force time
+    /// (bench/README.md, change 11). Which thread runs a group changes nothing: the
+    /// groups are fixed, and their accumulators come back in group order.
     pub fn for_each_block_hooked<D, A, I, F>(
         &self,
         init: I,
@@ -707,19 +704,18 @@ where
         .iter()
         .map(|&n| (0..n).map(|_| Mutex::new(None)).collect())
         .collect();
-    let next: Vec<AtomicUsize> = colours.iter().map(|_| AtomicUsize::new(0)).collect();
     // Threads that have finished each colour so far, summed over colours; and whether
     // one of them panicked (then nobody waits for it).
     let arrived = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let result = rayon::broadcast(|ctx| {
         let work = std::panic::AssertUnwindSafe(|| {
+            let (t, threads) = (ctx.index(), ctx.num_threads());
             for (c, (_, corners)) in colours.iter().enumerate() {
-                loop {
-                    let g = next[c].fetch_add(1, Ordering::Relaxed);
-                    if g >= groups[c] {
-                        break;
-                    }
+                // The same share of every colour's groups for each thread: a thread's
+                // blocks are then near those of its other colours, and the particles
+                // they write stay in its cache instead of moving between cores.
+                for g in groups[c] * t / threads..groups[c] * (t + 1) / threads {
                     let mut acc = init();
                     let end = (BLOCK_GROUP * (g + 1)).min(corners.len());
                     group(&mut acc, &corners[BLOCK_GROUP * g..end]);
@@ -728,7 +724,7 @@ where
                 // The barrier: the next colour's blocks share cells with this one's.
                 // The Release/Acquire pair makes this colour's writes visible to all.
                 arrived.fetch_add(1, Ordering::AcqRel);
-                let target = (c + 1) * ctx.num_threads();
+                let target = (c + 1) * threads;
                 let mut spins = 0u32;
                 while arrived.load(Ordering::Acquire) < target {
                     if failed.load(Ordering::Relaxed) {

@@ -8,7 +8,7 @@
 //! exactly ([`crate::exact`]), so the result is bit-identical for any number of
 //! threads and any split of the box between processes.
 
-use crate::cells::{CellList, Partner, Pass, SharedMut, MIN_SPLIT};
+use crate::cells::{CellList, Partner, Pass, SharedMut, CHUNK};
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
@@ -94,11 +94,11 @@ pub(crate) fn compute_forces_exact<D: Dim>(
     assert!(stress.as_ref().is_none_or(|s| s.len() == n));
     forces
         .par_iter_mut()
-        .with_min_len(MIN_SPLIT)
+        .with_min_len(CHUNK)
         .for_each(|f| *f = D::Vector::zero());
     torques
         .par_iter_mut()
-        .with_min_len(MIN_SPLIT)
+        .with_min_len(CHUNK)
         .for_each(|t| *t = D::Spin::zero());
     let out = Outputs {
         forces: SharedMut::new(forces),

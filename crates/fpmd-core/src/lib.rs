@@ -58,6 +58,7 @@ pub mod simulation;
 mod split;
 pub mod stats;
 pub mod system;
+pub mod threads;
 
 /// The names most programs need.
 pub mod prelude {

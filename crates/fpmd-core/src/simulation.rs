@@ -15,7 +15,7 @@
 //! Force and torque kicks are applied at the same positions, so total angular
 //! momentum is conserved to round-off in an open box (MODEL.md §3).
 
-use crate::cells::{CellList, CHUNK, MIN_SPLIT};
+use crate::cells::{CellList, CHUNK};
 use crate::domain::{Carried, Decomposition};
 use crate::exact::ExactVirial;
 use crate::forces::{compute_forces_exact, ForceInput, Tensor, Virial};
@@ -736,16 +736,12 @@ impl<D: Dim> Simulation<D> {
         if !self.external.is_none() {
             let ly = self.sim_box.lengths[1];
             let (ext, p) = (&self.external, &self.particles);
-            self.forces
-                .par_chunks_mut(CHUNK)
-                .with_min_len(MIN_SPLIT / CHUNK)
-                .enumerate()
-                .for_each(|(c, fs)| {
-                    for (k, f) in fs.iter_mut().enumerate() {
-                        let i = c * CHUNK + k;
-                        *f += ext.on(p.types[i] as usize, p.positions[i][1], ly);
-                    }
-                });
+            self.forces.par_chunks_mut(CHUNK).enumerate().for_each(|(c, fs)| {
+                for (k, f) in fs.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    *f += ext.on(p.types[i] as usize, p.positions[i][1], ly);
+                }
+            });
         }
         self.timings.forces += t1.elapsed();
     }
@@ -899,7 +895,6 @@ impl<D: Dim> Simulation<D> {
             .velocities
             .par_chunks_mut(CHUNK)
             .zip(self.particles.spins.par_chunks_mut(CHUNK))
-            .with_min_len(MIN_SPLIT / CHUNK)
             .enumerate()
             .for_each(|(c, (vs, ws))| {
                 for k in 0..vs.len() {
@@ -928,7 +923,6 @@ impl<D: Dim> Simulation<D> {
             .par_chunks_mut(CHUNK)
             .zip(p.images.par_chunks_mut(CHUNK))
             .zip(p.velocities.par_chunks_mut(CHUNK))
-            .with_min_len(MIN_SPLIT / CHUNK)
             .enumerate()
             .map(|(c, ((xs, imgs), vs))| {
                 let mut worst: Option<(usize, f64)> = None;
@@ -983,7 +977,7 @@ impl<D: Dim> Simulation<D> {
     fn check_finite(&mut self) -> Result<(), RunError> {
         let p = &self.particles;
         let dec = self.decomposition.as_ref();
-        let bad = (0..p.len()).into_par_iter().with_min_len(MIN_SPLIT).find_first(|&i| {
+        let bad = (0..p.len()).into_par_iter().with_min_len(CHUNK).find_first(|&i| {
             !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite())
                 && dec.is_none_or(|d| d.owns(i))
         });
