@@ -608,16 +608,13 @@ impl<D: Dim> Simulation<D> {
             }
         };
         if order.iter().enumerate().any(|(k, &i)| k != i) {
-            let (forces, torques, stress) = (&mut self.forces, &mut self.torques, &mut self.particle_stress);
-            rayon::join(
-                || self.particles.permute(&order),
-                || {
-                    rayon::join(|| permute(forces, &order), || permute(torques, &order));
-                    if !stress.is_empty() {
-                        permute(stress, &order);
-                    }
-                },
-            );
+            // One array at a time: each permutation holds a scratch copy of its array.
+            self.particles.permute(&order);
+            permute(&mut self.forces, &order);
+            permute(&mut self.torques, &order);
+            if !self.particle_stress.is_empty() {
+                permute(&mut self.particle_stress, &order);
+            }
         }
         if let Some(dec) = self.decomposition.as_mut() {
             dec.mark_owned(&cells);

@@ -5,7 +5,9 @@
 //! sorted by cell for memory locality), so everything random is keyed by tags and
 //! every output is written in tag order.
 
+use crate::cells::CHUNK;
 use crate::math::{Dim, VectorOps};
+use rayon::prelude::*;
 
 /// An orthorhombic box, periodic or open along each axis, optionally sheared by
 /// Lees–Edwards boundaries.
@@ -212,30 +214,15 @@ impl<D: Dim> Particles<D> {
         self.positions.is_empty()
     }
 
-    /// Reorder every array by `order` (new index k holds old index `order[k]`), the
-    /// arrays in parallel.
+    /// Reorder every array by `order` (new index k holds old index `order[k]`), one
+    /// after another, each in parallel.
     pub fn permute(&mut self, order: &[usize]) {
-        let Particles {
-            positions,
-            velocities,
-            spins,
-            types,
-            tags,
-            images,
-        } = self;
-        rayon::join(
-            || rayon::join(|| permute(positions, order), || permute(velocities, order)),
-            || {
-                rayon::join(
-                    || permute(spins, order),
-                    || {
-                        permute(types, order);
-                        permute(tags, order);
-                        permute(images, order);
-                    },
-                )
-            },
-        );
+        permute(&mut self.positions, order);
+        permute(&mut self.velocities, order);
+        permute(&mut self.spins, order);
+        permute(&mut self.types, order);
+        permute(&mut self.tags, order);
+        permute(&mut self.images, order);
     }
 
     /// The storage index of each tag: `index[tag]`.
@@ -251,34 +238,20 @@ impl<D: Dim> Particles<D> {
 /// Reorder `v` by `order` (new index k holds old index `order[k]`): the one permutation
 /// applied to every per-particle array.
 ///
-/// In place, by following the cycles of the permutation (one bit of bookkeeping per
-/// element), so that sorting by cell at every step needs no second copy of the arrays:
-/// memory per particle is a target of its own.
-pub(crate) fn permute<T: Copy>(v: &mut [T], order: &[usize]) {
+/// Gathered into a scratch copy in parallel, then copied back in parallel, both in
+/// the fixed chunks of [`CHUNK`]: each thread writes its own stretch of the array,
+/// the stretch it then works on in the force loop, where an in-place permutation
+/// (following the cycles, serially) left every array in one core's cache. The
+/// scratch copy is one array at a time ([`Particles::permute`] and the sort take
+/// them in turn), so it adds the size of the largest array to the peak, 24 bytes
+/// per particle for vectors.
+pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[usize]) {
     assert_eq!(v.len(), order.len(), "a permutation per element");
-    let n = v.len();
-    let mut done = vec![0u64; n.div_ceil(64)];
-    for start in 0..n {
-        if done[start / 64] >> (start % 64) & 1 == 1 {
-            continue;
-        }
-        if order[start] == start {
-            continue;
-        }
-        // new[j] = old[order[j]] along the cycle start → order[start] → …
-        let first = v[start];
-        let mut j = start;
-        loop {
-            done[j / 64] |= 1 << (j % 64);
-            let next = order[j];
-            if next == start {
-                v[j] = first;
-                break;
-            }
-            v[j] = v[next];
-            j = next;
-        }
-    }
+    let src: &[T] = v;
+    let gathered: Vec<T> = order.par_iter().with_min_len(CHUNK).map(|&k| src[k]).collect();
+    v.par_chunks_mut(CHUNK)
+        .zip(gathered.par_chunks(CHUNK))
+        .for_each(|(d, s)| d.copy_from_slice(s));
 }
 
 #[cfg(test)]
@@ -287,7 +260,7 @@ mod tests {
     use crate::math::{Vect, D2, D3};
 
     #[test]
-    fn permutation_in_place_is_a_gather() {
+    fn permutation_is_a_gather() {
         // Cycles of several lengths, fixed points, and one long shift.
         let mut order: Vec<usize> = (0..1000).collect();
         order.rotate_left(1);
