@@ -956,15 +956,7 @@ mod tests {
     /// The order is by cell, then by tag, whatever order the particles come in.
     #[test]
     fn sorting_is_canonical_and_idempotent() {
-        let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]);
-        let rng = Rng::new(9, Stream::InitialPositions);
-        let pos: Vec<Vect<3>> = (0..500u32)
-            .map(|t| {
-                let u = rng.particle_uniforms(0, 0, 0, t);
-                Vect([6.0 * u[0], 6.0 * u[1], 6.0 * u[2]])
-            })
-            .collect();
-        let tags: Vec<u32> = (0..500).collect();
+        let (b, pos, tags) = random_cube(6.0, 500, 9);
         let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
         let sorted: Vec<Vect<3>> = order.iter().map(|&k| pos[k]).collect();
         let sorted_tags: Vec<u32> = order.iter().map(|&k| tags[k]).collect();
@@ -985,17 +977,21 @@ mod tests {
         assert_eq!(from_rev, sorted_tags);
     }
 
-    /// 600 particles in an 8³ box of unit cells: 64 blocks, 8 groups of 8 per colour.
-    fn team_fixture() -> (CellList, Vec<Vect<3>>) {
-        let b = SimBox::<D3>::new(Vect([8.0, 8.0, 8.0]), [true; 3]);
-        let rng = Rng::new(4, Stream::InitialPositions);
-        let pos: Vec<Vect<3>> = (0..600u32)
+    /// `n` particles uniformly in a periodic cube of edge `edge`, tagged 0..n.
+    fn random_cube(edge: f64, n: u32, seed: u64) -> (SimBox<D3>, Vec<Vect<3>>, Vec<u32>) {
+        let rng = Rng::new(seed, Stream::InitialPositions);
+        let pos = (0..n)
             .map(|t| {
                 let u = rng.particle_uniforms(0, 0, 0, t);
-                Vect([8.0 * u[0], 8.0 * u[1], 8.0 * u[2]])
+                Vect([edge * u[0], edge * u[1], edge * u[2]])
             })
             .collect();
-        let tags: Vec<u32> = (0..600).collect();
+        (SimBox::new(Vect([edge; 3]), [true; 3]), pos, (0..n).collect())
+    }
+
+    /// 600 particles in an 8³ box of unit cells: 64 blocks, 8 groups of 8 per colour.
+    fn team_fixture() -> (CellList, Vec<Vect<3>>) {
+        let (b, pos, tags) = random_cube(8.0, 600, 4);
         let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
         (cells, order.iter().map(|&k| pos[k]).collect())
     }
