@@ -135,14 +135,14 @@ fn rank_advice(resolved: &Resolved, model: &Model, n: usize) -> String {
         let most: Vec<usize> = (0..D::D).map(|k| cells[k].div_ceil(2)).collect();
         let names = ["x", "y", "z"];
         let per_axis: Vec<String> = (0..D::D).map(|k| format!("{} along {}", most[k], names[k])).collect();
-        let worth = if n < 30_000 {
+        let worth = if n < 35_000 {
             "this system is best run as one process, with threads".to_string()
         } else {
-            format!("up to about {} ranks for this system", n / 15_000)
+            format!("up to about {} ranks for this system", n / 17_500)
         };
         format!(
             "MPI: cells of edge ≥ {} make a {} grid, so a split run takes at most {} ranks ({}); the exchange \
-             stays under 10 % of a step above about 15 000 particles per rank on the machine measured in \
+             stays under 10 % of a step above about 17 500 particles per rank on the machine measured in \
              docs/parallel.md: {worth}",
             model.max_cutoff,
             (0..D::D).map(|k| cells[k].to_string()).collect::<Vec<_>>().join(" × "),
