@@ -186,13 +186,35 @@ unsafe fn sweep_block<D: Dim>(
     (rng, s, want_virial): (&Rng, &Sweep, bool),
     total: &mut ExactVirial,
 ) {
+    // The minimum-image test out of the candidate loop (most boxes need none).
+    if fixed.image {
+        sweep_rows::<D, true>(ctx, fixed, block, (v, w), stress, (rng, s, want_virial), total)
+    } else {
+        sweep_rows::<D, false>(ctx, fixed, block, (v, w), stress, (rng, s, want_virial), total)
+    }
+}
+
+/// [`sweep_block`], with (`IMAGE`) or without the minimum image of each separation.
+///
+/// # Safety
+/// As for [`sweep_block`].
+#[inline(always)]
+unsafe fn sweep_rows<D: Dim, const IMAGE: bool>(
+    ctx: &SweepContext<'_, D>,
+    fixed: &Fixed<'_, D>,
+    block: &crate::cells::BlockPairs<D>,
+    (v, w): (SharedMut<D::Vector>, SharedMut<D::Spin>),
+    stress: Option<&(SharedMut<Tensor>, f64)>,
+    (rng, s, want_virial): (&Rng, &Sweep, bool),
+    total: &mut ExactVirial,
+) {
     let (mut vir_d, mut vir_r) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
     for ((a0, a1), partners) in block.rows() {
         for i in a0..a1 {
             for cp in partners {
                 let j0 = if cp.same { i + 1 } else { cp.range.0 };
                 for j in j0..cp.range.1 {
-                    pair_update::<D>(
+                    pair_update::<D, IMAGE>(
                         ctx,
                         fixed,
                         (i, j),
@@ -232,7 +254,7 @@ struct Fixed<'a, D: Dim> {
 /// No other thread may touch particles i and j meanwhile.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-unsafe fn pair_update<D: Dim>(
+unsafe fn pair_update<D: Dim, const IMAGE: bool>(
     ctx: &SweepContext<'_, D>,
     fx: &Fixed<'_, D>,
     (i, j): (usize, usize),
@@ -252,20 +274,22 @@ unsafe fn pair_update<D: Dim>(
         ..
     } = *ctx;
     let kt = model.kt;
-    let (ti, tj) = (fx.types[i] as usize, fx.types[j] as usize);
-    let pm = model.pair(ti, tj);
-    if pm.frictionless {
-        return;
-    }
     let mut rij = fx.positions[i] - fx.positions[j] - shift;
     let mut vshift = vshift;
-    if fx.image {
+    if IMAGE {
         let (d, crossings) = sim_box.minimum_image_sheared(rij);
         rij = d;
         vshift[0] += crossings as f64 * sim_box.shear_velocity();
     }
     let r2 = rij.dot(rij);
-    if r2 >= pm.cutoff * pm.cutoff || r2 == 0.0 {
+    // Most candidates lie beyond every cutoff: test against the largest before the
+    // pair model is looked up.
+    if r2 >= model.max_cutoff * model.max_cutoff || r2 == 0.0 {
+        return;
+    }
+    let (ti, tj) = (fx.types[i] as usize, fx.types[j] as usize);
+    let pm = model.pair(ti, tj);
+    if pm.frictionless || r2 >= pm.cutoff * pm.cutoff {
         return;
     }
     // Orient the pair from the smaller tag to the larger: the noise belongs to it.
