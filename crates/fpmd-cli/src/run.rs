@@ -127,6 +127,10 @@ pub fn check(path: &Path) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The fewest particles per rank that keep the exchange under 10 % of a step, on the
+/// machine measured in docs/parallel.md.
+const PARTICLES_PER_RANK: usize = 17_500;
+
 /// How far the box can be split between MPI ranks (docs/parallel.md).
 fn rank_advice(resolved: &Resolved, model: &Model, n: usize) -> String {
     fn advice<D: Dim>(resolved: &Resolved, model: &Model, n: usize) -> String {
@@ -135,19 +139,21 @@ fn rank_advice(resolved: &Resolved, model: &Model, n: usize) -> String {
         let most: Vec<usize> = (0..D::D).map(|k| cells[k].div_ceil(2)).collect();
         let names = ["x", "y", "z"];
         let per_axis: Vec<String> = (0..D::D).map(|k| format!("{} along {}", most[k], names[k])).collect();
-        let worth = if n < 35_000 {
+        let worth = if n < 2 * PARTICLES_PER_RANK {
             "this system is best run as one process, with threads".to_string()
         } else {
-            format!("up to about {} ranks for this system", n / 17_500)
+            format!("up to about {} ranks for this system", n / PARTICLES_PER_RANK)
         };
         format!(
             "MPI: cells of edge ≥ {} make a {} grid, so a split run takes at most {} ranks ({}); the exchange \
-             stays under 10 % of a step above about 17 500 particles per rank on the machine measured in \
+             stays under 10 % of a step above about {} {:03} particles per rank on the machine measured in \
              docs/parallel.md: {worth}",
             model.max_cutoff,
             (0..D::D).map(|k| cells[k].to_string()).collect::<Vec<_>>().join(" × "),
             most.iter().product::<usize>(),
             per_axis.join(", "),
+            PARTICLES_PER_RANK / 1000,
+            PARTICLES_PER_RANK % 1000,
         )
     }
     match resolved.model_spec.dimension {

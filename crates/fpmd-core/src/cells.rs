@@ -699,10 +699,10 @@ where
     I: Fn() -> A + Sync,
     G: Fn(&mut A, &[[usize; 3]]) + Sync,
 {
-    let groups: Vec<usize> = colours.iter().map(|(_, c)| c.len().div_ceil(BLOCK_GROUP)).collect();
-    let slots: Vec<Vec<Mutex<Option<A>>>> = groups
+    // A slot per group of each colour, for its accumulator.
+    let slots: Vec<Vec<Mutex<Option<A>>>> = colours
         .iter()
-        .map(|&n| (0..n).map(|_| Mutex::new(None)).collect())
+        .map(|(_, c)| (0..c.len().div_ceil(BLOCK_GROUP)).map(|_| Mutex::new(None)).collect())
         .collect();
     // Threads that have finished each colour so far, summed over colours; and whether
     // one of them panicked (then nobody waits for it).
@@ -715,7 +715,8 @@ where
                 // The same share of every colour's groups for each thread: a thread's
                 // blocks are then near those of its other colours, and the particles
                 // they write stay in its cache instead of moving between cores.
-                for g in groups[c] * t / threads..groups[c] * (t + 1) / threads {
+                let groups = slots[c].len();
+                for g in groups * t / threads..groups * (t + 1) / threads {
                     let mut acc = init();
                     let end = (BLOCK_GROUP * (g + 1)).min(corners.len());
                     group(&mut acc, &corners[BLOCK_GROUP * g..end]);

@@ -872,6 +872,21 @@ impl Decomposition {
         result
     }
 
+    /// The colour hook of [`CellList::for_each_block_hooked`] for this process's part
+    /// of the system: [`Decomposition::exchange`] of `fields` around each colour.
+    ///
+    /// # Safety
+    /// The hook may only be called while no block runs, as `for_each_block_hooked`
+    /// calls it (between colours).
+    pub(crate) unsafe fn colour_hook<'a, D: Dim>(
+        &'a mut self,
+        cells: &'a CellList,
+        fields: &'a [Field<D>],
+    ) -> impl FnMut(usize, Pass) + 'a {
+        // SAFETY: the caller's promise.
+        move |colour, pass| unsafe { self.exchange::<D>(cells, colour, pass, fields) }
+    }
+
     /// Before a colour, fetch the current `fields` of the ghost cells its blocks
     /// touch; after it, return what they wrote to the owners.
     ///

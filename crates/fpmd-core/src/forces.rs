@@ -109,19 +109,18 @@ pub(crate) fn compute_forces_exact<D: Dim>(
     if let Some(st) = out.stress {
         fields.push(Field::Tensor(st));
     }
-    let split = decomposition.is_some();
-    let mut exchange = |colour: usize, pass: Pass| {
-        if let Some(d) = decomposition.as_deref_mut() {
-            // SAFETY: called between colours, while no block runs.
-            unsafe { d.exchange::<D>(input.cells, colour, pass, &fields) };
+    let mut parts = {
+        // SAFETY: `for_each_block_hooked` calls the hook between colours only.
+        let mut exchange = decomposition
+            .as_deref_mut()
+            .map(|d| unsafe { d.colour_hook::<D>(input.cells, &fields) });
+        let hook = exchange.as_mut().map(|h| h as &mut dyn FnMut(usize, Pass));
+        match (want_virial, input.conservative_only) {
+            (false, false) => visit::<D, false, false>(input, particles, out, hook),
+            (true, false) => visit::<D, true, false>(input, particles, out, hook),
+            (false, true) => visit::<D, false, true>(input, particles, out, hook),
+            (true, true) => visit::<D, true, true>(input, particles, out, hook),
         }
-    };
-    let hook: Option<&mut dyn FnMut(usize, Pass)> = if split { Some(&mut exchange) } else { None };
-    let mut parts = match (want_virial, input.conservative_only) {
-        (false, false) => visit::<D, false, false>(input, particles, out, hook),
-        (true, false) => visit::<D, true, false>(input, particles, out, hook),
-        (false, true) => visit::<D, false, true>(input, particles, out, hook),
-        (true, true) => visit::<D, true, true>(input, particles, out, hook),
     };
     if let Some(d) = decomposition.filter(|_| input.cells.has_shear_rows()) {
         // The Lees–Edwards pass of a split system runs on rank 0 (`crate::domain`).

@@ -94,32 +94,31 @@ pub(crate) fn sweep<D: Dim>(
     if let Some((st, _)) = &stress {
         fields.push(Field::Tensor(*st));
     }
-    let split = decomposition.is_some();
-    let mut exchange = |colour: usize, pass: Pass| {
-        if let Some(d) = decomposition.as_deref_mut() {
-            // SAFETY: called between colours, while no block runs.
-            unsafe { d.exchange::<D>(cells, colour, pass, &fields) };
-        }
+    let mut parts = {
+        // SAFETY: `for_each_block_hooked` calls the hook between colours only.
+        let mut exchange = decomposition
+            .as_deref_mut()
+            .map(|d| unsafe { d.colour_hook::<D>(cells, &fields) });
+        let hook = exchange.as_mut().map(|h| h as &mut dyn FnMut(usize, Pass));
+        cells.for_each_block_hooked::<D, ExactVirial, _, _>(
+            ExactVirial::default,
+            |total, block| {
+                // SAFETY: a block writes only to its own cells' particles.
+                unsafe {
+                    sweep_block(
+                        ctx,
+                        &fixed,
+                        block,
+                        (v, w),
+                        stress.as_ref(),
+                        (&rng, &s, want_virial),
+                        total,
+                    )
+                };
+            },
+            hook,
+        )
     };
-    let hook: Option<&mut dyn FnMut(usize, Pass)> = if split { Some(&mut exchange) } else { None };
-    let mut parts = cells.for_each_block_hooked::<D, ExactVirial, _, _>(
-        ExactVirial::default,
-        |total, block| {
-            // SAFETY: a block writes only to its own cells' particles.
-            unsafe {
-                sweep_block(
-                    ctx,
-                    &fixed,
-                    block,
-                    (v, w),
-                    stress.as_ref(),
-                    (&rng, &s, want_virial),
-                    total,
-                )
-            };
-        },
-        hook,
-    );
     if let Some(d) = decomposition.filter(|_| cells.has_shear_rows()) {
         // The Lees–Edwards pass of a split system runs on rank 0 (`crate::domain`).
         let weight = stress.as_ref().map_or(1.0, |(_, w)| *w);

@@ -244,7 +244,9 @@ impl<D: Dim> Particles<D> {
 /// (following the cycles, serially) left every array in one core's cache. The
 /// scratch copy is one array at a time ([`Particles::permute`] and the sort take
 /// them in turn), so it adds the size of the largest array to the peak, 24 bytes
-/// per particle for vectors.
+/// per particle for vectors. The copy back is deliberate: replacing each array by
+/// its gathered copy instead raised the peak resident set at N = 192 000 from 42.0
+/// to 48.3 MB (the freed arrays' memory did not serve the next ones).
 pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[usize]) {
     assert_eq!(v.len(), order.len(), "a permutation per element");
     let src: &[T] = v;
