@@ -302,6 +302,16 @@ impl<D: Dim> BlockPairs<D> {
     }
 }
 
+/// The rows of a block of 2^d cells (module docs): slot a against the slots b ≥ a
+/// with `a & b == 0` (itself only for the corner, slot 0), in this fixed order.
+fn slot_rows(d: usize) -> &'static [(usize, &'static [usize])] {
+    match d {
+        2 => &[(0, &[0, 1, 2, 3]), (1, &[2])],
+        3 => &[(0, &[0, 1, 2, 3, 4, 5, 6, 7]), (1, &[2, 4, 6]), (2, &[4, 5]), (3, &[4])],
+        _ => unreachable!("dimension {d}"),
+    }
+}
+
 impl CellList {
     /// Bin `positions` into cells of edge ≥ `cutoff`; return the list for the sorted
     /// order and that order (new index k holds old index `order[k]`): by cell, and by
@@ -450,38 +460,64 @@ impl CellList {
     }
 
     /// The cell pairs owned by the block at `corner`, in a fixed order.
+    #[cfg(test)]
     fn block<D: Dim>(&self, corner: [usize; 3]) -> BlockPairs<D> {
-        let g = &self.grid;
-        let slots = 1usize << D::D;
-        // Each slot's cell (None past an open edge) and the periodic shift of its image.
-        let mut cell = [None; 8];
-        let mut shift = [D::Vector::zero(); 8];
-        for s in 0..slots {
-            if let Some((c, sh)) = g.slot::<D>(corner, s) {
-                cell[s] = Some(g.index(c));
-                shift[s] = sh;
-            }
-        }
         let mut out = BlockPairs::empty();
-        let mut np = 0;
-        for a in 0..slots {
-            let Some(ca) = cell[a] else { continue };
-            let ra = (self.starts[ca], self.starts[ca + 1]);
-            if ra.0 == ra.1 {
-                continue;
-            }
-            let first = np;
-            for b in a..slots {
-                if a & b != 0 {
-                    continue;
+        self.block_into(corner, &mut out);
+        out
+    }
+
+    /// [`CellList::block`], written over `out` (a group of blocks reuses one).
+    fn block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
+        let g = &self.grid;
+        // Along each axis, the block's second layer of cells: its coordinate and the
+        // periodic shift of its image (None past an open edge, or with one cell).
+        let mut next = [None; 3];
+        for (k, n) in next.iter_mut().enumerate().take(D::D) {
+            let c = corner[k] + 1;
+            *n = match (g.counts[k], c == g.counts[k]) {
+                (1, _) => None,
+                (_, false) => Some((c, 0.0)),
+                (_, true) if g.wraps[k] => Some((0, g.lengths[k])),
+                (_, true) => None,
+            };
+        }
+        // Each slot's particle range (None past an open edge) and image shift; slot s
+        // takes the second layer along the axes of its set bits.
+        let mut range = [None; 8];
+        let mut shift = [D::Vector::zero(); 8];
+        'slots: for s in 0..1usize << D::D {
+            let mut c = corner;
+            for k in 0..D::D {
+                if (s >> k) & 1 == 1 {
+                    let Some((ck, sk)) = next[k] else { continue 'slots };
+                    c[k] = ck;
+                    shift[s][k] = sk;
                 }
-                if let Some(cb) = cell[b] {
-                    let rb = (self.starts[cb], self.starts[cb + 1]);
-                    if rb.0 < rb.1 {
+            }
+            let i = g.index(c);
+            range[s] = Some((self.starts[i], self.starts[i + 1])).filter(|r| r.0 < r.1);
+        }
+        out.nrows = 0;
+        let mut np: usize = 0;
+        for &(a, partners) in slot_rows(D::D) {
+            let Some(ra) = range[a] else { continue };
+            let first = np;
+            for &b in partners {
+                let Some(rb) = range[b] else { continue };
+                let shift = shift[b] - shift[a];
+                // A partner stored right after the previous one of the row, with the
+                // same image, extends it: the same candidates in the same order, in
+                // one longer run (cells along x are stored one after another).
+                match np.checked_sub(1).filter(|&p| p >= first) {
+                    Some(p) if out.partners[p].range.1 == rb.0 && out.partners[p].shift == shift => {
+                        out.partners[p].range.1 = rb.1;
+                    }
+                    _ => {
                         out.partners[np] = Partner {
                             range: rb,
                             same: a == b,
-                            shift: shift[b] - shift[a],
+                            shift,
                             vshift: D::Vector::zero(),
                         };
                         np += 1;
@@ -493,7 +529,6 @@ impl CellList {
                 out.nrows += 1;
             }
         }
-        out
     }
 
     /// The pairs across the sheared y boundary owned by the top cell `(x, top, z)`:
@@ -621,8 +656,10 @@ impl CellList {
     {
         let colours = self.colours::<D>();
         let group = |acc: &mut A, corners: &[[usize; 3]]| {
+            let mut block = BlockPairs::empty();
             for &corner in corners {
-                visit(acc, &self.block::<D>(corner));
+                self.block_into::<D>(corner, &mut block);
+                visit(acc, &block);
             }
         };
         let mut out = vec![];
@@ -995,6 +1032,21 @@ mod tests {
         let (b, pos, tags) = random_cube(8.0, 600, 4);
         let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
         (cells, order.iter().map(|&k| pos[k]).collect())
+    }
+
+    #[test]
+    fn slot_rows_are_the_rule_a_and_b_share_no_bit() {
+        for d in [2, 3] {
+            let slots = 1usize << d;
+            let rule: Vec<(usize, usize)> = (0..slots)
+                .flat_map(|a| (a..slots).filter(move |&b| a & b == 0).map(move |b| (a, b)))
+                .collect();
+            let table: Vec<(usize, usize)> = slot_rows(d)
+                .iter()
+                .flat_map(|&(a, bs)| bs.iter().map(move |&b| (a, b)))
+                .collect();
+            assert_eq!(table, rule, "d = {d}");
+        }
     }
 
     /// The team of threads hands back the same accumulators, in the same order, as

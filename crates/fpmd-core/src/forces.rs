@@ -8,11 +8,12 @@
 //! exactly ([`crate::exact`]), so the result is bit-identical for any number of
 //! threads and any split of the box between processes.
 
-use crate::cells::{CellList, Partner, Pass, SharedMut, CHUNK};
+use crate::cells::{BlockPairs, CellList, Pass, SharedMut, CHUNK};
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
+use crate::scan::{select, Isa, KEPT};
 use crate::system::{Particles, SimBox};
 use rayon::prelude::*;
 
@@ -72,12 +73,24 @@ pub fn compute_forces<D: Dim>(
     want_virial: bool,
     stress: Option<&mut [Tensor]>,
 ) -> Option<Virial> {
-    compute_forces_exact(input, particles, forces, torques, want_virial, stress, None).map(|v| v.value())
+    compute_forces_exact(
+        input,
+        particles,
+        forces,
+        torques,
+        want_virial,
+        stress,
+        None,
+        Isa::detect(),
+    )
+    .map(|v| v.value())
 }
 
 /// [`compute_forces`] with the virial as an exact sum, on one process's part of the
 /// system when `decomposition` is given: its blocks only, with the colour-by-colour
-/// exchange of the forces, torques and stresses of the cells it shares.
+/// exchange of the forces, torques and stresses of the cells it shares; the distance
+/// test in the form `isa` (one this processor runs, [`Isa::detect`]).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn compute_forces_exact<D: Dim>(
     input: &ForceInput<'_, D>,
     particles: &Particles<D>,
@@ -86,6 +99,7 @@ pub(crate) fn compute_forces_exact<D: Dim>(
     want_virial: bool,
     stress: Option<&mut [Tensor]>,
     mut decomposition: Option<&mut Decomposition>,
+    isa: Isa,
 ) -> Option<ExactVirial> {
     let n = particles.len();
     assert_eq!(input.cells.len(), n, "cell list out of date");
@@ -116,10 +130,10 @@ pub(crate) fn compute_forces_exact<D: Dim>(
             .map(|d| unsafe { d.colour_hook::<D>(input.cells, &fields) });
         let hook = exchange.as_mut().map(|h| h as &mut dyn FnMut(usize, Pass));
         match (want_virial, input.conservative_only) {
-            (false, false) => visit::<D, false, false>(input, particles, out, hook),
-            (true, false) => visit::<D, true, false>(input, particles, out, hook),
-            (false, true) => visit::<D, false, true>(input, particles, out, hook),
-            (true, true) => visit::<D, true, true>(input, particles, out, hook),
+            (false, false) => visit::<D, false, false>(input, particles, out, hook, isa),
+            (true, false) => visit::<D, true, false>(input, particles, out, hook, isa),
+            (false, true) => visit::<D, false, true>(input, particles, out, hook, isa),
+            (true, true) => visit::<D, true, true>(input, particles, out, hook, isa),
         }
     };
     if let Some(d) = decomposition.filter(|_| input.cells.has_shear_rows()) {
@@ -135,10 +149,10 @@ pub(crate) fn compute_forces_exact<D: Dim>(
             (input.sim_box, input.model.max_cutoff),
             (&read, &fields),
             |rows| match (want_virial, input.conservative_only) {
-                (false, false) => shear_pass::<D, false, false>(input, rows),
-                (true, false) => shear_pass::<D, true, false>(input, rows),
-                (false, true) => shear_pass::<D, false, true>(input, rows),
-                (true, true) => shear_pass::<D, true, true>(input, rows),
+                (false, false) => shear_pass::<D, false, false>(input, rows, isa),
+                (true, false) => shear_pass::<D, true, false>(input, rows, isa),
+                (false, true) => shear_pass::<D, false, true>(input, rows, isa),
+                (true, true) => shear_pass::<D, true, true>(input, rows, isa),
             },
         ) {
             parts.push(v);
@@ -183,16 +197,15 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     p: &Particles<D>,
     out: Outputs<D>,
     hook: Option<&mut dyn FnMut(usize, Pass)>,
+    isa: Isa,
 ) -> Vec<ExactVirial> {
     input.cells.for_each_block_hooked::<D, ExactVirial, _, _>(
         ExactVirial::default,
         |total, block| {
             let mut vir = Virial::default();
-            for (cell, partners) in block.rows() {
-                // SAFETY: a block writes only to the particles of its own cells
-                // (`CellList::for_each_block`).
-                unsafe { row::<D, VIRIAL, CONSERVATIVE>(input, p, out, cell, partners, &mut vir) };
-            }
+            // SAFETY: a block writes only to the particles of its own cells
+            // (`CellList::for_each_block`); `isa` is the processor's.
+            unsafe { block_pairs::<D, VIRIAL, CONSERVATIVE>(input, p, out, block, &mut vir, isa) };
             if VIRIAL {
                 total.add(&vir);
             }
@@ -206,6 +219,7 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
 fn shear_pass<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input: &ForceInput<'_, D>,
     rows: &mut ShearRows<D>,
+    isa: Isa,
 ) -> ExactVirial {
     let ShearRows {
         particles,
@@ -233,10 +247,9 @@ fn shear_pass<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     let mut total = ExactVirial::default();
     cells.for_each_shear_row::<D>(|block| {
         let mut vir = Virial::default();
-        for (cell, partners) in block.rows() {
-            // SAFETY: one thread, and the arrays have a slot per particle.
-            unsafe { row::<D, VIRIAL, CONSERVATIVE>(&local, particles, out, cell, partners, &mut vir) };
-        }
+        // SAFETY: one thread, and the arrays have a slot per particle; `isa` is the
+        // processor's.
+        unsafe { block_pairs::<D, VIRIAL, CONSERVATIVE>(&local, particles, out, block, &mut vir, isa) };
         if VIRIAL {
             total.add(&vir);
         }
@@ -244,77 +257,82 @@ fn shear_pass<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     total
 }
 
-/// Every pair between the particles of one cell and its partner cells in a block:
-/// the pair terms, added to i and subtracted from j.
+/// Every pair of one block (the rows of [`CellList::for_each_block`]), with the
+/// distance test of [`crate::scan`] in the form `isa`.
 ///
 /// # Safety
-/// The caller guarantees that no other thread touches these cells' particles.
+/// The caller guarantees that no other thread touches these cells' particles, and
+/// `isa` is one this processor runs.
 #[inline(always)]
-unsafe fn row<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
+unsafe fn block_pairs<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input: &ForceInput<'_, D>,
     p: &Particles<D>,
     out: Outputs<D>,
-    cell: (usize, usize),
-    partners: &[Partner<D>],
+    block: &BlockPairs<D>,
     vir: &mut Virial,
+    isa: Isa,
 ) {
     // The minimum-image test out of the candidate loop (most boxes need none).
     if input.cells.needs_image() {
-        row_in::<D, VIRIAL, CONSERVATIVE, true>(input, p, out, cell, partners, vir)
-    } else {
-        row_in::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, cell, partners, vir)
+        return block_rows::<D, VIRIAL, CONSERVATIVE, true>(input, p, out, block, vir, Isa::Scalar);
+    }
+    match isa {
+        Isa::Scalar => block_rows::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, block, vir, Isa::Scalar),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => block_rows_avx2::<D, VIRIAL, CONSERVATIVE>(input, p, out, block, vir),
     }
 }
 
-/// [`row`], with (`IMAGE`) or without the minimum image of each separation.
+/// [`block_rows`] compiled for AVX2, the scan four candidates at a time.
 ///
 /// # Safety
-/// As for [`row`].
-#[inline(always)]
-unsafe fn row_in<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const IMAGE: bool>(
+/// As for [`block_pairs`], on a processor with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn block_rows_avx2<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     input: &ForceInput<'_, D>,
     p: &Particles<D>,
     out: Outputs<D>,
-    (a0, a1): (usize, usize),
-    partners: &[Partner<D>],
+    block: &BlockPairs<D>,
     vir: &mut Virial,
+) {
+    unsafe { block_rows::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, block, vir, Isa::Avx2) }
+}
+
+/// Every pair between the particles of each cell of a block and its partner cells:
+/// the pair terms, added to i and subtracted from j; with (`IMAGE`) or without the
+/// minimum image of each separation.
+///
+/// # Safety
+/// As for [`block_pairs`].
+#[inline(always)]
+unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const IMAGE: bool>(
+    input: &ForceInput<'_, D>,
+    p: &Particles<D>,
+    out: Outputs<D>,
+    block: &BlockPairs<D>,
+    vir: &mut Virial,
+    isa: Isa,
 ) {
     let (pos, vel, spin) = (&p.positions[..], input.velocities, input.spins);
     let (types, tags) = (&p.types[..], &p.tags[..]);
     // Most candidates lie beyond every cutoff: test against the largest first, and
     // look the pair model up only for the rest.
     let max_cutoff2 = input.model.max_cutoff * input.model.max_cutoff;
-    for i in a0..a1 {
-        let xi = pos[i];
-        let vi = vel[i];
-        let wi = spin[i];
-        let ti = types[i] as usize;
-        let tagi = tags[i];
-        let mut fi = D::Vector::zero();
-        let mut tqi = D::Spin::zero();
-        for cp in partners {
-            let (b0, b1) = cp.range;
-            let first = if cp.same { i + 1 } else { b0 };
-            let xs = xi - cp.shift;
-            let vs = vi - cp.vshift;
-            for (k, &xj) in pos[first..b1].iter().enumerate() {
-                let mut rij = xs - xj;
-                let mut vsi = vs;
-                if IMAGE {
-                    let (d, crossings) = input.sim_box.minimum_image_sheared(rij);
-                    rij = d;
-                    if crossings != 0 {
-                        vsi[0] -= crossings as f64 * input.sim_box.shear_velocity();
-                    }
-                }
-                let r2 = rij.dot(rij);
-                if r2 >= max_cutoff2 || r2 == 0.0 {
-                    continue;
-                }
-                let j = first + k;
+    let mut kept = [0u32; KEPT];
+    for ((a0, a1), partners) in block.rows() {
+        for i in a0..a1 {
+            let vi = vel[i];
+            let wi = spin[i];
+            let ti = types[i] as usize;
+            let tagi = tags[i];
+            let mut fi = D::Vector::zero();
+            let mut tqi = D::Spin::zero();
+            // The pair (i, j) at separation rij and relative velocity vij (less v_j).
+            let mut pair = |j: usize, rij: D::Vector, r2: f64, vsi: D::Vector| {
                 let pm = input.model.pair(ti, types[j] as usize);
                 if r2 >= pm.cutoff * pm.cutoff {
-                    continue;
+                    return;
                 }
                 if CONSERVATIVE {
                     let r = r2.sqrt();
@@ -328,7 +346,7 @@ unsafe fn row_in<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const IMA
                             share_stress::<D>(st, i, j, rij, fc, 1.0);
                         }
                     }
-                    continue;
+                    return;
                 }
                 let terms = pair_force::<D>(pm, rij, r2, vsi - vel[j], wi + spin[j], &input.noise, tagi, tags[j]);
                 let ft = terms.total();
@@ -349,9 +367,167 @@ unsafe fn row_in<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const IMA
                         share_stress::<D>(st, i, j, rij, ft, 1.0);
                     }
                 }
+            };
+            for cp in partners {
+                let (b0, b1) = cp.range;
+                let first = if cp.same { i + 1 } else { b0 };
+                let xs = pos[i] - cp.shift;
+                let vs = vi - cp.vshift;
+                if !IMAGE {
+                    // The candidates within the largest cutoff first (a tight loop),
+                    // then their pairs.
+                    let mut from = first;
+                    while from < b1 {
+                        // SAFETY: the caller's promise on `isa`.
+                        let (n, next) = unsafe { select::<D>(isa, pos, xs, (from, b1), max_cutoff2, &mut kept) };
+                        for &j in &kept[..n] {
+                            let j = j as usize;
+                            let rij = xs - pos[j];
+                            pair(j, rij, rij.dot(rij), vs);
+                        }
+                        from = next;
+                    }
+                    continue;
+                }
+                for (k, &xj) in pos[first..b1].iter().enumerate() {
+                    let (rij, crossings) = input.sim_box.minimum_image_sheared(xs - xj);
+                    let mut vsi = vs;
+                    if crossings != 0 {
+                        vsi[0] -= crossings as f64 * input.sim_box.shear_velocity();
+                    }
+                    let r2 = rij.dot(rij);
+                    if r2 >= max_cutoff2 || r2 == 0.0 {
+                        continue;
+                    }
+                    pair(first + k, rij, r2, vsi);
+                }
+            }
+            *out.forces.at(i) += fi;
+            *out.torques.at(i) += tqi;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{D2, D3};
+    use crate::model::{Conservative, Dissipation, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight};
+    use crate::rng::{Rng, Stream};
+
+    /// Two types, DPD repulsion, and central or non-central friction with noise.
+    fn model(d: usize, gamma_perp: f64) -> Model {
+        let pair = |a, b, cutoff| PairSpec {
+            types: (a, b),
+            cutoff,
+            conservative: Conservative::Dpd { a: 25.0 },
+            dissipation: Dissipation::Friction {
+                gamma_par: 4.5,
+                gamma_perp,
+                weight_par: Weight::Power { s: 2.0 },
+                weight_perp: Weight::Power { s: 2.0 },
+            },
+        };
+        let kind = |name: &str| ParticleType {
+            name: name.into(),
+            mass: 1.0,
+            inertia: Some(0.1),
+        };
+        Model::new(&ModelSpec {
+            dimension: d,
+            kt: 1.0,
+            number_density: 3.0,
+            types: vec![kind("a"), kind("b")],
+            pairs: vec![pair(0, 0, 1.0), pair(0, 1, 0.9), pair(1, 1, 1.0)],
+        })
+        .unwrap()
+    }
+
+    /// The forces, torques, virial and stresses of a random system, sorted by cell.
+    fn forces_of<D: Dim>(model: &Model, edge: f64, isa: Isa, form: NoiseForm) -> Vec<u64> {
+        let mut lengths = D::Vector::zero();
+        for k in 0..D::D {
+            lengths[k] = edge;
+        }
+        let b = SimBox::<D>::new(lengths, [true; 3]);
+        let n = (3.0 * edge.powi(D::D as i32)) as usize;
+        let draw = Rng::new(5, Stream::InitialPositions);
+        let mut p = Particles::<D>::new(n);
+        for i in 0..n {
+            let (x, v) = (
+                draw.particle_uniforms(0, 0, 0, i as u32),
+                draw.particle_normals(1, 0, 0, i as u32),
+            );
+            for k in 0..D::D {
+                p.positions[i][k] = x[k] * edge;
+                p.velocities[i][k] = v[k];
+            }
+            p.spins[i][0] = v[3];
+            p.types[i] = (i % 3 == 0) as u32;
+        }
+        let (cells, order) = CellList::sorted::<D>(&p.positions, &p.tags, &b, model.max_cutoff);
+        p.positions = order.iter().map(|&k| p.positions[k]).collect();
+        p.velocities = order.iter().map(|&k| p.velocities[k]).collect();
+        p.spins = order.iter().map(|&k| p.spins[k]).collect();
+        p.types = order.iter().map(|&k| p.types[k]).collect();
+        p.tags = order.iter().map(|&k| p.tags[k]).collect();
+        let input = ForceInput {
+            model,
+            sim_box: &b,
+            cells: &cells,
+            velocities: &p.velocities,
+            spins: &p.spins,
+            noise: NoiseSource {
+                rng: Rng::new(7, Stream::PairNoise),
+                step: 12,
+                stage: 0,
+                scale: 10.0,
+                form,
+            },
+            conservative_only: false,
+        };
+        let (mut f, mut t, mut st) = (
+            vec![D::Vector::zero(); n],
+            vec![D::Spin::zero(); n],
+            vec![[[0.0; 3]; 3]; n],
+        );
+        let v = compute_forces_exact(&input, &p, &mut f, &mut t, true, Some(&mut st), None, isa).unwrap();
+        let v = v.value();
+        let mut bits: Vec<u64> = f.iter().flat_map(|x| D::vector_xyz(*x)).map(f64::to_bits).collect();
+        bits.extend(t.iter().flat_map(|x| D::spin_xyz(*x)).map(f64::to_bits));
+        bits.extend(st.iter().flatten().flatten().map(|x| x.to_bits()));
+        bits.extend(
+            [v.conservative, v.dissipative, v.random]
+                .iter()
+                .flatten()
+                .flatten()
+                .map(|x| x.to_bits()),
+        );
+        bits.push(v.potential_energy.to_bits());
+        bits
+    }
+
+    /// Every form of the distance test gives the same forces, torques, virial and
+    /// stresses to the bit: central and non-central friction, both noise forms, 2D
+    /// and 3D, and a box of two cells a side whose pairs need the minimum image.
+    #[test]
+    fn every_form_of_the_scan_gives_the_same_forces() {
+        for gamma_perp in [0.0, 3.0] {
+            for form in [NoiseForm::Projected, NoiseForm::Matrix] {
+                for edge in [6.0, 2.0] {
+                    let (m3, m2) = (model(3, gamma_perp), model(2, gamma_perp));
+                    let want3 = forces_of::<D3>(&m3, edge, Isa::Scalar, form);
+                    let want2 = forces_of::<D2>(&m2, 3.0 * edge, Isa::Scalar, form);
+                    assert!(want3.iter().any(|&b| f64::from_bits(b).abs() > 1.0));
+                    for isa in Isa::available() {
+                        assert!(
+                            forces_of::<D3>(&m3, edge, isa, form) == want3,
+                            "{isa:?} 3D {gamma_perp} {form:?} {edge}"
+                        );
+                        assert!(forces_of::<D2>(&m2, 3.0 * edge, isa, form) == want2, "{isa:?} 2D");
+                    }
+                }
             }
         }
-        *out.forces.at(i) += fi;
-        *out.torques.at(i) += tqi;
     }
 }

@@ -54,6 +54,7 @@ pub mod math;
 pub mod model;
 pub mod observe;
 pub mod rng;
+mod scan;
 pub mod simulation;
 mod split;
 pub mod stats;

@@ -15,6 +15,7 @@ use std::ops::{Add, AddAssign, Div, Index, IndexMut, Mul, Neg, Sub, SubAssign};
 
 /// A vector of `N` components of `f64`.
 #[derive(Clone, Copy, PartialEq, Debug)]
+#[repr(transparent)]
 pub struct Vect<const N: usize>(pub [f64; N]);
 
 impl<const N: usize> Default for Vect<N> {
@@ -232,6 +233,8 @@ pub trait Dim: Copy + Send + Sync + Debug + Default + 'static {
     fn vector_from_xyz(a: [f64; 3]) -> Self::Vector;
     /// A spin from three components (2D takes z).
     fn spin_from_xyz(w: [f64; 3]) -> Self::Spin;
+    /// The components of a run of vectors, one vector after another.
+    fn flat(v: &[Self::Vector]) -> &[f64];
 }
 
 /// Two dimensions: the spin is the scalar z component.
@@ -260,6 +263,10 @@ impl Dim for D2 {
     }
     fn vector_xyz(a: Vect<2>) -> [f64; 3] {
         [a.0[0], a.0[1], 0.0]
+    }
+    fn flat(v: &[Vect<2>]) -> &[f64] {
+        // SAFETY: `Vect<N>` is a transparent `[f64; N]`, so n of them are n·N f64s.
+        unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f64>(), 2 * v.len()) }
     }
     fn vector_from_xyz(a: [f64; 3]) -> Vect<2> {
         Vect([a[0], a[1]])
@@ -291,6 +298,10 @@ impl Dim for D3 {
     }
     fn vector_xyz(a: Vect<3>) -> [f64; 3] {
         a.0
+    }
+    fn flat(v: &[Vect<3>]) -> &[f64] {
+        // SAFETY: `Vect<N>` is a transparent `[f64; N]`, so n of them are n·N f64s.
+        unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f64>(), 3 * v.len()) }
     }
     fn vector_from_xyz(a: [f64; 3]) -> Vect<3> {
         Vect(a)

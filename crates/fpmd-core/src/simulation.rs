@@ -22,6 +22,7 @@ use crate::forces::{compute_forces_exact, ForceInput, Tensor, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::{Rng, Stream};
+use crate::scan::Isa;
 use crate::system::{permute, Particles, SimBox};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -728,6 +729,7 @@ impl<D: Dim> Simulation<D> {
             want_virial,
             stress,
             self.decomposition.as_mut(),
+            Isa::detect(),
         );
         self.virial = self.total_virial(exact);
         if !self.external.is_none() {
