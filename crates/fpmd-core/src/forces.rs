@@ -13,6 +13,8 @@ use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
+#[cfg(target_arch = "x86_64")]
+use crate::scan::{lanes_avx2, Lanes, LANES};
 use crate::scan::{select, Isa, KEPT};
 use crate::system::{Particles, SimBox};
 use rayon::prelude::*;
@@ -314,65 +316,24 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
     vir: &mut Virial,
     isa: Isa,
 ) {
-    let (pos, vel, spin) = (&p.positions[..], input.velocities, input.spins);
-    let (types, tags) = (&p.types[..], &p.tags[..]);
+    let (pos, vel) = (&p.positions[..], input.velocities);
     // Most candidates lie beyond every cutoff: test against the largest first, and
     // look the pair model up only for the rest.
     let max_cutoff2 = input.model.max_cutoff * input.model.max_cutoff;
+    #[cfg(target_arch = "x86_64")]
+    if !IMAGE && !VIRIAL && D::D == 3 && isa == Isa::Avx2 {
+        // SAFETY: the caller's promises.
+        return unsafe { block_by_lanes::<D, CONSERVATIVE>(input, p, out, block, max_cutoff2) };
+    }
     let mut kept = [0u32; KEPT];
     for ((a0, a1), partners) in block.rows() {
         for i in a0..a1 {
-            let vi = vel[i];
-            let wi = spin[i];
-            let ti = types[i] as usize;
-            let tagi = tags[i];
-            let mut fi = D::Vector::zero();
-            let mut tqi = D::Spin::zero();
-            // The pair (i, j) at separation rij and relative velocity vij (less v_j).
-            let mut pair = |j: usize, rij: D::Vector, r2: f64, vsi: D::Vector| {
-                let pm = input.model.pair(ti, types[j] as usize);
-                if r2 >= pm.cutoff * pm.cutoff {
-                    return;
-                }
-                if CONSERVATIVE {
-                    let r = r2.sqrt();
-                    let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
-                    fi += fc;
-                    *out.forces.at(j) -= fc;
-                    if VIRIAL {
-                        outer_add::<D>(&mut vir.conservative, rij, fc, 1.0);
-                        vir.potential_energy += pm.potential(r);
-                        if let Some(st) = &out.stress {
-                            share_stress::<D>(st, i, j, rij, fc, 1.0);
-                        }
-                    }
-                    return;
-                }
-                let terms = pair_force::<D>(pm, rij, r2, vsi - vel[j], wi + spin[j], &input.noise, tagi, tags[j]);
-                let ft = terms.total();
-                fi += ft;
-                *out.forces.at(j) -= ft;
-                if !pm.central {
-                    // Central pairs exert no torque: r_ij × F_ij = 0 (up to round-off).
-                    let tq = pair_torque::<D>(rij, ft);
-                    tqi += tq;
-                    *out.torques.at(j) += tq;
-                }
-                if VIRIAL {
-                    outer_add::<D>(&mut vir.conservative, rij, terms.conservative, 1.0);
-                    outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 1.0);
-                    outer_add::<D>(&mut vir.random, rij, terms.random, 1.0);
-                    vir.potential_energy += pm.potential(r2.sqrt());
-                    if let Some(st) = &out.stress {
-                        share_stress::<D>(st, i, j, rij, ft, 1.0);
-                    }
-                }
-            };
+            let (mut fi, mut tqi) = (D::Vector::zero(), D::Spin::zero());
             for cp in partners {
                 let (b0, b1) = cp.range;
                 let first = if cp.same { i + 1 } else { b0 };
                 let xs = pos[i] - cp.shift;
-                let vs = vi - cp.vshift;
+                let vs = vel[i] - cp.vshift;
                 if !IMAGE {
                     // The candidates within the largest cutoff first (a tight loop),
                     // then their pairs.
@@ -383,7 +344,10 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
                         for &j in &kept[..n] {
                             let j = j as usize;
                             let rij = xs - pos[j];
-                            pair(j, rij, rij.dot(rij), vs);
+                            let terms = (rij, rij.dot(rij), vs);
+                            unsafe {
+                                pair::<D, VIRIAL, CONSERVATIVE>(input, p, &out, vir, (i, j), terms, (&mut fi, &mut tqi))
+                            };
                         }
                         from = next;
                     }
@@ -399,11 +363,135 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
                     if r2 >= max_cutoff2 || r2 == 0.0 {
                         continue;
                     }
-                    pair(first + k, rij, r2, vsi);
+                    let j = first + k;
+                    unsafe {
+                        pair::<D, VIRIAL, CONSERVATIVE>(
+                            input,
+                            p,
+                            &out,
+                            vir,
+                            (i, j),
+                            (rij, r2, vsi),
+                            (&mut fi, &mut tqi),
+                        )
+                    };
                 }
             }
-            *out.forces.at(i) += fi;
-            *out.torques.at(i) += tqi;
+            unsafe {
+                *out.forces.at(i) += fi;
+                *out.torques.at(i) += tqi;
+            }
+        }
+    }
+}
+
+/// [`block_rows`] without the virial, for 3D with AVX2: up to four particles i of a
+/// cell side by side against each candidate j ([`crate::scan::lanes_avx2`]). The pairs
+/// come in another order, j by j and the i of a j in turn, but every particle's force
+/// and torque receive the same terms in the same order as in [`block_rows`]: an i's
+/// pairs come partner by partner and j by j as there, a j's from the i in ascending
+/// order as there, and an i's sums are added when its group is done, after the pairs
+/// in which it is j (those are with earlier i of its own cell, in its group or
+/// before). So the forces are the same to the bit; the virial, a sum over all the
+/// block's pairs in visiting order, would not be, and takes [`block_rows`].
+///
+/// # Safety
+/// As for [`block_pairs`], on a processor with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn block_by_lanes<D: Dim, const CONSERVATIVE: bool>(
+    input: &ForceInput<'_, D>,
+    p: &Particles<D>,
+    out: Outputs<D>,
+    block: &BlockPairs<D>,
+    max_cutoff2: f64,
+) {
+    let (pos, vel) = (&p.positions[..], input.velocities);
+    let mut vir = Virial::default();
+    for ((a0, a1), partners) in block.rows() {
+        let mut i0 = a0;
+        while i0 < a1 {
+            let count = (a1 - i0).min(LANES);
+            // SAFETY: the caller's promise of AVX2.
+            let lanes = unsafe { Lanes::new::<D>(pos, i0, count) };
+            let mut fi = [D::Vector::zero(); LANES];
+            let mut tqi = [D::Spin::zero(); LANES];
+            for cp in partners {
+                let from = if cp.same { i0 + 1 } else { cp.range.0 };
+                let run = (from, cp.range.1);
+                let each = |l: usize, j: usize| {
+                    let i = i0 + l;
+                    let rij = (pos[i] - cp.shift) - pos[j];
+                    let terms = (rij, rij.dot(rij), vel[i] - cp.vshift);
+                    let sums = (&mut fi[l], &mut tqi[l]);
+                    unsafe { pair::<D, false, CONSERVATIVE>(input, p, &out, &mut vir, (i, j), terms, sums) };
+                };
+                // SAFETY: the caller's promise of AVX2.
+                unsafe { lanes_avx2::<D>(pos, &lanes, cp.shift, run, cp.same, max_cutoff2, each) };
+            }
+            for l in 0..count {
+                unsafe {
+                    *out.forces.at(i0 + l) += fi[l];
+                    *out.torques.at(i0 + l) += tqi[l];
+                }
+            }
+            i0 += count;
+        }
+    }
+}
+
+/// The pair (i, j) at separation `rij` (|rij|² = `r2`), with `vsi` the velocity of i
+/// less that of j's image over j's own: its terms added to i's running sums `(fi,
+/// tqi)` and taken from j, and added to the virial if wanted.
+///
+/// # Safety
+/// As for the force writes: no other thread touches i or j.
+#[inline(always)]
+unsafe fn pair<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
+    input: &ForceInput<'_, D>,
+    p: &Particles<D>,
+    out: &Outputs<D>,
+    vir: &mut Virial,
+    (i, j): (usize, usize),
+    (rij, r2, vsi): (D::Vector, f64, D::Vector),
+    (fi, tqi): (&mut D::Vector, &mut D::Spin),
+) {
+    let pm = input.model.pair(p.types[i] as usize, p.types[j] as usize);
+    if r2 >= pm.cutoff * pm.cutoff {
+        return;
+    }
+    if CONSERVATIVE {
+        let r = r2.sqrt();
+        let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
+        *fi += fc;
+        unsafe { *out.forces.at(j) -= fc };
+        if VIRIAL {
+            outer_add::<D>(&mut vir.conservative, rij, fc, 1.0);
+            vir.potential_energy += pm.potential(r);
+            if let Some(st) = &out.stress {
+                unsafe { share_stress::<D>(st, i, j, rij, fc, 1.0) };
+            }
+        }
+        return;
+    }
+    let (vij, wsum) = (vsi - input.velocities[j], input.spins[i] + input.spins[j]);
+    let terms = pair_force::<D>(pm, rij, r2, vij, wsum, &input.noise, p.tags[i], p.tags[j]);
+    let ft = terms.total();
+    *fi += ft;
+    unsafe { *out.forces.at(j) -= ft };
+    if !pm.central {
+        // Central pairs exert no torque: r_ij × F_ij = 0 (up to round-off).
+        let tq = pair_torque::<D>(rij, ft);
+        *tqi += tq;
+        unsafe { *out.torques.at(j) += tq };
+    }
+    if VIRIAL {
+        outer_add::<D>(&mut vir.conservative, rij, terms.conservative, 1.0);
+        outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 1.0);
+        outer_add::<D>(&mut vir.random, rij, terms.random, 1.0);
+        vir.potential_energy += pm.potential(r2.sqrt());
+        if let Some(st) = &out.stress {
+            unsafe { share_stress::<D>(st, i, j, rij, ft, 1.0) };
         }
     }
 }
@@ -444,13 +532,19 @@ mod tests {
     }
 
     /// The forces, torques, virial and stresses of a random system, sorted by cell.
-    fn forces_of<D: Dim>(model: &Model, edge: f64, isa: Isa, form: NoiseForm) -> Vec<u64> {
+    fn forces_of<D: Dim>(
+        model: &Model,
+        (edge, density): (f64, f64),
+        isa: Isa,
+        form: NoiseForm,
+        virial: bool,
+    ) -> Vec<u64> {
         let mut lengths = D::Vector::zero();
         for k in 0..D::D {
             lengths[k] = edge;
         }
         let b = SimBox::<D>::new(lengths, [true; 3]);
-        let n = (3.0 * edge.powi(D::D as i32)) as usize;
+        let n = (density * edge.powi(D::D as i32)) as usize;
         let draw = Rng::new(5, Stream::InitialPositions);
         let mut p = Particles::<D>::new(n);
         for i in 0..n {
@@ -491,40 +585,40 @@ mod tests {
             vec![D::Spin::zero(); n],
             vec![[[0.0; 3]; 3]; n],
         );
-        let v = compute_forces_exact(&input, &p, &mut f, &mut t, true, Some(&mut st), None, isa).unwrap();
-        let v = v.value();
+        let v = compute_forces_exact(&input, &p, &mut f, &mut t, virial, Some(&mut st), None, isa);
         let mut bits: Vec<u64> = f.iter().flat_map(|x| D::vector_xyz(*x)).map(f64::to_bits).collect();
         bits.extend(t.iter().flat_map(|x| D::spin_xyz(*x)).map(f64::to_bits));
-        bits.extend(st.iter().flatten().flatten().map(|x| x.to_bits()));
-        bits.extend(
-            [v.conservative, v.dissipative, v.random]
-                .iter()
-                .flatten()
-                .flatten()
-                .map(|x| x.to_bits()),
-        );
-        bits.push(v.potential_energy.to_bits());
+        if let Some(v) = v.map(|v| v.value()) {
+            bits.extend(st.iter().flatten().flatten().map(|x| x.to_bits()));
+            let sums = [v.conservative, v.dissipative, v.random];
+            bits.extend(sums.iter().flatten().flatten().map(|x| x.to_bits()));
+            bits.push(v.potential_energy.to_bits());
+        }
         bits
     }
 
     /// Every form of the distance test gives the same forces, torques, virial and
-    /// stresses to the bit: central and non-central friction, both noise forms, 2D
-    /// and 3D, and a box of two cells a side whose pairs need the minimum image.
+    /// stresses to the bit, and the same forces and torques without the virial (where
+    /// AVX2 takes four particles of a cell against each candidate): central and
+    /// non-central friction, both noise forms, 2D and 3D, cells of up to about ten
+    /// particles (so groups of four and their remainders), and a box of one cell a
+    /// side whose pairs need the minimum image.
     #[test]
     fn every_form_of_the_scan_gives_the_same_forces() {
         for gamma_perp in [0.0, 3.0] {
             for form in [NoiseForm::Projected, NoiseForm::Matrix] {
-                for edge in [6.0, 2.0] {
-                    let (m3, m2) = (model(3, gamma_perp), model(2, gamma_perp));
-                    let want3 = forces_of::<D3>(&m3, edge, Isa::Scalar, form);
-                    let want2 = forces_of::<D2>(&m2, 3.0 * edge, Isa::Scalar, form);
-                    assert!(want3.iter().any(|&b| f64::from_bits(b).abs() > 1.0));
-                    for isa in Isa::available() {
-                        assert!(
-                            forces_of::<D3>(&m3, edge, isa, form) == want3,
-                            "{isa:?} 3D {gamma_perp} {form:?} {edge}"
-                        );
-                        assert!(forces_of::<D2>(&m2, 3.0 * edge, isa, form) == want2, "{isa:?} 2D");
+                for size in [(6.0, 3.0), (4.0, 8.0), (1.5, 6.0)] {
+                    for virial in [true, false] {
+                        let (m3, m2) = (model(3, gamma_perp), model(2, gamma_perp));
+                        let size2 = (3.0 * size.0, size.1);
+                        let want3 = forces_of::<D3>(&m3, size, Isa::Scalar, form, virial);
+                        let want2 = forces_of::<D2>(&m2, size2, Isa::Scalar, form, virial);
+                        assert!(want3.iter().any(|&b| f64::from_bits(b).abs() > 1.0));
+                        for isa in Isa::available() {
+                            let case = format!("{isa:?} {gamma_perp} {form:?} {size:?} virial {virial}");
+                            assert!(forces_of::<D3>(&m3, size, isa, form, virial) == want3, "3D {case}");
+                            assert!(forces_of::<D2>(&m2, size2, isa, form, virial) == want2, "2D {case}");
+                        }
                     }
                 }
             }

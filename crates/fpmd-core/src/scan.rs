@@ -152,6 +152,99 @@ fn last_of_array<D: Dim>(positions: &[D::Vector], xs: D::Vector, (j, end): (usiz
     mask
 }
 
+/// The particles side by side in [`lanes_avx2`].
+#[cfg(target_arch = "x86_64")]
+pub(crate) const LANES: usize = 4;
+
+/// Up to [`LANES`] consecutive particles of a cell, their coordinates side by side
+/// (lanes past `count` repeat the first particle, and are never reported).
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Lanes {
+    x: std::arch::x86_64::__m256d,
+    y: std::arch::x86_64::__m256d,
+    z: std::arch::x86_64::__m256d,
+    first: usize,
+    count: usize,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Lanes {
+    /// Particles `first..first + count` (1 ≤ count ≤ 4) of `positions` (3D).
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(crate) unsafe fn new<D: Dim>(positions: &[D::Vector], first: usize, count: usize) -> Lanes {
+        use std::arch::x86_64::*;
+        assert!(D::D == 3 && (1..=LANES).contains(&count));
+        let at = |l: usize| positions[first + if l < count { l } else { 0 }];
+        let (a, b, c, d) = (at(0), at(1), at(2), at(3));
+        Lanes {
+            x: _mm256_setr_pd(a[0], b[0], c[0], d[0]),
+            y: _mm256_setr_pd(a[1], b[1], c[1], d[1]),
+            z: _mm256_setr_pd(a[2], b[2], c[2], d[2]),
+            first,
+            count,
+        }
+    }
+}
+
+/// For the particles i of `lanes` against the run `from..end` of candidates whose
+/// image is shifted by `shift`: call `pair(l, j)` for every lane l and j with
+/// `0 < |(x_i - shift) - x_j|² < cutoff2` (the same operations as [`select_scalar`],
+/// with `x_s = x_i - shift`), and j > i when `same` (the particles' own cell), j by j
+/// in ascending order, the lanes of a j in ascending order.
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn lanes_avx2<D: Dim>(
+    positions: &[D::Vector],
+    lanes: &Lanes,
+    shift: D::Vector,
+    (from, end): (usize, usize),
+    same: bool,
+    cutoff2: f64,
+    mut pair: impl FnMut(usize, usize),
+) {
+    use std::arch::x86_64::*;
+    assert!(D::D == 3 && end <= positions.len());
+    let xs = _mm256_sub_pd(lanes.x, _mm256_set1_pd(shift[0]));
+    let ys = _mm256_sub_pd(lanes.y, _mm256_set1_pd(shift[1]));
+    let zs = _mm256_sub_pd(lanes.z, _mm256_set1_pd(shift[2]));
+    let limit = _mm256_set1_pd(cutoff2);
+    let zero = _mm256_setzero_pd();
+    let valid = (1u32 << lanes.count) - 1;
+    for j in from..end {
+        let xj = positions[j];
+        let dx = _mm256_sub_pd(xs, _mm256_set1_pd(xj[0]));
+        let dy = _mm256_sub_pd(ys, _mm256_set1_pd(xj[1]));
+        let dz = _mm256_sub_pd(zs, _mm256_set1_pd(xj[2]));
+        let r2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+            _mm256_mul_pd(dz, dz),
+        );
+        // Kept: not (r2 ≥ cutoff2 or r2 = 0), as in the scalar test (NaN kept too).
+        let keep = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_NGE_UQ>(r2, limit),
+            _mm256_cmp_pd::<_CMP_NEQ_UQ>(r2, zero),
+        );
+        let mut mask = _mm256_movemask_pd(keep) as u32 & valid;
+        if same {
+            // Lane l is particle first + l: only those before j.
+            mask &= (1u32 << (j - lanes.first).min(LANES)) - 1;
+        }
+        while mask != 0 {
+            let l = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            pair(l, j);
+        }
+    }
+}
+
 /// [`select_scalar`] or [`select_avx2`], as `isa` says.
 ///
 /// # Safety
