@@ -1,7 +1,7 @@
 //! The cell list and the fixed, parallel order in which pairs are visited.
 //!
 //! Every evaluation of the pair interactions (forces and torques, and the pairwise
-//! friction sweep of [`crate::split`]) visits each pair within the cutoff exactly once,
+//! friction sweep of the pair-split integrator) visits each pair within the cutoff exactly once,
 //! applies it to both particles (Newton's third law pair by pair), and does so in an
 //! order that does not depend on the number of threads:
 //!

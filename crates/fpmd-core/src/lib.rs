@@ -10,8 +10,10 @@
 //! * [`math`]: vectors, and the dimension as a type ([`math::D2`], [`math::D3`]);
 //! * [`model`]: weight functions, the three ways of stating a model, the pair force;
 //! * [`rng`]: counter-based random numbers (Philox4x32-10);
-//! * [`system`]: box and particles; [`neighbor`]: cell and Verlet lists;
-//! * [`forces`]: the loop over pairs; [`simulation`]: the integrator;
+//! * [`system`]: box and particles; [`cells`]: the cell list and its blocks of pairs;
+//! * [`forces`]: the loop over pairs; [`simulation`]: the integrators;
+//! * [`domain`]: a box split between processes; [`threads`]: keeping the pool awake;
+//! * [`exact`]: sums that do not depend on their order;
 //! * [`observe`]: temperatures, pressure tensor, momenta; [`stats`]: block averages.
 //!
 //! A minimal run, Groot–Warren DPD in 3D:

@@ -9,6 +9,12 @@
 //! compute `r = x_s - x_j` and `|r|² = (r_x² + r_y²) + r_z²`, the same operations in
 //! the same order, with no fused multiply–add, so they keep the same pairs and hand on
 //! the same separations, in ascending j.
+//!
+//! The force loop without the virial takes a third form ([`lanes_avx2`]): up to four
+//! particles i of one cell side by side, tested together against each candidate j,
+//! since a cell holds about three particles while a particle meets its candidates in
+//! several short runs. It keeps the same pairs by the same test; the force loop
+//! (`crate::forces`) says why its sums stay the same.
 
 use crate::math::{Dim, VectorOps};
 

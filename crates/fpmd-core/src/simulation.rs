@@ -35,7 +35,7 @@ pub enum Integrator {
         /// λ.
         lambda: f64,
     },
-    /// Exact pairwise splitting of friction and noise (MODEL.md §5, [`crate::split`])
+    /// Exact pairwise splitting of friction and noise (MODEL.md §5, `split.rs`)
     /// with velocity Verlet for the conservative force.
     PairSplit {
         /// The order of the sub-steps.
