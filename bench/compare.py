@@ -19,8 +19,9 @@ What it does:
    program under test (``--fpmd PATH`` benchmarks another binary instead); then, if
    Debian's MPICH is installed (``mpicc.mpich``, ``mpirun.mpich``), the same with the
    ``mpi`` feature (``MPICC=mpicc.mpich cargo build --release -p fpmd --features
-   mpi``) to ``bench/.bin/fpmd-mpi`` (``--fpmd-mpi PATH`` for another one). Both honour
-   ``CARGO_TARGET_DIR``.
+   mpi``, in the target directory's ``mpi/`` so that ``target/release/fpmd`` stays the
+   default build) to ``bench/.bin/fpmd-mpi`` (``--fpmd-mpi PATH`` for another one).
+   Both honour ``CARGO_TARGET_DIR``.
 3. Runs the same systems in both codes: Groot-Warren DPD (rho = 3, a = 25, gamma = 4.5,
    kT = 1, rc = 1, dt = 0.04, mass 1, uniformly random start, cubic periodic box of
    edge (N/3)^(1/3); LAMMPS with a neighbour skin of 0.3 rebuilt when any particle has
@@ -1066,7 +1067,13 @@ def main() -> None:
             binary = (
                 args.fpmd_mpi.resolve()
                 if args.fpmd_mpi
-                else build_fpmd(["mpi"], "fpmd-mpi", {"MPICC": os.environ.get("MPICC", "mpicc.mpich")})
+                else build_fpmd(
+                    ["mpi"],
+                    "fpmd-mpi",
+                    # A target directory of its own, so that target/release/fpmd stays
+                    # the default build (bench/scaling.py and the README use it).
+                    {"MPICC": os.environ.get("MPICC", "mpicc.mpich"), "CARGO_TARGET_DIR": str(cargo_target_dir() / "mpi")},
+                )
             )
             # A binary without the mpi feature would run as two whole runs in one folder.
             if b"MPI_Init" not in binary.read_bytes():

@@ -6,10 +6,12 @@ I = 0.1, kT = 1, dt = 0.04, dpd-vv) in cubic periodic boxes of N = 10^4, 10^5, 1
 10^7 particles, from a random start: `--warmup` steps (default 20), then `--steps` timed
 steps (default 20) resumed from the warm-up's checkpoint on 1 and 2 threads. The table:
 particle-steps per second and nanoseconds per particle-step (the step loop only, from
-summary.json) and the peak resident memory of each process (ru_maxrss) per particle.
+summary.json) and the peak resident memory of each process (its VmHWM, sampled as
+compare.py does) per particle.
 
-    cargo build --release -p fpmd
-    python3 bench/scaling.py            # about 6 minutes on 2 cores (10^7 dominates)
+    cargo build --release -p fpmd       # the default build: an MPI build would add
+                                        # the MPI library's ~14 MB to every peak
+    python3 bench/scaling.py            # about 7 minutes on 2 cores (10^7 dominates)
     python3 bench/scaling.py --largest 1000000
 
 Writes bench/SCALING.md (committed) and bench/results/scaling.json.
@@ -17,10 +19,10 @@ Writes bench/SCALING.md (committed) and bench/results/scaling.json.
 import argparse
 import json
 import os
-import resource
 import shutil
-import subprocess
-import time
+from pathlib import Path
+
+from compare import run_process
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OUT = os.path.join(ROOT, "bench", "results")
@@ -53,14 +55,15 @@ checkpoint_every = {steps}
 """
 
 
-def run(args):
-    """Run a command; return its wall time and peak RSS (bytes) from wait4."""
-    t0 = time.time()
-    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(p.pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"{' '.join(args)} failed: {p.stderr.read().decode()}")
-    return time.time() - t0, usage.ru_maxrss * 1024
+def run(args, cwd):
+    """Run a command in `cwd`; return its wall time and peak RSS (bytes): the
+    program's own VmHWM, as compare.py measures it (the child's ru_maxrss would
+    include the resident set of the forked copy of this Python process)."""
+    r = run_process(args, env=None, cwd=Path(cwd), nice=0)
+    if r["rc"] != 0:
+        with open(os.path.join(cwd, "stdout.txt")) as f:
+            raise SystemExit(f"{' '.join(args)} failed: {f.read()}")
+    return r["process_wall_s"], r["peak_rss_bytes"]
 
 
 def main():
@@ -83,7 +86,7 @@ def main():
         cfg = os.path.join(folder, "config.toml")
         with open(cfg, "w") as f:
             f.write(CONFIG.format(l=l, n=n, steps=args.warmup))
-        wall, rss_fresh = run([fpmd, "run", cfg, "--output", os.path.join(folder, "warmup"), "--force"])
+        wall, rss_fresh = run([fpmd, "run", cfg, "--output", os.path.join(folder, "warmup"), "--force"], folder)
         for threads in [1, 2]:
             out = os.path.join(folder, f"t{threads}")
             shutil.copytree(os.path.join(folder, "warmup"), out)
@@ -97,7 +100,8 @@ def main():
                     str(args.warmup + args.steps),
                     "--threads",
                     str(threads),
-                ]
+                ],
+                out,
             )
             with open(os.path.join(out, "summary.json")) as f:
                 perf = json.load(f)["performance"]

@@ -128,7 +128,8 @@ pub fn check(path: &Path) -> Result<(), CliError> {
 }
 
 /// The fewest particles per rank that keep the exchange under 10 % of a step, on the
-/// machine measured in docs/parallel.md.
+/// machine measured in docs/parallel.md (the lower end of its range: the faster the
+/// step, the more particles a rank needs).
 const PARTICLES_PER_RANK: usize = 17_500;
 
 /// How far the box can be split between MPI ranks (docs/parallel.md).

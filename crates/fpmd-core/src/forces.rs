@@ -475,7 +475,11 @@ unsafe fn pair<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
         return;
     }
     // Central pairs do not read the spins (nor load them).
-    let wsum = if pm.central { D::Spin::zero() } else { input.spins[i] + input.spins[j] };
+    let wsum = if pm.central {
+        D::Spin::zero()
+    } else {
+        input.spins[i] + input.spins[j]
+    };
     let vij = vsi - input.velocities[j];
     let terms = pair_force::<D>(pm, rij, r2, vij, wsum, &input.noise, p.tags[i], p.tags[j]);
     let ft = terms.total();
