@@ -470,34 +470,35 @@ impl CellList {
     /// [`CellList::block`], written over `out` (a group of blocks reuses one).
     fn block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
         let g = &self.grid;
-        // Along each axis, the block's second layer of cells: its coordinate and the
-        // periodic shift of its image (None past an open edge, or with one cell).
-        let mut next = [None; 3];
-        for (k, n) in next.iter_mut().enumerate().take(D::D) {
+        // Along each axis, the step from the block's first layer of cells to its
+        // second (as a change of cell index) and the periodic shift of that layer's
+        // image; None past an open edge, or with one cell.
+        let stride = [1, g.counts[0], g.counts[0] * g.counts[1]];
+        let mut step = [None; 3];
+        for (k, st) in step.iter_mut().enumerate().take(D::D) {
             let c = corner[k] + 1;
-            *n = match (g.counts[k], c == g.counts[k]) {
+            *st = match (g.counts[k], c == g.counts[k]) {
                 (1, _) => None,
-                (_, false) => Some((c, 0.0)),
-                (_, true) if g.wraps[k] => Some((0, g.lengths[k])),
+                (_, false) => Some((stride[k] as isize, 0.0)),
+                (_, true) if g.wraps[k] => Some((-((corner[k] * stride[k]) as isize), g.lengths[k])),
                 (_, true) => None,
             };
         }
-        // Each slot's particle range (None past an open edge) and image shift; slot s
-        // takes the second layer along the axes of its set bits.
-        let mut range = [None; 8];
+        // Each slot's cell and image shift: slot s is the slot without its lowest set
+        // bit k, one step along axis k.
+        let mut cell = [None; 8];
         let mut shift = [D::Vector::zero(); 8];
-        'slots: for s in 0..1usize << D::D {
-            let mut c = corner;
-            for k in 0..D::D {
-                if (s >> k) & 1 == 1 {
-                    let Some((ck, sk)) = next[k] else { continue 'slots };
-                    c[k] = ck;
-                    shift[s][k] = sk;
-                }
+        cell[0] = Some(g.index(corner));
+        for s in 1..1usize << D::D {
+            let (k, prev) = (s.trailing_zeros() as usize, s & (s - 1));
+            if let (Some(c), Some((d, sk))) = (cell[prev], step[k]) {
+                cell[s] = Some(c.wrapping_add_signed(d));
+                shift[s] = shift[prev];
+                shift[s][k] = sk;
             }
-            let i = g.index(c);
-            range[s] = Some((self.starts[i], self.starts[i + 1])).filter(|r| r.0 < r.1);
         }
+        // Each slot's particle range (None past an open edge, or empty).
+        let range = cell.map(|c| c.map(|i| (self.starts[i], self.starts[i + 1])).filter(|r| r.0 < r.1));
         out.nrows = 0;
         let mut np: usize = 0;
         for &(a, partners) in slot_rows(D::D) {
