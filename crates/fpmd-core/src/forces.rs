@@ -15,7 +15,7 @@ use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
 #[cfg(target_arch = "x86_64")]
 use crate::scan::{lanes_avx2, Lanes, LANES};
-use crate::scan::{select, Isa, KEPT};
+use crate::scan::{select, within, Isa, KEPT};
 use crate::system::{Particles, SimBox};
 use rayon::prelude::*;
 
@@ -360,7 +360,7 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
                         vsi[0] -= crossings as f64 * input.sim_box.shear_velocity();
                     }
                     let r2 = rij.dot(rij);
-                    if r2 >= max_cutoff2 || r2 == 0.0 {
+                    if !within(r2, max_cutoff2) {
                         continue;
                     }
                     let j = first + k;

@@ -49,6 +49,29 @@ impl Isa {
     }
 }
 
+/// The pair-search test: a candidate at squared distance `r2` is kept unless it lies
+/// at or beyond the cutoff or on top of the particle (a NaN is kept, so that it shows).
+#[inline(always)]
+pub(crate) fn within(r2: f64, cutoff2: f64) -> bool {
+    !(r2 >= cutoff2 || r2 == 0.0)
+}
+
+/// [`within`] for four squared distances at once, as a lane mask.
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn within_mask(r2: std::arch::x86_64::__m256d, cutoff2: std::arch::x86_64::__m256d) -> u32 {
+    use std::arch::x86_64::*;
+    let keep = _mm256_and_pd(
+        _mm256_cmp_pd::<_CMP_NGE_UQ>(r2, cutoff2),
+        _mm256_cmp_pd::<_CMP_NEQ_UQ>(r2, _mm256_setzero_pd()),
+    );
+    _mm256_movemask_pd(keep) as u32
+}
+
 /// At most this many candidates are kept by one call of [`select`].
 pub(crate) const KEPT: usize = 32;
 
@@ -70,7 +93,7 @@ pub(crate) fn select_scalar<D: Dim>(
         let r = xs - positions[j];
         let r2 = r.dot(r);
         kept[n] = j as u32;
-        n += usize::from(!(r2 >= cutoff2 || r2 == 0.0));
+        n += usize::from(within(r2, cutoff2));
         j += 1;
     }
     (n, j)
@@ -102,7 +125,6 @@ pub(crate) unsafe fn select_avx2<D: Dim>(
     let pb = _mm256_setr_pd(y, z, x, y);
     let pc = _mm256_setr_pd(z, x, y, z);
     let limit = _mm256_set1_pd(cutoff2);
-    let zero = _mm256_setzero_pd();
     let (mut n, mut j) = (0, from);
     while j < end && n + 4 <= KEPT {
         let mask = if 3 * (j + 4) <= flat.len() {
@@ -123,13 +145,7 @@ pub(crate) unsafe fn select_avx2<D: Dim>(
                 _mm256_blend_pd::<0b0010>(sa, sb),
                 sc,
             ));
-            let r2 = _mm256_add_pd(_mm256_add_pd(xx, yy), zz);
-            // Kept: not (r2 ≥ cutoff2 or r2 = 0), as in the scalar test (NaN kept too).
-            let keep = _mm256_and_pd(
-                _mm256_cmp_pd::<_CMP_NGE_UQ>(r2, limit),
-                _mm256_cmp_pd::<_CMP_NEQ_UQ>(r2, zero),
-            );
-            _mm256_movemask_pd(keep) as u32
+            within_mask(_mm256_add_pd(_mm256_add_pd(xx, yy), zz), limit)
         } else {
             last_of_array::<D>(positions, xs, (j, end), cutoff2)
         };
@@ -153,7 +169,7 @@ fn last_of_array<D: Dim>(positions: &[D::Vector], xs: D::Vector, (j, end): (usiz
     for k in 0..end.min(j + 4) - j {
         let r = xs - positions[j + k];
         let r2 = r.dot(r);
-        mask |= u32::from(!(r2 >= cutoff2 || r2 == 0.0)) << k;
+        mask |= u32::from(within(r2, cutoff2)) << k;
     }
     mask
 }
@@ -222,7 +238,6 @@ pub(crate) unsafe fn lanes_avx2<D: Dim>(
     let ys = _mm256_sub_pd(lanes.y, _mm256_set1_pd(shift[1]));
     let zs = _mm256_sub_pd(lanes.z, _mm256_set1_pd(shift[2]));
     let limit = _mm256_set1_pd(cutoff2);
-    let zero = _mm256_setzero_pd();
     let valid = (1u32 << lanes.count) - 1;
     for j in from..end {
         let xj = positions[j];
@@ -233,12 +248,7 @@ pub(crate) unsafe fn lanes_avx2<D: Dim>(
             _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
             _mm256_mul_pd(dz, dz),
         );
-        // Kept: not (r2 ≥ cutoff2 or r2 = 0), as in the scalar test (NaN kept too).
-        let keep = _mm256_and_pd(
-            _mm256_cmp_pd::<_CMP_NGE_UQ>(r2, limit),
-            _mm256_cmp_pd::<_CMP_NEQ_UQ>(r2, zero),
-        );
-        let mut mask = _mm256_movemask_pd(keep) as u32 & valid;
+        let mut mask = within_mask(r2, limit) & valid;
         if same {
             // Lane l is particle first + l: only those before j.
             mask &= (1u32 << (j - lanes.first).min(LANES)) - 1;

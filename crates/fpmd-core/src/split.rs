@@ -35,6 +35,7 @@ use crate::forces::{Tensor, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::Model;
 use crate::rng::{Rng, Stream};
+use crate::scan::within;
 use crate::system::{Particles, SimBox};
 
 /// What a sweep reads besides the particles.
@@ -283,7 +284,7 @@ unsafe fn pair_update<D: Dim, const IMAGE: bool>(
     let r2 = rij.dot(rij);
     // Most candidates lie beyond every cutoff: test against the largest before the
     // pair model is looked up.
-    if r2 >= model.max_cutoff * model.max_cutoff || r2 == 0.0 {
+    if !within(r2, model.max_cutoff * model.max_cutoff) {
         return;
     }
     let (ti, tj) = (fx.types[i] as usize, fx.types[j] as usize);
