@@ -8,6 +8,8 @@
 //! exactly ([`crate::exact`]), so the result is bit-identical for any number of
 //! threads and any split of the box between processes.
 
+#[cfg(target_arch = "x86_64")]
+use crate::batch::{Arrays, BatchModel, Group, PairBatch, Run};
 use crate::cells::{BlockPairs, CellList, Pass, SharedMut, CHUNK};
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
@@ -18,6 +20,16 @@ use crate::scan::{lanes_avx2, Lanes, LANES};
 use crate::scan::{select, within, Isa, KEPT};
 use crate::system::{Particles, SimBox};
 use rayon::prelude::*;
+
+/// Without AVX2 there is no batch form of the pair terms ([`crate::batch`]).
+#[cfg(not(target_arch = "x86_64"))]
+enum BatchModel {}
+
+#[cfg(target_arch = "x86_64")]
+thread_local! {
+    /// Each thread's batch of pending pairs ([`crate::batch`]).
+    static PAIRS: std::cell::RefCell<Box<PairBatch>> = std::cell::RefCell::new(PairBatch::new());
+}
 
 /// A 3×3 tensor (the first D×D entries are used).
 pub type Tensor = [[f64; 3]; 3];
@@ -201,13 +213,21 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     hook: Option<&mut dyn FnMut(usize, Pass)>,
     isa: Isa,
 ) -> Vec<ExactVirial> {
+    // The pair terms four at a time where the lanes of `block_by_lanes` run.
+    #[cfg(target_arch = "x86_64")]
+    let batch = (!VIRIAL && !CONSERVATIVE && D::D == 3 && isa == Isa::Avx2)
+        // SAFETY: `isa` is the processor's.
+        .then(|| unsafe { BatchModel::new(input.model, &input.noise) })
+        .flatten();
+    #[cfg(not(target_arch = "x86_64"))]
+    let batch: Option<BatchModel> = None;
     input.cells.for_each_block_hooked::<D, ExactVirial, _, _>(
         ExactVirial::default,
         |total, block| {
             let mut vir = Virial::default();
             // SAFETY: a block writes only to the particles of its own cells
             // (`CellList::for_each_block`); `isa` is the processor's.
-            unsafe { block_pairs::<D, VIRIAL, CONSERVATIVE>(input, p, out, block, &mut vir, isa) };
+            unsafe { block_pairs::<D, VIRIAL, CONSERVATIVE>(input, p, out, block, &mut vir, isa, batch.as_ref()) };
             if VIRIAL {
                 total.add(&vir);
             }
@@ -251,7 +271,7 @@ fn shear_pass<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
         let mut vir = Virial::default();
         // SAFETY: one thread, and the arrays have a slot per particle; `isa` is the
         // processor's.
-        unsafe { block_pairs::<D, VIRIAL, CONSERVATIVE>(&local, particles, out, block, &mut vir, isa) };
+        unsafe { block_pairs::<D, VIRIAL, CONSERVATIVE>(&local, particles, out, block, &mut vir, isa, None) };
         if VIRIAL {
             total.add(&vir);
         }
@@ -273,15 +293,16 @@ unsafe fn block_pairs<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     block: &BlockPairs<D>,
     vir: &mut Virial,
     isa: Isa,
+    batch: Option<&BatchModel>,
 ) {
     // The minimum-image test out of the candidate loop (most boxes need none).
     if input.cells.needs_image() {
-        return block_rows::<D, VIRIAL, CONSERVATIVE, true>(input, p, out, block, vir, Isa::Scalar);
+        return block_rows::<D, VIRIAL, CONSERVATIVE, true>(input, p, out, block, vir, Isa::Scalar, None);
     }
     match isa {
-        Isa::Scalar => block_rows::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, block, vir, Isa::Scalar),
+        Isa::Scalar => block_rows::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, block, vir, Isa::Scalar, None),
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => block_rows_avx2::<D, VIRIAL, CONSERVATIVE>(input, p, out, block, vir),
+        Isa::Avx2 => block_rows_avx2::<D, VIRIAL, CONSERVATIVE>(input, p, out, block, vir, batch),
     }
 }
 
@@ -297,8 +318,9 @@ unsafe fn block_rows_avx2<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     out: Outputs<D>,
     block: &BlockPairs<D>,
     vir: &mut Virial,
+    batch: Option<&BatchModel>,
 ) {
-    unsafe { block_rows::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, block, vir, Isa::Avx2) }
+    unsafe { block_rows::<D, VIRIAL, CONSERVATIVE, false>(input, p, out, block, vir, Isa::Avx2, batch) }
 }
 
 /// Every pair between the particles of each cell of a block and its partner cells:
@@ -315,6 +337,7 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
     block: &BlockPairs<D>,
     vir: &mut Virial,
     isa: Isa,
+    batch: Option<&BatchModel>,
 ) {
     let (pos, vel) = (&p.positions[..], input.velocities);
     // Most candidates lie beyond every cutoff: test against the largest first, and
@@ -323,8 +346,15 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
     #[cfg(target_arch = "x86_64")]
     if !IMAGE && !VIRIAL && D::D == 3 && isa == Isa::Avx2 {
         // SAFETY: the caller's promises.
-        return unsafe { block_by_lanes::<D, CONSERVATIVE>(input, p, out, block, max_cutoff2) };
+        return match batch {
+            Some(batch) if !CONSERVATIVE => PAIRS.with_borrow_mut(|pairs| unsafe {
+                block_by_batches::<D>(input, p, out, block, max_cutoff2, batch, pairs)
+            }),
+            _ => unsafe { block_by_lanes::<D, CONSERVATIVE>(input, p, out, block, max_cutoff2) },
+        };
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = batch;
     let mut kept = [0u32; KEPT];
     for ((a0, a1), partners) in block.rows() {
         for i in a0..a1 {
@@ -438,6 +468,138 @@ unsafe fn block_by_lanes<D: Dim, const CONSERVATIVE: bool>(
             i0 += count;
         }
     }
+}
+
+/// [`block_by_lanes`] with the pair terms four at a time ([`crate::batch`]): each
+/// pair found is recorded in `pairs`, with the group of lanes it came from; when the
+/// batch is full, and at the end of the block, the pairs' terms are computed and
+/// added to the running sums of their i and taken from their j in the order the pairs
+/// were found, and each group's sums added to its particles where its scan ended. So
+/// the forces and torques receive the same terms, in the same order, as in
+/// [`block_by_lanes`].
+///
+/// # Safety
+/// As for [`block_pairs`], on a processor with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn block_by_batches<D: Dim>(
+    input: &ForceInput<'_, D>,
+    p: &Particles<D>,
+    out: Outputs<D>,
+    block: &BlockPairs<D>,
+    max_cutoff2: f64,
+    model: &BatchModel,
+    pairs: &mut PairBatch,
+) {
+    // SAFETY: the caller's promises.
+    unsafe {
+        match (model.central, model.single) {
+            (true, true) => batches::<D, true, true>(input, p, out, block, max_cutoff2, model, pairs),
+            (true, false) => batches::<D, true, false>(input, p, out, block, max_cutoff2, model, pairs),
+            (false, true) => batches::<D, false, true>(input, p, out, block, max_cutoff2, model, pairs),
+            (false, false) => batches::<D, false, false>(input, p, out, block, max_cutoff2, model, pairs),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
+    input: &ForceInput<'_, D>,
+    p: &Particles<D>,
+    out: Outputs<D>,
+    block: &BlockPairs<D>,
+    max_cutoff2: f64,
+    model: &BatchModel,
+    pairs: &mut PairBatch,
+) {
+    let arrays = Arrays {
+        positions: D::flat(&p.positions),
+        velocities: D::flat(input.velocities),
+        spins: D::flat_spins(input.spins),
+        tags: &p.tags,
+        types: &p.types,
+    };
+    // The running sums of the group being added up (it may span two batches).
+    let mut sums = ([D::Vector::zero(); LANES], [D::Spin::zero(); LANES]);
+    for ((a0, a1), partners) in block.rows() {
+        let mut i0 = a0;
+        while i0 < a1 {
+            let count = (a1 - i0).min(LANES);
+            if !pairs.has_room_for_group() {
+                unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
+            }
+            pairs.open_group(i0, count);
+            // SAFETY: the caller's promise of AVX2.
+            let group = unsafe { Group::load(&arrays, model, i0, count) };
+            for cp in partners {
+                let mut run = Run {
+                    from: if cp.same { i0 + 1 } else { cp.range.0 },
+                    end: cp.range.1,
+                    shift: D::vector_xyz(cp.shift),
+                    vshift: D::vector_xyz(cp.vshift),
+                    same: cp.same,
+                };
+                loop {
+                    // SAFETY: the caller's promise of AVX2; the run is within the arrays.
+                    run.from = unsafe { pairs.scan::<CENTRAL, SINGLE>(&arrays, &group, &run, max_cutoff2) };
+                    if run.from >= run.end {
+                        break;
+                    }
+                    unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
+                }
+            }
+            pairs.close_group();
+            i0 += count;
+        }
+    }
+    unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
+}
+
+/// The terms of the recorded pairs, added to the running sums of their group and
+/// taken from their j, in the order the pairs were found, and each closed group's
+/// sums added to its particles; then an empty batch (but for the open group, whose
+/// sums stay in `sums`).
+///
+/// # Safety
+/// As for the force writes, on a processor with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn settle<D: Dim, const CENTRAL: bool>(
+    pairs: &mut PairBatch,
+    model: &BatchModel,
+    out: &Outputs<D>,
+    sums: &mut ([D::Vector; LANES], [D::Spin; LANES]),
+) {
+    if pairs.len() > 0 {
+        unsafe { pairs.compute(model) };
+    }
+    let mut k = 0;
+    for g in pairs.groups() {
+        // The open group's pairs so far.
+        let end = if g.closed { g.end } else { pairs.len() };
+        for k in k..end {
+            let (i, j, ft, tq) = pairs.terms::<D>(k);
+            let l = i - g.first;
+            sums.0[l] += ft;
+            unsafe { *out.forces.at(j) -= ft };
+            if !CENTRAL {
+                sums.1[l] += tq;
+                unsafe { *out.torques.at(j) += tq };
+            }
+        }
+        k = end;
+        if g.closed {
+            for l in 0..g.count {
+                unsafe {
+                    *out.forces.at(g.first + l) += sums.0[l];
+                    *out.torques.at(g.first + l) += sums.1[l];
+                }
+            }
+            *sums = ([D::Vector::zero(); LANES], [D::Spin::zero(); LANES]);
+        }
+    }
+    pairs.clear();
 }
 
 /// The pair (i, j) at separation `rij` (|rij|² = `r2`), with `vsi` the velocity of i

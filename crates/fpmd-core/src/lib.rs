@@ -48,6 +48,8 @@
 //! ```
 #![warn(missing_docs)]
 
+#[cfg(target_arch = "x86_64")]
+mod batch;
 pub mod cells;
 pub mod domain;
 pub mod exact;

@@ -235,6 +235,8 @@ pub trait Dim: Copy + Send + Sync + Debug + Default + 'static {
     fn spin_from_xyz(w: [f64; 3]) -> Self::Spin;
     /// The components of a run of vectors, one vector after another.
     fn flat(v: &[Self::Vector]) -> &[f64];
+    /// The components of a run of spins, one spin after another.
+    fn flat_spins(v: &[Self::Spin]) -> &[f64];
 }
 
 /// Two dimensions: the spin is the scalar z component.
@@ -267,6 +269,10 @@ impl Dim for D2 {
     fn flat(v: &[Vect<2>]) -> &[f64] {
         // SAFETY: `Vect<N>` is a transparent `[f64; N]`, so n of them are n·N f64s.
         unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f64>(), 2 * v.len()) }
+    }
+    fn flat_spins(v: &[Vect<1>]) -> &[f64] {
+        // SAFETY: as for `flat`.
+        unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f64>(), v.len()) }
     }
     fn vector_from_xyz(a: [f64; 3]) -> Vect<2> {
         Vect([a[0], a[1]])
@@ -302,6 +308,9 @@ impl Dim for D3 {
     fn flat(v: &[Vect<3>]) -> &[f64] {
         // SAFETY: `Vect<N>` is a transparent `[f64; N]`, so n of them are n·N f64s.
         unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f64>(), 3 * v.len()) }
+    }
+    fn flat_spins(v: &[Vect<3>]) -> &[f64] {
+        Self::flat(v)
     }
     fn vector_from_xyz(a: [f64; 3]) -> Vect<3> {
         Vect(a)

@@ -110,6 +110,9 @@
 
 use std::sync::LazyLock;
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
+
 /// The registry of random streams: every source of randomness has its own id here,
 /// so that no two sources can ever share numbers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

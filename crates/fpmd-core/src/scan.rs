@@ -63,7 +63,7 @@ pub(crate) fn within(r2: f64, cutoff2: f64) -> bool {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn within_mask(r2: std::arch::x86_64::__m256d, cutoff2: std::arch::x86_64::__m256d) -> u32 {
+pub(crate) unsafe fn within_mask(r2: std::arch::x86_64::__m256d, cutoff2: std::arch::x86_64::__m256d) -> u32 {
     use std::arch::x86_64::*;
     let keep = _mm256_and_pd(
         _mm256_cmp_pd::<_CMP_NGE_UQ>(r2, cutoff2),

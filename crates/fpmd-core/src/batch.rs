@@ -1,0 +1,625 @@
+//! The pair terms of four pairs at once (3D, AVX2, steps without the virial).
+//!
+//! The force loop (`crate::forces`) finds a pair, and instead of computing its terms
+//! there, stores what they need in a [`PairBatch`]: the separation, the relative
+//! velocity, the spin sum, the tags and the pair model. When the batch is full, or the
+//! particles whose sums it feeds are done, [`PairBatch::compute`] evaluates the terms
+//! of its pairs four at a time, and the loop adds them to the particles in the order
+//! it found them. The terms depend only on the positions, velocities and spins, which
+//! the loop does not change, so computing them later changes nothing; and the sums
+//! receive the same terms in the same order, so the forces are the same to the bit.
+//!
+//! Each pair's terms are those of [`crate::model::pair_force`] (the closed form of
+//! [`crate::model::PowerForm`], the projected noise): the same IEEE operations in the
+//! same order, lane by lane, with no fused multiply–add, and the random numbers of
+//! [`crate::rng`]'s four-pair form, so they are the same to the bit. Models the batch
+//! does not cover (tabulated weights, other exponents, the matrix noise, pair models
+//! that differ in being central or in their exponents) take the loop's own pair code.
+
+use crate::math::Dim;
+use crate::model::{Model, NoiseForm, NoiseSource};
+use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
+use crate::scan::within_mask;
+use std::arch::x86_64::*;
+
+/// The pairs of one batch.
+pub(crate) const BATCH: usize = 64;
+
+/// The exponents of `1 - r/r_c` that the batch evaluates, as [`crate::model::weight`]
+/// does: `x²`, `x`, `1`, `√x`, `√√x`.
+const EXPONENTS: [f64; 5] = [2.0, 1.0, 0.0, 0.5, 0.25];
+
+/// The model as the batch reads it, for one evaluation of the forces.
+pub(crate) struct BatchModel {
+    /// Every pair model central (no perpendicular friction, no spin), or none.
+    pub(crate) central: bool,
+    s_par: f64,
+    s_perp: f64,
+    /// One pair model for every pair of types: no per-pair look-up.
+    pub(crate) single: bool,
+    ntypes: usize,
+    /// Per pair of types (`a * ntypes + b`): `r_c²` (the loop's test), `r_c`, `a`,
+    /// `γ_par`, `γ_perp`.
+    pub(crate) cutoff2: Vec<f64>,
+    cutoff: Vec<f64>,
+    a: Vec<f64>,
+    gamma_par: Vec<f64>,
+    gamma_perp: Vec<f64>,
+    noise: NoiseSource,
+    keys: Keys,
+}
+
+impl BatchModel {
+    /// The batch form of `model` with `noise`, or `None` where the batch does not
+    /// cover it.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn new(model: &Model, noise: &NoiseSource) -> Option<BatchModel> {
+        let first = model.pairs.first()?;
+        let central = first.central;
+        let forms: Option<Vec<_>> = model
+            .pairs
+            .iter()
+            .map(|p| p.power_form.filter(|_| !p.frictionless && p.central == central))
+            .collect();
+        let forms = forms?;
+        let (s_par, s_perp) = (forms[0].s_par, if central { 0.0 } else { forms[0].s_perp });
+        let same_exponents = forms
+            .iter()
+            .all(|f| f.s_par == s_par && (central || f.s_perp == s_perp));
+        let covered = EXPONENTS.contains(&s_par) && EXPONENTS.contains(&s_perp);
+        if !same_exponents || !covered || (noise.scale != 0.0 && noise.form != NoiseForm::Projected) {
+            return None;
+        }
+        let single =
+            forms.windows(2).all(|w| w[0] == w[1]) && model.pairs.windows(2).all(|w| w[0].cutoff == w[1].cutoff);
+        if !single && model.ntypes() > TYPES {
+            return None;
+        }
+        Some(BatchModel {
+            central,
+            s_par,
+            s_perp,
+            single,
+            ntypes: model.ntypes(),
+            cutoff2: model.pairs.iter().map(|p| p.cutoff * p.cutoff).collect(),
+            cutoff: model.pairs.iter().map(|p| p.cutoff).collect(),
+            a: forms.iter().map(|f| f.a).collect(),
+            gamma_par: forms.iter().map(|f| f.gamma_par).collect(),
+            gamma_perp: forms.iter().map(|f| if central { 0.0 } else { f.gamma_perp }).collect(),
+            noise: *noise,
+            // SAFETY: the caller's promise.
+            keys: unsafe { Keys::new(&noise.rng) },
+        })
+    }
+}
+
+/// The most particle types for which the batch looks the pair model up per pair.
+const TYPES: usize = 8;
+
+/// The particles' arrays as the scan reads them (3D, components one after another).
+#[derive(Clone, Copy)]
+pub(crate) struct Arrays<'a> {
+    pub(crate) positions: &'a [f64],
+    pub(crate) velocities: &'a [f64],
+    pub(crate) spins: &'a [f64],
+    pub(crate) tags: &'a [u32],
+    pub(crate) types: &'a [u32],
+}
+
+/// Up to four consecutive particles i of a cell side by side: their positions,
+/// velocities, spins, indices, tags and types (lanes past `count` repeat the first
+/// particle and are never kept).
+pub(crate) struct Group {
+    x: V3,
+    v: V3,
+    w: V3,
+    index: __m256i,
+    tag: __m256i,
+    kind: __m256i,
+    /// `r_c²` of the pair model of each lane with a j of type t (several models).
+    cutoff2: [__m256d; TYPES],
+    first: usize,
+    valid: u32,
+}
+
+/// A pair run of the scan: the candidates `from..end`, their image shifts, and
+/// whether they are the group's own cell (then only j > i).
+#[derive(Clone, Copy)]
+pub(crate) struct Run {
+    pub(crate) from: usize,
+    pub(crate) end: usize,
+    pub(crate) shift: [f64; 3],
+    pub(crate) vshift: [f64; 3],
+    pub(crate) same: bool,
+}
+
+/// One group's record in a batch: its first particle, its size, the end of its
+/// pairs, and whether its scan is done.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct GroupRecord {
+    pub(crate) first: usize,
+    pub(crate) count: usize,
+    pub(crate) end: usize,
+    pub(crate) closed: bool,
+}
+
+/// The most groups one batch records.
+const GROUPS: usize = 8;
+
+/// Up to [`BATCH`] pairs, by component (so four pairs are one load), the groups they
+/// came from, and their terms once computed.
+#[repr(C, align(32))]
+pub(crate) struct PairBatch {
+    len: usize,
+    groups: [GroupRecord; GROUPS],
+    ngroups: usize,
+    /// `r_ij` and `|r_ij|²`.
+    r: [[f64; BATCH + 4]; 4],
+    /// `v_ij`.
+    v: [[f64; BATCH + 4]; 3],
+    /// `ω_i + ω_j` (non-central models).
+    w: [[f64; BATCH + 4]; 3],
+    /// i and j, their tags and their types.
+    i: [u64; BATCH + 4],
+    j: [u64; BATCH + 4],
+    tag_i: [u64; BATCH + 4],
+    tag_j: [u64; BATCH + 4],
+    kind: [u64; BATCH + 4],
+    /// The force `F_ij`, and the torque on each of i and j.
+    f: [[f64; BATCH + 4]; 3],
+    t: [[f64; BATCH + 4]; 3],
+}
+
+/// For each mask of four lanes, the 32-bit permutation that packs the kept 64-bit
+/// lanes to the front, in order, and fills the rest with whole copies of lane 0 (so
+/// that a packed index is always one of the lanes').
+const PACK: [[i32; 8]; 16] = {
+    let mut table = [[0, 1, 0, 1, 0, 1, 0, 1]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let (mut lane, mut out) = (0i32, 0usize);
+        while lane < 4 {
+            if (mask >> lane) & 1 == 1 {
+                table[mask][2 * out] = 2 * lane;
+                table[mask][2 * out + 1] = 2 * lane + 1;
+                out += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
+impl PairBatch {
+    /// An empty batch (on the heap: it is about 30 kB).
+    pub(crate) fn new() -> Box<PairBatch> {
+        Box::new(PairBatch {
+            len: 0,
+            groups: [GroupRecord::default(); GROUPS],
+            ngroups: 0,
+            r: [[0.0; BATCH + 4]; 4],
+            v: [[0.0; BATCH + 4]; 3],
+            w: [[0.0; BATCH + 4]; 3],
+            i: [0; BATCH + 4],
+            j: [0; BATCH + 4],
+            tag_i: [0; BATCH + 4],
+            tag_j: [1; BATCH + 4],
+            kind: [0; BATCH + 4],
+            f: [[0.0; BATCH + 4]; 3],
+            t: [[0.0; BATCH + 4]; 3],
+        })
+    }
+
+    /// How many pairs it holds.
+    #[inline(always)]
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The groups of its pairs, in order (the last may still be open).
+    #[inline(always)]
+    pub(crate) fn groups(&self) -> &[GroupRecord] {
+        &self.groups[..self.ngroups]
+    }
+
+    /// Whether another group can be recorded.
+    #[inline(always)]
+    pub(crate) fn has_room_for_group(&self) -> bool {
+        self.ngroups < GROUPS
+    }
+
+    /// Start recording the pairs of particles `first..first + count`.
+    #[inline(always)]
+    pub(crate) fn open_group(&mut self, first: usize, count: usize) {
+        assert!(self.ngroups < GROUPS);
+        self.groups[self.ngroups] = GroupRecord {
+            first,
+            count,
+            end: self.len,
+            closed: false,
+        };
+        self.ngroups += 1;
+    }
+
+    /// The open group's scan is done.
+    #[inline(always)]
+    pub(crate) fn close_group(&mut self) {
+        let g = &mut self.groups[self.ngroups - 1];
+        g.end = self.len;
+        g.closed = true;
+    }
+
+    /// Pair k's i, j, force and torque (after [`PairBatch::compute`]).
+    #[inline(always)]
+    pub(crate) fn terms<D: Dim>(&self, k: usize) -> (usize, usize, D::Vector, D::Spin) {
+        let f = [self.f[0][k], self.f[1][k], self.f[2][k]];
+        let t = [self.t[0][k], self.t[1][k], self.t[2][k]];
+        (
+            self.i[k] as usize,
+            self.j[k] as usize,
+            D::vector_from_xyz(f),
+            D::spin_from_xyz(t),
+        )
+    }
+
+    /// Empty the batch, keeping the open group (if any) as its first, with no pairs.
+    #[inline(always)]
+    pub(crate) fn clear(&mut self) {
+        let open = self.groups[..self.ngroups].last().filter(|g| !g.closed).copied();
+        self.len = 0;
+        self.ngroups = 0;
+        if let Some(g) = open {
+            self.open_group(g.first, g.count);
+        }
+    }
+
+    /// Record the pairs of `group` with the candidates of `run` (the scan of
+    /// `crate::scan::lanes_avx2`, the same test, and the pair model's own cutoff)
+    /// until the run ends or the batch is full; return where it stopped.
+    ///
+    /// # Safety
+    /// The processor must have AVX2; the run lies within the arrays.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(crate) unsafe fn scan<const CENTRAL: bool, const SINGLE: bool>(
+        &mut self,
+        a: &Arrays<'_>,
+        group: &Group,
+        run: &Run,
+        cutoff2: f64,
+    ) -> usize {
+        assert!(3 * run.end <= a.positions.len() && 3 * run.end <= a.velocities.len());
+        assert!(run.end <= a.tags.len() && run.end <= a.types.len());
+        assert!(CENTRAL || 3 * run.end <= a.spins.len());
+        let b = |k: usize| _mm256_set1_pd(run.shift[k]);
+        let (xs, ys, zs) = (
+            _mm256_sub_pd(group.x.0, b(0)),
+            _mm256_sub_pd(group.x.1, b(1)),
+            _mm256_sub_pd(group.x.2, b(2)),
+        );
+        let c = |k: usize| _mm256_set1_pd(run.vshift[k]);
+        let (vx, vy, vz) = (
+            _mm256_sub_pd(group.v.0, c(0)),
+            _mm256_sub_pd(group.v.1, c(1)),
+            _mm256_sub_pd(group.v.2, c(2)),
+        );
+        let limit = _mm256_set1_pd(cutoff2);
+        let (p, vel, spin) = (a.positions.as_ptr(), a.velocities.as_ptr(), a.spins.as_ptr());
+        let mut j = run.from;
+        while j < run.end && self.len + 4 <= BATCH {
+            // SAFETY: j < end, checked against the arrays above.
+            let at = |v: *const f64, k: usize| unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) };
+            let (dx, dy, dz) = (
+                _mm256_sub_pd(xs, at(p, 0)),
+                _mm256_sub_pd(ys, at(p, 1)),
+                _mm256_sub_pd(zs, at(p, 2)),
+            );
+            let r2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            // SAFETY: the caller's promise of AVX2.
+            let mut keep = unsafe { within_mask(r2, limit) } & group.valid;
+            if run.same {
+                // Lane l is particle first + l: only those before j.
+                keep &= (1u32 << (j - group.first).min(4)) - 1;
+            }
+            if !SINGLE && keep != 0 {
+                // SAFETY: j < end.
+                let t = unsafe { *a.types.get_unchecked(j) } as usize;
+                let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, group.cutoff2[t]);
+                keep &= !(_mm256_movemask_pd(beyond) as u32);
+            }
+            if keep != 0 {
+                // SAFETY: len + 4 <= BATCH (+ 4 of slack), and keep < 16.
+                unsafe {
+                    let pack = _mm256_loadu_si256(PACK.get_unchecked(keep as usize).as_ptr().cast::<__m256i>());
+                    let n = self.len;
+                    let put = |dst: *mut f64, v: __m256d| {
+                        let packed = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), pack));
+                        _mm256_storeu_pd(dst.add(n), packed)
+                    };
+                    let put_int = |dst: *mut u64, v: __m256i| {
+                        _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_permutevar8x32_epi32(v, pack))
+                    };
+                    let splat = |dst: *mut u64, x: u64| {
+                        _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_set1_epi64x(x as i64))
+                    };
+                    put(self.r[0].as_mut_ptr(), dx);
+                    put(self.r[1].as_mut_ptr(), dy);
+                    put(self.r[2].as_mut_ptr(), dz);
+                    put(self.r[3].as_mut_ptr(), r2);
+                    put(self.v[0].as_mut_ptr(), _mm256_sub_pd(vx, at(vel, 0)));
+                    put(self.v[1].as_mut_ptr(), _mm256_sub_pd(vy, at(vel, 1)));
+                    put(self.v[2].as_mut_ptr(), _mm256_sub_pd(vz, at(vel, 2)));
+                    if !CENTRAL {
+                        put(self.w[0].as_mut_ptr(), _mm256_add_pd(group.w.0, at(spin, 0)));
+                        put(self.w[1].as_mut_ptr(), _mm256_add_pd(group.w.1, at(spin, 1)));
+                        put(self.w[2].as_mut_ptr(), _mm256_add_pd(group.w.2, at(spin, 2)));
+                    }
+                    put_int(self.i.as_mut_ptr(), group.index);
+                    put_int(self.tag_i.as_mut_ptr(), group.tag);
+                    splat(self.j.as_mut_ptr(), j as u64);
+                    splat(self.tag_j.as_mut_ptr(), *a.tags.get_unchecked(j) as u64);
+                    if !SINGLE {
+                        let t = *a.types.get_unchecked(j) as i64;
+                        let kind = _mm256_add_epi64(group.kind, _mm256_set1_epi64x(t));
+                        put_int(self.kind.as_mut_ptr(), kind);
+                    }
+                    self.len = n + keep.count_ones() as usize;
+                }
+            }
+            j += 1;
+        }
+        j
+    }
+
+    /// The terms of every pair held (the torques only for non-central models).
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn compute(&mut self, m: &BatchModel) {
+        match (m.central, m.single) {
+            (true, true) => unsafe { self.compute_as::<true, true>(m) },
+            (true, false) => unsafe { self.compute_as::<true, false>(m) },
+            (false, true) => unsafe { self.compute_as::<false, true>(m) },
+            (false, false) => unsafe { self.compute_as::<false, false>(m) },
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn compute_as<const CENTRAL: bool, const SINGLE: bool>(&mut self, m: &BatchModel) {
+        let (zero, one) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0));
+        let noise = m.noise;
+        let scale = _mm256_set1_pd(noise.scale);
+        let mut g = 0;
+        while g < self.len {
+            let valid = (1u32 << (self.len - g).min(4)) - 1;
+            // SAFETY: g < len <= BATCH, and the arrays have 4 of slack; the lanes past
+            // `len` hold earlier pairs or zeros, and their results are not read.
+            let at = |a: &[f64; BATCH + 4]| unsafe { _mm256_loadu_pd(a.as_ptr().add(g)) };
+            let at_int = |a: &[u64; BATCH + 4]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
+            let (rx, ry, rz, r2) = (at(&self.r[0]), at(&self.r[1]), at(&self.r[2]), at(&self.r[3]));
+            let kind = at_int(&self.kind);
+            let lanes = _mm256_castsi256_pd(_mm256_cmpgt_epi64(
+                _mm256_set1_epi64x((self.len - g) as i64),
+                _mm256_setr_epi64x(0, 1, 2, 3),
+            ));
+            let param = |table: &[f64]| {
+                if SINGLE {
+                    _mm256_set1_pd(table[0])
+                } else {
+                    // SAFETY: the kinds of the valid lanes index the table
+                    // (`Group::load`); the other lanes are not read.
+                    unsafe { _mm256_mask_i64gather_pd::<8>(zero, table.as_ptr(), kind, lanes) }
+                }
+            };
+            let (rc, a, gamma_par) = (param(&m.cutoff), param(&m.a), param(&m.gamma_par));
+            // pair_force: r, e, x = 1 - r/r_c, and the radial functions.
+            let r = _mm256_sqrt_pd(r2);
+            let inv = _mm256_div_pd(one, r);
+            let (ex, ey, ez) = (_mm256_mul_pd(rx, inv), _mm256_mul_pd(ry, inv), _mm256_mul_pd(rz, inv));
+            let x = _mm256_sub_pd(one, _mm256_div_pd(r, rc));
+            let fc = _mm256_mul_pd(a, x);
+            let fpar = _mm256_mul_pd(gamma_par, power(x, m.s_par));
+            let fperp = if CENTRAL {
+                zero
+            } else {
+                _mm256_mul_pd(param(&m.gamma_perp), power(x, m.s_perp))
+            };
+            let (cx, cy, cz) = (_mm256_mul_pd(ex, fc), _mm256_mul_pd(ey, fc), _mm256_mul_pd(ez, fc));
+            let (vx, vy, vz) = (at(&self.v[0]), at(&self.v[1]), at(&self.v[2]));
+            let (ux, uy, uz) = if CENTRAL {
+                (vx, vy, vz)
+            } else {
+                let half = _mm256_set1_pd(0.5);
+                let (hx, hy, hz) = (
+                    _mm256_mul_pd(rx, half),
+                    _mm256_mul_pd(ry, half),
+                    _mm256_mul_pd(rz, half),
+                );
+                let (wx, wy, wz) = (at(&self.w[0]), at(&self.w[1]), at(&self.w[2]));
+                let (sx, sy, sz) = cross((hx, hy, hz), (wx, wy, wz));
+                (_mm256_add_pd(vx, sx), _mm256_add_pd(vy, sy), _mm256_add_pd(vz, sz))
+            };
+            let ue = dot((ux, uy, uz), (ex, ey, ez));
+            let (px, py, pz) = (_mm256_mul_pd(ex, ue), _mm256_mul_pd(ey, ue), _mm256_mul_pd(ez, ue));
+            let minus_fpar = _mm256_xor_pd(fpar, _mm256_set1_pd(-0.0));
+            let (dx, dy, dz) = if CENTRAL {
+                (
+                    _mm256_mul_pd(px, minus_fpar),
+                    _mm256_mul_pd(py, minus_fpar),
+                    _mm256_mul_pd(pz, minus_fpar),
+                )
+            } else {
+                let d = |p, u| _mm256_sub_pd(_mm256_mul_pd(p, minus_fpar), _mm256_mul_pd(_mm256_sub_pd(u, p), fperp));
+                (d(px, ux), d(py, uy), d(pz, uz))
+            };
+            // The projected noise.
+            let (qx, qy, qz) = if noise.scale == 0.0 {
+                (zero, zero, zero)
+            } else {
+                let apar = _mm256_sqrt_pd(_mm256_max_pd(fpar, zero));
+                let (ti, tj) = (at_int(&self.tag_i), at_int(&self.tag_j));
+                let (lo, hi) = (_mm256_min_epu32(ti, tj), _mm256_max_epu32(ti, tj));
+                let when = (noise.step, noise.stage);
+                if CENTRAL {
+                    let xe = unsafe { pair_normal4(&noise.rng, &m.keys, when, lo, hi, valid) };
+                    let k = _mm256_mul_pd(_mm256_mul_pd(scale, apar), xe);
+                    (_mm256_mul_pd(ex, k), _mm256_mul_pd(ey, k), _mm256_mul_pd(ez, k))
+                } else {
+                    let [xi0, xi1, xi2, _] = unsafe { pair_normals4(&noise.rng, &m.keys, when, lo, hi, valid) };
+                    // +scale where tag_i < tag_j (tags below 2^32, so the signed
+                    // 64-bit compare is exact).
+                    let below = _mm256_castsi256_pd(_mm256_cmpgt_epi64(tj, ti));
+                    let sign = _mm256_blendv_pd(_mm256_xor_pd(scale, _mm256_set1_pd(-0.0)), scale, below);
+                    let aperp = _mm256_sqrt_pd(_mm256_max_pd(fperp, zero));
+                    let xd = dot((xi0, xi1, xi2), (ex, ey, ez));
+                    let q = |e, xi| {
+                        let xpar = _mm256_mul_pd(e, xd);
+                        let along = _mm256_mul_pd(xpar, apar);
+                        let across = _mm256_mul_pd(_mm256_sub_pd(xi, xpar), aperp);
+                        _mm256_mul_pd(_mm256_add_pd(along, across), sign)
+                    };
+                    (q(ex, xi0), q(ey, xi1), q(ez, xi2))
+                }
+            };
+            let total = |c, d, q| _mm256_add_pd(_mm256_add_pd(c, d), q);
+            let (fx, fy, fz) = (total(cx, dx, qx), total(cy, dy, qy), total(cz, dz, qz));
+            // SAFETY: g < BATCH, 4 of slack.
+            unsafe {
+                _mm256_storeu_pd(self.f[0].as_mut_ptr().add(g), fx);
+                _mm256_storeu_pd(self.f[1].as_mut_ptr().add(g), fy);
+                _mm256_storeu_pd(self.f[2].as_mut_ptr().add(g), fz);
+            }
+            if !CENTRAL {
+                // pair_torque: -(r_ij × F_ij) / 2.
+                let (tx, ty, tz) = cross((rx, ry, rz), (fx, fy, fz));
+                let m_half = _mm256_set1_pd(-0.5);
+                unsafe {
+                    _mm256_storeu_pd(self.t[0].as_mut_ptr().add(g), _mm256_mul_pd(tx, m_half));
+                    _mm256_storeu_pd(self.t[1].as_mut_ptr().add(g), _mm256_mul_pd(ty, m_half));
+                    _mm256_storeu_pd(self.t[2].as_mut_ptr().add(g), _mm256_mul_pd(tz, m_half));
+                }
+            }
+            g += 4;
+        }
+    }
+}
+
+impl Group {
+    /// Particles `first..first + count` (1 ≤ count ≤ 4).
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(crate) unsafe fn load(a: &Arrays<'_>, m: &BatchModel, first: usize, count: usize) -> Group {
+        assert!((1..=4).contains(&count) && first + count <= a.tags.len() && first + count <= a.types.len());
+        assert!(3 * (first + count) <= a.positions.len() && 3 * (first + count) <= a.velocities.len());
+        assert!(m.central || 3 * (first + count) <= a.spins.len());
+        let lane = |l: usize| first + if l < count { l } else { 0 };
+        let (l0, l1, l2, l3) = (lane(0), lane(1), lane(2), lane(3));
+        // SAFETY: every lane is below first + count, checked above.
+        let columns = |v: &[f64]| unsafe {
+            let at = |i: usize, k: usize| *v.get_unchecked(3 * i + k);
+            let column = |k: usize| _mm256_setr_pd(at(l0, k), at(l1, k), at(l2, k), at(l3, k));
+            (column(0), column(1), column(2))
+        };
+        let ints = |v: &[u32], scale: u64| unsafe {
+            let at = |i: usize| (*v.get_unchecked(i) as u64 * scale) as i64;
+            _mm256_setr_epi64x(at(l0), at(l1), at(l2), at(l3))
+        };
+        let w = if m.central {
+            let z = _mm256_setzero_pd();
+            (z, z, z)
+        } else {
+            columns(a.spins)
+        };
+        let mut cutoff2 = [_mm256_setzero_pd(); TYPES];
+        let mut kind = _mm256_setzero_si256();
+        if !m.single {
+            kind = ints(a.types, m.ntypes as u64);
+            let row = |l: usize| a.types[l] as usize * m.ntypes;
+            let (r0, r1, r2, r3) = (row(l0), row(l1), row(l2), row(l3));
+            for (t, c) in cutoff2.iter_mut().enumerate().take(m.ntypes) {
+                let at = |r: usize| m.cutoff2[r + t];
+                *c = _mm256_setr_pd(at(r0), at(r1), at(r2), at(r3));
+            }
+        }
+        Group {
+            x: columns(a.positions),
+            v: columns(a.velocities),
+            w,
+            index: _mm256_setr_epi64x(l0 as i64, l1 as i64, l2 as i64, l3 as i64),
+            tag: ints(a.tags, 1),
+            kind,
+            cutoff2,
+            first,
+            valid: (1u32 << count) - 1,
+        }
+    }
+}
+
+type V3 = (__m256d, __m256d, __m256d);
+
+/// `a · b` as `Vect::dot` sums it: `((0 + a_x b_x) + a_y b_y) + a_z b_z`.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn dot(a: V3, b: V3) -> __m256d {
+    let s = _mm256_add_pd(_mm256_setzero_pd(), _mm256_mul_pd(a.0, b.0));
+    let s = _mm256_add_pd(s, _mm256_mul_pd(a.1, b.1));
+    _mm256_add_pd(s, _mm256_mul_pd(a.2, b.2))
+}
+
+/// `a × b` as `D3::cross_vv` forms it.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn cross(a: V3, b: V3) -> V3 {
+    (
+        _mm256_sub_pd(_mm256_mul_pd(a.1, b.2), _mm256_mul_pd(a.2, b.1)),
+        _mm256_sub_pd(_mm256_mul_pd(a.2, b.0), _mm256_mul_pd(a.0, b.2)),
+        _mm256_sub_pd(_mm256_mul_pd(a.0, b.1), _mm256_mul_pd(a.1, b.0)),
+    )
+}
+
+/// `x^s` as [`crate::model::weight`]'s `power` computes it, for `s` in [`EXPONENTS`].
+#[target_feature(enable = "avx2")]
+#[inline]
+fn power(x: __m256d, s: f64) -> __m256d {
+    if s == 2.0 {
+        _mm256_mul_pd(x, x)
+    } else if s == 1.0 {
+        x
+    } else if s == 0.0 {
+        _mm256_set1_pd(1.0)
+    } else if s == 0.5 {
+        _mm256_sqrt_pd(x)
+    } else {
+        debug_assert_eq!(s, 0.25);
+        _mm256_sqrt_pd(_mm256_sqrt_pd(x))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Packing keeps the lanes of a mask in order and fills the rest with lane 0.
+    #[test]
+    fn packing_keeps_the_masked_lanes_in_order() {
+        for (mask, perm) in PACK.iter().enumerate() {
+            let kept: Vec<i32> = (0..4).filter(|l| mask >> l & 1 == 1).collect();
+            for (out, pair) in perm.chunks(2).enumerate() {
+                let lane = kept.get(out).copied().unwrap_or(0);
+                assert_eq!(pair, [2 * lane, 2 * lane + 1], "mask {mask:04b}, output {out}");
+            }
+        }
+    }
+}
