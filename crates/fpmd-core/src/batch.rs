@@ -16,6 +16,7 @@
 //! does not cover (tabulated weights, other exponents, the matrix noise, pair models
 //! that differ in being central or in their exponents) take the loop's own pair code.
 
+use crate::cells::Partner;
 use crate::math::Dim;
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
@@ -107,33 +108,6 @@ pub(crate) struct Arrays<'a> {
     pub(crate) spins: &'a [f64],
     pub(crate) tags: &'a [u32],
     pub(crate) types: &'a [u32],
-}
-
-/// Up to four consecutive particles i of a cell side by side: their positions,
-/// velocities, spins, indices, tags and types (lanes past `count` repeat the first
-/// particle and are never kept).
-pub(crate) struct Group {
-    x: V3,
-    v: V3,
-    w: V3,
-    index: __m256i,
-    tag: __m256i,
-    kind: __m256i,
-    /// `r_c²` of the pair model of each lane with a j of type t (several models).
-    cutoff2: [__m256d; TYPES],
-    first: usize,
-    valid: u32,
-}
-
-/// A pair run of the scan: the candidates `from..end`, their image shifts, and
-/// whether they are the group's own cell (then only j > i).
-#[derive(Clone, Copy)]
-pub(crate) struct Run {
-    pub(crate) from: usize,
-    pub(crate) end: usize,
-    pub(crate) shift: [f64; 3],
-    pub(crate) vshift: [f64; 3],
-    pub(crate) same: bool,
 }
 
 /// One group's record in a batch: its first particle, its size, the end of its
@@ -277,105 +251,154 @@ impl PairBatch {
         }
     }
 
-    /// Record the pairs of `group` with the candidates of `run` (the scan of
-    /// `crate::scan::lanes_avx2`, the same test, and the pair model's own cutoff)
-    /// until the run ends or the batch is full; return where it stopped.
+    /// Record the pairs of particles `first..first + count` (1 ≤ count ≤ 4, side by
+    /// side) with the candidates of their cell's `partners`, from partner `from.0`
+    /// and candidate `from.1` on (the scan of `crate::scan::lanes_avx2`: the same
+    /// test, then the pair model's own cutoff), until the partners are done (`None`)
+    /// or the batch is full (`Some` of where to go on).
     ///
     /// # Safety
-    /// The processor must have AVX2; the run lies within the arrays.
+    /// The processor must have AVX2; the partners lie within the arrays.
     #[target_feature(enable = "avx2")]
     #[inline]
-    pub(crate) unsafe fn scan<const CENTRAL: bool, const SINGLE: bool>(
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) unsafe fn scan<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
         &mut self,
         a: &Arrays<'_>,
-        group: &Group,
-        run: &Run,
+        m: &BatchModel,
+        (first, count): (usize, usize),
+        partners: &[Partner<D>],
+        from: (usize, usize),
         cutoff2: f64,
-    ) -> usize {
-        assert!(3 * run.end <= a.positions.len() && 3 * run.end <= a.velocities.len());
-        assert!(run.end <= a.tags.len() && run.end <= a.types.len());
-        assert!(CENTRAL || 3 * run.end <= a.spins.len());
-        let b = |k: usize| _mm256_set1_pd(run.shift[k]);
-        let (xs, ys, zs) = (
-            _mm256_sub_pd(group.x.0, b(0)),
-            _mm256_sub_pd(group.x.1, b(1)),
-            _mm256_sub_pd(group.x.2, b(2)),
-        );
-        let c = |k: usize| _mm256_set1_pd(run.vshift[k]);
-        let (vx, vy, vz) = (
-            _mm256_sub_pd(group.v.0, c(0)),
-            _mm256_sub_pd(group.v.1, c(1)),
-            _mm256_sub_pd(group.v.2, c(2)),
-        );
+    ) -> Option<(usize, usize)> {
+        let end = partners.iter().map(|p| p.range.1).max().unwrap_or(0).max(first + count);
+        assert!((1..=4).contains(&count) && end <= a.tags.len() && end <= a.types.len());
+        assert!(3 * end <= a.positions.len() && 3 * end <= a.velocities.len());
+        assert!(CENTRAL || 3 * end <= a.spins.len());
+        let lane = |l: usize| first + if l < count { l } else { 0 };
+        let (l0, l1, l2, l3) = (lane(0), lane(1), lane(2), lane(3));
+        // SAFETY: every lane and every candidate is below `end`, checked above.
+        let columns = |v: &[f64]| unsafe {
+            let at = |i: usize, k: usize| *v.get_unchecked(3 * i + k);
+            let column = |k: usize| _mm256_setr_pd(at(l0, k), at(l1, k), at(l2, k), at(l3, k));
+            (column(0), column(1), column(2))
+        };
+        let ints = |v: &[u32], scale: u64| unsafe {
+            let at = |i: usize| (*v.get_unchecked(i) as u64 * scale) as i64;
+            _mm256_setr_epi64x(at(l0), at(l1), at(l2), at(l3))
+        };
+        let (x, v) = (columns(a.positions), columns(a.velocities));
+        let w = if CENTRAL {
+            let z = _mm256_setzero_pd();
+            (z, z, z)
+        } else {
+            columns(a.spins)
+        };
+        let index = _mm256_setr_epi64x(l0 as i64, l1 as i64, l2 as i64, l3 as i64);
+        let tag = ints(a.tags, 1);
+        // Several pair models: each lane's model index and r_c² with a j of type t.
+        let mut kind = _mm256_setzero_si256();
+        let mut type_cutoff2 = [_mm256_setzero_pd(); TYPES];
+        if !SINGLE {
+            kind = ints(a.types, m.ntypes as u64);
+            let row = |l: usize| a.types[l] as usize * m.ntypes;
+            let (r0, r1, r2, r3) = (row(l0), row(l1), row(l2), row(l3));
+            for (t, c) in type_cutoff2.iter_mut().enumerate().take(m.ntypes) {
+                let at = |r: usize| m.cutoff2[r + t];
+                *c = _mm256_setr_pd(at(r0), at(r1), at(r2), at(r3));
+            }
+        }
+        let valid = (1u32 << count) - 1;
         let limit = _mm256_set1_pd(cutoff2);
         let (p, vel, spin) = (a.positions.as_ptr(), a.velocities.as_ptr(), a.spins.as_ptr());
-        let mut j = run.from;
-        while j < run.end && self.len + 4 <= BATCH {
-            // SAFETY: j < end, checked against the arrays above.
-            let at = |v: *const f64, k: usize| unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) };
-            let (dx, dy, dz) = (
-                _mm256_sub_pd(xs, at(p, 0)),
-                _mm256_sub_pd(ys, at(p, 1)),
-                _mm256_sub_pd(zs, at(p, 2)),
+        let (mut run, mut j) = from;
+        while run < partners.len() {
+            let cp = &partners[run];
+            let (shift, vshift) = (D::vector_xyz(cp.shift), D::vector_xyz(cp.vshift));
+            let (xs, ys, zs) = (
+                _mm256_sub_pd(x.0, _mm256_set1_pd(shift[0])),
+                _mm256_sub_pd(x.1, _mm256_set1_pd(shift[1])),
+                _mm256_sub_pd(x.2, _mm256_set1_pd(shift[2])),
             );
-            let r2 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                _mm256_mul_pd(dz, dz),
+            let (vx, vy, vz) = (
+                _mm256_sub_pd(v.0, _mm256_set1_pd(vshift[0])),
+                _mm256_sub_pd(v.1, _mm256_set1_pd(vshift[1])),
+                _mm256_sub_pd(v.2, _mm256_set1_pd(vshift[2])),
             );
-            // SAFETY: the caller's promise of AVX2.
-            let mut keep = unsafe { within_mask(r2, limit) } & group.valid;
-            if run.same {
-                // Lane l is particle first + l: only those before j.
-                keep &= (1u32 << (j - group.first).min(4)) - 1;
-            }
-            if !SINGLE && keep != 0 {
-                // SAFETY: j < end.
-                let t = unsafe { *a.types.get_unchecked(j) } as usize;
-                let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, group.cutoff2[t]);
-                keep &= !(_mm256_movemask_pd(beyond) as u32);
-            }
-            if keep != 0 {
-                // SAFETY: len + 4 <= BATCH (+ 4 of slack), and keep < 16.
-                unsafe {
-                    let pack = _mm256_loadu_si256(PACK.get_unchecked(keep as usize).as_ptr().cast::<__m256i>());
-                    let n = self.len;
-                    let put = |dst: *mut f64, v: __m256d| {
-                        let packed = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), pack));
-                        _mm256_storeu_pd(dst.add(n), packed)
-                    };
-                    let put_int = |dst: *mut u64, v: __m256i| {
-                        _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_permutevar8x32_epi32(v, pack))
-                    };
-                    let splat = |dst: *mut u64, x: u64| {
-                        _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_set1_epi64x(x as i64))
-                    };
-                    put(self.r[0].as_mut_ptr(), dx);
-                    put(self.r[1].as_mut_ptr(), dy);
-                    put(self.r[2].as_mut_ptr(), dz);
-                    put(self.r[3].as_mut_ptr(), r2);
-                    put(self.v[0].as_mut_ptr(), _mm256_sub_pd(vx, at(vel, 0)));
-                    put(self.v[1].as_mut_ptr(), _mm256_sub_pd(vy, at(vel, 1)));
-                    put(self.v[2].as_mut_ptr(), _mm256_sub_pd(vz, at(vel, 2)));
-                    if !CENTRAL {
-                        put(self.w[0].as_mut_ptr(), _mm256_add_pd(group.w.0, at(spin, 0)));
-                        put(self.w[1].as_mut_ptr(), _mm256_add_pd(group.w.1, at(spin, 1)));
-                        put(self.w[2].as_mut_ptr(), _mm256_add_pd(group.w.2, at(spin, 2)));
-                    }
-                    put_int(self.i.as_mut_ptr(), group.index);
-                    put_int(self.tag_i.as_mut_ptr(), group.tag);
-                    splat(self.j.as_mut_ptr(), j as u64);
-                    splat(self.tag_j.as_mut_ptr(), *a.tags.get_unchecked(j) as u64);
-                    if !SINGLE {
-                        let t = *a.types.get_unchecked(j) as i64;
-                        let kind = _mm256_add_epi64(group.kind, _mm256_set1_epi64x(t));
-                        put_int(self.kind.as_mut_ptr(), kind);
-                    }
-                    self.len = n + keep.count_ones() as usize;
+            let stop = cp.range.1;
+            while j < stop {
+                if self.len + 4 > BATCH {
+                    return Some((run, j));
                 }
+                // SAFETY: j < end, checked against the arrays above.
+                let at = |v: *const f64, k: usize| unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) };
+                let (dx, dy, dz) = (
+                    _mm256_sub_pd(xs, at(p, 0)),
+                    _mm256_sub_pd(ys, at(p, 1)),
+                    _mm256_sub_pd(zs, at(p, 2)),
+                );
+                let r2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                    _mm256_mul_pd(dz, dz),
+                );
+                // SAFETY: the caller's promise of AVX2.
+                let mut keep = unsafe { within_mask(r2, limit) } & valid;
+                if cp.same {
+                    // Lane l is particle first + l: only those before j.
+                    keep &= (1u32 << (j - first).min(4)) - 1;
+                }
+                if !SINGLE && keep != 0 {
+                    // SAFETY: j < end.
+                    let t = unsafe { *a.types.get_unchecked(j) } as usize;
+                    let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, type_cutoff2[t]);
+                    keep &= !(_mm256_movemask_pd(beyond) as u32);
+                }
+                if keep != 0 {
+                    // SAFETY: len + 4 <= BATCH (+ 4 of slack), and keep < 16.
+                    unsafe {
+                        let pack = _mm256_loadu_si256(PACK.get_unchecked(keep as usize).as_ptr().cast::<__m256i>());
+                        let n = self.len;
+                        let put = |dst: *mut f64, v: __m256d| {
+                            let packed = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), pack));
+                            _mm256_storeu_pd(dst.add(n), packed)
+                        };
+                        let put_int = |dst: *mut u64, v: __m256i| {
+                            _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_permutevar8x32_epi32(v, pack))
+                        };
+                        let splat = |dst: *mut u64, x: u64| {
+                            _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_set1_epi64x(x as i64))
+                        };
+                        put(self.r[0].as_mut_ptr(), dx);
+                        put(self.r[1].as_mut_ptr(), dy);
+                        put(self.r[2].as_mut_ptr(), dz);
+                        put(self.r[3].as_mut_ptr(), r2);
+                        put(self.v[0].as_mut_ptr(), _mm256_sub_pd(vx, at(vel, 0)));
+                        put(self.v[1].as_mut_ptr(), _mm256_sub_pd(vy, at(vel, 1)));
+                        put(self.v[2].as_mut_ptr(), _mm256_sub_pd(vz, at(vel, 2)));
+                        if !CENTRAL {
+                            put(self.w[0].as_mut_ptr(), _mm256_add_pd(w.0, at(spin, 0)));
+                            put(self.w[1].as_mut_ptr(), _mm256_add_pd(w.1, at(spin, 1)));
+                            put(self.w[2].as_mut_ptr(), _mm256_add_pd(w.2, at(spin, 2)));
+                        }
+                        put_int(self.i.as_mut_ptr(), index);
+                        put_int(self.tag_i.as_mut_ptr(), tag);
+                        splat(self.j.as_mut_ptr(), j as u64);
+                        splat(self.tag_j.as_mut_ptr(), *a.tags.get_unchecked(j) as u64);
+                        if !SINGLE {
+                            let t = *a.types.get_unchecked(j) as i64;
+                            put_int(self.kind.as_mut_ptr(), _mm256_add_epi64(kind, _mm256_set1_epi64x(t)));
+                        }
+                        self.len = n + keep.count_ones() as usize;
+                    }
+                }
+                j += 1;
             }
-            j += 1;
+            run += 1;
+            if let Some(next) = partners.get(run) {
+                j = if next.same { first + 1 } else { next.range.0 };
+            }
         }
-        j
+        None
     }
 
     /// The terms of every pair held (the torques only for non-central models).
@@ -509,60 +532,6 @@ impl PairBatch {
                 }
             }
             g += 4;
-        }
-    }
-}
-
-impl Group {
-    /// Particles `first..first + count` (1 ≤ count ≤ 4).
-    ///
-    /// # Safety
-    /// The processor must have AVX2.
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    pub(crate) unsafe fn load(a: &Arrays<'_>, m: &BatchModel, first: usize, count: usize) -> Group {
-        assert!((1..=4).contains(&count) && first + count <= a.tags.len() && first + count <= a.types.len());
-        assert!(3 * (first + count) <= a.positions.len() && 3 * (first + count) <= a.velocities.len());
-        assert!(m.central || 3 * (first + count) <= a.spins.len());
-        let lane = |l: usize| first + if l < count { l } else { 0 };
-        let (l0, l1, l2, l3) = (lane(0), lane(1), lane(2), lane(3));
-        // SAFETY: every lane is below first + count, checked above.
-        let columns = |v: &[f64]| unsafe {
-            let at = |i: usize, k: usize| *v.get_unchecked(3 * i + k);
-            let column = |k: usize| _mm256_setr_pd(at(l0, k), at(l1, k), at(l2, k), at(l3, k));
-            (column(0), column(1), column(2))
-        };
-        let ints = |v: &[u32], scale: u64| unsafe {
-            let at = |i: usize| (*v.get_unchecked(i) as u64 * scale) as i64;
-            _mm256_setr_epi64x(at(l0), at(l1), at(l2), at(l3))
-        };
-        let w = if m.central {
-            let z = _mm256_setzero_pd();
-            (z, z, z)
-        } else {
-            columns(a.spins)
-        };
-        let mut cutoff2 = [_mm256_setzero_pd(); TYPES];
-        let mut kind = _mm256_setzero_si256();
-        if !m.single {
-            kind = ints(a.types, m.ntypes as u64);
-            let row = |l: usize| a.types[l] as usize * m.ntypes;
-            let (r0, r1, r2, r3) = (row(l0), row(l1), row(l2), row(l3));
-            for (t, c) in cutoff2.iter_mut().enumerate().take(m.ntypes) {
-                let at = |r: usize| m.cutoff2[r + t];
-                *c = _mm256_setr_pd(at(r0), at(r1), at(r2), at(r3));
-            }
-        }
-        Group {
-            x: columns(a.positions),
-            v: columns(a.velocities),
-            w,
-            index: _mm256_setr_epi64x(l0 as i64, l1 as i64, l2 as i64, l3 as i64),
-            tag: ints(a.tags, 1),
-            kind,
-            cutoff2,
-            first,
-            valid: (1u32 << count) - 1,
         }
     }
 }

@@ -9,7 +9,7 @@
 //! threads and any split of the box between processes.
 
 #[cfg(target_arch = "x86_64")]
-use crate::batch::{Arrays, BatchModel, Group, PairBatch, Run};
+use crate::batch::{Arrays, BatchModel, PairBatch};
 use crate::cells::{BlockPairs, CellList, Pass, SharedMut, CHUNK};
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
@@ -530,24 +530,15 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
                 unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
             }
             pairs.open_group(i0, count);
-            // SAFETY: the caller's promise of AVX2.
-            let group = unsafe { Group::load(&arrays, model, i0, count) };
-            for cp in partners {
-                let mut run = Run {
-                    from: if cp.same { i0 + 1 } else { cp.range.0 },
-                    end: cp.range.1,
-                    shift: D::vector_xyz(cp.shift),
-                    vshift: D::vector_xyz(cp.vshift),
-                    same: cp.same,
-                };
-                loop {
-                    // SAFETY: the caller's promise of AVX2; the run is within the arrays.
-                    run.from = unsafe { pairs.scan::<CENTRAL, SINGLE>(&arrays, &group, &run, max_cutoff2) };
-                    if run.from >= run.end {
-                        break;
-                    }
-                    unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
-                }
+            let mut from = partners
+                .first()
+                .map_or((0, 0), |cp| (0, if cp.same { i0 + 1 } else { cp.range.0 }));
+            // SAFETY: the caller's promise of AVX2; the partners are within the arrays.
+            while let Some(next) =
+                unsafe { pairs.scan::<D, CENTRAL, SINGLE>(&arrays, model, (i0, count), partners, from, max_cutoff2) }
+            {
+                unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
+                from = next;
             }
             pairs.close_group();
             i0 += count;
