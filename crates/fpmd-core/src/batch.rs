@@ -20,7 +20,7 @@ use crate::cells::Partner;
 use crate::math::Dim;
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
-use crate::scan::within_mask;
+use crate::scan::{columns, within_mask};
 use std::arch::x86_64::*;
 
 /// The pairs of one batch.
@@ -142,6 +142,8 @@ pub(crate) struct PairBatch {
     tag_i: [u64; BATCH + 4],
     tag_j: [u64; BATCH + 4],
     kind: [u64; BATCH + 4],
+    /// The pair's normals (one for central models, three for others).
+    xi: [[f64; BATCH + 4]; 3],
     /// The force `F_ij`, and the torque on each of i and j.
     f: [[f64; BATCH + 4]; 3],
     t: [[f64; BATCH + 4]; 3],
@@ -183,6 +185,7 @@ impl PairBatch {
             tag_i: [0; BATCH + 4],
             tag_j: [1; BATCH + 4],
             kind: [0; BATCH + 4],
+            xi: [[0.0; BATCH + 4]; 3],
             f: [[0.0; BATCH + 4]; 3],
             t: [[0.0; BATCH + 4]; 3],
         })
@@ -272,16 +275,28 @@ impl PairBatch {
         cutoff2: f64,
     ) -> Option<(usize, usize)> {
         let end = partners.iter().map(|p| p.range.1).max().unwrap_or(0).max(first + count);
-        assert!((1..=4).contains(&count) && end <= a.tags.len() && end <= a.types.len());
-        assert!(3 * end <= a.positions.len() && 3 * end <= a.velocities.len());
-        assert!(CENTRAL || 3 * end <= a.spins.len());
-        let lane = |l: usize| first + if l < count { l } else { 0 };
+        let n = a.tags.len();
+        assert!((1..=4).contains(&count) && end <= n && a.types.len() == n);
+        assert!(a.positions.len() == 3 * n && a.velocities.len() == 3 * n);
+        assert!(CENTRAL || a.spins.len() == 3 * n);
+        // The lanes: the four particles from `first` where the arrays hold them (lanes
+        // past `count` are never kept, whatever they hold), else lanes past `count`
+        // repeat the first.
+        let whole = first + 4 <= a.tags.len();
+        let lane = |l: usize| first + if l < count || whole { l } else { 0 };
         let (l0, l1, l2, l3) = (lane(0), lane(1), lane(2), lane(3));
-        // SAFETY: every lane and every candidate is below `end`, checked above.
+        // SAFETY: every lane and every candidate is below `end`, or, when `whole`,
+        // the four particles from `first` are in the arrays (their vectors are the
+        // 12 numbers from 3 first, read as three registers).
         let columns = |v: &[f64]| unsafe {
-            let at = |i: usize, k: usize| *v.get_unchecked(3 * i + k);
-            let column = |k: usize| _mm256_setr_pd(at(l0, k), at(l1, k), at(l2, k), at(l3, k));
-            (column(0), column(1), column(2))
+            if whole {
+                let p = v.as_ptr().add(3 * first);
+                columns(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)), _mm256_loadu_pd(p.add(8)))
+            } else {
+                let at = |i: usize, k: usize| *v.get_unchecked(3 * i + k);
+                let column = |k: usize| _mm256_setr_pd(at(l0, k), at(l1, k), at(l2, k), at(l3, k));
+                (column(0), column(1), column(2))
+            }
         };
         let ints = |v: &[u32], scale: u64| unsafe {
             let at = |i: usize| (*v.get_unchecked(i) as u64 * scale) as i64;
@@ -421,9 +436,34 @@ impl PairBatch {
         let (zero, one) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0));
         let noise = m.noise;
         let scale = _mm256_set1_pd(noise.scale);
+        // The normals first, in a loop of their own: the four-pair draws are long
+        // chains of dependent operations, which the processor overlaps only when
+        // nothing else stands between them.
+        if noise.scale != 0.0 {
+            let mut g = 0;
+            while g < self.len {
+                let valid = (1u32 << (self.len - g).min(4)) - 1;
+                // SAFETY: g < len <= BATCH, and the arrays have 4 of slack.
+                let at_int = |a: &[u64; BATCH + 4]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
+                let (ti, tj) = (at_int(&self.tag_i), at_int(&self.tag_j));
+                let (lo, hi) = (_mm256_min_epu32(ti, tj), _mm256_max_epu32(ti, tj));
+                let when = (noise.step, noise.stage);
+                unsafe {
+                    if CENTRAL {
+                        let xe = pair_normal4(&noise.rng, &m.keys, when, lo, hi, valid);
+                        _mm256_storeu_pd(self.xi[0].as_mut_ptr().add(g), xe);
+                    } else {
+                        let xi = pair_normals4(&noise.rng, &m.keys, when, lo, hi, valid);
+                        for k in 0..3 {
+                            _mm256_storeu_pd(self.xi[k].as_mut_ptr().add(g), xi[k]);
+                        }
+                    }
+                }
+                g += 4;
+            }
+        }
         let mut g = 0;
         while g < self.len {
-            let valid = (1u32 << (self.len - g).min(4)) - 1;
             // SAFETY: g < len <= BATCH, and the arrays have 4 of slack; the lanes past
             // `len` hold earlier pairs or zeros, and their results are not read.
             let at = |a: &[f64; BATCH + 4]| unsafe { _mm256_loadu_pd(a.as_ptr().add(g)) };
@@ -489,15 +529,13 @@ impl PairBatch {
                 (zero, zero, zero)
             } else {
                 let apar = _mm256_sqrt_pd(_mm256_max_pd(fpar, zero));
-                let (ti, tj) = (at_int(&self.tag_i), at_int(&self.tag_j));
-                let (lo, hi) = (_mm256_min_epu32(ti, tj), _mm256_max_epu32(ti, tj));
-                let when = (noise.step, noise.stage);
                 if CENTRAL {
-                    let xe = unsafe { pair_normal4(&noise.rng, &m.keys, when, lo, hi, valid) };
+                    let xe = at(&self.xi[0]);
                     let k = _mm256_mul_pd(_mm256_mul_pd(scale, apar), xe);
                     (_mm256_mul_pd(ex, k), _mm256_mul_pd(ey, k), _mm256_mul_pd(ez, k))
                 } else {
-                    let [xi0, xi1, xi2, _] = unsafe { pair_normals4(&noise.rng, &m.keys, when, lo, hi, valid) };
+                    let (xi0, xi1, xi2) = (at(&self.xi[0]), at(&self.xi[1]), at(&self.xi[2]));
+                    let (ti, tj) = (at_int(&self.tag_i), at_int(&self.tag_j));
                     // +scale where tag_i < tag_j (tags below 2^32, so the signed
                     // 64-bit compare is exact).
                     let below = _mm256_castsi256_pd(_mm256_cmpgt_epi64(tj, ti));

@@ -134,17 +134,7 @@ pub(crate) unsafe fn select_avx2<D: Dim>(
             let (a, b, c) = unsafe { (_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)), _mm256_loadu_pd(p.add(8))) };
             let (da, db, dc) = (_mm256_sub_pd(pa, a), _mm256_sub_pd(pb, b), _mm256_sub_pd(pc, c));
             let (sa, sb, sc) = (_mm256_mul_pd(da, da), _mm256_mul_pd(db, db), _mm256_mul_pd(dc, dc));
-            // The squares into columns: x² = [sa0 sa3 sb2 sc1], y² = [sa1 sb0 sb3 sc2],
-            // z² = [sa2 sb1 sc0 sc3].
-            let xx = _mm256_permute4x64_pd::<0b01_10_11_00>(_mm256_blend_pd::<0b0010>(
-                _mm256_blend_pd::<0b0100>(sa, sb),
-                sc,
-            ));
-            let yy = _mm256_permute_pd::<0b0101>(_mm256_blend_pd::<0b0100>(_mm256_blend_pd::<0b1001>(sa, sb), sc));
-            let zz = _mm256_permute4x64_pd::<0b11_00_01_10>(_mm256_blend_pd::<0b1001>(
-                _mm256_blend_pd::<0b0010>(sa, sb),
-                sc,
-            ));
+            let (xx, yy, zz) = columns(sa, sb, sc);
             within_mask(_mm256_add_pd(_mm256_add_pd(xx, yy), zz), limit)
         } else {
             last_of_array::<D>(positions, xs, (j, end), cutoff2)
@@ -158,6 +148,28 @@ pub(crate) unsafe fn select_avx2<D: Dim>(
         j += 4;
     }
     (n, j.min(end))
+}
+
+/// Four 3-vectors stored one after another, read as three registers `[x0 y0 z0
+/// x1] [y1 z1 x2 y2] [z2 x3 y3 z3]`, as columns: x = `[a0 a3 b2 c1]`, y = `[a1 b0 b3
+/// c2]`, z = `[a2 b1 c0 c3]`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) fn columns(
+    a: std::arch::x86_64::__m256d,
+    b: std::arch::x86_64::__m256d,
+    c: std::arch::x86_64::__m256d,
+) -> (
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+) {
+    use std::arch::x86_64::*;
+    let x = _mm256_permute4x64_pd::<0b01_10_11_00>(_mm256_blend_pd::<0b0010>(_mm256_blend_pd::<0b0100>(a, b), c));
+    let y = _mm256_permute_pd::<0b0101>(_mm256_blend_pd::<0b0100>(_mm256_blend_pd::<0b1001>(a, b), c));
+    let z = _mm256_permute4x64_pd::<0b11_00_01_10>(_mm256_blend_pd::<0b1001>(_mm256_blend_pd::<0b0010>(a, b), c));
+    (x, y, z)
 }
 
 /// The test of [`select_avx2`] as a lane mask, one candidate at a time, for the

@@ -250,7 +250,19 @@ impl<D: Dim> Particles<D> {
 pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[usize]) {
     assert_eq!(v.len(), order.len(), "a permutation per element");
     let src: &[T] = v;
-    let gathered: Vec<T> = order.par_iter().with_min_len(CHUNK).map(|&k| src[k]).collect();
+    // Gathered chunk by chunk into the spare capacity (a plain loop: a parallel
+    // `collect` cost about four times the instructions of the gather itself).
+    let mut gathered: Vec<T> = Vec::with_capacity(src.len());
+    gathered.spare_capacity_mut()[..src.len()]
+        .par_chunks_mut(CHUNK)
+        .zip(order.par_chunks(CHUNK))
+        .for_each(|(d, o)| {
+            for (x, &k) in d.iter_mut().zip(o) {
+                x.write(src[k]);
+            }
+        });
+    // SAFETY: every one of the first `src.len()` slots was written just above.
+    unsafe { gathered.set_len(src.len()) };
     v.par_chunks_mut(CHUNK)
         .zip(gathered.par_chunks(CHUNK))
         .for_each(|(d, s)| d.copy_from_slice(s));
