@@ -340,7 +340,7 @@ impl PairBatch {
                 _mm256_sub_pd(v.1, _mm256_set1_pd(vshift[1])),
                 _mm256_sub_pd(v.2, _mm256_set1_pd(vshift[2])),
             );
-            let stop = cp.range.1;
+            let (stop, same) = (cp.range.1, cp.same);
             while j < stop {
                 if self.len + 4 > BATCH {
                     return Some((run, j));
@@ -358,7 +358,7 @@ impl PairBatch {
                 );
                 // SAFETY: the caller's promise of AVX2.
                 let mut keep = unsafe { within_mask(r2, limit) } & valid;
-                if cp.same {
+                if same {
                     // Lane l is particle first + l: only those before j.
                     keep &= (1u32 << (j - first).min(4)) - 1;
                 }

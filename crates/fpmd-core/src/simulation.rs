@@ -331,7 +331,7 @@ impl<D: Dim> Simulation<D> {
 
     fn first_distribution(&mut self) -> Result<(), String> {
         self.cells_current = false;
-        self.try_sort_by_cell()
+        self.try_sort_by_cell(true)
     }
 
     /// The decomposition, when this is one rank's part of a split run.
@@ -565,13 +565,19 @@ impl<D: Dim> Simulation<D> {
     /// first hand the particles that left this rank's cells to their new owners and
     /// fetch the ghosts.
     fn sort_by_cell(&mut self) {
-        if let Err(e) = self.try_sort_by_cell() {
+        self.sort_by_cell_keeping(true);
+    }
+
+    /// [`Simulation::sort_by_cell`]; the forces and torques are reordered with the
+    /// particles only if `keep_forces` (an evaluation about to overwrite them need not).
+    fn sort_by_cell_keeping(&mut self, keep_forces: bool) {
+        if let Err(e) = self.try_sort_by_cell(keep_forces) {
             // Only a first distribution can fail (the rank grid is fixed after it).
             panic!("{e}");
         }
     }
 
-    fn try_sort_by_cell(&mut self) -> Result<(), String> {
+    fn try_sort_by_cell(&mut self, keep_forces: bool) -> Result<(), String> {
         if self.cells_current && self.cells.len() == self.particles.len() {
             return Ok(());
         }
@@ -611,8 +617,10 @@ impl<D: Dim> Simulation<D> {
         if order.iter().enumerate().any(|(k, &i)| k != i) {
             // One array at a time: each permutation holds a scratch copy of its array.
             self.particles.permute(&order);
-            permute(&mut self.forces, &order);
-            permute(&mut self.torques, &order);
+            if keep_forces {
+                permute(&mut self.forces, &order);
+                permute(&mut self.torques, &order);
+            }
             if !self.particle_stress.is_empty() {
                 permute(&mut self.particle_stress, &order);
             }
@@ -690,7 +698,9 @@ impl<D: Dim> Simulation<D> {
     /// Evaluate forces at the current positions, with the predicted velocities
     /// `v + h F/m` (and spins) in the friction when `predict` is `Some(h)`.
     fn evaluate_forces_predicted(&mut self, step: u64, want_virial: bool, predict: Option<f64>) {
-        self.sort_by_cell();
+        // The evaluation overwrites the forces and torques; only the prediction reads
+        // them before that.
+        self.sort_by_cell_keeping(predict.is_some());
         let t0 = Instant::now();
         match predict {
             Some(h) => self.predict(h),
