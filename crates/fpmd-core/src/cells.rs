@@ -469,6 +469,16 @@ impl CellList {
 
     /// [`CellList::block`], written over `out` (a group of blocks reuses one).
     fn block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
+        if (0..D::D).all(|k| corner[k] + 1 < self.grid.counts[k]) {
+            self.interior_block_into(corner, out)
+        } else {
+            self.any_block_into(corner, out)
+        }
+    }
+
+    /// [`CellList::block_into`] for any block: at the edges of the grid, slots may
+    /// lie past an open edge or wrap around a periodic one.
+    fn any_block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
         let g = &self.grid;
         // Along each axis, the step from the block's first layer of cells to its
         // second (as a change of cell index) and the periodic shift of that layer's
@@ -523,6 +533,53 @@ impl CellList {
                         };
                         np += 1;
                     }
+                }
+            }
+            if np > first {
+                out.rows[out.nrows] = (ra, first, np);
+                out.nrows += 1;
+            }
+        }
+    }
+
+    /// [`CellList::block_into`] for a block inside the grid (its second layer of
+    /// cells short of the last along every axis): every slot a cell, one stride
+    /// further per set bit, and no image shifts. The same rows and runs as the
+    /// general form, with less to work out.
+    #[inline(always)]
+    fn interior_block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
+        let g = &self.grid;
+        let stride = [1, g.counts[0], g.counts[0] * g.counts[1]];
+        let base = g.index(corner);
+        let mut range = [(0, 0); 8];
+        for (s, r) in range.iter_mut().enumerate().take(1 << D::D) {
+            let c = base + (0..D::D).filter(|&k| s >> k & 1 == 1).map(|k| stride[k]).sum::<usize>();
+            *r = (self.starts[c], self.starts[c + 1]);
+        }
+        out.nrows = 0;
+        let mut np: usize = 0;
+        for &(a, partners) in slot_rows(D::D) {
+            let ra = range[a];
+            if ra.0 == ra.1 {
+                continue;
+            }
+            let first = np;
+            for &b in partners {
+                let rb = range[b];
+                if rb.0 == rb.1 {
+                    continue;
+                }
+                // As in `block_into`: a partner right after the previous one extends it.
+                if np > first && out.partners[np - 1].range.1 == rb.0 {
+                    out.partners[np - 1].range.1 = rb.1;
+                } else {
+                    out.partners[np] = Partner {
+                        range: rb,
+                        same: a == b,
+                        shift: D::Vector::zero(),
+                        vshift: D::Vector::zero(),
+                    };
+                    np += 1;
                 }
             }
             if np > first {
@@ -1033,6 +1090,50 @@ mod tests {
         let (b, pos, tags) = random_cube(8.0, 600, 4);
         let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
         (cells, order.iter().map(|&k| pos[k]).collect())
+    }
+
+    /// A block inside the grid gets the same rows, runs and shifts from the interior
+    /// form as from the general one (so the pairs come in the same order), in 2D and
+    /// 3D, periodic and not, with empty cells.
+    #[test]
+    fn interior_blocks_are_the_general_form() {
+        fn compare<D: Dim>(b: SimBox<D>, n: usize) {
+            let rng = Rng::new(9, Stream::InitialPositions);
+            let pos: Vec<D::Vector> = (0..n as u32)
+                .map(|t| {
+                    let u = rng.particle_uniforms(0, 0, 0, t);
+                    let mut x = D::Vector::zero();
+                    for k in 0..D::D {
+                        x[k] = u[k] * b.lengths[k];
+                    }
+                    x
+                })
+                .collect();
+            let tags: Vec<u32> = (0..n as u32).collect();
+            let (cells, _) = CellList::sorted::<D>(&pos, &tags, &b, 1.0);
+            let describe = |blk: &BlockPairs<D>| {
+                blk.rows()
+                    .map(|(r, ps)| format!("{r:?} {:?}", ps.iter().map(|p| format!("{p:?}")).collect::<Vec<_>>()))
+                    .collect::<Vec<_>>()
+            };
+            let mut interior = 0;
+            for (_, corners) in cells.colours::<D>() {
+                for corner in corners {
+                    if (0..D::D).all(|k| corner[k] + 1 < cells.grid.counts[k]) {
+                        let (mut fast, mut general) = (BlockPairs::empty(), BlockPairs::empty());
+                        cells.interior_block_into(corner, &mut fast);
+                        cells.any_block_into(corner, &mut general);
+                        assert_eq!(describe(&fast), describe(&general), "corner {corner:?}");
+                        interior += 1;
+                    }
+                }
+            }
+            assert!(interior > 0);
+        }
+        for periodic in [true, false] {
+            compare(SimBox::<D3>::new(Vect([6.0, 5.0, 8.0]), [periodic; 3]), 300);
+            compare(SimBox::<D2>::new(Vect([9.0, 6.0]), [periodic; 3]), 60);
+        }
     }
 
     #[test]
