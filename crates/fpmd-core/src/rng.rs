@@ -586,10 +586,16 @@ impl Rng {
     #[inline(never)]
     fn finish_four(&self, low: u64, high: u64) -> [f64; 4] {
         let counter = Self::join_counter(low, high);
+        self.finish_attempts(counter, self.attempts4(counter))
+    }
+
+    /// `normals4` at `counter` from its first `attempts` (those of
+    /// [`Rng::attempts4`], already drawn).
+    fn finish_attempts(&self, counter: [u32; 4], attempts: [Attempt; 4]) -> [f64; 4] {
         let zig = &*ZIGGURAT;
         let mut retry = RetryStream::new(self, counter);
         let mut out = [0.0; 4];
-        for (x, attempt) in out.iter_mut().zip(self.attempts4(counter)) {
+        for (x, attempt) in out.iter_mut().zip(attempts) {
             *x = match zig.fast_path(attempt) {
                 Some(x) => x,
                 None => zig.finish(attempt, &mut retry),

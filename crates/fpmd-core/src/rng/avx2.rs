@@ -10,7 +10,7 @@
 //! the 53-bit integer is exact in both); a lane whose draw leaves the fast path takes
 //! the scalar sampler, which then gives its normal or normals whole.
 
-use super::{Rng, PHILOX_M0, PHILOX_M1, PHILOX_W0, PHILOX_W1, SECOND_BLOCK, ZIGGURAT};
+use super::{Attempt, RetryStream, Rng, PHILOX_M0, PHILOX_M1, PHILOX_W0, PHILOX_W1, SECOND_BLOCK, ZIGGURAT};
 use std::arch::x86_64::*;
 
 /// The round keys of one generator, broadcast: rounds 0–9, words 0 and 1.
@@ -135,10 +135,13 @@ pub(crate) unsafe fn pair_normal4(
     let mut out = [0.0; 4];
     // SAFETY: four f64.
     unsafe { _mm256_storeu_pd(out.as_mut_ptr(), x) };
-    let (lo, hi) = (tags_of(lo), tags_of(hi));
+    let (lo, hi, w0, w1) = (tags_of(lo), tags_of(hi), tags_of(w[0]), tags_of(w[1]));
     for (l, o) in out.iter_mut().enumerate() {
         if slow >> l & 1 == 1 {
-            *o = rng.pair_normal(step, stage, 0, lo[l], hi[l]);
+            // The scalar sampler from this first attempt (`Rng::finish_one`
+            // without drawing it again).
+            let counter = Rng::counter(step, stage, 0, lo[l], hi[l]);
+            *o = ZIGGURAT.finish(Attempt::new(w0[l], w1[l]), &mut RetryStream::new(rng, counter));
         }
     }
     unsafe { _mm256_loadu_pd(out.as_ptr()) }
@@ -175,9 +178,14 @@ pub(crate) unsafe fn pair_normals4(
         unsafe { _mm256_storeu_pd(o.as_mut_ptr(), x) };
     }
     let (lo, hi) = (tags_of(lo), tags_of(hi));
+    let words = [a, b].map(|block| block.map(|w| tags_of(w)));
     for l in 0..4 {
         if slow >> l & 1 == 1 {
-            let n = rng.pair_normals(step, stage, 0, lo[l], hi[l]);
+            // The scalar sampler from these first attempts (`Rng::finish_four`
+            // without drawing them again).
+            let attempt = |block: usize, first: usize| Attempt::new(words[block][first][l], words[block][first + 1][l]);
+            let attempts = [attempt(0, 0), attempt(0, 2), attempt(1, 0), attempt(1, 2)];
+            let n = rng.finish_attempts(Rng::counter(step, stage, 0, lo[l], hi[l]), attempts);
             for k in 0..4 {
                 out[k][l] = n[k];
             }
