@@ -130,7 +130,7 @@ pub fn check(path: &Path) -> Result<(), CliError> {
 /// The fewest particles per rank that keep the exchange under 10 % of a step, on the
 /// machine measured in docs/parallel.md (the lower end of its range: the faster the
 /// step, the more particles a rank needs).
-const PARTICLES_PER_RANK: usize = 17_500;
+const PARTICLES_PER_RANK: usize = 24_000;
 
 /// How far the box can be split between MPI ranks (docs/parallel.md).
 fn rank_advice(resolved: &Resolved, model: &Model, n: usize) -> String {

@@ -2,10 +2,11 @@
 //!
 //! The force loop (`crate::forces`) finds a pair, and instead of computing its terms
 //! there, stores what they need in a [`PairBatch`]: the separation, the relative
-//! velocity, the spin sum, the tags and the pair model. When the batch is full, or the
-//! particles whose sums it feeds are done, [`PairBatch::compute`] evaluates the terms
-//! of its pairs four at a time, and the loop adds them to the particles in the order
-//! it found them. The terms depend only on the positions, velocities and spins, which
+//! velocity, the spin sum, the tags and the pair model, with a record of the group of
+//! particles i it came from. When the batch is full, and at the end of each block,
+//! [`PairBatch::compute`] evaluates the terms of its pairs four at a time, and the loop
+//! adds them to the particles in the order it found them, each group's running sums
+//! where its scan ended. The terms depend only on the positions, velocities and spins, which
 //! the loop does not change, so computing them later changes nothing; and the sums
 //! receive the same terms in the same order, so the forces are the same to the bit.
 //!
@@ -171,7 +172,7 @@ const PACK: [[i32; 8]; 16] = {
 };
 
 impl PairBatch {
-    /// An empty batch (on the heap: it is about 30 kB).
+    /// An empty batch (on the heap: it is about 13 kB).
     pub(crate) fn new() -> Box<PairBatch> {
         Box::new(PairBatch {
             len: 0,

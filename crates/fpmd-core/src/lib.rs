@@ -11,7 +11,9 @@
 //! * [`model`]: weight functions, the three ways of stating a model, the pair force;
 //! * [`rng`]: counter-based random numbers (Philox4x32-10);
 //! * [`system`]: box and particles; [`cells`]: the cell list and its blocks of pairs;
-//! * [`forces`]: the loop over pairs; [`simulation`]: the integrators;
+//! * [`forces`]: the loop over pairs (with two private modules: `scan`, the distance test
+//!   four candidates at a time, and `batch`, the pair terms four pairs at a time, both
+//!   with AVX2); [`simulation`]: the integrators;
 //! * [`domain`]: a box split between processes; [`threads`]: keeping the pool awake;
 //! * [`exact`]: sums that do not depend on their order;
 //! * [`observe`]: temperatures, pressure tensor, momenta; [`stats`]: block averages.
