@@ -941,11 +941,10 @@ mod tests {
         out
     }
 
-    /// Every pair within the cutoff is visited exactly once, with the right
-    /// separation, and no block of a colour shares a particle with another.
-    fn check<D: Dim>(b: SimBox<D>, n: usize, cutoff: f64) {
-        let rng = Rng::new(5, Stream::InitialPositions);
-        let mut pos: Vec<D::Vector> = (0..n as u32)
+    /// `n` positions uniform in the box, from `seed`.
+    fn random_positions<D: Dim>(b: &SimBox<D>, n: usize, seed: u64) -> Vec<D::Vector> {
+        let rng = Rng::new(seed, Stream::InitialPositions);
+        (0..n as u32)
             .map(|t| {
                 let u = rng.particle_uniforms(0, 0, 0, t);
                 let mut x = D::Vector::zero();
@@ -954,7 +953,13 @@ mod tests {
                 }
                 x
             })
-            .collect();
+            .collect()
+    }
+
+    /// Every pair within the cutoff is visited exactly once, with the right
+    /// separation, and no block of a colour shares a particle with another.
+    fn check<D: Dim>(b: SimBox<D>, n: usize, cutoff: f64) {
+        let mut pos = random_positions(&b, n, 5);
         let tags: Vec<u32> = (0..n as u32).collect();
         let (cells, order) = CellList::sorted::<D>(&pos, &tags, &b, cutoff);
         pos = order.iter().map(|&k| pos[k]).collect();
@@ -1075,14 +1080,9 @@ mod tests {
 
     /// `n` particles uniformly in a periodic cube of edge `edge`, tagged 0..n.
     fn random_cube(edge: f64, n: u32, seed: u64) -> (SimBox<D3>, Vec<Vect<3>>, Vec<u32>) {
-        let rng = Rng::new(seed, Stream::InitialPositions);
-        let pos = (0..n)
-            .map(|t| {
-                let u = rng.particle_uniforms(0, 0, 0, t);
-                Vect([edge * u[0], edge * u[1], edge * u[2]])
-            })
-            .collect();
-        (SimBox::new(Vect([edge; 3]), [true; 3]), pos, (0..n).collect())
+        let b = SimBox::new(Vect([edge; 3]), [true; 3]);
+        let pos = random_positions(&b, n as usize, seed);
+        (b, pos, (0..n).collect())
     }
 
     /// 600 particles in an 8³ box of unit cells: 64 blocks, 8 groups of 8 per colour.
@@ -1098,17 +1098,7 @@ mod tests {
     #[test]
     fn interior_blocks_are_the_general_form() {
         fn compare<D: Dim>(b: SimBox<D>, n: usize) {
-            let rng = Rng::new(9, Stream::InitialPositions);
-            let pos: Vec<D::Vector> = (0..n as u32)
-                .map(|t| {
-                    let u = rng.particle_uniforms(0, 0, 0, t);
-                    let mut x = D::Vector::zero();
-                    for k in 0..D::D {
-                        x[k] = u[k] * b.lengths[k];
-                    }
-                    x
-                })
-                .collect();
+            let pos = random_positions(&b, n, 9);
             let tags: Vec<u32> = (0..n as u32).collect();
             let (cells, _) = CellList::sorted::<D>(&pos, &tags, &b, 1.0);
             let describe = |blk: &BlockPairs<D>| {
