@@ -690,12 +690,13 @@ mod tests {
         .unwrap()
     }
 
-    /// The forces, torques, virial and stresses of a random system, sorted by cell.
+    /// The forces, torques, virial and stresses of a random system, sorted by cell;
+    /// the noise in `form`, or none (`None`, then the matrix form at scale zero).
     fn forces_of<D: Dim>(
         model: &Model,
         (edge, density): (f64, f64),
         isa: Isa,
-        form: NoiseForm,
+        form: Option<NoiseForm>,
         virial: bool,
     ) -> Vec<u64> {
         let mut lengths = D::Vector::zero();
@@ -734,8 +735,8 @@ mod tests {
                 rng: Rng::new(7, Stream::PairNoise),
                 step: 12,
                 stage: 0,
-                scale: 10.0,
-                form,
+                scale: if form.is_some() { 10.0 } else { 0.0 },
+                form: form.unwrap_or(NoiseForm::Matrix),
             },
             conservative_only: false,
         };
@@ -759,13 +760,13 @@ mod tests {
     /// Every form of the distance test gives the same forces, torques, virial and
     /// stresses to the bit, and the same forces and torques without the virial (where
     /// AVX2 takes four particles of a cell against each candidate): central and
-    /// non-central friction, both noise forms, 2D and 3D, cells of up to about ten
+    /// non-central friction, both noise forms and none, 2D and 3D, cells of up to about ten
     /// particles (so groups of four and their remainders), and a box of one cell a
     /// side whose pairs need the minimum image.
     #[test]
     fn every_form_of_the_scan_gives_the_same_forces() {
         for gamma_perp in [0.0, 3.0] {
-            for form in [NoiseForm::Projected, NoiseForm::Matrix] {
+            for form in [Some(NoiseForm::Projected), Some(NoiseForm::Matrix), None] {
                 for size in [(6.0, 3.0), (4.0, 8.0), (1.5, 6.0)] {
                     for virial in [true, false] {
                         let (m3, m2) = (model(3, gamma_perp), model(2, gamma_perp));
