@@ -27,7 +27,7 @@ use std::arch::x86_64::*;
 /// The pairs of one batch.
 pub(crate) const BATCH: usize = 64;
 
-/// The exponents of `1 - r/r_c` that the batch evaluates, as [`crate::model::weight`]
+/// The exponents of `1 - r/r_c` that the batch evaluates, as `crate::model::weight`
 /// does: `x²`, `x`, `1`, `√x`, `√√x`.
 const EXPONENTS: [f64; 5] = [2.0, 1.0, 0.0, 0.5, 0.25];
 
@@ -597,7 +597,7 @@ fn cross(a: V3, b: V3) -> V3 {
     )
 }
 
-/// `x^s` as [`crate::model::weight`]'s `power` computes it, for `s` in [`EXPONENTS`].
+/// `x^s` as `crate::model::weight`'s `power` computes it, for `s` in [`EXPONENTS`].
 #[target_feature(enable = "avx2")]
 #[inline]
 fn power(x: __m256d, s: f64) -> __m256d {

@@ -467,7 +467,7 @@ impl CellList {
         out
     }
 
-    /// [`CellList::block`], written over `out` (a group of blocks reuses one).
+    /// `CellList::block` (a test helper), written over `out` (a group of blocks reuses one).
     fn block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
         if (0..D::D).all(|k| corner[k] + 1 < self.grid.counts[k]) {
             self.interior_block_into(corner, out)

@@ -7,6 +7,11 @@
 //! virial and the potential energy are summed per block and the blocks' sums added
 //! exactly ([`crate::exact`]), so the result is bit-identical for any number of
 //! threads and any split of the box between processes.
+//!
+//! On x86-64 with AVX2, in 3D, the distance test takes four candidates at a time
+//! (`crate::scan`), and on the steps without the virial the pair terms of the models
+//! it covers are computed four pairs at a time (`crate::batch`) and added in the order
+//! the pairs were found; both give the same forces to the bit (tested below).
 
 #[cfg(target_arch = "x86_64")]
 use crate::batch::{Arrays, BatchModel, PairBatch};
@@ -502,6 +507,11 @@ unsafe fn block_by_batches<D: Dim>(
     }
 }
 
+/// [`block_by_batches`] for central models or not (`CENTRAL`), with one pair model or
+/// several (`SINGLE`).
+///
+/// # Safety
+/// As for [`block_by_batches`].
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
