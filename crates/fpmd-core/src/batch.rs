@@ -21,7 +21,7 @@ use crate::cells::Partner;
 use crate::math::Dim;
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
-use crate::scan::{columns, within_mask};
+use crate::scan::{columns, test_lanes};
 use std::arch::x86_64::*;
 
 /// The pairs of one batch.
@@ -331,7 +331,7 @@ impl PairBatch {
         while run < partners.len() {
             let cp = &partners[run];
             let (shift, vshift) = (D::vector_xyz(cp.shift), D::vector_xyz(cp.vshift));
-            let (xs, ys, zs) = (
+            let xs = (
                 _mm256_sub_pd(x.0, _mm256_set1_pd(shift[0])),
                 _mm256_sub_pd(x.1, _mm256_set1_pd(shift[1])),
                 _mm256_sub_pd(x.2, _mm256_set1_pd(shift[2])),
@@ -348,21 +348,9 @@ impl PairBatch {
                 }
                 // SAFETY: j < end, checked against the arrays above.
                 let at = |v: *const f64, k: usize| unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) };
-                let (dx, dy, dz) = (
-                    _mm256_sub_pd(xs, at(p, 0)),
-                    _mm256_sub_pd(ys, at(p, 1)),
-                    _mm256_sub_pd(zs, at(p, 2)),
-                );
-                let r2 = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                    _mm256_mul_pd(dz, dz),
-                );
+                let xj = (at(p, 0), at(p, 1), at(p, 2));
                 // SAFETY: the caller's promise of AVX2.
-                let mut keep = unsafe { within_mask(r2, limit) } & valid;
-                if same {
-                    // Lane l is particle first + l: only those before j.
-                    keep &= (1u32 << (j - first).min(4)) - 1;
-                }
+                let ((dx, dy, dz), r2, mut keep) = unsafe { test_lanes(xs, xj, limit, valid, same, (first, j)) };
                 if !SINGLE && keep != 0 {
                     // SAFETY: j < end.
                     let t = unsafe { *a.types.get_unchecked(j) } as usize;
@@ -417,23 +405,15 @@ impl PairBatch {
         None
     }
 
-    /// The terms of every pair held (the torques only for non-central models).
+    /// The terms of every pair held (the torques only for non-central models), for
+    /// a model central or not (`CENTRAL`, as `m.central`) with one pair model or
+    /// several (`SINGLE`, as `m.single`).
     ///
     /// # Safety
     /// The processor must have AVX2.
     #[target_feature(enable = "avx2")]
-    pub(crate) unsafe fn compute(&mut self, m: &BatchModel) {
-        match (m.central, m.single) {
-            (true, true) => unsafe { self.compute_as::<true, true>(m) },
-            (true, false) => unsafe { self.compute_as::<true, false>(m) },
-            (false, true) => unsafe { self.compute_as::<false, true>(m) },
-            (false, false) => unsafe { self.compute_as::<false, false>(m) },
-        }
-    }
-
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    unsafe fn compute_as<const CENTRAL: bool, const SINGLE: bool>(&mut self, m: &BatchModel) {
+    pub(crate) unsafe fn compute<const CENTRAL: bool, const SINGLE: bool>(&mut self, m: &BatchModel) {
+        debug_assert!(CENTRAL == m.central && SINGLE == m.single);
         let (zero, one) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0));
         let noise = m.noise;
         let scale = _mm256_set1_pd(noise.scale);

@@ -537,7 +537,7 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
         while i0 < a1 {
             let count = (a1 - i0).min(LANES);
             if !pairs.has_room_for_group() {
-                unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
+                unsafe { settle::<D, CENTRAL, SINGLE>(pairs, model, &out, &mut sums) };
             }
             pairs.open_group(i0, count);
             let mut from = partners
@@ -547,14 +547,14 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
             while let Some(next) =
                 unsafe { pairs.scan::<D, CENTRAL, SINGLE>(&arrays, model, (i0, count), partners, from, max_cutoff2) }
             {
-                unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
+                unsafe { settle::<D, CENTRAL, SINGLE>(pairs, model, &out, &mut sums) };
                 from = next;
             }
             pairs.close_group();
             i0 += count;
         }
     }
-    unsafe { settle::<D, CENTRAL>(pairs, model, &out, &mut sums) };
+    unsafe { settle::<D, CENTRAL, SINGLE>(pairs, model, &out, &mut sums) };
 }
 
 /// The terms of the recorded pairs, added to the running sums of their group and
@@ -566,14 +566,14 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
 /// As for the force writes, on a processor with AVX2.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn settle<D: Dim, const CENTRAL: bool>(
+unsafe fn settle<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
     pairs: &mut PairBatch,
     model: &BatchModel,
     out: &Outputs<D>,
     sums: &mut ([D::Vector; LANES], [D::Spin; LANES]),
 ) {
     if pairs.len() > 0 {
-        unsafe { pairs.compute(model) };
+        unsafe { pairs.compute::<CENTRAL, SINGLE>(model) };
     }
     let mut k = 0;
     for g in pairs.groups() {

@@ -224,6 +224,51 @@ impl Lanes {
     }
 }
 
+/// Four lanes' coordinates, or separations.
+#[cfg(target_arch = "x86_64")]
+pub(crate) type Columns = (
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+);
+
+/// The test of lanes at `xs` (the first particle in lane 0 being `first`) against
+/// candidate j at `xj` (each coordinate in every lane): the separations `x_s - x_j`, `|r|² = (r_x² + r_y²) + r_z²`,
+/// and the lanes of `valid` that [`within`] keeps, only those before j when `same`
+/// (the lanes' own cell).
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn test_lanes(
+    xs: Columns,
+    xj: Columns,
+    cutoff2: std::arch::x86_64::__m256d,
+    valid: u32,
+    same: bool,
+    (first, j): (usize, usize),
+) -> (Columns, std::arch::x86_64::__m256d, u32) {
+    use std::arch::x86_64::*;
+    let d = (
+        _mm256_sub_pd(xs.0, xj.0),
+        _mm256_sub_pd(xs.1, xj.1),
+        _mm256_sub_pd(xs.2, xj.2),
+    );
+    let r2 = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(d.0, d.0), _mm256_mul_pd(d.1, d.1)),
+        _mm256_mul_pd(d.2, d.2),
+    );
+    let mut keep = unsafe { within_mask(r2, cutoff2) } & valid;
+    if same {
+        // Lane l is particle first + l: only those before j.
+        keep &= (1u32 << (j - first).min(LANES)) - 1;
+    }
+    (d, r2, keep)
+}
+
 /// For the particles i of `lanes` against the run `from..end` of candidates whose
 /// image is shifted by `shift`: call `pair(l, j)` for every lane l and j with
 /// `0 < |(x_i - shift) - x_j|² < cutoff2` (the same operations as [`select_scalar`],
@@ -246,25 +291,17 @@ pub(crate) unsafe fn lanes_avx2<D: Dim>(
 ) {
     use std::arch::x86_64::*;
     assert!(D::D == 3 && end <= positions.len());
-    let xs = _mm256_sub_pd(lanes.x, _mm256_set1_pd(shift[0]));
-    let ys = _mm256_sub_pd(lanes.y, _mm256_set1_pd(shift[1]));
-    let zs = _mm256_sub_pd(lanes.z, _mm256_set1_pd(shift[2]));
+    let xs = (
+        _mm256_sub_pd(lanes.x, _mm256_set1_pd(shift[0])),
+        _mm256_sub_pd(lanes.y, _mm256_set1_pd(shift[1])),
+        _mm256_sub_pd(lanes.z, _mm256_set1_pd(shift[2])),
+    );
     let limit = _mm256_set1_pd(cutoff2);
     let valid = (1u32 << lanes.count) - 1;
     for j in from..end {
-        let xj = positions[j];
-        let dx = _mm256_sub_pd(xs, _mm256_set1_pd(xj[0]));
-        let dy = _mm256_sub_pd(ys, _mm256_set1_pd(xj[1]));
-        let dz = _mm256_sub_pd(zs, _mm256_set1_pd(xj[2]));
-        let r2 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-            _mm256_mul_pd(dz, dz),
-        );
-        let mut mask = within_mask(r2, limit) & valid;
-        if same {
-            // Lane l is particle first + l: only those before j.
-            mask &= (1u32 << (j - lanes.first).min(LANES)) - 1;
-        }
+        let x = positions[j];
+        let xj = (_mm256_set1_pd(x[0]), _mm256_set1_pd(x[1]), _mm256_set1_pd(x[2]));
+        let (_, _, mut mask) = unsafe { test_lanes(xs, xj, limit, valid, same, (lanes.first, j)) };
         while mask != 0 {
             let l = mask.trailing_zeros() as usize;
             mask &= mask - 1;

@@ -100,10 +100,10 @@ fn counters(step: u64, stage: u8, extra: u32, lo: __m256i, hi: __m256i) -> [__m2
     [_mm256_set1_epi64x(c[0] as i64), _mm256_set1_epi64x(c[1] as i64), lo, hi]
 }
 
-/// The four 64-bit lanes of `v`.
+/// The lower 32 bits of each 64-bit lane of `v` (tags, or Philox words).
 #[target_feature(enable = "avx2")]
 #[inline]
-fn tags_of(v: __m256i) -> [u32; 4] {
+fn lanes_of(v: __m256i) -> [u32; 4] {
     let mut out = [0u64; 4];
     // SAFETY: four u64.
     unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast::<__m256i>(), v) };
@@ -135,7 +135,7 @@ pub(crate) unsafe fn pair_normal4(
     let mut out = [0.0; 4];
     // SAFETY: four f64.
     unsafe { _mm256_storeu_pd(out.as_mut_ptr(), x) };
-    let (lo, hi, w0, w1) = (tags_of(lo), tags_of(hi), tags_of(w[0]), tags_of(w[1]));
+    let (lo, hi, w0, w1) = (lanes_of(lo), lanes_of(hi), lanes_of(w[0]), lanes_of(w[1]));
     for (l, o) in out.iter_mut().enumerate() {
         if slow >> l & 1 == 1 {
             // The scalar sampler from this first attempt (`Rng::finish_one`
@@ -177,8 +177,8 @@ pub(crate) unsafe fn pair_normals4(
     for (o, x) in out.iter_mut().zip([x0, x1, x2, x3]) {
         unsafe { _mm256_storeu_pd(o.as_mut_ptr(), x) };
     }
-    let (lo, hi) = (tags_of(lo), tags_of(hi));
-    let words = [a, b].map(|block| block.map(|w| tags_of(w)));
+    let (lo, hi) = (lanes_of(lo), lanes_of(hi));
+    let words = [a, b].map(|block| block.map(|w| lanes_of(w)));
     for l in 0..4 {
         if slow >> l & 1 == 1 {
             // The scalar sampler from these first attempts (`Rng::finish_four`
