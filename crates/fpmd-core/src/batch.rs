@@ -21,11 +21,18 @@ use crate::cells::Partner;
 use crate::math::Dim;
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
-use crate::scan::{columns, test_lanes};
+use crate::scan::{columns, test_lanes, Columns};
 use std::arch::x86_64::*;
 
 /// The pairs of one batch.
 pub(crate) const BATCH: usize = 64;
+
+/// The most candidates of a run the scan tests before it records their pairs.
+const FILTER: usize = 32;
+
+/// The length of its arrays: a batch with room for another candidate's pairs takes
+/// a whole register of them.
+const ROOM: usize = BATCH + 4;
 
 /// The exponents of `1 - r/r_c` that the batch evaluates, as `crate::model::weight`
 /// does: `x²`, `x`, `1`, `√x`, `√√x`.
@@ -132,22 +139,22 @@ pub(crate) struct PairBatch {
     groups: [GroupRecord; GROUPS],
     ngroups: usize,
     /// `r_ij` and `|r_ij|²`.
-    r: [[f64; BATCH + 4]; 4],
+    r: [[f64; ROOM]; 4],
     /// `v_ij`.
-    v: [[f64; BATCH + 4]; 3],
+    v: [[f64; ROOM]; 3],
     /// `ω_i + ω_j` (non-central models).
-    w: [[f64; BATCH + 4]; 3],
+    w: [[f64; ROOM]; 3],
     /// i and j, their tags and their types.
-    i: [u64; BATCH + 4],
-    j: [u64; BATCH + 4],
-    tag_i: [u64; BATCH + 4],
-    tag_j: [u64; BATCH + 4],
-    kind: [u64; BATCH + 4],
+    i: [u64; ROOM],
+    j: [u64; ROOM],
+    tag_i: [u64; ROOM],
+    tag_j: [u64; ROOM],
+    kind: [u64; ROOM],
     /// The pair's normals (one for central models, three for others).
-    xi: [[f64; BATCH + 4]; 3],
+    xi: [[f64; ROOM]; 3],
     /// The force `F_ij`, and the torque on each of i and j.
-    f: [[f64; BATCH + 4]; 3],
-    t: [[f64; BATCH + 4]; 3],
+    f: [[f64; ROOM]; 3],
+    t: [[f64; ROOM]; 3],
 }
 
 /// For each mask of four lanes, the 32-bit permutation that packs the kept 64-bit
@@ -171,6 +178,115 @@ const PACK: [[i32; 8]; 16] = {
     table
 };
 
+/// The particles i of one scan, side by side in four lanes.
+struct Group {
+    /// Positions, velocities and spins (zeros for central models).
+    x: Columns,
+    v: Columns,
+    w: Columns,
+    /// Each lane's particle, its tag, and (several pair models) its row of the
+    /// pair models, `type * ntypes`.
+    index: __m256i,
+    tag: __m256i,
+    kind: __m256i,
+    /// Several pair models: each lane's `r_c²` with a j of type t.
+    type_cutoff2: [__m256d; TYPES],
+    /// The lanes that hold particles of the group.
+    valid: u32,
+}
+
+impl Group {
+    /// Particles `first..first + count` (1 ≤ count ≤ 4), after checking that they
+    /// and the candidates of `partners` lie within the arrays.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
+        a: &Arrays<'_>,
+        m: &BatchModel,
+        (first, count): (usize, usize),
+        partners: &[Partner<D>],
+    ) -> Group {
+        let end = partners.iter().map(|p| p.range.1).max().unwrap_or(0).max(first + count);
+        let n = a.tags.len();
+        assert!((1..=4).contains(&count) && end <= n && a.types.len() == n);
+        assert!(a.positions.len() == 3 * n && a.velocities.len() == 3 * n);
+        assert!(CENTRAL || a.spins.len() == 3 * n);
+        // The lanes: the four particles from `first` where the arrays hold them (lanes
+        // past `count` are never kept, whatever they hold), else lanes past `count`
+        // repeat the first.
+        let whole = first + 4 <= a.tags.len();
+        let lane = |l: usize| first + if l < count || whole { l } else { 0 };
+        let (l0, l1, l2, l3) = (lane(0), lane(1), lane(2), lane(3));
+        // SAFETY: every lane and every candidate is below `end`, or, when `whole`,
+        // the four particles from `first` are in the arrays (their vectors are the
+        // 12 numbers from 3 first, read as three registers).
+        let columns = |v: &[f64]| unsafe {
+            if whole {
+                let p = v.as_ptr().add(3 * first);
+                columns(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)), _mm256_loadu_pd(p.add(8)))
+            } else {
+                let at = |i: usize, k: usize| *v.get_unchecked(3 * i + k);
+                let column = |k: usize| _mm256_setr_pd(at(l0, k), at(l1, k), at(l2, k), at(l3, k));
+                (column(0), column(1), column(2))
+            }
+        };
+        let ints = |v: &[u32], scale: u64| unsafe {
+            let at = |i: usize| (*v.get_unchecked(i) as u64 * scale) as i64;
+            _mm256_setr_epi64x(at(l0), at(l1), at(l2), at(l3))
+        };
+        let (x, v) = (columns(a.positions), columns(a.velocities));
+        let w = if CENTRAL {
+            let z = _mm256_setzero_pd();
+            (z, z, z)
+        } else {
+            columns(a.spins)
+        };
+        let index = _mm256_setr_epi64x(l0 as i64, l1 as i64, l2 as i64, l3 as i64);
+        let tag = ints(a.tags, 1);
+        // Several pair models: each lane's model index and r_c² with a j of type t.
+        let mut kind = _mm256_setzero_si256();
+        let mut type_cutoff2 = [_mm256_setzero_pd(); TYPES];
+        if !SINGLE {
+            kind = ints(a.types, m.ntypes as u64);
+            let row = |l: usize| a.types[l] as usize * m.ntypes;
+            let (r0, r1, r2, r3) = (row(l0), row(l1), row(l2), row(l3));
+            for (t, c) in type_cutoff2.iter_mut().enumerate().take(m.ntypes) {
+                let at = |r: usize| m.cutoff2[r + t];
+                *c = _mm256_setr_pd(at(r0), at(r1), at(r2), at(r3));
+            }
+        }
+        Group {
+            x,
+            v,
+            w,
+            index,
+            tag,
+            kind,
+            type_cutoff2,
+            valid: (1u32 << count) - 1,
+        }
+    }
+
+    /// The group's positions and velocities as seen from the partner cell `cp`
+    /// (less its image shift).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn shifted<D: Dim>(&self, cp: &Partner<D>) -> (Columns, Columns) {
+        let (shift, vshift) = (D::vector_xyz(cp.shift), D::vector_xyz(cp.vshift));
+        let less = |c: Columns, s: [f64; 3]| {
+            (
+                _mm256_sub_pd(c.0, _mm256_set1_pd(s[0])),
+                _mm256_sub_pd(c.1, _mm256_set1_pd(s[1])),
+                _mm256_sub_pd(c.2, _mm256_set1_pd(s[2])),
+            )
+        };
+        (less(self.x, shift), less(self.v, vshift))
+    }
+}
+
 impl PairBatch {
     /// An empty batch (on the heap: it is about 13 kB).
     pub(crate) fn new() -> Box<PairBatch> {
@@ -178,17 +294,17 @@ impl PairBatch {
             len: 0,
             groups: [GroupRecord::default(); GROUPS],
             ngroups: 0,
-            r: [[0.0; BATCH + 4]; 4],
-            v: [[0.0; BATCH + 4]; 3],
-            w: [[0.0; BATCH + 4]; 3],
-            i: [0; BATCH + 4],
-            j: [0; BATCH + 4],
-            tag_i: [0; BATCH + 4],
-            tag_j: [1; BATCH + 4],
-            kind: [0; BATCH + 4],
-            xi: [[0.0; BATCH + 4]; 3],
-            f: [[0.0; BATCH + 4]; 3],
-            t: [[0.0; BATCH + 4]; 3],
+            r: [[0.0; ROOM]; 4],
+            v: [[0.0; ROOM]; 3],
+            w: [[0.0; ROOM]; 3],
+            i: [0; ROOM],
+            j: [0; ROOM],
+            tag_i: [0; ROOM],
+            tag_j: [1; ROOM],
+            kind: [0; ROOM],
+            xi: [[0.0; ROOM]; 3],
+            f: [[0.0; ROOM]; 3],
+            t: [[0.0; ROOM]; 3],
         })
     }
 
@@ -275,89 +391,46 @@ impl PairBatch {
         from: (usize, usize),
         cutoff2: f64,
     ) -> Option<(usize, usize)> {
-        let end = partners.iter().map(|p| p.range.1).max().unwrap_or(0).max(first + count);
-        let n = a.tags.len();
-        assert!((1..=4).contains(&count) && end <= n && a.types.len() == n);
-        assert!(a.positions.len() == 3 * n && a.velocities.len() == 3 * n);
-        assert!(CENTRAL || a.spins.len() == 3 * n);
-        // The lanes: the four particles from `first` where the arrays hold them (lanes
-        // past `count` are never kept, whatever they hold), else lanes past `count`
-        // repeat the first.
-        let whole = first + 4 <= a.tags.len();
-        let lane = |l: usize| first + if l < count || whole { l } else { 0 };
-        let (l0, l1, l2, l3) = (lane(0), lane(1), lane(2), lane(3));
-        // SAFETY: every lane and every candidate is below `end`, or, when `whole`,
-        // the four particles from `first` are in the arrays (their vectors are the
-        // 12 numbers from 3 first, read as three registers).
-        let columns = |v: &[f64]| unsafe {
-            if whole {
-                let p = v.as_ptr().add(3 * first);
-                columns(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)), _mm256_loadu_pd(p.add(8)))
-            } else {
-                let at = |i: usize, k: usize| *v.get_unchecked(3 * i + k);
-                let column = |k: usize| _mm256_setr_pd(at(l0, k), at(l1, k), at(l2, k), at(l3, k));
-                (column(0), column(1), column(2))
-            }
-        };
-        let ints = |v: &[u32], scale: u64| unsafe {
-            let at = |i: usize| (*v.get_unchecked(i) as u64 * scale) as i64;
-            _mm256_setr_epi64x(at(l0), at(l1), at(l2), at(l3))
-        };
-        let (x, v) = (columns(a.positions), columns(a.velocities));
-        let w = if CENTRAL {
-            let z = _mm256_setzero_pd();
-            (z, z, z)
-        } else {
-            columns(a.spins)
-        };
-        let index = _mm256_setr_epi64x(l0 as i64, l1 as i64, l2 as i64, l3 as i64);
-        let tag = ints(a.tags, 1);
-        // Several pair models: each lane's model index and r_c² with a j of type t.
-        let mut kind = _mm256_setzero_si256();
-        let mut type_cutoff2 = [_mm256_setzero_pd(); TYPES];
-        if !SINGLE {
-            kind = ints(a.types, m.ntypes as u64);
-            let row = |l: usize| a.types[l] as usize * m.ntypes;
-            let (r0, r1, r2, r3) = (row(l0), row(l1), row(l2), row(l3));
-            for (t, c) in type_cutoff2.iter_mut().enumerate().take(m.ntypes) {
-                let at = |r: usize| m.cutoff2[r + t];
-                *c = _mm256_setr_pd(at(r0), at(r1), at(r2), at(r3));
-            }
-        }
-        let valid = (1u32 << count) - 1;
+        // SAFETY: the caller's promises.
+        let g = unsafe { Group::load::<D, CENTRAL, SINGLE>(a, m, (first, count), partners) };
         let limit = _mm256_set1_pd(cutoff2);
         let (p, vel, spin) = (a.positions.as_ptr(), a.velocities.as_ptr(), a.spins.as_ptr());
+        // Component k of particle j's vector in every lane.
+        // SAFETY: j < end, checked against the arrays in `Group::load`.
+        let bcast = |v: *const f64, j: usize, k: usize| unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) };
+        let mut found = [0usize; FILTER];
         let (mut run, mut j) = from;
         while run < partners.len() {
             let cp = &partners[run];
-            let (shift, vshift) = (D::vector_xyz(cp.shift), D::vector_xyz(cp.vshift));
-            let xs = (
-                _mm256_sub_pd(x.0, _mm256_set1_pd(shift[0])),
-                _mm256_sub_pd(x.1, _mm256_set1_pd(shift[1])),
-                _mm256_sub_pd(x.2, _mm256_set1_pd(shift[2])),
-            );
-            let (vx, vy, vz) = (
-                _mm256_sub_pd(v.0, _mm256_set1_pd(vshift[0])),
-                _mm256_sub_pd(v.1, _mm256_set1_pd(vshift[1])),
-                _mm256_sub_pd(v.2, _mm256_set1_pd(vshift[2])),
-            );
+            let (xs, (vx, vy, vz)) = g.shifted::<D>(cp);
             let (stop, same) = (cp.range.1, cp.same);
             while j < stop {
-                if self.len + 4 > BATCH {
-                    return Some((run, j));
+                // First the candidates that have a kept lane, with no branch on the
+                // test (it is as good as random, and a missed branch cost more than
+                // testing each candidate twice); then their pairs.
+                let upto = stop.min(j + FILTER);
+                let mut nfound = 0;
+                for c in j..upto {
+                    let xj = (bcast(p, c, 0), bcast(p, c, 1), bcast(p, c, 2));
+                    // SAFETY: the caller's promise of AVX2.
+                    let (_, _, keep) = unsafe { test_lanes(xs, xj, limit, g.valid, same, (first, c)) };
+                    found[nfound] = c;
+                    nfound += (keep != 0) as usize;
                 }
-                // SAFETY: j < end, checked against the arrays above.
-                let at = |v: *const f64, k: usize| unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) };
-                let xj = (at(p, 0), at(p, 1), at(p, 2));
-                // SAFETY: the caller's promise of AVX2.
-                let ((dx, dy, dz), r2, mut keep) = unsafe { test_lanes(xs, xj, limit, valid, same, (first, j)) };
-                if !SINGLE && keep != 0 {
-                    // SAFETY: j < end.
-                    let t = unsafe { *a.types.get_unchecked(j) } as usize;
-                    let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, type_cutoff2[t]);
-                    keep &= !(_mm256_movemask_pd(beyond) as u32);
-                }
-                if keep != 0 {
+                for &j in &found[..nfound] {
+                    if self.len + 4 > BATCH {
+                        return Some((run, j));
+                    }
+                    let at = |v: *const f64, k: usize| bcast(v, j, k);
+                    let xj = (at(p, 0), at(p, 1), at(p, 2));
+                    // SAFETY: the caller's promise of AVX2.
+                    let ((dx, dy, dz), r2, mut keep) = unsafe { test_lanes(xs, xj, limit, g.valid, same, (first, j)) };
+                    if !SINGLE {
+                        // SAFETY: j < end.
+                        let t = unsafe { *a.types.get_unchecked(j) } as usize;
+                        let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, g.type_cutoff2[t]);
+                        keep &= !(_mm256_movemask_pd(beyond) as u32);
+                    }
                     // SAFETY: len + 4 <= BATCH (+ 4 of slack), and keep < 16.
                     unsafe {
                         let pack = _mm256_loadu_si256(PACK.get_unchecked(keep as usize).as_ptr().cast::<__m256i>());
@@ -380,22 +453,23 @@ impl PairBatch {
                         put(self.v[1].as_mut_ptr(), _mm256_sub_pd(vy, at(vel, 1)));
                         put(self.v[2].as_mut_ptr(), _mm256_sub_pd(vz, at(vel, 2)));
                         if !CENTRAL {
-                            put(self.w[0].as_mut_ptr(), _mm256_add_pd(w.0, at(spin, 0)));
-                            put(self.w[1].as_mut_ptr(), _mm256_add_pd(w.1, at(spin, 1)));
-                            put(self.w[2].as_mut_ptr(), _mm256_add_pd(w.2, at(spin, 2)));
+                            put(self.w[0].as_mut_ptr(), _mm256_add_pd(g.w.0, at(spin, 0)));
+                            put(self.w[1].as_mut_ptr(), _mm256_add_pd(g.w.1, at(spin, 1)));
+                            put(self.w[2].as_mut_ptr(), _mm256_add_pd(g.w.2, at(spin, 2)));
                         }
-                        put_int(self.i.as_mut_ptr(), index);
-                        put_int(self.tag_i.as_mut_ptr(), tag);
+                        put_int(self.i.as_mut_ptr(), g.index);
+                        put_int(self.tag_i.as_mut_ptr(), g.tag);
                         splat(self.j.as_mut_ptr(), j as u64);
                         splat(self.tag_j.as_mut_ptr(), *a.tags.get_unchecked(j) as u64);
                         if !SINGLE {
                             let t = *a.types.get_unchecked(j) as i64;
-                            put_int(self.kind.as_mut_ptr(), _mm256_add_epi64(kind, _mm256_set1_epi64x(t)));
+                            put_int(self.kind.as_mut_ptr(), _mm256_add_epi64(g.kind, _mm256_set1_epi64x(t)));
                         }
+                        // Several pair models: a candidate may keep no lane after all.
                         self.len = n + keep.count_ones() as usize;
                     }
                 }
-                j += 1;
+                j = upto;
             }
             run += 1;
             if let Some(next) = partners.get(run) {
@@ -425,7 +499,7 @@ impl PairBatch {
             while g < self.len {
                 let valid = (1u32 << (self.len - g).min(4)) - 1;
                 // SAFETY: g < len <= BATCH, and the arrays have 4 of slack.
-                let at_int = |a: &[u64; BATCH + 4]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
+                let at_int = |a: &[u64; ROOM]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
                 let (ti, tj) = (at_int(&self.tag_i), at_int(&self.tag_j));
                 let (lo, hi) = (_mm256_min_epu32(ti, tj), _mm256_max_epu32(ti, tj));
                 let when = (noise.step, noise.stage);
@@ -447,8 +521,8 @@ impl PairBatch {
         while g < self.len {
             // SAFETY: g < len <= BATCH, and the arrays have 4 of slack; the lanes past
             // `len` hold earlier pairs or zeros, and their results are not read.
-            let at = |a: &[f64; BATCH + 4]| unsafe { _mm256_loadu_pd(a.as_ptr().add(g)) };
-            let at_int = |a: &[u64; BATCH + 4]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
+            let at = |a: &[f64; ROOM]| unsafe { _mm256_loadu_pd(a.as_ptr().add(g)) };
+            let at_int = |a: &[u64; ROOM]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
             let (rx, ry, rz, r2) = (at(&self.r[0]), at(&self.r[1]), at(&self.r[2]), at(&self.r[3]));
             let kind = at_int(&self.kind);
             let lanes = _mm256_castsi256_pd(_mm256_cmpgt_epi64(

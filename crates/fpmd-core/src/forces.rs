@@ -672,8 +672,10 @@ mod tests {
     use crate::model::{Conservative, Dissipation, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight};
     use crate::rng::{Rng, Stream};
 
-    /// Two types, DPD repulsion, and central or non-central friction with noise.
-    fn model(d: usize, gamma_perp: f64) -> Model {
+    /// Two types, DPD repulsion, and central or non-central friction with noise; the
+    /// pairs of unlike types with their own cutoff (several pair models), or the same
+    /// (one).
+    fn model(d: usize, gamma_perp: f64, cutoff_ab: f64) -> Model {
         let pair = |a, b, cutoff| PairSpec {
             types: (a, b),
             cutoff,
@@ -695,7 +697,7 @@ mod tests {
             kt: 1.0,
             number_density: 3.0,
             types: vec![kind("a"), kind("b")],
-            pairs: vec![pair(0, 0, 1.0), pair(0, 1, 0.9), pair(1, 1, 1.0)],
+            pairs: vec![pair(0, 0, 1.0), pair(0, 1, cutoff_ab), pair(1, 1, 1.0)],
         })
         .unwrap()
     }
@@ -770,24 +772,29 @@ mod tests {
     /// Every form of the distance test gives the same forces, torques, virial and
     /// stresses to the bit, and the same forces and torques without the virial (where
     /// AVX2 takes four particles of a cell against each candidate): central and
-    /// non-central friction, both noise forms and none, 2D and 3D, cells of up to about ten
-    /// particles (so groups of four and their remainders), and a box of one cell a
-    /// side whose pairs need the minimum image.
+    /// non-central friction, one pair model or several, both noise forms and none, 2D
+    /// and 3D, cells of up to about ten particles (so groups of four and their
+    /// remainders), cells of about thirty (runs of candidates longer than the batch's
+    /// scan tests at once), and a box of one cell a side whose pairs need the minimum
+    /// image.
     #[test]
     fn every_form_of_the_scan_gives_the_same_forces() {
-        for gamma_perp in [0.0, 3.0] {
-            for form in [Some(NoiseForm::Projected), Some(NoiseForm::Matrix), None] {
-                for size in [(6.0, 3.0), (4.0, 8.0), (1.5, 6.0)] {
-                    for virial in [true, false] {
-                        let (m3, m2) = (model(3, gamma_perp), model(2, gamma_perp));
-                        let size2 = (3.0 * size.0, size.1);
-                        let want3 = forces_of::<D3>(&m3, size, Isa::Scalar, form, virial);
-                        let want2 = forces_of::<D2>(&m2, size2, Isa::Scalar, form, virial);
-                        assert!(want3.iter().any(|&b| f64::from_bits(b).abs() > 1.0));
-                        for isa in Isa::available() {
-                            let case = format!("{isa:?} {gamma_perp} {form:?} {size:?} virial {virial}");
-                            assert!(forces_of::<D3>(&m3, size, isa, form, virial) == want3, "3D {case}");
-                            assert!(forces_of::<D2>(&m2, size2, isa, form, virial) == want2, "2D {case}");
+        for cutoff_ab in [0.9, 1.0] {
+            for gamma_perp in [0.0, 3.0] {
+                for form in [Some(NoiseForm::Projected), Some(NoiseForm::Matrix), None] {
+                    for size in [(6.0, 3.0), (4.0, 8.0), (4.0, 30.0), (1.5, 6.0)] {
+                        for virial in [true, false] {
+                            let (m3, m2) = (model(3, gamma_perp, cutoff_ab), model(2, gamma_perp, cutoff_ab));
+                            let size2 = (3.0 * size.0, size.1);
+                            let want3 = forces_of::<D3>(&m3, size, Isa::Scalar, form, virial);
+                            let want2 = forces_of::<D2>(&m2, size2, Isa::Scalar, form, virial);
+                            assert!(want3.iter().any(|&b| f64::from_bits(b).abs() > 1.0));
+                            for isa in Isa::available() {
+                                let case =
+                                    format!("{isa:?} {cutoff_ab} {gamma_perp} {form:?} {size:?} virial {virial}");
+                                assert!(forces_of::<D3>(&m3, size, isa, form, virial) == want3, "3D {case}");
+                                assert!(forces_of::<D2>(&m2, size2, isa, form, virial) == want2, "2D {case}");
+                            }
                         }
                     }
                 }
