@@ -986,10 +986,27 @@ impl<D: Dim> Simulation<D> {
     fn check_finite(&mut self) -> Result<(), RunError> {
         let p = &self.particles;
         let dec = self.decomposition.as_ref();
-        let bad = (0..p.len()).into_par_iter().with_min_len(CHUNK).find_first(|&i| {
+        let bad_at = |i: usize| {
             !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite())
                 && dec.is_none_or(|d| d.owns(i))
-        });
+        };
+        // Chunk by chunk, first the common case: every number finite, which a test
+        // with no branch per number shows (it vectorises, where the test of each
+        // particle in turn took 5 % of a DPD step); then, in the first chunk with
+        // another, the first particle that `bad_at` reports.
+        let (x, v, w) = (D::flat(&p.positions), D::flat(&p.velocities), D::flat_spins(&p.spins));
+        let (d, s, n) = (D::D, D::SPIN_DOF, p.len());
+        let span = |c: usize| c * CHUNK..((c + 1) * CHUNK).min(n);
+        let bad = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .find_first(|&c| {
+                let r = span(c);
+                let all = all_finite(&x[d * r.start..d * r.end])
+                    && all_finite(&v[d * r.start..d * r.end])
+                    && all_finite(&w[s * r.start..s * r.end]);
+                !all && span(c).any(bad_at)
+            })
+            .and_then(|c| span(c).find(|&i| bad_at(i)));
         let failure = bad.map(|i| {
             (
                 i,
@@ -1001,6 +1018,13 @@ impl<D: Dim> Simulation<D> {
         });
         self.agree_on_failure(failure)
     }
+}
+
+/// Whether every number of `x` is finite: none has the exponent of an infinity or a
+/// NaN (a test with no branch per number).
+fn all_finite(x: &[f64]) -> bool {
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    x.iter().fold(0, |any, v| any | u64::from(v.to_bits() & EXPONENT == EXPONENT)) == 0
 }
 
 /// Particles at uniformly random positions in the box with Maxwell–Boltzmann
@@ -1065,4 +1089,88 @@ pub fn random_particles<D: Dim>(model: &Model, sim_box: &SimBox<D>, counts: &[us
         }
     }
     p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Vect, D3};
+    use crate::model::{Conservative, Dissipation, ModelSpec, PairSpec, ParticleType, Weight};
+
+    #[test]
+    fn all_finite_tells_infinities_and_nans_from_every_finite_number() {
+        let finite = [0.0, -0.0, 1.0, -3.5, f64::MAX, f64::MIN, f64::MIN_POSITIVE, 5e-324];
+        assert!(all_finite(&finite));
+        assert!(all_finite(&[]));
+        for odd in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN, f64::from_bits(0x7ff0_0000_0000_0001)] {
+            for at in 0..finite.len() {
+                let mut x = finite.to_vec();
+                x[at] = odd;
+                assert!(!all_finite(&x), "{odd} at {at}");
+            }
+        }
+    }
+
+    /// The first particle in storage order with a number that is not finite is the one
+    /// reported, wherever it lies among the chunks.
+    #[test]
+    fn the_first_particle_that_is_not_finite_is_reported() {
+        let spec = ModelSpec {
+            dimension: 3,
+            kt: 1.0,
+            number_density: 3.0,
+            types: vec![ParticleType {
+                name: "a".into(),
+                mass: 1.0,
+                inertia: Some(0.1),
+            }],
+            pairs: vec![PairSpec {
+                types: (0, 0),
+                cutoff: 1.0,
+                conservative: Conservative::Dpd { a: 25.0 },
+                dissipation: Dissipation::Friction {
+                    gamma_par: 4.5,
+                    gamma_perp: 4.5,
+                    weight_par: Weight::Power { s: 2.0 },
+                    weight_perp: Weight::Power { s: 2.0 },
+                },
+            }],
+        };
+        let model = Model::new(&spec).unwrap();
+        let b = SimBox::<D3>::new(Vect([8.0, 8.0, 8.0]), [true; 3]);
+        let n = 1536;
+        assert!(n > 2 * CHUNK);
+        let p = random_particles(&model, &b, &[n], 3);
+        let settings = Settings {
+            timestep: 0.01,
+            integrator: Integrator::DpdVelocityVerlet { lambda: 0.5 },
+            noise_form: NoiseForm::Projected,
+            seed: 3,
+        };
+        let mut sim = Simulation::new(model, b, p, settings);
+        let tags = sim.particles.tags.clone();
+        let mut reported = |bad: &[(usize, usize, f64)]| {
+            let kept = sim.particles.clone();
+            for &(i, what, x) in bad {
+                match what {
+                    0 => sim.particles.positions[i][2] = x,
+                    1 => sim.particles.velocities[i][1] = x,
+                    _ => sim.particles.spins[i][0] = x,
+                }
+            }
+            let got = match sim.check_finite() {
+                Ok(()) => None,
+                Err(RunError::NonFinite { tag, .. }) => Some(tag),
+                Err(e) => panic!("{e}"),
+            };
+            sim.particles = kept;
+            got
+        };
+        let tag = |i: usize| Some(tags[i]);
+        assert_eq!(reported(&[]), None);
+        assert_eq!(reported(&[(700, 2, f64::NAN)]), tag(700));
+        assert_eq!(reported(&[(n - 1, 1, f64::INFINITY), (CHUNK + 3, 0, f64::NAN)]), tag(CHUNK + 3));
+        assert_eq!(reported(&[(CHUNK + 9, 2, f64::NAN), (CHUNK + 4, 1, -f64::INFINITY)]), tag(CHUNK + 4));
+        assert_eq!(reported(&[(2 * CHUNK, 0, f64::NAN), (CHUNK - 1, 2, f64::INFINITY)]), tag(CHUNK - 1));
+    }
 }
