@@ -30,7 +30,7 @@
 use crate::math::{Dim, VectorOps};
 use crate::system::SimBox;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 /// Blocks per unit of parallel work: fixed, so that per-group sums do not depend on
@@ -691,8 +691,10 @@ impl CellList {
     ///
     /// Without a hook and with more than one thread, the colours run in one team of
     /// all the pool's threads ([`rayon::broadcast`]): thread t of T takes the t-th
-    /// T-th of every colour's groups, then waits for the others at a barrier that
-    /// spins and yields but never sleeps. A parallel loop per colour let the thread
+    /// T-th of every colour's groups, from its front; a thread done with its own
+    /// takes the others' last groups, from their back (a thread held up, by the
+    /// machine or by a denser part of the system, then holds up nobody); and it waits
+    /// for the others at a barrier that spins and yields but never sleeps. A parallel loop per colour let the thread
     /// that finished first fall asleep while the other worked off its last group (on
     /// a virtual machine waking it cost more than the wait), and the same share of
     /// every colour keeps a thread's particles in its own cache: handing out groups
@@ -799,23 +801,43 @@ where
         .iter()
         .map(|(_, c)| (0..c.len().div_ceil(BLOCK_GROUP)).map(|_| Mutex::new(None)).collect())
         .collect();
+    // The same share of every colour's groups for each thread: a thread's blocks are
+    // then near those of its other colours, and the particles they write stay in its
+    // cache instead of moving between cores.
+    let threads = rayon::current_num_threads();
+    let shares: Vec<Vec<Share>> = slots
+        .iter()
+        .map(|s| {
+            let groups = s.len();
+            (0..threads)
+                .map(|t| Share::new(groups * t / threads, groups * (t + 1) / threads))
+                .collect()
+        })
+        .collect();
     // Threads that have finished each colour so far, summed over colours; and whether
     // one of them panicked (then nobody waits for it).
     let arrived = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let result = rayon::broadcast(|ctx| {
         let work = std::panic::AssertUnwindSafe(|| {
-            let (t, threads) = (ctx.index(), ctx.num_threads());
+            let t = ctx.index();
+            assert_eq!(ctx.num_threads(), threads);
             for (c, (_, corners)) in colours.iter().enumerate() {
-                // The same share of every colour's groups for each thread: a thread's
-                // blocks are then near those of its other colours, and the particles
-                // they write stay in its cache instead of moving between cores.
-                let groups = slots[c].len();
-                for g in groups * t / threads..groups * (t + 1) / threads {
+                let run = |g: usize| {
                     let mut acc = init();
                     let end = (BLOCK_GROUP * (g + 1)).min(corners.len());
                     group(&mut acc, &corners[BLOCK_GROUP * g..end]);
                     *slots[c][g].lock().unwrap_or_else(|e| e.into_inner()) = Some(acc);
+                };
+                // Its own share from the front; then the others' last groups, from
+                // their back, where they would come to them last.
+                while let Some(g) = shares[c][t].take_front() {
+                    run(g);
+                }
+                for u in (1..threads).map(|k| (t + k) % threads) {
+                    while let Some(g) = shares[c][u].take_back() {
+                        run(g);
+                    }
                 }
                 // The barrier: the next colour's blocks share cells with this one's.
                 // The Release/Acquire pair makes this colour's writes visible to all.
@@ -851,6 +873,41 @@ where
                 .expect("every group ran")
         })
         .collect()
+}
+
+/// One thread's share of a colour's groups in [`team`], `front..back`: its thread
+/// takes them from the front, and a thread that has run out of its own from the back.
+struct Share(AtomicU64);
+
+impl Share {
+    fn new(front: usize, back: usize) -> Share {
+        assert!(back < 1 << 32);
+        Share(AtomicU64::new((back as u64) << 32 | front as u64))
+    }
+
+    /// The group at the front, if any is left.
+    fn take_front(&self) -> Option<usize> {
+        self.take(|front, back| (front < back).then_some((front + 1, back, front)))
+    }
+
+    /// The group at the back, if any is left.
+    fn take_back(&self) -> Option<usize> {
+        self.take(|front, back| (front < back).then_some((front, back - 1, back - 1)))
+    }
+
+    /// Replace `(front, back)` by the first two of what `rule` makes of them, if it
+    /// makes anything, and return the third: the group taken.
+    fn take(&self, rule: impl Fn(u64, u64) -> Option<(u64, u64, u64)>) -> Option<usize> {
+        let mut taken = None;
+        self.0
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |s| {
+                let (front, back, g) = rule(s & 0xffff_ffff, s >> 32)?;
+                taken = Some(g as usize);
+                Some(back << 32 | front)
+            })
+            .ok()?;
+        taken
+    }
 }
 
 /// A raw view of a per-particle array that blocks write to in parallel.
@@ -1085,6 +1142,31 @@ mod tests {
         (b, pos, (0..n).collect())
     }
 
+    /// A share hands out each of its groups once, from the front in ascending order
+    /// and from the back in descending order, also to two threads taking from both
+    /// ends at once.
+    #[test]
+    fn a_share_hands_out_each_group_once() {
+        let s = Share::new(3, 9);
+        let got: Vec<Option<usize>> = vec![s.take_front(), s.take_back(), s.take_front(), s.take_back()];
+        assert_eq!(got, [Some(3), Some(8), Some(4), Some(7)]);
+        assert_eq!(
+            (s.take_back(), s.take_front(), s.take_front(), s.take_back()),
+            (Some(6), Some(5), None, None)
+        );
+        assert_eq!(Share::new(4, 4).take_front(), None);
+        let s = Share::new(0, 100_000);
+        let (front, back) = std::thread::scope(|scope| {
+            let f = scope.spawn(|| std::iter::from_fn(|| s.take_front()).collect::<Vec<_>>());
+            let b = scope.spawn(|| std::iter::from_fn(|| s.take_back()).collect::<Vec<_>>());
+            (f.join().unwrap(), b.join().unwrap())
+        });
+        assert!(front.windows(2).all(|w| w[0] + 1 == w[1]) && back.windows(2).all(|w| w[0] == w[1] + 1));
+        let mut all: Vec<usize> = front.into_iter().chain(back).collect();
+        all.sort_unstable();
+        assert_eq!(all, (0..100_000).collect::<Vec<_>>());
+    }
+
     /// 600 particles in an 8³ box of unit cells: 64 blocks, 8 groups of 8 per colour.
     fn team_fixture() -> (CellList, Vec<Vect<3>>) {
         let (b, pos, tags) = random_cube(8.0, 600, 4);
@@ -1143,12 +1225,17 @@ mod tests {
 
     /// The team of threads hands back the same accumulators, in the same order, as
     /// one thread, and the colours do not overlap: a block's cells are marked busy
-    /// while it runs, and no other block may find them busy.
+    /// while it runs, and no other block may find them busy. Also when the first
+    /// thread's blocks are slow, so that the others take groups of its share.
     #[test]
     fn team_of_threads_gives_one_threads_groups() {
         let (cells, pos) = team_fixture();
         let busy: Vec<AtomicBool> = (0..pos.len()).map(|_| AtomicBool::new(false)).collect();
-        let run = |threads: usize| {
+        // Particles whose blocks run slowly, and whether another thread than the first
+        // ran one of those.
+        let slow_below = pos.len() / 3;
+        let taken = AtomicBool::new(false);
+        let run = |threads: usize, slow: bool| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 cells.for_each_block::<D3, Vec<(usize, usize)>, _, _>(Vec::new, |acc, block| {
@@ -1163,6 +1250,12 @@ mod tests {
                                 "particle {k} in two blocks at once"
                             );
                         }
+                        if slow && a0 < slow_below {
+                            std::thread::sleep(std::time::Duration::from_micros(300));
+                            if rayon::current_thread_index() != Some(0) {
+                                taken.store(true, Ordering::SeqCst);
+                            }
+                        }
                         std::thread::yield_now();
                         for &k in &mine {
                             busy[k].store(false, Ordering::SeqCst);
@@ -1172,11 +1265,16 @@ mod tests {
                 })
             })
         };
-        let one = run(1);
+        let one = run(1, false);
         assert_eq!(one.len(), 8 * 8, "8 colours of 8 groups");
         for threads in [2, 3, 4] {
-            assert_eq!(run(threads), one, "{threads} threads");
+            assert_eq!(run(threads, false), one, "{threads} threads");
         }
+        assert_eq!(run(2, true), one, "2 threads, the first one slow");
+        assert!(
+            taken.load(Ordering::SeqCst),
+            "the second thread took groups of the first's"
+        );
     }
 
     /// A panic in one block reaches the caller; the other threads do not wait for the

@@ -1024,7 +1024,9 @@ impl<D: Dim> Simulation<D> {
 /// NaN (a test with no branch per number).
 fn all_finite(x: &[f64]) -> bool {
     const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
-    x.iter().fold(0, |any, v| any | u64::from(v.to_bits() & EXPONENT == EXPONENT)) == 0
+    x.iter()
+        .fold(0, |any, v| any | u64::from(v.to_bits() & EXPONENT == EXPONENT))
+        == 0
 }
 
 /// Particles at uniformly random positions in the box with Maxwell–Boltzmann
@@ -1102,7 +1104,13 @@ mod tests {
         let finite = [0.0, -0.0, 1.0, -3.5, f64::MAX, f64::MIN, f64::MIN_POSITIVE, 5e-324];
         assert!(all_finite(&finite));
         assert!(all_finite(&[]));
-        for odd in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN, f64::from_bits(0x7ff0_0000_0000_0001)] {
+        for odd in [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(0x7ff0_0000_0000_0001),
+        ] {
             for at in 0..finite.len() {
                 let mut x = finite.to_vec();
                 x[at] = odd;
@@ -1169,8 +1177,17 @@ mod tests {
         let tag = |i: usize| Some(tags[i]);
         assert_eq!(reported(&[]), None);
         assert_eq!(reported(&[(700, 2, f64::NAN)]), tag(700));
-        assert_eq!(reported(&[(n - 1, 1, f64::INFINITY), (CHUNK + 3, 0, f64::NAN)]), tag(CHUNK + 3));
-        assert_eq!(reported(&[(CHUNK + 9, 2, f64::NAN), (CHUNK + 4, 1, -f64::INFINITY)]), tag(CHUNK + 4));
-        assert_eq!(reported(&[(2 * CHUNK, 0, f64::NAN), (CHUNK - 1, 2, f64::INFINITY)]), tag(CHUNK - 1));
+        assert_eq!(
+            reported(&[(n - 1, 1, f64::INFINITY), (CHUNK + 3, 0, f64::NAN)]),
+            tag(CHUNK + 3)
+        );
+        assert_eq!(
+            reported(&[(CHUNK + 9, 2, f64::NAN), (CHUNK + 4, 1, -f64::INFINITY)]),
+            tag(CHUNK + 4)
+        );
+        assert_eq!(
+            reported(&[(2 * CHUNK, 0, f64::NAN), (CHUNK - 1, 2, f64::INFINITY)]),
+            tag(CHUNK - 1)
+        );
     }
 }
