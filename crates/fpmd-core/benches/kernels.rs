@@ -148,6 +148,25 @@ fn bench_neighbor(c: &mut Criterion) {
     group.bench_function("cell_sort_24000", |b| {
         b.iter(|| black_box(CellList::sorted::<D3>(black_box(&positions), &tags, &sim_box, 1.0)))
     });
+    // The sort of every step: the particles come sorted by their last cells, and have
+    // moved by about what one DPD step moves them (0.07, a few percent change cells).
+    let (_, order) = CellList::sorted::<D3>(&positions, &tags, &sim_box, 1.0);
+    let kicks = uniforms(12, 3 * n);
+    let moved: Vec<Vect<3>> = order
+        .iter()
+        .zip(kicks.chunks_exact(3))
+        .map(|(&k, u)| {
+            let mut x = positions[k];
+            for a in 0..3 {
+                x[a] = (x[a] + 0.14 * (u[a] - 0.5)).rem_euclid(sim_box.lengths[a]);
+            }
+            x
+        })
+        .collect();
+    let moved_tags: Vec<u32> = order.iter().map(|&k| tags[k]).collect();
+    group.bench_function("cell_resort_24000", |b| {
+        b.iter(|| black_box(CellList::sorted::<D3>(black_box(&moved), &moved_tags, &sim_box, 1.0)))
+    });
     group.finish();
 }
 
