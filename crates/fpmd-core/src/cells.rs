@@ -877,6 +877,9 @@ where
 
 /// One thread's share of a colour's groups in [`team`], `front..back`: its thread
 /// takes them from the front, and a thread that has run out of its own from the back.
+/// Each on a cache line of its own, so that one thread's takes do not move the
+/// line another thread reads its own share from.
+#[repr(align(128))]
 struct Share(AtomicU64);
 
 impl Share {
