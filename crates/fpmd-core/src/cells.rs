@@ -194,6 +194,70 @@ impl Grid {
         self.index(self.coords_of::<D>(x))
     }
 
+    /// [`Grid::cell_of`] of each of `positions`, into `out`: four at a time on a
+    /// processor with AVX2 in 3D, the same cells.
+    pub(crate) fn cells_of<D: Dim>(&self, positions: &[D::Vector], out: &mut [u32]) {
+        assert_eq!(positions.len(), out.len());
+        #[cfg(target_arch = "x86_64")]
+        if D::D == 3 && crate::scan::Isa::detect() != crate::scan::Isa::Scalar {
+            // SAFETY: the processor has AVX2.
+            return unsafe { self.cells_of_avx2(D::flat(positions), out) };
+        }
+        for (c, &x) in out.iter_mut().zip(positions) {
+            *c = self.cell_of::<D>(x) as u32;
+        }
+    }
+
+    /// [`Grid::cells_of`] for 3D positions (components one after another), four at a
+    /// time. Each coordinate is clamped to `[0, n_k - 1]` before it is truncated,
+    /// where `cell_of` truncates and then takes the smaller of that and `n_k - 1`: the
+    /// same cell (a NaN, which `cell_of`'s `max` takes to 0, the `max` here takes to
+    /// 0 too); the index is the same sum and products, in 32 bits, as the cell
+    /// numbers are.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn cells_of_avx2(&self, x: &[f64], out: &mut [u32]) {
+        use std::arch::x86_64::*;
+        let n = out.len();
+        assert!(x.len() == 3 * n && self.total() <= 1 << 32 && self.counts.iter().all(|&c| c <= 1 << 31));
+        let zero = _mm256_setzero_pd();
+        let axis = |k: usize| {
+            (
+                _mm256_set1_pd(self.origin[k]),
+                _mm256_set1_pd(self.inv_size[k]),
+                _mm256_set1_pd((self.counts[k] - 1) as f64),
+            )
+        };
+        let (ax, ay, az) = (axis(0), axis(1), axis(2));
+        let cell = |c: __m256d, (origin, inv, top): (__m256d, __m256d, __m256d)| {
+            let v = _mm256_max_pd(_mm256_mul_pd(_mm256_sub_pd(c, origin), inv), zero);
+            _mm256_cvttpd_epi32(_mm256_min_pd(v, top))
+        };
+        let (nx, ny) = (
+            _mm_set1_epi32(self.counts[0] as i32),
+            _mm_set1_epi32(self.counts[1] as i32),
+        );
+        let mut i = 0;
+        while i + 4 <= n {
+            // SAFETY: the 12 numbers from 3i are in `x`.
+            let (cx, cy, cz) = unsafe {
+                let p = x.as_ptr().add(3 * i);
+                crate::scan::columns(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)), _mm256_loadu_pd(p.add(8)))
+            };
+            let (ix, iy, iz) = (cell(cx, ax), cell(cy, ay), cell(cz, az));
+            let index = _mm_add_epi32(_mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(iz, ny), iy), nx), ix);
+            // SAFETY: i + 4 <= n.
+            unsafe { _mm_storeu_si128(out.as_mut_ptr().add(i).cast::<__m128i>(), index) };
+            i += 4;
+        }
+        for k in i..n {
+            out[k] = self.cell_of::<crate::math::D3>(crate::math::Vect([x[3 * k], x[3 * k + 1], x[3 * k + 2]])) as u32;
+        }
+    }
+
     #[inline(always)]
     pub(crate) fn index(&self, c: [usize; 3]) -> usize {
         (c[2] * self.counts[1] + c[1]) * self.counts[0] + c[0]
@@ -345,11 +409,11 @@ impl CellList {
     ) -> (CellList, Vec<usize>) {
         assert_eq!(positions.len(), tags.len(), "a tag per position");
         let grid = Grid::new(span, sim_box, cutoff);
-        let cell_of: Vec<u32> = positions
-            .par_iter()
-            .with_min_len(CHUNK)
-            .map(|&x| grid.cell_of::<D>(x) as u32)
-            .collect();
+        let mut cell_of = vec![0u32; positions.len()];
+        cell_of
+            .par_chunks_mut(CHUNK)
+            .zip(positions.par_chunks(CHUNK))
+            .for_each(|(out, x)| grid.cells_of::<D>(x, out));
         let total = grid.total();
         let mut starts = vec![0usize; total + 1];
         for &c in &cell_of {
@@ -1168,6 +1232,51 @@ mod tests {
         let mut all: Vec<usize> = front.into_iter().chain(back).collect();
         all.sort_unstable();
         assert_eq!(all, (0..100_000).collect::<Vec<_>>());
+    }
+
+    /// The cells of many positions at once are `cell_of`'s, inside the grid and
+    /// beyond it, at its edges, and for infinities, NaNs and signed zeros, in open
+    /// and periodic grids (with four-wide and scalar remainders).
+    #[test]
+    fn cells_of_many_positions_are_cell_of() {
+        let odd = [
+            0.0,
+            -0.0,
+            -1e-300,
+            1.0,
+            0.999_999_999_999_999_9,
+            6.0,
+            5.999_999_999_999_999,
+            -3.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for periodic in [true, false] {
+            let b = SimBox::<D3>::new(Vect([6.0, 5.0, 8.0]), [periodic; 3]);
+            let mut pos = random_positions(&b, 301, 5);
+            if !periodic {
+                for x in pos.iter_mut() {
+                    x[1] -= 2.5;
+                }
+            }
+            let span = GridSpan::of::<D3>(&pos, &b);
+            for (k, &v) in odd.iter().enumerate() {
+                for a in 0..3 {
+                    pos[3 * k + a][a] = v;
+                    pos[3 * k + 100 + a] = Vect([v, odd[(k + a) % odd.len()], v * 0.5]);
+                }
+            }
+            let grid = Grid::new::<D3>(&span, &b, 1.0);
+            let want: Vec<u32> = pos.iter().map(|&x| grid.cell_of::<D3>(x) as u32).collect();
+            for n in [pos.len(), 4, 3, 0] {
+                let mut got = vec![u32::MAX; n];
+                grid.cells_of::<D3>(&pos[..n], &mut got);
+                assert_eq!(got, want[..n], "periodic {periodic}, {n} positions");
+            }
+        }
     }
 
     /// 600 particles in an 8³ box of unit cells: 64 blocks, 8 groups of 8 per colour.
