@@ -375,7 +375,9 @@ impl PairBatch {
     /// side) with the candidates of their cell's `partners`, from partner `from.0`
     /// and candidate `from.1` on (the scan of `crate::scan::lanes_avx2`: the same
     /// test, then the pair model's own cutoff), until the partners are done (`None`)
-    /// or the batch is full (`Some` of where to go on).
+    /// or the batch is full (`Some` of where to go on). Each stretch of up to
+    /// [`FILTER`] candidates of a run in two passes: the candidates with a kept lane
+    /// first, then their pairs, in the same order.
     ///
     /// # Safety
     /// The processor must have AVX2; the partners lie within the arrays.
