@@ -666,7 +666,7 @@ unsafe fn pair<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::math::{D2, D3};
     use crate::model::{Conservative, Dissipation, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight};
@@ -675,7 +675,7 @@ mod tests {
     /// Two types, DPD repulsion, and central or non-central friction with noise; the
     /// pairs of unlike types with their own cutoff (several pair models), or the same
     /// (one).
-    fn model(d: usize, gamma_perp: f64, cutoff_ab: f64) -> Model {
+    pub(crate) fn model(d: usize, gamma_perp: f64, cutoff_ab: f64) -> Model {
         let pair = |a, b, cutoff| PairSpec {
             types: (a, b),
             cutoff,

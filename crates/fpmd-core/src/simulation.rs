@@ -1097,7 +1097,6 @@ pub fn random_particles<D: Dim>(model: &Model, sim_box: &SimBox<D>, counts: &[us
 mod tests {
     use super::*;
     use crate::math::{Vect, D3};
-    use crate::model::{Conservative, Dissipation, ModelSpec, PairSpec, ParticleType, Weight};
 
     #[test]
     fn all_finite_tells_infinities_and_nans_from_every_finite_number() {
@@ -1123,32 +1122,11 @@ mod tests {
     /// reported, wherever it lies among the chunks.
     #[test]
     fn the_first_particle_that_is_not_finite_is_reported() {
-        let spec = ModelSpec {
-            dimension: 3,
-            kt: 1.0,
-            number_density: 3.0,
-            types: vec![ParticleType {
-                name: "a".into(),
-                mass: 1.0,
-                inertia: Some(0.1),
-            }],
-            pairs: vec![PairSpec {
-                types: (0, 0),
-                cutoff: 1.0,
-                conservative: Conservative::Dpd { a: 25.0 },
-                dissipation: Dissipation::Friction {
-                    gamma_par: 4.5,
-                    gamma_perp: 4.5,
-                    weight_par: Weight::Power { s: 2.0 },
-                    weight_perp: Weight::Power { s: 2.0 },
-                },
-            }],
-        };
-        let model = Model::new(&spec).unwrap();
+        let model = crate::forces::tests::model(3, 4.5, 1.0);
         let b = SimBox::<D3>::new(Vect([8.0, 8.0, 8.0]), [true; 3]);
         let n = 1536;
         assert!(n > 2 * CHUNK);
-        let p = random_particles(&model, &b, &[n], 3);
+        let p = random_particles(&model, &b, &[n / 2, n / 2], 3);
         let settings = Settings {
             timestep: 0.01,
             integrator: Integrator::DpdVelocityVerlet { lambda: 0.5 },
