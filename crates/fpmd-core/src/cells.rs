@@ -757,15 +757,16 @@ impl CellList {
     /// all the pool's threads ([`rayon::broadcast`]): thread t of T takes the t-th
     /// T-th of every colour's groups, from its front; a thread done with its own
     /// takes the others' last groups, from their back (a thread held up, by the
-    /// machine or by a denser part of the system, then holds up nobody); and it waits
-    /// for the others at a barrier that spins and yields but never sleeps. A parallel loop per colour let the thread
-    /// that finished first fall asleep while the other worked off its last group (on
-    /// a virtual machine waking it cost more than the wait), and the same share of
-    /// every colour keeps a thread's particles in its own cache: handing out groups
-    /// first come, first served made the two threads of the benchmark write to each
-    /// other's particles in turn, and cost a quarter of the force time
-    /// (bench/README.md, change 11). Which thread runs a group changes nothing: the
-    /// groups are fixed, and their accumulators come back in group order.
+    /// machine or by a denser part of the system, then holds up nobody); and it
+    /// waits for the others at a barrier that spins and yields but never sleeps. A
+    /// parallel loop per colour let the thread that finished first fall asleep while
+    /// the other worked off its last group (on a virtual machine waking it cost more
+    /// than the wait), and the same share of every colour keeps a thread's particles
+    /// in its own cache: handing out all groups first come, first served made the two
+    /// threads of the benchmark write to each other's particles in turn, and cost a
+    /// quarter of the force time (bench/README.md, changes 11 and 27). Which thread
+    /// runs a group changes nothing: the groups are fixed, and their accumulators
+    /// come back in group order.
     pub fn for_each_block_hooked<D, A, I, F>(
         &self,
         init: I,
