@@ -18,6 +18,7 @@ use fpmd_core::math::{Vect, D3};
 use fpmd_core::model::{pair_force, Conservative, Dissipation, NoiseForm, NoiseSource, PairModel, PairSpec, Weight};
 use fpmd_core::rng::{philox4x32_10, Rng, Stream};
 use fpmd_core::system::SimBox;
+use fpmd_core::threads::KeepAwake;
 use std::hint::black_box;
 
 const KT: f64 = 1.0;
@@ -142,11 +143,21 @@ fn bench_neighbor(c: &mut Criterion) {
     let mut group = c.benchmark_group("neighbor");
     group.throughput(Throughput::Elements(n as u64));
     group.sample_size(20);
+    // The sort runs in parallel loops, as in `fpmd run`: in a pool of rayon's
+    // default size that this thread is a worker of, the other workers spinning for
+    // work (`KeepAwake`). Called from outside the pool, each loop would wait for a
+    // sleeping worker to wake (bench/README.md, change 10), and time that instead.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(rayon::current_num_threads())
+        .use_current_thread()
+        .build()
+        .expect("a thread pool");
+    let _awake = pool.install(KeepAwake::start);
     // Binning and the counting sort by cell (by tag inside a cell), done once per
     // force evaluation.
     let tags: Vec<u32> = (0..n as u32).collect();
     group.bench_function("cell_sort_24000", |b| {
-        b.iter(|| black_box(CellList::sorted::<D3>(black_box(&positions), &tags, &sim_box, 1.0)))
+        b.iter(|| pool.install(|| black_box(CellList::sorted::<D3>(black_box(&positions), &tags, &sim_box, 1.0))))
     });
     // The sort of every step: the particles come sorted by their last cells, and have
     // moved by about what one DPD step moves them (0.07, a few percent change cells).
@@ -165,7 +176,7 @@ fn bench_neighbor(c: &mut Criterion) {
         .collect();
     let moved_tags: Vec<u32> = order.iter().map(|&k| tags[k]).collect();
     group.bench_function("cell_resort_24000", |b| {
-        b.iter(|| black_box(CellList::sorted::<D3>(black_box(&moved), &moved_tags, &sim_box, 1.0)))
+        b.iter(|| pool.install(|| black_box(CellList::sorted::<D3>(black_box(&moved), &moved_tags, &sim_box, 1.0))))
     });
     group.finish();
 }
