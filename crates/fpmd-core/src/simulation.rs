@@ -997,16 +997,17 @@ impl<D: Dim> Simulation<D> {
         let (x, v, w) = (D::flat(&p.positions), D::flat(&p.velocities), D::flat_spins(&p.spins));
         let (d, s, n) = (D::D, D::SPIN_DOF, p.len());
         let span = |c: usize| c * CHUNK..((c + 1) * CHUNK).min(n);
-        let bad = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .find_first(|&c| {
-                let r = span(c);
-                let all = all_finite(&x[d * r.start..d * r.end])
-                    && all_finite(&v[d * r.start..d * r.end])
-                    && all_finite(&w[s * r.start..s * r.end]);
-                !all && span(c).any(bad_at)
-            })
-            .and_then(|c| span(c).find(|&i| bad_at(i)));
+        let bad = (0..n.div_ceil(CHUNK)).into_par_iter().find_map_first(|c| {
+            let r = span(c);
+            let all = all_finite(&x[d * r.start..d * r.end])
+                && all_finite(&v[d * r.start..d * r.end])
+                && all_finite(&w[s * r.start..s * r.end]);
+            if all {
+                None
+            } else {
+                r.into_iter().find(|&i| bad_at(i))
+            }
+        });
         let failure = bad.map(|i| {
             (
                 i,
