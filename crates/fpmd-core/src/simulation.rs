@@ -615,11 +615,19 @@ impl<D: Dim> Simulation<D> {
             }
         };
         if order.iter().enumerate().any(|(k, &i)| k != i) {
-            // One array at a time: each permutation holds a scratch copy of its array.
-            self.particles.permute(&order);
-            if keep_forces {
-                permute(&mut self.forces, &order);
-                permute(&mut self.torques, &order);
+            let n = self.particles.len();
+            if keep_forces || self.forces.len() != n || self.torques.len() != n {
+                // One array at a time: each permutation holds a scratch copy of its array.
+                self.particles.permute(&order);
+                if keep_forces {
+                    permute(&mut self.forces, &order);
+                    permute(&mut self.torques, &order);
+                }
+            } else {
+                // The evaluation after this sort overwrites the forces and torques: their
+                // arrays take the gathered vectors.
+                self.particles
+                    .permute_swapping(&order, &mut self.forces, &mut self.torques);
             }
             if !self.particle_stress.is_empty() {
                 permute(&mut self.particle_stress, &order);
@@ -784,8 +792,7 @@ impl<D: Dim> Simulation<D> {
     fn dpd_velocity_verlet(&mut self, lambda: f64, want_virial: bool) -> Result<(), RunError> {
         let dt = self.settings.timestep;
         let t0 = Instant::now();
-        self.kick(0.5 * dt);
-        self.drift(dt)?;
+        self.drift(Some(0.5 * dt), dt)?;
         self.timings.integration += t0.elapsed();
         self.step += 1;
         self.sync_position_time();
@@ -793,9 +800,9 @@ impl<D: Dim> Simulation<D> {
         let predict = (lambda != 0.5).then_some((lambda - 0.5) * dt);
         self.evaluate_forces_predicted(self.step, want_virial, predict);
         let t2 = Instant::now();
-        self.kick(0.5 * dt);
+        let checked = self.kick_checked(0.5 * dt);
         self.timings.integration += t2.elapsed();
-        self.check_finite()
+        checked
     }
 
     fn pair_split(&mut self, order: SplitOrder, substeps: u32, want_virial: bool) -> Result<(), RunError> {
@@ -810,12 +817,11 @@ impl<D: Dim> Simulation<D> {
         };
         if order == SplitOrder::Middle {
             let t0 = Instant::now();
-            self.kick(0.5 * dt);
-            self.drift(0.5 * dt)?;
+            self.drift(Some(0.5 * dt), 0.5 * dt)?;
             self.timings.integration += t0.elapsed();
             friction = self.sweep(dt, next, 1, want_virial, 1.0);
             let t = Instant::now();
-            self.drift(0.5 * dt)?;
+            self.drift(None, 0.5 * dt)?;
             self.timings.integration += t.elapsed();
             self.evaluate_forces(next, want_virial);
             let t2 = Instant::now();
@@ -826,8 +832,7 @@ impl<D: Dim> Simulation<D> {
             let h = dt / substeps as f64;
             for k in 0..substeps {
                 let t0 = Instant::now();
-                self.kick(0.5 * h);
-                self.drift(h)?;
+                self.drift(Some(0.5 * h), h)?;
                 self.timings.integration += t0.elapsed();
                 self.evaluate_forces(next, want_virial && k + 1 == substeps);
                 let t2 = Instant::now();
@@ -898,27 +903,43 @@ impl<D: Dim> Simulation<D> {
 
     /// `v += h F/m`, `ω += h N/I`.
     fn kick(&mut self, h: f64) {
-        let (inv_m, inv_i) = (&self.inv_mass, &self.inv_inertia);
+        let kick = Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
         let types = &self.particles.types;
         self.particles
             .velocities
             .par_chunks_mut(CHUNK)
             .zip(self.particles.spins.par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(c, (vs, ws))| {
-                for k in 0..vs.len() {
-                    let i = c * CHUNK + k;
-                    let t = types[i] as usize;
-                    vs[k] += self.forces[i] * (h * inv_m[t]);
-                    if inv_i[t] != 0.0 {
-                        ws[k] += self.torques[i] * (h * inv_i[t]);
-                    }
-                }
-            });
+            .for_each(|(c, (vs, ws))| kick.chunk(c * CHUNK, types, vs, ws));
     }
 
-    /// `r += h v`, wrapping into the box; fails if a particle moves too far.
-    fn drift(&mut self, h: f64) -> Result<(), RunError> {
+    /// [`Simulation::kick`], then [`Simulation::check_finite`] in the same pass over
+    /// the particles (a pass over every velocity and spin fewer).
+    fn kick_checked(&mut self, h: f64) -> Result<(), RunError> {
+        let kick = Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
+        let types = &self.particles.types;
+        let xs = &self.particles.positions;
+        let finite: Vec<bool> = self
+            .particles
+            .velocities
+            .par_chunks_mut(CHUNK)
+            .zip(self.particles.spins.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, (vs, ws))| {
+                let first = c * CHUNK;
+                kick.chunk(first, types, vs, ws);
+                chunk_finite::<D>(&xs[first..first + vs.len()], vs, ws)
+            })
+            .collect();
+        let bad = (0..finite.len())
+            .filter(|&c| !finite[c])
+            .find_map(|c| self.first_not_finite_in(c));
+        self.report_not_finite(bad)
+    }
+
+    /// `r += h v`, wrapping into the box, after the kick `kick` if there is one (in
+    /// the same pass over the particles); fails if a particle moves too far.
+    fn drift(&mut self, kick: Option<f64>, h: f64) -> Result<(), RunError> {
         self.cells_current = false;
         self.position_time += h;
         self.sim_box.set_shear_time(self.position_time);
@@ -926,14 +947,20 @@ impl<D: Dim> Simulation<D> {
         let limit = self.model.min_cutoff;
         let limit2 = limit * limit;
         let p = &mut self.particles;
+        let kick = kick.map(|h| Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques));
+        let types = &p.types;
         let dec = self.decomposition.as_ref();
         let worst = p
             .positions
             .par_chunks_mut(CHUNK)
             .zip(p.images.par_chunks_mut(CHUNK))
             .zip(p.velocities.par_chunks_mut(CHUNK))
+            .zip(p.spins.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, ((xs, imgs), vs))| {
+            .map(|(c, (((xs, imgs), vs), ws))| {
+                if let Some(kick) = &kick {
+                    kick.chunk(c * CHUNK, types, vs, ws);
+                }
                 let mut worst: Option<(usize, f64)> = None;
                 for k in 0..xs.len() {
                     let dx = vs[k] * h;
@@ -983,42 +1010,104 @@ impl<D: Dim> Simulation<D> {
         }
     }
 
+    /// Fail if a position, velocity or spin is not finite: at the first such particle
+    /// (of those this process owns).
     fn check_finite(&mut self) -> Result<(), RunError> {
         let p = &self.particles;
-        let dec = self.decomposition.as_ref();
-        let bad_at = |i: usize| {
-            !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite())
-                && dec.is_none_or(|d| d.owns(i))
-        };
+        let n = p.len();
         // Chunk by chunk, first the common case: every number finite, which a test
         // with no branch per number shows (it vectorises, where the test of each
         // particle in turn took 5 % of a DPD step); then, in the first chunk with
-        // another, the first particle that `bad_at` reports.
-        let (x, v, w) = (D::flat(&p.positions), D::flat(&p.velocities), D::flat_spins(&p.spins));
-        let (d, s, n) = (D::D, D::SPIN_DOF, p.len());
-        let span = |c: usize| c * CHUNK..((c + 1) * CHUNK).min(n);
+        // another, the first particle that is not.
         let bad = (0..n.div_ceil(CHUNK)).into_par_iter().find_map_first(|c| {
-            let r = span(c);
-            let all = all_finite(&x[d * r.start..d * r.end])
-                && all_finite(&v[d * r.start..d * r.end])
-                && all_finite(&w[s * r.start..s * r.end]);
+            let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+            let all = chunk_finite::<D>(&p.positions[r.clone()], &p.velocities[r.clone()], &p.spins[r]);
             if all {
                 None
             } else {
-                r.into_iter().find(|&i| bad_at(i))
+                self.first_not_finite_in(c)
             }
         });
+        self.report_not_finite(bad)
+    }
+
+    /// The first particle of chunk `c` (of [`CHUNK`]) that this process owns with a
+    /// position, velocity or spin that is not finite.
+    fn first_not_finite_in(&self, c: usize) -> Option<usize> {
+        let p = &self.particles;
+        let dec = self.decomposition.as_ref();
+        (c * CHUNK..((c + 1) * CHUNK).min(p.len())).find(|&i| {
+            !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite())
+                && dec.is_none_or(|d| d.owns(i))
+        })
+    }
+
+    /// The failure of the check that every number is finite, at particle `bad` if
+    /// there is one, agreed between the ranks of a split run.
+    fn report_not_finite(&mut self, bad: Option<usize>) -> Result<(), RunError> {
         let failure = bad.map(|i| {
             (
                 i,
                 RunError::NonFinite {
                     step: self.step,
-                    tag: p.tags[i],
+                    tag: self.particles.tags[i],
                 },
             )
         });
         self.agree_on_failure(failure)
     }
+}
+
+/// A kick `v += h F/m`, `ω += h N/I` (of the non-frozen types), applied chunk by
+/// chunk.
+struct Kick<'a, D: Dim> {
+    h: f64,
+    inv_mass: &'a [f64],
+    inv_inertia: &'a [f64],
+    forces: &'a [D::Vector],
+    torques: &'a [D::Spin],
+}
+
+impl<'a, D: Dim> Kick<'a, D> {
+    fn new(
+        h: f64,
+        inv_mass: &'a [f64],
+        inv_inertia: &'a [f64],
+        forces: &'a [D::Vector],
+        torques: &'a [D::Spin],
+    ) -> Self {
+        Kick {
+            h,
+            inv_mass,
+            inv_inertia,
+            forces,
+            torques,
+        }
+    }
+
+    /// Kick the particles `first..first + vs.len()`, whose velocities and spins are
+    /// `vs` and `ws`, of the types `types[first..]`.
+    #[inline(always)]
+    fn chunk(&self, first: usize, types: &[u32], vs: &mut [D::Vector], ws: &mut [D::Spin]) {
+        let n = vs.len();
+        let (types, forces, torques) = (
+            &types[first..first + n],
+            &self.forces[first..first + n],
+            &self.torques[first..first + n],
+        );
+        for k in 0..n {
+            let t = types[k] as usize;
+            vs[k] += forces[k] * (self.h * self.inv_mass[t]);
+            if self.inv_inertia[t] != 0.0 {
+                ws[k] += torques[k] * (self.h * self.inv_inertia[t]);
+            }
+        }
+    }
+}
+
+/// Whether every position, velocity and spin of a chunk is finite.
+fn chunk_finite<D: Dim>(x: &[D::Vector], v: &[D::Vector], w: &[D::Spin]) -> bool {
+    all_finite(D::flat(x)) && all_finite(D::flat(v)) && all_finite(D::flat_spins(w))
 }
 
 /// Whether every number of `x` is finite: none has the exponent of an infinity or a
@@ -1145,11 +1234,16 @@ mod tests {
                     _ => sim.particles.spins[i][0] = x,
                 }
             }
-            let got = match sim.check_finite() {
+            let tag_of = |r: Result<(), RunError>| match r {
                 Ok(()) => None,
                 Err(RunError::NonFinite { tag, .. }) => Some(tag),
                 Err(e) => panic!("{e}"),
             };
+            let got = tag_of(sim.check_finite());
+            // The check in the pass of the closing kick (of nothing: the forces are
+            // finite) reports the same particle.
+            assert!(sim.forces.iter().all(|f| f.is_finite()));
+            assert_eq!(tag_of(sim.kick_checked(0.0)), got, "{bad:?}");
             sim.particles = kept;
             got
         };

@@ -225,6 +225,28 @@ impl<D: Dim> Particles<D> {
         permute(&mut self.images, order);
     }
 
+    /// [`Particles::permute`], gathering the positions and velocities into `spare`
+    /// and the spins into `spare_spins` and swapping each gathered array in, where
+    /// `permute` copies it back from a scratch copy: arrays of this length whose
+    /// contents are not needed (the forces and torques an evaluation is about to
+    /// overwrite), left holding the particles' old arrays. Half the memory traffic
+    /// of the vector arrays, and no scratch copy of them.
+    pub fn permute_swapping(&mut self, order: &[usize], spare: &mut Vec<D::Vector>, spare_spins: &mut Vec<D::Spin>) {
+        assert!(
+            spare.len() == self.len() && spare_spins.len() == self.len(),
+            "a spare slot per particle"
+        );
+        for v in [&mut self.positions, &mut self.velocities] {
+            gather(v, order, spare);
+            std::mem::swap(v, spare);
+        }
+        gather(&self.spins, order, spare_spins);
+        std::mem::swap(&mut self.spins, spare_spins);
+        permute(&mut self.types, order);
+        permute(&mut self.tags, order);
+        permute(&mut self.images, order);
+    }
+
     /// The storage index of each tag: `index[tag]`.
     pub fn index_by_tag(&self) -> Vec<usize> {
         let mut idx = vec![0; self.len()];
@@ -253,19 +275,35 @@ pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[usize]) {
     // Gathered chunk by chunk into the spare capacity (a plain loop: a parallel
     // `collect` cost about four times the instructions of the gather itself).
     let mut gathered: Vec<T> = Vec::with_capacity(src.len());
-    gathered.spare_capacity_mut()[..src.len()]
-        .par_chunks_mut(CHUNK)
+    gather_into(src, order, &mut gathered.spare_capacity_mut()[..src.len()]);
+    // SAFETY: every one of the first `src.len()` slots was written by the gather.
+    unsafe { gathered.set_len(src.len()) };
+    v.par_chunks_mut(CHUNK)
+        .zip(gathered.par_chunks(CHUNK))
+        .for_each(|(d, s)| d.copy_from_slice(s));
+}
+
+/// `out[k] = src[order[k]]`, in parallel over the chunks of [`CHUNK`].
+fn gather<T: Copy + Send + Sync>(src: &[T], order: &[usize], out: &mut [T]) {
+    assert!(
+        src.len() == order.len() && out.len() == order.len(),
+        "a permutation per element"
+    );
+    // SAFETY: a `T` is a valid `MaybeUninit<T>`, and the gather writes only values.
+    let out = unsafe { &mut *(out as *mut [T] as *mut [std::mem::MaybeUninit<T>]) };
+    gather_into(src, order, out);
+}
+
+/// [`gather`] into slots that may be uninitialised; writes every one.
+fn gather_into<T: Copy + Send + Sync>(src: &[T], order: &[usize], out: &mut [std::mem::MaybeUninit<T>]) {
+    assert!(order.len() == out.len(), "a slot per element");
+    out.par_chunks_mut(CHUNK)
         .zip(order.par_chunks(CHUNK))
         .for_each(|(d, o)| {
             for (x, &k) in d.iter_mut().zip(o) {
                 x.write(src[k]);
             }
         });
-    // SAFETY: every one of the first `src.len()` slots was written just above.
-    unsafe { gathered.set_len(src.len()) };
-    v.par_chunks_mut(CHUNK)
-        .zip(gathered.par_chunks(CHUNK))
-        .for_each(|(d, s)| d.copy_from_slice(s));
 }
 
 #[cfg(test)]
@@ -285,6 +323,37 @@ mod tests {
         permute(&mut v, &order);
         let want: Vec<u32> = order.iter().map(|&k| original[k]).collect();
         assert_eq!(v, want);
+    }
+
+    #[test]
+    fn permuting_through_spare_arrays_is_the_same_permutation() {
+        // Longer than a chunk, so that the gather runs over several.
+        let n = 3 * CHUNK + 17;
+        let mut order: Vec<usize> = (0..n).collect();
+        order.rotate_left(5);
+        order[100..n / 2].reverse();
+        let mut p = Particles::<D3>::new(n);
+        for i in 0..n {
+            let x = i as f64;
+            p.positions[i] = Vect([x, -x, 0.5 * x]);
+            p.velocities[i] = Vect([1.0 / (x + 1.0), x * x, 3.0]);
+            p.spins[i] = Vect([0.0, x, -2.0 * x]);
+            p.types[i] = (i % 3) as u32;
+            p.tags[i] = ((i * 7) % n) as u32;
+            p.images[i] = [i as i32, -(i as i32), 1];
+        }
+        let mut want = p.clone();
+        want.permute(&order);
+        let (old_v, old_w) = (p.velocities.clone(), p.spins.clone());
+        let (mut spare, mut spare_spins) = (vec![Vect([9.0; 3]); n], vec![Vect([-9.0; 3]); n]);
+        p.permute_swapping(&order, &mut spare, &mut spare_spins);
+        assert_eq!(p.positions, want.positions);
+        assert_eq!(p.velocities, want.velocities);
+        assert_eq!(p.spins, want.spins);
+        assert_eq!((&p.types, &p.tags, &p.images), (&want.types, &want.tags, &want.images));
+        // The spares are left holding old arrays: the velocities, swapped out last, and
+        // the spins.
+        assert_eq!((spare, spare_spins), (old_v, old_w));
     }
 
     fn close(a: f64, b: f64) -> bool {
