@@ -415,19 +415,7 @@ impl CellList {
             .zip(positions.par_chunks(CHUNK))
             .for_each(|(out, x)| grid.cells_of::<D>(x, out));
         let total = grid.total();
-        let mut starts = vec![0usize; total + 1];
-        for &c in &cell_of {
-            starts[c as usize + 1] += 1;
-        }
-        for c in 0..total {
-            starts[c + 1] += starts[c];
-        }
-        let mut fill = starts[..total].to_vec();
-        let mut order = vec![0usize; positions.len()];
-        for (i, &c) in cell_of.iter().enumerate() {
-            order[fill[c as usize]] = i;
-            fill[c as usize] += 1;
-        }
+        let (starts, mut order) = counting_sort(&cell_of, total);
         // Inside each cell, by tag. The counting sort is stable and the particles come
         // in the last storage order, so a cell is out of order only where particles
         // arrived from other cells: check every cell (in parallel, over disjoint
@@ -498,29 +486,22 @@ impl CellList {
 
     /// The block corners of each colour, in order: `(colour, corners)`; only those in
     /// the domain, if there is one.
-    fn colours<D: Dim>(&self) -> Vec<(usize, Vec<[usize; 3]>)> {
+    fn colours<D: Dim>(&self) -> Vec<(usize, Corners)> {
         let g = &self.grid;
         let all = CellRange {
             lo: [0; 3],
             hi: g.counts,
         };
         let d = self.domain.unwrap_or(all);
-        let mut out = vec![];
-        for colour in g.colour_ids::<D>() {
-            let bit = |k: usize| (colour >> k) & 1;
-            // The first corner of this parity at or after lo.
-            let from = |k: usize| d.lo[k] + ((d.lo[k] + bit(k)) & 1);
-            let mut corners = vec![];
-            for z in (from(2)..d.hi[2].min(g.counts[2])).step_by(2) {
-                for y in (from(1)..d.hi[1].min(g.counts[1])).step_by(2) {
-                    for x in (from(0)..d.hi[0].min(g.counts[0])).step_by(2) {
-                        corners.push([x, y, z]);
-                    }
-                }
-            }
-            out.push((colour, corners));
-        }
-        out
+        g.colour_ids::<D>()
+            .into_iter()
+            .map(|colour| {
+                (
+                    colour,
+                    Corners::of(colour, d.lo, std::array::from_fn(|k| d.hi[k].min(g.counts[k]))),
+                )
+            })
+            .collect()
     }
 
     /// The cell pairs owned by the block at `corner`, in a fixed order.
@@ -780,9 +761,9 @@ impl CellList {
         F: Fn(&mut A, &BlockPairs<D>) + Sync,
     {
         let colours = self.colours::<D>();
-        let group = |acc: &mut A, corners: &[[usize; 3]]| {
+        let group = |acc: &mut A, corners: &Corners, g: usize| {
             let mut block = BlockPairs::empty();
-            for &corner in corners {
+            for corner in corners.group(g) {
                 self.block_into::<D>(corner, &mut block);
                 visit(acc, &block);
             }
@@ -792,11 +773,11 @@ impl CellList {
             Some(hook) => {
                 for (colour, corners) in &colours {
                     hook(*colour, Pass::Before);
-                    let parts: Vec<A> = corners
-                        .par_chunks(BLOCK_GROUP)
+                    let parts: Vec<A> = (0..corners.groups())
+                        .into_par_iter()
                         .map(|g| {
                             let mut acc = init();
-                            group(&mut acc, g);
+                            group(&mut acc, corners, g);
                             acc
                         })
                         .collect();
@@ -806,9 +787,9 @@ impl CellList {
             }
             None if rayon::current_num_threads() == 1 => {
                 for (_, corners) in &colours {
-                    for g in corners.chunks(BLOCK_GROUP) {
+                    for g in 0..corners.groups() {
                         let mut acc = init();
-                        group(&mut acc, g);
+                        group(&mut acc, corners, g);
                         out.push(acc);
                     }
                 }
@@ -853,18 +834,143 @@ impl CellList {
     }
 }
 
+/// Particles per piece of the counting sort's parallel passes, at least.
+const SORT_PIECE: usize = 8192;
+
+/// The stable counting sort of particles by cell: the first particle of each cell
+/// and one past the last (`total + 1` of them), and the particles in cell order
+/// (new index k holds old index `order[k]`), those of a cell in their old order.
+///
+/// Each of the pool's threads counts, then places, the particles of its own piece of
+/// the array; the one serial pass is the sum over the pieces, cell by cell. Where
+/// each particle goes depends only on the cells, not on the number of pieces.
+fn counting_sort(cell_of: &[u32], total: usize) -> (Vec<usize>, Vec<usize>) {
+    let n = cell_of.len();
+    let pieces = rayon::current_num_threads().min(n / SORT_PIECE).max(1);
+    let piece = n.div_ceil(pieces).max(1);
+    // Each piece's count per cell, then its first slot in each cell.
+    let mut next: Vec<Vec<usize>> = cell_of
+        .par_chunks(piece)
+        .map(|cells| {
+            let mut count = vec![0usize; total];
+            for &c in cells {
+                count[c as usize] += 1;
+            }
+            count
+        })
+        .collect();
+    let mut starts = vec![0usize; total + 1];
+    let mut at = 0;
+    for c in 0..total {
+        starts[c] = at;
+        for count in &mut next {
+            let here = count[c];
+            count[c] = at;
+            at += here;
+        }
+    }
+    starts[total] = at;
+    let mut order = vec![0usize; n];
+    let out = SharedMut::new(&mut order);
+    next.par_iter_mut().enumerate().for_each(|(p, slot)| {
+        let first = p * piece;
+        for (k, &c) in cell_of[first..(first + piece).min(n)].iter().enumerate() {
+            // SAFETY: the slots of the pieces are disjoint (the sum above), and each
+            // piece's particles take its own slots of a cell one after another.
+            unsafe { *out.at(slot[c as usize]) = first + k };
+            slot[c as usize] += 1;
+        }
+    });
+    (starts, order)
+}
+
+/// The block corners of one colour, every other cell along each axis from `from`,
+/// `count` of them along each: computed from their index, x fastest, z slowest.
+#[derive(Clone, Copy, Debug)]
+struct Corners {
+    from: [usize; 3],
+    count: [usize; 3],
+}
+
+impl Corners {
+    /// The corners of `colour` (bit k: the parity along axis k) in `lo..hi`.
+    fn of(colour: usize, lo: [usize; 3], hi: [usize; 3]) -> Self {
+        // The first corner of this parity at or after lo along each axis, and how
+        // many there are before hi.
+        let from: [usize; 3] = std::array::from_fn(|k| lo[k] + ((lo[k] + ((colour >> k) & 1)) & 1));
+        let count = std::array::from_fn(|k| hi[k].saturating_sub(from[k]).div_ceil(2));
+        Corners { from, count }
+    }
+
+    /// How many corners there are.
+    fn len(&self) -> usize {
+        self.count.iter().product()
+    }
+
+    /// Corner `k` of the order.
+    #[inline]
+    fn get(&self, k: usize) -> [usize; 3] {
+        let [nx, ny, _] = self.count;
+        [
+            self.from[0] + 2 * (k % nx),
+            self.from[1] + 2 * ((k / nx) % ny),
+            self.from[2] + 2 * (k / (nx * ny)),
+        ]
+    }
+
+    /// The corners `range` of the order: from the first, one step along x at a time,
+    /// carried into y and z (no division per corner).
+    fn range(&self, range: std::ops::Range<usize>) -> impl Iterator<Item = [usize; 3]> + '_ {
+        let mut at = if range.is_empty() {
+            self.from
+        } else {
+            self.get(range.start)
+        };
+        let end = [self.from[0] + 2 * self.count[0], self.from[1] + 2 * self.count[1]];
+        range.map(move |_| {
+            let here = at;
+            at[0] += 2;
+            if at[0] == end[0] {
+                at[0] = self.from[0];
+                at[1] += 2;
+                if at[1] == end[1] {
+                    at[1] = self.from[1];
+                    at[2] += 2;
+                }
+            }
+            here
+        })
+    }
+
+    /// Every corner, in order.
+    #[cfg(test)]
+    fn iter(&self) -> impl Iterator<Item = [usize; 3]> + '_ {
+        self.range(0..self.len())
+    }
+
+    /// The corners of group `g` of [`BLOCK_GROUP`].
+    fn group(&self, g: usize) -> impl Iterator<Item = [usize; 3]> + '_ {
+        self.range(BLOCK_GROUP * g..(BLOCK_GROUP * (g + 1)).min(self.len()))
+    }
+
+    /// How many groups of [`BLOCK_GROUP`] there are.
+    fn groups(&self) -> usize {
+        self.len().div_ceil(BLOCK_GROUP)
+    }
+}
+
 /// The groups of every colour, run by all the pool's threads together (see
 /// [`CellList::for_each_block_hooked`]); the accumulators in (colour, group) order.
-fn team<A, I, G>(colours: &[(usize, Vec<[usize; 3]>)], init: &I, group: &G) -> Vec<A>
+fn team<A, I, G>(colours: &[(usize, Corners)], init: &I, group: &G) -> Vec<A>
 where
     A: Send,
     I: Fn() -> A + Sync,
-    G: Fn(&mut A, &[[usize; 3]]) + Sync,
+    G: Fn(&mut A, &Corners, usize) + Sync,
 {
     // A slot per group of each colour, for its accumulator.
     let slots: Vec<Vec<Mutex<Option<A>>>> = colours
         .iter()
-        .map(|(_, c)| (0..c.len().div_ceil(BLOCK_GROUP)).map(|_| Mutex::new(None)).collect())
+        .map(|(_, c)| (0..c.groups()).map(|_| Mutex::new(None)).collect())
         .collect();
     // The same share of every colour's groups for each thread: a thread's blocks are
     // then near those of its other colours, and the particles they write stay in its
@@ -890,8 +996,7 @@ where
             for (c, (_, corners)) in colours.iter().enumerate() {
                 let run = |g: usize| {
                     let mut acc = init();
-                    let end = (BLOCK_GROUP * (g + 1)).min(corners.len());
-                    group(&mut acc, &corners[BLOCK_GROUP * g..end]);
+                    group(&mut acc, corners, g);
                     *slots[c][g].lock().unwrap_or_else(|e| e.into_inner()) = Some(acc);
                 };
                 // Its own share from the front; then the others' last groups, from
@@ -1101,7 +1206,7 @@ mod tests {
         for (_, corners) in cells.colours::<D>() {
             // Within a colour, each particle belongs to at most one block.
             let mut owner = vec![usize::MAX; n];
-            for (bi, &corner) in corners.iter().enumerate() {
+            for (bi, corner) in corners.iter().enumerate() {
                 let mut touched = vec![];
                 seen.extend(pairs_of(
                     &cells.block::<D>(corner),
@@ -1214,6 +1319,55 @@ mod tests {
     /// and from the back in descending order, also to two threads taking from both
     /// ends at once.
     #[test]
+    fn corners_are_every_other_cell_of_the_domain_from_its_parity() {
+        // Domains that start on either parity and end before or at the grid's edge.
+        let counts = [7, 4, 5];
+        for (lo, hi) in [([0, 0, 0], counts), ([1, 0, 3], [6, 4, 5]), ([2, 1, 0], [3, 9, 2])] {
+            for colour in 0..8 {
+                let from = |k: usize| lo[k] + ((lo[k] + ((colour >> k) & 1)) & 1);
+                let mut want = vec![];
+                for z in (from(2)..hi[2].min(counts[2])).step_by(2) {
+                    for y in (from(1)..hi[1].min(counts[1])).step_by(2) {
+                        for x in (from(0)..hi[0].min(counts[0])).step_by(2) {
+                            want.push([x, y, z]);
+                        }
+                    }
+                }
+                let c = Corners::of(colour, lo, std::array::from_fn(|k| hi[k].min(counts[k])));
+                assert_eq!(c.iter().collect::<Vec<_>>(), want, "{lo:?}..{hi:?}, colour {colour}");
+                let grouped: Vec<_> = (0..c.groups()).flat_map(|g| c.group(g)).collect();
+                assert_eq!(grouped, want);
+            }
+        }
+    }
+
+    #[test]
+    fn the_counting_sort_is_stable_and_the_same_in_any_number_of_pieces() {
+        let (n, total) = (3 * SORT_PIECE + 5, 1000);
+        // Mostly in order, as after a step, with some particles in other cells.
+        let cell_of: Vec<u32> = (0..n)
+            .map(|i| {
+                let c = i * total / n;
+                (if i % 7 == 3 { (c * 31 + 5) % total } else { c }) as u32
+            })
+            .collect();
+        let mut want: Vec<usize> = (0..n).collect();
+        want.sort_by_key(|&i| cell_of[i]);
+        for threads in [1, 2, 3, 4] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let (starts, order) = pool.install(|| counting_sort(&cell_of, total));
+            assert_eq!(order, want, "{threads} threads");
+            assert_eq!(starts.len(), total + 1);
+            for c in 0..total {
+                assert!(order[starts[c]..starts[c + 1]]
+                    .iter()
+                    .all(|&i| cell_of[i] as usize == c));
+            }
+            assert_eq!(starts[total], n);
+        }
+    }
+
+    #[test]
     fn a_share_hands_out_each_group_once() {
         let s = Share::new(3, 9);
         let got: Vec<Option<usize>> = vec![s.take_front(), s.take_back(), s.take_front(), s.take_back()];
@@ -1303,7 +1457,7 @@ mod tests {
             };
             let mut interior = 0;
             for (_, corners) in cells.colours::<D>() {
-                for corner in corners {
+                for corner in corners.iter() {
                     if (0..D::D).all(|k| corner[k] + 1 < cells.grid.counts[k]) {
                         let (mut fast, mut general) = (BlockPairs::empty(), BlockPairs::empty());
                         cells.interior_block_into(corner, &mut fast);
