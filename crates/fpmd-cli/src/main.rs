@@ -1,7 +1,11 @@
 //! The `fpmd` command: `fpmd run` and `fpmd check`.
 
+mod pages;
 mod parallel;
 mod run;
+
+#[global_allocator]
+static ALLOCATOR: pages::HugePages = pages::HugePages;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
