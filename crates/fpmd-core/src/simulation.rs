@@ -614,7 +614,11 @@ impl<D: Dim> Simulation<D> {
                 )
             }
         };
-        if order.iter().enumerate().any(|(k, &i)| k != i) {
+        let moved = order
+            .par_chunks(CHUNK)
+            .enumerate()
+            .any(|(c, o)| o.iter().enumerate().any(|(k, &i)| i != c * CHUNK + k));
+        if moved {
             let n = self.particles.len();
             if keep_forces || self.forces.len() != n || self.torques.len() != n {
                 // One array at a time: each permutation holds a scratch copy of its array.
