@@ -834,53 +834,27 @@ impl CellList {
     }
 }
 
-/// Particles per piece of the counting sort's parallel passes, at least.
-const SORT_PIECE: usize = 8192;
-
 /// The stable counting sort of particles by cell: the first particle of each cell
 /// and one past the last (`total + 1` of them), and the particles in cell order
 /// (new index k holds old index `order[k]`), those of a cell in their old order.
 ///
-/// Each of the pool's threads counts, then places, the particles of its own piece of
-/// the array; the one serial pass is the sum over the pieces, cell by cell. Where
-/// each particle goes depends only on the cells, not on the number of pieces.
+/// Serial: counting and placing in parallel over pieces of the particles (each
+/// piece's counts summed cell by cell into its first slot in each cell, the same
+/// order) gained nothing on two threads (bench/README.md, change 31).
 fn counting_sort(cell_of: &[u32], total: usize) -> (Vec<usize>, Vec<usize>) {
-    let n = cell_of.len();
-    let pieces = rayon::current_num_threads().min(n / SORT_PIECE).max(1);
-    let piece = n.div_ceil(pieces).max(1);
-    // Each piece's count per cell, then its first slot in each cell.
-    let mut next: Vec<Vec<usize>> = cell_of
-        .par_chunks(piece)
-        .map(|cells| {
-            let mut count = vec![0usize; total];
-            for &c in cells {
-                count[c as usize] += 1;
-            }
-            count
-        })
-        .collect();
     let mut starts = vec![0usize; total + 1];
-    let mut at = 0;
-    for c in 0..total {
-        starts[c] = at;
-        for count in &mut next {
-            let here = count[c];
-            count[c] = at;
-            at += here;
-        }
+    for &c in cell_of {
+        starts[c as usize + 1] += 1;
     }
-    starts[total] = at;
-    let mut order = vec![0usize; n];
-    let out = SharedMut::new(&mut order);
-    next.par_iter_mut().enumerate().for_each(|(p, slot)| {
-        let first = p * piece;
-        for (k, &c) in cell_of[first..(first + piece).min(n)].iter().enumerate() {
-            // SAFETY: the slots of the pieces are disjoint (the sum above), and each
-            // piece's particles take its own slots of a cell one after another.
-            unsafe { *out.at(slot[c as usize]) = first + k };
-            slot[c as usize] += 1;
-        }
-    });
+    for c in 0..total {
+        starts[c + 1] += starts[c];
+    }
+    let mut next = starts[..total].to_vec();
+    let mut order = vec![0usize; cell_of.len()];
+    for (i, &c) in cell_of.iter().enumerate() {
+        order[next[c as usize]] = i;
+        next[c as usize] += 1;
+    }
     (starts, order)
 }
 
@@ -1342,8 +1316,8 @@ mod tests {
     }
 
     #[test]
-    fn the_counting_sort_is_stable_and_the_same_in_any_number_of_pieces() {
-        let (n, total) = (3 * SORT_PIECE + 5, 1000);
+    fn the_counting_sort_is_stable() {
+        let (n, total) = (5000, 1000);
         // Mostly in order, as after a step, with some particles in other cells.
         let cell_of: Vec<u32> = (0..n)
             .map(|i| {
@@ -1353,18 +1327,15 @@ mod tests {
             .collect();
         let mut want: Vec<usize> = (0..n).collect();
         want.sort_by_key(|&i| cell_of[i]);
-        for threads in [1, 2, 3, 4] {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            let (starts, order) = pool.install(|| counting_sort(&cell_of, total));
-            assert_eq!(order, want, "{threads} threads");
-            assert_eq!(starts.len(), total + 1);
-            for c in 0..total {
-                assert!(order[starts[c]..starts[c + 1]]
-                    .iter()
-                    .all(|&i| cell_of[i] as usize == c));
-            }
-            assert_eq!(starts[total], n);
+        let (starts, order) = counting_sort(&cell_of, total);
+        assert_eq!(order, want);
+        assert_eq!(starts.len(), total + 1);
+        for c in 0..total {
+            assert!(order[starts[c]..starts[c + 1]]
+                .iter()
+                .all(|&i| cell_of[i] as usize == c));
         }
+        assert_eq!(starts[total], n);
     }
 
     #[test]
