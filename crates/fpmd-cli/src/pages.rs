@@ -5,7 +5,7 @@
 //! translation cache holds, so each sweep walks page tables. Where the kernel makes
 //! huge pages only for memory that asks for them (`/sys/kernel/mm/transparent_hugepage/enabled`
 //! set to `madvise`, the usual default), this allocator asks for every allocation of
-//! at least [`LARGE`] bytes: it aligns it to a huge page and marks it with
+//! [`LARGE`] to [`LARGEST`] bytes: it aligns it to a huge page and marks it with
 //! `madvise(MADV_HUGEPAGE)` before anything touches it. Elsewhere, and for smaller
 //! allocations, it is the system allocator. Where each number is stored changes
 //! nothing that is computed.
@@ -18,13 +18,19 @@ const HUGE: usize = 2 << 20;
 /// Allocations of this size and above are aligned to and marked for huge pages.
 pub const LARGE: usize = 2 * HUGE;
 
+/// And of this size and below. Larger blocks (the arrays of systems of more than
+/// about 2.7 million particles) the C library maps and unmaps itself, the sort's
+/// scratch arrays afresh at every step: on huge pages a run of 10⁷ particles was no
+/// faster (bench/README.md, change 32).
+pub const LARGEST: usize = 32 * HUGE;
+
 /// The allocator of the `fpmd` command (see the module docs).
 pub struct HugePages;
 
 impl HugePages {
     /// The layout `layout` is allocated with: huge-page aligned if it is large.
     fn actual(layout: Layout) -> Layout {
-        if cfg!(target_os = "linux") && layout.size() >= LARGE && layout.align() < HUGE {
+        if cfg!(target_os = "linux") && (LARGE..=LARGEST).contains(&layout.size()) && layout.align() < HUGE {
             // SAFETY: HUGE is a power of two, and rounding the size up to it cannot
             // overflow an isize for any size an allocation can have.
             unsafe { Layout::from_size_align_unchecked(layout.size(), HUGE) }
@@ -120,16 +126,17 @@ mod tests {
             (LARGE, 8),
             (3 * LARGE + 5, 16),
             (LARGE, 4 * HUGE),
+            (LARGEST + 1, 8),
         ] {
             let layout = Layout::from_size_align(size, align).unwrap();
             // SAFETY: a non-zero size; every block is freed with its layout.
             unsafe {
                 let p = a.alloc_zeroed(layout);
                 assert!(!p.is_null() && (p as usize).is_multiple_of(align));
-                if size >= LARGE && cfg!(target_os = "linux") {
+                if (LARGE..=LARGEST).contains(&size) && cfg!(target_os = "linux") {
                     assert!((p as usize).is_multiple_of(HUGE), "{size} bytes");
                 }
-                // Shrunk and grown within the large ones, by the C library's realloc.
+                // To a large block (or a larger one) and back: the contents stay.
                 let p = a.realloc(p, layout, size.max(LARGE + 8));
                 let layout = Layout::from_size_align(size.max(LARGE + 8), align).unwrap();
                 let p = a.realloc(p, layout, size);
