@@ -268,7 +268,9 @@ impl<D: Dim> Particles<D> {
 /// them in turn), so it adds the size of the largest array to the peak, 24 bytes
 /// per particle for vectors. The copy back is deliberate: replacing each array by
 /// its gathered copy instead raised the peak resident set at N = 192 000 from 42.0
-/// to 48.3 MB (the freed arrays' memory did not serve the next ones).
+/// to 48.3 MB (the freed arrays' memory did not serve the next ones). Where arrays
+/// of the same kind are free to take the gathered values (the forces before an
+/// evaluation), [`Particles::permute_swapping`] needs neither.
 pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[usize]) {
     assert_eq!(v.len(), order.len(), "a permutation per element");
     let src: &[T] = v;
