@@ -19,7 +19,7 @@ const HUGE: usize = 2 << 20;
 pub const LARGE: usize = 2 * HUGE;
 
 /// And of this size and below. Larger blocks (the arrays of systems of more than
-/// about 2.7 million particles) the C library maps and unmaps itself, the sort's
+/// about 2.8 million particles) the C library maps and unmaps itself, the sort's
 /// scratch arrays afresh at every step: on huge pages a run of 10⁷ particles was no
 /// faster (bench/README.md, change 32).
 pub const LARGEST: usize = 32 * HUGE;
