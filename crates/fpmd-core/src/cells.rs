@@ -840,7 +840,7 @@ impl CellList {
 ///
 /// Serial: counting and placing in parallel over pieces of the particles (each
 /// piece's counts summed cell by cell into its first slot in each cell, the same
-/// order) gained nothing on two threads (bench/README.md, change 31).
+/// order) gained nothing on two threads (bench/README.md, the row after change 31).
 fn counting_sort(cell_of: &[u32], total: usize) -> (Vec<usize>, Vec<usize>) {
     let mut starts = vec![0usize; total + 1];
     for &c in cell_of {

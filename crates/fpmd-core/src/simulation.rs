@@ -619,17 +619,18 @@ impl<D: Dim> Simulation<D> {
             .enumerate()
             .any(|(c, o)| o.iter().enumerate().any(|(k, &i)| i != c * CHUNK + k));
         if moved {
-            let n = self.particles.len();
-            if keep_forces || self.forces.len() != n || self.torques.len() != n {
+            if keep_forces {
                 // One array at a time: each permutation holds a scratch copy of its array.
                 self.particles.permute(&order);
-                if keep_forces {
-                    permute(&mut self.forces, &order);
-                    permute(&mut self.torques, &order);
-                }
+                permute(&mut self.forces, &order);
+                permute(&mut self.torques, &order);
             } else {
-                // The evaluation after this sort overwrites the forces and torques: their
-                // arrays take the gathered vectors.
+                // The evaluation after this sort overwrites the forces and torques
+                // (sized to the particles, whatever they held): their arrays take the
+                // gathered vectors.
+                let n = self.particles.len();
+                self.forces.resize(n, D::Vector::zero());
+                self.torques.resize(n, D::Spin::zero());
                 self.particles
                     .permute_swapping(&order, &mut self.forces, &mut self.torques);
             }
@@ -935,9 +936,11 @@ impl<D: Dim> Simulation<D> {
                 chunk_finite::<D>(&xs[first..first + vs.len()], vs, ws)
             })
             .collect();
-        let bad = (0..finite.len())
-            .filter(|&c| !finite[c])
-            .find_map(|c| self.first_not_finite_in(c));
+        let bad = finite
+            .iter()
+            .enumerate()
+            .filter(|&(_, &all)| !all)
+            .find_map(|(c, _)| self.first_not_finite_in(c));
         self.report_not_finite(bad)
     }
 
