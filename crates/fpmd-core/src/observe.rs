@@ -85,6 +85,7 @@ impl<D: Dim> Simulation<D> {
     /// The observables now. The pair parts of the pressure need the virial of the
     /// last force evaluation (`step(true)`); without it they are reported as zero.
     pub fn thermo(&self) -> Thermo {
+        self.assert_settled("Simulation::thermo");
         let p = &self.particles;
         let n = p.len();
         let d = D::D;

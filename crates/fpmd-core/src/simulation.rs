@@ -14,6 +14,10 @@
 //!
 //! Force and torque kicks are applied at the same positions, so total angular
 //! momentum is conserved to round-off in an open box (MODEL.md §3).
+//!
+//! Between steps whose state nobody reads, [`Simulation::step_holding`] leaves a
+//! step's closing kick to the next step, whose first pass over the particles then
+//! applies both half-kicks and the drift: the same numbers, one pass fewer.
 
 use crate::cells::{CellList, CHUNK};
 use crate::domain::{Carried, Decomposition};
@@ -228,6 +232,9 @@ pub struct Simulation<D: Dim> {
     decomposition: Option<Decomposition>,
     /// Whether the current step sums per-particle stresses (the same on every rank).
     stress_live: bool,
+    /// The closing half-kick of the last step (its h), when [`Simulation::step_holding`]
+    /// held it back for the next step's first pass.
+    held_kick: Option<f64>,
     /// Time spent per stage.
     pub timings: Timings,
 }
@@ -291,6 +298,7 @@ impl<D: Dim> Simulation<D> {
             virial: None,
             decomposition: None,
             stress_live: false,
+            held_kick: None,
             timings: Timings::default(),
         }
     }
@@ -350,6 +358,7 @@ impl<D: Dim> Simulation<D> {
     /// virial, ready for the observers and for checkpoints. Without a decomposition,
     /// a copy of this simulation's state.
     pub fn gather(&mut self) -> Option<Gathered<D>> {
+        self.assert_settled("Simulation::gather");
         let Some(dec) = self.decomposition.as_mut() else {
             return Some(Gathered {
                 snapshot: self.snapshot(),
@@ -440,6 +449,7 @@ impl<D: Dim> Simulation<D> {
     /// inside the box, e.g. through [`SimBox::wrap`]): re-sorts them by cell, and uses
     /// the actual velocities in the friction.
     pub fn recompute_forces(&mut self) {
+        self.assert_settled("Simulation::recompute_forces");
         self.predicted_velocities.clear();
         self.predicted_spins.clear();
         let n = self.particles.len();
@@ -452,6 +462,7 @@ impl<D: Dim> Simulation<D> {
 
     /// The state needed to continue exactly.
     pub fn snapshot(&self) -> Snapshot<D> {
+        self.assert_settled("Simulation::snapshot");
         Snapshot {
             step: self.step,
             particles: self.particles.clone(),
@@ -463,6 +474,7 @@ impl<D: Dim> Simulation<D> {
     /// Add external forces (body forces, the Poiseuille set-up) from now on, and
     /// recompute the current forces with them.
     pub fn set_external_forces(&mut self, external: ExternalForces<D>) {
+        self.assert_settled("Simulation::set_external_forces");
         self.external = external;
         self.cells_current = false;
         self.stress_live = self.stress_wanted;
@@ -775,14 +787,63 @@ impl<D: Dim> Simulation<D> {
 
     /// Advance one step; compute the virial of the new forces if `want_virial`.
     pub fn step(&mut self, want_virial: bool) -> Result<(), RunError> {
+        self.step_with(want_virial, false)
+    }
+
+    /// [`Simulation::step`], but with the DPD velocity-Verlet integrator the step's
+    /// closing half-kick (`v += dt/2 F/m`, `ω += dt/2 N/I`) and its check that every
+    /// number is finite are held back: the next step applies them in its first pass
+    /// over the particles, before its own opening half-kick and drift, with the same
+    /// operations in the same order (one pass over the particles fewer per step, the
+    /// same results to the bit). Until then the velocities and spins are half a kick
+    /// short: a step or [`Simulation::settle`] must come before anything reads the
+    /// state ([`Simulation::thermo`], [`Simulation::snapshot`] and the others that
+    /// read it panic while a kick is held). A failure of the held check is reported
+    /// by the call that applies it, with the held step's number.
+    pub fn step_holding(&mut self, want_virial: bool) -> Result<(), RunError> {
+        self.step_with(want_virial, true)
+    }
+
+    /// Apply the closing half-kick that [`Simulation::step_holding`] held back, if
+    /// there is one, and check the state.
+    pub fn settle(&mut self) -> Result<(), RunError> {
+        match self.held_kick.take() {
+            Some(h) => {
+                let t0 = Instant::now();
+                let checked = self.kick_checked(h);
+                self.timings.integration += t0.elapsed();
+                checked
+            }
+            None => Ok(()),
+        }
+    }
+
+    /// Whether [`Simulation::step_holding`] holds back a closing half-kick.
+    pub fn holds_kick(&self) -> bool {
+        self.held_kick.is_some()
+    }
+
+    /// Panic if a kick is held: `what` would read or change a state that is half a
+    /// kick short.
+    pub(crate) fn assert_settled(&self, what: &str) {
+        assert!(
+            self.held_kick.is_none(),
+            "{what} while a closing half-kick is held back: call Simulation::settle first"
+        );
+    }
+
+    fn step_with(&mut self, want_virial: bool, hold: bool) -> Result<(), RunError> {
         self.stress_live = want_virial && self.stress_wanted;
         if want_virial && self.stress_wanted {
             self.particle_stress.clear();
             self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
         }
         match self.settings.integrator {
-            Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial),
-            Integrator::PairSplit { order, substeps } => self.pair_split(order, substeps.max(1), want_virial),
+            Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial, hold),
+            Integrator::PairSplit { order, substeps } => {
+                self.settle()?;
+                self.pair_split(order, substeps.max(1), want_virial)
+            }
         }
     }
 
@@ -794,20 +855,23 @@ impl<D: Dim> Simulation<D> {
         Ok(())
     }
 
-    fn dpd_velocity_verlet(&mut self, lambda: f64, want_virial: bool) -> Result<(), RunError> {
+    fn dpd_velocity_verlet(&mut self, lambda: f64, want_virial: bool, hold: bool) -> Result<(), RunError> {
         let dt = self.settings.timestep;
         let t0 = Instant::now();
-        self.drift(Some(0.5 * dt), dt)?;
+        let held = self.held_kick.take();
+        self.drift(held, Some(0.5 * dt), dt)?;
         self.timings.integration += t0.elapsed();
         self.step += 1;
         self.sync_position_time();
         // The prediction is made after the sort by cell, in the new storage order.
         let predict = (lambda != 0.5).then_some((lambda - 0.5) * dt);
         self.evaluate_forces_predicted(self.step, want_virial, predict);
-        let t2 = Instant::now();
-        let checked = self.kick_checked(0.5 * dt);
-        self.timings.integration += t2.elapsed();
-        checked
+        self.held_kick = Some(0.5 * dt);
+        if hold {
+            Ok(())
+        } else {
+            self.settle()
+        }
     }
 
     fn pair_split(&mut self, order: SplitOrder, substeps: u32, want_virial: bool) -> Result<(), RunError> {
@@ -822,11 +886,11 @@ impl<D: Dim> Simulation<D> {
         };
         if order == SplitOrder::Middle {
             let t0 = Instant::now();
-            self.drift(Some(0.5 * dt), 0.5 * dt)?;
+            self.drift(None, Some(0.5 * dt), 0.5 * dt)?;
             self.timings.integration += t0.elapsed();
             friction = self.sweep(dt, next, 1, want_virial, 1.0);
             let t = Instant::now();
-            self.drift(None, 0.5 * dt)?;
+            self.drift(None, None, 0.5 * dt)?;
             self.timings.integration += t.elapsed();
             self.evaluate_forces(next, want_virial);
             let t2 = Instant::now();
@@ -837,7 +901,7 @@ impl<D: Dim> Simulation<D> {
             let h = dt / substeps as f64;
             for k in 0..substeps {
                 let t0 = Instant::now();
-                self.drift(Some(0.5 * h), h)?;
+                self.drift(None, Some(0.5 * h), h)?;
                 self.timings.integration += t0.elapsed();
                 self.evaluate_forces(next, want_virial && k + 1 == substeps);
                 let t2 = Instant::now();
@@ -924,7 +988,8 @@ impl<D: Dim> Simulation<D> {
         let kick = Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
         let types = &self.particles.types;
         let xs = &self.particles.positions;
-        let finite: Vec<bool> = self
+        let dec = self.decomposition.as_ref();
+        let bad: Vec<Option<usize>> = self
             .particles
             .velocities
             .par_chunks_mut(CHUNK)
@@ -933,20 +998,18 @@ impl<D: Dim> Simulation<D> {
             .map(|(c, (vs, ws))| {
                 let first = c * CHUNK;
                 kick.chunk(first, types, vs, ws);
-                chunk_finite::<D>(&xs[first..first + vs.len()], vs, ws)
+                first_not_finite::<D>(first, &xs[first..first + vs.len()], vs, ws, dec)
             })
             .collect();
-        let bad = finite
-            .iter()
-            .enumerate()
-            .filter(|&(_, &all)| !all)
-            .find_map(|(c, _)| self.first_not_finite_in(c));
+        let bad = bad.into_iter().flatten().next();
         self.report_not_finite(bad)
     }
 
-    /// `r += h v`, wrapping into the box, after the kick `kick` if there is one (in
-    /// the same pass over the particles); fails if a particle moves too far.
-    fn drift(&mut self, kick: Option<f64>, h: f64) -> Result<(), RunError> {
+    /// `r += h v`, wrapping into the box, after the kick `kick` if there is one; fails
+    /// if a particle moves too far. Before those, in the same pass over the particles,
+    /// the last step's closing kick `held` if there is one and the check of that
+    /// step's state (of [`Simulation::kick_checked`]), whose failure comes first.
+    fn drift(&mut self, held: Option<f64>, kick: Option<f64>, h: f64) -> Result<(), RunError> {
         self.cells_current = false;
         self.position_time += h;
         self.sim_box.set_shear_time(self.position_time);
@@ -954,10 +1017,11 @@ impl<D: Dim> Simulation<D> {
         let limit = self.model.min_cutoff;
         let limit2 = limit * limit;
         let p = &mut self.particles;
-        let kick = kick.map(|h| Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques));
+        let kick_of = |h| Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
+        let (held_kick, kick) = (held.map(kick_of), kick.map(kick_of));
         let types = &p.types;
         let dec = self.decomposition.as_ref();
-        let worst = p
+        let passes = p
             .positions
             .par_chunks_mut(CHUNK)
             .zip(p.images.par_chunks_mut(CHUNK))
@@ -965,8 +1029,13 @@ impl<D: Dim> Simulation<D> {
             .zip(p.spins.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, (((xs, imgs), vs), ws))| {
+                let first = c * CHUNK;
+                let bad = held_kick.as_ref().and_then(|held| {
+                    held.chunk(first, types, vs, ws);
+                    first_not_finite::<D>(first, xs, vs, ws, dec)
+                });
                 if let Some(kick) = &kick {
-                    kick.chunk(c * CHUNK, types, vs, ws);
+                    kick.chunk(first, types, vs, ws);
                 }
                 let mut worst: Option<(usize, f64)> = None;
                 for k in 0..xs.len() {
@@ -978,12 +1047,16 @@ impl<D: Dim> Simulation<D> {
                     xs[k] += dx;
                     sim_box.wrap_sheared(&mut xs[k], &mut vs[k], &mut imgs[k]);
                 }
-                worst
+                (bad, worst)
             })
-            .collect::<Vec<_>>()
-            .into_iter()
-            .flatten()
-            .next();
+            .collect::<Vec<_>>();
+        if held.is_some() {
+            // The held step's failure (its number is still `self.step`).
+            let bad = passes.iter().find_map(|&(bad, _)| bad);
+            self.report_not_finite(bad)?;
+        }
+        let p = &self.particles;
+        let worst = passes.iter().find_map(|&(_, worst)| worst);
         let failure = worst.map(|(i, d2)| {
             let tag = p.tags[i];
             let e = if !d2.is_finite() {
@@ -1022,31 +1095,18 @@ impl<D: Dim> Simulation<D> {
     fn check_finite(&mut self) -> Result<(), RunError> {
         let p = &self.particles;
         let n = p.len();
-        // Chunk by chunk, first the common case: every number finite, which a test
-        // with no branch per number shows (it vectorises, where the test of each
-        // particle in turn took 5 % of a DPD step); then, in the first chunk with
-        // another, the first particle that is not.
+        let dec = self.decomposition.as_ref();
         let bad = (0..n.div_ceil(CHUNK)).into_par_iter().find_map_first(|c| {
             let r = c * CHUNK..((c + 1) * CHUNK).min(n);
-            let all = chunk_finite::<D>(&p.positions[r.clone()], &p.velocities[r.clone()], &p.spins[r]);
-            if all {
-                None
-            } else {
-                self.first_not_finite_in(c)
-            }
+            first_not_finite::<D>(
+                c * CHUNK,
+                &p.positions[r.clone()],
+                &p.velocities[r.clone()],
+                &p.spins[r],
+                dec,
+            )
         });
         self.report_not_finite(bad)
-    }
-
-    /// The first particle of chunk `c` (of [`CHUNK`]) that this process owns with a
-    /// position, velocity or spin that is not finite.
-    fn first_not_finite_in(&self, c: usize) -> Option<usize> {
-        let p = &self.particles;
-        let dec = self.decomposition.as_ref();
-        (c * CHUNK..((c + 1) * CHUNK).min(p.len())).find(|&i| {
-            !(p.velocities[i].is_finite() && p.spins[i].is_finite() && p.positions[i].is_finite())
-                && dec.is_none_or(|d| d.owns(i))
-        })
     }
 
     /// The failure of the check that every number is finite, at particle `bad` if
@@ -1112,9 +1172,26 @@ impl<'a, D: Dim> Kick<'a, D> {
     }
 }
 
-/// Whether every position, velocity and spin of a chunk is finite.
-fn chunk_finite<D: Dim>(x: &[D::Vector], v: &[D::Vector], w: &[D::Spin]) -> bool {
-    all_finite(D::flat(x)) && all_finite(D::flat(v)) && all_finite(D::flat_spins(w))
+/// The first particle of a chunk (the positions `xs`, velocities `vs` and spins `ws`
+/// of the particles from `first` on) that this process owns with a number that is
+/// not finite. First the common case, every number finite, which a test with no
+/// branch per number shows (it vectorises, where the test of each particle in turn
+/// took 5 % of a DPD step); only if it fails, the particles in turn.
+fn first_not_finite<D: Dim>(
+    first: usize,
+    xs: &[D::Vector],
+    vs: &[D::Vector],
+    ws: &[D::Spin],
+    dec: Option<&Decomposition>,
+) -> Option<usize> {
+    if all_finite(D::flat(xs)) && all_finite(D::flat(vs)) && all_finite(D::flat_spins(ws)) {
+        return None;
+    }
+    (0..xs.len())
+        .find(|&k| {
+            !(vs[k].is_finite() && ws[k].is_finite() && xs[k].is_finite()) && dec.is_none_or(|d| d.owns(first + k))
+        })
+        .map(|k| first + k)
 }
 
 /// Whether every number of `x` is finite: none has the exponent of an infinity or a
@@ -1215,6 +1292,79 @@ mod tests {
         }
     }
 
+    fn spinning_settings(lambda: f64) -> Settings {
+        Settings {
+            timestep: 0.02,
+            integrator: Integrator::DpdVelocityVerlet { lambda },
+            noise_form: NoiseForm::Projected,
+            seed: 11,
+        }
+    }
+
+    /// Steps whose closing kicks are held back and applied in the next step's first
+    /// pass give the same states to the bit as steps that apply them at once: with
+    /// spins, λ ≠ 1/2, shear and an external force, settled midway and at the end.
+    #[test]
+    fn held_kicks_give_the_same_steps_to_the_bit() {
+        for lambda in [0.5, 0.65] {
+            let model = crate::forces::tests::model(3, 4.5, 1.0);
+            let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]).sheared(0.3);
+            let p = random_particles(&model, &b, &[300, 348], 5);
+            let external = ExternalForces {
+                per_type: vec![Vect([0.0, 0.0, 0.2]), Vect([0.0, 0.0, 0.0])],
+                poiseuille: 0.0,
+            };
+            let mut start = Simulation::new(model, b, p, spinning_settings(lambda));
+            start.set_external_forces(external);
+            let mut plain = Simulation::from_snapshot(
+                start.model.clone(),
+                start.sim_box.clone(),
+                start.snapshot(),
+                start.settings,
+            );
+            plain.set_external_forces_from_now(start.external.clone());
+            let mut held = start;
+            for k in 0..9 {
+                let virial = k % 4 == 3;
+                plain.step(virial).unwrap();
+                if k == 4 || k == 8 {
+                    held.step(virial).unwrap();
+                } else {
+                    held.step_holding(virial).unwrap();
+                    assert!(held.holds_kick());
+                    if k == 2 {
+                        held.settle().unwrap();
+                    }
+                }
+                if !held.holds_kick() {
+                    let (h, q) = (held.snapshot(), plain.snapshot());
+                    let what = format!("λ = {lambda}, step {k}");
+                    assert_eq!(h.particles.positions, q.particles.positions, "{what}");
+                    assert_eq!(h.particles.velocities, q.particles.velocities, "{what}");
+                    assert_eq!(h.particles.spins, q.particles.spins, "{what}");
+                    assert_eq!(h.particles.images, q.particles.images, "{what}");
+                    assert_eq!(h.particles.tags, q.particles.tags, "{what}");
+                    assert_eq!((h.forces, h.torques), (q.forces, q.torques), "{what}");
+                    assert_eq!(held.thermo(), plain.thermo());
+                }
+            }
+            assert!(!held.holds_kick());
+        }
+    }
+
+    /// Reading the state while a kick is held back is a mistake that panics, not a
+    /// state half a kick short.
+    #[test]
+    #[should_panic(expected = "held back")]
+    fn reading_a_state_with_a_held_kick_panics() {
+        let model = crate::forces::tests::model(3, 4.5, 1.0);
+        let b = SimBox::<D3>::new(Vect([5.0, 5.0, 5.0]), [true; 3]);
+        let p = random_particles(&model, &b, &[200, 175], 2);
+        let mut sim = Simulation::new(model, b, p, spinning_settings(0.5));
+        sim.step_holding(false).unwrap();
+        let _ = sim.thermo();
+    }
+
     /// The first particle in storage order with a number that is not finite is the one
     /// reported, wherever it lies among the chunks.
     #[test]
@@ -1251,6 +1401,9 @@ mod tests {
             // finite) reports the same particle.
             assert!(sim.forces.iter().all(|f| f.is_finite()));
             assert_eq!(tag_of(sim.kick_checked(0.0)), got, "{bad:?}");
+            // And so does the check of a held kick in the next step's first pass,
+            // before the failure of the drift it also makes.
+            assert_eq!(tag_of(sim.drift(Some(0.0), Some(0.0), 0.0)), got, "{bad:?}");
             sim.particles = kept;
             got
         };
