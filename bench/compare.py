@@ -39,9 +39,10 @@ What it does:
    then ``run T`` and the figure is N T / (the "Loop time" of the second run); fpmd runs W steps once (writing a checkpoint), then
    resumes copies of that checkpoint for T more steps with each thread count
    (``fpmd run --resume DIR/checkpoint --steps W+T --threads k``) and the figure is
-   the ``particle_steps_per_second`` of the resumed invocation's ``summary.json``,
-   which times the step loop only (as LAMMPS' loop time does; start-up, reading the
-   checkpoint and the first neighbour build are outside both). fpmd gives the same
+   N T over the resumed invocation's step loop (``wall_time_s`` of its
+   ``summary.json``, as LAMMPS' loop time: start-up, reading the checkpoint and the
+   first neighbour build are outside both) less the checkpoint fpmd writes at the end
+   (``checkpoint_s``; LAMMPS writes no restart file). fpmd gives the same
    trajectory whatever the thread count, so the 1- and 2-thread runs time identical
    work; the MPI runs resume the same checkpoint under ``mpirun.mpich -np 2`` (their
    ``thermo.csv`` is checked to be the 1-thread run's, byte for byte).
@@ -710,7 +711,11 @@ def _fpmd_timed(
         raise RuntimeError(f"{d}: ran on {summary.get('ranks', 1)} ranks, not {ranks} (built without the mpi feature?)")
     with open(d / "run" / "thermo.csv") as f:
         rows = [r for r in csv.DictReader(f) if int(r["step"]) > warmup]
-    wall = perf["wall_time_s"]
+    # The checkpoint written at the end of the run (encoded, synced, renamed) is part of
+    # fpmd's step loop but not of stepping: LAMMPS' loop time has no restart file in it
+    # (its input writes none; `write_restart` after `run` would be outside the loop).
+    checkpoint_s = perf.get("checkpoint_s", 0.0)
+    wall = perf["wall_time_s"] - checkpoint_s
     res = {
         "code": "fpmd",
         "variant": f"MPI ×{ranks}" if mpi else f"{k} thread" + ("s" if k > 1 else ""),
@@ -722,7 +727,8 @@ def _fpmd_timed(
         "dt": dt,
         "steps": steps,
         "loop_time_s": wall,
-        "particle_steps_per_s": perf["particle_steps_per_second"],
+        "checkpoint_s": checkpoint_s,
+        "particle_steps_per_s": n * steps / wall,
         "neighbor_builds": perf.get("cell_sorts"),
         "sections_s": {
             "Neigh": perf.get("neighbor_s", float("nan")),
@@ -1159,6 +1165,14 @@ def main() -> None:
             "the thermo rows of "
             + ", ".join(f"fpmd {r['model']} N={r['n']} {r['variant']}" for r in differ)
             + " differ from those of the 1-thread run: a split run should be bitwise one process's."
+        )
+    saved = [r["checkpoint_s"] for r in runs if r["code"] == "fpmd" and "checkpoint_s" in r]
+    if saved:
+        notes.append(
+            "fpmd's loop times and particle-steps/s leave out the checkpoint each fpmd run writes at its end "
+            f"(encoded, synced and renamed; `checkpoint_s` in summary.json): {1e3 * min(saved):.0f}–"
+            f"{1e3 * max(saved):.0f} ms per run here. LAMMPS' loop time has no restart file in it (the input "
+            "writes none). `performance.particle_steps_per_second` in fpmd's summary.json counts it."
         )
     busy = [r for r in runs if disturbed(r)]
     if busy:

@@ -6,7 +6,7 @@ I = 0.1, kT = 1, dt = 0.04, dpd-vv) in cubic periodic boxes of N = 10^4, 10^5, 1
 10^7 particles, from a random start: `--warmup` steps (default 20), then `--steps` timed
 steps (default 20) resumed from the warm-up's checkpoint on 1 and 2 threads. The table:
 particle-steps per second and nanoseconds per particle-step (the step loop only, from
-summary.json) and the peak resident memory of each process (its VmHWM, sampled as
+summary.json, less the checkpoint written at its end) and the peak resident memory of each process (its VmHWM, sampled as
 compare.py does) per particle.
 
     cargo build --release -p fpmd       # the default build: an MPI build would add
@@ -105,12 +105,16 @@ def main():
             )
             with open(os.path.join(out, "summary.json")) as f:
                 perf = json.load(f)["performance"]
-            rate = perf["particle_steps_per_second"]
+            # The checkpoint written at the end (1.9 GB at N = 10^7) is timed apart:
+            # it is I/O, not the cost of a step.
+            checkpoint_s = perf.get("checkpoint_s", 0.0)
+            rate = n * perf["steps_this_invocation"] / (perf["wall_time_s"] - checkpoint_s)
             rows.append(
                 dict(
                     n=n,
                     threads=threads,
                     particle_steps_per_second=rate,
+                    checkpoint_s=checkpoint_s,
                     ns_per_particle_step=1e9 / rate,
                     peak_rss_bytes=rss,
                     peak_rss_fresh_bytes=rss_fresh,
@@ -127,15 +131,18 @@ def main():
         "# Cost and memory per particle against N (FPM with spin, dt = 0.04)",
         "",
         f"`python3 bench/scaling.py` ({args.warmup} warm-up steps, {args.steps} timed steps resumed "
-        "from the warm-up's checkpoint; peak RSS of the resumed process).",
+        "from the warm-up's checkpoint; peak RSS of the resumed process). The step loop's time "
+        "less the checkpoint written at its end (encoded, synced and renamed: the last column, "
+        "`checkpoint_s` of summary.json), which is I/O rather than the cost of a step.",
         "",
-        "| N | threads | particle-steps/s | ns per particle-step | peak RSS (MiB) | bytes/particle |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "| N | threads | particle-steps/s | ns per particle-step | peak RSS (MiB) | bytes/particle | checkpoint s |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['n']} | {r['threads']} | {r['particle_steps_per_second'] / 1e6:.3f} M | "
-            f"{r['ns_per_particle_step']:.0f} | {r['peak_rss_bytes'] / 2**20:.0f} | {r['bytes_per_particle']:.0f} |"
+            f"{r['ns_per_particle_step']:.0f} | {r['peak_rss_bytes'] / 2**20:.0f} | {r['bytes_per_particle']:.0f} "
+            f"| {r['checkpoint_s']:.2f} |"
         )
     big = [r for r in rows if r["threads"] == 1]
     if len(big) >= 2:

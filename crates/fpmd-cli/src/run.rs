@@ -13,12 +13,13 @@ use fpmd_io::{setup, summary, thermo, xyz};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 use signal_hook::consts::{SIGINT, SIGTERM};
+use std::cell::Cell;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Files of a run folder.
 const THERMO: &str = "thermo.csv";
@@ -583,6 +584,9 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             }
         }
     };
+    // The time spent writing checkpoints in the step loop (summary.json's
+    // `checkpoint_s`: part of its wall time, not of stepping).
+    let saving = Cell::new(Duration::ZERO);
     let save = |sim: &Simulation<D>,
                 m: &Option<Measurements<D>>,
                 t: &mut Output,
@@ -597,8 +601,11 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             trajectory: x.as_ref().map_or(0, |x| x.len),
         };
         let state = m.as_ref().map(|m| m.state()).unwrap_or_default();
-        checkpoint::write_checkpoint(&ckpt_path, sim, &config_text, offsets, &state)
-            .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())))
+        let t0 = Instant::now();
+        let written = checkpoint::write_checkpoint(&ckpt_path, sim, &config_text, offsets, &state)
+            .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())));
+        saving.set(saving.get() + t0.elapsed());
+        written
     };
     if matches!(job.start, Start::Fresh) {
         save(
@@ -621,6 +628,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let signal = watch_signals()?;
     // The other threads wait for work by spinning until the run ends (fpmd_core::threads).
     let _awake = fpmd_core::threads::KeepAwake::start();
+    saving.set(Duration::ZERO);
     let wall = Instant::now();
     // The step loop's communication, without the start-up's (distribution, first forces).
     let comm_start = sim.decomposition().map(|d| d.comm_stats()).unwrap_or_default();
@@ -685,7 +693,8 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             }
             let elapsed = wall.elapsed().as_secs_f64();
             let par = (ranks.size, comm_of(&sim));
-            write_summary(&job, view, measures.as_ref(), elapsed, sim.step - first_step, par)?;
+            let times = (elapsed, saving.get().as_secs_f64());
+            write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par)?;
             return Err(stopped_by(caught, sim.step, total, &ckpt_path));
         }
     }
@@ -696,7 +705,8 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let elapsed = wall.elapsed().as_secs_f64();
     let view = mirror.as_ref().unwrap_or(&sim);
     let par = (ranks.size, comm_of(&sim));
-    if let Some(lines) = write_summary(&job, view, measures.as_ref(), elapsed, sim.step - first_step, par)? {
+    let times = (elapsed, saving.get().as_secs_f64());
+    if let Some(lines) = write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par)? {
         println!("{}", lines.join("\n"));
     }
     if !std::io::stderr().is_terminal() {
@@ -772,12 +782,13 @@ fn watch_signals() -> Result<Arc<AtomicUsize>, CliError> {
 }
 
 /// Write `summary.json`, and the tables and plots of the measurements; returns the
-/// lines that tell the user what was measured.
+/// lines that tell the user what was measured. `(elapsed, checkpoint_s)`: the step
+/// loop's wall time, and the part of it spent writing checkpoints.
 fn write_summary<D: Dim>(
     job: &Job,
     sim: &Simulation<D>,
     measures: Option<&Measurements<D>>,
-    elapsed: f64,
+    (elapsed, checkpoint_s): (f64, f64),
     steps: u64,
     (ranks, comm): (usize, Option<CommStats>),
 ) -> Result<Option<Vec<String>>, CliError> {
@@ -813,6 +824,7 @@ fn write_summary<D: Dim>(
             "neighbor_s": t.neighbors.as_secs_f64(),
             "forces_s": t.forces.as_secs_f64(),
             "integration_s": t.integration.as_secs_f64(),
+            "checkpoint_s": checkpoint_s,
             "cell_sorts": sim.cell_sorts(),
         },
     });

@@ -122,6 +122,10 @@ fn a_run_writes_every_output() {
     assert_eq!(t["samples"], 15);
     assert!(t["stderr"].as_f64().unwrap() > 0.0);
     assert!(summary["performance"]["particle_steps_per_second"].as_f64().unwrap() > 0.0);
+    // The checkpoint written at the end is timed apart, inside the loop's wall time.
+    let perf = &summary["performance"];
+    let checkpoint_s = perf["checkpoint_s"].as_f64().unwrap();
+    assert!(checkpoint_s > 0.0 && checkpoint_s < perf["wall_time_s"].as_f64().unwrap());
     assert_eq!(summary["model"]["pairs"][0]["form"], "friction");
     assert!(out.join("checkpoint").exists());
 }
