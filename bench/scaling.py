@@ -4,9 +4,11 @@
 The fluid particle model with spin (rho = 3, a = 25, gamma_par = gamma_perp = 4.5,
 I = 0.1, kT = 1, dt = 0.04, dpd-vv) in cubic periodic boxes of N = 10^4, 10^5, 10^6 and
 10^7 particles, from a random start: `--warmup` steps (default 20), then `--steps` timed
-steps (default 20) resumed from the warm-up's checkpoint on 1 and 2 threads. The table:
+steps (default 20, or more below N = 10^5: at least 2·10^6 particle-steps, about a
+second, where 20 steps of 10^4 particles took a tenth of one and moved by 20 %)
+resumed from the warm-up's checkpoint on 1 and 2 threads. The table:
 particle-steps per second and nanoseconds per particle-step (the step loop only, from
-summary.json, less the checkpoint written at its end) and the peak resident memory of each process (its VmHWM, sampled as
+summary.json, less the time spent writing checkpoints) and the peak resident memory of each process (its VmHWM, sampled as
 compare.py does) per particle.
 
     cargo build --release -p fpmd       # the default build: an MPI build would add
@@ -66,6 +68,11 @@ def run(args, cwd):
     return r["process_wall_s"], r["peak_rss_bytes"]
 
 
+def timed_steps(n, steps):
+    """The timed steps at N = n: `steps`, or enough for 2·10^6 particle-steps."""
+    return max(steps, -(-2_000_000 // n))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--fpmd", default=os.path.join(ROOT, "target", "release", "fpmd"))
@@ -97,7 +104,7 @@ def main():
                     "--resume",
                     os.path.join(out, "checkpoint"),
                     "--steps",
-                    str(args.warmup + args.steps),
+                    str(args.warmup + timed_steps(n, args.steps)),
                     "--threads",
                     str(threads),
                 ],
@@ -130,10 +137,12 @@ def main():
     lines = [
         "# Cost and memory per particle against N (FPM with spin, dt = 0.04)",
         "",
-        f"`python3 bench/scaling.py` ({args.warmup} warm-up steps, {args.steps} timed steps resumed "
+        f"`python3 bench/scaling.py` ({args.warmup} warm-up steps, {args.steps} timed steps "
+        "(at least 2·10⁶ particle-steps: 200 at N = 10⁴) resumed "
         "from the warm-up's checkpoint; peak RSS of the resumed process). The step loop's time "
-        "less the checkpoint written at its end (encoded, synced and renamed: the last column, "
-        "`checkpoint_s` of summary.json), which is I/O rather than the cost of a step.",
+        "less that of the checkpoints it writes (every 20 steps and at its end; encoded, synced and "
+        "renamed: the last column, `checkpoint_s` of summary.json), which is I/O rather than the cost "
+        "of a step.",
         "",
         "| N | threads | particle-steps/s | ns per particle-step | peak RSS (MiB) | bytes/particle | checkpoint s |",
         "|---:|---:|---:|---:|---:|---:|---:|",
