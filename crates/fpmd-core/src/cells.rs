@@ -841,19 +841,30 @@ impl CellList {
 /// Serial: counting and placing in parallel over pieces of the particles (each
 /// piece's counts summed cell by cell into its first slot in each cell, the same
 /// order) gained nothing on two threads (bench/README.md, the row after change 31).
+///
+/// The counts and the next place in each cell are 32-bit (the tags are, so there
+/// are fewer than 2³² particles): at N = 24 000 the array of them is then 32 kB
+/// and stays in the L1 cache, and the sort took 45 µs instead of 60 (row 35).
 fn counting_sort(cell_of: &[u32], total: usize) -> (Vec<usize>, Vec<usize>) {
-    let mut starts = vec![0usize; total + 1];
+    assert!(u32::try_from(cell_of.len()).is_ok(), "fewer than 2^32 particles");
+    let mut next = vec![0u32; total];
     for &c in cell_of {
-        starts[c as usize + 1] += 1;
+        next[c as usize] += 1;
     }
-    for c in 0..total {
-        starts[c + 1] += starts[c];
+    let mut starts = Vec::with_capacity(total + 1);
+    let mut sum = 0u32;
+    for v in &mut next {
+        starts.push(sum as usize);
+        let count = *v;
+        *v = sum;
+        sum += count;
     }
-    let mut next = starts[..total].to_vec();
+    starts.push(sum as usize);
     let mut order = vec![0usize; cell_of.len()];
     for (i, &c) in cell_of.iter().enumerate() {
-        order[next[c as usize]] = i;
-        next[c as usize] += 1;
+        let at = &mut next[c as usize];
+        order[*at as usize] = i;
+        *at += 1;
     }
     (starts, order)
 }
