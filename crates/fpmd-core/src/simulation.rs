@@ -847,10 +847,15 @@ impl<D: Dim> Simulation<D> {
         }
     }
 
-    /// Advance `n` steps, computing the virial on the last.
+    /// Advance `n` steps, computing the virial on the last (each closing kick but the
+    /// last held for the next step's first pass: [`Simulation::step_holding`]).
     pub fn run(&mut self, n: u64) -> Result<(), RunError> {
         for k in 0..n {
-            self.step(k + 1 == n)?;
+            if k + 1 == n {
+                self.step(true)?;
+            } else {
+                self.step_holding(false)?;
+            }
         }
         Ok(())
     }
