@@ -77,7 +77,9 @@ autogroup and the process get the niceness, so that background jobs disturb it l
 Options: ``--steps T --warmup W`` (24 000-particle systems, default 200 and 200),
 ``--big-steps --big-warmup`` (192 000, default 50 and 50), ``--quick`` (N = 3000 and
 24 000, few steps: a test of the script, not a benchmark), ``--skip-lammps``,
-``--skip-mpi``, ``--fpmd PATH``, ``--fpmd-mpi PATH``, ``--nice N``, ``--retries N``.
+``--skip-mpi``, ``--fpmd PATH``, ``--fpmd-mpi PATH``, ``--nice N``, ``--retries N``,
+``--repeat K`` (each timed run K times in a row, LAMMPS' and fpmd's alike; the run with
+the median rate counts, and the note under the tables gives every try's rate).
 """
 
 from __future__ import annotations
@@ -620,10 +622,10 @@ def run_fpmd(
     WARMUPS.append({"model": model, "n": n, "dt": dt, "threads": max(threads), "steps": warmup, **proc})
     results = []
     for k in threads:
-        results.append(best_of(lambda t: _fpmd_timed(fpmd, tag, out, model, n, warmup, steps, k, nice, dt, t)))
+        results.append(timed(lambda t: _fpmd_timed(fpmd, tag, out, model, n, warmup, steps, k, nice, dt, t)))
     if mpi:
         start = _fpmd_mpi_startup(mpi, tag, out, n, warmup, nice)
-        r = best_of(lambda t: _fpmd_timed(mpi["fpmd"], tag, out, model, n, warmup, steps, 1, nice, dt, t, mpi, start))
+        r = timed(lambda t: _fpmd_timed(mpi["fpmd"], tag, out, model, n, warmup, steps, 1, nice, dt, t, mpi, start))
         # A split run is bitwise one process's: the same thermo rows, to the last digit.
         one = next((x for x in results if x["threads"] == 1), None)
         if one:
@@ -763,6 +765,7 @@ def _fpmd_timed(
 
 
 RETRIES = 1  # extra tries of a run that other work disturbed (set by --retries)
+REPEAT = 1  # times each timed run is made, the median kept (set by --repeat)
 
 
 def disturbed(r: dict) -> bool:
@@ -785,6 +788,21 @@ def best_of(run) -> dict:
             best = r
     best["tries"] = tries
     return best
+
+
+def timed(run) -> dict:
+    """`best_of(run)`, REPEAT times in a row (``--repeat``); the try with the median
+    rate (of an even number, the slower of the middle two), every try's rate in its
+    "repeats". The median, not the fastest: fpmd's runs are shorter than LAMMPS' and
+    vary more, so the fastest of several would favour them."""
+    if REPEAT == 1:
+        return best_of(run)
+    got = [best_of(lambda t, k=k: run(100 * k + t)) for k in range(REPEAT)]
+    rates = sorted(r["particle_steps_per_s"] for r in got)
+    middle = sorted(got, key=lambda r: r["particle_steps_per_s"])[(REPEAT - 1) // 2]
+    middle["repeats"] = rates
+    log(f"  {REPEAT} tries: " + ", ".join(fmt_rate(x) for x in rates) + "; the median kept")
+    return middle
 
 
 # ---------------------------------------------------------------------------------------
@@ -1032,6 +1050,12 @@ def main() -> None:
         default=1,
         help="run again a run whose threads waited for a CPU > 10%% of the time, keep the faster (default 1)",
     )
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="make each timed run this many times in a row and keep the median (default 1)",
+    )
     ap.add_argument("--fpmd", type=Path, help="benchmark this fpmd binary (default: build and copy to bench/.bin)")
     ap.add_argument(
         "--fpmd-mpi",
@@ -1044,8 +1068,11 @@ def main() -> None:
     ap.add_argument("--nice", type=int, default=default_nice, help="niceness of the runs (default -20 as root, else 0)")
     args = ap.parse_args()
 
-    global RETRIES
+    global RETRIES, REPEAT
     RETRIES = args.retries
+    if args.repeat < 1:
+        sys.exit(f"error: --repeat {args.repeat}: must be at least 1")
+    REPEAT = args.repeat
     n_small, n_big = (3000, 24000) if args.quick else (24000, 192000)
     if args.quick:
         args.steps, args.warmup, args.big_steps, args.big_warmup = 100, 50, 50, 50
@@ -1094,7 +1121,7 @@ def main() -> None:
         if lmp:
             for variant in ("serial", "omp2", "mpi2"):
                 log(f"LAMMPS {model} N={n} {variant}: {w} + {s} steps")
-                r = best_of(lambda t: run_lammps(lmp, model, n, w, s, variant, args.nice, t))
+                r = timed(lambda t: run_lammps(lmp, model, n, w, s, variant, args.nice, t))
                 log(
                     f"  {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} P={r['pressure']:.3f}"
                 )
@@ -1173,6 +1200,18 @@ def main() -> None:
             f"(encoded, synced and renamed; `checkpoint_s` in summary.json): {1e3 * min(saved):.0f}–"
             f"{1e3 * max(saved):.0f} ms per run here. LAMMPS' loop time has no restart file in it (the input "
             "writes none). `performance.particle_steps_per_second` in fpmd's summary.json counts it."
+        )
+    if REPEAT > 1:
+        notes.append(
+            f"each timed run was made {REPEAT} times in a row and the one with the median rate counts; "
+            "every try's rate (M particle-steps/s, slowest first): "
+            + "; ".join(
+                f"{r['code']} {r['model']} N={r['n']} {r['variant']} "
+                + ", ".join(f"{x / 1e6:.3f}" for x in r["repeats"])
+                for r in runs
+                if "repeats" in r
+            )
+            + "."
         )
     busy = [r for r in runs if disturbed(r)]
     if busy:
