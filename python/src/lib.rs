@@ -135,15 +135,11 @@ fn advance<D: Dim>(
     for k in 0..n {
         let next = sim.step + 1;
         let thermo_now = next % thermo_every == 0;
-        let virial = thermo_now || (virial_at_end && k + 1 == n);
+        let last = k + 1 == n;
+        let virial = thermo_now || (virial_at_end && last);
         // As the command does: nothing reads the state between these steps, so a
         // step's closing kick can wait for the next step's first pass.
-        let stepped = if thermo_now || k + 1 == n {
-            sim.step(virial)
-        } else {
-            sim.step_holding(virial)
-        };
-        if let Err(e) = stepped {
+        if let Err(e) = sim.step_holding(virial, !(thermo_now || last)) {
             return (k, Some(e.to_string()));
         }
         if thermo_now {

@@ -643,14 +643,9 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         let caught = signal.load(Ordering::Relaxed);
         let gather_now = thermo_now || traj_now || ckpt_now || observe_now || caught != 0;
         agree(&mut sim, [virial as u8 as f64, gather_now as u8 as f64, caught as f64]);
-        // Nothing reads the state after this step: its closing kick can wait for the
-        // next step's first pass.
-        let stepped = if gather_now || next == total {
-            sim.step(virial)
-        } else {
-            sim.step_holding(virial)
-        };
-        if let Err(e) = stepped {
+        // Unless something reads the state after this step (the last one writes a
+        // checkpoint), its closing kick can wait for the next step's first pass.
+        if let Err(e) = sim.step_holding(virial, !gather_now) {
             let _ = thermo_out.flush();
             if let Some(x) = traj_out.as_mut() {
                 let _ = x.flush();
@@ -743,13 +738,9 @@ fn follow<D: Dim>(sim: &mut Simulation<D>, total: u64) -> Result<(), CliError> {
     let _awake = fpmd_core::threads::KeepAwake::start();
     while sim.step < total {
         let [virial, gather_now, caught] = agree(sim, [0.0; 3]);
-        // As rank 0 steps.
-        let stepped = if gather_now == 1.0 || sim.step + 1 == total {
-            sim.step(virial == 1.0)
-        } else {
-            sim.step_holding(virial == 1.0)
-        };
-        stepped.map_err(|e| CliError::run(e.to_string()).in_lockstep())?;
+        // Holding the closing kick as rank 0 does.
+        sim.step_holding(virial == 1.0, gather_now != 1.0)
+            .map_err(|e| CliError::run(e.to_string()).in_lockstep())?;
         if gather_now == 1.0 {
             gather_view(sim);
         }

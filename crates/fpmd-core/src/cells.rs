@@ -1300,9 +1300,6 @@ mod tests {
         (b, pos, (0..n).collect())
     }
 
-    /// A share hands out each of its groups once, from the front in ascending order
-    /// and from the back in descending order, also to two threads taking from both
-    /// ends at once.
     #[test]
     fn corners_are_every_other_cell_of_the_domain_from_its_parity() {
         // Domains that start on either parity and end before or at the grid's edge.
@@ -1349,6 +1346,9 @@ mod tests {
         assert_eq!(starts[total], n);
     }
 
+    /// A share hands out each of its groups once, from the front in ascending order
+    /// and from the back in descending order, also to two threads taking from both
+    /// ends at once.
     #[test]
     fn a_share_hands_out_each_group_once() {
         let s = Share::new(3, 9);

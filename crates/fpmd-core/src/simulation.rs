@@ -787,11 +787,11 @@ impl<D: Dim> Simulation<D> {
 
     /// Advance one step; compute the virial of the new forces if `want_virial`.
     pub fn step(&mut self, want_virial: bool) -> Result<(), RunError> {
-        self.step_with(want_virial, false)
+        self.step_holding(want_virial, false)
     }
 
-    /// [`Simulation::step`], but with the DPD velocity-Verlet integrator the step's
-    /// closing half-kick (`v += dt/2 F/m`, `ω += dt/2 N/I`) and its check that every
+    /// [`Simulation::step`]; and if `hold` (for a step after which nothing reads the
+    /// state), with the DPD velocity-Verlet integrator the step's closing half-kick (`v += dt/2 F/m`, `ω += dt/2 N/I`) and its check that every
     /// number is finite are held back: the next step applies them in its first pass
     /// over the particles, before its own opening half-kick and drift, with the same
     /// operations in the same order (one pass over the particles fewer per step, the
@@ -800,8 +800,19 @@ impl<D: Dim> Simulation<D> {
     /// state ([`Simulation::thermo`], [`Simulation::snapshot`] and the others that
     /// read it panic while a kick is held). A failure of the held check is reported
     /// by the call that applies it, with the held step's number.
-    pub fn step_holding(&mut self, want_virial: bool) -> Result<(), RunError> {
-        self.step_with(want_virial, true)
+    pub fn step_holding(&mut self, want_virial: bool, hold: bool) -> Result<(), RunError> {
+        self.stress_live = want_virial && self.stress_wanted;
+        if want_virial && self.stress_wanted {
+            self.particle_stress.clear();
+            self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
+        }
+        match self.settings.integrator {
+            Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial, hold),
+            Integrator::PairSplit { order, substeps } => {
+                self.settle()?;
+                self.pair_split(order, substeps.max(1), want_virial)
+            }
+        }
     }
 
     /// Apply the closing half-kick that [`Simulation::step_holding`] held back, if
@@ -832,30 +843,12 @@ impl<D: Dim> Simulation<D> {
         );
     }
 
-    fn step_with(&mut self, want_virial: bool, hold: bool) -> Result<(), RunError> {
-        self.stress_live = want_virial && self.stress_wanted;
-        if want_virial && self.stress_wanted {
-            self.particle_stress.clear();
-            self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
-        }
-        match self.settings.integrator {
-            Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial, hold),
-            Integrator::PairSplit { order, substeps } => {
-                self.settle()?;
-                self.pair_split(order, substeps.max(1), want_virial)
-            }
-        }
-    }
-
     /// Advance `n` steps, computing the virial on the last (each closing kick but the
     /// last held for the next step's first pass: [`Simulation::step_holding`]).
     pub fn run(&mut self, n: u64) -> Result<(), RunError> {
         for k in 0..n {
-            if k + 1 == n {
-                self.step(true)?;
-            } else {
-                self.step_holding(false)?;
-            }
+            let last = k + 1 == n;
+            self.step_holding(last, !last)?;
         }
         Ok(())
     }
@@ -1335,7 +1328,7 @@ mod tests {
                 if k == 4 || k == 8 {
                     held.step(virial).unwrap();
                 } else {
-                    held.step_holding(virial).unwrap();
+                    held.step_holding(virial, true).unwrap();
                     assert!(held.holds_kick());
                     if k == 2 {
                         held.settle().unwrap();
@@ -1366,7 +1359,7 @@ mod tests {
         let b = SimBox::<D3>::new(Vect([5.0, 5.0, 5.0]), [true; 3]);
         let p = random_particles(&model, &b, &[200, 175], 2);
         let mut sim = Simulation::new(model, b, p, spinning_settings(0.5));
-        sim.step_holding(false).unwrap();
+        sim.step_holding(false, true).unwrap();
         let _ = sim.thermo();
     }
 
