@@ -9,6 +9,9 @@
 //! where its scan ended. The terms depend only on the positions, velocities and spins, which
 //! the loop does not change, so computing them later changes nothing; and the sums
 //! receive the same terms in the same order, so the forces are the same to the bit.
+//! Where no partner cell is a periodic image (inside the grid), a group's candidates
+//! are first listed ([`PairBatch::list`]) and tested in stretches across the partner
+//! cells, not run by run: the same candidates in the same order.
 //!
 //! Each pair's terms are those of [`crate::model::pair_force`] (the closed form of
 //! [`crate::model::PowerForm`], the projected noise): the same IEEE operations in the
@@ -27,7 +30,8 @@ use std::arch::x86_64::*;
 /// The pairs of one batch.
 pub(crate) const BATCH: usize = 64;
 
-/// The most candidates of a run the scan tests before it records their pairs.
+/// The most candidates (of a run, or of the list) the scan tests before it records
+/// their pairs.
 const FILTER: usize = 32;
 
 /// The length of its arrays: a batch with room for another candidate's pairs takes
@@ -155,7 +159,14 @@ pub(crate) struct PairBatch {
     /// The force `F_ij`, and the torque on each of i and j.
     f: [[f64; ROOM]; 3],
     t: [[f64; ROOM]; 3],
+    /// The candidates of the group being scanned ([`PairBatch::list`]), with room
+    /// for a last whole register.
+    listed: [u32; LISTED + 8],
+    nlisted: usize,
 }
+
+/// The most candidates of a group that [`PairBatch::list`] lists.
+const LISTED: usize = 256;
 
 /// For each mask of four lanes, the 32-bit permutation that packs the kept 64-bit
 /// lanes to the front, in order, and fills the rest with whole copies of lane 0 (so
@@ -191,8 +202,9 @@ struct Group {
     kind: __m256i,
     /// Several pair models: each lane's `r_c²` with a j of type t.
     type_cutoff2: [__m256d; TYPES],
-    /// The lanes that hold particles of the group.
+    /// The lanes that hold particles of the group, the first being particle `first`.
     valid: u32,
+    first: usize,
 }
 
 impl Group {
@@ -267,6 +279,22 @@ impl Group {
             kind,
             type_cutoff2,
             valid: (1u32 << count) - 1,
+            first,
+        }
+    }
+
+    /// The lanes at `xs` that keep candidate j (only those before j when `same`).
+    ///
+    /// # Safety
+    /// The processor must have AVX2; j lies within the arrays.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn keeps(&self, a: &Arrays<'_>, xs: Columns, limit: __m256d, same: bool, j: usize) -> u32 {
+        let p = a.positions.as_ptr();
+        // SAFETY: the caller's promises.
+        unsafe {
+            let xj = (bcast(p, j, 0), bcast(p, j, 1), bcast(p, j, 2));
+            test_lanes(xs, xj, limit, self.valid, same, (self.first, j)).2
         }
     }
 
@@ -287,8 +315,20 @@ impl Group {
     }
 }
 
+/// Component k of particle j's vector (of 3D vectors stored one after another) in
+/// every lane.
+///
+/// # Safety
+/// The processor must have AVX2; j lies within the array.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn bcast(v: *const f64, j: usize, k: usize) -> __m256d {
+    // SAFETY: the caller's promise.
+    unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) }
+}
+
 impl PairBatch {
-    /// An empty batch (on the heap: it is about 13 kB).
+    /// An empty batch (on the heap: it is about 14 kB).
     pub(crate) fn new() -> Box<PairBatch> {
         Box::new(PairBatch {
             len: 0,
@@ -305,6 +345,8 @@ impl PairBatch {
             xi: [[0.0; ROOM]; 3],
             f: [[0.0; ROOM]; 3],
             t: [[0.0; ROOM]; 3],
+            listed: [0; LISTED + 8],
+            nlisted: 0,
         })
     }
 
@@ -377,10 +419,14 @@ impl PairBatch {
     /// test, then the pair model's own cutoff), until the partners are done (`None`)
     /// or the batch is full (`Some` of where to go on). Each stretch of up to
     /// [`FILTER`] candidates of a run in two passes: the candidates with a kept lane
-    /// first, then their pairs, in the same order.
+    /// first, then their pairs, in the same order. When `listed`, the candidates are
+    /// those [`PairBatch::list`] listed, taken in stretches across the partners
+    /// ([`PairBatch::scan_listed`]; where to go on is then `(0, k)`, the k-th listed).
     ///
     /// # Safety
-    /// The processor must have AVX2; the partners lie within the arrays.
+    /// The processor must have AVX2; the partners lie within the arrays; when
+    /// `listed`, [`PairBatch::list`] listed the candidates of `first` with the same
+    /// `partners`, and none of them is an image (`BlockPairs::unshifted`).
     #[target_feature(enable = "avx2")]
     #[inline]
     #[allow(clippy::too_many_arguments)]
@@ -390,21 +436,22 @@ impl PairBatch {
         m: &BatchModel,
         (first, count): (usize, usize),
         partners: &[Partner<D>],
-        from: (usize, usize),
+        (listed, from): (bool, (usize, usize)),
         cutoff2: f64,
     ) -> Option<(usize, usize)> {
         // SAFETY: the caller's promises.
         let g = unsafe { Group::load::<D, CENTRAL, SINGLE>(a, m, (first, count), partners) };
         let limit = _mm256_set1_pd(cutoff2);
-        let (p, vel, spin) = (a.positions.as_ptr(), a.velocities.as_ptr(), a.spins.as_ptr());
-        // Component k of particle j's vector in every lane.
-        // SAFETY: j < end, checked against the arrays in `Group::load`.
-        let bcast = |v: *const f64, j: usize, k: usize| unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) };
+        if listed {
+            // SAFETY: the caller's promises.
+            return unsafe { self.scan_listed::<D, CENTRAL, SINGLE>(a, &g, &partners[0], from.1, limit) }
+                .map(|k| (0, k));
+        }
         let mut found = [0usize; FILTER];
         let (mut run, mut j) = from;
         while run < partners.len() {
             let cp = &partners[run];
-            let (xs, (vx, vy, vz)) = g.shifted::<D>(cp);
+            let (xs, vs) = g.shifted::<D>(cp);
             let (stop, same) = (cp.range.1, cp.same);
             while j < stop {
                 // First the candidates that have a kept lane, with no branch on the
@@ -413,9 +460,9 @@ impl PairBatch {
                 let upto = stop.min(j + FILTER);
                 let mut nfound = 0;
                 for c in j..upto {
-                    let xj = (bcast(p, c, 0), bcast(p, c, 1), bcast(p, c, 2));
-                    // SAFETY: the caller's promise of AVX2.
-                    let (_, _, keep) = unsafe { test_lanes(xs, xj, limit, g.valid, same, (first, c)) };
+                    // SAFETY: c < end, checked against the arrays in `Group::load`;
+                    // the caller's promise of AVX2.
+                    let keep = unsafe { g.keeps(a, xs, limit, same, c) };
                     found[nfound] = c;
                     nfound += (keep != 0) as usize;
                 }
@@ -423,53 +470,8 @@ impl PairBatch {
                     if self.len + 4 > BATCH {
                         return Some((run, j));
                     }
-                    let at = |v: *const f64, k: usize| bcast(v, j, k);
-                    let xj = (at(p, 0), at(p, 1), at(p, 2));
-                    // SAFETY: the caller's promise of AVX2.
-                    let ((dx, dy, dz), r2, mut keep) = unsafe { test_lanes(xs, xj, limit, g.valid, same, (first, j)) };
-                    if !SINGLE {
-                        // SAFETY: j < end.
-                        let t = unsafe { *a.types.get_unchecked(j) } as usize;
-                        let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, g.type_cutoff2[t]);
-                        keep &= !(_mm256_movemask_pd(beyond) as u32);
-                    }
-                    // SAFETY: len + 4 <= BATCH (+ 4 of slack), and keep < 16.
-                    unsafe {
-                        let pack = _mm256_loadu_si256(PACK.get_unchecked(keep as usize).as_ptr().cast::<__m256i>());
-                        let n = self.len;
-                        let put = |dst: *mut f64, v: __m256d| {
-                            let packed = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), pack));
-                            _mm256_storeu_pd(dst.add(n), packed)
-                        };
-                        let put_int = |dst: *mut u64, v: __m256i| {
-                            _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_permutevar8x32_epi32(v, pack))
-                        };
-                        let splat = |dst: *mut u64, x: u64| {
-                            _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_set1_epi64x(x as i64))
-                        };
-                        put(self.r[0].as_mut_ptr(), dx);
-                        put(self.r[1].as_mut_ptr(), dy);
-                        put(self.r[2].as_mut_ptr(), dz);
-                        put(self.r[3].as_mut_ptr(), r2);
-                        put(self.v[0].as_mut_ptr(), _mm256_sub_pd(vx, at(vel, 0)));
-                        put(self.v[1].as_mut_ptr(), _mm256_sub_pd(vy, at(vel, 1)));
-                        put(self.v[2].as_mut_ptr(), _mm256_sub_pd(vz, at(vel, 2)));
-                        if !CENTRAL {
-                            put(self.w[0].as_mut_ptr(), _mm256_add_pd(g.w.0, at(spin, 0)));
-                            put(self.w[1].as_mut_ptr(), _mm256_add_pd(g.w.1, at(spin, 1)));
-                            put(self.w[2].as_mut_ptr(), _mm256_add_pd(g.w.2, at(spin, 2)));
-                        }
-                        put_int(self.i.as_mut_ptr(), g.index);
-                        put_int(self.tag_i.as_mut_ptr(), g.tag);
-                        splat(self.j.as_mut_ptr(), j as u64);
-                        splat(self.tag_j.as_mut_ptr(), *a.tags.get_unchecked(j) as u64);
-                        if !SINGLE {
-                            let t = *a.types.get_unchecked(j) as i64;
-                            put_int(self.kind.as_mut_ptr(), _mm256_add_epi64(g.kind, _mm256_set1_epi64x(t)));
-                        }
-                        // Several pair models: a candidate may keep no lane after all.
-                        self.len = n + keep.count_ones() as usize;
-                    }
+                    // SAFETY: as above; len + 4 <= BATCH.
+                    unsafe { self.record::<CENTRAL, SINGLE>(a, &g, (xs, vs), limit, same, j) };
                 }
                 j = upto;
             }
@@ -479,6 +481,156 @@ impl PairBatch {
             }
         }
         None
+    }
+
+    /// List the candidates of particles `first..` with `partners`, in the order
+    /// [`PairBatch::scan`] takes them, if they are at most [`LISTED`]; whether it
+    /// did. Then [`PairBatch::scan_listed`] takes them in one stretch, not run by run.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(crate) unsafe fn list<D: Dim>(&mut self, first: usize, partners: &[Partner<D>]) -> bool {
+        let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let mut n = 0;
+        for cp in partners {
+            let from = if cp.same { first + 1 } else { cp.range.0 };
+            let len = cp.range.1.saturating_sub(from);
+            if n + len > LISTED {
+                return false;
+            }
+            assert!(cp.range.1 <= u32::MAX as usize);
+            // Eight at a time, the last eight past the run into the slack.
+            let mut k = 0;
+            while k < len {
+                let at = _mm256_add_epi32(iota, _mm256_set1_epi32((from + k) as i32));
+                // SAFETY: n + k < LISTED, and the list has 8 of slack.
+                unsafe { _mm256_storeu_si256(self.listed.as_mut_ptr().add(n + k).cast::<__m256i>(), at) };
+                k += 8;
+            }
+            n += len;
+        }
+        self.nlisted = n;
+        true
+    }
+
+    /// [`PairBatch::scan`] of group `g` over the candidates of [`PairBatch::list`],
+    /// from the `from`-th on: the same pairs in the same order, with the stretches of
+    /// up to [`FILTER`] candidates running across the partners. Returns where to go
+    /// on when the batch is full.
+    ///
+    /// # Safety
+    /// As for [`PairBatch::scan`] with `listed`; `cp` is the first partner.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn scan_listed<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
+        &mut self,
+        a: &Arrays<'_>,
+        g: &Group,
+        cp: &Partner<D>,
+        from: usize,
+        limit: __m256d,
+    ) -> Option<usize> {
+        // No image shifts; the own cell's candidates are told apart by their index
+        // (`lanes_before` keeps every lane for a j of another cell).
+        let (xs, vs) = g.shifted::<D>(cp);
+        let mut found = [0usize; FILTER];
+        let mut k = from;
+        let n = self.nlisted;
+        while k < n {
+            let upto = n.min(k + FILTER);
+            let mut nfound = 0;
+            for c in k..upto {
+                let j = self.listed[c] as usize;
+                // SAFETY: j < end, a candidate of the partners, checked against the
+                // arrays in `Group::load`; the caller's promise of AVX2.
+                let keep = unsafe { g.keeps(a, xs, limit, true, j) };
+                found[nfound] = c;
+                nfound += (keep != 0) as usize;
+            }
+            for &c in &found[..nfound] {
+                if self.len + 4 > BATCH {
+                    return Some(c);
+                }
+                let j = self.listed[c] as usize;
+                // SAFETY: as above; len + 4 <= BATCH.
+                unsafe { self.record::<CENTRAL, SINGLE>(a, g, (xs, vs), limit, true, j) };
+            }
+            k = upto;
+        }
+        None
+    }
+
+    /// Record the pairs of group `g` (at `xs` with velocities `vs`, as seen from
+    /// the candidate's partner cell) with candidate j: the lanes [`Group::keeps`]
+    /// keeps, less (several pair models) those beyond their own pair model's cutoff.
+    ///
+    /// # Safety
+    /// The processor must have AVX2; j lies within the arrays; `len + 4 <= BATCH`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn record<const CENTRAL: bool, const SINGLE: bool>(
+        &mut self,
+        a: &Arrays<'_>,
+        g: &Group,
+        (xs, (vx, vy, vz)): (Columns, Columns),
+        limit: __m256d,
+        same: bool,
+        j: usize,
+    ) {
+        let (vel, spin) = (a.velocities.as_ptr(), a.spins.as_ptr());
+        // SAFETY: the caller's promises.
+        let at = |v: *const f64, k: usize| unsafe { bcast(v, j, k) };
+        let xj = (
+            at(a.positions.as_ptr(), 0),
+            at(a.positions.as_ptr(), 1),
+            at(a.positions.as_ptr(), 2),
+        );
+        // SAFETY: the caller's promise of AVX2.
+        let ((dx, dy, dz), r2, mut keep) = unsafe { test_lanes(xs, xj, limit, g.valid, same, (g.first, j)) };
+        if !SINGLE {
+            // SAFETY: j within the arrays.
+            let t = unsafe { *a.types.get_unchecked(j) } as usize;
+            let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, g.type_cutoff2[t]);
+            keep &= !(_mm256_movemask_pd(beyond) as u32);
+        }
+        // SAFETY: len + 4 <= BATCH (+ 4 of slack), and keep < 16.
+        unsafe {
+            let pack = _mm256_loadu_si256(PACK.get_unchecked(keep as usize).as_ptr().cast::<__m256i>());
+            let n = self.len;
+            let put = |dst: *mut f64, v: __m256d| {
+                let packed = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), pack));
+                _mm256_storeu_pd(dst.add(n), packed)
+            };
+            let put_int = |dst: *mut u64, v: __m256i| {
+                _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_permutevar8x32_epi32(v, pack))
+            };
+            let splat =
+                |dst: *mut u64, x: u64| _mm256_storeu_si256(dst.add(n).cast::<__m256i>(), _mm256_set1_epi64x(x as i64));
+            put(self.r[0].as_mut_ptr(), dx);
+            put(self.r[1].as_mut_ptr(), dy);
+            put(self.r[2].as_mut_ptr(), dz);
+            put(self.r[3].as_mut_ptr(), r2);
+            put(self.v[0].as_mut_ptr(), _mm256_sub_pd(vx, at(vel, 0)));
+            put(self.v[1].as_mut_ptr(), _mm256_sub_pd(vy, at(vel, 1)));
+            put(self.v[2].as_mut_ptr(), _mm256_sub_pd(vz, at(vel, 2)));
+            if !CENTRAL {
+                put(self.w[0].as_mut_ptr(), _mm256_add_pd(g.w.0, at(spin, 0)));
+                put(self.w[1].as_mut_ptr(), _mm256_add_pd(g.w.1, at(spin, 1)));
+                put(self.w[2].as_mut_ptr(), _mm256_add_pd(g.w.2, at(spin, 2)));
+            }
+            put_int(self.i.as_mut_ptr(), g.index);
+            put_int(self.tag_i.as_mut_ptr(), g.tag);
+            splat(self.j.as_mut_ptr(), j as u64);
+            splat(self.tag_j.as_mut_ptr(), *a.tags.get_unchecked(j) as u64);
+            if !SINGLE {
+                let t = *a.types.get_unchecked(j) as i64;
+                put_int(self.kind.as_mut_ptr(), _mm256_add_epi64(g.kind, _mm256_set1_epi64x(t)));
+            }
+            // Several pair models: a candidate may keep no lane after all.
+            self.len = n + keep.count_ones() as usize;
+        }
     }
 
     /// The terms of every pair held (the torques only for non-central models), for

@@ -340,6 +340,8 @@ pub struct BlockPairs<D: Dim> {
     rows: [((usize, usize), usize, usize); 4],
     nrows: usize,
     partners: [Partner<D>; 14],
+    /// Every partner's image the cell's own: no shift, no velocity shift.
+    unshifted: bool,
 }
 
 impl<D: Dim> BlockPairs<D> {
@@ -354,7 +356,15 @@ impl<D: Dim> BlockPairs<D> {
             rows: [((0, 0), 0, 0); 4],
             nrows: 0,
             partners: [none; 14],
+            unshifted: false,
         }
+    }
+
+    /// Whether no partner is an image: every shift and velocity shift zero (`+0.0`,
+    /// to the bit), as inside the grid.
+    #[inline(always)]
+    pub fn unshifted(&self) -> bool {
+        self.unshifted
     }
 
     /// The rows in their fixed order: a cell's particle range and its partners.
@@ -585,6 +595,8 @@ impl CellList {
                 out.nrows += 1;
             }
         }
+        let zero = |v: D::Vector| D::vector_xyz(v).iter().all(|c| c.to_bits() == 0);
+        out.unshifted = out.partners[..np].iter().all(|p| zero(p.shift) && zero(p.vshift));
     }
 
     /// [`CellList::block_into`] for a block inside the grid (its second layer of
@@ -632,6 +644,7 @@ impl CellList {
                 out.nrows += 1;
             }
         }
+        out.unshifted = true;
     }
 
     /// The pairs across the sheared y boundary owned by the top cell `(x, top, z)`:
@@ -1425,7 +1438,8 @@ mod tests {
 
     /// A block inside the grid gets the same rows, runs and shifts from the interior
     /// form as from the general one (so the pairs come in the same order), in 2D and
-    /// 3D, periodic and not, with empty cells.
+    /// 3D, periodic and not, with empty cells; both call it unshifted, and the general
+    /// form calls a block at a periodic edge shifted where a partner is an image.
     #[test]
     fn interior_blocks_are_the_general_form() {
         fn compare<D: Dim>(b: SimBox<D>, n: usize) {
@@ -1437,19 +1451,28 @@ mod tests {
                     .map(|(r, ps)| format!("{r:?} {:?}", ps.iter().map(|p| format!("{p:?}")).collect::<Vec<_>>()))
                     .collect::<Vec<_>>()
             };
-            let mut interior = 0;
+            let (mut interior, mut shifted) = (0, 0);
             for (_, corners) in cells.colours::<D>() {
                 for corner in corners.iter() {
+                    let mut general = BlockPairs::empty();
+                    cells.any_block_into(corner, &mut general);
+                    let images = general
+                        .rows()
+                        .flat_map(|(_, ps)| ps)
+                        .any(|p| p.shift != D::Vector::zero());
+                    assert_eq!(general.unshifted(), !images, "corner {corner:?}");
+                    shifted += images as usize;
                     if (0..D::D).all(|k| corner[k] + 1 < cells.grid.counts[k]) {
-                        let (mut fast, mut general) = (BlockPairs::empty(), BlockPairs::empty());
+                        let mut fast = BlockPairs::empty();
                         cells.interior_block_into(corner, &mut fast);
-                        cells.any_block_into(corner, &mut general);
                         assert_eq!(describe(&fast), describe(&general), "corner {corner:?}");
+                        assert!(fast.unshifted() && general.unshifted(), "corner {corner:?}");
                         interior += 1;
                     }
                 }
             }
             assert!(interior > 0);
+            assert_eq!(shifted > 0, b.periodic[..D::D].iter().any(|&p| p));
         }
         for periodic in [true, false] {
             compare(SimBox::<D3>::new(Vect([6.0, 5.0, 8.0]), [periodic; 3]), 300);

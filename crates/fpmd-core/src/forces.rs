@@ -540,13 +540,18 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
                 unsafe { settle::<D, CENTRAL, SINGLE>(pairs, model, &out, &mut sums) };
             }
             pairs.open_group(i0, count);
-            let mut from = partners
-                .first()
-                .map_or((0, 0), |cp| (0, if cp.same { i0 + 1 } else { cp.range.0 }));
-            // SAFETY: the caller's promise of AVX2; the partners are within the arrays.
-            while let Some(next) =
-                unsafe { pairs.scan::<D, CENTRAL, SINGLE>(&arrays, model, (i0, count), partners, from, max_cutoff2) }
-            {
+            // With no image shifts (inside the grid), the candidates in one list, so
+            // that the scan's stretches run across the partners.
+            // SAFETY (both calls): the caller's promise of AVX2; the partners are
+            // within the arrays, and none is an image when `unshifted`.
+            let listed = block.unshifted() && unsafe { pairs.list(i0, partners) };
+            let mut from = match partners.first() {
+                Some(cp) if !listed => (0, if cp.same { i0 + 1 } else { cp.range.0 }),
+                _ => (0, 0),
+            };
+            while let Some(next) = unsafe {
+                pairs.scan::<D, CENTRAL, SINGLE>(&arrays, model, (i0, count), partners, (listed, from), max_cutoff2)
+            } {
                 unsafe { settle::<D, CENTRAL, SINGLE>(pairs, model, &out, &mut sums) };
                 from = next;
             }

@@ -224,6 +224,13 @@ impl Lanes {
     }
 }
 
+/// The lanes that come before particle j, lane l being particle `first + l`: those
+/// below `j - first`, and all four when j comes before `first`.
+#[inline(always)]
+pub(crate) fn lanes_before(first: usize, j: usize) -> u32 {
+    (1u32 << j.wrapping_sub(first).min(LANES)) - 1
+}
+
 /// Four lanes' coordinates, or separations.
 #[cfg(target_arch = "x86_64")]
 pub(crate) type Columns = (
@@ -263,8 +270,7 @@ pub(crate) unsafe fn test_lanes(
     );
     let mut keep = unsafe { within_mask(r2, cutoff2) } & valid;
     if same {
-        // Lane l is particle first + l: only those before j.
-        keep &= (1u32 << (j - first).min(LANES)) - 1;
+        keep &= lanes_before(first, j);
     }
     (d, r2, keep)
 }
