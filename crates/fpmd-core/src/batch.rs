@@ -120,6 +120,9 @@ pub(crate) struct Arrays<'a> {
     pub(crate) spins: &'a [f64],
     pub(crate) tags: &'a [u32],
     pub(crate) types: &'a [u32],
+    /// Where the forces are (3D vectors), to fetch a pair's j into the cache before
+    /// the batch adds up its terms; never read through.
+    pub(crate) forces: *const f64,
 }
 
 /// One group's record in a batch: its first particle, its size, the end of its
@@ -595,6 +598,7 @@ impl PairBatch {
             let beyond = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, g.type_cutoff2[t]);
             keep &= !(_mm256_movemask_pd(beyond) as u32);
         }
+        _mm_prefetch::<_MM_HINT_T0>(a.forces.wrapping_add(3 * j).cast::<i8>());
         // SAFETY: len + 4 <= BATCH (+ 4 of slack), and keep < 16.
         unsafe {
             let pack = _mm256_loadu_si256(PACK.get_unchecked(keep as usize).as_ptr().cast::<__m256i>());

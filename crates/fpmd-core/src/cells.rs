@@ -1103,6 +1103,13 @@ impl<T> SharedMut<T> {
         }
     }
 
+    /// The first element's address (for prefetching: reading through it is not
+    /// covered by the block rule).
+    #[inline(always)]
+    pub fn as_ptr(&self) -> *const T {
+        self.ptr
+    }
+
     /// The element at `i`.
     ///
     /// # Safety

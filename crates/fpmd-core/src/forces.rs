@@ -529,6 +529,7 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
         spins: D::flat_spins(input.spins),
         tags: &p.tags,
         types: &p.types,
+        forces: out.forces.as_ptr().cast::<f64>(),
     };
     // The running sums of the group being added up (it may span two batches).
     let mut sums = ([D::Vector::zero(); LANES], [D::Spin::zero(); LANES]);
