@@ -335,13 +335,17 @@ pub struct Partner<D: Dim> {
 }
 
 /// The cell pairs a block owns, grouped by their first cell: a row per cell of the
-/// block that has partners (at most 4 rows and 14 partners, in 3D).
+/// block that has partners (at most 4 rows and 14 partners, in 3D). Inside the grid
+/// the rows and runs are fixed, and a row or a run may be empty.
 pub struct BlockPairs<D: Dim> {
     rows: [((usize, usize), usize, usize); 4],
     nrows: usize,
     partners: [Partner<D>; 14],
     /// Every partner's image the cell's own: no shift, no velocity shift.
     unshifted: bool,
+    /// Every one of the 14 partners' shifts zero (so a block inside the grid need not
+    /// write them).
+    zeroed: bool,
 }
 
 impl<D: Dim> BlockPairs<D> {
@@ -357,6 +361,7 @@ impl<D: Dim> BlockPairs<D> {
             nrows: 0,
             partners: [none; 14],
             unshifted: false,
+            zeroed: true,
         }
     }
 
@@ -382,6 +387,22 @@ fn slot_rows(d: usize) -> &'static [(usize, &'static [usize])] {
     match d {
         2 => &[(0, &[0, 1, 2, 3]), (1, &[2])],
         3 => &[(0, &[0, 1, 2, 3, 4, 5, 6, 7]), (1, &[2, 4, 6]), (2, &[4, 5]), (3, &[4])],
+        _ => unreachable!("dimension {d}"),
+    }
+}
+
+/// [`slot_rows`] as runs of slots that are neighbours along x (slot s and s + 1, s
+/// even), for blocks inside the grid: each row's slot and its runs, first to last
+/// slot.
+fn interior_runs(d: usize) -> &'static [(usize, &'static [(usize, usize)])] {
+    match d {
+        2 => &[(0, &[(0, 1), (2, 3)]), (1, &[(2, 2)])],
+        3 => &[
+            (0, &[(0, 1), (2, 3), (4, 5), (6, 7)]),
+            (1, &[(2, 2), (4, 4), (6, 6)]),
+            (2, &[(4, 5)]),
+            (3, &[(4, 4)]),
+        ],
         _ => unreachable!("dimension {d}"),
     }
 }
@@ -597,53 +618,70 @@ impl CellList {
         }
         let zero = |v: D::Vector| D::vector_xyz(v).iter().all(|c| c.to_bits() == 0);
         out.unshifted = out.partners[..np].iter().all(|p| zero(p.shift) && zero(p.vshift));
+        out.zeroed &= out.unshifted;
     }
 
     /// [`CellList::block_into`] for a block inside the grid (its second layer of
     /// cells short of the last along every axis): every slot a cell, one stride
-    /// further per set bit, and no image shifts. The same rows and runs as the
-    /// general form, with less to work out.
+    /// further per set bit, and no image shifts. The runs are fixed
+    /// ([`interior_runs`]): each the slots of one row that are neighbours along x,
+    /// empty or not, and every row is listed, empty or not; so the same candidates
+    /// come in the same order as from the general form, with nothing to test.
     #[inline(always)]
     fn interior_block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
         let g = &self.grid;
         let stride = [1, g.counts[0], g.counts[0] * g.counts[1]];
         let base = g.index(corner);
-        let mut range = [(0, 0); 8];
-        for (s, r) in range.iter_mut().enumerate().take(1 << D::D) {
-            let c = base + (0..D::D).filter(|&k| s >> k & 1 == 1).map(|k| stride[k]).sum::<usize>();
-            *r = (self.starts[c], self.starts[c + 1]);
-        }
-        out.nrows = 0;
-        let mut np: usize = 0;
-        for &(a, partners) in slot_rows(D::D) {
-            let ra = range[a];
-            if ra.0 == ra.1 {
-                continue;
+        let cell = |s: usize| base + (0..D::D).filter(|&k| s >> k & 1 == 1).map(|k| stride[k]).sum::<usize>();
+        if !out.zeroed {
+            for p in out.partners.iter_mut() {
+                p.shift = D::Vector::zero();
+                p.vshift = D::Vector::zero();
             }
+            out.zeroed = true;
+        }
+        if D::D == 3 {
+            // The table of `interior_runs` written out: slot s's cell is `base` plus
+            // `stride` of each set bit, and slots s and s + 1 (s even) are neighbours.
+            let (c0, c2, c4, c6) = (base, base + stride[1], base + stride[2], base + stride[1] + stride[2]);
+            let st = &self.starts[..c6 + 3];
+            let (a0, a1, a2) = (st[c0], st[c0 + 1], st[c0 + 2]);
+            let (b0, b1, b2) = (st[c2], st[c2 + 1], st[c2 + 2]);
+            let (d0, d1, d2) = (st[c4], st[c4 + 1], st[c4 + 2]);
+            let (e0, e1, e2) = (st[c6], st[c6 + 1], st[c6 + 2]);
+            let runs = [
+                (a0, a2),
+                (b0, b2),
+                (d0, d2),
+                (e0, e2),
+                (b0, b1),
+                (d0, d1),
+                (e0, e1),
+                (d0, d2),
+                (d0, d1),
+            ];
+            for (k, (p, range)) in out.partners.iter_mut().zip(runs).enumerate() {
+                p.range = range;
+                p.same = k == 0;
+            }
+            out.rows = [((a0, a1), 0, 4), ((a1, a2), 4, 7), ((b0, b1), 7, 8), ((b1, b2), 8, 9)];
+            out.nrows = 4;
+            out.unshifted = true;
+            return;
+        }
+        let mut np = 0;
+        for (row, &(a, runs)) in interior_runs(D::D).iter().enumerate() {
             let first = np;
-            for &b in partners {
-                let rb = range[b];
-                if rb.0 == rb.1 {
-                    continue;
-                }
-                // As in `block_into`: a partner right after the previous one extends it.
-                if np > first && out.partners[np - 1].range.1 == rb.0 {
-                    out.partners[np - 1].range.1 = rb.1;
-                } else {
-                    out.partners[np] = Partner {
-                        range: rb,
-                        same: a == b,
-                        shift: D::Vector::zero(),
-                        vshift: D::Vector::zero(),
-                    };
-                    np += 1;
-                }
+            for &(b0, b1) in runs {
+                let p = &mut out.partners[np];
+                p.range = (self.starts[cell(b0)], self.starts[cell(b1) + 1]);
+                p.same = a == b0;
+                np += 1;
             }
-            if np > first {
-                out.rows[out.nrows] = (ra, first, np);
-                out.nrows += 1;
-            }
+            let ca = cell(a);
+            out.rows[row] = ((self.starts[ca], self.starts[ca + 1]), first, np);
         }
+        out.nrows = interior_runs(D::D).len();
         out.unshifted = true;
     }
 
@@ -1443,10 +1481,15 @@ mod tests {
         (cells, order.iter().map(|&k| pos[k]).collect())
     }
 
-    /// A block inside the grid gets the same rows, runs and shifts from the interior
-    /// form as from the general one (so the pairs come in the same order), in 2D and
-    /// 3D, periodic and not, with empty cells; both call it unshifted, and the general
-    /// form calls a block at a periodic edge shifted where a partner is an image.
+    /// A block inside the grid gets the same pairs in the same order, with the same
+    /// shifts, from the interior form as from the general one, particle i by i and,
+    /// for each i of a row, partner run by run (the interior form's runs are fixed,
+    /// and may be empty or split where the general form joins them), in 2D and 3D,
+    /// periodic and not, with empty cells (a few particles a cell), and in grids of
+    /// two cells along x and y, where the general form joins more runs; both call it
+    /// unshifted, and the general form calls a block at a periodic edge shifted where
+    /// a partner is an image. Also through one buffer for every block, in the colours'
+    /// order, as the force loop fills it.
     #[test]
     fn interior_blocks_are_the_general_form() {
         fn compare<D: Dim>(b: SimBox<D>, n: usize) {
@@ -1454,15 +1497,28 @@ mod tests {
             let tags: Vec<u32> = (0..n as u32).collect();
             let (cells, _) = CellList::sorted::<D>(&pos, &tags, &b, 1.0);
             let describe = |blk: &BlockPairs<D>| {
-                blk.rows()
-                    .map(|(r, ps)| format!("{r:?} {:?}", ps.iter().map(|p| format!("{p:?}")).collect::<Vec<_>>()))
-                    .collect::<Vec<_>>()
+                let mut pairs = vec![];
+                for ((a0, a1), ps) in blk.rows() {
+                    for i in a0..a1 {
+                        for p in ps {
+                            let shift = (D::vector_xyz(p.shift), D::vector_xyz(p.vshift));
+                            let from = if p.same { i + 1 } else { p.range.0 };
+                            pairs.extend((from..p.range.1).map(|j| format!("{i} {j} {shift:?}")));
+                        }
+                    }
+                }
+                pairs
             };
             let (mut interior, mut shifted) = (0, 0);
+            // One buffer for every block, as `for_each_block` keeps it: a block inside
+            // the grid after one at a periodic edge must not keep its shifts.
+            let mut reused = BlockPairs::empty();
             for (_, corners) in cells.colours::<D>() {
                 for corner in corners.iter() {
                     let mut general = BlockPairs::empty();
                     cells.any_block_into(corner, &mut general);
+                    cells.block_into(corner, &mut reused);
+                    assert_eq!(describe(&reused), describe(&general), "corner {corner:?}");
                     let images = general
                         .rows()
                         .flat_map(|(_, ps)| ps)
@@ -1478,12 +1534,34 @@ mod tests {
                     }
                 }
             }
-            assert!(interior > 0);
+            assert!(interior > 0, "no block inside the grid {:?}", cells.grid.counts);
             assert_eq!(shifted > 0, b.periodic[..D::D].iter().any(|&p| p));
         }
         for periodic in [true, false] {
             compare(SimBox::<D3>::new(Vect([6.0, 5.0, 8.0]), [periodic; 3]), 300);
             compare(SimBox::<D2>::new(Vect([9.0, 6.0]), [periodic; 3]), 60);
+        }
+        // Two cells along x and y (open: a periodic axis takes four or more).
+        compare(SimBox::<D3>::new(Vect([2.7, 2.7, 5.0]), [false, false, true]), 300);
+        compare(SimBox::<D2>::new(Vect([2.7, 6.0]), [false, true, true]), 100);
+    }
+
+    /// The interior form's fixed runs cover the rows of `slot_rows`, slot by slot,
+    /// each run two neighbours along x (an even slot and the next) or one slot.
+    #[test]
+    fn interior_runs_are_the_slot_rows() {
+        for d in [2, 3] {
+            let rows: Vec<(usize, Vec<usize>)> = interior_runs(d)
+                .iter()
+                .map(|&(a, runs)| {
+                    for &(b0, b1) in runs {
+                        assert!(b1 == b0 || (b0 % 2 == 0 && b1 == b0 + 1), "run {b0}..={b1}");
+                    }
+                    (a, runs.iter().flat_map(|&(b0, b1)| b0..=b1).collect())
+                })
+                .collect();
+            let want: Vec<(usize, Vec<usize>)> = slot_rows(d).iter().map(|&(a, bs)| (a, bs.to_vec())).collect();
+            assert_eq!(rows, want, "d = {d}");
         }
     }
 
