@@ -147,9 +147,11 @@ pub(crate) unsafe fn pair_normal4(
     unsafe { _mm256_loadu_pd(out.as_ptr()) }
 }
 
-/// [`Rng::pair_normals`] of the four pairs `(lo, hi)` (as for [`pair_normal4`]) at
-/// (step, stage, block 0): normal k of every lane in element k, for the lanes in
-/// `valid`.
+/// The first three of [`Rng::pair_normals`] of the four pairs `(lo, hi)` (as for
+/// [`pair_normal4`]) at (step, stage, block 0): normal k of every lane in element k,
+/// for the lanes in `valid`. The fourth normal's draw comes after the first three's
+/// and changes none of them, so it is left out: a lane takes the scalar sampler only
+/// when one of the three leaves the fast path, and then only for those that did.
 ///
 /// # Safety
 /// The processor must have AVX2.
@@ -162,32 +164,33 @@ pub(crate) unsafe fn pair_normals4(
     lo: __m256i,
     hi: __m256i,
     valid: u32,
-) -> [__m256d; 4] {
+) -> [__m256d; 3] {
     let a = unsafe { philox4(keys, counters(step, stage, 0, lo, hi)) };
     let b = unsafe { philox4(keys, counters(step, stage, SECOND_BLOCK, lo, hi)) };
     let (x0, f0) = unsafe { attempts(a[0], a[1]) };
     let (x1, f1) = unsafe { attempts(a[2], a[3]) };
     let (x2, f2) = unsafe { attempts(b[0], b[1]) };
-    let (x3, f3) = unsafe { attempts(b[2], b[3]) };
-    let slow = valid & !(f0 & f1 & f2 & f3);
+    let slow = valid & !(f0 & f1 & f2);
     if slow == 0 {
-        return [x0, x1, x2, x3];
+        return [x0, x1, x2];
     }
-    let mut out = [[0.0; 4]; 4];
-    for (o, x) in out.iter_mut().zip([x0, x1, x2, x3]) {
+    let mut out = [[0.0; 4]; 3];
+    for (o, x) in out.iter_mut().zip([x0, x1, x2]) {
         unsafe { _mm256_storeu_pd(o.as_mut_ptr(), x) };
     }
     let (lo, hi) = (lanes_of(lo), lanes_of(hi));
-    let words = [a, b].map(|block| block.map(|w| lanes_of(w)));
+    let words = [a[0], a[1], a[2], a[3], b[0], b[1]].map(|w| lanes_of(w));
     for l in 0..4 {
         if slow >> l & 1 == 1 {
-            // The scalar sampler from these first attempts (`Rng::finish_four`
-            // without drawing them again).
-            let attempt = |block: usize, first: usize| Attempt::new(words[block][first][l], words[block][first + 1][l]);
-            let attempts = [attempt(0, 0), attempt(0, 2), attempt(1, 0), attempt(1, 2)];
-            let n = rng.finish_attempts(Rng::counter(step, stage, 0, lo[l], hi[l]), attempts);
-            for k in 0..4 {
-                out[k][l] = n[k];
+            // The scalar sampler for the attempts that left the fast path, in order,
+            // from one retry stream (`Rng::finish_attempts` without drawing them
+            // again, nor redoing those that stayed on it).
+            let mut retry = RetryStream::new(rng, Rng::counter(step, stage, 0, lo[l], hi[l]));
+            for (k, fast) in [f0, f1, f2].into_iter().enumerate() {
+                if fast >> l & 1 == 0 {
+                    let attempt = Attempt::new(words[2 * k][l], words[2 * k + 1][l]);
+                    out[k][l] = ZIGGURAT.finish(attempt, &mut retry);
+                }
             }
         }
     }
@@ -205,9 +208,10 @@ mod tests {
         out
     }
 
-    /// Four pairs at a time give each pair's scalar normals to the bit, over enough
-    /// pairs (20 000 draws) that hundreds leave the fast path, at steps with and
-    /// without high step bits; only the valid lanes count.
+    /// Four pairs at a time give each pair's scalar normal, and its first three
+    /// normals, to the bit, over enough pairs (20 000 draws) that hundreds leave the
+    /// fast path, second and third normals too and some pairs' two at once, at steps
+    /// with and without high step bits; only the valid lanes count.
     #[test]
     fn four_pairs_at_a_time_are_the_scalar_normals() {
         if !std::arch::is_x86_feature_detected!("avx2") {
@@ -215,7 +219,7 @@ mod tests {
         }
         let rng = Rng::new(0x1234_5678_9abc, Stream::PairNoise);
         let keys = unsafe { Keys::new(&rng) };
-        let mut slow = 0;
+        let (mut slow, mut later, mut several) = (0, 0, 0);
         for (step, stage) in [(0u64, 0u8), (77, 1), ((3u64 << 32) + 5, 2)] {
             for g in 0..1700u32 {
                 let lo = [g, 3 * g + 1, 5 * g + 2, 7 * g];
@@ -225,24 +229,32 @@ mod tests {
                     |t: [u32; 4]| unsafe { _mm256_setr_epi64x(t[0] as i64, t[1] as i64, t[2] as i64, t[3] as i64) };
                 let (vlo, vhi) = (wide(lo), wide(hi));
                 let one = lanes(unsafe { pair_normal4(&rng, &keys, (step, stage), vlo, vhi, valid) });
-                let four = unsafe { pair_normals4(&rng, &keys, (step, stage), vlo, vhi, valid) }.map(lanes);
+                let three = unsafe { pair_normals4(&rng, &keys, (step, stage), vlo, vhi, valid) }.map(lanes);
                 for l in (0..4).filter(|l| valid >> l & 1 == 1) {
                     let want = rng.pair_normal(step, stage, 0, lo[l], hi[l]);
                     assert_eq!(one[l].to_bits(), want.to_bits(), "pair_normal {step} {g} {l}");
                     let want4 = rng.pair_normals(step, stage, 0, lo[l], hi[l]);
-                    for k in 0..4 {
+                    for k in 0..3 {
                         assert_eq!(
-                            four[k][l].to_bits(),
+                            three[k][l].to_bits(),
                             want4[k].to_bits(),
                             "pair_normals {step} {g} {l} {k}"
                         );
                     }
                     let fast = |lo: u32, hi: u32| ZIGGURAT.fast_path(super::super::Attempt::new(lo, hi)).is_some();
-                    let w = rng.block(Rng::counter(step, stage, 0, lo[l], hi[l]));
-                    slow += usize::from(!fast(w[0], w[1]));
+                    let counter = Rng::counter(step, stage, 0, lo[l], hi[l]);
+                    let (w, v) = (rng.block(counter), rng.block(Rng::extra_block(counter, SECOND_BLOCK)));
+                    let left = [!fast(w[0], w[1]), !fast(w[2], w[3]), !fast(v[0], v[1])];
+                    slow += usize::from(left[0]);
+                    // Lanes where a later normal than the first left the fast path, and
+                    // where more than one did (they share the retry stream).
+                    later += usize::from(left[1] || left[2]);
+                    several += usize::from(left.iter().filter(|&&x| x).count() > 1);
                 }
             }
         }
         assert!(slow > 30, "only {slow} draws left the fast path");
+        assert!(later > 60, "only {later} second or third normals left the fast path");
+        assert!(several > 0, "no pair had two normals leave the fast path");
     }
 }
