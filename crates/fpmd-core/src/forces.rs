@@ -600,7 +600,11 @@ unsafe fn settle<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
             for l in 0..g.count {
                 unsafe {
                     *out.forces.at(g.first + l) += sums.0[l];
-                    *out.torques.at(g.first + l) += sums.1[l];
+                    // Central models add no torques (zero sums to torques that are
+                    // zero: the same bits without).
+                    if !CENTRAL {
+                        *out.torques.at(g.first + l) += sums.1[l];
+                    }
                 }
             }
             *sums = ([D::Vector::zero(); LANES], [D::Spin::zero(); LANES]);
