@@ -450,7 +450,9 @@ impl PairBatch {
             return unsafe { self.scan_listed::<D, CENTRAL, SINGLE>(a, &g, &partners[0], from.1, limit) }
                 .map(|k| (0, k));
         }
-        let mut found = [0usize; FILTER];
+        // Not zeroed: the scan writes each entry before it reads it, and zeroing it
+        // at every call was measurable. Indices below 2^32, as the tags.
+        let mut found = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
         let (mut run, mut j) = from;
         while run < partners.len() {
             let cp = &partners[run];
@@ -466,10 +468,12 @@ impl PairBatch {
                     // SAFETY: c < end, checked against the arrays in `Group::load`;
                     // the caller's promise of AVX2.
                     let keep = unsafe { g.keeps(a, xs, limit, same, c) };
-                    found[nfound] = c;
+                    found[nfound] = std::mem::MaybeUninit::new(c as u32);
                     nfound += (keep != 0) as usize;
                 }
-                for &j in &found[..nfound] {
+                for j in &found[..nfound] {
+                    // SAFETY: the first nfound were written.
+                    let j = unsafe { j.assume_init() } as usize;
                     if self.len + 4 > BATCH {
                         return Some((run, j));
                     }
@@ -538,7 +542,8 @@ impl PairBatch {
         // No image shifts; the own cell's candidates are told apart by their index
         // (`lanes_before` keeps every lane for a j of another cell).
         let (xs, vs) = g.shifted::<D>(cp);
-        let mut found = [0usize; FILTER];
+        // As in `scan`.
+        let mut found = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
         let mut k = from;
         let n = self.nlisted;
         while k < n {
@@ -549,10 +554,12 @@ impl PairBatch {
                 // SAFETY: j < end, a candidate of the partners, checked against the
                 // arrays in `Group::load`; the caller's promise of AVX2.
                 let keep = unsafe { g.keeps(a, xs, limit, true, j) };
-                found[nfound] = c;
+                found[nfound] = std::mem::MaybeUninit::new(c as u32);
                 nfound += (keep != 0) as usize;
             }
-            for &c in &found[..nfound] {
+            for c in &found[..nfound] {
+                // SAFETY: the first nfound were written.
+                let c = unsafe { c.assume_init() } as usize;
                 if self.len + 4 > BATCH {
                     return Some(c);
                 }
