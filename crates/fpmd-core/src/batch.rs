@@ -259,8 +259,17 @@ impl Group {
         } else {
             columns(a.spins)
         };
-        let index = _mm256_setr_epi64x(l0 as i64, l1 as i64, l2 as i64, l3 as i64);
-        let tag = ints(a.tags, 1);
+        let (index, tag) = if whole {
+            // SAFETY: the four tags from `first` are in the array.
+            let tags = unsafe { _mm_loadu_si128(a.tags.as_ptr().add(first).cast::<__m128i>()) };
+            let index = _mm256_add_epi64(_mm256_set1_epi64x(first as i64), _mm256_setr_epi64x(0, 1, 2, 3));
+            (index, _mm256_cvtepu32_epi64(tags))
+        } else {
+            (
+                _mm256_setr_epi64x(l0 as i64, l1 as i64, l2 as i64, l3 as i64),
+                ints(a.tags, 1),
+            )
+        };
         // Several pair models: each lane's model index and r_c² with a j of type t.
         let mut kind = _mm256_setzero_si256();
         let mut type_cutoff2 = [_mm256_setzero_pd(); TYPES];
@@ -447,8 +456,7 @@ impl PairBatch {
         let limit = _mm256_set1_pd(cutoff2);
         if listed {
             // SAFETY: the caller's promises.
-            return unsafe { self.scan_listed::<D, CENTRAL, SINGLE>(a, &g, &partners[0], from.1, limit) }
-                .map(|k| (0, k));
+            return unsafe { self.scan_listed::<CENTRAL, SINGLE>(a, &g, from.1, limit) }.map(|k| (0, k));
         }
         // Not zeroed: the scan writes each entry before it reads it, and zeroing it
         // at every call was measurable. Indices below 2^32, as the tags.
@@ -528,20 +536,20 @@ impl PairBatch {
     /// on when the batch is full.
     ///
     /// # Safety
-    /// As for [`PairBatch::scan`] with `listed`; `cp` is the first partner.
+    /// As for [`PairBatch::scan`] with `listed`.
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn scan_listed<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
+    unsafe fn scan_listed<const CENTRAL: bool, const SINGLE: bool>(
         &mut self,
         a: &Arrays<'_>,
         g: &Group,
-        cp: &Partner<D>,
         from: usize,
         limit: __m256d,
     ) -> Option<usize> {
-        // No image shifts; the own cell's candidates are told apart by their index
-        // (`lanes_before` keeps every lane for a j of another cell).
-        let (xs, vs) = g.shifted::<D>(cp);
+        // No image shifts (each `+0.0`, whose subtraction leaves every number as it
+        // is); the own cell's candidates are told apart by their index (`lanes_before`
+        // keeps every lane for a j of another cell).
+        let (xs, vs) = (g.x, g.v);
         // As in `scan`.
         let mut found = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
         let mut k = from;
