@@ -458,35 +458,20 @@ impl PairBatch {
             // SAFETY: the caller's promises.
             return unsafe { self.scan_listed::<CENTRAL, SINGLE>(a, &g, from.1, limit) }.map(|k| (0, k));
         }
-        // Not zeroed: the scan writes each entry before it reads it, and zeroing it
-        // at every call was measurable. Indices below 2^32, as the tags.
-        let mut found = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
         let (mut run, mut j) = from;
         while run < partners.len() {
             let cp = &partners[run];
-            let (xs, vs) = g.shifted::<D>(cp);
+            let columns = g.shifted::<D>(cp);
             let (stop, same) = (cp.range.1, cp.same);
             while j < stop {
-                // First the candidates that have a kept lane, with no branch on the
-                // test (it is as good as random, and a missed branch cost more than
-                // testing each candidate twice); then their pairs.
                 let upto = stop.min(j + FILTER);
-                let mut nfound = 0;
-                for c in j..upto {
-                    // SAFETY: c < end, checked against the arrays in `Group::load`;
-                    // the caller's promise of AVX2.
-                    let keep = unsafe { g.keeps(a, xs, limit, same, c) };
-                    found[nfound] = std::mem::MaybeUninit::new(c as u32);
-                    nfound += (keep != 0) as usize;
-                }
-                for j in &found[..nfound] {
-                    // SAFETY: the first nfound were written.
-                    let j = unsafe { j.assume_init() } as usize;
-                    if self.len + 4 > BATCH {
-                        return Some((run, j));
-                    }
-                    // SAFETY: as above; len + 4 <= BATCH.
-                    unsafe { self.record::<CENTRAL, SINGLE>(a, &g, (xs, vs), limit, same, j) };
+                // SAFETY: the candidates are below `end`, checked against the arrays
+                // in `Group::load`; the caller's promise of AVX2.
+                let stretch = (j, upto);
+                if let Some(k) =
+                    unsafe { self.stretch::<CENTRAL, SINGLE>(a, &g, columns, limit, same, stretch, |_, k| k) }
+                {
+                    return Some((run, k));
                 }
                 j = upto;
             }
@@ -549,33 +534,62 @@ impl PairBatch {
         // No image shifts (each `+0.0`, whose subtraction leaves every number as it
         // is); the own cell's candidates are told apart by their index (`lanes_before`
         // keeps every lane for a j of another cell).
-        let (xs, vs) = (g.x, g.v);
-        // As in `scan`.
-        let mut found = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
-        let mut k = from;
-        let n = self.nlisted;
+        let columns = (g.x, g.v);
+        let (mut k, n) = (from, self.nlisted);
         while k < n {
             let upto = n.min(k + FILTER);
-            let mut nfound = 0;
-            for c in k..upto {
-                let j = self.listed[c] as usize;
-                // SAFETY: j < end, a candidate of the partners, checked against the
-                // arrays in `Group::load`; the caller's promise of AVX2.
-                let keep = unsafe { g.keeps(a, xs, limit, true, j) };
-                found[nfound] = std::mem::MaybeUninit::new(c as u32);
-                nfound += (keep != 0) as usize;
-            }
-            for c in &found[..nfound] {
-                // SAFETY: the first nfound were written.
-                let c = unsafe { c.assume_init() } as usize;
-                if self.len + 4 > BATCH {
-                    return Some(c);
-                }
-                let j = self.listed[c] as usize;
-                // SAFETY: as above; len + 4 <= BATCH.
-                unsafe { self.record::<CENTRAL, SINGLE>(a, g, (xs, vs), limit, true, j) };
+            let listed = |b: &PairBatch, k: usize| b.listed[k] as usize;
+            // SAFETY: the listed candidates are those of the partners, below `end`,
+            // checked against the arrays in `Group::load`; the caller's promise of AVX2.
+            if let Some(k) = unsafe { self.stretch::<CENTRAL, SINGLE>(a, g, columns, limit, true, (k, upto), listed) } {
+                return Some(k);
             }
             k = upto;
+        }
+        None
+    }
+
+    /// One stretch of at most [`FILTER`] candidates, the `from..upto`-th of a sequence
+    /// whose k-th is `candidate(self, k)`, in two passes: first the candidates that
+    /// have a kept lane, with no branch on the test (it is as good as random, and a
+    /// missed branch cost more than testing each candidate twice); then their pairs,
+    /// in the same order. Returns the place in the sequence of the first candidate
+    /// whose pairs are not recorded, when the batch is full.
+    ///
+    /// # Safety
+    /// The processor must have AVX2; every candidate lies within the arrays.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn stretch<const CENTRAL: bool, const SINGLE: bool>(
+        &mut self,
+        a: &Arrays<'_>,
+        g: &Group,
+        columns: (Columns, Columns),
+        limit: __m256d,
+        same: bool,
+        (from, upto): (usize, usize),
+        candidate: impl Fn(&PairBatch, usize) -> usize,
+    ) -> Option<usize> {
+        debug_assert!(upto - from <= FILTER);
+        // Not zeroed: each entry is written before it is read, and zeroing the list
+        // at every call was measurable. Places below 2^32, as the tags.
+        let mut found = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
+        let mut nfound = 0;
+        for k in from..upto {
+            // SAFETY: the caller's promises.
+            let keep = unsafe { g.keeps(a, columns.0, limit, same, candidate(self, k)) };
+            found[nfound] = std::mem::MaybeUninit::new(k as u32);
+            nfound += (keep != 0) as usize;
+        }
+        for k in &found[..nfound] {
+            // SAFETY: the first nfound were written.
+            let k = unsafe { k.assume_init() } as usize;
+            if self.len + 4 > BATCH {
+                return Some(k);
+            }
+            // SAFETY: the caller's promises; len + 4 <= BATCH.
+            unsafe { self.record::<CENTRAL, SINGLE>(a, g, columns, limit, same, candidate(self, k)) };
         }
         None
     }
