@@ -295,18 +295,27 @@ impl Group {
         }
     }
 
-    /// The lanes at `xs` that keep candidate j (only those before j when `same`).
+    /// The test of the lanes at `xs` against candidate j ([`test_lanes`]): the
+    /// separations, their squares, and the lanes that keep j (only those before j
+    /// when `same`).
     ///
     /// # Safety
     /// The processor must have AVX2; j lies within the arrays.
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn keeps(&self, a: &Arrays<'_>, xs: Columns, limit: __m256d, same: bool, j: usize) -> u32 {
+    unsafe fn test(
+        &self,
+        a: &Arrays<'_>,
+        xs: Columns,
+        limit: __m256d,
+        same: bool,
+        j: usize,
+    ) -> (Columns, __m256d, u32) {
         let p = a.positions.as_ptr();
         // SAFETY: the caller's promises.
         unsafe {
             let xj = (bcast(p, j, 0), bcast(p, j, 1), bcast(p, j, 2));
-            test_lanes(xs, xj, limit, self.valid, same, (self.first, j)).2
+            test_lanes(xs, xj, limit, self.valid, same, (self.first, j))
         }
     }
 
@@ -578,7 +587,7 @@ impl PairBatch {
         let mut nfound = 0;
         for k in from..upto {
             // SAFETY: the caller's promises.
-            let keep = unsafe { g.keeps(a, columns.0, limit, same, candidate(self, k)) };
+            let (_, _, keep) = unsafe { g.test(a, columns.0, limit, same, candidate(self, k)) };
             found[nfound] = std::mem::MaybeUninit::new(k as u32);
             nfound += (keep != 0) as usize;
         }
@@ -595,7 +604,7 @@ impl PairBatch {
     }
 
     /// Record the pairs of group `g` (at `xs` with velocities `vs`, as seen from
-    /// the candidate's partner cell) with candidate j: the lanes [`Group::keeps`]
+    /// the candidate's partner cell) with candidate j: the lanes [`Group::test`]
     /// keeps, less (several pair models) those beyond their own pair model's cutoff.
     ///
     /// # Safety
@@ -614,13 +623,8 @@ impl PairBatch {
         let (vel, spin) = (a.velocities.as_ptr(), a.spins.as_ptr());
         // SAFETY: the caller's promises.
         let at = |v: *const f64, k: usize| unsafe { bcast(v, j, k) };
-        let xj = (
-            at(a.positions.as_ptr(), 0),
-            at(a.positions.as_ptr(), 1),
-            at(a.positions.as_ptr(), 2),
-        );
-        // SAFETY: the caller's promise of AVX2.
-        let ((dx, dy, dz), r2, mut keep) = unsafe { test_lanes(xs, xj, limit, g.valid, same, (g.first, j)) };
+        // SAFETY: the caller's promises.
+        let ((dx, dy, dz), r2, mut keep) = unsafe { g.test(a, xs, limit, same, j) };
         if !SINGLE {
             // SAFETY: j within the arrays.
             let t = unsafe { *a.types.get_unchecked(j) } as usize;

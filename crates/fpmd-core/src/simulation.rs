@@ -791,8 +791,9 @@ impl<D: Dim> Simulation<D> {
     }
 
     /// [`Simulation::step`]; and if `hold` (for a step after which nothing reads the
-    /// state), with the DPD velocity-Verlet integrator the step's closing half-kick (`v += dt/2 F/m`, `ω += dt/2 N/I`) and its check that every
-    /// number is finite are held back: the next step applies them in its first pass
+    /// state), with the DPD velocity-Verlet integrator the step's closing half-kick
+    /// (`v += dt/2 F/m`, `ω += dt/2 N/I`) and its check that every number is finite
+    /// are held back: the next step applies them in its first pass
     /// over the particles, before its own opening half-kick and drift, with the same
     /// operations in the same order (one pass over the particles fewer per step, the
     /// same results to the bit). Until then the velocities and spins are half a kick
@@ -802,7 +803,7 @@ impl<D: Dim> Simulation<D> {
     /// by the call that applies it, with the held step's number.
     pub fn step_holding(&mut self, want_virial: bool, hold: bool) -> Result<(), RunError> {
         self.stress_live = want_virial && self.stress_wanted;
-        if want_virial && self.stress_wanted {
+        if self.stress_live {
             self.particle_stress.clear();
             self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
         }
