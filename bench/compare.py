@@ -78,8 +78,10 @@ Options: ``--steps T --warmup W`` (24 000-particle systems, default 200 and 200)
 ``--big-steps --big-warmup`` (192 000, default 50 and 50), ``--quick`` (N = 3000 and
 24 000, few steps: a test of the script, not a benchmark), ``--skip-lammps``,
 ``--skip-mpi``, ``--fpmd PATH``, ``--fpmd-mpi PATH``, ``--nice N``, ``--retries N``,
-``--repeat K`` (each timed run K times in a row, LAMMPS' and fpmd's alike; the run with
-the median rate counts, and the note under the tables gives every try's rate).
+``--repeat K`` (each timed run K times, LAMMPS' and fpmd's alike, in K rounds: each
+round makes one try of every timed run of a system in turn, so that a slow spell of
+the machine falls on all of them alike; the try with the median rate counts, and the
+note under the tables gives every try's rate).
 """
 
 from __future__ import annotations
@@ -607,7 +609,27 @@ def run_fpmd(
 ) -> list[dict]:
     """A fresh warm-up run, then its checkpoint resumed on each thread count and, with
     `mpi` (``find_mpich``'s dict with the ``fpmd`` binary of the mpi feature and the
-    number of ``ranks``), on that many MPI ranks of 1 thread each."""
+    number of ``ranks``), on that many MPI ranks of 1 thread each; the tries of these
+    interleaved (``interleaved``)."""
+    runners, finish = fpmd_runners(fpmd, model, n, warmup, steps, threads, nice, dt, mpi)
+    return finish(interleaved([run for _, run in runners]))
+
+
+def fpmd_runners(
+    fpmd: Path,
+    model: str,
+    n: int,
+    warmup: int,
+    steps: int,
+    threads: list[int],
+    nice: int,
+    dt: float = DT,
+    mpi: dict | None = None,
+) -> tuple[list, object]:
+    """The warm-up run of ``run_fpmd``, made now; then its timed runs, not yet made:
+    `(label, run(try))` for each, and what to call on their results, in that order,
+    once they are made (it checks a split run's thermo rows against the 1-thread
+    run's, and returns the results)."""
     tag = f"fpmd_{model}_{n}" + ("" if dt == DT else f"_dt{dt}")
     warm = WORK / f"{tag}_warmup"
     if warm.exists():
@@ -620,19 +642,33 @@ def run_fpmd(
     if proc["rc"] != 0:
         raise FpmdFailed(f"fpmd warm-up failed ({proc['rc']}) in {warm}: {(warm / 'stdout.txt').read_text()[-800:]}")
     WARMUPS.append({"model": model, "n": n, "dt": dt, "threads": max(threads), "steps": warmup, **proc})
-    results = []
-    for k in threads:
-        results.append(timed(lambda t: _fpmd_timed(fpmd, tag, out, model, n, warmup, steps, k, nice, dt, t)))
+    runners = [
+        (
+            f"fpmd {model} N={n} {k} thread" + ("s" if k > 1 else ""),
+            lambda t, k=k: _fpmd_timed(fpmd, tag, out, model, n, warmup, steps, k, nice, dt, t),
+        )
+        for k in threads
+    ]
     if mpi:
         start = _fpmd_mpi_startup(mpi, tag, out, n, warmup, nice)
-        r = timed(lambda t: _fpmd_timed(mpi["fpmd"], tag, out, model, n, warmup, steps, 1, nice, dt, t, mpi, start))
-        # A split run is bitwise one process's: the same thermo rows, to the last digit.
-        one = next((x for x in results if x["threads"] == 1), None)
-        if one:
-            mine, theirs = (Path(x["dir"]) / "run" / "thermo.csv" for x in (r, one))
-            r["thermo_as_1_thread"] = mine.read_bytes() == theirs.read_bytes()
-        results.append(r)
-    return results
+        runners.append(
+            (
+                f"fpmd {model} N={n} MPI ×{mpi['ranks']}",
+                lambda t: _fpmd_timed(mpi["fpmd"], tag, out, model, n, warmup, steps, 1, nice, dt, t, mpi, start),
+            )
+        )
+
+    def finish(results: list[dict]) -> list[dict]:
+        if mpi:
+            # A split run is bitwise one process's: the same thermo rows, to the last digit.
+            r = results[-1]
+            one = next((x for x in results[:-1] if x["threads"] == 1), None)
+            if one:
+                mine, theirs = (Path(x["dir"]) / "run" / "thermo.csv" for x in (r, one))
+                r["thermo_as_1_thread"] = mine.read_bytes() == theirs.read_bytes()
+        return results
+
+    return runners, finish
 
 
 def _mpi_cmd(mpi: dict, fpmd: Path, args: list[str]) -> tuple[list[str], str]:
@@ -790,19 +826,27 @@ def best_of(run) -> dict:
     return best
 
 
-def timed(run) -> dict:
-    """`best_of(run)`, REPEAT times in a row (``--repeat``); the try with the median
-    rate (of an even number, the slower of the middle two), every try's rate in its
+def interleaved(runs: list) -> list[dict]:
+    """`best_of` each of `runs`, REPEAT times (``--repeat``), in rounds: round k makes
+    one try of every run in turn, so that every run's tries spread over the same
+    stretch of time and a slow spell of the machine falls on all of them alike, not
+    on the runs that happen to come then. For each run, the try with the median rate
+    (of an even number, the slower of the middle two), every try's rate in its
     "repeats". The median, not the fastest: fpmd's runs are shorter than LAMMPS' and
     vary more, so the fastest of several would favour them."""
+    got: list[list[dict]] = [[] for _ in runs]
+    for k in range(REPEAT):
+        for tries, run in zip(got, runs):
+            tries.append(best_of(lambda t, k=k, run=run: run(100 * k + t)))
     if REPEAT == 1:
-        return best_of(run)
-    got = [best_of(lambda t, k=k: run(100 * k + t)) for k in range(REPEAT)]
-    rates = sorted(r["particle_steps_per_s"] for r in got)
-    middle = sorted(got, key=lambda r: r["particle_steps_per_s"])[(REPEAT - 1) // 2]
-    middle["repeats"] = rates
-    log(f"  {REPEAT} tries: " + ", ".join(fmt_rate(x) for x in rates) + "; the median kept")
-    return middle
+        return [tries[0] for tries in got]
+    out = []
+    for tries in got:
+        rates = sorted(r["particle_steps_per_s"] for r in tries)
+        middle = sorted(tries, key=lambda r: r["particle_steps_per_s"])[(REPEAT - 1) // 2]
+        middle["repeats"] = rates
+        out.append(middle)
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -1054,7 +1098,7 @@ def main() -> None:
         "--repeat",
         type=int,
         default=1,
-        help="make each timed run this many times in a row and keep the median (default 1)",
+        help="make each timed run this many times, in rounds over a system's runs, and keep the median (default 1)",
     )
     ap.add_argument("--fpmd", type=Path, help="benchmark this fpmd binary (default: build and copy to bench/.bin)")
     ap.add_argument(
@@ -1118,21 +1162,29 @@ def main() -> None:
     plan = [("dpd", n_small, args.warmup, args.steps), ("dpd", n_big, args.big_warmup, args.big_steps)]
     plan.append(("ext", n_small, args.warmup, args.steps))
     for model, n, w, s in plan:
+        # Every timed run of this system, LAMMPS' and fpmd's, in the rounds of `interleaved`.
+        labelled = []
         if lmp:
             for variant in ("serial", "omp2", "mpi2"):
-                log(f"LAMMPS {model} N={n} {variant}: {w} + {s} steps")
-                r = timed(lambda t: run_lammps(lmp, model, n, w, s, variant, args.nice, t))
-                log(
-                    f"  {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} P={r['pressure']:.3f}"
-                )
-                runs.append(r)
+                run = lambda t, variant=variant: run_lammps(lmp, model, n, w, s, variant, args.nice, t)  # noqa: E731
+                labelled.append((f"LAMMPS {model} N={n} {variant}", run))
         split = mpi if model == "dpd" else None
-        log(f"fpmd {model} N={n}: {w} + {s} steps" + (f", also on {mpi['ranks']} MPI ranks" if split else ""))
-        for r in run_fpmd(fpmd, model, n, w, s, [1, 2], args.nice, mpi=split):
+        log(f"fpmd {model} N={n}: {w} warm-up steps")
+        fpmd_runs, finish = fpmd_runners(fpmd, model, n, w, s, [1, 2], args.nice, mpi=split)
+        labelled += fpmd_runs
+        log(
+            f"{model} N={n}: {s} timed steps (LAMMPS: {w} + {s}), {len(labelled)} runs"
+            + (f", in {REPEAT} rounds" if REPEAT > 1 else "")
+        )
+        got = interleaved([run for _, run in labelled])
+        finish(got[len(labelled) - len(fpmd_runs) :])
+        for (label, _), r in zip(labelled, got):
             comm = r.get("communication")
             log(
-                f"  {r['variant']}: {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} P={r['pressure']:.3f}"
+                f"  {label}: {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, "
+                f"T={r['temperature']:.4f} P={r['pressure']:.3f}"
                 + (f", communication {100 * comm['seconds'] / r['loop_time_s']:.0f}% of the loop" if comm else "")
+                + (f" (tries: {', '.join(fmt_rate(x) for x in r['repeats'])})" if "repeats" in r else "")
             )
             runs.append(r)
 
@@ -1203,7 +1255,8 @@ def main() -> None:
         )
     if REPEAT > 1:
         notes.append(
-            f"each timed run was made {REPEAT} times in a row and the one with the median rate counts; "
+            f"each timed run was made {REPEAT} times, in {REPEAT} rounds over the runs of its system (each round one try "
+            "of each, in turn), and the try with the median rate counts; "
             "every try's rate (M particle-steps/s, slowest first): "
             + "; ".join(
                 f"{r['code']} {r['model']} N={r['n']} {r['variant']} "
