@@ -93,12 +93,12 @@ impl Ranks {
 #[cfg(feature = "mpi")]
 mod mpi_transport {
     use fpmd_core::domain::Transport;
-    use mpi::datatype::{Partition, PartitionMut};
     use mpi::topology::{Communicator, SimpleCommunicator};
     use mpi::traits::*;
     use mpi::Count;
 
-    /// [`Transport`] over MPI's `MPI_Alltoall` (the counts) and `MPI_Alltoallv`.
+    /// [`Transport`] over MPI: `MPI_Alltoall` for the counts of a collective, then
+    /// non-blocking sends and receives.
     pub struct MpiTransport {
         world: SimpleCommunicator,
         rank: usize,
@@ -128,33 +128,27 @@ mod mpi_transport {
             self.size
         }
 
+        /// The counts by `MPI_Alltoall`, then the messages point to point
+        /// ([`Transport::exchange_with`]) straight from and into their own vectors:
+        /// `MPI_Alltoallv` needs every message in one buffer and hands back one, so a
+        /// gather of the whole system to rank 0 held it twice more on each side.
         fn all_to_all(&mut self, mut send: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
             assert_eq!(send.len(), self.size, "a message per rank");
             send[self.rank].clear();
             let counts: Vec<Count> = send.iter().map(|m| m.len() as Count).collect();
             let mut recv_counts = vec![0 as Count; self.size];
             self.world.all_to_all_into(&counts[..], &mut recv_counts[..]);
-            let displs = |c: &[Count]| -> Vec<Count> {
-                c.iter()
-                    .scan(0, |at, &n| {
-                        let d = *at;
-                        *at += n;
-                        Some(d)
-                    })
-                    .collect()
-            };
-            let flat: Vec<f64> = send.concat();
-            let (sd, rd) = (displs(&counts), displs(&recv_counts));
-            let total: Count = recv_counts.iter().sum();
-            let mut recv = vec![0.0f64; total as usize];
-            {
-                let p = Partition::new(&flat[..], &counts[..], &sd[..]);
-                let mut q = PartitionMut::new(&mut recv[..], &recv_counts[..], &rd[..]);
-                self.world.all_to_all_varcount_into(&p, &mut q);
+            let to: Vec<(usize, Vec<f64>)> = send.into_iter().enumerate().filter(|(_, m)| !m.is_empty()).collect();
+            let from: Vec<(usize, usize)> = (0..self.size)
+                .filter(|&r| r != self.rank && recv_counts[r] > 0)
+                .map(|r| (r, recv_counts[r] as usize))
+                .collect();
+            let got = self.exchange_with(to, &from);
+            let mut out = vec![vec![]; self.size];
+            for ((r, _), m) in from.iter().zip(got) {
+                out[*r] = m;
             }
-            (0..self.size)
-                .map(|r| recv[rd[r] as usize..(rd[r] + recv_counts[r]) as usize].to_vec())
-                .collect()
+            out
         }
 
         /// Non-blocking sends and receives with the neighbours only: all receives

@@ -380,7 +380,7 @@ pub(crate) struct Carried<'a, D: Dim> {
 }
 
 impl<D: Dim> Carried<'_, D> {
-    fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.particles.len()
     }
 
@@ -399,7 +399,7 @@ impl<D: Dim> Carried<'_, D> {
         }
     }
 
-    fn record_len(&self) -> usize {
+    pub(crate) fn record_len(&self) -> usize {
         5 + 3 * D::D + 2 * D::SPIN_DOF + if self.with_stress { 9 } else { 0 }
     }
 
@@ -426,10 +426,51 @@ impl<D: Dim> Carried<'_, D> {
         }
     }
 
-    /// The records of the particles where `keep(i)`, in storage order.
-    pub(crate) fn pack_where(&self, keep: impl Fn(usize) -> bool, out: &mut Vec<f64>) {
-        for i in (0..self.len()).filter(|&i| keep(i)) {
+    /// The records of the particles `which`, in that order (`out` grown once, to the
+    /// size they take).
+    pub(crate) fn pack_each(&self, which: &[usize], out: &mut Vec<f64>) {
+        out.reserve_exact(which.len() * self.record_len());
+        for &i in which {
             self.pack(i, out);
+        }
+    }
+
+    /// Append the particles `which` to `to`, in that order, as [`Carried::pack_each`]
+    /// and [`Carried::unpack_all`] would (the same numbers: the records hold them
+    /// exactly), without the records in between.
+    pub(crate) fn copy_each(&self, which: &[usize], to: &mut Carried<'_, D>) {
+        assert_eq!(self.with_stress, to.with_stress, "the same fields on both sides");
+        let p = &*self.particles;
+        for &i in which {
+            let q = &mut *to.particles;
+            q.tags.push(p.tags[i]);
+            q.types.push(p.types[i]);
+            q.images.push(p.images[i]);
+            q.positions.push(p.positions[i]);
+            q.velocities.push(p.velocities[i]);
+            q.spins.push(p.spins[i]);
+            to.forces.push(self.forces[i]);
+            to.torques.push(self.torques[i]);
+            if self.with_stress {
+                to.stress.push(self.stress[i]);
+            }
+        }
+    }
+
+    /// Room for `n` more particles in every array, exactly (before unpacking records
+    /// whose number is known).
+    pub(crate) fn reserve_exact(&mut self, n: usize) {
+        let p = &mut *self.particles;
+        p.tags.reserve_exact(n);
+        p.types.reserve_exact(n);
+        p.images.reserve_exact(n);
+        p.positions.reserve_exact(n);
+        p.velocities.reserve_exact(n);
+        p.spins.reserve_exact(n);
+        self.forces.reserve_exact(n);
+        self.torques.reserve_exact(n);
+        if self.with_stress {
+            self.stress.reserve_exact(n);
         }
     }
 
@@ -550,14 +591,13 @@ impl Decomposition {
         let size = self.size();
         let me = self.rank();
         let mut send = vec![vec![]; size];
-        if me != 0 {
-            send[0] = mine.clone();
-        }
-        let mut all = Self::all_to_all(&mut *self.transport, &mut self.stats, send);
         if me == 0 {
+            let mut all = Self::all_to_all(&mut *self.transport, &mut self.stats, send);
             all[0] = mine;
             Some(all)
         } else {
+            send[0] = mine;
+            Self::all_to_all(&mut *self.transport, &mut self.stats, send);
             None
         }
     }

@@ -31,6 +31,10 @@ use crate::system::{permute, Particles, SimBox};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
+/// The most particles a rank sends to rank 0 in one piece of [`Simulation::gather`]
+/// (about 2 MB of records each).
+const GATHER_PIECE: usize = 1 << 14;
+
 /// The time integrator.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Integrator {
@@ -339,7 +343,14 @@ impl<D: Dim> Simulation<D> {
 
     fn first_distribution(&mut self) -> Result<(), String> {
         self.cells_current = false;
-        self.try_sort_by_cell(true)
+        self.try_sort_by_cell(true)?;
+        // Rank 0 read the whole system and handed most of it out: its arrays would
+        // keep the whole system's room, written and so resident, for the whole run.
+        self.particles.shrink_to_fit();
+        self.forces.shrink_to_fit();
+        self.torques.shrink_to_fit();
+        self.particle_stress.shrink_to_fit();
+        Ok(())
     }
 
     /// The decomposition, when this is one rank's part of a split run.
@@ -370,20 +381,26 @@ impl<D: Dim> Simulation<D> {
             .all_gather(vec![with_stress as u8 as f64])
             .iter()
             .all(|w| w[0] == 1.0);
-        // This rank's own particles, packed in storage order (no copy of the arrays).
-        let mut data = vec![];
-        {
-            let c = Carried {
-                particles: &mut self.particles,
-                forces: &mut self.forces,
-                torques: &mut self.torques,
-                stress: &mut self.particle_stress,
-                with_stress: all_stress,
-            };
-            c.pack_where(|i| dec.owns(i), &mut data);
-        }
+        // This rank's own particles go to rank 0 in pieces of at most GATHER_PIECE, all
+        // ranks a piece at a time (so that no rank packs, and rank 0 receives, a copy of
+        // its whole part at once); rank 0 takes its own straight from its arrays.
+        let root = dec.rank() == 0;
+        let mine = Carried {
+            particles: &mut self.particles,
+            forces: &mut self.forces,
+            torques: &mut self.torques,
+            stress: &mut self.particle_stress,
+            with_stress: all_stress,
+        };
+        let owned: Vec<usize> = (0..mine.len()).filter(|&i| dec.owns(i)).collect();
+        let counts = dec.all_gather(vec![owned.len() as f64]);
+        let total = counts.iter().map(|c| c[0] as usize).sum();
+        let pieces = counts
+            .iter()
+            .map(|c| (c[0] as usize).div_ceil(GATHER_PIECE))
+            .max()
+            .unwrap_or(0);
         let span = dec.span();
-        let all = dec.gather_to_root(data)?;
         let mut whole = Particles::<D>::new(0);
         let (mut f, mut t, mut st) = (vec![], vec![], vec![]);
         {
@@ -394,9 +411,23 @@ impl<D: Dim> Simulation<D> {
                 stress: &mut st,
                 with_stress: all_stress,
             };
-            for part in &all {
-                c.unpack_all(part, false);
+            if root {
+                c.reserve_exact(total);
+                mine.copy_each(&owned, &mut c);
             }
+            for k in 0..pieces {
+                let mut data = vec![];
+                if !root {
+                    let piece = owned.chunks(GATHER_PIECE).nth(k).unwrap_or(&[]);
+                    mine.pack_each(piece, &mut data);
+                }
+                for part in dec.gather_to_root(data).into_iter().flatten() {
+                    c.unpack_all(&part, false);
+                }
+            }
+        }
+        if !root {
+            return None;
         }
         let span = span.unwrap_or_else(|| crate::cells::GridSpan::of::<D>(&whole.positions, &self.sim_box));
         let (_, order) = CellList::sorted_in::<D>(

@@ -192,6 +192,16 @@ pub struct Particles<D: Dim> {
 }
 
 impl<D: Dim> Particles<D> {
+    /// Give back the room of every array beyond its length.
+    pub fn shrink_to_fit(&mut self) {
+        self.positions.shrink_to_fit();
+        self.velocities.shrink_to_fit();
+        self.spins.shrink_to_fit();
+        self.types.shrink_to_fit();
+        self.tags.shrink_to_fit();
+        self.images.shrink_to_fit();
+    }
+
     /// `n` particles at the origin, at rest, of type 0, tagged 0..n.
     pub fn new(n: usize) -> Self {
         Particles {

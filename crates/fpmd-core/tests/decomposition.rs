@@ -164,6 +164,18 @@ fn velocity_verlet_3d_is_the_same_on_any_rank_count() {
     assert_same(&one, &split, "DPD-VV on a 1×2×2 rank grid");
 }
 
+/// A gather sends each rank's particles to rank 0 in pieces of at most 16 384: here
+/// two ranks of about 17 000 particles each send two pieces, the second short, and
+/// the per-particle stresses go with them.
+#[test]
+fn a_gather_in_several_pieces_is_the_whole_system() {
+    let case = fluid::<D3>(Vect([24.0, 24.0, 20.0]), [true; 3], VV, 3, true);
+    assert!(case.particles.len() / 2 > 1 << 14);
+    let one = run_one(&case);
+    let split = run_split(&case, 2, Some([2, 1, 1]));
+    assert_same(&one, &split, "a gather in pieces");
+}
+
 #[test]
 fn pair_split_is_the_same_on_any_rank_count() {
     for order in [SplitOrder::Symmetric, SplitOrder::Middle, SplitOrder::Before] {
