@@ -346,6 +346,10 @@ pub struct BlockPairs<D: Dim> {
     /// Every one of the 14 partners' shifts zero (so a block inside the grid need not
     /// write them).
     zeroed: bool,
+    /// Inside the grid in 3D: the particles of the next block of the colour along x
+    /// (the 2 × 1 × 1 cells past each of this block's four x-pairs of cells), about as
+    /// many as this block's own; empty ranges elsewhere.
+    ahead: [(usize, usize); 4],
 }
 
 impl<D: Dim> BlockPairs<D> {
@@ -362,7 +366,17 @@ impl<D: Dim> BlockPairs<D> {
             partners: [none; 14],
             unshifted: false,
             zeroed: true,
+            ahead: [(0, 0); 4],
         }
+    }
+
+    /// The particles the next block along x will visit, for fetching them into the
+    /// cache ahead of it: an estimate (the next x-pair of cells holds about as many
+    /// particles as this one), exact in nothing that matters; empty ranges but for
+    /// blocks inside the grid in 3D.
+    #[inline(always)]
+    pub fn ahead(&self) -> &[(usize, usize); 4] {
+        &self.ahead
     }
 
     /// Whether no partner is an image: every shift and velocity shift zero (`+0.0`,
@@ -556,6 +570,7 @@ impl CellList {
     /// lie past an open edge or wrap around a periodic one.
     fn any_block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
         let g = &self.grid;
+        out.ahead = [(0, 0); 4];
         // Along each axis, the step from the block's first layer of cells to its
         // second (as a change of cell index) and the periodic shift of that layer's
         // image; None past an open edge, or with one cell.
@@ -667,6 +682,12 @@ impl CellList {
             out.rows = [((a0, a1), 0, 4), ((a1, a2), 4, 7), ((b0, b1), 7, 8), ((b1, b2), 8, 9)];
             out.nrows = 4;
             out.unshifted = true;
+            out.ahead = [
+                (a2, 2 * a2 - a0),
+                (b2, 2 * b2 - b0),
+                (d2, 2 * d2 - d0),
+                (e2, 2 * e2 - e0),
+            ];
             return;
         }
         let mut np = 0;
@@ -683,6 +704,7 @@ impl CellList {
         }
         out.nrows = interior_runs(D::D).len();
         out.unshifted = true;
+        out.ahead = [(0, 0); 4];
     }
 
     /// The pairs across the sheared y boundary owned by the top cell `(x, top, z)`:
@@ -1530,7 +1552,25 @@ mod tests {
                         cells.interior_block_into(corner, &mut fast);
                         assert_eq!(describe(&fast), describe(&general), "corner {corner:?}");
                         assert!(fast.unshifted() && general.unshifted(), "corner {corner:?}");
+                        // The prefetch hint: from the first particle past each of the
+                        // block's four x-pairs of cells (the next block's along x), in 3D.
+                        let g = &cells.grid;
+                        let past = |dy: usize, dz: usize| {
+                            cells.starts[g.index([corner[0] + 2, corner[1] + dy, corner[2] + dz])]
+                        };
+                        let starts: Vec<usize> = fast.ahead().iter().map(|r| r.0).collect();
+                        if D::D == 3 {
+                            assert_eq!(
+                                starts,
+                                [past(0, 0), past(1, 0), past(0, 1), past(1, 1)],
+                                "corner {corner:?}"
+                            );
+                        } else {
+                            assert!(fast.ahead().iter().all(|r| r.0 == r.1), "corner {corner:?}");
+                        }
                         interior += 1;
+                    } else {
+                        assert!(reused.ahead().iter().all(|r| r.0 == r.1), "corner {corner:?}");
                     }
                 }
             }

@@ -25,6 +25,8 @@ use crate::scan::{lanes_avx2, Lanes, LANES};
 use crate::scan::{select, within, Isa, KEPT};
 use crate::system::{Particles, SimBox};
 use rayon::prelude::*;
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
 
 /// Without AVX2 there is no batch form of the pair terms ([`crate::batch`]).
 #[cfg(not(target_arch = "x86_64"))]
@@ -531,6 +533,31 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
         types: &p.types,
         forces: out.forces.as_ptr().cast::<f64>(),
     };
+    // The next block's particles into the cache while this one runs (inside the grid:
+    // the cells past this block's in each of its four rows of cells). Timed evaluation
+    // by evaluation against the same build without it, it took 7–9 % off the force loop
+    // at N = 192 000 and 2–6 % at 24 000 (bench/README.md, change 45).
+    for &(from, to) in block.ahead() {
+        // Three lines of each array from the first particle: an x-pair of cells holds
+        // 6 particles on average at ρ = 3, 144 bytes of a 3D array.
+        let fetch = |v: *const f64| {
+            let at = v.wrapping_add(3 * from).cast::<i8>();
+            for line in 0..3 {
+                // SAFETY: a prefetch reads nothing and cannot fault.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(64 * line)) };
+            }
+        };
+        if to > from {
+            fetch(arrays.positions.as_ptr());
+            fetch(arrays.velocities.as_ptr());
+            fetch(arrays.forces);
+            if !CENTRAL {
+                fetch(arrays.spins.as_ptr());
+            }
+            // SAFETY: as above.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(arrays.tags.as_ptr().wrapping_add(from).cast::<i8>()) };
+        }
+    }
     // The running sums of the group being added up (it may span two batches).
     let mut sums = ([D::Vector::zero(); LANES], [D::Spin::zero(); LANES]);
     for ((a0, a1), partners) in block.rows() {
