@@ -596,22 +596,11 @@ class FpmdFailed(RuntimeError):
 WARMUPS: list[dict] = []
 
 
-def run_fpmd(
-    fpmd: Path,
-    model: str,
-    n: int,
-    warmup: int,
-    steps: int,
-    threads: list[int],
-    nice: int,
-    dt: float = DT,
-    mpi: dict | None = None,
-) -> list[dict]:
+def run_fpmd(*args, **kwargs) -> list[dict]:
     """A fresh warm-up run, then its checkpoint resumed on each thread count and, with
-    `mpi` (``find_mpich``'s dict with the ``fpmd`` binary of the mpi feature and the
-    number of ``ranks``), on that many MPI ranks of 1 thread each; the tries of these
-    interleaved (``interleaved``)."""
-    runners, finish = fpmd_runners(fpmd, model, n, warmup, steps, threads, nice, dt, mpi)
+    `mpi`, on MPI ranks: ``fpmd_runners`` (the same arguments), its tries interleaved
+    (``interleaved``)."""
+    runners, finish = fpmd_runners(*args, **kwargs)
     return finish(interleaved([run for _, run in runners]))
 
 
@@ -626,7 +615,9 @@ def fpmd_runners(
     dt: float = DT,
     mpi: dict | None = None,
 ) -> tuple[list, object]:
-    """The warm-up run of ``run_fpmd``, made now; then its timed runs, not yet made:
+    """A fresh warm-up run, made now; then its checkpoint resumed on each thread count
+    and, with `mpi` (``find_mpich``'s dict with the ``fpmd`` binary of the mpi feature
+    and the number of ``ranks``), on that many MPI ranks of 1 thread each, not yet made:
     `(label, run(try))` for each, and what to call on their results, in that order,
     once they are made (it checks a split run's thermo rows against the 1-thread
     run's, and returns the results)."""
