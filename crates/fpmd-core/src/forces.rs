@@ -351,6 +351,17 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
     // look the pair model up only for the rest.
     let max_cutoff2 = input.model.max_cutoff * input.model.max_cutoff;
     #[cfg(target_arch = "x86_64")]
+    if !IMAGE && D::D == 3 {
+        let spins = !input.model.pairs.iter().all(|m| m.central);
+        fetch_ahead(
+            block,
+            (D::flat(pos), D::flat(vel), D::flat_spins(input.spins)),
+            &out,
+            &p.tags,
+            spins,
+        );
+    }
+    #[cfg(target_arch = "x86_64")]
     if !IMAGE && !VIRIAL && D::D == 3 && isa == Isa::Avx2 {
         // SAFETY: the caller's promises.
         return match batch {
@@ -419,6 +430,45 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
                 *out.torques.at(i) += tqi;
             }
         }
+    }
+}
+
+/// Fetch the particles the next block along x will visit into the cache while this
+/// one runs ([`BlockPairs::ahead`]: inside the grid in 3D, the cells past this block's
+/// in each of its four rows of cells; nothing elsewhere): three lines of the positions,
+/// velocities and forces (an x-pair of cells holds 6 particles on average at ρ = 3, 144
+/// bytes of a 3D array), of the spins when `spins`, and one of the tags. Timed
+/// evaluation by evaluation against the same build without it, it took 7–9 % off the
+/// force loop at N = 192 000, 2–6 % at 24 000 and 13–18 % at 10⁶ (bench/README.md,
+/// change 45).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn fetch_ahead<D: Dim>(
+    block: &BlockPairs<D>,
+    (positions, velocities, spin): (&[f64], &[f64], &[f64]),
+    out: &Outputs<D>,
+    tags: &[u32],
+    spins: bool,
+) {
+    for &(from, to) in block.ahead() {
+        if to <= from {
+            continue;
+        }
+        let fetch = |v: *const f64| {
+            let at = v.wrapping_add(3 * from).cast::<i8>();
+            for line in 0..3 {
+                // SAFETY: a prefetch reads nothing and cannot fault.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(64 * line)) };
+            }
+        };
+        fetch(positions.as_ptr());
+        fetch(velocities.as_ptr());
+        fetch(out.forces.as_ptr().cast::<f64>());
+        if spins {
+            fetch(spin.as_ptr());
+        }
+        // SAFETY: as above.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(tags.as_ptr().wrapping_add(from).cast::<i8>()) };
     }
 }
 
@@ -533,31 +583,6 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
         types: &p.types,
         forces: out.forces.as_ptr().cast::<f64>(),
     };
-    // The next block's particles into the cache while this one runs (inside the grid:
-    // the cells past this block's in each of its four rows of cells). Timed evaluation
-    // by evaluation against the same build without it, it took 7–9 % off the force loop
-    // at N = 192 000 and 2–6 % at 24 000 (bench/README.md, change 45).
-    for &(from, to) in block.ahead() {
-        // Three lines of each array from the first particle: an x-pair of cells holds
-        // 6 particles on average at ρ = 3, 144 bytes of a 3D array.
-        let fetch = |v: *const f64| {
-            let at = v.wrapping_add(3 * from).cast::<i8>();
-            for line in 0..3 {
-                // SAFETY: a prefetch reads nothing and cannot fault.
-                unsafe { _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(64 * line)) };
-            }
-        };
-        if to > from {
-            fetch(arrays.positions.as_ptr());
-            fetch(arrays.velocities.as_ptr());
-            fetch(arrays.forces);
-            if !CENTRAL {
-                fetch(arrays.spins.as_ptr());
-            }
-            // SAFETY: as above.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(arrays.tags.as_ptr().wrapping_add(from).cast::<i8>()) };
-        }
-    }
     // The running sums of the group being added up (it may span two batches).
     let mut sums = ([D::Vector::zero(); LANES], [D::Spin::zero(); LANES]);
     for ((a0, a1), partners) in block.rows() {
