@@ -435,28 +435,6 @@ impl<D: Dim> Carried<'_, D> {
         }
     }
 
-    /// Append the particles `which` to `to`, in that order, as [`Carried::pack_each`]
-    /// and [`Carried::unpack_all`] would (the same numbers: the records hold them
-    /// exactly), without the records in between.
-    pub(crate) fn copy_each(&self, which: &[usize], to: &mut Carried<'_, D>) {
-        assert_eq!(self.with_stress, to.with_stress, "the same fields on both sides");
-        let p = &*self.particles;
-        for &i in which {
-            let q = &mut *to.particles;
-            q.tags.push(p.tags[i]);
-            q.types.push(p.types[i]);
-            q.images.push(p.images[i]);
-            q.positions.push(p.positions[i]);
-            q.velocities.push(p.velocities[i]);
-            q.spins.push(p.spins[i]);
-            to.forces.push(self.forces[i]);
-            to.torques.push(self.torques[i]);
-            if self.with_stress {
-                to.stress.push(self.stress[i]);
-            }
-        }
-    }
-
     /// Room for `n` more particles in every array, exactly (before unpacking records
     /// whose number is known).
     pub(crate) fn reserve_exact(&mut self, n: usize) {

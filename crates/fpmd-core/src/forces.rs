@@ -228,9 +228,25 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
         .flatten();
     #[cfg(not(target_arch = "x86_64"))]
     let batch: Option<BatchModel> = None;
+    // The next block's particles fetched ahead in 3D (`fetch_ahead`), the spins with
+    // them where some pair model is not central: decided once per evaluation.
+    #[cfg(target_arch = "x86_64")]
+    let ahead = (D::D == 3 && !input.cells.needs_image()).then(|| {
+        let spins = !input.model.pairs.iter().all(|m| m.central);
+        let arrays = (
+            D::flat(&p.positions),
+            D::flat(input.velocities),
+            D::flat_spins(input.spins),
+        );
+        (arrays, spins)
+    });
     input.cells.for_each_block_hooked::<D, ExactVirial, _, _>(
         ExactVirial::default,
         |total, block| {
+            #[cfg(target_arch = "x86_64")]
+            if let Some((arrays, spins)) = ahead {
+                fetch_ahead(block, arrays, &out, &p.tags, spins);
+            }
             let mut vir = Virial::default();
             // SAFETY: a block writes only to the particles of its own cells
             // (`CellList::for_each_block`); `isa` is the processor's.
@@ -350,17 +366,6 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
     // Most candidates lie beyond every cutoff: test against the largest first, and
     // look the pair model up only for the rest.
     let max_cutoff2 = input.model.max_cutoff * input.model.max_cutoff;
-    #[cfg(target_arch = "x86_64")]
-    if !IMAGE && D::D == 3 {
-        let spins = !input.model.pairs.iter().all(|m| m.central);
-        fetch_ahead(
-            block,
-            (D::flat(pos), D::flat(vel), D::flat_spins(input.spins)),
-            &out,
-            &p.tags,
-            spins,
-        );
-    }
     #[cfg(target_arch = "x86_64")]
     if !IMAGE && !VIRIAL && D::D == 3 && isa == Isa::Avx2 {
         // SAFETY: the caller's promises.

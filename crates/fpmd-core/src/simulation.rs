@@ -381,9 +381,9 @@ impl<D: Dim> Simulation<D> {
             .all_gather(vec![with_stress as u8 as f64])
             .iter()
             .all(|w| w[0] == 1.0);
-        // This rank's own particles go to rank 0 in pieces of at most GATHER_PIECE, all
-        // ranks a piece at a time (so that no rank packs, and rank 0 receives, a copy of
-        // its whole part at once); rank 0 takes its own straight from its arrays.
+        // Every rank's own particles go to rank 0 in pieces of at most GATHER_PIECE,
+        // all ranks a piece at a time, so that no rank packs, and rank 0 receives, a
+        // copy of its whole part at once.
         let root = dec.rank() == 0;
         let mine = Carried {
             particles: &mut self.particles,
@@ -413,14 +413,11 @@ impl<D: Dim> Simulation<D> {
             };
             if root {
                 c.reserve_exact(total);
-                mine.copy_each(&owned, &mut c);
             }
             for k in 0..pieces {
                 let mut data = vec![];
-                if !root {
-                    let piece = owned.chunks(GATHER_PIECE).nth(k).unwrap_or(&[]);
-                    mine.pack_each(piece, &mut data);
-                }
+                let piece = owned.chunks(GATHER_PIECE).nth(k).unwrap_or(&[]);
+                mine.pack_each(piece, &mut data);
                 for part in dec.gather_to_root(data).into_iter().flatten() {
                     c.unpack_all(&part, false);
                 }
