@@ -167,14 +167,14 @@ fn bench_neighbor(c: &mut Criterion) {
         .iter()
         .zip(kicks.chunks_exact(3))
         .map(|(&k, u)| {
-            let mut x = positions[k];
+            let mut x = positions[k as usize];
             for a in 0..3 {
                 x[a] = (x[a] + 0.14 * (u[a] - 0.5)).rem_euclid(sim_box.lengths[a]);
             }
             x
         })
         .collect();
-    let moved_tags: Vec<u32> = order.iter().map(|&k| tags[k]).collect();
+    let moved_tags: Vec<u32> = order.iter().map(|&k| tags[k as usize]).collect();
     group.bench_function("cell_resort_24000", |b| {
         b.iter(|| pool.install(|| black_box(CellList::sorted::<D3>(black_box(&moved), &moved_tags, &sim_box, 1.0))))
     });

@@ -306,6 +306,28 @@ impl Grid {
     }
 }
 
+/// The working arrays of the sort by cell and of the permutation after it, kept
+/// from one sort to the next so that a sort allocates, and zeroes, nothing per
+/// particle once they have grown to the particles: the order found
+/// ([`SortBuffers::order`], 32-bit: the tags are, so there are fewer than 2³²
+/// particles), a 32-bit word per particle (the cell of each particle while sorting;
+/// then the spare the tags and types are gathered into, and swapped with), the
+/// spare of the image counters, and the per-cell counts.
+#[derive(Clone, Debug, Default)]
+pub struct SortBuffers {
+    pub(crate) order: Vec<u32>,
+    pub(crate) words: Vec<u32>,
+    pub(crate) images: Vec<[i32; 3]>,
+    pub(crate) counts: Vec<u32>,
+}
+
+impl SortBuffers {
+    /// The order of the last sort: new index k holds old index `order[k]`.
+    pub fn order(&self) -> &[u32] {
+        &self.order
+    }
+}
+
 /// Particles binned by cell, for a storage order sorted by cell.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CellList {
@@ -430,7 +452,7 @@ impl CellList {
         tags: &[u32],
         sim_box: &SimBox<D>,
         cutoff: f64,
-    ) -> (CellList, Vec<usize>) {
+    ) -> (CellList, Vec<u32>) {
         Self::sorted_in::<D>(
             positions,
             tags,
@@ -451,23 +473,43 @@ impl CellList {
         sim_box: &SimBox<D>,
         cutoff: f64,
         domain: Option<CellRange>,
-    ) -> (CellList, Vec<usize>) {
+    ) -> (CellList, Vec<u32>) {
+        let mut buffers = SortBuffers::default();
+        let list = Self::sort_into::<D>(positions, tags, span, sim_box, cutoff, domain, &mut buffers);
+        (list, buffers.order)
+    }
+
+    /// [`CellList::sorted_in`] in `buffers`, which hold the order afterwards
+    /// ([`SortBuffers::order`]) and are reused from one sort to the next.
+    pub fn sort_into<D: Dim>(
+        positions: &[D::Vector],
+        tags: &[u32],
+        span: &GridSpan,
+        sim_box: &SimBox<D>,
+        cutoff: f64,
+        domain: Option<CellRange>,
+        buffers: &mut SortBuffers,
+    ) -> CellList {
         assert_eq!(positions.len(), tags.len(), "a tag per position");
         let grid = Grid::new(span, sim_box, cutoff);
-        let mut cell_of = vec![0u32; positions.len()];
+        let n = positions.len();
+        // Every slot of both is written below: no zeroing once they have this length.
+        let (cell_of, order) = (&mut buffers.words, &mut buffers.order);
+        cell_of.resize(n, 0);
+        order.resize(n, 0);
         cell_of
             .par_chunks_mut(CHUNK)
             .zip(positions.par_chunks(CHUNK))
             .for_each(|(out, x)| grid.cells_of::<D>(x, out));
         let total = grid.total();
-        let (starts, mut order) = counting_sort(&cell_of, total);
+        let starts = counting_sort(cell_of, total, &mut buffers.counts, order);
         // Inside each cell, by tag. The counting sort is stable and the particles come
         // in the last storage order, so a cell is out of order only where particles
         // arrived from other cells: check every cell (in parallel, over disjoint
         // stretches of cells) and insertion-sort the few that are out of order.
         let cells_per_chunk = (CHUNK / 4).max(1);
         let mut pieces = Vec::with_capacity(total / cells_per_chunk + 1);
-        let mut rest: &mut [usize] = &mut order;
+        let mut rest: &mut [u32] = order;
         for c0 in (0..total).step_by(cells_per_chunk) {
             let c1 = (c0 + cells_per_chunk).min(total);
             let (piece, tail) = rest.split_at_mut(starts[c1] - starts[c0]);
@@ -480,9 +522,9 @@ impl CellList {
                 let cell = &mut piece[starts[c] - base..starts[c + 1] - base];
                 for k in 1..cell.len() {
                     let moving = cell[k];
-                    let t = tags[moving];
+                    let t = tags[moving as usize];
                     let mut m = k;
-                    while m > 0 && tags[cell[m - 1]] > t {
+                    while m > 0 && tags[cell[m - 1] as usize] > t {
                         cell[m] = cell[m - 1];
                         m -= 1;
                     }
@@ -491,15 +533,12 @@ impl CellList {
             }
         });
         let needs_image = (0..D::D).any(|k| sim_box.periodic[k] && grid.counts[k] == 1);
-        (
-            CellList {
-                grid,
-                domain,
-                starts,
-                needs_image,
-            },
-            order,
-        )
+        CellList {
+            grid,
+            domain,
+            starts,
+            needs_image,
+        }
     }
 
     /// The particle range of cell `c`.
@@ -918,28 +957,29 @@ impl CellList {
 /// The counts and the next place in each cell are 32-bit (the tags are, so there
 /// are fewer than 2³² particles): at N = 24 000 the array of them is then 32 kB
 /// and stays in the L1 cache, and the sort took 45 µs instead of 60 (row 35).
-fn counting_sort(cell_of: &[u32], total: usize) -> (Vec<usize>, Vec<usize>) {
+fn counting_sort(cell_of: &[u32], total: usize, next: &mut Vec<u32>, order: &mut [u32]) -> Vec<usize> {
     assert!(u32::try_from(cell_of.len()).is_ok(), "fewer than 2^32 particles");
-    let mut next = vec![0u32; total];
+    assert_eq!(order.len(), cell_of.len(), "a place per particle");
+    next.clear();
+    next.resize(total, 0);
     for &c in cell_of {
         next[c as usize] += 1;
     }
     let mut starts = Vec::with_capacity(total + 1);
     let mut sum = 0u32;
-    for v in &mut next {
+    for v in next.iter_mut() {
         starts.push(sum as usize);
         let count = *v;
         *v = sum;
         sum += count;
     }
     starts.push(sum as usize);
-    let mut order = vec![0usize; cell_of.len()];
     for (i, &c) in cell_of.iter().enumerate() {
         let at = &mut next[c as usize];
-        order[*at as usize] = i;
+        order[*at as usize] = i as u32;
         *at += 1;
     }
-    (starts, order)
+    starts
 }
 
 /// The block corners of one colour, every other cell along each axis from `from`,
@@ -1257,7 +1297,7 @@ mod tests {
         let mut pos = random_positions(&b, n, 5);
         let tags: Vec<u32> = (0..n as u32).collect();
         let (cells, order) = CellList::sorted::<D>(&pos, &tags, &b, cutoff);
-        pos = order.iter().map(|&k| pos[k]).collect();
+        pos = order.iter().map(|&k| pos[k as usize]).collect();
         let mut want = vec![];
         for i in 0..n {
             for j in i + 1..n {
@@ -1354,8 +1394,8 @@ mod tests {
     fn sorting_is_canonical_and_idempotent() {
         let (b, pos, tags) = random_cube(6.0, 500, 9);
         let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
-        let sorted: Vec<Vect<3>> = order.iter().map(|&k| pos[k]).collect();
-        let sorted_tags: Vec<u32> = order.iter().map(|&k| tags[k]).collect();
+        let sorted: Vec<Vect<3>> = order.iter().map(|&k| pos[k as usize]).collect();
+        let sorted_tags: Vec<u32> = order.iter().map(|&k| tags[k as usize]).collect();
         for c in 0..cells.grid.total() {
             let (a, e) = cells.range(c);
             assert!(
@@ -1369,7 +1409,7 @@ mod tests {
         let rev_pos: Vec<Vect<3>> = pos.iter().rev().copied().collect();
         let rev_tags: Vec<u32> = tags.iter().rev().copied().collect();
         let (_, order_rev) = CellList::sorted::<D3>(&rev_pos, &rev_tags, &b, 1.0);
-        let from_rev: Vec<u32> = order_rev.iter().map(|&k| rev_tags[k]).collect();
+        let from_rev: Vec<u32> = order_rev.iter().map(|&k| rev_tags[k as usize]).collect();
         assert_eq!(from_rev, sorted_tags);
     }
 
@@ -1413,15 +1453,19 @@ mod tests {
                 (if i % 7 == 3 { (c * 31 + 5) % total } else { c }) as u32
             })
             .collect();
-        let mut want: Vec<usize> = (0..n).collect();
-        want.sort_by_key(|&i| cell_of[i]);
-        let (starts, order) = counting_sort(&cell_of, total);
+        let mut want: Vec<u32> = (0..n as u32).collect();
+        want.sort_by_key(|&i| cell_of[i as usize]);
+        // The counts' buffer as a sort of another system left it: more cells, each
+        // counted to its end.
+        let mut next = vec![7u32; 3 * total];
+        let mut order = vec![u32::MAX; n];
+        let starts = counting_sort(&cell_of, total, &mut next, &mut order);
         assert_eq!(order, want);
         assert_eq!(starts.len(), total + 1);
         for c in 0..total {
             assert!(order[starts[c]..starts[c + 1]]
                 .iter()
-                .all(|&i| cell_of[i] as usize == c));
+                .all(|&i| cell_of[i as usize] as usize == c));
         }
         assert_eq!(starts[total], n);
     }
@@ -1500,7 +1544,7 @@ mod tests {
     fn team_fixture() -> (CellList, Vec<Vect<3>>) {
         let (b, pos, tags) = random_cube(8.0, 600, 4);
         let (cells, order) = CellList::sorted::<D3>(&pos, &tags, &b, 1.0);
-        (cells, order.iter().map(|&k| pos[k]).collect())
+        (cells, order.iter().map(|&k| pos[k as usize]).collect())
     }
 
     /// A block inside the grid gets the same pairs in the same order, with the same

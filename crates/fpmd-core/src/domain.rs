@@ -325,7 +325,7 @@ impl<D: Dim> FieldData<D> {
         }
     }
 
-    fn permute(&mut self, order: &[usize]) {
+    fn permute(&mut self, order: &[u32]) {
         match self {
             FieldData::Vector(v) => crate::system::permute(v, order),
             FieldData::Spin(v) => crate::system::permute(v, order),

@@ -799,11 +799,11 @@ pub(crate) mod tests {
             p.types[i] = (i % 3 == 0) as u32;
         }
         let (cells, order) = CellList::sorted::<D>(&p.positions, &p.tags, &b, model.max_cutoff);
-        p.positions = order.iter().map(|&k| p.positions[k]).collect();
-        p.velocities = order.iter().map(|&k| p.velocities[k]).collect();
-        p.spins = order.iter().map(|&k| p.spins[k]).collect();
-        p.types = order.iter().map(|&k| p.types[k]).collect();
-        p.tags = order.iter().map(|&k| p.tags[k]).collect();
+        p.positions = order.iter().map(|&k| p.positions[k as usize]).collect();
+        p.velocities = order.iter().map(|&k| p.velocities[k as usize]).collect();
+        p.spins = order.iter().map(|&k| p.spins[k as usize]).collect();
+        p.types = order.iter().map(|&k| p.types[k as usize]).collect();
+        p.tags = order.iter().map(|&k| p.tags[k as usize]).collect();
         let input = ForceInput {
             model,
             sim_box: &b,

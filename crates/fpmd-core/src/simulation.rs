@@ -19,7 +19,7 @@
 //! step's closing kick to the next step, whose first pass over the particles then
 //! applies both half-kicks and the drift: the same numbers, one pass fewer.
 
-use crate::cells::{CellList, CHUNK};
+use crate::cells::{CellList, GridSpan, SortBuffers, CHUNK};
 use crate::domain::{Carried, Decomposition};
 use crate::exact::ExactVirial;
 use crate::forces::{compute_forces_exact, ForceInput, Tensor, Virial};
@@ -220,6 +220,8 @@ pub struct Simulation<D: Dim> {
     predicted_spins: Vec<D::Spin>,
     /// The cell list, valid while `cells_current`.
     cells: CellList,
+    /// The working arrays of the sort by cell, kept between sorts.
+    sort: SortBuffers,
     cells_current: bool,
     sorts: u64,
     external: ExternalForces<D>,
@@ -291,6 +293,7 @@ impl<D: Dim> Simulation<D> {
             predicted_velocities: vec![],
             predicted_spins: vec![],
             cells,
+            sort: SortBuffers::default(),
             cells_current: false,
             sorts: 0,
             external: ExternalForces::default(),
@@ -623,8 +626,12 @@ impl<D: Dim> Simulation<D> {
         }
         let t0 = Instant::now();
         let cutoff = self.model.max_cutoff;
-        let (cells, order) = match self.decomposition.as_mut() {
-            None => CellList::sorted::<D>(&self.particles.positions, &self.particles.tags, &self.sim_box, cutoff),
+        let (positions, tags) = (&self.particles.positions, &self.particles.tags);
+        let cells = match self.decomposition.as_mut() {
+            None => {
+                let span = GridSpan::of::<D>(positions, &self.sim_box);
+                CellList::sort_into::<D>(positions, tags, &span, &self.sim_box, cutoff, None, &mut self.sort)
+            }
             Some(dec) => {
                 let with_stress = self.stress_wanted && self.stress_live;
                 if with_stress {
@@ -644,26 +651,31 @@ impl<D: Dim> Simulation<D> {
                 if !with_stress {
                     self.particle_stress.clear();
                 }
-                CellList::sorted_in::<D>(
+                CellList::sort_into::<D>(
                     &self.particles.positions,
                     &self.particles.tags,
                     &span,
                     &self.sim_box,
                     cutoff,
                     Some(domain),
+                    &mut self.sort,
                 )
             }
         };
+        let order = self.sort.order();
         let moved = order
             .par_chunks(CHUNK)
             .enumerate()
-            .any(|(c, o)| o.iter().enumerate().any(|(k, &i)| i != c * CHUNK + k));
+            .any(|(c, o)| o.iter().enumerate().any(|(k, &i)| i as usize != c * CHUNK + k));
         if moved {
+            if !self.particle_stress.is_empty() {
+                permute(&mut self.particle_stress, order);
+            }
             if keep_forces {
                 // One array at a time: each permutation holds a scratch copy of its array.
-                self.particles.permute(&order);
-                permute(&mut self.forces, &order);
-                permute(&mut self.torques, &order);
+                self.particles.permute(order);
+                permute(&mut self.forces, order);
+                permute(&mut self.torques, order);
             } else {
                 // The evaluation after this sort overwrites the forces and torques
                 // (sized to the particles, whatever they held): their arrays take the
@@ -671,11 +683,9 @@ impl<D: Dim> Simulation<D> {
                 let n = self.particles.len();
                 self.forces.resize(n, D::Vector::zero());
                 self.torques.resize(n, D::Spin::zero());
+                let one_type = self.model.types.len() == 1;
                 self.particles
-                    .permute_swapping(&order, &mut self.forces, &mut self.torques);
-            }
-            if !self.particle_stress.is_empty() {
-                permute(&mut self.particle_stress, &order);
+                    .permute_swapping(&mut self.sort, (&mut self.forces, &mut self.torques), one_type);
             }
         }
         if let Some(dec) = self.decomposition.as_mut() {

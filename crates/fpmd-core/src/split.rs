@@ -381,7 +381,7 @@ mod tests {
         want_virial: bool,
     ) -> Option<Virial> {
         let (cells, order) = CellList::sorted::<D>(&p.positions, &p.tags, ctx.sim_box, ctx.model.max_cutoff);
-        assert!(order.iter().enumerate().all(|(k, &i)| k == i));
+        assert!(order.iter().enumerate().all(|(k, &i)| k == i as usize));
         sweep(ctx, &cells, p, s, want_virial, None, None).map(|v| v.value())
     }
 

@@ -5,7 +5,7 @@
 //! sorted by cell for memory locality), so everything random is keyed by tags and
 //! every output is written in tag order.
 
-use crate::cells::CHUNK;
+use crate::cells::{SortBuffers, CHUNK};
 use crate::math::{Dim, VectorOps};
 use rayon::prelude::*;
 
@@ -226,7 +226,7 @@ impl<D: Dim> Particles<D> {
 
     /// Reorder every array by `order` (new index k holds old index `order[k]`), one
     /// after another, each in parallel.
-    pub fn permute(&mut self, order: &[usize]) {
+    pub fn permute(&mut self, order: &[u32]) {
         permute(&mut self.positions, order);
         permute(&mut self.velocities, order);
         permute(&mut self.spins, order);
@@ -235,26 +235,46 @@ impl<D: Dim> Particles<D> {
         permute(&mut self.images, order);
     }
 
-    /// [`Particles::permute`], gathering the positions and velocities into `spare`
-    /// and the spins into `spare_spins` and swapping each gathered array in, where
-    /// `permute` copies it back from a scratch copy: arrays of this length whose
-    /// contents are not needed (the forces and torques an evaluation is about to
-    /// overwrite), left holding the particles' old arrays. Half the memory traffic
-    /// of the vector arrays, and no scratch copy of them.
-    pub fn permute_swapping(&mut self, order: &[usize], spare: &mut Vec<D::Vector>, spare_spins: &mut Vec<D::Spin>) {
+    /// [`Particles::permute`] by the order in `buffers` ([`SortBuffers::order`]),
+    /// gathering each array into a spare of its kind and swapping the gathered array
+    /// in, where `permute` copies it back from a scratch copy: the positions and
+    /// velocities into `spare` and the spins into `spare_spins` (arrays of this length
+    /// whose contents are not needed, the forces and torques an evaluation is about to
+    /// overwrite, left holding the particles' old arrays), the tags and types into
+    /// the buffers' word per particle and the image counters into their spare (left
+    /// holding the old ones). Half the memory traffic, and nothing allocated. The
+    /// types are left as they are when `one_type` (every particle is of type 0).
+    pub fn permute_swapping(
+        &mut self,
+        buffers: &mut SortBuffers,
+        (spare, spare_spins): (&mut Vec<D::Vector>, &mut Vec<D::Spin>),
+        one_type: bool,
+    ) {
+        let n = self.len();
         assert!(
-            spare.len() == self.len() && spare_spins.len() == self.len(),
+            spare.len() == n && spare_spins.len() == n && buffers.order.len() == n,
             "a spare slot per particle"
         );
+        let SortBuffers {
+            order, words, images, ..
+        } = buffers;
         for v in [&mut self.positions, &mut self.velocities] {
             gather(v, order, spare);
             std::mem::swap(v, spare);
         }
         gather(&self.spins, order, spare_spins);
         std::mem::swap(&mut self.spins, spare_spins);
-        permute(&mut self.types, order);
-        permute(&mut self.tags, order);
-        permute(&mut self.images, order);
+        words.resize(n, 0);
+        for v in [&mut self.tags]
+            .into_iter()
+            .chain((!one_type).then_some(&mut self.types))
+        {
+            gather(v, order, words);
+            std::mem::swap(v, words);
+        }
+        images.resize(n, [0; 3]);
+        gather(&self.images, order, images);
+        std::mem::swap(&mut self.images, images);
     }
 
     /// The storage index of each tag: `index[tag]`.
@@ -281,7 +301,7 @@ impl<D: Dim> Particles<D> {
 /// to 48.3 MB (the freed arrays' memory did not serve the next ones). Where arrays
 /// of the same kind are free to take the gathered values (the forces before an
 /// evaluation), [`Particles::permute_swapping`] needs neither.
-pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[usize]) {
+pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[u32]) {
     assert_eq!(v.len(), order.len(), "a permutation per element");
     let src: &[T] = v;
     // Gathered chunk by chunk into the spare capacity (a plain loop: a parallel
@@ -296,7 +316,7 @@ pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[usize]) {
 }
 
 /// `out[k] = src[order[k]]`, in parallel over the chunks of [`CHUNK`].
-fn gather<T: Copy + Send + Sync>(src: &[T], order: &[usize], out: &mut [T]) {
+fn gather<T: Copy + Send + Sync>(src: &[T], order: &[u32], out: &mut [T]) {
     assert!(
         src.len() == order.len() && out.len() == order.len(),
         "a permutation per element"
@@ -307,13 +327,13 @@ fn gather<T: Copy + Send + Sync>(src: &[T], order: &[usize], out: &mut [T]) {
 }
 
 /// [`gather`] into slots that may be uninitialised; writes every one.
-fn gather_into<T: Copy + Send + Sync>(src: &[T], order: &[usize], out: &mut [std::mem::MaybeUninit<T>]) {
+fn gather_into<T: Copy + Send + Sync>(src: &[T], order: &[u32], out: &mut [std::mem::MaybeUninit<T>]) {
     assert!(order.len() == out.len(), "a slot per element");
     out.par_chunks_mut(CHUNK)
         .zip(order.par_chunks(CHUNK))
         .for_each(|(d, o)| {
             for (x, &k) in d.iter_mut().zip(o) {
-                x.write(src[k]);
+                x.write(src[k as usize]);
             }
         });
 }
@@ -326,14 +346,14 @@ mod tests {
     #[test]
     fn permutation_is_a_gather() {
         // Cycles of several lengths, fixed points, and one long shift.
-        let mut order: Vec<usize> = (0..1000).collect();
+        let mut order: Vec<u32> = (0..1000).collect();
         order.rotate_left(1);
         order.swap(10, 500);
         order[700..710].reverse();
         let original: Vec<u32> = (0..1000).map(|k| k * 7 + 3).collect();
         let mut v = original.clone();
         permute(&mut v, &order);
-        let want: Vec<u32> = order.iter().map(|&k| original[k]).collect();
+        let want: Vec<u32> = order.iter().map(|&k| original[k as usize]).collect();
         assert_eq!(v, want);
     }
 
@@ -341,31 +361,40 @@ mod tests {
     fn permuting_through_spare_arrays_is_the_same_permutation() {
         // Longer than a chunk, so that the gather runs over several.
         let n = 3 * CHUNK + 17;
-        let mut order: Vec<usize> = (0..n).collect();
+        let mut order: Vec<u32> = (0..n as u32).collect();
         order.rotate_left(5);
         order[100..n / 2].reverse();
-        let mut p = Particles::<D3>::new(n);
-        for i in 0..n {
-            let x = i as f64;
-            p.positions[i] = Vect([x, -x, 0.5 * x]);
-            p.velocities[i] = Vect([1.0 / (x + 1.0), x * x, 3.0]);
-            p.spins[i] = Vect([0.0, x, -2.0 * x]);
-            p.types[i] = (i % 3) as u32;
-            p.tags[i] = ((i * 7) % n) as u32;
-            p.images[i] = [i as i32, -(i as i32), 1];
+        for one_type in [false, true] {
+            let mut p = Particles::<D3>::new(n);
+            for i in 0..n {
+                let x = i as f64;
+                p.positions[i] = Vect([x, -x, 0.5 * x]);
+                p.velocities[i] = Vect([1.0 / (x + 1.0), x * x, 3.0]);
+                p.spins[i] = Vect([0.0, x, -2.0 * x]);
+                p.types[i] = if one_type { 0 } else { (i % 3) as u32 };
+                p.tags[i] = ((i * 7) % n) as u32;
+                p.images[i] = [i as i32, -(i as i32), 1];
+            }
+            let mut want = p.clone();
+            want.permute(&order);
+            let (old_v, old_w) = (p.velocities.clone(), p.spins.clone());
+            let (mut spare, mut spare_spins) = (vec![Vect([9.0; 3]); n], vec![Vect([-9.0; 3]); n]);
+            // The buffers as a sort of fewer particles left them.
+            let mut buffers = SortBuffers {
+                order: order.clone(),
+                words: vec![5; n / 2],
+                images: vec![[3; 3]; n / 3],
+                ..SortBuffers::default()
+            };
+            p.permute_swapping(&mut buffers, (&mut spare, &mut spare_spins), one_type);
+            assert_eq!(p.positions, want.positions);
+            assert_eq!(p.velocities, want.velocities);
+            assert_eq!(p.spins, want.spins);
+            assert_eq!((&p.types, &p.tags, &p.images), (&want.types, &want.tags, &want.images));
+            // The spares are left holding old arrays: the velocities, swapped out last,
+            // and the spins.
+            assert_eq!((spare, spare_spins), (old_v, old_w));
         }
-        let mut want = p.clone();
-        want.permute(&order);
-        let (old_v, old_w) = (p.velocities.clone(), p.spins.clone());
-        let (mut spare, mut spare_spins) = (vec![Vect([9.0; 3]); n], vec![Vect([-9.0; 3]); n]);
-        p.permute_swapping(&order, &mut spare, &mut spare_spins);
-        assert_eq!(p.positions, want.positions);
-        assert_eq!(p.velocities, want.velocities);
-        assert_eq!(p.spins, want.spins);
-        assert_eq!((&p.types, &p.tags, &p.images), (&want.types, &want.tags, &want.images));
-        // The spares are left holding old arrays: the velocities, swapped out last, and
-        // the spins.
-        assert_eq!((spare, spare_spins), (old_v, old_w));
     }
 
     fn close(a: f64, b: f64) -> bool {

@@ -363,7 +363,7 @@ fn check_order_independence<D: Dim>(lengths: D::Vector, density: f64, lambda: f6
         sim
     };
     let mut reversed = p.clone();
-    let order: Vec<usize> = (0..n).rev().collect();
+    let order: Vec<u32> = (0..n as u32).rev().collect();
     reversed.permute(&order);
     assert_ne!(reversed.tags, p.tags);
     let (a, c) = (run(p), run(reversed));
