@@ -80,8 +80,9 @@ Options: ``--steps T --warmup W`` (24 000-particle systems, default 200 and 200)
 ``--skip-mpi``, ``--fpmd PATH``, ``--fpmd-mpi PATH``, ``--nice N``, ``--retries N``,
 ``--repeat K`` (each timed run K times, LAMMPS' and fpmd's alike, in K rounds: each
 round makes one try of every timed run of a system in turn, so that a slow spell of
-the machine falls on all of them alike; the try with the median rate counts, and the
-note under the tables gives every try's rate).
+the machine falls on all of them alike; the FPM runs are in the rounds of the
+N = 24 000 DPD system they are compared with; the try with the median rate counts,
+and the note under the tables gives every try's rate).
 """
 
 from __future__ import annotations
@@ -594,14 +595,6 @@ class FpmdFailed(RuntimeError):
 
 # The fresh (warm-up) fpmd runs, for their memory: the timed runs are resumed ones.
 WARMUPS: list[dict] = []
-
-
-def run_fpmd(*args, **kwargs) -> list[dict]:
-    """A fresh warm-up run, then its checkpoint resumed on each thread count and, with
-    `mpi`, on MPI ranks: ``fpmd_runners`` (the same arguments), its tries interleaved
-    (``interleaved``)."""
-    runners, finish = fpmd_runners(*args, **kwargs)
-    return finish(interleaved([run for _, run in runners]))
 
 
 def fpmd_runners(
@@ -1152,6 +1145,8 @@ def main() -> None:
     runs: list[dict] = []
     plan = [("dpd", n_small, args.warmup, args.steps), ("dpd", n_big, args.big_warmup, args.big_steps)]
     plan.append(("ext", n_small, args.warmup, args.steps))
+    fpm: list[dict] = []
+    fpm_dt = DT
     for model, n, w, s in plan:
         # Every timed run of this system, LAMMPS' and fpmd's, in the rounds of `interleaved`.
         labelled = []
@@ -1163,11 +1158,28 @@ def main() -> None:
         log(f"fpmd {model} N={n}: {w} warm-up steps")
         fpmd_runs, finish = fpmd_runners(fpmd, model, n, w, s, [1, 2], args.nice, mpi=split)
         labelled += fpmd_runs
+        # FPM with spin in the same rounds as the DPD runs it is compared with, so that
+        # its cost per step against theirs is measured over the same stretch of time.
+        fpm_runs: list = []
+        if model == "dpd" and n == n_small:
+            log(f"fpmd FPM with spin N={n}: {w} warm-up steps, dt {DT}")
+            try:
+                fpm_runs, fpm_finish = fpmd_runners(fpmd, "fpm", n, w, s, [1, 2], args.nice)
+            except FpmdFailed as e:
+                fpm_dt = DT / 2
+                notes.append(
+                    f"FPM with spin failed at dt = {DT} ({str(e).splitlines()[0]}); the FPM/DPD row uses "
+                    f"dt = {fpm_dt}."
+                )
+                log(f"  failed at dt {DT}; FPM and DPD at dt {fpm_dt} come after the other systems")
         log(
-            f"{model} N={n}: {s} timed steps (LAMMPS: {w} + {s}), {len(labelled)} runs"
+            f"{model} N={n}: {s} timed steps (LAMMPS: {w} + {s}), {len(labelled) + len(fpm_runs)} runs"
             + (f", in {REPEAT} rounds" if REPEAT > 1 else "")
         )
-        got = interleaved([run for _, run in labelled])
+        got = interleaved([run for _, run in labelled + fpm_runs])
+        if fpm_runs:
+            fpm = fpm_finish(got[len(labelled) :])
+            got = got[: len(labelled)]
         finish(got[len(labelled) - len(fpmd_runs) :])
         for (label, _), r in zip(labelled, got):
             comm = r.get("communication")
@@ -1179,23 +1191,19 @@ def main() -> None:
             )
             runs.append(r)
 
-    fpm_dt = DT
-    log(f"fpmd FPM with spin N={n_small}: {args.warmup} + {args.steps} steps, dt {DT}")
-    try:
-        fpm = run_fpmd(fpmd, "fpm", n_small, args.warmup, args.steps, [1, 2], args.nice)
-    except FpmdFailed as e:
-        fpm_dt = DT / 2
-        notes.append(
-            f"FPM with spin failed at dt = {DT} ({str(e).splitlines()[0]}); the FPM/DPD row uses dt = {fpm_dt}."
-        )
-        log(f"  failed at dt {DT}; comparing FPM and DPD at dt {fpm_dt}")
-        fpm = run_fpmd(fpmd, "fpm", n_small, args.warmup, args.steps, [1, 2], args.nice, dt=fpm_dt)
-        for r in run_fpmd(fpmd, "dpd", n_small, args.warmup, args.steps, [1, 2], args.nice, dt=fpm_dt):
-            runs.append(r)
+    if fpm_dt != DT:
+        # FPM and the DPD it is compared with at the smaller step, in rounds of their own.
+        log(f"fpmd FPM with spin and DPD N={n_small}: {args.warmup} + {args.steps} steps, dt {fpm_dt}")
+        fpm_runs, fpm_finish = fpmd_runners(fpmd, "fpm", n_small, args.warmup, args.steps, [1, 2], args.nice, dt=fpm_dt)
+        dpd_runs, dpd_finish = fpmd_runners(fpmd, "dpd", n_small, args.warmup, args.steps, [1, 2], args.nice, dt=fpm_dt)
+        got = interleaved([run for _, run in fpm_runs + dpd_runs])
+        fpm = fpm_finish(got[: len(fpm_runs)])
+        runs.extend(dpd_finish(got[len(fpm_runs) :]))
     for r in fpm:
         log(
-            f"  {r['variant']}: {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, T={r['temperature']:.4f} "
-            f"T_spin={r['spin_temperature']:.4f} P={r['pressure']:.3f}"
+            f"  FPM with spin {r['variant']}: {fmt_rate(r['particle_steps_per_s'])} particle-steps/s, "
+            f"T={r['temperature']:.4f} T_spin={r['spin_temperature']:.4f} P={r['pressure']:.3f}"
+            + (f" (tries: {', '.join(fmt_rate(x) for x in r['repeats'])})" if "repeats" in r else "")
         )
         runs.append(r)
 
