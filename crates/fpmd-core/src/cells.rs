@@ -21,8 +21,10 @@
 //!   parallel; inside a block the pairs run in a fixed order.
 //!
 //! Each particle therefore receives its pair terms in the same order for any thread
-//! count, and the sums are bit-identical. Blocks are handed out in fixed groups, and
-//! per-group sums (the virial) are added in group order.
+//! count, and the sums are bit-identical. Blocks are handed out in fixed groups whose
+//! accumulators come back in group order ([`CellList::for_each_block`]); sums that do
+//! not depend on the order of their terms (the virial, [`crate::exact`]) are folded
+//! thread by thread instead ([`CellList::fold_blocks_hooked`]).
 //!
 //! With fixed periodic shifts per cell pair no pair needs the minimum image, except
 //! along periodic axes that have a single cell (boxes shorter than 4 cutoffs there).
@@ -906,7 +908,30 @@ impl CellList {
                     }
                 }
             }
-            None => out = team(&colours, &init, &group),
+            None => {
+                // A slot per group of each colour, for its accumulator.
+                let slots: Vec<Vec<Mutex<Option<A>>>> = colours
+                    .iter()
+                    .map(|(_, c)| (0..c.groups()).map(|_| Mutex::new(None)).collect())
+                    .collect();
+                team(&colours, &|| (), &|_: &mut (),
+                                         c: usize,
+                                         corners: &Corners,
+                                         g: usize| {
+                    let mut acc = init();
+                    group(&mut acc, corners, g);
+                    *slots[c][g].lock().unwrap_or_else(|e| e.into_inner()) = Some(acc);
+                });
+                out = slots
+                    .into_iter()
+                    .flatten()
+                    .map(|m| {
+                        m.into_inner()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .expect("every group ran")
+                    })
+                    .collect();
+            }
         }
         // The sheared boundary, serially (its cells overlap the blocks'; it is a small
         // share of the pairs, 1/n_y). A process's part of a split system leaves it to
@@ -918,6 +943,75 @@ impl CellList {
             out.push(acc);
         }
         out
+    }
+
+    /// As [`CellList::for_each_block_hooked`], with one accumulator per thread (started
+    /// by `init`, over whatever groups of blocks the thread runs) instead of one per
+    /// group, the threads' accumulators combined by `merge` at the end: for sums whose
+    /// value does not depend on the order of their terms ([`crate::exact`]), where the
+    /// accumulators of every group were only added up. At N = 192 000 in 3D, 8 000
+    /// groups' virials of 448 bytes were started, stored and added up in every
+    /// evaluation, 3.6 MB (19 bytes per particle) on top of the particles' arrays.
+    pub fn fold_blocks_hooked<D, A, I, F, M>(
+        &self,
+        init: I,
+        visit: F,
+        merge: M,
+        hook: Option<&mut dyn FnMut(usize, Pass)>,
+    ) -> A
+    where
+        D: Dim,
+        A: Send,
+        I: Fn() -> A + Sync,
+        F: Fn(&mut A, &BlockPairs<D>) + Sync,
+        M: Fn(&mut A, A) + Sync,
+    {
+        let colours = self.colours::<D>();
+        let group = |acc: &mut A, corners: &Corners, g: usize| {
+            let mut block = BlockPairs::empty();
+            for corner in corners.group(g) {
+                self.block_into::<D>(corner, &mut block);
+                visit(acc, &block);
+            }
+        };
+        let mut total = init();
+        match hook {
+            Some(hook) => {
+                for (colour, corners) in &colours {
+                    hook(*colour, Pass::Before);
+                    let part = (0..corners.groups())
+                        .into_par_iter()
+                        .fold(&init, |mut acc, g| {
+                            group(&mut acc, corners, g);
+                            acc
+                        })
+                        .reduce(&init, |mut a, b| {
+                            merge(&mut a, b);
+                            a
+                        });
+                    hook(*colour, Pass::After);
+                    merge(&mut total, part);
+                }
+            }
+            None if rayon::current_num_threads() == 1 => {
+                for (_, corners) in &colours {
+                    for g in 0..corners.groups() {
+                        group(&mut total, corners, g);
+                    }
+                }
+            }
+            None => {
+                let run = |acc: &mut A, _: usize, corners: &Corners, g: usize| group(acc, corners, g);
+                for part in team(&colours, &init, &run) {
+                    merge(&mut total, part);
+                }
+            }
+        }
+        // The sheared boundary, serially, as in `for_each_block_hooked`.
+        if self.has_shear_rows() && self.domain.is_none() {
+            self.for_each_shear_row(|b| visit(&mut total, b));
+        }
+        total
     }
 
     /// Whether the grid has a sheared y boundary with a pass of its own.
@@ -1058,26 +1152,23 @@ impl Corners {
 }
 
 /// The groups of every colour, run by all the pool's threads together (see
-/// [`CellList::for_each_block_hooked`]); the accumulators in (colour, group) order.
-fn team<A, I, G>(colours: &[(usize, Corners)], init: &I, group: &G) -> Vec<A>
+/// [`CellList::for_each_block_hooked`]): each thread starts its state with `start`
+/// and runs `run(state, colour index, corners, group)` on each group it takes; the
+/// threads' states in thread order.
+fn team<S, T, R>(colours: &[(usize, Corners)], start: &T, run: &R) -> Vec<S>
 where
-    A: Send,
-    I: Fn() -> A + Sync,
-    G: Fn(&mut A, &Corners, usize) + Sync,
+    S: Send,
+    T: Fn() -> S + Sync,
+    R: Fn(&mut S, usize, &Corners, usize) + Sync,
 {
-    // A slot per group of each colour, for its accumulator.
-    let slots: Vec<Vec<Mutex<Option<A>>>> = colours
-        .iter()
-        .map(|(_, c)| (0..c.groups()).map(|_| Mutex::new(None)).collect())
-        .collect();
     // The same share of every colour's groups for each thread: a thread's blocks are
     // then near those of its other colours, and the particles they write stay in its
     // cache instead of moving between cores.
     let threads = rayon::current_num_threads();
-    let shares: Vec<Vec<Share>> = slots
+    let shares: Vec<Vec<Share>> = colours
         .iter()
-        .map(|s| {
-            let groups = s.len();
+        .map(|(_, corners)| {
+            let groups = corners.groups();
             (0..threads)
                 .map(|t| Share::new(groups * t / threads, groups * (t + 1) / threads))
                 .collect()
@@ -1088,23 +1179,19 @@ where
     let arrived = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let result = rayon::broadcast(|ctx| {
-        let work = std::panic::AssertUnwindSafe(|| {
+        let work = std::panic::AssertUnwindSafe(|| -> Option<S> {
             let t = ctx.index();
             assert_eq!(ctx.num_threads(), threads);
+            let mut state = start();
             for (c, (_, corners)) in colours.iter().enumerate() {
-                let run = |g: usize| {
-                    let mut acc = init();
-                    group(&mut acc, corners, g);
-                    *slots[c][g].lock().unwrap_or_else(|e| e.into_inner()) = Some(acc);
-                };
                 // Its own share from the front; then the others' last groups, from
                 // their back, where they would come to them last.
                 while let Some(g) = shares[c][t].take_front() {
-                    run(g);
+                    run(&mut state, c, corners, g);
                 }
                 for u in (1..threads).map(|k| (t + k) % threads) {
                     while let Some(g) = shares[c][u].take_back() {
-                        run(g);
+                        run(&mut state, c, corners, g);
                     }
                 }
                 // The barrier: the next colour's blocks share cells with this one's.
@@ -1114,7 +1201,7 @@ where
                 let mut spins = 0u32;
                 while arrived.load(Ordering::Acquire) < target {
                     if failed.load(Ordering::Relaxed) {
-                        return;
+                        return None;
                     }
                     if spins < 1 << 12 {
                         spins += 1;
@@ -1124,23 +1211,24 @@ where
                     }
                 }
             }
+            Some(state)
         });
         std::panic::catch_unwind(work).inspect_err(|_| failed.store(true, Ordering::Relaxed))
     });
+    // A thread that panicked: its panic goes on here (the others returned None).
+    let mut states = Vec::with_capacity(threads);
+    let mut panicked = None;
     for r in result {
-        if let Err(e) = r {
-            std::panic::resume_unwind(e);
+        match r {
+            Ok(state) => states.extend(state),
+            Err(e) => panicked = panicked.or(Some(e)),
         }
     }
-    slots
-        .into_iter()
-        .flatten()
-        .map(|m| {
-            m.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .expect("every group ran")
-        })
-        .collect()
+    if let Some(e) = panicked {
+        std::panic::resume_unwind(e);
+    }
+    assert_eq!(states.len(), threads, "every thread ran to the end");
+    states
 }
 
 /// One thread's share of a colour's groups in [`team`], `front..back`: its thread
@@ -1716,6 +1804,49 @@ mod tests {
             taken.load(Ordering::SeqCst),
             "the second thread took groups of the first's"
         );
+    }
+
+    /// Folded thread by thread, every block is visited once, on any thread count and
+    /// with a hook between the colours: the same order-free sums (the number of rows
+    /// and a sum of their ranges) as the per-group accumulators of `for_each_block`.
+    #[test]
+    fn folding_blocks_visits_each_once_on_any_thread_count() {
+        let (cells, _) = team_fixture();
+        let row_key = |a0: usize, a1: usize| (a0 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ a1 as u64;
+        let groups = cells.for_each_block::<D3, (u64, u64), _, _>(
+            || (0, 0),
+            |acc, block| {
+                for ((a0, a1), _) in block.rows() {
+                    *acc = (acc.0 + 1, acc.1.wrapping_add(row_key(a0, a1)));
+                }
+            },
+        );
+        let want = groups
+            .iter()
+            .fold((0u64, 0u64), |t, g| (t.0 + g.0, t.1.wrapping_add(g.1)));
+        assert!(want.0 > 0);
+        for threads in [1, 2, 3] {
+            for hooked in [false, true] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let mut passes = vec![];
+                let mut hook = |colour: usize, pass: Pass| passes.push((colour, pass == Pass::Before));
+                let got = pool.install(|| {
+                    cells.fold_blocks_hooked::<D3, (u64, u64), _, _, _>(
+                        || (0, 0),
+                        |acc, block| {
+                            for ((a0, a1), _) in block.rows() {
+                                *acc = (acc.0 + 1, acc.1.wrapping_add(row_key(a0, a1)));
+                            }
+                        },
+                        |acc, part| *acc = (acc.0 + part.0, acc.1.wrapping_add(part.1)),
+                        hooked.then_some(&mut hook as &mut dyn FnMut(usize, Pass)),
+                    )
+                });
+                assert_eq!(got, want, "{threads} threads, hooked {hooked}");
+                let colours: Vec<(usize, bool)> = (0..8).flat_map(|c| [(c, true), (c, false)]).collect();
+                assert_eq!(passes, if hooked { colours } else { vec![] }, "{threads} threads");
+            }
+        }
     }
 
     /// A panic in one block reaches the caller; the other threads do not wait for the

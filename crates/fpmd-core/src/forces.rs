@@ -144,8 +144,8 @@ pub(crate) fn compute_forces_exact<D: Dim>(
     if let Some(st) = out.stress {
         fields.push(Field::Tensor(st));
     }
-    let mut parts = {
-        // SAFETY: `for_each_block_hooked` calls the hook between colours only.
+    let mut total = {
+        // SAFETY: `fold_blocks_hooked` calls the hook between colours only.
         let mut exchange = decomposition
             .as_deref_mut()
             .map(|d| unsafe { d.colour_hook::<D>(input.cells, &fields) });
@@ -176,17 +176,10 @@ pub(crate) fn compute_forces_exact<D: Dim>(
                 (true, true) => shear_pass::<D, true, true>(input, rows, isa),
             },
         ) {
-            parts.push(v);
+            total.merge(&v);
         }
     }
-    if !want_virial {
-        return None;
-    }
-    let mut total = ExactVirial::default();
-    for p in &parts {
-        total.merge(p);
-    }
-    Some(total)
+    want_virial.then_some(total)
 }
 
 #[derive(Clone, Copy)]
@@ -219,7 +212,7 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     out: Outputs<D>,
     hook: Option<&mut dyn FnMut(usize, Pass)>,
     isa: Isa,
-) -> Vec<ExactVirial> {
+) -> ExactVirial {
     // The pair terms four at a time where the lanes of `block_by_lanes` run.
     #[cfg(target_arch = "x86_64")]
     let batch = (!VIRIAL && !CONSERVATIVE && D::D == 3 && isa == Isa::Avx2)
@@ -240,7 +233,7 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
         );
         (arrays, spins)
     });
-    input.cells.for_each_block_hooked::<D, ExactVirial, _, _>(
+    input.cells.fold_blocks_hooked::<D, ExactVirial, _, _, _>(
         ExactVirial::default,
         |total, block| {
             #[cfg(target_arch = "x86_64")]
@@ -255,6 +248,7 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
                 total.add(&vir);
             }
         },
+        |total, part| total.merge(&part),
         hook,
     )
 }

@@ -95,13 +95,13 @@ pub(crate) fn sweep<D: Dim>(
     if let Some((st, _)) = &stress {
         fields.push(Field::Tensor(*st));
     }
-    let mut parts = {
-        // SAFETY: `for_each_block_hooked` calls the hook between colours only.
+    let mut total = {
+        // SAFETY: `fold_blocks_hooked` calls the hook between colours only.
         let mut exchange = decomposition
             .as_deref_mut()
             .map(|d| unsafe { d.colour_hook::<D>(cells, &fields) });
         let hook = exchange.as_mut().map(|h| h as &mut dyn FnMut(usize, Pass));
-        cells.for_each_block_hooked::<D, ExactVirial, _, _>(
+        cells.fold_blocks_hooked::<D, ExactVirial, _, _, _>(
             ExactVirial::default,
             |total, block| {
                 // SAFETY: a block writes only to its own cells' particles.
@@ -117,6 +117,7 @@ pub(crate) fn sweep<D: Dim>(
                     )
                 };
             },
+            |total, part| total.merge(&part),
             hook,
         )
     };
@@ -158,17 +159,10 @@ pub(crate) fn sweep<D: Dim>(
                 total
             },
         ) {
-            parts.push(vir);
+            total.merge(&vir);
         }
     }
-    if !want_virial {
-        return None;
-    }
-    let mut total = ExactVirial::default();
-    for p in &parts {
-        total.merge(p);
-    }
-    Some(total)
+    want_virial.then_some(total)
 }
 
 /// The pair updates of one block (or Lees–Edwards row), in order; its virial added
