@@ -33,7 +33,6 @@ use crate::math::{Dim, VectorOps};
 use crate::system::SimBox;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 /// Blocks per unit of parallel work: fixed, so that per-group sums do not depend on
 /// the thread count.
@@ -828,7 +827,7 @@ impl CellList {
     /// Run `visit` on every block, colour by colour, the blocks of a colour in parallel
     /// in fixed groups of [`BLOCK_GROUP`]; `visit` folds a group's blocks into an
     /// accumulator started by `init`, and the accumulators come back in the fixed
-    /// order (colour, group).
+    /// order (colour, group), the sheared boundary's last.
     ///
     /// `visit` may write to the particles of the block's cells and to nothing else:
     /// blocks of one colour share no cell, so such writes never overlap while they run
@@ -841,12 +840,37 @@ impl CellList {
         I: Fn() -> A + Sync,
         F: Fn(&mut A, &BlockPairs<D>) + Sync,
     {
-        self.for_each_block_hooked(init, visit, None)
+        // Each group's accumulator with its place, the lists joined and put in order.
+        let mut groups = self.fold_groups::<D, Vec<(usize, usize, A)>, _, _, _>(
+            Vec::new,
+            |list, c, corners, g| {
+                let mut acc = init();
+                self.group_blocks::<D>(corners, g, |block| visit(&mut acc, block));
+                list.push((c, g, acc));
+            },
+            |list, other| list.extend(other),
+            None,
+        );
+        groups.sort_unstable_by_key(|&(c, g, _)| (c, g));
+        let mut out: Vec<A> = groups.into_iter().map(|(_, _, acc)| acc).collect();
+        if self.has_shear_rows() && self.domain.is_none() {
+            let mut acc = init();
+            self.for_each_shear_row(|b| visit(&mut acc, b));
+            out.push(acc);
+        }
+        out
     }
 
-    /// As [`CellList::for_each_block`], calling `hook(colour, pass)` before and after
-    /// the blocks of each colour (while no block runs), if given: where processes that
-    /// share the system exchange what the colour reads and writes ([`crate::domain`]).
+    /// As [`CellList::for_each_block`], with one accumulator per thread instead of one
+    /// per group (started by `init`, over whatever groups the thread runs), the
+    /// threads' combined by `merge` at the end: for sums whose value does not depend on
+    /// the order of their terms ([`crate::exact`]), which the per-group accumulators
+    /// were only added up for. (At N = 192 000 in 3D, 8 000 groups' virials of 448
+    /// bytes were started, stored and added up in every evaluation: 3.6 MB, 19 bytes
+    /// per particle, on top of the particles' arrays.) Calls `hook(colour, pass)`
+    /// before and after the blocks of each colour (while no block runs), if given:
+    /// where processes that share the system exchange what the colour reads and writes
+    /// ([`crate::domain`]).
     ///
     /// Without a hook and with more than one thread, the colours run in one team of
     /// all the pool's threads ([`rayon::broadcast`]): thread t of T takes the t-th
@@ -860,98 +884,9 @@ impl CellList {
     /// in its own cache: handing out all groups first come, first served made the two
     /// threads of the benchmark write to each other's particles in turn, and cost a
     /// quarter of the force time (bench/README.md, changes 11 and 27). Which thread
-    /// runs a group changes nothing: the groups are fixed, and their accumulators
-    /// come back in group order.
-    pub fn for_each_block_hooked<D, A, I, F>(
-        &self,
-        init: I,
-        visit: F,
-        hook: Option<&mut dyn FnMut(usize, Pass)>,
-    ) -> Vec<A>
-    where
-        D: Dim,
-        A: Send,
-        I: Fn() -> A + Sync,
-        F: Fn(&mut A, &BlockPairs<D>) + Sync,
-    {
-        let colours = self.colours::<D>();
-        let group = |acc: &mut A, corners: &Corners, g: usize| {
-            let mut block = BlockPairs::empty();
-            for corner in corners.group(g) {
-                self.block_into::<D>(corner, &mut block);
-                visit(acc, &block);
-            }
-        };
-        let mut out = vec![];
-        match hook {
-            Some(hook) => {
-                for (colour, corners) in &colours {
-                    hook(*colour, Pass::Before);
-                    let parts: Vec<A> = (0..corners.groups())
-                        .into_par_iter()
-                        .map(|g| {
-                            let mut acc = init();
-                            group(&mut acc, corners, g);
-                            acc
-                        })
-                        .collect();
-                    hook(*colour, Pass::After);
-                    out.extend(parts);
-                }
-            }
-            None if rayon::current_num_threads() == 1 => {
-                for (_, corners) in &colours {
-                    for g in 0..corners.groups() {
-                        let mut acc = init();
-                        group(&mut acc, corners, g);
-                        out.push(acc);
-                    }
-                }
-            }
-            None => {
-                // A slot per group of each colour, for its accumulator.
-                let slots: Vec<Vec<Mutex<Option<A>>>> = colours
-                    .iter()
-                    .map(|(_, c)| (0..c.groups()).map(|_| Mutex::new(None)).collect())
-                    .collect();
-                team(&colours, &|| (), &|_: &mut (),
-                                         c: usize,
-                                         corners: &Corners,
-                                         g: usize| {
-                    let mut acc = init();
-                    group(&mut acc, corners, g);
-                    *slots[c][g].lock().unwrap_or_else(|e| e.into_inner()) = Some(acc);
-                });
-                out = slots
-                    .into_iter()
-                    .flatten()
-                    .map(|m| {
-                        m.into_inner()
-                            .unwrap_or_else(|e| e.into_inner())
-                            .expect("every group ran")
-                    })
-                    .collect();
-            }
-        }
-        // The sheared boundary, serially (its cells overlap the blocks'; it is a small
-        // share of the pairs, 1/n_y). A process's part of a split system leaves it to
-        // rank 0, which runs it on the boundary rows of all ranks
-        // ([`crate::domain::Decomposition::shear_rows_on_root`]).
-        if self.has_shear_rows() && self.domain.is_none() {
-            let mut acc = init();
-            self.for_each_shear_row(|b| visit(&mut acc, b));
-            out.push(acc);
-        }
-        out
-    }
-
-    /// As [`CellList::for_each_block_hooked`], with one accumulator per thread (started
-    /// by `init`, over whatever groups of blocks the thread runs) instead of one per
-    /// group, the threads' accumulators combined by `merge` at the end: for sums whose
-    /// value does not depend on the order of their terms ([`crate::exact`]), where the
-    /// accumulators of every group were only added up. At N = 192 000 in 3D, 8 000
-    /// groups' virials of 448 bytes were started, stored and added up in every
-    /// evaluation, 3.6 MB (19 bytes per particle) on top of the particles' arrays.
+    /// runs a group changes nothing: the groups are fixed, each particle gets its
+    /// terms in the same order, and the folded sums are exact (with per-group
+    /// accumulators, [`CellList::for_each_block`] puts them back in group order).
     pub fn fold_blocks_hooked<D, A, I, F, M>(
         &self,
         init: I,
@@ -966,23 +901,54 @@ impl CellList {
         F: Fn(&mut A, &BlockPairs<D>) + Sync,
         M: Fn(&mut A, A) + Sync,
     {
+        let mut total = self.fold_groups::<D, A, _, _, _>(
+            &init,
+            |acc, _, corners, g| self.group_blocks::<D>(corners, g, |block| visit(acc, block)),
+            &merge,
+            hook,
+        );
+        // The sheared boundary, serially (its cells overlap the blocks'; it is a small
+        // share of the pairs, 1/n_y). A process's part of a split system leaves it to
+        // rank 0, which runs it on the boundary rows of all ranks
+        // ([`crate::domain::Decomposition::shear_rows_on_root`]).
+        if self.has_shear_rows() && self.domain.is_none() {
+            self.for_each_shear_row(|b| visit(&mut total, b));
+        }
+        total
+    }
+
+    /// The blocks of group `g` of a colour's `corners`, in order, each passed to `f`.
+    #[inline(always)]
+    fn group_blocks<D: Dim>(&self, corners: &Corners, g: usize, mut f: impl FnMut(&BlockPairs<D>)) {
+        let mut block = BlockPairs::empty();
+        for corner in corners.group(g) {
+            self.block_into::<D>(corner, &mut block);
+            f(&block);
+        }
+    }
+
+    /// The groups of blocks of every colour, run as [`CellList::fold_blocks_hooked`]
+    /// says: `group(acc, colour index, corners, group)` on each; one accumulator per
+    /// thread (per parallel piece of a colour, with a hook), started by `init`,
+    /// combined by `merge`.
+    fn fold_groups<D, A, I, G, M>(&self, init: I, group: G, merge: M, hook: Option<&mut dyn FnMut(usize, Pass)>) -> A
+    where
+        D: Dim,
+        A: Send,
+        I: Fn() -> A + Sync,
+        G: Fn(&mut A, usize, &Corners, usize) + Sync,
+        M: Fn(&mut A, A) + Sync,
+    {
         let colours = self.colours::<D>();
-        let group = |acc: &mut A, corners: &Corners, g: usize| {
-            let mut block = BlockPairs::empty();
-            for corner in corners.group(g) {
-                self.block_into::<D>(corner, &mut block);
-                visit(acc, &block);
-            }
-        };
         let mut total = init();
         match hook {
             Some(hook) => {
-                for (colour, corners) in &colours {
+                for (c, (colour, corners)) in colours.iter().enumerate() {
                     hook(*colour, Pass::Before);
                     let part = (0..corners.groups())
                         .into_par_iter()
                         .fold(&init, |mut acc, g| {
-                            group(&mut acc, corners, g);
+                            group(&mut acc, c, corners, g);
                             acc
                         })
                         .reduce(&init, |mut a, b| {
@@ -994,22 +960,17 @@ impl CellList {
                 }
             }
             None if rayon::current_num_threads() == 1 => {
-                for (_, corners) in &colours {
+                for (c, (_, corners)) in colours.iter().enumerate() {
                     for g in 0..corners.groups() {
-                        group(&mut total, corners, g);
+                        group(&mut total, c, corners, g);
                     }
                 }
             }
             None => {
-                let run = |acc: &mut A, _: usize, corners: &Corners, g: usize| group(acc, corners, g);
-                for part in team(&colours, &init, &run) {
+                for part in team(&colours, &init, &group) {
                     merge(&mut total, part);
                 }
             }
-        }
-        // The sheared boundary, serially, as in `for_each_block_hooked`.
-        if self.has_shear_rows() && self.domain.is_none() {
-            self.for_each_shear_row(|b| visit(&mut total, b));
         }
         total
     }
@@ -1152,7 +1113,7 @@ impl Corners {
 }
 
 /// The groups of every colour, run by all the pool's threads together (see
-/// [`CellList::for_each_block_hooked`]): each thread starts its state with `start`
+/// [`CellList::fold_blocks_hooked`]): each thread starts its state with `start`
 /// and runs `run(state, colour index, corners, group)` on each group it takes; the
 /// threads' states in thread order.
 fn team<S, T, R>(colours: &[(usize, Corners)], start: &T, run: &R) -> Vec<S>

@@ -890,11 +890,11 @@ impl Decomposition {
         result
     }
 
-    /// The colour hook of [`CellList::for_each_block_hooked`] for this process's part
+    /// The colour hook of [`CellList::fold_blocks_hooked`] for this process's part
     /// of the system: [`Decomposition::exchange`] of `fields` around each colour.
     ///
     /// # Safety
-    /// The hook may only be called while no block runs, as `for_each_block_hooked`
+    /// The hook may only be called while no block runs, as `fold_blocks_hooked`
     /// calls it (between colours).
     pub(crate) unsafe fn colour_hook<'a, D: Dim>(
         &'a mut self,
