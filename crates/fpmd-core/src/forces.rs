@@ -625,8 +625,8 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
 /// running sum from `+0.0` is never `-0.0`), so each particle's sum takes the same
 /// additions in the same order as it did in memory, to the bit, without a store and
 /// a load of its sum per pair. Timed evaluation by evaluation against the sums in
-/// memory: 1–2.4 % off the force time of DPD (N = 24 000 and 192 000, 1 and 2
-/// threads), 3.5 % off FPM's (bench/README.md, change 48).
+/// memory: 1–2.8 % off the force time of DPD (N = 24 000 and 192 000, 1 and 2
+/// threads), 3.5 % off FPM's (bench/README.md, change 49).
 ///
 /// # Safety
 /// As for the force writes, on a processor with AVX2; `D::D == 3` (the batches
