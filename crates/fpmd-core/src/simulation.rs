@@ -259,7 +259,9 @@ impl<D: Dim> Simulation<D> {
         for (x, image) in particles.positions.iter_mut().zip(particles.images.iter_mut()) {
             sim_box.wrap(x, image);
         }
-        Self::bare(model, sim_box, particles, settings, 0)
+        let n = particles.len();
+        let arrays = (vec![D::Vector::zero(); n], vec![D::Spin::zero(); n]);
+        Self::bare(model, sim_box, particles, settings, 0, arrays)
     }
 
     /// Continue exactly from a snapshot taken by [`Simulation::snapshot`].
@@ -270,15 +272,22 @@ impl<D: Dim> Simulation<D> {
             forces,
             torques,
         } = snapshot;
-        let mut sim = Self::bare(model, sim_box, particles, settings, step);
-        sim.forces = forces;
-        sim.torques = torques;
-        sim
+        // The snapshot's arrays themselves: zeroed arrays made only to be replaced by
+        // them were written, so resident, at the peak of a resumed run (48 bytes per
+        // particle in 3D).
+        Self::bare(model, sim_box, particles, settings, step, (forces, torques))
     }
 
-    fn bare(model: Model, mut sim_box: SimBox<D>, particles: Particles<D>, settings: Settings, step: u64) -> Self {
+    /// A simulation at `step` with these forces and torques (a slot per particle).
+    fn bare(
+        model: Model,
+        mut sim_box: SimBox<D>,
+        particles: Particles<D>,
+        settings: Settings,
+        step: u64,
+        (forces, torques): (Vec<D::Vector>, Vec<D::Spin>),
+    ) -> Self {
         sim_box.set_shear_time(step as f64 * settings.timestep);
-        let n = particles.len();
         let inv_mass = model.types.iter().map(|t| 1.0 / t.mass).collect();
         let inv_inertia = model.types.iter().map(|t| t.inertia.map_or(0.0, |i| 1.0 / i)).collect();
         let (cells, _) = CellList::sorted::<D>(&[], &[], &sim_box, model.max_cutoff);
@@ -288,8 +297,8 @@ impl<D: Dim> Simulation<D> {
             particles,
             settings,
             step,
-            forces: vec![D::Vector::zero(); n],
-            torques: vec![D::Spin::zero(); n],
+            forces,
+            torques,
             predicted_velocities: vec![],
             predicted_spins: vec![],
             cells,
