@@ -454,34 +454,16 @@ impl CellList {
         sim_box: &SimBox<D>,
         cutoff: f64,
     ) -> (CellList, Vec<u32>) {
-        Self::sorted_in::<D>(
-            positions,
-            tags,
-            &GridSpan::of::<D>(positions, sim_box),
-            sim_box,
-            cutoff,
-            None,
-        )
-    }
-
-    /// As [`CellList::sorted`], for a grid sized by `span` (the whole system's, when
-    /// these positions are one process's part) and visiting only the blocks whose
-    /// corner lies in `domain`.
-    pub fn sorted_in<D: Dim>(
-        positions: &[D::Vector],
-        tags: &[u32],
-        span: &GridSpan,
-        sim_box: &SimBox<D>,
-        cutoff: f64,
-        domain: Option<CellRange>,
-    ) -> (CellList, Vec<u32>) {
         let mut buffers = SortBuffers::default();
-        let list = Self::sort_into::<D>(positions, tags, span, sim_box, cutoff, domain, &mut buffers);
+        let span = GridSpan::of::<D>(positions, sim_box);
+        let list = Self::sort_into::<D>(positions, tags, &span, sim_box, cutoff, None, &mut buffers);
         (list, buffers.order)
     }
 
-    /// [`CellList::sorted_in`] in `buffers`, which hold the order afterwards
-    /// ([`SortBuffers::order`]) and are reused from one sort to the next.
+    /// As [`CellList::sorted`], in `buffers`, which hold the order afterwards
+    /// ([`SortBuffers::order`]) and are reused from one sort to the next; for a grid
+    /// sized by `span` (the whole system's, when these positions are one process's
+    /// part) and visiting only the blocks whose corner lies in `domain`.
     pub fn sort_into<D: Dim>(
         positions: &[D::Vector],
         tags: &[u32],

@@ -25,7 +25,7 @@
 //! runs ranks as threads of one process, which is how the tests check the exactness
 //! without MPI.
 
-use crate::cells::{CellList, CellRange, Grid, GridSpan, Pass, SharedMut};
+use crate::cells::{CellList, CellRange, Grid, GridSpan, Pass, SharedMut, SortBuffers};
 use crate::exact::{ExactSum, ExactVirial};
 use crate::forces::Tensor;
 use crate::math::{Dim, VectorOps};
@@ -841,11 +841,13 @@ impl Decomposition {
                         origin.push((r, k));
                     }
                 }
-                let (list, order) = CellList::sorted_in::<D>(&p.positions, &p.tags, &span, sim_box, cutoff, None);
-                p.permute(&order);
-                rd.iter_mut().for_each(|f| f.permute(&order));
-                wr.iter_mut().for_each(|f| f.permute(&order));
-                crate::system::permute(&mut origin, &order);
+                let mut sort = SortBuffers::default();
+                let list = CellList::sort_into::<D>(&p.positions, &p.tags, &span, sim_box, cutoff, None, &mut sort);
+                let order = sort.order();
+                p.permute(order);
+                rd.iter_mut().for_each(|f| f.permute(order));
+                wr.iter_mut().for_each(|f| f.permute(order));
+                crate::system::permute(&mut origin, order);
                 let mut rows = ShearRows {
                     particles: p,
                     cells: list,

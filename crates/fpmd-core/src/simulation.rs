@@ -439,19 +439,23 @@ impl<D: Dim> Simulation<D> {
             return None;
         }
         let span = span.unwrap_or_else(|| crate::cells::GridSpan::of::<D>(&whole.positions, &self.sim_box));
-        let (_, order) = CellList::sorted_in::<D>(
+        let mut sort = SortBuffers::default();
+        let cutoff = self.model.max_cutoff;
+        CellList::sort_into::<D>(
             &whole.positions,
             &whole.tags,
             &span,
             &self.sim_box,
-            self.model.max_cutoff,
+            cutoff,
             None,
+            &mut sort,
         );
-        whole.permute(&order);
-        permute(&mut f, &order);
-        permute(&mut t, &order);
+        let order = sort.order();
+        whole.permute(order);
+        permute(&mut f, order);
+        permute(&mut t, order);
         if all_stress {
-            permute(&mut st, &order);
+            permute(&mut st, order);
         }
         Some(Gathered {
             snapshot: Snapshot {
@@ -635,12 +639,8 @@ impl<D: Dim> Simulation<D> {
         }
         let t0 = Instant::now();
         let cutoff = self.model.max_cutoff;
-        let (positions, tags) = (&self.particles.positions, &self.particles.tags);
-        let cells = match self.decomposition.as_mut() {
-            None => {
-                let span = GridSpan::of::<D>(positions, &self.sim_box);
-                CellList::sort_into::<D>(positions, tags, &span, &self.sim_box, cutoff, None, &mut self.sort)
-            }
+        let (span, domain) = match self.decomposition.as_mut() {
+            None => (GridSpan::of::<D>(&self.particles.positions, &self.sim_box), None),
             Some(dec) => {
                 let with_stress = self.stress_wanted && self.stress_live;
                 if with_stress {
@@ -660,17 +660,19 @@ impl<D: Dim> Simulation<D> {
                 if !with_stress {
                     self.particle_stress.clear();
                 }
-                CellList::sort_into::<D>(
-                    &self.particles.positions,
-                    &self.particles.tags,
-                    &span,
-                    &self.sim_box,
-                    cutoff,
-                    Some(domain),
-                    &mut self.sort,
-                )
+                (span, Some(domain))
             }
         };
+        let p = &self.particles;
+        let cells = CellList::sort_into::<D>(
+            &p.positions,
+            &p.tags,
+            &span,
+            &self.sim_box,
+            cutoff,
+            domain,
+            &mut self.sort,
+        );
         let order = self.sort.order();
         let moved = order
             .par_chunks(CHUNK)
