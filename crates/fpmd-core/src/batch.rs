@@ -24,7 +24,7 @@ use crate::cells::Partner;
 use crate::math::Dim;
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
-use crate::scan::{columns, test_lanes, Columns};
+use crate::scan::{columns, test_lanes, Columns, LANES};
 use std::arch::x86_64::*;
 
 /// The pairs of one batch.
@@ -174,6 +174,9 @@ pub(crate) struct PairBatch {
     /// for a last whole register.
     listed: [u32; LISTED + 8],
     nlisted: usize,
+    /// The listed candidates below this place take the own cell's rule (those of the
+    /// own cell that can come before a lane; the rule keeps every lane for others).
+    nown: usize,
 }
 
 /// The most candidates of a group that [`PairBatch::list`] lists.
@@ -356,6 +359,48 @@ unsafe fn bcast(v: *const f64, j: usize, k: usize) -> __m256d {
     unsafe { _mm256_broadcast_sd(&*v.add(3 * j + k)) }
 }
 
+/// The first pass of [`PairBatch::stretch`]: write to `found` the places `from..upto`
+/// whose candidate `candidate(k)` may lie within `limit` (`r_c²`) of some lane of
+/// `valid` at `xs`, and return how many. A superset of the candidates of which
+/// [`Group::test`] keeps a lane, in fewer instructions: it leaves out that test's two
+/// other rules (no lane on top of j, and in the own cell only the lanes before j), and
+/// takes `|r|²` with fused multiply–adds, against a limit larger by a part in 2^48.
+/// A fused `|r|²` of three positive squares lies within a few units in the last
+/// place of the one the test takes, so whatever that test keeps, this one keeps. The
+/// second pass records only what the test keeps, so the pairs are the same.
+///
+/// Timed evaluation by evaluation against the full test in the first pass (with the
+/// own cell's rule in the second pass only where it can remove a lane,
+/// [`PairBatch::list`]): 3–4 % off the force time at N = 24 000 and 192 000, 1
+/// thread (bench/README.md, change 51).
+///
+/// # Safety
+/// The processor must have AVX2 and FMA; every candidate lies within the positions.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn filter(
+    (positions, xs, limit, valid): (*const f64, Columns, __m256d, u32),
+    (from, upto): (usize, usize),
+    candidate: impl Fn(usize) -> usize,
+    found: &mut [std::mem::MaybeUninit<u32>; FILTER],
+) -> usize {
+    debug_assert!(upto - from <= FILTER);
+    let limit = _mm256_mul_pd(limit, _mm256_set1_pd(1.0 + 1.0 / (1u64 << 48) as f64));
+    let mut n = 0;
+    for k in from..upto {
+        let j = candidate(k);
+        // SAFETY: the caller's promise.
+        let (x, y, z) = unsafe { (bcast(positions, j, 0), bcast(positions, j, 1), bcast(positions, j, 2)) };
+        let (dx, dy, dz) = (_mm256_sub_pd(xs.0, x), _mm256_sub_pd(xs.1, y), _mm256_sub_pd(xs.2, z));
+        let r2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
+        let keep = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NGE_UQ>(r2, limit)) as u32 & valid;
+        // SAFETY: n <= k - from < FILTER.
+        unsafe { *found.get_unchecked_mut(n) = std::mem::MaybeUninit::new(k as u32) };
+        n += (keep != 0) as usize;
+    }
+    n
+}
+
 impl PairBatch {
     /// An empty batch (on the heap: it is about 14 kB).
     pub(crate) fn new() -> Box<PairBatch> {
@@ -376,6 +421,7 @@ impl PairBatch {
             t: [[0.0; ROOM]; 3],
             listed: [0; LISTED + 8],
             nlisted: 0,
+            nown: 0,
         })
     }
 
@@ -452,10 +498,10 @@ impl PairBatch {
     /// ([`PairBatch::scan_listed`]; where to go on is then `(0, k)`, the k-th listed).
     ///
     /// # Safety
-    /// The processor must have AVX2; the partners lie within the arrays; when
+    /// The processor must have AVX2 and FMA; the partners lie within the arrays; when
     /// `listed`, [`PairBatch::list`] listed the candidates of `first` with the same
     /// `partners`, and none of them is an image (`BlockPairs::unshifted`).
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     #[allow(clippy::too_many_arguments)]
     pub(crate) unsafe fn scan<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
@@ -478,14 +524,15 @@ impl PairBatch {
         while run < partners.len() {
             let cp = &partners[run];
             let columns = g.shifted::<D>(cp);
-            let (stop, same) = (cp.range.1, cp.same);
+            // In the own cell, every candidate takes the own cell's rule.
+            let (stop, own) = (cp.range.1, if cp.same { usize::MAX } else { 0 });
             while j < stop {
                 let upto = stop.min(j + FILTER);
                 // SAFETY: the candidates are below `end`, checked against the arrays
                 // in `Group::load`; the caller's promise of AVX2.
                 let stretch = (j, upto);
                 if let Some(k) =
-                    unsafe { self.stretch::<CENTRAL, SINGLE>(a, &g, columns, limit, same, stretch, |_, k| k) }
+                    unsafe { self.stretch::<CENTRAL, SINGLE>(a, &g, columns, limit, own, stretch, |_, k| k) }
                 {
                     return Some((run, k));
                 }
@@ -509,10 +556,14 @@ impl PairBatch {
     #[inline]
     pub(crate) unsafe fn list<D: Dim>(&mut self, first: usize, partners: &[Partner<D>]) -> bool {
         let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let mut n = 0;
+        let (mut n, mut own) = (0, 0);
         for cp in partners {
             let from = if cp.same { first + 1 } else { cp.range.0 };
             let len = cp.range.1.saturating_sub(from);
+            if cp.same {
+                // Only j below first + LANES can be before a lane.
+                own = n + len.min(LANES - 1);
+            }
             if n + len > LISTED {
                 return false;
             }
@@ -528,6 +579,7 @@ impl PairBatch {
             n += len;
         }
         self.nlisted = n;
+        self.nown = own;
         true
     }
 
@@ -538,7 +590,7 @@ impl PairBatch {
     ///
     /// # Safety
     /// As for [`PairBatch::scan`] with `listed`.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     unsafe fn scan_listed<const CENTRAL: bool, const SINGLE: bool>(
         &mut self,
@@ -548,16 +600,19 @@ impl PairBatch {
         limit: __m256d,
     ) -> Option<usize> {
         // No image shifts (each `+0.0`, whose subtraction leaves every number as it
-        // is); the own cell's candidates are told apart by their index (`lanes_before`
-        // keeps every lane for a j of another cell).
+        // is); the own cell's rule for the listed candidates of the own cell that can
+        // come before a lane (`lanes_before` keeps every lane for the others).
         let columns = (g.x, g.v);
         let (mut k, n) = (from, self.nlisted);
         while k < n {
             let upto = n.min(k + FILTER);
-            let listed = |b: &PairBatch, k: usize| b.listed[k] as usize;
+            // SAFETY: k < nlisted <= LISTED.
+            let listed = |b: &PairBatch, k: usize| unsafe { *b.listed.get_unchecked(k) } as usize;
             // SAFETY: the listed candidates are those of the partners, below `end`,
             // checked against the arrays in `Group::load`; the caller's promise of AVX2.
-            if let Some(k) = unsafe { self.stretch::<CENTRAL, SINGLE>(a, g, columns, limit, true, (k, upto), listed) } {
+            if let Some(k) =
+                unsafe { self.stretch::<CENTRAL, SINGLE>(a, g, columns, limit, self.nown, (k, upto), listed) }
+            {
                 return Some(k);
             }
             k = upto;
@@ -573,8 +628,8 @@ impl PairBatch {
     /// whose pairs are not recorded, when the batch is full.
     ///
     /// # Safety
-    /// The processor must have AVX2; every candidate lies within the arrays.
-    #[target_feature(enable = "avx2")]
+    /// The processor must have AVX2 and FMA; every candidate lies within the arrays.
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     #[allow(clippy::too_many_arguments)]
     unsafe fn stretch<const CENTRAL: bool, const SINGLE: bool>(
@@ -583,7 +638,7 @@ impl PairBatch {
         g: &Group,
         columns: (Columns, Columns),
         limit: __m256d,
-        same: bool,
+        own: usize,
         (from, upto): (usize, usize),
         candidate: impl Fn(&PairBatch, usize) -> usize,
     ) -> Option<usize> {
@@ -591,13 +646,12 @@ impl PairBatch {
         // Not zeroed: each entry is written before it is read, and zeroing the list
         // at every call was measurable. Places below 2^32, as the tags.
         let mut found = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
-        let mut nfound = 0;
-        for k in from..upto {
+        let nfound = {
+            let this = &*self;
+            let pass = (a.positions.as_ptr(), columns.0, limit, g.valid);
             // SAFETY: the caller's promises.
-            let (_, _, keep) = unsafe { g.test(a, columns.0, limit, same, candidate(self, k)) };
-            found[nfound] = std::mem::MaybeUninit::new(k as u32);
-            nfound += (keep != 0) as usize;
-        }
+            unsafe { filter(pass, (from, upto), |k| candidate(this, k), &mut found) }
+        };
         for k in &found[..nfound] {
             // SAFETY: the first nfound were written.
             let k = unsafe { k.assume_init() } as usize;
@@ -605,7 +659,7 @@ impl PairBatch {
                 return Some(k);
             }
             // SAFETY: the caller's promises; len + 4 <= BATCH.
-            unsafe { self.record::<CENTRAL, SINGLE>(a, g, columns, limit, same, candidate(self, k)) };
+            unsafe { self.record::<CENTRAL, SINGLE>(a, g, columns, limit, k < own, candidate(self, k)) };
         }
         None
     }
@@ -870,6 +924,89 @@ fn power(x: __m256d, s: f64) -> __m256d {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scan::within;
+
+    /// The first pass keeps every candidate of which the full test keeps a lane: at
+    /// separations a few units in the last place inside the cutoff (where the fused
+    /// `|r|²` can round above the full test's), exactly at it, on top of a lane, and
+    /// NaN; and it leaves out candidates well beyond it. Fails if the first pass's
+    /// limit is not widened (some candidates just inside are then missed).
+    #[test]
+    fn the_first_pass_keeps_every_candidate_the_full_test_keeps() {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return;
+        }
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let cutoff2: f64 = 1.3 * 1.3;
+        let lanes = [[0.31, 2.7, -1.4], [0.9, 2.2, -0.8], [-0.5, 3.1, -1.1], [0.2, 1.9, -2.0]];
+        let column = |c: usize| unsafe { _mm256_setr_pd(lanes[0][c], lanes[1][c], lanes[2][c], lanes[3][c]) };
+        let xs = (column(0), column(1), column(2));
+        let r2_of = |l: usize, x: [f64; 3]| {
+            let d = [lanes[l][0] - x[0], lanes[l][1] - x[1], lanes[l][2] - x[2]];
+            (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]
+        };
+        let (mut positions, mut inside) = (vec![], 0);
+        for k in 0..40_000 {
+            let l = k % 4;
+            let u = [next() - 0.5, next() - 0.5, next() - 0.5];
+            let norm = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+            let at = |scale: f64| std::array::from_fn(|c| lanes[l][c] - u[c] / norm * scale);
+            let x: [f64; 3] = match k % 10 {
+                // Beyond every lane (the lanes lie within 1.7 of each other).
+                0 => at(cutoff2.sqrt() + 2.0),
+                1 => at(0.0),
+                _ => {
+                    // The last separation (by units in the last place of the distance)
+                    // that the full test keeps, or one at the cutoff itself.
+                    let mut s = cutoff2.sqrt() * (1.0 + 4.0 * f64::EPSILON);
+                    while r2_of(l, at(s)) >= cutoff2 {
+                        s = f64::from_bits(s.to_bits() - 1);
+                    }
+                    if k % 10 == 2 {
+                        s = f64::from_bits(s.to_bits() + 1);
+                    }
+                    at(s)
+                }
+            };
+            inside += usize::from(within(r2_of(l, x), cutoff2));
+            positions.extend(x);
+        }
+        positions.extend([f64::NAN, 0.0, 0.0]);
+        let n = positions.len() / 3;
+        assert!(inside > n / 2, "most candidates are kept");
+        for valid in [0b1111, 0b0111, 0b0001] {
+            let kept = |j: usize| {
+                let x = [positions[3 * j], positions[3 * j + 1], positions[3 * j + 2]];
+                (0..4).any(|l| valid >> l & 1 == 1 && within(r2_of(l, x), cutoff2))
+            };
+            let (mut found, mut beyond) = (vec![], 0);
+            let mut out = [std::mem::MaybeUninit::<u32>::uninit(); FILTER];
+            for from in (0..n).step_by(FILTER) {
+                let upto = n.min(from + FILTER);
+                let pass = (positions.as_ptr(), xs, unsafe { _mm256_set1_pd(cutoff2) }, valid);
+                let m = unsafe { filter(pass, (from, upto), |k| k, &mut out) };
+                found.extend(out[..m].iter().map(|k| unsafe { k.assume_init() } as usize));
+            }
+            for j in 0..n {
+                if kept(j) {
+                    assert!(
+                        found.binary_search(&j).is_ok(),
+                        "candidate {j} missed (lanes {valid:04b})"
+                    );
+                } else if j % 10 == 0 && found.binary_search(&j).is_ok() {
+                    beyond += 1;
+                }
+            }
+            assert_eq!(beyond, 0, "candidates well beyond the cutoff found");
+            assert!(found.binary_search(&(n - 1)).is_ok(), "the NaN kept");
+        }
+    }
 
     /// Packing keeps the lanes of a mask in order and fills the rest with lane 0.
     #[test]

@@ -535,7 +535,7 @@ unsafe fn block_by_lanes<D: Dim, const CONSERVATIVE: bool>(
 /// [`block_by_lanes`].
 ///
 /// # Safety
-/// As for [`block_pairs`], on a processor with AVX2.
+/// As for [`block_pairs`], on a processor with AVX2 and FMA ([`Isa::Avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn block_by_batches<D: Dim>(
@@ -619,14 +619,9 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
 /// sums added to its particles; then an empty batch (but for the open group, whose
 /// sums stay in `sums`).
 ///
-/// The running sums of the group's four particles are in registers while its pairs
-/// are added, one per component with a lane per particle: each pair's term added to
-/// its particle's lane and `+0.0` to the others' (which leaves them as they are: a
-/// running sum from `+0.0` is never `-0.0`), so each particle's sum takes the same
-/// additions in the same order as it did in memory, to the bit, without a store and
-/// a load of its sum per pair. Timed evaluation by evaluation against the sums in
-/// memory: 1–2.8 % off the force time of DPD (N = 24 000 and 192 000, 1 and 2
-/// threads), 3.5 % off FPM's (bench/README.md, change 49).
+/// The running sums stay in memory, a store and a load per pair: holding them in
+/// registers, a lane per particle, was 2–6 % slower when timed without the bias of
+/// the evaluations that take the virial (bench/README.md, changes 49 and 51).
 ///
 /// # Safety
 /// As for the force writes, on a processor with AVX2; `D::D == 3` (the batches
@@ -640,71 +635,40 @@ unsafe fn settle<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
     out: &Outputs<D>,
     sums: &mut ([D::Vector; LANES], [D::Spin; LANES]),
 ) {
-    use std::arch::x86_64::*;
     debug_assert_eq!(D::D, 3);
     if pairs.len() > 0 {
         // SAFETY: the caller's promise of AVX2.
         unsafe { pairs.compute::<CENTRAL, SINGLE>(model) };
     }
-    // Lane l of mask l all ones, the others zero.
-    const MASK: [[u64; 4]; 4] = [[!0, 0, 0, 0], [0, !0, 0, 0], [0, 0, !0, 0], [0, 0, 0, !0]];
-    let load = |v: [[f64; 3]; LANES], c: usize| _mm256_setr_pd(v[0][c], v[1][c], v[2][c], v[3][c]);
-    let store = |r: [__m256d; 3]| -> [[f64; 3]; LANES] {
-        let mut c = [[0.0; LANES]; 3];
-        for (k, r) in r.into_iter().enumerate() {
-            // SAFETY: four f64 to an array of four.
-            unsafe { _mm256_storeu_pd(c[k].as_mut_ptr(), r) };
-        }
-        std::array::from_fn(|l| [c[0][l], c[1][l], c[2][l]])
-    };
     let cols = pairs.term_columns();
     let mut k = 0;
     for g in pairs.groups() {
         let end = if g.closed { g.end } else { cols.i.len() };
-        let fs = sums.0.map(|v| {
-            let x = D::vector_xyz(v);
-            [x[0], x[1], x[2]]
-        });
-        let ts = sums.1.map(|v| {
-            let x = D::spin_xyz(v);
-            [x[0], x[1], x[2]]
-        });
-        let (mut fx, mut fy, mut fz) = (load(fs, 0), load(fs, 1), load(fs, 2));
-        let (mut tx, mut ty, mut tz) = (load(ts, 0), load(ts, 1), load(ts, 2));
         for k in k..end {
             let (i, j) = (cols.i[k] as usize, cols.j[k] as usize);
             let l = i - g.first;
-            // SAFETY: l < 4, a lane of the group.
-            let m = unsafe { _mm256_loadu_pd(MASK[l].as_ptr().cast::<f64>()) };
-            let f = [cols.f[0][k], cols.f[1][k], cols.f[2][k]];
-            fx = _mm256_add_pd(fx, _mm256_and_pd(_mm256_set1_pd(f[0]), m));
-            fy = _mm256_add_pd(fy, _mm256_and_pd(_mm256_set1_pd(f[1]), m));
-            fz = _mm256_add_pd(fz, _mm256_and_pd(_mm256_set1_pd(f[2]), m));
-            unsafe { *out.forces.at(j) -= D::vector_from_xyz(f) };
+            let ft = D::vector_from_xyz([cols.f[0][k], cols.f[1][k], cols.f[2][k]]);
+            sums.0[l] += ft;
+            unsafe { *out.forces.at(j) -= ft };
             if !CENTRAL {
-                let t = [cols.t[0][k], cols.t[1][k], cols.t[2][k]];
-                tx = _mm256_add_pd(tx, _mm256_and_pd(_mm256_set1_pd(t[0]), m));
-                ty = _mm256_add_pd(ty, _mm256_and_pd(_mm256_set1_pd(t[1]), m));
-                tz = _mm256_add_pd(tz, _mm256_and_pd(_mm256_set1_pd(t[2]), m));
-                unsafe { *out.torques.at(j) += D::spin_from_xyz(t) };
+                let tq = D::spin_from_xyz([cols.t[0][k], cols.t[1][k], cols.t[2][k]]);
+                sums.1[l] += tq;
+                unsafe { *out.torques.at(j) += tq };
             }
         }
         k = end;
-        let (fs, ts) = (store([fx, fy, fz]), store([tx, ty, tz]));
         if g.closed {
             for l in 0..g.count {
                 unsafe {
-                    *out.forces.at(g.first + l) += D::vector_from_xyz(fs[l]);
+                    *out.forces.at(g.first + l) += sums.0[l];
                     // Central models add no torques (zero sums to torques that are
                     // zero: the same bits without).
                     if !CENTRAL {
-                        *out.torques.at(g.first + l) += D::spin_from_xyz(ts[l]);
+                        *out.torques.at(g.first + l) += sums.1[l];
                     }
                 }
             }
             *sums = ([D::Vector::zero(); LANES], [D::Spin::zero(); LANES]);
-        } else {
-            *sums = (fs.map(D::vector_from_xyz), ts.map(D::spin_from_xyz));
         }
     }
     pairs.clear();

@@ -3,7 +3,7 @@
 //! the largest cutoff (about one candidate in six at the benchmark's density).
 //!
 //! Two forms with the same result to the bit. The scalar loop tests one candidate at
-//! a time. On x86-64 processors with AVX2 (detected at run time, [`Isa::detect`]), the
+//! a time. On x86-64 processors with AVX2 and FMA (detected at run time, [`Isa::detect`]), the
 //! 3D form tests four at a time: it loads the four positions as they are stored (x, y,
 //! z one after another) and transposes their squared separations into columns. Both
 //! compute `r = x_s - x_j` and `|r|² = (r_x² + r_y²) + r_z²`, the same operations in
@@ -23,7 +23,9 @@ use crate::math::{Dim, VectorOps};
 pub(crate) enum Isa {
     /// One candidate at a time: every processor.
     Scalar,
-    /// Four candidates at a time (3D), on x86-64 with AVX2.
+    /// Four candidates at a time (3D), on x86-64 with AVX2 and FMA (the pair
+    /// batch's first pass, `crate::batch`, fuses its squares; nothing that is
+    /// computed does).
     #[cfg(target_arch = "x86_64")]
     Avx2,
 }
@@ -32,7 +34,7 @@ impl Isa {
     /// The fastest form this processor runs.
     pub(crate) fn detect() -> Isa {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             return Isa::Avx2;
         }
         Isa::Scalar
