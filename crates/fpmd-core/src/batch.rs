@@ -924,7 +924,7 @@ fn power(x: __m256d, s: f64) -> __m256d {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scan::within;
+    use crate::scan::{uniforms, within};
 
     /// The first pass keeps every candidate of which the full test keeps a lane: at
     /// separations a few units in the last place inside the cutoff (where the fused
@@ -936,13 +936,7 @@ mod tests {
         if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
             return;
         }
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniforms(0x9e37_79b9_7f4a_7c15);
         let cutoff2: f64 = 1.3 * 1.3;
         let lanes = [[0.31, 2.7, -1.4], [0.9, 2.2, -0.8], [-0.5, 3.1, -1.1], [0.2, 1.9, -2.0]];
         let column = |c: usize| unsafe { _mm256_setr_pd(lanes[0][c], lanes[1][c], lanes[2][c], lanes[3][c]) };

@@ -339,6 +339,17 @@ pub(crate) unsafe fn select<D: Dim>(
     }
 }
 
+/// Uniforms on [0, 1) from a xorshift generator seeded with `state` (for tests).
+#[cfg(test)]
+pub(crate) fn uniforms(mut state: u64) -> impl FnMut() -> f64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -362,13 +373,7 @@ mod tests {
     /// for every start and end, also when more are kept than one call holds.
     #[test]
     fn every_form_keeps_the_pairs_the_rule_keeps() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniforms(0x2545_f491_4f6c_dd1d);
         let xs = Vect([0.3, -0.2, 0.7]);
         let mut pos: Vec<Vect<3>> = (0..300)
             .map(|_| {
