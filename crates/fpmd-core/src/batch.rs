@@ -135,14 +135,6 @@ pub(crate) struct GroupRecord {
     pub(crate) closed: bool,
 }
 
-/// The computed terms of a batch by column ([`PairBatch::term_columns`]).
-pub(crate) struct TermColumns<'a> {
-    pub(crate) i: &'a [u64],
-    pub(crate) j: &'a [u64],
-    pub(crate) f: &'a [[f64; ROOM]; 3],
-    pub(crate) t: &'a [[f64; ROOM]; 3],
-}
-
 /// The most groups one batch records.
 const GROUPS: usize = 8;
 
@@ -464,16 +456,17 @@ impl PairBatch {
         g.closed = true;
     }
 
-    /// The columns of the computed terms (after [`PairBatch::compute`]): each pair's
-    /// i and j, its force `F_ij` by component, and its torque by component.
+    /// Pair k's i, j, force and torque (after [`PairBatch::compute`]).
     #[inline(always)]
-    pub(crate) fn term_columns(&self) -> TermColumns<'_> {
-        TermColumns {
-            i: &self.i[..self.len],
-            j: &self.j[..self.len],
-            f: &self.f,
-            t: &self.t,
-        }
+    pub(crate) fn terms<D: Dim>(&self, k: usize) -> (usize, usize, D::Vector, D::Spin) {
+        let f = [self.f[0][k], self.f[1][k], self.f[2][k]];
+        let t = [self.t[0][k], self.t[1][k], self.t[2][k]];
+        (
+            self.i[k] as usize,
+            self.j[k] as usize,
+            D::vector_from_xyz(f),
+            D::spin_from_xyz(t),
+        )
     }
 
     /// Empty the batch, keeping the open group (if any) as its first, with no pairs.

@@ -640,18 +640,16 @@ unsafe fn settle<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
         // SAFETY: the caller's promise of AVX2.
         unsafe { pairs.compute::<CENTRAL, SINGLE>(model) };
     }
-    let cols = pairs.term_columns();
     let mut k = 0;
     for g in pairs.groups() {
-        let end = if g.closed { g.end } else { cols.i.len() };
+        // The open group's pairs so far.
+        let end = if g.closed { g.end } else { pairs.len() };
         for k in k..end {
-            let (i, j) = (cols.i[k] as usize, cols.j[k] as usize);
+            let (i, j, ft, tq) = pairs.terms::<D>(k);
             let l = i - g.first;
-            let ft = D::vector_from_xyz([cols.f[0][k], cols.f[1][k], cols.f[2][k]]);
             sums.0[l] += ft;
             unsafe { *out.forces.at(j) -= ft };
             if !CENTRAL {
-                let tq = D::spin_from_xyz([cols.t[0][k], cols.t[1][k], cols.t[2][k]]);
                 sums.1[l] += tq;
                 unsafe { *out.torques.at(j) += tq };
             }
