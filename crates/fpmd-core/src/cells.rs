@@ -1194,7 +1194,8 @@ impl Share {
 
     /// The group at the back, if any is left.
     fn take_back(&self) -> Option<usize> {
-        self.take(|front, back| (front < back).then_some((front, back - 1, back - 1)))
+        // Lazily: `back - 1` of an empty share at 0 would overflow.
+        self.take(|front, back| (front < back).then(|| (front, back - 1, back - 1)))
     }
 
     /// Replace `(front, back)` by the first two of what `rule` makes of them, if it
@@ -1514,6 +1515,11 @@ mod tests {
             (Some(6), Some(5), None, None)
         );
         assert_eq!(Share::new(4, 4).take_front(), None);
+        // An empty share at 0 (fewer groups than threads): nothing, and no overflow.
+        assert_eq!(
+            (Share::new(0, 0).take_back(), Share::new(0, 0).take_front()),
+            (None, None)
+        );
         let s = Share::new(0, 100_000);
         let (front, back) = std::thread::scope(|scope| {
             let f = scope.spawn(|| std::iter::from_fn(|| s.take_front()).collect::<Vec<_>>());

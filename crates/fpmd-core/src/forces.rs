@@ -98,7 +98,7 @@ pub fn compute_forces<D: Dim>(
         input,
         particles,
         forces,
-        torques,
+        (torques, false),
         want_virial,
         stress,
         None,
@@ -116,7 +116,7 @@ pub(crate) fn compute_forces_exact<D: Dim>(
     input: &ForceInput<'_, D>,
     particles: &Particles<D>,
     forces: &mut [D::Vector],
-    torques: &mut [D::Spin],
+    (torques, torques_zero): (&mut [D::Spin], bool),
     want_virial: bool,
     stress: Option<&mut [Tensor]>,
     mut decomposition: Option<&mut Decomposition>,
@@ -131,10 +131,14 @@ pub(crate) fn compute_forces_exact<D: Dim>(
         .par_iter_mut()
         .with_min_len(CHUNK)
         .for_each(|f| *f = D::Vector::zero());
-    torques
-        .par_iter_mut()
-        .with_min_len(CHUNK)
-        .for_each(|t| *t = D::Spin::zero());
+    if torques_zero {
+        debug_assert!(crate::system::spins_are_zero::<D>(torques));
+    } else {
+        torques
+            .par_iter_mut()
+            .with_min_len(CHUNK)
+            .for_each(|t| *t = D::Spin::zero());
+    }
     let out = Outputs {
         forces: SharedMut::new(forces),
         torques: SharedMut::new(torques),
@@ -826,7 +830,7 @@ pub(crate) mod tests {
             vec![D::Spin::zero(); n],
             vec![[[0.0; 3]; 3]; n],
         );
-        let v = compute_forces_exact(&input, &p, &mut f, &mut t, virial, Some(&mut st), None, isa);
+        let v = compute_forces_exact(&input, &p, &mut f, (&mut t, false), virial, Some(&mut st), None, isa);
         let mut bits: Vec<u64> = f.iter().flat_map(|x| D::vector_xyz(*x)).map(f64::to_bits).collect();
         bits.extend(t.iter().flat_map(|x| D::spin_xyz(*x)).map(f64::to_bits));
         if let Some(v) = v.map(|v| v.value()) {

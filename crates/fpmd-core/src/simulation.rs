@@ -27,7 +27,7 @@ use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::{Rng, Stream};
 use crate::scan::Isa;
-use crate::system::{permute, Particles, SimBox};
+use crate::system::{permute, spins_are_zero, Particles, SimBox, Uniform};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -241,6 +241,14 @@ pub struct Simulation<D: Dim> {
     /// The closing half-kick of the last step (its h), when [`Simulation::step_holding`]
     /// held it back for the next step's first pass.
     held_kick: Option<f64>,
+    /// Every type's spin is frozen and every spin is +0 (checked when the particles
+    /// come in: [`Simulation::new`], [`Simulation::from_snapshot`],
+    /// [`Simulation::recompute_forces`]): no step changes them, and a sort of a run
+    /// that is not split leaves them in place.
+    still_spins: bool,
+    /// The torques hold +0 only and the evaluations write none (every pair model is
+    /// central, the run is not split): the next evaluation need not zero them.
+    zero_torques: bool,
     /// Time spent per stage.
     pub timings: Timings,
 }
@@ -315,8 +323,22 @@ impl<D: Dim> Simulation<D> {
             decomposition: None,
             stress_live: false,
             held_kick: None,
+            still_spins: false,
+            zero_torques: false,
             timings: Timings::default(),
         }
+        .checking_spins()
+    }
+
+    /// With `still_spins` found from the particles and the model.
+    fn checking_spins(mut self) -> Self {
+        self.check_spins();
+        self
+    }
+
+    /// Find whether the spins are still: every type frozen, every spin +0.
+    fn check_spins(&mut self) {
+        self.still_spins = self.inv_inertia.iter().all(|&x| x == 0.0) && spins_are_zero::<D>(&self.particles.spins);
     }
 
     /// This rank's part of a run split between ranks ([`crate::domain`]), at step 0:
@@ -499,6 +521,7 @@ impl<D: Dim> Simulation<D> {
         let n = self.particles.len();
         self.forces.resize(n, D::Vector::zero());
         self.torques.resize(n, D::Spin::zero());
+        self.check_spins();
         self.cells_current = false;
         self.stress_live = self.stress_wanted;
         self.evaluate_forces(self.step, true);
@@ -678,15 +701,24 @@ impl<D: Dim> Simulation<D> {
             .par_chunks(CHUNK)
             .enumerate()
             .any(|(c, o)| o.iter().enumerate().any(|(k, &i)| i as usize != c * CHUNK + k));
+        // Arrays of one value throughout, which a permutation leaves as they are: the
+        // types of a one-type model; the spins, when still (each rank of a split run
+        // takes particles from the others, whose spins it has not seen).
+        let uniform = Uniform {
+            types: self.model.types.len() == 1,
+            spins: self.still_spins && self.decomposition.is_none(),
+        };
         if moved {
             if !self.particle_stress.is_empty() {
                 permute(&mut self.particle_stress, order);
             }
             if keep_forces {
                 // One array at a time: each permutation holds a scratch copy of its array.
-                self.particles.permute(order);
+                self.particles.permute_leaving(order, uniform);
                 permute(&mut self.forces, order);
-                permute(&mut self.torques, order);
+                if !self.zero_torques {
+                    permute(&mut self.torques, order);
+                }
             } else {
                 // The evaluation after this sort overwrites the forces and torques
                 // (sized to the particles, whatever they held): their arrays take the
@@ -694,9 +726,10 @@ impl<D: Dim> Simulation<D> {
                 let n = self.particles.len();
                 self.forces.resize(n, D::Vector::zero());
                 self.torques.resize(n, D::Spin::zero());
-                let one_type = self.model.types.len() == 1;
                 self.particles
-                    .permute_swapping(&mut self.sort, (&mut self.forces, &mut self.torques), one_type);
+                    .permute_swapping(&mut self.sort, (&mut self.forces, &mut self.torques), uniform);
+                // The torques' array now holds the old spins, unless they stayed.
+                self.zero_torques &= uniform.spins;
             }
         }
         if let Some(dec) = self.decomposition.as_mut() {
@@ -809,12 +842,14 @@ impl<D: Dim> Simulation<D> {
             &input,
             &self.particles,
             &mut self.forces,
-            &mut self.torques,
+            (&mut self.torques, self.zero_torques),
             want_virial,
             stress,
             self.decomposition.as_mut(),
             Isa::detect(),
         );
+        // Zeroed, or zero already; and central pairs exert no torque.
+        self.zero_torques = self.decomposition.is_none() && self.model.pairs.iter().all(|m| m.central);
         self.virial = self.total_virial(exact);
         if !self.external.is_none() {
             let ly = self.sim_box.lengths[1];
@@ -1037,6 +1072,7 @@ impl<D: Dim> Simulation<D> {
         let types = &self.particles.types;
         let xs = &self.particles.positions;
         let dec = self.decomposition.as_ref();
+        let check_spins = !self.still_spins;
         let bad: Vec<Option<usize>> = self
             .particles
             .velocities
@@ -1046,6 +1082,7 @@ impl<D: Dim> Simulation<D> {
             .map(|(c, (vs, ws))| {
                 let first = c * CHUNK;
                 kick.chunk(first, types, vs, ws);
+                let ws = check_spins.then_some(&*ws);
                 first_not_finite::<D>(first, &xs[first..first + vs.len()], vs, ws, dec)
             })
             .collect();
@@ -1069,6 +1106,7 @@ impl<D: Dim> Simulation<D> {
         let (held_kick, kick) = (held.map(kick_of), kick.map(kick_of));
         let types = &p.types;
         let dec = self.decomposition.as_ref();
+        let check_spins = !self.still_spins;
         let passes = p
             .positions
             .par_chunks_mut(CHUNK)
@@ -1080,7 +1118,7 @@ impl<D: Dim> Simulation<D> {
                 let first = c * CHUNK;
                 let bad = held_kick.as_ref().and_then(|held| {
                     held.chunk(first, types, vs, ws);
-                    first_not_finite::<D>(first, xs, vs, ws, dec)
+                    first_not_finite::<D>(first, xs, vs, check_spins.then_some(&*ws), dec)
                 });
                 if let Some(kick) = &kick {
                     kick.chunk(first, types, vs, ws);
@@ -1144,13 +1182,14 @@ impl<D: Dim> Simulation<D> {
         let p = &self.particles;
         let n = p.len();
         let dec = self.decomposition.as_ref();
+        let check_spins = !self.still_spins;
         let bad = (0..n.div_ceil(CHUNK)).into_par_iter().find_map_first(|c| {
             let r = c * CHUNK..((c + 1) * CHUNK).min(n);
             first_not_finite::<D>(
                 c * CHUNK,
                 &p.positions[r.clone()],
                 &p.velocities[r.clone()],
-                &p.spins[r],
+                check_spins.then_some(&p.spins[r]),
                 dec,
             )
         });
@@ -1221,23 +1260,24 @@ impl<'a, D: Dim> Kick<'a, D> {
 }
 
 /// The first particle of a chunk (the positions `xs`, velocities `vs` and spins `ws`
-/// of the particles from `first` on) that this process owns with a number that is
-/// not finite. First the common case, every number finite, which a test with no
+/// of the particles from `first` on; no spins where they are still, +0 by
+/// construction) that this process owns with a number that is not finite. First the common case, every number finite, which a test with no
 /// branch per number shows (it vectorises, where the test of each particle in turn
 /// took 5 % of a DPD step); only if it fails, the particles in turn.
 fn first_not_finite<D: Dim>(
     first: usize,
     xs: &[D::Vector],
     vs: &[D::Vector],
-    ws: &[D::Spin],
+    ws: Option<&[D::Spin]>,
     dec: Option<&Decomposition>,
 ) -> Option<usize> {
-    if all_finite(D::flat(xs)) && all_finite(D::flat(vs)) && all_finite(D::flat_spins(ws)) {
+    if all_finite(D::flat(xs)) && all_finite(D::flat(vs)) && ws.is_none_or(|ws| all_finite(D::flat_spins(ws))) {
         return None;
     }
     (0..xs.len())
         .find(|&k| {
-            !(vs[k].is_finite() && ws[k].is_finite() && xs[k].is_finite()) && dec.is_none_or(|d| d.owns(first + k))
+            !(vs[k].is_finite() && ws.is_none_or(|ws| ws[k].is_finite()) && xs[k].is_finite())
+                && dec.is_none_or(|d| d.owns(first + k))
         })
         .map(|k| first + k)
 }
@@ -1397,6 +1437,72 @@ mod tests {
                 }
             }
             assert!(!held.holds_kick());
+        }
+    }
+
+    /// With every spin frozen at zero, the steps that leave the spins in place in the
+    /// sort, skip their check, and keep the torques' zeros instead of zeroing them
+    /// give the same states to the bit as steps that do all of it: central and
+    /// non-central friction, both integrators, λ ≠ 1/2, shear.
+    #[test]
+    fn still_spins_and_zero_torques_change_no_bit() {
+        let integrators = [
+            Integrator::DpdVelocityVerlet { lambda: 0.5 },
+            Integrator::DpdVelocityVerlet { lambda: 0.65 },
+            Integrator::PairSplit {
+                order: SplitOrder::Symmetric,
+                substeps: 1,
+            },
+            Integrator::PairSplit {
+                order: SplitOrder::Middle,
+                substeps: 1,
+            },
+        ];
+        for gamma_perp in [0.0, 4.5] {
+            for integrator in integrators {
+                let mut model = crate::forces::tests::model(3, gamma_perp, 1.0);
+                for t in &mut model.types {
+                    t.inertia = None;
+                }
+                let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]).sheared(0.3);
+                let p = random_particles(&model, &b, &[300, 348], 5);
+                let settings = Settings {
+                    integrator,
+                    ..spinning_settings(0.5)
+                };
+                let mut fast = Simulation::new(model, b, p, settings);
+                let mut full =
+                    Simulation::from_snapshot(fast.model.clone(), fast.sim_box.clone(), fast.snapshot(), fast.settings);
+                assert!(fast.still_spins, "frozen spins at zero are still");
+                for k in 0..12 {
+                    full.still_spins = false;
+                    full.zero_torques = false;
+                    let virial = k % 4 == 3;
+                    fast.step(virial).unwrap();
+                    full.step(virial).unwrap();
+                    let what = format!("γ⊥ = {gamma_perp}, {integrator:?}, step {k}");
+                    // The paths this test is about are taken.
+                    assert!(fast.still_spins, "{what}");
+                    assert_eq!(fast.zero_torques, gamma_perp == 0.0, "{what}");
+                    let (f, q) = (fast.snapshot(), full.snapshot());
+                    let bits = |v: &[Vect<3>]| D3::flat(v).iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    let (a, b) = (&f.particles, &q.particles);
+                    for (x, y) in [
+                        (&a.positions, &b.positions),
+                        (&a.velocities, &b.velocities),
+                        (&a.spins, &b.spins),
+                        (&f.forces, &q.forces),
+                        (&f.torques, &q.torques),
+                    ] {
+                        assert_eq!(bits(x), bits(y), "{what}");
+                    }
+                    assert_eq!((&a.types, &a.tags, &a.images), (&b.types, &b.tags, &b.images), "{what}");
+                    assert!(spins_are_zero::<D3>(&f.particles.spins), "{what}");
+                    // (Debug: the spin temperature of no spins is NaN, which equals nothing.)
+                    assert_eq!(format!("{:?}", fast.thermo()), format!("{:?}", full.thermo()), "{what}");
+                }
+                assert!(fast.sorts > 10, "the particles were sorted again and again");
+            }
         }
     }
 

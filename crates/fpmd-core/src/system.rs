@@ -174,6 +174,22 @@ impl<D: Dim> SimBox<D> {
     }
 }
 
+/// Which per-particle arrays hold a single value throughout, so that reordering the
+/// particles leaves them as they are ([`Particles::permute_swapping`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Uniform {
+    /// Every particle is of type 0.
+    pub types: bool,
+    /// Every spin is +0 in every component (to the bit: a permutation of +0 and −0
+    /// would change the stored bits).
+    pub spins: bool,
+}
+
+/// Whether every component of every spin is +0, to the bit.
+pub(crate) fn spins_are_zero<D: Dim>(spins: &[D::Spin]) -> bool {
+    D::flat_spins(spins).iter().all(|x| x.to_bits() == 0)
+}
+
 /// The particles, structure-of-arrays.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Particles<D: Dim> {
@@ -227,10 +243,22 @@ impl<D: Dim> Particles<D> {
     /// Reorder every array by `order` (new index k holds old index `order[k]`), one
     /// after another, each in parallel.
     pub fn permute(&mut self, order: &[u32]) {
+        self.permute_leaving(order, Uniform::default());
+    }
+
+    /// [`Particles::permute`], leaving as they are the arrays that `uniform` says
+    /// hold one value throughout.
+    pub fn permute_leaving(&mut self, order: &[u32], uniform: Uniform) {
+        debug_assert!(!uniform.types || self.types.iter().all(|&t| t == 0));
+        debug_assert!(!uniform.spins || spins_are_zero::<D>(&self.spins));
         permute(&mut self.positions, order);
         permute(&mut self.velocities, order);
-        permute(&mut self.spins, order);
-        permute(&mut self.types, order);
+        if !uniform.spins {
+            permute(&mut self.spins, order);
+        }
+        if !uniform.types {
+            permute(&mut self.types, order);
+        }
         permute(&mut self.tags, order);
         permute(&mut self.images, order);
     }
@@ -243,18 +271,21 @@ impl<D: Dim> Particles<D> {
     /// overwrite, left holding the particles' old arrays), the tags and types into
     /// the buffers' word per particle and the image counters into their spare (left
     /// holding the old ones). Half the memory traffic, and nothing allocated. The
-    /// types are left as they are when `one_type` (every particle is of type 0).
+    /// arrays that `uniform` says hold one value throughout are left as they are (a
+    /// permutation would not change them), and `spare_spins` is then not touched.
     pub fn permute_swapping(
         &mut self,
         buffers: &mut SortBuffers,
         (spare, spare_spins): (&mut Vec<D::Vector>, &mut Vec<D::Spin>),
-        one_type: bool,
+        uniform: Uniform,
     ) {
         let n = self.len();
         assert!(
             spare.len() == n && spare_spins.len() == n && buffers.order.len() == n,
             "a spare slot per particle"
         );
+        debug_assert!(!uniform.types || self.types.iter().all(|&t| t == 0));
+        debug_assert!(!uniform.spins || spins_are_zero::<D>(&self.spins));
         let SortBuffers {
             order, words, images, ..
         } = buffers;
@@ -262,12 +293,14 @@ impl<D: Dim> Particles<D> {
             gather(v, order, spare);
             std::mem::swap(v, spare);
         }
-        gather(&self.spins, order, spare_spins);
-        std::mem::swap(&mut self.spins, spare_spins);
+        if !uniform.spins {
+            gather(&self.spins, order, spare_spins);
+            std::mem::swap(&mut self.spins, spare_spins);
+        }
         words.resize(n, 0);
         for v in [&mut self.tags]
             .into_iter()
-            .chain((!one_type).then_some(&mut self.types))
+            .chain((!uniform.types).then_some(&mut self.types))
         {
             gather(v, order, words);
             std::mem::swap(v, words);
@@ -364,13 +397,17 @@ mod tests {
         let mut order: Vec<u32> = (0..n as u32).collect();
         order.rotate_left(5);
         order[100..n / 2].reverse();
-        for one_type in [false, true] {
+        for (one_type, no_spin) in [(false, false), (true, false), (false, true), (true, true)] {
             let mut p = Particles::<D3>::new(n);
             for i in 0..n {
                 let x = i as f64;
                 p.positions[i] = Vect([x, -x, 0.5 * x]);
                 p.velocities[i] = Vect([1.0 / (x + 1.0), x * x, 3.0]);
-                p.spins[i] = Vect([0.0, x, -2.0 * x]);
+                p.spins[i] = if no_spin {
+                    Vect([0.0; 3])
+                } else {
+                    Vect([0.0, x, -2.0 * x])
+                };
                 p.types[i] = if one_type { 0 } else { (i % 3) as u32 };
                 p.tags[i] = ((i * 7) % n) as u32;
                 p.images[i] = [i as i32, -(i as i32), 1];
@@ -386,14 +423,24 @@ mod tests {
                 images: vec![[3; 3]; n / 3],
                 ..SortBuffers::default()
             };
-            p.permute_swapping(&mut buffers, (&mut spare, &mut spare_spins), one_type);
+            let uniform = Uniform {
+                types: one_type,
+                spins: no_spin,
+            };
+            assert_eq!(uniform.spins, spins_are_zero::<D3>(&p.spins));
+            p.permute_swapping(&mut buffers, (&mut spare, &mut spare_spins), uniform);
             assert_eq!(p.positions, want.positions);
             assert_eq!(p.velocities, want.velocities);
             assert_eq!(p.spins, want.spins);
             assert_eq!((&p.types, &p.tags, &p.images), (&want.types, &want.tags, &want.images));
             // The spares are left holding old arrays: the velocities, swapped out last,
-            // and the spins.
-            assert_eq!((spare, spare_spins), (old_v, old_w));
+            // and the spins (untouched when they were left in place).
+            assert_eq!(spare, old_v);
+            if no_spin {
+                assert_eq!(spare_spins, vec![Vect([-9.0; 3]); n]);
+            } else {
+                assert_eq!(spare_spins, old_w);
+            }
         }
     }
 
