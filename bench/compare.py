@@ -65,7 +65,11 @@ What it does:
    run writes ``latest-quick.md`` and ``.json`` instead).
 
 The machine this is meant for has 2 cores. Other work on the machine disturbs the
-timings: every run's CPU use (CPU seconds / wall seconds; LAMMPS' own figure for the
+timings, and so do the machine's other guests, through the last-level cache they
+share: before every round the benchmark samples how far the cache this guest gets
+reaches (the ``cache_probe`` example of fpmd-core, built with ``cargo build --release
+-p fpmd-core --example cache_probe``: the ns per load of a pointer chase through 4 MB)
+and prints the range under the tables. Besides, every run's CPU use (CPU seconds / wall seconds; LAMMPS' own figure for the
 timed run, for fpmd that of the whole resumed process) and the share of its threads'
 time spent waiting for a CPU (run-queue delay from /proc/PID/task/TID/schedstat) are
 reported so that a disturbed figure shows; a run that waited more than 10% of the
@@ -101,6 +105,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from statistics import median
 
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
@@ -201,6 +206,37 @@ def build_fpmd(features: list[str] | None = None, name: str = "fpmd", env: dict 
     shutil.copy2(ROOT / full.get("CARGO_TARGET_DIR", "target") / "release" / "fpmd", tmp)
     os.replace(tmp, dest)
     return dest
+
+
+# How far the last-level cache this guest gets reaches, sampled before every round of
+# timed runs: ns per load of a pointer chase through 4 MB (the cache_probe example).
+CACHE_MB = 4
+CACHE_NS: list[float] = []
+CACHE_PROBE: Path | None = None
+
+
+def build_cache_probe() -> Path | None:
+    """The cache_probe example of fpmd-core, built and copied to bench/.bin; None (and
+    a note) if it does not build."""
+    cmd = ["cargo", "build", "--release", "-p", "fpmd-core", "--example", "cache_probe"]
+    log(f"building the cache probe: {' '.join(cmd)}")
+    if subprocess.run(cmd, cwd=ROOT).returncode != 0:
+        log("note: the cache probe did not build; its samples are left out")
+        return None
+    BIN.mkdir(parents=True, exist_ok=True)
+    dest = BIN / "cache_probe"
+    shutil.copy2(cargo_target_dir() / "release" / "examples" / "cache_probe", dest)
+    return dest
+
+
+def sample_cache() -> None:
+    """One sample of the cache probe into CACHE_NS (nothing if it is not built)."""
+    if CACHE_PROBE is None:
+        return
+    p = subprocess.run([str(CACHE_PROBE), "1", str(CACHE_MB)], capture_output=True, text=True, timeout=120)
+    m = re.search(rf"{CACHE_MB} MB\s+([\d.]+) ns", p.stdout)
+    if p.returncode == 0 and m:
+        CACHE_NS.append(float(m.group(1)))
 
 
 def find_mpich(build: bool) -> tuple[dict | None, str]:
@@ -820,6 +856,7 @@ def interleaved(runs: list) -> list[dict]:
     vary more, so the fastest of several would favour them."""
     got: list[list[dict]] = [[] for _ in runs]
     for k in range(REPEAT):
+        sample_cache()
         for tries, run in zip(got, runs):
             tries.append(best_of(lambda t, k=k, run=run: run(100 * k + t)))
     if REPEAT == 1:
@@ -864,6 +901,15 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
         f"{THERMO_EVERY}. Load average before/after: {meta['load_start']:.2f}/{meta['load_end']:.2f}; "
         f"whole benchmark {meta['total_s'] / 60:.1f} min."
     )
+    ns = meta.get("cache_ns") or []
+    if ns:
+        out.append(
+            f"The last-level cache this guest got, before each round: a pointer chase through {CACHE_MB} MB "
+            f"(`cache_probe`) took {min(ns):.0f}–{max(ns):.0f} ns per load, median {median(ns):.0f}, over "
+            f"{len(ns)} samples (about 15 ns where {CACHE_MB} MB fits in the cache this guest gets, about 130 where "
+            "the other guests leave it less and the chase goes to memory; fpmd's N = 24 000 DPD step works "
+            "through about 2.7 MB, FPM's about 3.8: bench/README.md, change 55)."
+        )
     out.append("")
     out.append(
         "| system | N | code | run on | particle-steps/s | µs/step | CPU use | waited | neigh builds/step "
@@ -1096,7 +1142,7 @@ def main() -> None:
     ap.add_argument("--nice", type=int, default=default_nice, help="niceness of the runs (default -20 as root, else 0)")
     args = ap.parse_args()
 
-    global RETRIES, REPEAT
+    global RETRIES, REPEAT, CACHE_PROBE
     RETRIES = args.retries
     if args.repeat < 1:
         sys.exit(f"error: --repeat {args.repeat}: must be at least 1")
@@ -1118,6 +1164,7 @@ def main() -> None:
     lmp = None if args.skip_lammps else ensure_lammps()
     notes: list[str] = []
     fpmd = args.fpmd.resolve() if args.fpmd else build_fpmd()
+    CACHE_PROBE = build_cache_probe()
     mpi = None
     if not args.skip_mpi:
         mpich, missing = find_mpich(build=args.fpmd_mpi is None)
@@ -1229,6 +1276,7 @@ def main() -> None:
         "load_start": load_start,
         "load_end": loadavg(),
         "total_s": time.perf_counter() - t_start,
+        "cache_ns": CACHE_NS,
     }
     again = [r for r in runs if r.get("tries", 1) > 1]
     if again:

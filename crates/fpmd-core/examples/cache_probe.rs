@@ -84,13 +84,15 @@ fn main() {
     }
     let sets: Vec<Vec<Line>> = sizes.iter().map(|mb| cycle((mb * 1048576.0) as usize)).collect();
     let start = Instant::now();
-    for _ in 0..samples {
+    for sample in 0..samples {
+        if sample > 0 {
+            std::thread::sleep(Duration::from_millis(500));
+        }
         let cells: Vec<String> = sizes
             .iter()
             .zip(&sets)
             .map(|(mb, lines)| format!("{mb} MB {:6.1} ns", chase(lines, 1_500_000)))
             .collect();
         println!("{:7.1} s  {}", start.elapsed().as_secs_f64(), cells.join("   "));
-        std::thread::sleep(Duration::from_millis(500));
     }
 }

@@ -27,7 +27,7 @@ use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::{Rng, Stream};
 use crate::scan::Isa;
-use crate::system::{permute, spins_are_zero, Particles, SimBox, Uniform};
+use crate::system::{permute, spins_are_zero, Leave, Particles, SimBox};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -249,6 +249,12 @@ pub struct Simulation<D: Dim> {
     /// The torques hold +0 only and the evaluations write none (every pair model is
     /// central, the run is not split): the next evaluation need not zero them.
     zero_torques: bool,
+    /// The image counters are kept by tag in the sort's spare for them (`sort.images`,
+    /// the counters of tag t at t), not in `particles.images`: from a holding step
+    /// ([`Simulation::step_holding`]) to [`Simulation::settle`], which puts them back.
+    /// The sorts in between leave them alone, and the drift changes only those of
+    /// the particles that wrap.
+    images_held: bool,
     /// Time spent per stage.
     pub timings: Timings,
 }
@@ -325,6 +331,7 @@ impl<D: Dim> Simulation<D> {
             held_kick: None,
             still_spins: false,
             zero_torques: false,
+            images_held: false,
             timings: Timings::default(),
         }
         .checking_spins()
@@ -704,9 +711,10 @@ impl<D: Dim> Simulation<D> {
         // Arrays of one value throughout, which a permutation leaves as they are: the
         // types of a one-type model; the spins, when still (each rank of a split run
         // takes particles from the others, whose spins it has not seen).
-        let uniform = Uniform {
+        let leave = Leave {
             types: self.model.types.len() == 1,
             spins: self.still_spins && self.decomposition.is_none(),
+            images: self.images_held,
         };
         if moved {
             if !self.particle_stress.is_empty() {
@@ -714,7 +722,7 @@ impl<D: Dim> Simulation<D> {
             }
             if keep_forces {
                 // One array at a time: each permutation holds a scratch copy of its array.
-                self.particles.permute_leaving(order, uniform);
+                self.particles.permute_leaving(order, leave);
                 permute(&mut self.forces, order);
                 if !self.zero_torques {
                     permute(&mut self.torques, order);
@@ -727,9 +735,9 @@ impl<D: Dim> Simulation<D> {
                 self.forces.resize(n, D::Vector::zero());
                 self.torques.resize(n, D::Spin::zero());
                 self.particles
-                    .permute_swapping(&mut self.sort, (&mut self.forces, &mut self.torques), uniform);
+                    .permute_swapping(&mut self.sort, (&mut self.forces, &mut self.torques), leave);
                 // The torques' array now holds the old spins, unless they stayed.
-                self.zero_torques &= uniform.spins;
+                self.zero_torques &= leave.spins;
             }
         }
         if let Some(dec) = self.decomposition.as_mut() {
@@ -884,25 +892,38 @@ impl<D: Dim> Simulation<D> {
     /// short: a step or [`Simulation::settle`] must come before anything reads the
     /// state ([`Simulation::thermo`], [`Simulation::snapshot`] and the others that
     /// read it panic while a kick is held). A failure of the held check is reported
-    /// by the call that applies it, with the held step's number.
+    /// by the call that applies it, with the held step's number. Until then, too,
+    /// the image counters are kept by tag, where the sorts need not move them
+    /// (`particles.images` is stale until the settle puts them back).
     pub fn step_holding(&mut self, want_virial: bool, hold: bool) -> Result<(), RunError> {
         self.stress_live = want_virial && self.stress_wanted;
         if self.stress_live {
             self.particle_stress.clear();
             self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
         }
-        match self.settings.integrator {
-            Integrator::DpdVelocityVerlet { lambda } => self.dpd_velocity_verlet(lambda, want_virial, hold),
+        let done = match self.settings.integrator {
+            Integrator::DpdVelocityVerlet { lambda } => {
+                if hold {
+                    self.hold_images();
+                }
+                self.dpd_velocity_verlet(lambda, want_virial, hold)
+            }
             Integrator::PairSplit { order, substeps } => {
                 self.settle()?;
                 self.pair_split(order, substeps.max(1), want_virial)
             }
+        };
+        if done.is_err() {
+            // A failed step leaves a state to report on, not one to continue.
+            self.release_images();
         }
+        done
     }
 
     /// Apply the closing half-kick that [`Simulation::step_holding`] held back, if
     /// there is one, and check the state.
     pub fn settle(&mut self) -> Result<(), RunError> {
+        self.release_images();
         match self.held_kick.take() {
             Some(h) => {
                 let t0 = Instant::now();
@@ -923,9 +944,39 @@ impl<D: Dim> Simulation<D> {
     /// kick short.
     pub(crate) fn assert_settled(&self, what: &str) {
         assert!(
-            self.held_kick.is_none(),
+            self.held_kick.is_none() && !self.images_held,
             "{what} while a closing half-kick is held back: call Simulation::settle first"
         );
+    }
+
+    /// Keep the image counters by tag until [`Simulation::settle`] (`images_held`),
+    /// unless the run is split between processes (each holds some of the tags).
+    fn hold_images(&mut self) {
+        if self.images_held || self.decomposition.is_some() {
+            return;
+        }
+        let p = &self.particles;
+        let by_tag = &mut self.sort.images;
+        by_tag.clear();
+        by_tag.resize(p.len(), [0; 3]);
+        // The tags are a permutation of 0..N (checked where they come in).
+        for (image, &t) in p.images.iter().zip(&p.tags) {
+            by_tag[t as usize] = *image;
+        }
+        self.images_held = true;
+    }
+
+    /// Put the image counters held by tag back into `particles.images`.
+    fn release_images(&mut self) {
+        if !self.images_held {
+            return;
+        }
+        let by_tag = &self.sort.images;
+        let p = &mut self.particles;
+        for (image, &t) in p.images.iter_mut().zip(&p.tags) {
+            *image = by_tag[t as usize];
+        }
+        self.images_held = false;
     }
 
     /// Advance `n` steps, computing the virial on the last (each closing kick but the
@@ -1107,14 +1158,16 @@ impl<D: Dim> Simulation<D> {
         let types = &p.types;
         let dec = self.decomposition.as_ref();
         let check_spins = !self.still_spins;
+        // The image counters are not read here: each chunk lists the particles that
+        // wrapped, with the change of their counters, for after the pass (a few in a
+        // thousand a step), so that the pass leaves the counters' array alone.
         let passes = p
             .positions
             .par_chunks_mut(CHUNK)
-            .zip(p.images.par_chunks_mut(CHUNK))
             .zip(p.velocities.par_chunks_mut(CHUNK))
             .zip(p.spins.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, (((xs, imgs), vs), ws))| {
+            .map(|(c, ((xs, vs), ws))| {
                 let first = c * CHUNK;
                 let bad = held_kick.as_ref().and_then(|held| {
                     held.chunk(first, types, vs, ws);
@@ -1124,6 +1177,7 @@ impl<D: Dim> Simulation<D> {
                     kick.chunk(first, types, vs, ws);
                 }
                 let mut worst: Option<(usize, f64)> = None;
+                let mut wrapped = Vec::new();
                 for k in 0..xs.len() {
                     let dx = vs[k] * h;
                     let d2 = dx.dot(dx);
@@ -1131,18 +1185,34 @@ impl<D: Dim> Simulation<D> {
                         worst = Some((c * CHUNK + k, d2));
                     }
                     xs[k] += dx;
-                    sim_box.wrap_sheared(&mut xs[k], &mut vs[k], &mut imgs[k]);
+                    let mut change = [0; 3];
+                    sim_box.wrap_sheared(&mut xs[k], &mut vs[k], &mut change);
+                    if change != [0; 3] {
+                        wrapped.push((c * CHUNK + k, change));
+                    }
                 }
-                (bad, worst)
+                (bad, worst, wrapped)
             })
             .collect::<Vec<_>>();
+        // The counters of the particles that wrapped, where they are held.
+        let held_by_tag = self.images_held;
+        for (k, change) in passes.iter().flat_map(|(_, _, w)| w) {
+            let image = if held_by_tag {
+                &mut self.sort.images[self.particles.tags[*k] as usize]
+            } else {
+                &mut self.particles.images[*k]
+            };
+            for a in 0..3 {
+                image[a] += change[a];
+            }
+        }
         if held.is_some() {
             // The held step's failure (its number is still `self.step`).
-            let bad = passes.iter().find_map(|&(bad, _)| bad);
+            let bad = passes.iter().find_map(|&(bad, _, _)| bad);
             self.report_not_finite(bad)?;
         }
         let p = &self.particles;
-        let worst = passes.iter().find_map(|&(_, worst)| worst);
+        let worst = passes.iter().find_map(|&(_, worst, _)| worst);
         let failure = worst.map(|(i, d2)| {
             let tag = p.tags[i];
             let e = if !d2.is_finite() {
@@ -1390,8 +1460,10 @@ mod tests {
     }
 
     /// Steps whose closing kicks are held back and applied in the next step's first
-    /// pass give the same states to the bit as steps that apply them at once: with
-    /// spins, λ ≠ 1/2, shear and an external force, settled midway and at the end.
+    /// pass (and whose image counters are kept by tag meanwhile) give the same states
+    /// to the bit as steps that apply them at once: with spins, λ ≠ 1/2, shear (whose
+    /// boundary the particles cross) and an external force, settled midway and at the
+    /// end.
     #[test]
     fn held_kicks_give_the_same_steps_to_the_bit() {
         for lambda in [0.5, 0.65] {
@@ -1504,6 +1576,35 @@ mod tests {
                 assert!(fast.sorts > 10, "the particles were sorted again and again");
             }
         }
+    }
+
+    /// A holding step that fails gives back a state to report on: the image counters
+    /// it kept by tag are back in place, and the particle that moved too far has
+    /// wrapped with its counter changed, as in a step that does not hold.
+    #[test]
+    fn a_failed_holding_step_puts_the_images_back() {
+        let model = crate::forces::tests::model(3, 4.5, 1.0);
+        let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]);
+        let p = random_particles(&model, &b, &[100, 100], 7);
+        let [held, plain] = [true, false].map(|hold| {
+            let mut sim = Simulation::new(model.clone(), b.clone(), p.clone(), spinning_settings(0.5));
+            sim.step_holding(false, hold).unwrap();
+            sim.settle().unwrap();
+            // Across the box and a half along x in one step: too fast, and it wraps.
+            let i = sim.particles.tags.iter().position(|&t| t == 17).unwrap();
+            let before = sim.particles.images[i][0];
+            sim.particles.velocities[i] = Vect([9.0 / 0.02, 0.0, 0.0]);
+            sim.recompute_forces();
+            let failed = sim.step_holding(false, hold);
+            assert!(matches!(failed, Err(RunError::TooFast { tag: 17, .. })), "{failed:?}");
+            assert!(!sim.images_held);
+            let s = sim.snapshot();
+            let i = s.particles.tags.iter().position(|&t| t == 17).unwrap();
+            let crossed = s.particles.images[i][0] - before;
+            assert!(crossed == 1 || crossed == 2, "crossed {crossed} times");
+            s.particles.images
+        });
+        assert_eq!(held, plain);
     }
 
     /// Reading the state while a kick is held back is a mistake that panics, not a

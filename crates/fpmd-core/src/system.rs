@@ -174,15 +174,19 @@ impl<D: Dim> SimBox<D> {
     }
 }
 
-/// Which per-particle arrays hold a single value throughout, so that reordering the
-/// particles leaves them as they are ([`Particles::permute_swapping`]).
+/// Which per-particle arrays a reordering of the particles leaves as they are
+/// ([`Particles::permute_swapping`]): those that hold one value throughout, and the
+/// image counters while their owner keeps them elsewhere.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Uniform {
+pub struct Leave {
     /// Every particle is of type 0.
     pub types: bool,
     /// Every spin is +0 in every component (to the bit: a permutation of +0 and −0
     /// would change the stored bits).
     pub spins: bool,
+    /// The image counters are kept by tag, not in this order (the simulation's steps
+    /// between a holding step and [`crate::simulation::Simulation::settle`]).
+    pub images: bool,
 }
 
 /// Whether every component of every spin is +0, to the bit.
@@ -243,24 +247,25 @@ impl<D: Dim> Particles<D> {
     /// Reorder every array by `order` (new index k holds old index `order[k]`), one
     /// after another, each in parallel.
     pub fn permute(&mut self, order: &[u32]) {
-        self.permute_leaving(order, Uniform::default());
+        self.permute_leaving(order, Leave::default());
     }
 
-    /// [`Particles::permute`], leaving as they are the arrays that `uniform` says
-    /// hold one value throughout.
-    pub fn permute_leaving(&mut self, order: &[u32], uniform: Uniform) {
-        debug_assert!(!uniform.types || self.types.iter().all(|&t| t == 0));
-        debug_assert!(!uniform.spins || spins_are_zero::<D>(&self.spins));
+    /// [`Particles::permute`], leaving as they are the arrays that `leave` names.
+    pub fn permute_leaving(&mut self, order: &[u32], leave: Leave) {
+        debug_assert!(!leave.types || self.types.iter().all(|&t| t == 0));
+        debug_assert!(!leave.spins || spins_are_zero::<D>(&self.spins));
         permute(&mut self.positions, order);
         permute(&mut self.velocities, order);
-        if !uniform.spins {
+        if !leave.spins {
             permute(&mut self.spins, order);
         }
-        if !uniform.types {
+        if !leave.types {
             permute(&mut self.types, order);
         }
         permute(&mut self.tags, order);
-        permute(&mut self.images, order);
+        if !leave.images {
+            permute(&mut self.images, order);
+        }
     }
 
     /// [`Particles::permute`] by the order in `buffers` ([`SortBuffers::order`]),
@@ -271,21 +276,22 @@ impl<D: Dim> Particles<D> {
     /// overwrite, left holding the particles' old arrays), the tags and types into
     /// the buffers' word per particle and the image counters into their spare (left
     /// holding the old ones). Half the memory traffic, and nothing allocated. The
-    /// arrays that `uniform` says hold one value throughout are left as they are (a
-    /// permutation would not change them), and `spare_spins` is then not touched.
+    /// arrays that `leave` names are left as they are, and their spares are then not
+    /// touched (`spare_spins`; the images' spare, which holds the counters by tag
+    /// while `leave.images`).
     pub fn permute_swapping(
         &mut self,
         buffers: &mut SortBuffers,
         (spare, spare_spins): (&mut Vec<D::Vector>, &mut Vec<D::Spin>),
-        uniform: Uniform,
+        leave: Leave,
     ) {
         let n = self.len();
         assert!(
             spare.len() == n && spare_spins.len() == n && buffers.order.len() == n,
             "a spare slot per particle"
         );
-        debug_assert!(!uniform.types || self.types.iter().all(|&t| t == 0));
-        debug_assert!(!uniform.spins || spins_are_zero::<D>(&self.spins));
+        debug_assert!(!leave.types || self.types.iter().all(|&t| t == 0));
+        debug_assert!(!leave.spins || spins_are_zero::<D>(&self.spins));
         let SortBuffers {
             order, words, images, ..
         } = buffers;
@@ -293,21 +299,23 @@ impl<D: Dim> Particles<D> {
             gather(v, order, spare);
             std::mem::swap(v, spare);
         }
-        if !uniform.spins {
+        if !leave.spins {
             gather(&self.spins, order, spare_spins);
             std::mem::swap(&mut self.spins, spare_spins);
         }
         words.resize(n, 0);
         for v in [&mut self.tags]
             .into_iter()
-            .chain((!uniform.types).then_some(&mut self.types))
+            .chain((!leave.types).then_some(&mut self.types))
         {
             gather(v, order, words);
             std::mem::swap(v, words);
         }
-        images.resize(n, [0; 3]);
-        gather(&self.images, order, images);
-        std::mem::swap(&mut self.images, images);
+        if !leave.images {
+            images.resize(n, [0; 3]);
+            gather(&self.images, order, images);
+            std::mem::swap(&mut self.images, images);
+        }
     }
 
     /// The storage index of each tag: `index[tag]`.
@@ -423,12 +431,13 @@ mod tests {
                 images: vec![[3; 3]; n / 3],
                 ..SortBuffers::default()
             };
-            let uniform = Uniform {
+            let leave = Leave {
                 types: one_type,
                 spins: no_spin,
+                images: false,
             };
-            assert_eq!(uniform.spins, spins_are_zero::<D3>(&p.spins));
-            p.permute_swapping(&mut buffers, (&mut spare, &mut spare_spins), uniform);
+            assert_eq!(leave.spins, spins_are_zero::<D3>(&p.spins));
+            p.permute_swapping(&mut buffers, (&mut spare, &mut spare_spins), leave);
             assert_eq!(p.positions, want.positions);
             assert_eq!(p.velocities, want.velocities);
             assert_eq!(p.spins, want.spins);
