@@ -908,7 +908,7 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
             f"(`cache_probe`) took {min(ns):.0f}–{max(ns):.0f} ns per load, median {median(ns):.0f}, over "
             f"{len(ns)} samples (about 15 ns where {CACHE_MB} MB fits in the cache this guest gets, about 130 where "
             "the other guests leave it less and the chase goes to memory; fpmd's N = 24 000 DPD step works "
-            "through about 2.7 MB, FPM's about 3.8: bench/README.md, change 55)."
+            "through about 2.1 MB, FPM's about 3.3: bench/README.md, changes 55 and 56)."
         )
     out.append("")
     out.append(
