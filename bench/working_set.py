@@ -120,7 +120,8 @@ def main() -> None:
             if p.returncode != 0:
                 sys.exit(f"error: the warm-up run failed ({p.returncode}):\n{p.stdout[-1000:]}{p.stderr[-1000:]}")
             summary = json.loads((warm / "run" / "summary.json").read_text())
-            assert summary["performance"]["steps_this_invocation"] == WARMUP
+            if summary["performance"]["steps_this_invocation"] != WARMUP:
+                sys.exit(f"error: the warm-up run made {summary['performance']['steps_this_invocation']} steps, not {WARMUP}")
             for size in sizes:
                 a, b = (cachegrind(args.fpmd, warm / "run", s, size) for s in (10, 30))
                 per = {k: (b[k] - a[k]) / 20 for k in a}

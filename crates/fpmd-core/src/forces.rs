@@ -229,7 +229,7 @@ fn visit<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
     // them where some pair model is not central: decided once per evaluation.
     #[cfg(target_arch = "x86_64")]
     let ahead = (D::D == 3 && !input.cells.needs_image()).then(|| {
-        let spins = !input.model.pairs.iter().all(|m| m.central);
+        let spins = !input.model.central();
         let arrays = (
             D::flat(&p.positions),
             D::flat(input.velocities),

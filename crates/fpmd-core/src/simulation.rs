@@ -305,7 +305,7 @@ impl<D: Dim> Simulation<D> {
         let inv_mass = model.types.iter().map(|t| 1.0 / t.mass).collect();
         let inv_inertia = model.types.iter().map(|t| t.inertia.map_or(0.0, |i| 1.0 / i)).collect();
         let (cells, _) = CellList::sorted::<D>(&[], &[], &sim_box, model.max_cutoff);
-        Simulation {
+        let mut sim = Simulation {
             model,
             sim_box,
             particles,
@@ -333,14 +333,9 @@ impl<D: Dim> Simulation<D> {
             zero_torques: false,
             images_held: false,
             timings: Timings::default(),
-        }
-        .checking_spins()
-    }
-
-    /// With `still_spins` found from the particles and the model.
-    fn checking_spins(mut self) -> Self {
-        self.check_spins();
-        self
+        };
+        sim.check_spins();
+        sim
     }
 
     /// Find whether the spins are still: every type frozen, every spin +0.
@@ -857,7 +852,7 @@ impl<D: Dim> Simulation<D> {
             Isa::detect(),
         );
         // Zeroed, or zero already; and central pairs exert no torque.
-        self.zero_torques = self.decomposition.is_none() && self.model.pairs.iter().all(|m| m.central);
+        self.zero_torques = self.decomposition.is_none() && self.model.central();
         self.virial = self.total_virial(exact);
         if !self.external.is_none() {
             let ly = self.sim_box.lengths[1];
@@ -1331,9 +1326,10 @@ impl<'a, D: Dim> Kick<'a, D> {
 
 /// The first particle of a chunk (the positions `xs`, velocities `vs` and spins `ws`
 /// of the particles from `first` on; no spins where they are still, +0 by
-/// construction) that this process owns with a number that is not finite. First the common case, every number finite, which a test with no
-/// branch per number shows (it vectorises, where the test of each particle in turn
-/// took 5 % of a DPD step); only if it fails, the particles in turn.
+/// construction) that this process owns with a number that is not finite. First the
+/// common case, every number finite, which a test with no branch per number shows (it
+/// vectorises, where the test of each particle in turn took 5 % of a DPD step); only
+/// if it fails, the particles in turn.
 fn first_not_finite<D: Dim>(
     first: usize,
     xs: &[D::Vector],

@@ -614,6 +614,11 @@ impl Model {
         })
     }
 
+    /// Whether every pair model is central: no pair reads the spins or exerts a torque.
+    pub fn central(&self) -> bool {
+        self.pairs.iter().all(|m| m.central)
+    }
+
     /// The number of types.
     pub fn ntypes(&self) -> usize {
         self.types.len()
