@@ -581,8 +581,12 @@ impl CellList {
 
     /// `CellList::block` (a test helper), written over `out` (a group of blocks reuses one).
     fn block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
-        if (0..D::D).all(|k| corner[k] + 1 < self.grid.counts[k]) {
+        let g = &self.grid;
+        let inside = |k: usize| corner[k] + 1 < g.counts[k];
+        if (0..D::D).all(inside) {
             self.interior_block_into(corner, out)
+        } else if D::D == 3 && (0..3).all(|k| inside(k) || g.wraps[k]) {
+            self.wrapped_block_into(corner, out)
         } else {
             self.any_block_into(corner, out)
         }
@@ -655,6 +659,81 @@ impl CellList {
         }
         let zero = |v: D::Vector| D::vector_xyz(v).iter().all(|c| c.to_bits() == 0);
         out.unshifted = out.partners[..np].iter().all(|p| zero(p.shift) && zero(p.vshift));
+        out.zeroed &= out.unshifted;
+    }
+
+    /// [`CellList::block_into`] for a block at a periodic edge in 3D (along each axis,
+    /// its second layer of cells inside the grid or the first layer's, wrapped): the
+    /// runs of [`interior_runs`] with their image shifts where the second layer along
+    /// x is inside the grid, every slot a partner of its own where it wraps; every
+    /// row listed, empty or not. The same candidates, in the same order and with the
+    /// same shifts, as [`CellList::any_block_into`], which took about 400 cycles a
+    /// block to find them at N = 24 000, a seventh of the blocks (bench/README.md,
+    /// change 57).
+    fn wrapped_block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
+        let g = &self.grid;
+        let stride = [1, g.counts[0], g.counts[0] * g.counts[1]];
+        // Along each axis, the step from the first layer of cells to the second (as
+        // a change of cell index), and that layer's image shift.
+        let mut step = [0isize; 3];
+        let mut along = [0.0; 3];
+        for k in 0..D::D {
+            if corner[k] + 1 < g.counts[k] {
+                step[k] = stride[k] as isize;
+            } else {
+                step[k] = -((corner[k] * stride[k]) as isize);
+                along[k] = g.lengths[k];
+            }
+        }
+        // Slot s is the slot without its lowest set bit k, one step along axis k.
+        let mut cell = [g.index(corner); 8];
+        let mut shift = [D::Vector::zero(); 8];
+        for s in 1..1usize << D::D {
+            let (k, prev) = (s.trailing_zeros() as usize, s & (s - 1));
+            cell[s] = cell[prev].wrapping_add_signed(step[k]);
+            shift[s] = shift[prev];
+            shift[s][k] = along[k];
+        }
+        let st = &self.starts;
+        let range = |s: usize| (st[cell[s]], st[cell[s] + 1]);
+        let partner = |a: usize, (b0, b1): (usize, usize)| Partner {
+            range: (st[cell[b0]], st[cell[b1] + 1]),
+            same: a == b0,
+            shift: shift[b0] - shift[a],
+            vshift: D::Vector::zero(),
+        };
+        let (mut np, mut nrows) = (0, 0);
+        if step[0] == 1 {
+            for &(a, runs) in interior_runs(D::D) {
+                let first = np;
+                for &run in runs {
+                    out.partners[np] = partner(a, run);
+                    np += 1;
+                }
+                out.rows[nrows] = (range(a), first, np);
+                nrows += 1;
+            }
+            // The next block along x: as inside the grid (the slots of even number
+            // lie short of the last cell along x, so two cells on is in the list).
+            out.ahead = [0, 2, 4, 6].map(|s| {
+                let past = st[cell[s] + 2];
+                (past, 2 * past - st[cell[s]])
+            });
+        } else {
+            for &(a, partners) in slot_rows(D::D) {
+                let first = np;
+                for &b in partners {
+                    out.partners[np] = partner(a, (b, b));
+                    np += 1;
+                }
+                out.rows[nrows] = (range(a), first, np);
+                nrows += 1;
+            }
+            out.ahead = [(0, 0); 4];
+        }
+        out.nrows = nrows;
+        let zero = |v: D::Vector| D::vector_xyz(v).iter().all(|c| c.to_bits() == 0);
+        out.unshifted = out.partners[..np].iter().all(|p| zero(p.shift));
         out.zeroed &= out.unshifted;
     }
 
@@ -1612,7 +1691,7 @@ mod tests {
                 }
                 pairs
             };
-            let (mut interior, mut shifted) = (0, 0);
+            let (mut interior, mut shifted, mut wrapped) = (0, 0, 0);
             // One buffer for every block, as `for_each_block` keeps it: a block inside
             // the grid after one at a periodic edge must not keep its shifts.
             let mut reused = BlockPairs::empty();
@@ -1650,6 +1729,26 @@ mod tests {
                             assert!(fast.ahead().iter().all(|r| r.0 == r.1), "corner {corner:?}");
                         }
                         interior += 1;
+                    } else if D::D == 3 && (0..3).all(|k| corner[k] + 1 < cells.grid.counts[k] || cells.grid.wraps[k]) {
+                        // At a periodic edge: the next block's cells along x, where
+                        // the second layer along x is inside the grid.
+                        let g = &cells.grid;
+                        let layer = |k: usize| if corner[k] + 1 < g.counts[k] { corner[k] + 1 } else { 0 };
+                        let starts: Vec<usize> = reused.ahead().iter().map(|r| r.0).collect();
+                        if corner[0] + 1 < g.counts[0] {
+                            let past = |y: usize, z: usize| cells.starts[g.index([corner[0] + 2, y, z])];
+                            let (y, z) = (layer(1), layer(2));
+                            let want = [
+                                past(corner[1], corner[2]),
+                                past(y, corner[2]),
+                                past(corner[1], z),
+                                past(y, z),
+                            ];
+                            assert_eq!(starts, want, "corner {corner:?}");
+                        } else {
+                            assert!(reused.ahead().iter().all(|r| r.0 == r.1), "corner {corner:?}");
+                        }
+                        wrapped += 1;
                     } else {
                         assert!(reused.ahead().iter().all(|r| r.0 == r.1), "corner {corner:?}");
                     }
@@ -1657,6 +1756,13 @@ mod tests {
             }
             assert!(interior > 0, "no block inside the grid {:?}", cells.grid.counts);
             assert_eq!(shifted > 0, b.periodic[..D::D].iter().any(|&p| p));
+            let wraps = cells.grid.wraps;
+            assert_eq!(
+                wrapped > 0,
+                D::D == 3 && wraps.iter().any(|&w| w),
+                "{:?}",
+                cells.grid.counts
+            );
         }
         for periodic in [true, false] {
             compare(SimBox::<D3>::new(Vect([6.0, 5.0, 8.0]), [periodic; 3]), 300);
