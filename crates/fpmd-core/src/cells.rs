@@ -1770,6 +1770,12 @@ mod tests {
         }
         // Two cells along x and y (open: a periodic axis takes four or more).
         compare(SimBox::<D3>::new(Vect([2.7, 2.7, 5.0]), [false, false, true]), 300);
+        // Sheared: the y boundary has a pass of its own, the x and z edges wrap.
+        let mut sheared = SimBox::<D3>::new(Vect([6.0, 5.0, 8.0]), [true; 3]).sheared(0.4);
+        sheared.set_shear_time(0.37);
+        compare(sheared, 300);
+        // Open along x, periodic along y and z.
+        compare(SimBox::<D3>::new(Vect([6.0, 5.0, 8.0]), [false, true, true]), 300);
         compare(SimBox::<D2>::new(Vect([2.7, 6.0]), [false, true, true]), 100);
     }
 
