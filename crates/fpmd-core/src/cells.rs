@@ -667,9 +667,9 @@ impl CellList {
     /// runs of [`interior_runs`] with their image shifts where the second layer along
     /// x is inside the grid, every slot a partner of its own where it wraps; every
     /// row listed, empty or not. The same candidates, in the same order and with the
-    /// same shifts, as [`CellList::any_block_into`], which took about 400 cycles a
-    /// block to find them at N = 24 000, a seventh of the blocks (bench/README.md,
-    /// change 57).
+    /// same shifts, as [`CellList::any_block_into`], which took about 220 cycles a
+    /// block to find them (this form 155, a block inside the grid 58) for a seventh
+    /// of the blocks at N = 24 000 (bench/README.md, change 57).
     fn wrapped_block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
         let g = &self.grid;
         let stride = [1, g.counts[0], g.counts[0] * g.counts[1]];
