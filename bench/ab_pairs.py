@@ -23,6 +23,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from compare import step_loop_s  # noqa: E402
+
 
 def fail(msg: str) -> None:
     sys.exit(f"error: {msg}")
@@ -39,8 +42,7 @@ def rate(binary: Path, run: Path, warm: int, steps: int, threads: int) -> float:
         perf = json.loads((d / "summary.json").read_text())["performance"]
         if perf["steps_this_invocation"] != steps:
             fail(f"{binary} ran {perf['steps_this_invocation']} steps, not {steps}")
-        loop = perf["wall_time_s"] - perf.get("checkpoint_s", 0.0)
-        return perf["particle_steps_per_second"] * perf["wall_time_s"] / loop / 1e6
+        return perf["particle_steps_per_second"] * perf["wall_time_s"] / step_loop_s(perf) / 1e6
 
 
 def main() -> None:

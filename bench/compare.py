@@ -769,11 +769,8 @@ def _fpmd_timed(
         raise RuntimeError(f"{d}: ran on {summary.get('ranks', 1)} ranks, not {ranks} (built without the mpi feature?)")
     with open(d / "run" / "thermo.csv") as f:
         rows = [r for r in csv.DictReader(f) if int(r["step"]) > warmup]
-    # The checkpoint written at the end of the run (encoded, synced, renamed) is part of
-    # fpmd's step loop but not of stepping: LAMMPS' loop time has no restart file in it
-    # (its input writes none; `write_restart` after `run` would be outside the loop).
     checkpoint_s = perf.get("checkpoint_s", 0.0)
-    wall = perf["wall_time_s"] - checkpoint_s
+    wall = step_loop_s(perf)
     res = {
         "code": "fpmd",
         "variant": f"MPI ×{ranks}" if mpi else f"{k} thread" + ("s" if k > 1 else ""),
@@ -818,6 +815,14 @@ def _fpmd_timed(
         res["neighbor_builds_startup"] = start["cell_sorts"]
         res["startup_dir"] = start["dir"]
     return res
+
+
+def step_loop_s(perf: dict) -> float:
+    """The seconds of fpmd's step loop in a summary.json's `performance`, less the
+    checkpoint written at its end (encoded, synced, renamed): part of the loop but not
+    of stepping. LAMMPS' loop time has no restart file in it (its input writes none;
+    `write_restart` after `run` would be outside the loop)."""
+    return perf["wall_time_s"] - perf.get("checkpoint_s", 0.0)
 
 
 RETRIES = 1  # extra tries of a run that other work disturbed (set by --retries)

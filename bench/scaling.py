@@ -24,7 +24,7 @@ import os
 import shutil
 from pathlib import Path
 
-from compare import run_process
+from compare import run_process, step_loop_s
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OUT = os.path.join(ROOT, "bench", "results")
@@ -115,7 +115,7 @@ def main():
             # The checkpoint written at the end (1.9 GB at N = 10^7) is timed apart:
             # it is I/O, not the cost of a step.
             checkpoint_s = perf.get("checkpoint_s", 0.0)
-            rate = n * perf["steps_this_invocation"] / (perf["wall_time_s"] - checkpoint_s)
+            rate = n * perf["steps_this_invocation"] / step_loop_s(perf)
             rows.append(
                 dict(
                     n=n,

@@ -376,6 +376,14 @@ pub struct BlockPairs<D: Dim> {
 }
 
 impl<D: Dim> BlockPairs<D> {
+    /// Set `unshifted` from the first `np` partners, the ones a general or edge
+    /// form wrote, and `zeroed` with it (the others may keep an earlier block's).
+    fn note_shifts(&mut self, np: usize) {
+        let zero = |v: D::Vector| D::vector_xyz(v).iter().all(|c| c.to_bits() == 0);
+        self.unshifted = self.partners[..np].iter().all(|p| zero(p.shift) && zero(p.vshift));
+        self.zeroed &= self.unshifted;
+    }
+
     fn empty() -> Self {
         let none = Partner {
             range: (0, 0),
@@ -657,9 +665,7 @@ impl CellList {
                 out.nrows += 1;
             }
         }
-        let zero = |v: D::Vector| D::vector_xyz(v).iter().all(|c| c.to_bits() == 0);
-        out.unshifted = out.partners[..np].iter().all(|p| zero(p.shift) && zero(p.vshift));
-        out.zeroed &= out.unshifted;
+        out.note_shifts(np);
     }
 
     /// [`CellList::block_into`] for a block at a periodic edge in 3D (along each axis,
@@ -732,9 +738,7 @@ impl CellList {
             out.ahead = [(0, 0); 4];
         }
         out.nrows = nrows;
-        let zero = |v: D::Vector| D::vector_xyz(v).iter().all(|c| c.to_bits() == 0);
-        out.unshifted = out.partners[..np].iter().all(|p| zero(p.shift));
-        out.zeroed &= out.unshifted;
+        out.note_shifts(np);
     }
 
     /// [`CellList::block_into`] for a block inside the grid (its second layer of

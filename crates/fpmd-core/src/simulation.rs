@@ -952,9 +952,9 @@ impl<D: Dim> Simulation<D> {
         }
         let p = &self.particles;
         let by_tag = &mut self.sort.images;
-        by_tag.clear();
+        // Every slot is written below: the tags are a permutation of 0..N (checked
+        // where they come in).
         by_tag.resize(p.len(), [0; 3]);
-        // The tags are a permutation of 0..N (checked where they come in).
         for (image, &t) in p.images.iter().zip(&p.tags) {
             by_tag[t as usize] = *image;
         }

@@ -250,10 +250,15 @@ impl<D: Dim> Particles<D> {
         self.permute_leaving(order, Leave::default());
     }
 
-    /// [`Particles::permute`], leaving as they are the arrays that `leave` names.
-    pub fn permute_leaving(&mut self, order: &[u32], leave: Leave) {
+    /// That the arrays `leave` names as of one value hold it (debug builds).
+    fn debug_check(&self, leave: Leave) {
         debug_assert!(!leave.types || self.types.iter().all(|&t| t == 0));
         debug_assert!(!leave.spins || spins_are_zero::<D>(&self.spins));
+    }
+
+    /// [`Particles::permute`], leaving as they are the arrays that `leave` names.
+    pub fn permute_leaving(&mut self, order: &[u32], leave: Leave) {
+        self.debug_check(leave);
         permute(&mut self.positions, order);
         permute(&mut self.velocities, order);
         if !leave.spins {
@@ -290,8 +295,7 @@ impl<D: Dim> Particles<D> {
             spare.len() == n && spare_spins.len() == n && buffers.order.len() == n,
             "a spare slot per particle"
         );
-        debug_assert!(!leave.types || self.types.iter().all(|&t| t == 0));
-        debug_assert!(!leave.spins || spins_are_zero::<D>(&self.spins));
+        self.debug_check(leave);
         let SortBuffers {
             order, words, images, ..
         } = buffers;
