@@ -237,6 +237,10 @@ pub trait Dim: Copy + Send + Sync + Debug + Default + 'static {
     fn flat(v: &[Self::Vector]) -> &[f64];
     /// The components of a run of spins, one spin after another.
     fn flat_spins(v: &[Self::Spin]) -> &[f64];
+    /// [`Dim::flat`], to write.
+    fn flat_mut(v: &mut [Self::Vector]) -> &mut [f64];
+    /// [`Dim::flat_spins`], to write.
+    fn flat_spins_mut(v: &mut [Self::Spin]) -> &mut [f64];
 }
 
 /// Two dimensions: the spin is the scalar z component.
@@ -273,6 +277,14 @@ impl Dim for D2 {
     fn flat_spins(v: &[Vect<1>]) -> &[f64] {
         // SAFETY: as for `flat`.
         unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f64>(), v.len()) }
+    }
+    fn flat_mut(v: &mut [Vect<2>]) -> &mut [f64] {
+        // SAFETY: as for `flat`.
+        unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<f64>(), 2 * v.len()) }
+    }
+    fn flat_spins_mut(v: &mut [Vect<1>]) -> &mut [f64] {
+        // SAFETY: as for `flat`.
+        unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<f64>(), v.len()) }
     }
     fn vector_from_xyz(a: [f64; 3]) -> Vect<2> {
         Vect([a[0], a[1]])
@@ -311,6 +323,13 @@ impl Dim for D3 {
     }
     fn flat_spins(v: &[Vect<3>]) -> &[f64] {
         Self::flat(v)
+    }
+    fn flat_mut(v: &mut [Vect<3>]) -> &mut [f64] {
+        // SAFETY: as for `flat`.
+        unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<f64>(), 3 * v.len()) }
+    }
+    fn flat_spins_mut(v: &mut [Vect<3>]) -> &mut [f64] {
+        Self::flat_mut(v)
     }
     fn vector_from_xyz(a: [f64; 3]) -> Vect<3> {
         Vect(a)

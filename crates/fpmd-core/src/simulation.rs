@@ -1153,6 +1153,17 @@ impl<D: Dim> Simulation<D> {
         let types = &p.types;
         let dec = self.decomposition.as_ref();
         let check_spins = !self.still_spins;
+        let plain = !sim_box.is_sheared() && dec.is_none();
+        // Coordinates below the first or at or past the second are wrapped along the
+        // periodic axes (an infinite one along an open axis is let through to `wrap`,
+        // which leaves it).
+        let (lower, upper): ([f64; 3], [f64; 3]) = {
+            let periodic = |a: usize| a < D::D && sim_box.periodic[a];
+            (
+                std::array::from_fn(|a| if periodic(a) { 0.0 } else { f64::NEG_INFINITY }),
+                std::array::from_fn(|a| if periodic(a) { sim_box.lengths[a] } else { f64::INFINITY }),
+            )
+        };
         // The image counters are not read here: each chunk lists the particles that
         // wrapped, with the change of their counters, for after the pass (a few in a
         // thousand a step), so that the pass leaves the counters' array alone.
@@ -1173,6 +1184,34 @@ impl<D: Dim> Simulation<D> {
                 }
                 let mut worst: Option<(usize, f64)> = None;
                 let mut wrapped = Vec::new();
+                // Without shear or a split, and with no particle of the chunk too fast:
+                // the drift over the components one after another (it vectorises),
+                // then each position wrapped. The same operations as the loop below.
+                let far = || {
+                    vs.iter().fold(false, |any, &v| {
+                        let dx = v * h;
+                        let d2 = dx.dot(dx);
+                        any | (d2 > limit2) | d2.is_nan()
+                    })
+                };
+                if plain && !far() {
+                    for (x, &v) in D::flat_mut(xs).iter_mut().zip(D::flat(vs)) {
+                        *x += v * h;
+                    }
+                    for (k, x) in xs.iter_mut().enumerate() {
+                        // Outside the box along some axis (a test with no branch per
+                        // axis): then wrapped, as `wrap` tests each axis again.
+                        let out = (0..D::D).fold(false, |o, a| o | (x[a] < lower[a]) | (x[a] >= upper[a]));
+                        if out {
+                            let mut change = [0; 3];
+                            sim_box.wrap(x, &mut change);
+                            if change != [0; 3] {
+                                wrapped.push((c * CHUNK + k, change));
+                            }
+                        }
+                    }
+                    return (bad, worst, wrapped);
+                }
                 for k in 0..xs.len() {
                     let dx = vs[k] * h;
                     let d2 = dx.dot(dx);
@@ -1314,6 +1353,21 @@ impl<'a, D: Dim> Kick<'a, D> {
             &self.forces[first..first + n],
             &self.torques[first..first + n],
         );
+        if let [inv_mass] = *self.inv_mass {
+            // One type: the same product and sum for each component, over the
+            // components one after another (the loops vectorise).
+            let s = self.h * inv_mass;
+            for (v, &f) in D::flat_mut(vs).iter_mut().zip(D::flat(forces)) {
+                *v += f * s;
+            }
+            if self.inv_inertia[0] != 0.0 {
+                let s = self.h * self.inv_inertia[0];
+                for (w, &t) in D::flat_spins_mut(&mut ws[..n]).iter_mut().zip(D::flat_spins(torques)) {
+                    *w += t * s;
+                }
+            }
+            return;
+        }
         for k in 0..n {
             let t = types[k] as usize;
             vs[k] += forces[k] * (self.h * self.inv_mass[t]);
@@ -1442,6 +1496,48 @@ mod tests {
                 let mut x = finite.to_vec();
                 x[at] = odd;
                 assert!(!all_finite(&x), "{odd} at {at}");
+            }
+        }
+    }
+
+    /// A kick of a one-type system (over the components, vectorised) gives the bits
+    /// of the kick particle by particle that systems of several types take: here the
+    /// same type twice, so that the general form runs on the same numbers.
+    #[test]
+    fn a_one_type_kick_is_the_kick_particle_by_particle() {
+        let n = 37;
+        let rng = crate::rng::Rng::new(5, crate::rng::Stream::InitialVelocities);
+        let mut k = 0;
+        let mut vector = || {
+            k += 1;
+            let g = rng.particle_normals(0, 0, 0, k);
+            Vect([g[0], 1e3 * g[1], 1e-3 * g[2]])
+        };
+        let forces: Vec<Vect<3>> = (0..n).map(|_| vector()).collect();
+        let torques: Vec<Vect<3>> = (0..n).map(|_| vector()).collect();
+        let velocities: Vec<Vect<3>> = (0..n).map(|_| vector()).collect();
+        let spins: Vec<Vect<3>> = (0..n).map(|_| vector()).collect();
+        let types = vec![0u32; n + 5];
+        for inertia in [0.0, 1.0 / 0.37] {
+            let (inv_mass, inv_inertia) = ([1.0 / 1.7], [inertia]);
+            let one = Kick::<D3>::new(0.013, &inv_mass, &inv_inertia, &forces, &torques);
+            let (mass2, inertia2) = ([inv_mass[0]; 2], [inertia; 2]);
+            let general = Kick::<D3>::new(0.013, &mass2, &inertia2, &forces, &torques);
+            for first in [0, 3] {
+                let m = n - first;
+                let (mut v1, mut w1) = (velocities[..m].to_vec(), spins[..m].to_vec());
+                let (mut v2, mut w2) = (v1.clone(), w1.clone());
+                one.chunk(first, &types, &mut v1, &mut w1);
+                general.chunk(first, &types, &mut v2, &mut w2);
+                let bits = |v: &[Vect<3>]| D3::flat(v).iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&v1), bits(&v2), "velocities, inertia {inertia}, from {first}");
+                assert_eq!(bits(&w1), bits(&w2), "spins, inertia {inertia}, from {first}");
+                assert_ne!(bits(&v1), bits(&velocities[..m]), "the kick changed the velocities");
+                assert_eq!(
+                    inertia == 0.0,
+                    bits(&w1) == bits(&spins[..m]),
+                    "spins kicked unless frozen"
+                );
             }
         }
     }
