@@ -1154,9 +1154,12 @@ impl<D: Dim> Simulation<D> {
         let dec = self.decomposition.as_ref();
         let check_spins = !self.still_spins;
         let plain = !sim_box.is_sheared() && dec.is_none();
+        let too_far = |d2: f64| d2 > limit2 || d2.is_nan();
         // Coordinates below the first or at or past the second are wrapped along the
         // periodic axes (an infinite one along an open axis is let through to `wrap`,
-        // which leaves it).
+        // which leaves it). Here once per pass: the same test inside `SimBox::wrap`,
+        // its bounds chosen per call, took 0.061 s per 400 steps against 0.048 (the
+        // drift's pass at N = 24 000 on 1 thread) and 1.2 % more instructions.
         let (lower, upper): ([f64; 3], [f64; 3]) = {
             let periodic = |a: usize| a < D::D && sim_box.periodic[a];
             (
@@ -1190,8 +1193,7 @@ impl<D: Dim> Simulation<D> {
                 let far = || {
                     vs.iter().fold(false, |any, &v| {
                         let dx = v * h;
-                        let d2 = dx.dot(dx);
-                        any | (d2 > limit2) | d2.is_nan()
+                        any | too_far(dx.dot(dx))
                     })
                 };
                 if plain && !far() {
@@ -1215,7 +1217,7 @@ impl<D: Dim> Simulation<D> {
                 for k in 0..xs.len() {
                     let dx = vs[k] * h;
                     let d2 = dx.dot(dx);
-                    if (d2 > limit2 || d2.is_nan()) && worst.is_none() && dec.is_none_or(|d| d.owns(c * CHUNK + k)) {
+                    if too_far(d2) && worst.is_none() && dec.is_none_or(|d| d.owns(c * CHUNK + k)) {
                         worst = Some((c * CHUNK + k, d2));
                     }
                     xs[k] += dx;
