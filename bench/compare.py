@@ -69,7 +69,10 @@ timings, and so do the machine's other guests, through the last-level cache they
 share: before every round the benchmark samples how far the cache this guest gets
 reaches (the ``cache_probe`` example of fpmd-core, built with ``cargo build --release
 -p fpmd-core --example cache_probe``: the ns per load of a pointer chase through 4 MB)
-and prints the range under the tables. Besides, every run's CPU use (CPU seconds / wall seconds; LAMMPS' own figure for the
+and how long data takes to move from one of its CPUs to the other (the
+``transfer_probe`` example: ns per cache line read just after the other CPU wrote it,
+about 1.0 out of the slow spells of fpmd's two threads and 2.8–3.1 in them), and prints
+both ranges under the tables. Besides, every run's CPU use (CPU seconds / wall seconds; LAMMPS' own figure for the
 timed run, for fpmd that of the whole resumed process) and the share of its threads'
 time spent waiting for a CPU (run-queue delay from /proc/PID/task/TID/schedstat) are
 reported so that a disturbed figure shows; a run that waited more than 10% of the
@@ -213,30 +216,39 @@ def build_fpmd(features: list[str] | None = None, name: str = "fpmd", env: dict 
 CACHE_MB = 4
 CACHE_NS: list[float] = []
 CACHE_PROBE: Path | None = None
+# The transfer probe's samples: ns per cache line read by one CPU just after the other
+# wrote it (the machine's slow spells for fpmd's two threads), before each round.
+TRANSFER_NS: list[float] = []
+TRANSFER_PROBE: Path | None = None
 
 
-def build_cache_probe() -> Path | None:
-    """The cache_probe example of fpmd-core, built and copied to bench/.bin; None (and
-    a note) if it does not build."""
-    cmd = ["cargo", "build", "--release", "-p", "fpmd-core", "--example", "cache_probe"]
-    log(f"building the cache probe: {' '.join(cmd)}")
+def build_probe(name: str) -> Path | None:
+    """The example `name` of fpmd-core, built and copied to bench/.bin; None (and a
+    note) if it does not build."""
+    cmd = ["cargo", "build", "--release", "-p", "fpmd-core", "--example", name]
+    log(f"building {name}: {' '.join(cmd)}")
     if subprocess.run(cmd, cwd=ROOT).returncode != 0:
-        log("note: the cache probe did not build; its samples are left out")
+        log(f"note: {name} did not build; its samples are left out")
         return None
     BIN.mkdir(parents=True, exist_ok=True)
-    dest = BIN / "cache_probe"
-    shutil.copy2(cargo_target_dir() / "release" / "examples" / "cache_probe", dest)
+    dest = BIN / name
+    shutil.copy2(cargo_target_dir() / "release" / "examples" / name, dest)
     return dest
 
 
 def sample_cache() -> None:
-    """One sample of the cache probe into CACHE_NS (nothing if it is not built)."""
-    if CACHE_PROBE is None:
-        return
-    p = subprocess.run([str(CACHE_PROBE), "1", str(CACHE_MB)], capture_output=True, text=True, timeout=120)
-    m = re.search(rf"{CACHE_MB} MB\s+([\d.]+) ns", p.stdout)
-    if p.returncode == 0 and m:
-        CACHE_NS.append(float(m.group(1)))
+    """One sample of the cache probe into CACHE_NS and one of the transfer probe into
+    TRANSFER_NS (nothing of a probe that is not built)."""
+    if CACHE_PROBE is not None:
+        p = subprocess.run([str(CACHE_PROBE), "1", str(CACHE_MB)], capture_output=True, text=True, timeout=120)
+        m = re.search(rf"{CACHE_MB} MB\s+([\d.]+) ns", p.stdout)
+        if p.returncode == 0 and m:
+            CACHE_NS.append(float(m.group(1)))
+    if TRANSFER_PROBE is not None:
+        p = subprocess.run([str(TRANSFER_PROBE), "1"], capture_output=True, text=True, timeout=120)
+        m = re.search(r"across\s+([\d.]+) ns/line", p.stdout)
+        if p.returncode == 0 and m:
+            TRANSFER_NS.append(float(m.group(1)))
 
 
 def find_mpich(build: bool) -> tuple[dict | None, str]:
@@ -915,6 +927,15 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
             "the other guests leave it less and the chase goes to memory; fpmd's N = 24 000 DPD step works "
             "through about 2.1 MB, FPM's about 3.3: bench/README.md, changes 55 and 56)."
         )
+    tn = meta.get("transfer_ns") or []
+    if tn:
+        out.append(
+            f"Moving data between this guest's two CPUs, before each round: a thread reading 96 kB that the "
+            f"other had just written (`transfer_probe`) took {min(tn):.1f}–{max(tn):.1f} ns per cache line, "
+            f"median {median(tn):.1f}, over {len(tn)} samples (about 1.0 out of the machine's slow spells, "
+            "2.8–3.1 in them, when fpmd's 2-thread sort by cell takes about twice as long: bench/README.md, "
+            "the eighteenth session)."
+        )
     out.append("")
     out.append(
         "| system | N | code | run on | particle-steps/s | µs/step | CPU use | waited | neigh builds/step "
@@ -1147,7 +1168,7 @@ def main() -> None:
     ap.add_argument("--nice", type=int, default=default_nice, help="niceness of the runs (default -20 as root, else 0)")
     args = ap.parse_args()
 
-    global RETRIES, REPEAT, CACHE_PROBE
+    global RETRIES, REPEAT, CACHE_PROBE, TRANSFER_PROBE
     RETRIES = args.retries
     if args.repeat < 1:
         sys.exit(f"error: --repeat {args.repeat}: must be at least 1")
@@ -1169,7 +1190,8 @@ def main() -> None:
     lmp = None if args.skip_lammps else ensure_lammps()
     notes: list[str] = []
     fpmd = args.fpmd.resolve() if args.fpmd else build_fpmd()
-    CACHE_PROBE = build_cache_probe()
+    CACHE_PROBE = build_probe("cache_probe")
+    TRANSFER_PROBE = build_probe("transfer_probe")
     mpi = None
     if not args.skip_mpi:
         mpich, missing = find_mpich(build=args.fpmd_mpi is None)
@@ -1282,6 +1304,7 @@ def main() -> None:
         "load_end": loadavg(),
         "total_s": time.perf_counter() - t_start,
         "cache_ns": CACHE_NS,
+        "transfer_ns": TRANSFER_NS,
     }
     again = [r for r in runs if r.get("tries", 1) > 1]
     if again:

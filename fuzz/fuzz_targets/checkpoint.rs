@@ -12,7 +12,9 @@ fuzz_target!(|data: &[u8]| {
 });
 
 fn check(data: &[u8]) {
-    let Ok(ck) = fpmd_io::checkpoint::decode(data) else { return };
+    let Ok(ck) = fpmd_io::checkpoint::decode(data) else {
+        return;
+    };
     let _ = ck.snapshot::<D2>();
     let _ = ck.snapshot::<D3>();
     // Small configurations only: the fuzzer must not spend its time simulating.

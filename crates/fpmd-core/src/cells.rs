@@ -32,7 +32,7 @@
 use crate::math::{Dim, VectorOps};
 use crate::system::SimBox;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Blocks per unit of parallel work: fixed, so that per-group sums do not depend on
 /// the thread count.
@@ -313,7 +313,8 @@ impl Grid {
 /// ([`SortBuffers::order`], 32-bit: the tags are, so there are fewer than 2³²
 /// particles), a 32-bit word per particle (the cell of each particle while sorting;
 /// then the spare the tags and types are gathered into, and swapped with), the
-/// spare of the image counters, and the per-cell counts.
+/// spare of the image counters, and the per-cell counts (of each member of a team
+/// that sorts, and then its next places: `sort_shared`).
 #[derive(Clone, Debug, Default)]
 pub struct SortBuffers {
     pub(crate) order: Vec<u32>,
@@ -488,41 +489,20 @@ impl CellList {
         let (cell_of, order) = (&mut buffers.words, &mut buffers.order);
         cell_of.resize(n, 0);
         order.resize(n, 0);
-        cell_of
-            .par_chunks_mut(CHUNK)
-            .zip(positions.par_chunks(CHUNK))
-            .for_each(|(out, x)| grid.cells_of::<D>(x, out));
         let total = grid.total();
-        let starts = counting_sort(cell_of, total, &mut buffers.counts, order);
-        // Inside each cell, by tag. The counting sort is stable and the particles come
-        // in the last storage order, so a cell is out of order only where particles
-        // arrived from other cells: check every cell (in parallel, over disjoint
-        // stretches of cells) and insertion-sort the few that are out of order.
-        let cells_per_chunk = (CHUNK / 4).max(1);
-        let mut pieces = Vec::with_capacity(total / cells_per_chunk + 1);
-        let mut rest: &mut [u32] = order;
-        for c0 in (0..total).step_by(cells_per_chunk) {
-            let c1 = (c0 + cells_per_chunk).min(total);
-            let (piece, tail) = rest.split_at_mut(starts[c1] - starts[c0]);
-            pieces.push((c0, c1, piece));
-            rest = tail;
-        }
-        pieces.into_par_iter().for_each(|(c0, c1, piece)| {
-            let base = starts[c0];
-            for c in c0..c1 {
-                let cell = &mut piece[starts[c] - base..starts[c + 1] - base];
-                for k in 1..cell.len() {
-                    let moving = cell[k];
-                    let t = tags[moving as usize];
-                    let mut m = k;
-                    while m > 0 && tags[cell[m - 1] as usize] > t {
-                        cell[m] = cell[m - 1];
-                        m -= 1;
-                    }
-                    cell[m] = moving;
-                }
+        // By a team of the pool's threads if there are several and a chunk of
+        // particles for each.
+        let threads = rayon::current_num_threads();
+        let starts = if threads > 1 && n >= threads * CHUNK {
+            sort_shared::<D>(&grid, positions, tags, threads, buffers)
+        } else {
+            grid.cells_of::<D>(positions, cell_of);
+            let starts = counting_sort(cell_of, total, &mut buffers.counts, order);
+            for c in 0..total {
+                sort_cell_by_tag(&mut order[starts[c]..starts[c + 1]], tags);
             }
-        });
+            starts
+        };
         let needs_image = (0..D::D).any(|k| sim_box.periodic[k] && grid.counts[k] == 1);
         CellList {
             grid,
@@ -1069,10 +1049,7 @@ impl CellList {
 /// The stable counting sort of particles by cell: the first particle of each cell
 /// and one past the last (`total + 1` of them), and the particles in cell order
 /// (new index k holds old index `order[k]`), those of a cell in their old order.
-///
-/// Serial: counting and placing in parallel over pieces of the particles (each
-/// piece's counts summed cell by cell into its first slot in each cell, the same
-/// order) gained nothing on two threads (bench/README.md, the row after change 31).
+/// On one thread ([`sort_shared`] is the form for several).
 ///
 /// The counts and the next place in each cell are 32-bit (the tags are, so there
 /// are fewer than 2³² particles): at N = 24 000 the array of them is then 32 kB
@@ -1099,6 +1076,150 @@ fn counting_sort(cell_of: &[u32], total: usize, next: &mut Vec<u32>, order: &mut
         order[*at as usize] = i as u32;
         *at += 1;
     }
+    starts
+}
+
+/// Inside a cell (its particles `cell`, in the order of the counting sort), by tag.
+/// The counting sort is stable and the particles come in the last storage order,
+/// so a cell is out of order only where particles arrived from other cells: an
+/// insertion sort, which does next to nothing for a cell in order.
+#[inline]
+fn sort_cell_by_tag(cell: &mut [u32], tags: &[u32]) {
+    for k in 1..cell.len() {
+        let moving = cell[k];
+        let t = tags[moving as usize];
+        let mut m = k;
+        while m > 0 && tags[cell[m - 1] as usize] > t {
+            cell[m] = cell[m - 1];
+            m -= 1;
+        }
+        cell[m] = moving;
+    }
+}
+
+/// The sort of [`CellList::sort_into`] by a team of every thread of the pool
+/// ([`crate::threads::together`]): the cells of the particles into
+/// `buffers.words`, the order into `buffers.order`, the starts returned; the same
+/// as on one thread. Member t takes the t-th stretch of the storage order (in whole
+/// chunks of [`CHUNK`]; the calling thread the first, as it takes the first share
+/// of every colour's groups in the force loop's team) and the t-th share of the
+/// cells, in five phases: it finds its particles' cells and
+/// counts them, into counts of its own; after a barrier, it sums every member's
+/// counts cell by cell, into the first place of its particles in each cell (those
+/// of the members before it come first, so the order is the serial one) and the
+/// starts of its cells; it places its particles; and after a second barrier it
+/// sorts its cells by tag. No member writes a line that another wrote in this
+/// sort. In the machine's slow spells (`crate::threads`), the form before this
+/// one, with the counting and placing on the calling thread and the other steps
+/// in parallel passes, took twice as long: the counting and placing three times,
+/// reading the cells that the other thread had found and writing the order that
+/// it then read; this form took a quarter less (bench/README.md, change 59). A
+/// parallel counting and placing whose calling thread summed the pieces' counts
+/// had gained nothing (the row after change 31). `buffers.counts` holds each
+/// member's counts and then each member's next places, on lines of their own: 4
+/// bytes a cell per member, twice (at N = 10⁷ on two threads, about 5 bytes a
+/// particle).
+fn sort_shared<D: Dim>(
+    grid: &Grid,
+    positions: &[D::Vector],
+    tags: &[u32],
+    threads: usize,
+    buffers: &mut SortBuffers,
+) -> Vec<usize> {
+    use crate::threads::share_start;
+    let n = positions.len();
+    assert!(u32::try_from(n).is_ok(), "fewer than 2^32 particles");
+    assert!(buffers.words.len() == n && buffers.order.len() == n && tags.len() == n);
+    let total = grid.total();
+    let chunks = n.div_ceil(CHUNK);
+    let stride = total.next_multiple_of(32);
+    // Not zeroed here: each member zeroes its own counts.
+    buffers.counts.resize(2 * threads * stride, 0);
+    let mut starts: Vec<usize> = Vec::with_capacity(total + 1);
+    let (cells, slots, places, firsts) = (
+        SharedMut::new(&mut buffers.words),
+        SharedMut::new(&mut buffers.counts),
+        SharedMut::new(&mut buffers.order),
+        SharedMut::new(&mut starts.spare_capacity_mut()[..total + 1]),
+    );
+    crate::threads::together(|member| {
+        let t = member.index();
+        let piece = share_start(chunks, t, threads) * CHUNK..(share_start(chunks, t + 1, threads) * CHUNK).min(n);
+        let my_cells = share_start(total, t, threads)..share_start(total, t + 1, threads);
+        // SAFETY (of every access through `cells`, `slots`, `places` and `firsts`):
+        // member t alone writes the cells of its particles, its counts (slots
+        // t·stride + ..total) and, after the first barrier, when every member's
+        // counts are complete and only read, its next places (slots (threads +
+        // t)·stride + ..total), the starts of its cells and the places of its
+        // particles in each cell of the order, which no other member's particles
+        // take. After the second barrier, when every place and start is written and
+        // only read, it alone writes the places of its cells. All are in bounds:
+        // the cells are below `total` (the grid's), the places below `n`.
+        let mine = unsafe { std::slice::from_raw_parts_mut(cells.at(piece.start), piece.len()) };
+        grid.cells_of::<D>(&positions[piece.clone()], mine);
+        {
+            let counts = unsafe { std::slice::from_raw_parts_mut(slots.at(t * stride), total) };
+            counts.fill(0);
+            for &c in mine.iter() {
+                counts[c as usize] += 1;
+            }
+        }
+        if !member.wait() {
+            return None;
+        }
+        let all: Vec<&[u32]> = (0..threads)
+            .map(|u| unsafe { std::slice::from_raw_parts(slots.at(u * stride) as *const u32, total) })
+            .collect();
+        let next = unsafe { std::slice::from_raw_parts_mut(slots.at((threads + t) * stride), total) };
+        // Each loop over the cells by itself (they vectorise but for the sum): every
+        // member's count of each cell, its first place, and the first place of this
+        // member's particles in it, after those of the members before.
+        let add = |next: &mut [u32], counts: &[u32]| {
+            for (x, &y) in next.iter_mut().zip(counts) {
+                *x += y;
+            }
+        };
+        next.copy_from_slice(all[0]);
+        for counts in &all[1..] {
+            add(next, counts);
+        }
+        let mut sum = 0u32;
+        for at in next.iter_mut() {
+            let count = *at;
+            *at = sum;
+            sum += count;
+        }
+        for c in my_cells.clone() {
+            unsafe { firsts.at(c).write(next[c] as usize) };
+        }
+        if t + 1 == threads {
+            unsafe { firsts.at(total).write(sum as usize) };
+        }
+        for counts in &all[..t] {
+            add(next, counts);
+        }
+        for (i, &c) in piece.zip(mine.iter()) {
+            let at = &mut next[c as usize];
+            unsafe { *places.at(*at as usize) = i as u32 };
+            *at += 1;
+        }
+        if !member.wait() {
+            return None;
+        }
+        let start = |c: usize| unsafe { firsts.at(c).assume_init() };
+        let (first, last) = (start(my_cells.start), start(my_cells.end));
+        let order = unsafe { std::slice::from_raw_parts_mut(places.at(first), last - first) };
+        let mut from = start(my_cells.start);
+        for c in my_cells {
+            let to = start(c + 1);
+            sort_cell_by_tag(&mut order[from - first..to - first], tags);
+            from = to;
+        }
+        Some(())
+    });
+    // SAFETY: the members wrote every start, 0..total in their stretches and the
+    // last one past them.
+    unsafe { starts.set_len(total + 1) };
     starts
 }
 
@@ -1200,61 +1321,30 @@ where
                 .collect()
         })
         .collect();
-    // Threads that have finished each colour so far, summed over colours; and whether
-    // one of them panicked (then nobody waits for it).
-    let arrived = AtomicUsize::new(0);
-    let failed = AtomicBool::new(false);
-    let result = rayon::broadcast(|ctx| {
-        let work = std::panic::AssertUnwindSafe(|| -> Option<S> {
-            let t = ctx.index();
-            assert_eq!(ctx.num_threads(), threads);
-            let mut state = start();
-            for (c, (_, corners)) in colours.iter().enumerate() {
-                // Its own share from the front; then the others' last groups, from
-                // their back, where they would come to them last.
-                while let Some(g) = shares[c][t].take_front() {
+    // The calling thread takes the first share: its sort by cell (`sort_shared`)
+    // found the cells of the first stretch of the storage order and placed those
+    // particles, which lie near this share's blocks.
+    crate::threads::together(|member| {
+        let t = member.index();
+        let mut state = start();
+        for (c, (_, corners)) in colours.iter().enumerate() {
+            // Its own share from the front; then the others' last groups, from
+            // their back, where they would come to them last.
+            while let Some(g) = shares[c][t].take_front() {
+                run(&mut state, c, corners, g);
+            }
+            for u in (1..threads).map(|k| (t + k) % threads) {
+                while let Some(g) = shares[c][u].take_back() {
                     run(&mut state, c, corners, g);
                 }
-                for u in (1..threads).map(|k| (t + k) % threads) {
-                    while let Some(g) = shares[c][u].take_back() {
-                        run(&mut state, c, corners, g);
-                    }
-                }
-                // The barrier: the next colour's blocks share cells with this one's.
-                // The Release/Acquire pair makes this colour's writes visible to all.
-                arrived.fetch_add(1, Ordering::AcqRel);
-                let target = (c + 1) * threads;
-                let mut spins = 0u32;
-                while arrived.load(Ordering::Acquire) < target {
-                    if failed.load(Ordering::Relaxed) {
-                        return None;
-                    }
-                    if spins < 1 << 12 {
-                        spins += 1;
-                        std::hint::spin_loop();
-                    } else {
-                        std::thread::yield_now();
-                    }
-                }
             }
-            Some(state)
-        });
-        std::panic::catch_unwind(work).inspect_err(|_| failed.store(true, Ordering::Relaxed))
-    });
-    // A thread that panicked: its panic goes on here (the others returned None).
-    let mut states = Vec::with_capacity(threads);
-    let mut panicked = None;
-    for r in result {
-        match r {
-            Ok(state) => states.extend(state),
-            Err(e) => panicked = panicked.or(Some(e)),
+            // The barrier: the next colour's blocks share cells with this one's.
+            if !member.wait() {
+                return None;
+            }
         }
-    }
-    if let Some(e) = panicked {
-        std::panic::resume_unwind(e);
-    }
-    assert_eq!(states.len(), threads, "every thread ran to the end");
-    states
+        Some(state)
+    })
 }
 
 /// One thread's share of a colour's groups in [`team`], `front..back`: its thread
@@ -1351,6 +1441,7 @@ mod tests {
     use super::*;
     use crate::math::{Vect, D2, D3};
     use crate::rng::{Rng, Stream};
+    use std::sync::atomic::AtomicBool;
 
     /// The pairs of one block-like set of rows that lie within the cutoff, checked
     /// against the minimum image: separation and image velocity shift.
@@ -1583,6 +1674,55 @@ mod tests {
                 .all(|&i| cell_of[i as usize] as usize == c));
         }
         assert_eq!(starts[total], n);
+    }
+
+    /// The sort by a team of two or three threads (each member finding the cells of
+    /// its stretch of the particles, counting and placing them, and sorting its
+    /// stretch of the cells by tag) gives the order and cell list of the sort on one
+    /// thread, after a step's worth of moves (some particles in other cells, tags
+    /// out of storage order, so that cells need their sort by tag), from buffers that
+    /// a sort of another system left.
+    #[test]
+    fn a_sort_by_a_team_is_the_sort_on_one_thread() {
+        let (sim_box, mut positions, tags) = random_cube(12.0, 3 * CHUNK as u32 + 77, 8);
+        let serial = |positions: &[Vect<3>]| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+            pool.install(|| CellList::sorted::<D3>(positions, &tags, &sim_box, 1.0))
+        };
+        let (_, order) = serial(&positions);
+        // In the sorted order, then moved a little: a few particles change cell.
+        positions = order.iter().map(|&i| positions[i as usize]).collect();
+        let tags: Vec<u32> = order.iter().map(|&i| tags[i as usize]).collect();
+        for (k, x) in positions.iter_mut().enumerate() {
+            if k % 5 == 0 {
+                x[k % 3] = (x[k % 3] + 0.4).rem_euclid(12.0);
+            }
+        }
+        let span = GridSpan::of::<D3>(&positions, &sim_box);
+        let sort = |threads: usize, buffers: &mut SortBuffers| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| CellList::sort_into::<D3>(&positions, &tags, &span, &sim_box, 1.0, None, buffers))
+        };
+        let mut one = SortBuffers::default();
+        let want = sort(1, &mut one);
+        assert!(
+            (0..want.grid.total()).any(|c| {
+                let (a, b) = want.range(c);
+                one.order[a..b].windows(2).any(|w| w[0] > w[1])
+            }),
+            "some cell needed its sort by tag"
+        );
+        for threads in [2, 3] {
+            let mut buffers = SortBuffers {
+                order: vec![5; 40],
+                words: vec![9; 7000],
+                counts: vec![3; 100_000],
+                ..SortBuffers::default()
+            };
+            let got = sort(threads, &mut buffers);
+            assert_eq!(got, want, "{threads} threads: the cell list");
+            assert_eq!(buffers.order, one.order, "{threads} threads: the order");
+        }
     }
 
     /// A share hands out each of its groups once, from the front in ascending order

@@ -1,4 +1,4 @@
-//! Keeping the pool's threads awake through a run.
+//! The pool's threads: kept awake through a run, and run together as a team.
 //!
 //! Between two parallel loops of a step a rayon worker that finds no work yields a
 //! few dozen times and then sleeps, and the next loop has to wake it. On a virtual
@@ -11,9 +11,114 @@
 //! looks for work ([`rayon::yield_now`], which also runs the pool's broadcasts) and
 //! spins when there is none. The workers then take the caller's parallel work
 //! without being woken. Which thread runs what changes no result.
+//!
+//! On the benchmark machine the cost of moving data between its two virtual CPUs
+//! changes in spells: a thread reading 96 kB that the other had just written took
+//! 1.0 ns a cache line out of them and 2.8–3.1 ns in them, while reading its own
+//! stayed at 0.8–0.9 ns (the `transfer_probe` example; bench/README.md, change 59).
+//! The sort by cell, whose serial counting and placing read the cells the other
+//! thread had found and wrote the order it then read, took twice as long in them.
+//! It now runs as one team ([`together`]) whose member t works on the t-th stretch
+//! of the particles throughout, the first on the calling thread, as the first share
+//! of the force loop's team is (`crate::cells`), so that no member writes what
+//! another wrote in the same sort. Running every other pass over the particles in
+//! one stretch per thread too (instead of rayon's splitting, which hands the
+//! pieces out as the threads come for them) was not better: it lost when the host
+//! took time from one of the CPUs (change 59's row).
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
+
+/// The first of the `len` items of member `t`'s stretch when `threads` members of a
+/// team ([`together`]) share them in order.
+pub fn share_start(len: usize, t: usize, threads: usize) -> usize {
+    len * t / threads
+}
+
+/// One thread of a team run by [`together`].
+pub struct Member<'a> {
+    index: usize,
+    threads: usize,
+    arrived: &'a AtomicUsize,
+    failed: &'a AtomicBool,
+    rounds: std::cell::Cell<usize>,
+}
+
+impl Member<'_> {
+    /// This thread's place in the team: the calling thread's is 0.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+
+    /// Wait until every member has come to its barrier as many times as this one,
+    /// spinning and then yielding but never sleeping (waking a sleeping thread cost
+    /// more than the waits, module docs). The Release/Acquire pair makes what each
+    /// member wrote before it visible to all after it. False if a member panicked:
+    /// then nobody waits for it, and the caller should return.
+    pub fn wait(&self) -> bool {
+        let round = self.rounds.get() + 1;
+        self.rounds.set(round);
+        self.arrived.fetch_add(1, Ordering::AcqRel);
+        let target = round * self.threads;
+        let mut spins = 0u32;
+        while self.arrived.load(Ordering::Acquire) < target {
+            if self.failed.load(Ordering::Relaxed) {
+                return false;
+            }
+            if spins < 1 << 12 {
+                spins += 1;
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
+        }
+        true
+    }
+}
+
+/// Run `work` on every thread of the current pool at once ([`rayon::broadcast`]),
+/// as a team whose member 0 is the calling thread; its results in member order. A
+/// member that returns `None` has stopped because another panicked
+/// ([`Member::wait`]); the panic goes on here once every member has returned.
+pub fn together<R, W>(work: W) -> Vec<R>
+where
+    R: Send,
+    W: Fn(&Member) -> Option<R> + Sync,
+{
+    let threads = rayon::current_num_threads();
+    let caller = rayon::current_thread_index().unwrap_or(0) % threads;
+    let arrived = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let result = rayon::broadcast(|ctx| {
+        assert_eq!(ctx.num_threads(), threads);
+        let member = Member {
+            index: (ctx.index() + threads - caller) % threads,
+            threads,
+            arrived: &arrived,
+            failed: &failed,
+            rounds: std::cell::Cell::new(0),
+        };
+        let run = std::panic::AssertUnwindSafe(|| work(&member));
+        std::panic::catch_unwind(run)
+            .map(|r| (member.index, r))
+            .inspect_err(|_| failed.store(true, Ordering::Relaxed))
+    });
+    let mut done = Vec::with_capacity(threads);
+    let mut panicked = None;
+    for r in result {
+        match r {
+            Ok((index, Some(r))) => done.push((index, r)),
+            Ok((_, None)) => {}
+            Err(e) => panicked = panicked.or(Some(e)),
+        }
+    }
+    if let Some(e) = panicked {
+        std::panic::resume_unwind(e);
+    }
+    assert_eq!(done.len(), threads, "every member ran to the end");
+    done.sort_unstable_by_key(|&(index, _)| index);
+    done.into_iter().map(|(_, r)| r).collect()
+}
 
 /// While alive, the other workers of the current pool wait for work by spinning
 /// instead of sleeping (module docs). It uses their CPUs fully, as a run would.
@@ -74,7 +179,7 @@ mod tests {
             let awake = KeepAwake::start().expect("a worker of 3 threads");
             for round in 0..200u64 {
                 let sum: u64 = (0..10_000u64).into_par_iter().map(|x| x ^ round).sum();
-                assert_eq!(sum, (0..10_000u64).map(|x| x ^ round).sum());
+                assert_eq!(sum, (0..10_000u64).map(|x| x ^ round).sum::<u64>());
                 let (a, b) = rayon::join(|| round + 1, || round + 2);
                 assert_eq!(a + b, 2 * round + 3);
             }
