@@ -71,7 +71,7 @@ reaches (the ``cache_probe`` example of fpmd-core, built with ``cargo build --re
 -p fpmd-core --example cache_probe``: the ns per load of a pointer chase through 4 MB)
 and how long data takes to move from one of its CPUs to the other (the
 ``transfer_probe`` example: ns per cache line read just after the other CPU wrote it,
-about 1.0 out of the slow spells of fpmd's two threads and 2.8–3.1 in them), and prints
+about 1.0 out of the slow spells of fpmd's two threads and 2.7–3.0 in them), and prints
 both ranges under the tables. Besides, every run's CPU use (CPU seconds / wall seconds; LAMMPS' own figure for the
 timed run, for fpmd that of the whole resumed process) and the share of its threads'
 time spent waiting for a CPU (run-queue delay from /proc/PID/task/TID/schedstat) are
@@ -933,8 +933,7 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
             f"Moving data between this guest's two CPUs, before each round: a thread reading 96 kB that the "
             f"other had just written (`transfer_probe`) took {min(tn):.1f}–{max(tn):.1f} ns per cache line, "
             f"median {median(tn):.1f}, over {len(tn)} samples (about 1.0 out of the machine's slow spells, "
-            "2.8–3.1 in them, when fpmd's 2-thread sort by cell takes about twice as long: bench/README.md, "
-            "the eighteenth session)."
+            "2.7–3.0 in them, when fpmd's 2-thread runs lose 5–10 %: bench/README.md, change 59)."
         )
     out.append("")
     out.append(

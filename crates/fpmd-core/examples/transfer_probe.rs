@@ -9,10 +9,10 @@
 //! rounds. With more CPUs than the two threads, pin them to two:
 //! `taskset -c 0,1 target/release/examples/transfer_probe`.
 //!
-//! On the 2-CPU benchmark machine the reads across took 1.0 ns a line at most
-//! times and 2.8–3.1 ns in spells that came and went (the guest's two CPUs, it
+//! On the 2-CPU benchmark machine the reads across took 0.98–1.07 ns a line at most
+//! times and 2.75–3.01 ns in spells that came and went (the guest's two CPUs, it
 //! seems, placed farther apart on the host), while the reads at home stayed at
-//! 0.8–0.9 ns. In the spells fpmd's 2-thread sort by cell took about twice as long
+//! 0.65–0.86 ns (30 samples in half a minute, 11 of them in a spell). In the spells fpmd's 2-thread sort by cell took about twice as long
 //! and the drift 1.7 times, while its force loop lost 2–4 % (bench/README.md, the
 //! eighteenth session).
 
@@ -48,18 +48,18 @@ impl Turns {
     }
 }
 
-/// Nanoseconds per cache line to read every word of `words` (eight sums at once, so
-/// that the loads, not the adds, set the pace).
+/// Nanoseconds per cache line to read every word of `words` (folded into eight
+/// words at once, so that the loads, not the folding, set the pace).
 fn read(words: &[u64]) -> (f64, u64) {
     let start = Instant::now();
     let mut acc = [0u64; 8];
     for w in words.chunks_exact(8) {
         for k in 0..8 {
-            acc[k] = acc[k].wrapping_add(w[k]);
+            acc[k] ^= w[k];
         }
     }
     let ns = start.elapsed().as_nanos() as f64 / (words.len() / 8) as f64;
-    (ns, acc.iter().fold(0, |a, &b| a.wrapping_add(b)))
+    (ns, acc.iter().fold(0, |a, &b| a ^ b))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

@@ -14,8 +14,9 @@
 //!
 //! On the benchmark machine the cost of moving data between its two virtual CPUs
 //! changes in spells: a thread reading 96 kB that the other had just written took
-//! 1.0 ns a cache line out of them and 2.8–3.1 ns in them, while reading its own
-//! stayed at 0.8–0.9 ns (the `transfer_probe` example; bench/README.md, change 59).
+//! about 1.0 ns a cache line out of them and 2.7–3.0 ns in them, while reading its
+//! own stayed below 0.9 ns (the `transfer_probe` example; bench/README.md, change
+//! 59).
 //! The sort by cell, whose serial counting and placing read the cells the other
 //! thread had found and wrote the order it then read, took twice as long in them.
 //! It now runs as one team ([`together`]) whose member t works on the t-th stretch
