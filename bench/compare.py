@@ -236,6 +236,12 @@ def build_probe(name: str) -> Path | None:
     return dest
 
 
+def probe_range(xs: list[float], digits: int, unit: str) -> str:
+    """A probe's samples in words: their range with `unit`, median and number."""
+    lo, hi, mid = (f"{x:.{digits}f}" for x in (min(xs), max(xs), median(xs)))
+    return f"{lo}–{hi} {unit}, median {mid}, over {len(xs)} samples"
+
+
 def sample_cache() -> None:
     """One sample of the cache probe into CACHE_NS and one of the transfer probe into
     TRANSFER_NS (nothing of a probe that is not built)."""
@@ -922,8 +928,7 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
     if ns:
         out.append(
             f"The last-level cache this guest got, before each round: a pointer chase through {CACHE_MB} MB "
-            f"(`cache_probe`) took {min(ns):.0f}–{max(ns):.0f} ns per load, median {median(ns):.0f}, over "
-            f"{len(ns)} samples (about 15 ns where {CACHE_MB} MB fits in the cache this guest gets, about 130 where "
+            f"(`cache_probe`) took {probe_range(ns, 0, 'ns per load')} (about 15 ns where {CACHE_MB} MB fits in the cache this guest gets, about 130 where "
             "the other guests leave it less and the chase goes to memory; fpmd's N = 24 000 DPD step works "
             "through about 2.1 MB, FPM's about 3.3: bench/README.md, changes 55 and 56)."
         )
@@ -931,8 +936,8 @@ def tables(runs: list[dict], meta: dict, notes: list[str]) -> str:
     if tn:
         out.append(
             f"Moving data between this guest's two CPUs, before each round: a thread reading 96 kB that the "
-            f"other had just written (`transfer_probe`) took {min(tn):.1f}–{max(tn):.1f} ns per cache line, "
-            f"median {median(tn):.1f}, over {len(tn)} samples (about 1.0 out of the machine's slow spells, "
+            f"other had just written (`transfer_probe`) took {probe_range(tn, 1, 'ns per cache line')} "
+            "(about 1.0 out of the machine's slow spells, "
             "2.7–3.0 in them, when fpmd's 2-thread runs lose 5–10 %: bench/README.md, change 59)."
         )
     out.append("")

@@ -16,6 +16,9 @@
 
 use std::time::{Duration, Instant};
 
+#[path = "probe/samples.rs"]
+mod probe;
+
 /// A cache line: the index of the next line of the cycle, and padding.
 #[derive(Clone, Copy)]
 #[repr(align(64))]
@@ -59,16 +62,7 @@ fn chase(lines: &[Line], loads: usize) -> f64 {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let parse = |s: &String| s.parse::<f64>().ok().filter(|x| x.is_finite() && *x > 0.0);
-    let samples = match args.first() {
-        None => 20,
-        Some(s) => match s.parse::<usize>() {
-            Ok(n) if n > 0 => n,
-            _ => {
-                eprintln!("error: SAMPLES = {s:?}: give a whole number of samples, at least 1");
-                std::process::exit(2);
-            }
-        },
-    };
+    let samples = probe::samples(args.first());
     let mut sizes = Vec::new();
     for s in args.iter().skip(1) {
         match parse(s) {

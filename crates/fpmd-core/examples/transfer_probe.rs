@@ -20,6 +20,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+#[path = "probe/samples.rs"]
+mod probe;
+
 /// 64-bit words in the buffer: 96 kB.
 const WORDS: usize = 96 * 1024 / 8;
 /// Rounds per sample.
@@ -112,16 +115,7 @@ fn sample() -> (f64, f64) {
 }
 
 fn main() {
-    let samples = match std::env::args().nth(1) {
-        None => 20,
-        Some(s) => match s.parse::<usize>() {
-            Ok(n) if n > 0 => n,
-            _ => {
-                eprintln!("error: SAMPLES = {s:?}: give a whole number of samples, at least 1");
-                std::process::exit(2);
-            }
-        },
-    };
+    let samples = probe::samples(std::env::args().nth(1).as_ref());
     let start = Instant::now();
     for k in 0..samples {
         if k > 0 {
