@@ -918,8 +918,9 @@ impl CellList {
     /// ([`crate::domain`]).
     ///
     /// Without a hook and with more than one thread, the colours run in one team of
-    /// all the pool's threads ([`rayon::broadcast`]): thread t of T takes the t-th
-    /// T-th of every colour's groups, from its front; a thread done with its own
+    /// all the pool's threads ([`crate::threads::together`]): member t of T (the
+    /// calling thread is member 0) takes the t-th T-th of every colour's groups, from
+    /// its front; a thread done with its own
     /// takes the others' last groups, from their back (a thread held up, by the
     /// machine or by a denser part of the system, then holds up nobody); and it
     /// waits for the others at a barrier that spins and yields but never sleeps. A
@@ -1301,7 +1302,7 @@ impl Corners {
 /// The groups of every colour, run by all the pool's threads together (see
 /// [`CellList::fold_blocks_hooked`]): each thread starts its state with `start`
 /// and runs `run(state, colour index, corners, group)` on each group it takes; the
-/// threads' states in thread order.
+/// members' states in member order.
 fn team<S, T, R>(colours: &[(usize, Corners)], start: &T, run: &R) -> Vec<S>
 where
     S: Send,
