@@ -242,7 +242,7 @@ def probe_range(xs: list[float], digits: int, unit: str) -> str:
     return f"{lo}–{hi} {unit}, median {mid}, over {len(xs)} samples"
 
 
-def sample_cache() -> None:
+def sample_probes() -> None:
     """One sample of the cache probe into CACHE_NS and one of the transfer probe into
     TRANSFER_NS (nothing of a probe that is not built)."""
     if CACHE_PROBE is not None:
@@ -879,7 +879,7 @@ def interleaved(runs: list) -> list[dict]:
     vary more, so the fastest of several would favour them."""
     got: list[list[dict]] = [[] for _ in runs]
     for k in range(REPEAT):
-        sample_cache()
+        sample_probes()
         for tries, run in zip(got, runs):
             tries.append(best_of(lambda t, k=k, run=run: run(100 * k + t)))
     if REPEAT == 1:

@@ -1172,7 +1172,7 @@ fn sort_shared<D: Dim>(
             .map(|u| unsafe { std::slice::from_raw_parts(slots.at(u * stride) as *const u32, total) })
             .collect();
         let next = unsafe { std::slice::from_raw_parts_mut(slots.at((threads + t) * stride), total) };
-        // Each loop over the cells by itself (they vectorise but for the sum): every
+        // Each loop over the cells by itself (all but the running sum vectorise): every
         // member's count of each cell, its first place, and the first place of this
         // member's particles in it, after those of the members before.
         let add = |next: &mut [u32], counts: &[u32]| {

@@ -170,6 +170,38 @@ mod tests {
     use super::*;
     use rayon::prelude::*;
 
+    /// A team has every thread of the pool, the calling thread as member 0 and the
+    /// results in member order; after a barrier every member sees what all wrote
+    /// before it.
+    #[test]
+    fn a_team_is_every_thread_with_the_caller_first() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        for _ in 0..50 {
+            let (caller, got) = pool.install(|| {
+                let slots: Vec<AtomicUsize> = (0..3).map(|_| AtomicUsize::new(0)).collect();
+                let got = together(|member| {
+                    let me = rayon::current_thread_index().unwrap();
+                    slots[member.index()].store(me + 1, Ordering::Relaxed);
+                    if !member.wait() {
+                        return None;
+                    }
+                    let seen: Vec<usize> = slots.iter().map(|s| s.load(Ordering::Relaxed)).collect();
+                    Some((member.index(), me, seen))
+                });
+                (rayon::current_thread_index().unwrap(), got)
+            });
+            let threads: Vec<usize> = got.iter().map(|&(_, me, _)| me).collect();
+            assert_eq!(got.iter().map(|&(i, _, _)| i).collect::<Vec<_>>(), vec![0, 1, 2]);
+            assert_eq!(threads[0], caller, "the calling thread is member 0");
+            let mut sorted = threads.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, vec![0, 1, 2], "every thread once");
+            for (_, _, seen) in &got {
+                assert_eq!(seen.iter().map(|s| s - 1).collect::<Vec<_>>(), threads);
+            }
+        }
+    }
+
     /// With the other workers spinning, parallel loops, joins and broadcasts from the
     /// caller still complete, with every thread taking part, and stopping returns.
     #[test]
