@@ -31,6 +31,7 @@
 
 use crate::math::{Dim, VectorOps};
 use crate::system::SimBox;
+use crate::threads::share_start;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -1127,7 +1128,6 @@ fn sort_shared<D: Dim>(
     threads: usize,
     buffers: &mut SortBuffers,
 ) -> Vec<usize> {
-    use crate::threads::share_start;
     let n = positions.len();
     assert!(u32::try_from(n).is_ok(), "fewer than 2^32 particles");
     assert!(buffers.words.len() == n && buffers.order.len() == n && tags.len() == n);
@@ -1210,7 +1210,7 @@ fn sort_shared<D: Dim>(
         let start = |c: usize| unsafe { firsts.at(c).assume_init() };
         let (first, last) = (start(my_cells.start), start(my_cells.end));
         let order = unsafe { std::slice::from_raw_parts_mut(places.at(first), last - first) };
-        let mut from = start(my_cells.start);
+        let mut from = first;
         for c in my_cells {
             let to = start(c + 1);
             sort_cell_by_tag(&mut order[from - first..to - first], tags);
@@ -1318,7 +1318,7 @@ where
         .map(|(_, corners)| {
             let groups = corners.groups();
             (0..threads)
-                .map(|t| Share::new(groups * t / threads, groups * (t + 1) / threads))
+                .map(|t| Share::new(share_start(groups, t, threads), share_start(groups, t + 1, threads)))
                 .collect()
         })
         .collect();
