@@ -10,10 +10,10 @@
 //! * mean spin `Σ_{i∈b} ω_i / N_b`, every spin component (one, z, in 2D; three in 3D);
 //! * kinetic temperature `k_B T_b = Σ_{i∈b} m_i |v_i - u_b|² / (D (N_b - 1))`, with the
 //!   velocity relative to the slab's own mean velocity in that same sample, which
-//!   removes the slab's D centre-of-mass degrees of freedom (MODEL.md §6 for the
+//!   removes the slab's D centre-of-mass degrees of freedom (docs/model.md §6 for the
 //!   whole box); slabs with fewer than two particles do not contribute;
 //! * shear stress `Σ_{i∈b} s_i / V_b`, where `s_i` is the per-particle contribution to
-//!   `V Π^{αβ}` (MODEL.md §6) of the chosen component, computed by the caller: the
+//!   `V Π^{αβ}` (docs/model.md §6) of the chosen component, computed by the caller: the
 //!   kinetic part `m_i v_i^α v_i^β` plus half of the virial `r_ij^α F_ij^β` of each pair
 //!   the particle belongs to, so that `Σ_i s_i = V Π^{αβ}`.
 //!

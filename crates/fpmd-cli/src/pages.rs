@@ -20,8 +20,8 @@ pub const LARGE: usize = 2 * HUGE;
 
 /// And of this size and below. Larger blocks (the arrays of systems of more than
 /// about 2.8 million particles) the C library maps and unmaps itself, the sort's
-/// scratch arrays afresh at every step: on huge pages a run of 10⁷ particles was no
-/// faster (bench/README.md, change 32).
+/// scratch arrays afresh at every step, and huge pages for them did not make a run
+/// of 10⁷ particles faster.
 pub const LARGEST: usize = 32 * HUGE;
 
 /// The allocator of the `fpmd` command (see the module docs).

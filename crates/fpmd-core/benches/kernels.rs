@@ -146,7 +146,7 @@ fn bench_neighbor(c: &mut Criterion) {
     // The sort runs in parallel loops, as in `fpmd run`: in a pool of rayon's
     // default size that this thread is a worker of, the other workers spinning for
     // work (`KeepAwake`). Called from outside the pool, each loop would wait for a
-    // sleeping worker to wake (bench/README.md, change 10), and time that instead.
+    // sleeping worker to wake (`fpmd_core::threads`), and time that instead.
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(rayon::current_num_threads())
         .use_current_thread()

@@ -10,8 +10,8 @@
 //! memory's (about 130 ns). One line per sample (default 20), half a second apart.
 //!
 //! On a machine shared with other guests, the cache a process gets changes with what
-//! they run: on the benchmark machine the 8 MB chase took 20 ns in one second and
-//! 130 ns in the next (bench/README.md, change 55). Pin it to a CPU to sample one
+//! they run: on the benchmark machine the 8 MB chase can take 20 ns a load in one
+//! second and 130 ns in the next. Pin it to a CPU to sample one
 //! core's view: `taskset -c 0 target/release/examples/cache_probe`.
 
 use std::time::{Duration, Instant};

@@ -9,12 +9,11 @@
 //! rounds. With more CPUs than the two threads, pin them to two:
 //! `taskset -c 0,1 target/release/examples/transfer_probe`.
 //!
-//! On the 2-CPU benchmark machine the reads across took 0.98–1.07 ns a line at most
-//! times and 2.75–3.01 ns in spells that came and went (the guest's two CPUs, it
-//! seems, placed farther apart on the host), while the reads at home stayed at
-//! 0.65–0.86 ns (30 samples in half a minute, 11 of them in a spell). In the spells fpmd's 2-thread sort by cell took about twice as long
-//! and the drift 1.7 times, while its force loop lost 2–4 % (bench/README.md, the
-//! eighteenth session).
+//! On the 2-CPU benchmark machine the reads across take about 1.0 ns a line most of
+//! the time and about 3 ns in periods that come and go (the guest's two CPUs, it
+//! seems, placed farther apart on the host), while the reads at home stay below
+//! 0.9 ns. In those periods fpmd's 2-thread runs lose 5–10 %, most of it in the
+//! passes over the particles outside the force loop (the sort, the drift).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;

@@ -361,10 +361,9 @@ unsafe fn bcast(v: *const f64, j: usize, k: usize) -> __m256d {
 /// place of the one the test takes, so whatever that test keeps, this one keeps. The
 /// second pass records only what the test keeps, so the pairs are the same.
 ///
-/// Timed evaluation by evaluation against the full test in the first pass (with the
-/// own cell's rule in the second pass only where it can remove a lane,
-/// [`PairBatch::list`]): 3–4 % off the force time at N = 24 000 and 192 000, 1
-/// thread (bench/README.md, change 51).
+/// With the own cell's rule in the second pass only where it can remove a lane
+/// ([`PairBatch::list`]), this is a few per cent of the force time cheaper than the
+/// full test in the first pass.
 ///
 /// # Safety
 /// The processor must have AVX2 and FMA; every candidate lies within the positions.

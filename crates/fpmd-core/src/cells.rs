@@ -654,9 +654,8 @@ impl CellList {
     /// runs of [`interior_runs`] with their image shifts where the second layer along
     /// x is inside the grid, every slot a partner of its own where it wraps; every
     /// row listed, empty or not. The same candidates, in the same order and with the
-    /// same shifts, as [`CellList::any_block_into`], which took about 220 cycles a
-    /// block to find them (this form 155, a block inside the grid 58) for a seventh
-    /// of the blocks at N = 24 000 (bench/README.md, change 57).
+    /// same shifts, as [`CellList::any_block_into`], at about two thirds of its cost
+    /// (a seventh of the blocks lie at an edge at N = 24 000).
     fn wrapped_block_into<D: Dim>(&self, corner: [usize; 3], out: &mut BlockPairs<D>) {
         let g = &self.grid;
         let stride = [1, g.counts[0], g.counts[0] * g.counts[1]];
@@ -928,9 +927,8 @@ impl CellList {
     /// parallel loop per colour let the thread that finished first fall asleep while
     /// the other worked off its last group (on a virtual machine waking it cost more
     /// than the wait), and the same share of every colour keeps a thread's particles
-    /// in its own cache: handing out all groups first come, first served made the two
-    /// threads of the benchmark write to each other's particles in turn, and cost a
-    /// quarter of the force time (bench/README.md, changes 11 and 27). Which thread
+    /// in its own cache: handing out all groups first come, first served makes the
+    /// threads write to each other's particles in turn, which is much slower. Which thread
     /// runs a group changes nothing: the groups are fixed, each particle gets its
     /// terms in the same order, and the folded sums are exact (with per-group
     /// accumulators, [`CellList::for_each_block`] puts them back in group order).
@@ -1055,7 +1053,7 @@ impl CellList {
 ///
 /// The counts and the next place in each cell are 32-bit (the tags are, so there
 /// are fewer than 2³² particles): at N = 24 000 the array of them is then 32 kB
-/// and stays in the L1 cache, and the sort took 45 µs instead of 60 (row 35).
+/// and stays in the L1 cache.
 fn counting_sort(cell_of: &[u32], total: usize, next: &mut Vec<u32>, order: &mut [u32]) -> Vec<usize> {
     assert!(u32::try_from(cell_of.len()).is_ok(), "fewer than 2^32 particles");
     assert_eq!(order.len(), cell_of.len(), "a place per particle");
@@ -1111,13 +1109,11 @@ fn sort_cell_by_tag(cell: &mut [u32], tags: &[u32]) {
 /// of the members before it come first, so the order is the serial one) and the
 /// starts of its cells; it places its particles; and after a second barrier it
 /// sorts its cells by tag. No member writes a line that another wrote in this
-/// sort. In the machine's slow spells (`crate::threads`), the form before this
-/// one, with the counting and placing on the calling thread and the other steps
-/// in parallel passes, took twice as long: the counting and placing three times,
-/// reading the cells that the other thread had found and writing the order that
-/// it then read; this form took a quarter less (bench/README.md, change 59). A
-/// parallel counting and placing whose calling thread summed the pieces' counts
-/// had gained nothing (the row after change 31). `buffers.counts` holds each
+/// sort, which matters where moving data between CPUs is slow (`crate::threads`):
+/// a serial counting and placing on the calling thread reads the cells the other
+/// threads found and writes the order they then read. (A parallel counting and
+/// placing whose calling thread summed the pieces' counts gained nothing: that
+/// serial merge and the placing were the cost.) `buffers.counts` holds each
 /// member's counts and then each member's next places, on lines of their own: 4
 /// bytes a cell per member, twice (at N = 10⁷ on two threads, about 5 bytes a
 /// particle).

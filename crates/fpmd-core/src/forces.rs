@@ -440,10 +440,10 @@ unsafe fn block_rows<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool, const
 /// one runs ([`BlockPairs::ahead`]: inside the grid in 3D, the cells past this block's
 /// in each of its four rows of cells; nothing elsewhere): three lines of the positions,
 /// velocities and forces (an x-pair of cells holds 6 particles on average at ρ = 3, 144
-/// bytes of a 3D array), of the spins when `spins`, and one of the tags. Timed
-/// evaluation by evaluation against the same build without it, it took 7–9 % off the
-/// force loop at N = 192 000, 2–6 % at 24 000 and 13–18 % at 10⁶ (bench/README.md,
-/// change 45).
+/// bytes of a 3D array), of the spins when `spins`, and one of the tags. A block
+/// reads ~15 streams (three arrays, four or five rows of cells), more than the
+/// hardware prefetcher follows: this helps once the arrays leave the core's caches
+/// (N ≳ 10⁵), and costs next to nothing where they fit.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn fetch_ahead<D: Dim>(
@@ -624,8 +624,7 @@ unsafe fn batches<D: Dim, const CENTRAL: bool, const SINGLE: bool>(
 /// sums stay in `sums`).
 ///
 /// The running sums stay in memory, a store and a load per pair: holding them in
-/// registers, a lane per particle, was 2–6 % slower when timed without the bias of
-/// the evaluations that take the virial (bench/README.md, changes 49 and 51).
+/// registers, a lane per particle, was slower.
 ///
 /// # Safety
 /// As for the force writes, on a processor with AVX2; `D::D == 3` (the batches

@@ -1,10 +1,10 @@
 //! Small fixed-size vectors and the spatial dimension as a type.
 //!
-//! One code path serves D = 2 and D = 3 (MODEL.md §1): the dimension is a type
+//! One code path serves D = 2 and D = 3 (docs/model.md §1): the dimension is a type
 //! parameter implementing [`Dim`], which fixes the vector type ([`Vect<2>`] or
 //! [`Vect<3>`]) and the spin type. In 3D the spin is a 3-vector; in 2D it is the
 //! scalar z component, stored as a [`Vect<1>`] so that every vector operation applies
-//! to it unchanged. The two cross products of MODEL.md §1 are the only places where
+//! to it unchanged. The two cross products of docs/model.md §1 are the only places where
 //! the dimensions differ:
 //!
 //! * `a × ω` of a vector and a spin: in 2D `(a_y ω, -a_x ω)`;

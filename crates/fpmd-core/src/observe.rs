@@ -1,4 +1,4 @@
-//! Observables (MODEL.md §3, §6).
+//! Observables (docs/model.md §3, §6).
 //!
 //! * Translational temperature `Σ m |v - V_cm|² / (D (N - 1))` (the centre-of-mass
 //!   motion removed with its D degrees of freedom) and rotational temperature

@@ -1,4 +1,4 @@
-//! Counter-based random numbers (MODEL.md §7).
+//! Counter-based random numbers (docs/model.md §7).
 //!
 //! Every random number of a run is a pure function of (user seed, stream id, counter):
 //! Philox4x32-10 (Salmon et al., SC'11, the Random123 generator) keyed by the seed and

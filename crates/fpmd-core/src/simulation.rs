@@ -1,7 +1,7 @@
 //! A simulation: state, model, neighbour list and integrator, stepped in time.
 //!
 //! The integrator is Groot & Warren's modified velocity Verlet (J. Chem. Phys. 107,
-//! 4423 (1997)) applied to velocities and spins together (MODEL.md §5), written as
+//! 4423 (1997)) applied to velocities and spins together (docs/model.md §5), written as
 //! kick–drift–kick:
 //!
 //! ```text
@@ -13,7 +13,7 @@
 //! ```
 //!
 //! Force and torque kicks are applied at the same positions, so total angular
-//! momentum is conserved to round-off in an open box (MODEL.md §3).
+//! momentum is conserved to round-off in an open box (docs/model.md §3).
 //!
 //! Between steps whose state nobody reads, [`Simulation::step_holding`] leaves a
 //! step's closing kick to the next step, whose first pass over the particles then
@@ -43,7 +43,7 @@ pub enum Integrator {
         /// λ.
         lambda: f64,
     },
-    /// Exact pairwise splitting of friction and noise (MODEL.md §5, `split.rs`)
+    /// Exact pairwise splitting of friction and noise (docs/model.md §5, `split.rs`)
     /// with velocity Verlet for the conservative force.
     PairSplit {
         /// The order of the sub-steps.
@@ -1157,9 +1157,8 @@ impl<D: Dim> Simulation<D> {
         let too_far = |d2: f64| d2 > limit2 || d2.is_nan();
         // Coordinates below the first or at or past the second are wrapped along the
         // periodic axes (an infinite one along an open axis is let through to `wrap`,
-        // which leaves it). Here once per pass: the same test inside `SimBox::wrap`,
-        // its bounds chosen per call, took 0.061 s per 400 steps against 0.048 (the
-        // drift's pass at N = 24 000 on 1 thread) and 1.2 % more instructions.
+        // which leaves it). The bounds are chosen here, once per pass: chosen inside
+        // `SimBox::wrap` at every call, they made the pass slower.
         let (lower, upper): ([f64; 3], [f64; 3]) = {
             let periodic = |a: usize| a < D::D && sim_box.periodic[a];
             (
@@ -1384,8 +1383,8 @@ impl<'a, D: Dim> Kick<'a, D> {
 /// of the particles from `first` on; no spins where they are still, +0 by
 /// construction) that this process owns with a number that is not finite. First the
 /// common case, every number finite, which a test with no branch per number shows (it
-/// vectorises, where the test of each particle in turn took 5 % of a DPD step); only
-/// if it fails, the particles in turn.
+/// vectorises, where a test of each particle in turn does not); only if it fails, the
+/// particles in turn.
 fn first_not_finite<D: Dim>(
     first: usize,
     xs: &[D::Vector],

@@ -1,4 +1,4 @@
-//! The exact pairwise splitting of friction and noise (MODEL.md §5, Shardlow-type).
+//! The exact pairwise splitting of friction and noise (docs/model.md §5, Shardlow-type).
 //!
 //! With positions frozen, the friction and noise of one pair move the contact velocity
 //! `u = v_ij + (r_ij/2) × (ω_i + ω_j)` by `du = Mob · F dt`, with the pair mobility
@@ -19,7 +19,7 @@
 //! v_i += J/m_i,  v_j -= J/m_j,  ω_i += -(r_ij × J)/(2 I_i),  ω_j += -(r_ij × J)/(2 I_j)
 //! ```
 //!
-//! J is a pair impulse applied with the torque of MODEL.md §2, so linear and angular
+//! J is a pair impulse applied with the torque of docs/model.md §2, so linear and angular
 //! momentum are conserved exactly, and the update is stable for any `γ h`.
 //!
 //! **Order of the sweep.** Pairs are updated one after another, so the result depends

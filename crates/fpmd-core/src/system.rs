@@ -1,4 +1,4 @@
-//! The state: the simulation box and the particles (MODEL.md §1).
+//! The state: the simulation box and the particles (docs/model.md §1).
 //!
 //! Particles are stored as structure-of-arrays with plural names. Each particle has a
 //! global `tag` (0..N) that never changes; the storage order may change (particles are
@@ -342,8 +342,8 @@ impl<D: Dim> Particles<D> {
 /// scratch copy is one array at a time ([`Particles::permute`] and the sort take
 /// them in turn), so it adds the size of the largest array to the peak, 24 bytes
 /// per particle for vectors. The copy back is deliberate: replacing each array by
-/// its gathered copy instead raised the peak resident set at N = 192 000 from 42.0
-/// to 48.3 MB (the freed arrays' memory did not serve the next ones). Where arrays
+/// its gathered copy instead raised the peak resident set by about 30 bytes a
+/// particle (the freed arrays' memory did not serve the next ones). Where arrays
 /// of the same kind are free to take the gathered values (the forces before an
 /// evaluation), [`Particles::permute_swapping`] needs neither.
 pub(crate) fn permute<T: Copy + Send + Sync>(v: &mut [T], order: &[u32]) {

@@ -12,20 +12,15 @@
 //! spins when there is none. The workers then take the caller's parallel work
 //! without being woken. Which thread runs what changes no result.
 //!
-//! On the benchmark machine the cost of moving data between its two virtual CPUs
-//! changes in spells: a thread reading 96 kB that the other had just written took
-//! about 1.0 ns a cache line out of them and 2.7–3.0 ns in them, while reading its
-//! own stayed below 0.9 ns (the `transfer_probe` example; bench/README.md, change
-//! 59).
-//! The sort by cell, whose serial counting and placing read the cells the other
-//! thread had found and wrote the order it then read, took twice as long in them.
-//! It now runs as one team ([`together`]) whose member t works on the t-th stretch
-//! of the particles throughout, the first on the calling thread, as the first share
-//! of the force loop's team is (`crate::cells`), so that no member writes what
-//! another wrote in the same sort. Running every other pass over the particles in
-//! one stretch per thread too (instead of rayon's splitting, which hands the
-//! pieces out as the threads come for them) was not better: it lost when the host
-//! took time from one of the CPUs (change 59's row).
+//! Reading data that another CPU has just written costs more than reading one's
+//! own, and on a virtual machine, at times, several times more (the
+//! `transfer_probe` example measures it). So the sort by cell runs as one team
+//! ([`together`]) whose member t works on the t-th stretch of the particles
+//! throughout, the first on the calling thread, as the first share of the force
+//! loop's team is (`crate::cells`): no member writes a line that another wrote in
+//! the same sort. The other passes over the particles keep rayon's splitting, which hands
+//! the pieces out as the threads come for them: in fixed stretches, a pass would
+//! wait for the slower thread whenever the host takes time from one of the CPUs.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;

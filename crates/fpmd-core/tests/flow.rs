@@ -2,7 +2,7 @@
 //!
 //! * Under steady shear `v_x = γ̇ y` the velocity profile is linear with slope γ̇ and,
 //!   with no external torque, the mean spin is half the vorticity:
-//!   `⟨ω_z⟩ = -γ̇/2` (MODEL.md §6).
+//!   `⟨ω_z⟩ = -γ̇/2` (docs/model.md §6).
 //! * Sheared runs resume bit for bit and do not depend on the thread count.
 //!
 //! Statistical checks use block averages (fixed seeds) and 4 standard errors.

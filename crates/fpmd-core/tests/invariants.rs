@@ -1,4 +1,4 @@
-//! Exact invariants (MODEL.md §3, §7): antisymmetric pair forces, conservation of
+//! Exact invariants (docs/model.md §3, §7): antisymmetric pair forces, conservation of
 //! linear momentum (periodic box) and of total angular momentum (open box), no
 //! friction in rigid rotation, and bitwise reproducibility across thread counts and
 //! across a snapshot and resume.

@@ -1,5 +1,5 @@
-//! Known answers: pair forces and torques worked out by hand (MODEL.md §2), the three
-//! ways of stating a model resolving to the same frictions (MODEL.md §4), the
+//! Known answers: pair forces and torques worked out by hand (docs/model.md §2), the three
+//! ways of stating a model resolving to the same frictions (docs/model.md §4), the
 //! smoothed-particle correspondence (Español 1997, eq. corres) and the Lucy-kernel
 //! example of inconsistent thermal noise.
 
@@ -306,7 +306,7 @@ fn lucy_3d(r: f64, h: f64) -> (f64, f64, f64) {
     (w, w1, w2)
 }
 
-/// The smoothed-particle form against eq. corres (MODEL.md §4), 3D:
+/// The smoothed-particle form against eq. corres (docs/model.md §4), 3D:
 /// `V = 2 p0 W/(m n0²)`, `γmA = [η W'' + (2η + ζ + η/3) W'/r]/(m n0²)`,
 /// `γmB = (ζ + η/3)(W'' - W'/r)/(m n0²)`, `f_perp = γmA`, `f_par = γm(A + B)`.
 #[test]
@@ -386,7 +386,7 @@ fn lucy_spec(kt: f64, h: f64) -> ModelSpec {
     }
 }
 
-/// MODEL.md §4: the Lucy kernel with η = 1, ζ = 0 has A(r) = T_perp(r) < 0 on
+/// docs/model.md §4: the Lucy kernel with η = 1, ζ = 0 has A(r) = T_perp(r) < 0 on
 /// 0 < r < 0.625 h. By hand, with W'' ∝ -12(1-q)(1-3q), W'/r ∝ -12(1-q)²:
 /// `f_perp ∝ -12(1-q)[(1-3q) + (7/3)(1-q)] = -12(1-q)(10/3 - 16q/3)`, negative for
 /// q < 10/16 = 0.625; `f_par ∝ -12(1-q)[(4/3)(1-3q) + 2(1-q)] = -12(1-q)(10/3 - 6q)`,

@@ -1,4 +1,4 @@
-//! The pair-split integrator (MODEL.md §5): exact invariants, determinism, temperature.
+//! The pair-split integrator (docs/model.md §5): exact invariants, determinism, temperature.
 
 use fpmd_core::prelude::*;
 use fpmd_core::stats::block_average;

@@ -2,8 +2,8 @@
 //!
 //! * The pair noise, literal (D×D matrix) and projected, has the covariance
 //!   `(2 kT / dt) (f_par e e + f_perp (1 - e e))` of the fluctuation–dissipation theorem
-//!   (MODEL.md §2), is white in time and independent between pairs.
-//! * At equilibrium (MODEL.md §3, Gibbs): translational and rotational temperatures
+//!   (docs/model.md §2), is white in time and independent between pairs.
+//! * At equilibrium (docs/model.md §3, Gibbs): translational and rotational temperatures
 //!   equal kT, and velocities and spins are Gaussian, in 2D and 3D.
 //!
 //! Every tolerance is 4 standard errors: of a sample variance for the noise (known
@@ -329,7 +329,7 @@ struct Equilibrium {
     spins: Moments,
 }
 
-/// The fluid particle model of MODEL.md §2 "checked end to end" (a = 25,
+/// The fluid particle model of docs/model.md §2 "checked end to end" (a = 25,
 /// γ_par = γ_perp = 4.5 with weights (1 - r)², m = 1, I = 0.1, kT = 1) in a periodic
 /// box, equilibrated for 2 time units and sampled every 0.02 for `t_run`.
 #[allow(clippy::too_many_arguments)]
@@ -394,7 +394,7 @@ fn equilibrium<D: Dim>(
 // (independent seeds, t = 200 to 500 in all per point, block-averaged errors whose
 // scatter between seeds matches them, χ²/dof ≈ 1):
 //   3D, λ = 0.5, projected noise: T = 1.0029 ± 0.0011, T_rot = 1.0012 ± 0.0012
-//     (MODEL.md quotes 1.003 and 1.000 at this step);
+//     (docs/model.md quotes 1.003 and 1.000 at this step);
 //   2D, λ = 0.65, matrix noise:   T = 0.9972 ± 0.0013, T_rot = 0.9962 ± 0.0019.
 // So the tolerance is 4 standard errors around kT, with no allowance for the bias.
 fn equilibrium_3d() -> &'static Equilibrium {

@@ -1,6 +1,6 @@
 //! The pair model: what a user states, and what it resolves to.
 //!
-//! MODEL.md §2 writes the pair force of the fluid particle model as
+//! docs/model.md §2 writes the pair force of the fluid particle model as
 //!
 //! ```text
 //! F_ij = -V'(r) e  -  f_par(r) (u·e) e  -  f_perp(r) (u - (u·e) e)  +  F~_ij
@@ -9,7 +9,7 @@
 //!
 //! where `f_par = γ m T_par`, `f_perp = γ m T_perp` are frictions (force per velocity)
 //! and the noise has covariance `2 k_B T f / dt` (fluctuation–dissipation). A user
-//! states a model in one of three ways (MODEL.md §4), each resolved here to the same
+//! states a model in one of three ways (docs/model.md §4), each resolved here to the same
 //! triple `(V, f_par, f_perp)`:
 //!
 //! 1. friction form ([`Dissipation::Friction`]): `f_par = γ_par w_par(r)`,
@@ -157,7 +157,7 @@ pub struct Amplitude {
     pub weight: Weight,
 }
 
-/// The friction and noise of a pair of types, in one of the three ways of MODEL.md §4.
+/// The friction and noise of a pair of types, in one of the three ways of docs/model.md §4.
 #[derive(Clone, Debug)]
 pub enum Dissipation {
     /// No friction and no noise.
@@ -489,7 +489,7 @@ impl PairModel {
 }
 
 /// The noise amplitudes of the friction form: `Ã = 0`, `B̃² = D T_par`, `C̃² = 2 T_perp`
-/// (MODEL.md §4), which reproduce `T_par` and `T_perp` through eq. AB.
+/// (docs/model.md §4), which reproduce `T_par` and `T_perp` through eq. AB.
 fn friction_form_noise(fpar: &Radial, fperp: &Radial, d: f64) -> [Radial; 3] {
     [
         Radial::zero(),
@@ -723,7 +723,7 @@ impl Model {
 ///   frequency bound (g(r) = 1, absolute values): the velocity-Verlet limit for a
 ///   harmonic mode of that frequency.
 /// * `friction = 2/λ`, with `λ = n ∫ (f_par Mob_par + (D-1) f_perp Mob_perp)/D dV` the
-///   relaxation rate of the contact velocity, `Mob` the pair mobilities of MODEL.md §5
+///   relaxation rate of the contact velocity, `Mob` the pair mobilities of docs/model.md §5
 ///   (spins make `Mob_perp` large when I is small).
 ///
 /// The temperature error grows well below either limit (Groot–Warren DPD at dt = 0.04,

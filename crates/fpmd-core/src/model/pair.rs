@@ -1,4 +1,4 @@
-//! The force and torque of one pair: the formula, once (MODEL.md §2).
+//! The force and torque of one pair: the formula, once (docs/model.md §2).
 //!
 //! ```text
 //! u   = v_ij + (r_ij/2) × (ω_i + ω_j)

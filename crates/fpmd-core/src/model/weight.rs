@@ -1,6 +1,6 @@
 //! Weight functions and smoothing kernels of the pair model.
 //!
-//! A weight `w(r)` gives the range of a friction or noise amplitude (MODEL.md §4,
+//! A weight `w(r)` gives the range of a friction or noise amplitude (docs/model.md §4,
 //! friction form), or, normalised to unit integral over space, the smoothing kernel
 //! `W(r)` of the smoothed-particle form. Built in: `(1 - r/r_c)^s` for any real
 //! `s ≥ 0` and the Lucy kernel `(1 + 3q)(1 - q)^3`, `q = r/r_c`. More can be added in

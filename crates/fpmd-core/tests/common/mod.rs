@@ -50,7 +50,7 @@ pub fn model_spec(
     }
 }
 
-/// The fluid particle model of MODEL.md §2 as "checked end to end" there:
+/// The fluid particle model of docs/model.md §2 as "checked end to end" there:
 /// `a`, `γ_par = γ_perp = γ` with weights `(1 - r)^2`, mass 1, inertia `inertia`.
 pub fn fpm_model(dimension: usize, kt: f64, density: f64, a: f64, gamma: f64, inertia: Option<f64>) -> Model {
     Model::new(&model_spec(
