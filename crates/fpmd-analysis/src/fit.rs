@@ -20,7 +20,7 @@
 //! `σ_η = η σ_A / A`, and `χ²/dof` tells whether the profile is the model within its
 //! error bars (≈ 1).
 //!
-//! **Simple shear** (Lees–Edwards). With the flow `v_x = γ̇ y` and MODEL.md §6's
+//! **Simple shear** (Lees–Edwards). With the flow `v_x = γ̇ y` and docs/model.md §6's
 //! pressure tensor `Π^{αβ} = (1/V)[Σ m v^α v^β + Σ_pairs r_ij^α F_ij^β]` (the pressure
 //! convention: Π = -σ, σ the stress), a Newtonian fluid has `Π_xy = -η γ̇`, so
 //!
@@ -298,9 +298,10 @@ pub fn fit_periodic_poiseuille(
     })
 }
 
-/// The Lees–Edwards viscosity `η = -⟨Π_xy⟩ / γ̇` (flow x, gradient y, `v_x = γ̇ y`), with
-/// the errors of the mean symmetric pressure `⟨(Π_xy + Π_yx)/2⟩` and of the shear rate
-/// (zero for the imposed rate) combined as independent.
+/// The Lees–Edwards viscosity `η = -⟨Π_yx⟩ / γ̇` (flow x, gradient y, `v_x = γ̇ y`), with
+/// the errors of the mean momentum flux `⟨Π_yx⟩` (the x-momentum carried across
+/// y-planes, docs/model.md §6; not the symmetric average, since the FPM stress is not
+/// symmetric) and of the shear rate (zero for the imposed rate) combined as independent.
 ///
 /// ```
 /// use fpmd_analysis::{fit::lees_edwards_viscosity, Estimate};
@@ -309,13 +310,13 @@ pub fn fit_periodic_poiseuille(
 /// let eta = lees_edwards_viscosity(p, rate);
 /// assert!((eta.mean - 2.0).abs() < 1e-12 && (eta.stderr - 0.1).abs() < 1e-12);
 /// ```
-pub fn lees_edwards_viscosity(pressure_xy: Estimate, shear_rate: Estimate) -> Estimate {
+pub fn lees_edwards_viscosity(pressure_yx: Estimate, shear_rate: Estimate) -> Estimate {
     let g = shear_rate.mean;
-    let from_p = pressure_xy.stderr / g;
-    let from_g = pressure_xy.mean * shear_rate.stderr / (g * g);
+    let from_p = pressure_yx.stderr / g;
+    let from_g = pressure_yx.mean * shear_rate.stderr / (g * g);
     Estimate {
-        mean: -pressure_xy.mean / g,
+        mean: -pressure_yx.mean / g,
         stderr: (from_p * from_p + from_g * from_g).sqrt(),
-        samples: pressure_xy.samples,
+        samples: pressure_yx.samples,
     }
 }

@@ -1,16 +1,27 @@
-//! Shear viscosity from the Green–Kubo integral of the pressure-tensor
-//! autocorrelation (Allen & Tildesley, *Computer Simulation of Liquids*, 2nd ed.,
-//! eq. 2.119; for DPD, Ernst & Brito, Phys. Rev. E 72, 061102 (2005)):
+//! Shear and rotational viscosities from the Green–Kubo integrals of the
+//! pressure-tensor autocorrelation (Allen & Tildesley, *Computer Simulation of
+//! Liquids*, 2nd ed., eq. 2.119; for DPD, Ernst & Brito, Phys. Rev. E 72, 061102
+//! (2005)):
 //!
 //! ```text
-//! η = V / (k_B T) ∫_0^∞ ⟨P_xy(0) P_xy(t)⟩ dt,
+//! η   = V / (k_B T) ∫_0^∞ ⟨P_xy(0) P_xy(t)⟩ dt,     P = (Π + Πᵀ)/2,
+//! η_r = V / (k_B T) ∫_0^∞ ⟨A_xy(0) A_xy(t)⟩ dt,     A = (Π − Πᵀ)/2,
 //! ```
 //!
-//! with `Π` the full pressure tensor of MODEL.md §6 (kinetic + conservative +
-//! dissipative + random) and `P = (Π + Πᵀ)/2` its symmetric part (Π itself is not
-//! symmetric in the FPM; its antisymmetric part is the torque density on the spins).
-//! The integral is the trapezoid running integral `η(t)`, reported at every lag so
-//! that its plateau can be judged; `η` is its value at the largest lag.
+//! with `Π` the full pressure tensor of docs/model.md §6 (kinetic + conservative +
+//! dissipative + random). Π is not symmetric in the FPM: its antisymmetric part `A` is
+//! minus the torque density on the spins. In an isotropic fluid without handedness
+//! `P_xy` and `A_xy` do not correlate (the mirror x ↔ y keeps one and flips the
+//! other), so the integral of `⟨Π_yx(0) Π_yx(t)⟩`, the flux of x-momentum across
+//! y-planes that a shear flow sees, is `η + η_r` ([`GreenKuboResult::flow_viscosity`],
+//! to compare with the Lees–Edwards and Poiseuille viscosities). Where spins are
+//! frozen, `η_r` is the rotational viscosity and the flow sees `η + η_r`. Where every
+//! particle's spin is free, `V A` is the rate of change of the total spin, so the
+//! integral of its autocorrelation returns to zero at long lags and the flow sees `η`
+//! (docs/model.md §6).
+//!
+//! Each integral is the trapezoid running integral `η(t)`, reported at every lag so
+//! that its plateau can be judged; the value is the one at the largest lag.
 //!
 //! **Components.** [`ShearComponents::OffDiagonal`] (the default) averages the
 //! autocorrelations of the independent off-diagonal components: `P_xy` in 2D;
@@ -21,7 +32,7 @@
 //! 4 in 2D), which adds the normal-stress differences such as `(P_xx - P_yy)/2`.
 //!
 //! **The random stress is white.** The pairwise noise of one step,
-//! `F~ ∝ ξ / sqrt(dt)` (MODEL.md §2), is independent from step to step, so its stress
+//! `F~ ∝ ξ / sqrt(dt)` (docs/model.md §2), is independent from step to step, so its stress
 //! has the autocorrelation `Q δ(t)`, represented on the time grid as `Q/dt` at lag 0 and
 //! 0 elsewhere. Its share of the one-sided integral is the half delta `Q/2`, and the
 //! trapezoid weight `Δ/2` at lag 0 gives exactly that, `(Δ/2)(Q/dt) = Q/2`, only when
@@ -32,6 +43,7 @@
 //!
 //! Errors: blocks of the run, as in [`crate::correlation`].
 
+use crate::blocks::BlockCurves;
 use crate::correlation::{scale, Autocorrelation, CorrelationResult, CorrelationSettings};
 use crate::{write_table, Estimate, SettingError};
 use fpmd_core::forces::Tensor;
@@ -77,6 +89,10 @@ pub struct GreenKubo<D: Dim> {
     /// `sqrt(K w_c / W)` per channel: scales each channel so that the average over the
     /// K channels is the weighted isotropic average of the module docs.
     factors: Vec<f64>,
+    /// The autocorrelation of the antisymmetric part, `A_xy` (or `A_xy, A_xz, A_yz`);
+    /// absent in the state of a checkpoint from a version that did not measure it.
+    #[serde(default)]
+    antisymmetric: Option<Autocorrelation<Vect<1>>>,
     #[serde(skip)]
     _dim: PhantomData<D>,
 }
@@ -129,8 +145,12 @@ impl<D: Dim> GreenKubo<D> {
             origin_every: 1,
             interval: settings.timestep * settings.sample_every as f64,
         };
+        let acf = |channels| {
+            Autocorrelation::new(channels, correlation.clone()).map_err(|e| SettingError(format!("green_kubo: {e}")))
+        };
         Ok(GreenKubo {
-            acf: Autocorrelation::new(channels, correlation).map_err(|e| SettingError(format!("green_kubo: {e}")))?,
+            acf: acf(channels)?,
+            antisymmetric: Some(acf(d * (d - 1) / 2)?),
             settings,
             factors,
             _dim: PhantomData,
@@ -179,6 +199,15 @@ impl<D: Dim> GreenKubo<D> {
         }
         let values: Vec<Vect<1>> = channels.iter().zip(&self.factors).map(|(x, f)| Vect([x * f])).collect();
         self.acf.sample(&values);
+        if let Some(acf) = &mut self.antisymmetric {
+            let mut values = Vec::with_capacity(d * (d - 1) / 2);
+            for a in 0..d {
+                for b in a + 1..d {
+                    values.push(Vect([0.5 * (p[a][b] - p[b][a])]));
+                }
+            }
+            acf.sample(&values);
+        }
     }
 
     /// The number of samples so far.
@@ -186,23 +215,57 @@ impl<D: Dim> GreenKubo<D> {
         self.acf.samples()
     }
 
-    /// The viscosity, its running integral and the stress autocorrelation.
+    /// The viscosities, their running integrals and the stress autocorrelations.
     pub fn finish(&self) -> GreenKuboResult {
         let acf = self.acf.finish();
         let factor = self.settings.volume / self.settings.kt;
+        let running = |c: &CorrelationResult| c.running_integral.iter().map(|e| scale(*e, factor)).collect();
+        let rotational = self.antisymmetric.as_ref().map(|a| {
+            let anti = a.finish();
+            // The flow's integrand, ⟨P P⟩ + ⟨A A⟩, block by block, so that its error
+            // is that of the sum.
+            let sum = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(a, b)| a + b).collect::<Vec<f64>>();
+            let (s, t) = (&acf.blocks, &anti.blocks);
+            let curves = BlockCurves {
+                mean: sum(&s.mean, &t.mean),
+                blocks: s.blocks.iter().zip(&t.blocks).map(|(x, y)| sum(x, y)).collect(),
+                samples: s.samples,
+            };
+            let flow = CorrelationResult::from_curves(curves, acf.interval, acf.components);
+            Rotational {
+                viscosity: scale(anti.integral, factor),
+                running_viscosity: running(&anti),
+                flow_viscosity: scale(flow.integral, factor),
+                running_flow_viscosity: running(&flow),
+            }
+        });
         GreenKuboResult {
             viscosity: scale(acf.integral, factor),
-            running_viscosity: acf.running_integral.iter().map(|e| scale(*e, factor)).collect(),
+            running_viscosity: running(&acf),
             components: self.settings.components,
             stress_autocorrelation: acf,
+            rotational,
         }
     }
 }
 
-/// The Green–Kubo viscosity, from [`GreenKubo::finish`].
+/// What the antisymmetric stress adds, from [`GreenKubo::finish`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Rotational {
+    /// `η_r`, the running integral of `⟨A A⟩` at the largest lag.
+    pub viscosity: Estimate,
+    /// `η_r(t_l)`, l = 0..=max_lag.
+    pub running_viscosity: Vec<Estimate>,
+    /// `η + η_r`, the integral of `⟨Π_yx Π_yx⟩`: the viscosity a shear flow sees.
+    pub flow_viscosity: Estimate,
+    /// `η(t_l) + η_r(t_l)`, l = 0..=max_lag.
+    pub running_flow_viscosity: Vec<Estimate>,
+}
+
+/// The Green–Kubo viscosities, from [`GreenKubo::finish`].
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GreenKuboResult {
-    /// `η`, the running integral at the largest lag.
+    /// `η`, the shear viscosity: the running integral of `⟨P P⟩` at the largest lag.
     pub viscosity: Estimate,
     /// `η(t_l) = V/(k_B T) ∫_0^{t_l} ⟨P(0) P(t)⟩ dt`, l = 0..=max_lag.
     pub running_viscosity: Vec<Estimate>,
@@ -210,33 +273,48 @@ pub struct GreenKuboResult {
     pub components: ShearComponents,
     /// `⟨P(0) P(t)⟩` averaged over the components, with its decay times.
     pub stress_autocorrelation: CorrelationResult,
+    /// The rotational viscosity and the flow's (absent when continued from a
+    /// checkpoint of a version that did not measure the antisymmetric stress).
+    pub rotational: Option<Rotational>,
 }
 
 impl GreenKuboResult {
+    /// `η + η_r`, the viscosity that a shear flow sees (docs/model.md §6).
+    pub fn flow_viscosity(&self) -> Option<Estimate> {
+        self.rotational.as_ref().map(|r| r.flow_viscosity)
+    }
+
     /// The lag times.
     pub fn times(&self) -> Vec<f64> {
         self.stress_autocorrelation.times()
     }
 
-    /// Write the table as CSV: `t, acf, acf_err, eta, eta_err`, one row per lag.
+    /// Write the table as CSV: `t, acf, acf_err, eta, eta_err`, one row per lag, and
+    /// `eta_r, eta_r_err, eta_flow, eta_flow_err` where the rotational part was measured.
     pub fn write_csv<W: std::io::Write>(&self, w: W) -> std::io::Result<()> {
-        let columns: Vec<String> = ["t", "acf", "acf_err", "eta", "eta_err"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
+        let mut names = vec!["t", "acf", "acf_err", "eta", "eta_err"];
+        if self.rotational.is_some() {
+            names.extend(["eta_r", "eta_r_err", "eta_flow", "eta_flow_err"]);
+        }
+        let columns: Vec<String> = names.iter().map(|s| s.to_string()).collect();
         let c = &self.stress_autocorrelation.function;
         let rows: Vec<Vec<f64>> = self
             .times()
             .into_iter()
             .enumerate()
             .map(|(l, t)| {
-                vec![
+                let mut row = vec![
                     t,
                     c[l].mean,
                     c[l].stderr,
                     self.running_viscosity[l].mean,
                     self.running_viscosity[l].stderr,
-                ]
+                ];
+                if let Some(r) = &self.rotational {
+                    let (a, f) = (r.running_viscosity[l], r.running_flow_viscosity[l]);
+                    row.extend([a.mean, a.stderr, f.mean, f.stderr]);
+                }
+                row
             })
             .collect();
         write_table(w, &columns, &rows)

@@ -99,7 +99,10 @@ const TABLES: [(&str, &str); 6] = [
     ("vacf.csv", "t,C,C_err,normalized,normalized_err,integral,integral_err"),
     ("spin_acf.csv", "t,C,C_err,normalized,normalized_err,integral,integral_err"),
     ("msd.csv", "t,msd,msd_err"),
-    ("green_kubo.csv", "t,acf,acf_err,eta,eta_err"),
+    (
+        "green_kubo.csv",
+        "t,acf,acf_err,eta,eta_err,eta_r,eta_r_err,eta_flow,eta_flow_err",
+    ),
 ];
 
 const PLOTS: [&str; 10] = [
@@ -318,6 +321,9 @@ fn a_lees_edwards_profile_has_the_imposed_shear_rate() {
     assert!((rate - 0.5).abs() < 4.0 * err, "γ̇ = {rate} ± {err}, imposed 0.5");
     let (eta, _) = estimate(&a["lees_edwards"]["viscosity"], "Lees–Edwards viscosity");
     assert!(eta > 0.0);
+    // With free spins the antisymmetric stress vanishes on average in steady shear.
+    let (anti, e_anti) = estimate(&a["lees_edwards"]["antisymmetric_stress"], "antisymmetric stress");
+    assert!(anti.abs() < 4.0 * e_anti, "⟨(Π_xy − Π_yx)/2⟩ = {anti} ± {e_anti}");
     // The spins follow half the vorticity, −γ̇/2.
     let (w, ew) = estimate(&a["mean_spin"]["omega_z"], "mean spin");
     assert_eq!(a["mean_spin"]["expected_omega_z"], -0.25);
@@ -330,6 +336,6 @@ fn a_lees_edwards_profile_has_the_imposed_shear_rate() {
     let out = d.join("bare");
     run_to(&bare, &out, &[]);
     let a = &summary(&out)["analysis"];
-    estimate(&a["lees_edwards"]["pressure_xy"], "⟨P_xy⟩");
+    estimate(&a["lees_edwards"]["pressure_yx"], "⟨Π_yx⟩");
     assert!(a.get("profile").is_none() && !out.join("profile.csv").exists(), "{a}");
 }

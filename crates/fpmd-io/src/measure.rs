@@ -7,16 +7,20 @@
 //! `s mod k = 0`. Per-particle data go to the accumulators in tag order.
 //!
 //! * **Profile** ([`fpmd_analysis::profile`]): density, velocity, spin, temperature
-//!   and, with `stress`, the shear stress `P_{x a} = (Π_{x a} + Π_{a x})/2` across the
-//!   profile axis a (x is the flow direction of `[flow]`; for a = y the shear stress
-//!   `P_xy`), per particle `s_i = m_i v'_{i,x} v'_{i,a} + (S_i^{xa} + S_i^{ax})/2`
+//!   and, with `stress`, the flux of x-momentum across planes normal to the profile
+//!   axis a, `Π_{a x}` (x is the flow direction of `[flow]`; for a = y the shear stress
+//!   that a shear flow transmits, docs/model.md §6), per particle
+//!   `s_i = m_i v'_{i,a} v'_{i,x} + S_i^{ax}`
 //!   with `S_i = ½ Σ_j r_ij ⊗ F_ij` the particle's share of the pair virial
 //!   ([`Simulation::particle_stress`], which needs the virial on the sampling step)
-//!   and `v'` the peculiar velocity `v − γ̇ (y − L_y/2) x̂` under shear (MODEL.md §6),
-//!   so that `Σ_i s_i = V P_{xa}`.
+//!   and `v'` the peculiar velocity `v − γ̇ (y − L_y/2) x̂` under shear (docs/model.md §6),
+//!   so that `Σ_i s_i = V Π_{ax}`. The stress is not symmetric in the FPM: the
+//!   average `(Π_{xa} + Π_{ax})/2` is not the momentum flux.
 //! * **Lees–Edwards viscosity**, whenever `flow.shear_rate = γ̇` is set (with or
-//!   without `[analysis]`): `η = −⟨P_xy⟩ / γ̇` ([`fpmd_analysis::fit`]) from the
-//!   pressure tensor of the thermo rows after equilibration.
+//!   without `[analysis]`): `η = −⟨Π_yx⟩ / γ̇` ([`fpmd_analysis::fit`]) from the
+//!   pressure tensor of the thermo rows after equilibration, and the mean
+//!   antisymmetric stress `⟨(Π_xy − Π_yx)/2⟩` (zero within error where spins are free;
+//!   `η_r γ̇`, the rotational viscosity times the shear rate, where spins are frozen).
 //! * **Flow fits** of the `v_x(y)` profile (profile along y): under shear the straight
 //!   line `v_x = γ̇_fit (y − L_y/2) + u_0`, for `flow.poiseuille_force = g` the periodic
 //!   Poiseuille shape `v_x = A f(y) + c` of [`fpmd_analysis::fit`] with
@@ -109,8 +113,16 @@ pub struct Measurements<D: Dim> {
     spin_acf: Option<Autocorrelation<D::Spin>>,
     msd: Option<Msd<D>>,
     green_kubo: Option<GreenKubo<D>>,
-    /// `(Π_xy + Π_yx)/2` at the thermo rows, under shear.
-    shear_stress: Option<ScalarSeries>,
+    /// `Π_yx`, the flux of x-momentum across y-planes, at the thermo rows, under shear.
+    /// (Checkpoints of earlier versions hold `shear_stress`, the symmetric average, which
+    /// is not read.)
+    momentum_flux: Option<ScalarSeries>,
+    /// `(Π_xy − Π_yx)/2` at the thermo rows, under shear.
+    antisymmetric_stress: Option<ScalarSeries>,
+    /// Set on resuming a checkpoint whose Lees–Edwards series was the symmetric stress:
+    /// that series is dropped and sampling starts again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    lees_edwards_restarted: Option<String>,
     /// The two parameters of the flow fit of each sampled profile ([`FlowKind`]).
     flow_fit: Option<Vec<ScalarSeries>>,
     /// The mean spin of the spinning particles at the thermo rows, per component.
@@ -248,7 +260,9 @@ impl<D: Dim> Measurements<D> {
             spin_acf,
             msd,
             green_kubo,
-            shear_stress: sheared.then(ScalarSeries::new),
+            momentum_flux: sheared.then(ScalarSeries::new),
+            antisymmetric_stress: sheared.then(ScalarSeries::new),
+            lees_edwards_restarted: None,
             flow_fit,
             mean_spin,
             context,
@@ -266,6 +280,16 @@ impl<D: Dim> Measurements<D> {
             return Err(
                 "the checkpoint's measurements were set up for another [analysis] or [flow] than the \
                  configuration's"
+                    .into(),
+            );
+        }
+        if sheared && (m.momentum_flux.is_none() || m.antisymmetric_stress.is_none()) {
+            m.momentum_flux = Some(ScalarSeries::new());
+            m.antisymmetric_stress = Some(ScalarSeries::new());
+            m.lees_edwards_restarted = Some(
+                "Lees–Edwards stress: the checkpoint was written by an fpmd that averaged the symmetric \
+                 stress (Π_xy + Π_yx)/2; its samples were dropped and sampling of Π_yx started again \
+                 at the resume"
                     .into(),
             );
         }
@@ -328,8 +352,12 @@ impl<D: Dim> Measurements<D> {
             return;
         }
         if let Some(t) = thermo_row {
-            if let Some(s) = &mut self.shear_stress {
-                s.push(0.5 * (t.pressure_tensor[0][1] + t.pressure_tensor[1][0]));
+            let p = &t.pressure_tensor;
+            if let Some(s) = &mut self.momentum_flux {
+                s.push(p[1][0]);
+            }
+            if let Some(s) = &mut self.antisymmetric_stress {
+                s.push(0.5 * (p[0][1] - p[1][0]));
             }
             if !self.mean_spin.is_empty() {
                 let p = &sim.particles;
@@ -422,7 +450,7 @@ impl<D: Dim> Measurements<D> {
                     }
                     let m = 1.0 / inv_m[p.types[k] as usize];
                     let s = &virial[k];
-                    m * v[0] * v[axis] + 0.5 * (s[0][axis] + s[axis][0])
+                    m * v[axis] * v[0] + s[axis][0]
                 })
                 .collect()
         });
@@ -491,15 +519,25 @@ impl<D: Dim> Measurements<D> {
             }
             _ => None,
         };
-        let lees_edwards = self.shear_stress.as_ref().map(|s| {
-            let pressure = s.estimate();
+        let lees_edwards = self.momentum_flux.as_ref().map(|s| {
+            let flux = s.estimate();
             let rate = Estimate {
                 mean: c.shear_rate,
                 stderr: 0.0,
                 samples: 1,
             };
-            (pressure, lees_edwards_viscosity(pressure, rate))
+            let none = Estimate {
+                mean: f64::NAN,
+                stderr: f64::NAN,
+                samples: 0,
+            };
+            LeesEdwards {
+                momentum_flux: flux,
+                viscosity: lees_edwards_viscosity(flux, rate),
+                antisymmetric_stress: self.antisymmetric_stress.as_ref().map_or(none, |a| a.estimate()),
+            }
         });
+        notes.extend(self.lees_edwards_restarted.clone());
         let rdf = self.rdf.as_ref().filter(|r| r.samples() > 0).map(|r| r.finish());
         if self.rdf.as_ref().is_some_and(|r| r.samples() == 0) {
             notes.push(self.no_samples("rdf"));
@@ -640,8 +678,7 @@ pub struct Report {
     profile_axis: Option<usize>,
     profile: Option<ProfileResult>,
     flow_fit: Option<FlowFit>,
-    /// `⟨P_xy⟩` and `η`.
-    lees_edwards: Option<(Estimate, Estimate)>,
+    lees_edwards: Option<LeesEdwards>,
     mean_spin: Vec<Estimate>,
     rdf: Option<RdfResult>,
     vacf: Option<CorrelationResult>,
@@ -649,6 +686,17 @@ pub struct Report {
     msd: Option<(MsdResult, Result<DiffusionFit, String>)>,
     green_kubo: Option<GreenKuboResult>,
     notes: Vec<String>,
+}
+
+/// The Lees–Edwards results.
+#[derive(Clone, Copy, Debug)]
+struct LeesEdwards {
+    /// `⟨Π_yx⟩`, the flux of x-momentum across y-planes.
+    momentum_flux: Estimate,
+    /// `η = −⟨Π_yx⟩ / γ̇`.
+    viscosity: Estimate,
+    /// `⟨(Π_xy − Π_yx)/2⟩`.
+    antisymmetric_stress: Estimate,
 }
 
 /// An estimate as JSON: mean, standard error (null when not finite) and samples.
@@ -724,13 +772,14 @@ impl Report {
     pub fn summary(&self) -> Value {
         let mut out = Map::new();
         out.insert("equilibration".into(), json!(self.equilibration));
-        if let Some((pressure, eta)) = &self.lees_edwards {
+        if let Some(le) = &self.lees_edwards {
             out.insert(
                 "lees_edwards".into(),
                 json!({
                     "shear_rate": self.shear_rate,
-                    "pressure_xy": estimate_json(pressure),
-                    "viscosity": estimate_json(eta),
+                    "pressure_yx": estimate_json(&le.momentum_flux),
+                    "viscosity": estimate_json(&le.viscosity),
+                    "antisymmetric_stress": estimate_json(&le.antisymmetric_stress),
                 }),
             );
         }
@@ -778,6 +827,8 @@ impl Report {
                 "green_kubo".into(),
                 json!({
                     "viscosity": estimate_json(&g.viscosity),
+                    "rotational_viscosity": g.rotational.as_ref().map(|r| estimate_json(&r.viscosity)),
+                    "flow_viscosity": g.flow_viscosity().map(|e| estimate_json(&e)),
                     "components": match g.components {
                         ShearComponents::OffDiagonal => "off-diagonal",
                         ShearComponents::Traceless => "traceless",
@@ -860,15 +911,19 @@ impl Report {
             self.equilibration
         )];
         let mut line = |what: &str, value: String| out.push(format!("  {what:<28} {value}"));
-        if let Some((pressure, eta)) = &self.lees_edwards {
+        if let Some(le) = &self.lees_edwards {
             line(
                 "viscosity, Lees–Edwards",
                 format!(
-                    "η = {}  (γ̇ = {}, ⟨P_xy⟩ = {})",
-                    plus_minus(eta),
+                    "η = {}  (γ̇ = {}, ⟨Π_yx⟩ = {})",
+                    plus_minus(&le.viscosity),
                     self.shear_rate,
-                    plus_minus(pressure)
+                    plus_minus(&le.momentum_flux)
                 ),
+            );
+            line(
+                "antisymmetric stress",
+                format!("⟨(Π_xy − Π_yx)/2⟩ = {}", plus_minus(&le.antisymmetric_stress)),
             );
         }
         if let Some(f) = self.flow_fit.as_ref().filter(|f| f.kind == FlowKind::Shear) {
@@ -905,6 +960,16 @@ impl Report {
         }
         if let Some(g) = &self.green_kubo {
             line("viscosity, Green–Kubo", format!("η = {}", plus_minus(&g.viscosity)));
+            if let Some(r) = &g.rotational {
+                line(
+                    "rotational viscosity, G–K",
+                    format!(
+                        "η_r = {}  (a shear flow sees η + η_r = {})",
+                        plus_minus(&r.viscosity),
+                        plus_minus(&r.flow_viscosity)
+                    ),
+                );
+            }
         }
         if let Some((_, Ok(f))) = &self.msd {
             line("self-diffusion, MSD", format!("D = {}", plus_minus(&f.coefficient)));
@@ -1093,12 +1158,15 @@ impl Report {
             draw("profile_spin.png", "Mean spin", "ω_z", &p.spin[last], spin_ref.as_ref());
         }
         if let Some(s) = &p.stress {
-            let label = format!("(Π_x{axis} + Π_{axis}x)/2");
+            let label = format!("Π_{axis}x");
             // Under shear, the mean over the box from the thermo rows.
-            let mean = self.lees_edwards.filter(|_| axis == "y").map(|(pxy, _)| pxy.mean);
+            let mean = self
+                .lees_edwards
+                .filter(|_| axis == "y")
+                .map(|le| le.momentum_flux.mean);
             let level = move |_: f64| mean.unwrap_or(f64::NAN);
             let box_mean = mean.map(|_| Reference {
-                label: "⟨P_xy⟩ of the box",
+                label: "⟨Π_yx⟩ of the box",
                 f: &level,
             });
             draw("profile_stress.png", "Shear stress", &label, s, box_mean.as_ref());
