@@ -283,6 +283,7 @@ impl PySimulation {
                 text.push_str(&csv_row(row));
             }
             offsets.thermo = text.len() as u64;
+            offsets.thermo_fingerprint = Some(checkpoint::fingerprint(text.as_bytes()));
             let write = |name: &str, bytes: &[u8]| -> PyResult<()> {
                 let p = dir.join(name);
                 checkpoint::write_atomic(&p, bytes)
@@ -293,6 +294,7 @@ impl PySimulation {
             if self.config.run.trajectory_every > 0 {
                 let frame = with_sim!(&self.inner, s => xyz::frame(s));
                 offsets.trajectory = frame.len() as u64;
+                offsets.trajectory_fingerprint = Some(checkpoint::fingerprint(frame.as_bytes()));
                 write(TRAJECTORY, frame.as_bytes())?;
             }
         }

@@ -6,7 +6,7 @@ use fpmd_core::domain::{CommStats, Decomposition};
 use fpmd_core::math::{Dim, D2, D3};
 use fpmd_core::model::Model;
 use fpmd_core::simulation::Simulation;
-use fpmd_io::checkpoint::{self, OutputOffsets};
+use fpmd_io::checkpoint::{self, Fingerprinter, OutputOffsets};
 use fpmd_io::config::{Config, Resolved};
 use fpmd_io::measure::{self, Measurements};
 use fpmd_io::{setup, summary, thermo, xyz};
@@ -28,9 +28,39 @@ const CHECKPOINT: &str = "checkpoint";
 const SUMMARY: &str = "summary.json";
 const CONFIG_COPY: &str = "config.toml";
 
+/// The largest configuration read (a configuration is a few kB; anything near this is
+/// not one, and parsing it would take minutes and gigabytes).
+const CONFIG_LIMIT: u64 = 4 << 20;
+
+/// Read a configuration: a regular file, or a pipe or standard input given on purpose
+/// (`/dev/stdin`), never more than [`CONFIG_LIMIT`] bytes of it.
 fn read_config(path: &Path) -> Result<Config, CliError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| CliError::input(format!("cannot read the configuration {}: {e}", path.display())))?;
+    use std::io::Read;
+    let cannot =
+        |e: &dyn std::fmt::Display| CliError::input(format!("cannot read the configuration {}: {e}", path.display()));
+    let meta = std::fs::metadata(path).map_err(|e| cannot(&e))?;
+    {
+        use std::os::unix::fs::FileTypeExt;
+        let t = meta.file_type();
+        if !(t.is_file() || t.is_fifo()) {
+            return Err(CliError::input(format!(
+                "{}: not a configuration file (a configuration is a regular file, a pipe or /dev/stdin)",
+                path.display()
+            )));
+        }
+    }
+    let mut bytes = Vec::new();
+    File::open(path)
+        .and_then(|f| f.take(CONFIG_LIMIT + 1).read_to_end(&mut bytes))
+        .map_err(|e| cannot(&e))?;
+    if bytes.len() as u64 > CONFIG_LIMIT {
+        return Err(CliError::input(format!(
+            "{}: larger than {} MiB, far more than any configuration; give the TOML configuration file",
+            path.display(),
+            CONFIG_LIMIT >> 20
+        )));
+    }
+    let text = String::from_utf8(bytes).map_err(|_| cannot(&"it is not UTF-8 text"))?;
     Config::parse(&text).map_err(|e| CliError::input(format!("{}: {}", path.display(), e.0)))
 }
 
@@ -44,6 +74,18 @@ fn resolve(config: &Config, origin: &str) -> Result<Resolved, CliError> {
     Ok(resolved)
 }
 
+/// Write `text` to standard output. A closed pipe (`fpmd check ... | head -1`) is a
+/// normal way to stop reading and ends quietly; any other failure (a full disk) is an
+/// error.
+pub fn emit(text: &str) -> Result<(), CliError> {
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(CliError::run(format!("cannot write to standard output: {e}"))),
+    }
+}
+
 /// `fpmd check CONFIG`.
 pub fn check(path: &Path) -> Result<(), CliError> {
     let config = read_config(path)?;
@@ -51,8 +93,19 @@ pub fn check(path: &Path) -> Result<(), CliError> {
     let model = Model::new(&resolved.model_spec).map_err(|e| CliError::input(e.0))?;
     let n: usize = resolved.counts.iter().sum();
     let d = resolved.model_spec.dimension;
-    println!("{}: valid (configuration version {})", path.display(), config.version);
-    println!(
+    // Written at once at the end, so that a closed or full standard output is one error.
+    let mut out = String::new();
+    macro_rules! outln {
+        () => {
+            out.push('\n')
+        };
+        ($($arg:tt)*) => {{
+            out.push_str(&format!($($arg)*));
+            out.push('\n');
+        }};
+    }
+    outln!("{}: valid (configuration version {})", path.display(), config.version);
+    outln!(
         "system: {d}D, box {:?} ({}), {n} particles (number density {:.4}), kT = {}",
         resolved.box_lengths,
         boundary_words(&resolved.periodic, d),
@@ -61,21 +114,31 @@ pub fn check(path: &Path) -> Result<(), CliError> {
     );
     for (t, c) in model.types.iter().zip(&resolved.counts) {
         let inertia = t.inertia.map_or("frozen (no spin)".to_string(), |i| format!("{i}"));
-        println!("type {}: {c} particles, mass {}, inertia {inertia}", t.name, t.mass);
+        outln!("type {}: {c} particles, mass {}, inertia {inertia}", t.name, t.mass);
     }
     for p in model.describe(5) {
-        println!();
-        println!(
+        outln!();
+        outln!(
             "pair ({}, {}): {} form, cutoff {}, m = {} (mean mass)",
-            p.types[0], p.types[1], p.form, p.cutoff, p.mass
+            p.types[0],
+            p.types[1],
+            p.form,
+            p.cutoff,
+            p.mass
         );
-        println!(
+        outln!(
             "  {:>8} {:>12} {:>12} {:>14} {:>14} {:>12} {:>12}",
-            "r", "V(r)", "-V'(r)", "γmT_par(r)", "γmT_perp(r)", "σ_par(r)", "σ_perp(r)"
+            "r",
+            "V(r)",
+            "-V'(r)",
+            "γmT_par(r)",
+            "γmT_perp(r)",
+            "σ_par(r)",
+            "σ_perp(r)"
         );
         for row in &p.rows {
             let amp = |f: f64| (2.0 * model.kt * f.max(0.0)).sqrt();
-            println!(
+            outln!(
                 "  {:>8.4} {:>12.5} {:>12.5} {:>14.6} {:>14.6} {:>12.5} {:>12.5}",
                 row.r,
                 row.potential,
@@ -92,40 +155,43 @@ pub fn check(path: &Path) -> Result<(), CliError> {
         let bad = pm.negative_friction_ranges();
         if model.kt == 0.0 {
             if bad.is_empty() {
-                println!("  thermal noise: off (kT = 0); it would be consistent (T(r) ≥ 0 everywhere)");
+                outln!("  thermal noise: off (kT = 0); it would be consistent (T(r) ≥ 0 everywhere)");
             } else {
                 let list: Vec<String> = bad
                     .iter()
                     .map(|(n, a, b)| format!("{n} < 0 for {a:.3} < r < {b:.3}"))
                     .collect();
-                println!(
+                outln!(
                     "  thermal noise: off (kT = 0); it could not be added consistently: {}",
                     list.join(", ")
                 );
             }
         } else {
-            println!(
+            outln!(
                 "  thermal noise: consistent (T(r) ≥ 0 everywhere), covariance 2 kT γmT(r) / dt; σ(r) = sqrt(2 kT γmT(r))"
             );
         }
         if pm.central {
-            println!("  T_perp = 0: central friction (standard DPD); spins do not couple");
+            outln!("  T_perp = 0: central friction (standard DPD); spins do not couple");
         }
     }
     let est = model.estimate_timestep(resolved.model_spec.number_density);
-    println!();
-    println!(
+    outln!();
+    outln!(
         "time step: {} ({}); estimated stability limits: conservative 2/ω ≈ {:.4}, friction 2/λ ≈ {:.4}",
-        resolved.settings.timestep, config.integrator.kind, est.conservative, est.friction
+        resolved.settings.timestep,
+        config.integrator.kind,
+        est.conservative,
+        est.friction
     );
     if resolved.settings.timestep > est.limit() {
-        println!(
+        outln!(
             "warning: the time step exceeds the estimated stability limit {:.4}; expect the run to blow up",
             est.limit()
         );
     }
-    println!("{}", rank_advice(&resolved, &model, n));
-    Ok(())
+    outln!("{}", rank_advice(&resolved, &model, n));
+    emit(&out)
 }
 
 /// The fewest particles per rank that keep the exchange under 10 % of a step, on the
@@ -192,10 +258,9 @@ pub fn run(args: RunArgs, ranks: &mut Ranks) -> Result<(), CliError> {
         return Err(CliError::input("--threads 0: give at least 1 thread"));
     }
     // The main thread is one of the pool's workers: a parallel loop then starts on it,
-    // instead of waking a worker and sleeping until that one is done: on one thread
-    // that cost a quarter of the step time, and on two it made 50 sleeps and wake-ups
-    // per step instead of 11 (bench/README.md, change 10). MPI calls stay on the main
-    // thread.
+    // instead of waking a worker and sleeping until that one is done (on a virtual
+    // machine a wake-up is expensive, and on one thread there would be one per loop).
+    // MPI calls stay on the main thread.
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .use_current_thread()
@@ -324,6 +389,22 @@ fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
                 dir.display()
             )));
         }
+        // --force: every file of the earlier run goes now, so that the folder never
+        // holds a mix of two runs (a new run need not write them all, and may be
+        // stopped before it writes its summary).
+        let earlier = [THERMO, TRAJECTORY, CHECKPOINT, SUMMARY, CONFIG_COPY];
+        for f in earlier.iter().chain(measure::OUTPUT_FILES) {
+            let path = dir.join(f);
+            match std::fs::remove_file(&path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(CliError::input(format!(
+                        "--force: cannot remove {} of the earlier run: {e}",
+                        path.display()
+                    )));
+                }
+                _ => {}
+            }
+        }
     }
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::input(format!("cannot create the output folder {}: {e}", dir.display())))?;
@@ -396,11 +477,39 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
     })
 }
 
-/// An output file that knows how many bytes it holds.
+/// An output file that knows how many bytes it holds, and their fingerprint (which
+/// the checkpoint records, binding it to this run's files).
 struct Output {
     file: BufWriter<File>,
     len: u64,
+    fingerprint: Fingerprinter,
     path: PathBuf,
+}
+
+/// Check, before anything is cut, that the first `len` bytes of the output at `path`
+/// are those that the run of the checkpoint wrote (`expected`: their fingerprint, if
+/// the checkpoint recorded it); returns the fingerprint to continue from.
+fn check_output(path: &Path, len: u64, expected: Option<u64>, ckpt: &Path) -> Result<Fingerprinter, CliError> {
+    let have = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    let found = checkpoint::fingerprint_of_file(path, len)
+        .map_err(|e| CliError::run(format!("cannot read {} to continue it: {e}", path.display())))?;
+    let Some(found) = found else {
+        return Err(CliError::input(format!(
+            "{} holds {have} bytes, fewer than the {len} it had at the checkpoint {}: it was changed since, or              the checkpoint belongs to another run; nothing was changed",
+            path.display(),
+            ckpt.display()
+        )));
+    };
+    if expected.is_some_and(|x| x != found) {
+        return Err(CliError::input(format!(
+            "{} is not the output of the run in {}: its first {len} bytes differ from those that run wrote (the              checkpoint belongs to another run, or the file was changed); nothing was changed. Resume a              checkpoint in its own run's folder, or start a new run with --output",
+            path.display(),
+            ckpt.display()
+        )));
+    }
+    // Only the length is known of a file that an older checkpoint did not fingerprint:
+    // continue with the fingerprint of what is there.
+    Ok(Fingerprinter::from_value(found))
 }
 
 impl Output {
@@ -409,12 +518,14 @@ impl Output {
         Ok(Output {
             file: BufWriter::new(f),
             len: 0,
+            fingerprint: Fingerprinter::default(),
             path,
         })
     }
 
-    /// Open for appending after cutting the file back to `len` bytes.
-    fn resume(path: PathBuf, len: u64) -> Result<Self, CliError> {
+    /// Open for appending after cutting the file back to `len` bytes, whose
+    /// fingerprint [`check_output`] gave.
+    fn resume(path: PathBuf, len: u64, fingerprint: Fingerprinter) -> Result<Self, CliError> {
         let f = OpenOptions::new()
             .read(true)
             .write(true)
@@ -437,6 +548,7 @@ impl Output {
         Ok(Output {
             file: BufWriter::new(f),
             len,
+            fingerprint,
             path,
         })
     }
@@ -446,6 +558,7 @@ impl Output {
             .write_all(s.as_bytes())
             .map_err(|e| CliError::run(format!("cannot write {}: {e}", self.path.display())))?;
         self.len += s.len() as u64;
+        self.fingerprint.update(s.as_bytes());
         Ok(())
     }
 
@@ -574,11 +687,26 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
                 (t, traj)
             }
             Start::Resume(ck) => {
-                let t = Output::resume(dir.join(THERMO), ck.offsets.thermo)?;
-                let traj = if traj_every > 0 {
-                    Some(Output::resume(dir.join(TRAJECTORY), ck.offsets.trajectory)?)
+                // Every file is checked before any is cut or written.
+                let o = &ck.offsets;
+                let thermo_at = check_output(&dir.join(THERMO), o.thermo, o.thermo_fingerprint, &ckpt_path)?;
+                let traj_at = if traj_every > 0 {
+                    Some(check_output(
+                        &dir.join(TRAJECTORY),
+                        o.trajectory,
+                        o.trajectory_fingerprint,
+                        &ckpt_path,
+                    )?)
                 } else {
                     None
+                };
+                // The configuration as run is the one that continues (--steps, [run]).
+                checkpoint::write_atomic(&dir.join(CONFIG_COPY), config_text.as_bytes())
+                    .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
+                let t = Output::resume(dir.join(THERMO), o.thermo, thermo_at)?;
+                let traj = match traj_at {
+                    Some(at) => Some(Output::resume(dir.join(TRAJECTORY), o.trajectory, at)?),
+                    None => None,
                 };
                 (t, traj)
             }
@@ -599,6 +727,8 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         let offsets = OutputOffsets {
             thermo: t.len,
             trajectory: x.as_ref().map_or(0, |x| x.len),
+            thermo_fingerprint: Some(t.fingerprint.value()),
+            trajectory_fingerprint: x.as_ref().map(|x| x.fingerprint.value()),
         };
         let state = m.as_ref().map(|m| m.state()).unwrap_or_default();
         let t0 = Instant::now();
@@ -702,7 +832,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let par = (ranks.size, comm_of(&sim));
     let times = (elapsed, saving.get().as_secs_f64());
     if let Some(lines) = write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par)? {
-        println!("{}", lines.join("\n"));
+        emit(&format!("{}\n", lines.join("\n")))?;
     }
     if !std::io::stderr().is_terminal() {
         return Ok(());

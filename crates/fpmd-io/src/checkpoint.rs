@@ -5,9 +5,16 @@
 //! ```text
 //! "FPMDCKPT"  format u32  payload_len u64  fnv1a64(payload) u64  payload
 //! payload = program version, configuration TOML, dimension u32, step u64,
-//!           thermo.csv length u64, trajectory length u64, measurement state,
+//!           thermo.csv length u64, trajectory length u64,
+//!           thermo.csv fingerprint, trajectory fingerprint, measurement state,
 //!           N u64, positions, velocities, spins, types, tags, images, forces, torques
+//! fingerprint = u8 (1: present, 0: absent), fnv1a64 of the file's first `length` bytes u64
 //! ```
+//!
+//! The fingerprints (format 4) bind a checkpoint to the output files of its own run:
+//! before a resume cuts the files back to the checkpoint's lengths, it checks that
+//! what they hold up to there is what the run wrote, so that a checkpoint copied into
+//! another run's folder is refused before any file is touched.
 //!
 //! Strings are a u64 byte length and UTF-8 bytes. The measurement state (format 3) is
 //! the JSON of the accumulators of [`crate::measure::Measurements`], empty when the
@@ -30,7 +37,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"FPMDCKPT";
-const FORMAT: u32 = 3;
+const FORMAT: u32 = 4;
 /// The oldest format this fpmd still reads.
 const OLDEST_FORMAT: u32 = 1;
 
@@ -42,6 +49,62 @@ pub struct OutputOffsets {
     pub thermo: u64,
     /// Length of trajectory.xyz.
     pub trajectory: u64,
+    /// [`fingerprint`] of the first `thermo` bytes of thermo.csv (`None`: not recorded,
+    /// as in checkpoints before format 4).
+    pub thermo_fingerprint: Option<u64>,
+    /// [`fingerprint`] of the first `trajectory` bytes of the trajectory.
+    pub trajectory_fingerprint: Option<u64>,
+}
+
+/// The fingerprint of an output file's bytes (64-bit FNV-1a).
+pub fn fingerprint(bytes: &[u8]) -> u64 {
+    fnv1a64(bytes)
+}
+
+/// The fingerprint of a file's bytes, built as they are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Fingerprinter(u64);
+
+impl Default for Fingerprinter {
+    fn default() -> Self {
+        Fingerprinter(FNV_OFFSET)
+    }
+}
+
+impl Fingerprinter {
+    /// Add the next bytes.
+    pub fn update(&mut self, bytes: &[u8]) {
+        self.0 = fnv1a64_update(self.0, bytes);
+    }
+
+    /// The fingerprint of every byte so far.
+    pub fn value(&self) -> u64 {
+        self.0
+    }
+
+    /// Continue from the fingerprint `value` of the bytes before.
+    pub fn from_value(value: u64) -> Self {
+        Fingerprinter(value)
+    }
+}
+
+/// The fingerprint of the first `len` bytes of the file at `path`, read in pieces (an
+/// output can be large); `Ok(None)` when the file holds fewer than `len` bytes.
+pub fn fingerprint_of_file(path: &Path, len: u64) -> std::io::Result<Option<u64>> {
+    let mut f = std::fs::File::open(path)?;
+    if f.metadata()?.len() < len {
+        return Ok(None);
+    }
+    let mut h = Fingerprinter::default();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut left = len;
+    while left > 0 {
+        let n = buf.len().min(left as usize);
+        f.read_exact(&mut buf[..n])?;
+        h.update(&buf[..n]);
+        left -= n as u64;
+    }
+    Ok(Some(h.value()))
 }
 
 /// A checkpoint read from disk, before its state is decoded for a dimension.
@@ -168,6 +231,11 @@ impl<R: Read> Reader<R> {
         self.hash = fnv1a64_update(self.hash, buf);
         Ok(())
     }
+    fn u8(&mut self) -> Result<u8, String> {
+        let mut b = [0; 1];
+        self.fill(&mut b)?;
+        Ok(b[0])
+    }
     fn u32(&mut self) -> Result<u32, String> {
         let mut b = [0; 4];
         self.fill(&mut b)?;
@@ -271,6 +339,10 @@ fn payload<D: Dim, W: Write>(
     w.u64(sim.step)?;
     w.u64(offsets.thermo)?;
     w.u64(offsets.trajectory)?;
+    for f in [offsets.thermo_fingerprint, offsets.trajectory_fingerprint] {
+        w.bytes(&[f.is_some() as u8])?;
+        w.u64(f.unwrap_or(0))?;
+    }
     w.str(measurements)?;
     w.u64(p.len() as u64)?;
     w.vectors(&p.positions)?;
@@ -400,10 +472,24 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
         return Err(format!("the checkpoint claims dimension {dimension} (corrupted)"));
     }
     let step = r.u64()?;
-    let offsets = OutputOffsets {
+    let mut offsets = OutputOffsets {
         thermo: r.u64()?,
         trajectory: r.u64()?,
+        ..OutputOffsets::default()
     };
+    if format >= 4 {
+        let mut fingerprint = || -> Result<Option<u64>, String> {
+            let present = r.u8()?;
+            let value = r.u64()?;
+            match present {
+                0 => Ok(None),
+                1 => Ok(Some(value)),
+                _ => Err("the checkpoint's output fingerprints do not decode (corrupted)".into()),
+            }
+        };
+        offsets.thermo_fingerprint = fingerprint()?;
+        offsets.trajectory_fingerprint = fingerprint()?;
+    }
     let measurements = if format >= 3 { r.str()? } else { String::new() };
     Ok(Checkpoint {
         program_version,
@@ -562,6 +648,12 @@ mod tests {
         w2.u64(7).unwrap();
         w2.u64(100).unwrap();
         w2.u64(0).unwrap();
+        if format >= 4 {
+            w2.bytes(&[1]).unwrap();
+            w2.u64(0xfeed).unwrap(); // thermo fingerprint
+            w2.bytes(&[0]).unwrap();
+            w2.u64(0).unwrap(); // no trajectory fingerprint
+        }
         if format >= 3 {
             w2.str("{\"x\":1}").unwrap(); // measurement state
         }
@@ -628,6 +720,8 @@ mod tests {
         let offsets = OutputOffsets {
             thermo: 12,
             trajectory: 34,
+            thermo_fingerprint: Some(fingerprint(b"thermo")),
+            trajectory_fingerprint: None,
         };
         let dir = std::env::temp_dir().join(format!("fpmd-ckpt-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -668,10 +762,11 @@ mod tests {
     }
 
     #[test]
-    fn format_1_and_2_checkpoints_still_decode() {
-        for format in [1, 2] {
+    fn checkpoints_of_formats_1_to_3_still_decode() {
+        for format in [1, 2, 3] {
             let ck = decode(&sealed_as(format)).unwrap();
-            assert_eq!(ck.measurements, "", "format {format}");
+            assert_eq!(ck.measurements.is_empty(), format < 3, "format {format}");
+            assert_eq!(ck.offsets.thermo_fingerprint, None, "format {format}");
             let snap = ck.snapshot::<D2>().unwrap();
             assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
         }
@@ -685,6 +780,10 @@ mod tests {
     fn a_sealed_state_decodes() {
         let ck = decode(&sample()).unwrap();
         assert_eq!((ck.dimension, ck.step, ck.offsets.thermo), (2, 7, 100));
+        assert_eq!(
+            (ck.offsets.thermo_fingerprint, ck.offsets.trajectory_fingerprint),
+            (Some(0xfeed), None)
+        );
         assert_eq!(ck.measurements, "{\"x\":1}");
         let snap = ck.snapshot::<D2>().unwrap();
         assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);

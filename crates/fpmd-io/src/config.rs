@@ -807,6 +807,13 @@ impl Config {
         };
         let noise_form = match ig.noise.as_deref().unwrap_or("projected") {
             "projected" => NoiseForm::Projected,
+            "matrix" if matches!(integrator, Integrator::PairSplit { .. }) => {
+                return err(
+                    "integrator.noise = \"matrix\" applies to kind = \"dpd-vv\" only: the pair-split integrator \
+                     draws the noise of its exact update along and across r_ij (the projected form, which has the \
+                     same law); leave integrator.noise out or set it to \"projected\"",
+                )
+            }
             "matrix" => NoiseForm::Matrix,
             other => {
                 return err(format!(

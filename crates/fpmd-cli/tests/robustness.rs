@@ -1,0 +1,220 @@
+//! Faults found by independent testing (docs/robustness.md): a checkpoint in another
+//! run's folder, `--force` over an old run, the configuration as run after a resume,
+//! a closed or full standard output.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn fpmd(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fpmd"))
+        .args(args)
+        .output()
+        .expect("fpmd runs")
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fpmd-robust-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A small DPD system in `d` dimensions.
+fn config(d: usize, seed: u64) -> String {
+    let (dim, boxl) = if d == 2 {
+        (2, "[6.0, 6.0]")
+    } else {
+        (3, "[4.0, 4.0, 4.0]")
+    };
+    format!(
+        r#"
+version = 1
+[system]
+dimension = {dim}
+box = {boxl}
+number_density = 3.0
+kT = 1.0
+seed = {seed}
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = "frozen"
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = 25.0 }}
+dissipation = {{ kind = "friction", gamma_par = 4.5, gamma_perp = 0.0 }}
+[integrator]
+kind = "dpd-vv"
+timestep = 0.02
+[run]
+steps = 40
+thermo_every = 5
+trajectory_every = 10
+checkpoint_every = 10
+"#
+    )
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "fpmd failed: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn run_to(cfg: &Path, dir: &Path, extra: &[&str]) {
+    let mut args = vec!["run", cfg.to_str().unwrap(), "--output", dir.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    ok(&fpmd(&args));
+}
+
+/// Every file of a folder, by name.
+fn contents(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn a_checkpoint_from_another_run_is_refused_before_any_file_is_touched() {
+    let t = tmpdir("foreign");
+    let c3 = write(&t, "c3.toml", &config(3, 1));
+    let c2 = write(&t, "c2.toml", &config(2, 1));
+    let c3b = write(&t, "c3b.toml", &config(3, 2));
+    let half3 = t.join("half3");
+    run_to(&c3, &half3, &["--steps", "20"]);
+    let ref2 = t.join("ref2");
+    run_to(&c2, &ref2, &["--steps", "20"]);
+    let other = t.join("other");
+    run_to(&c3b, &other, &[]);
+    // A 2D checkpoint into a 3D run's folder, and a checkpoint of another seed into a
+    // finished run's folder.
+    for (name, donor, host) in [("x2", &ref2, &half3), ("x3", &other, &half3), ("xf", &half3, &other)] {
+        let x = t.join(name);
+        std::fs::create_dir_all(&x).unwrap();
+        for (f, bytes) in contents(host) {
+            std::fs::write(x.join(f), bytes).unwrap();
+        }
+        std::fs::copy(donor.join("checkpoint"), x.join("checkpoint")).unwrap();
+        let before = contents(&x);
+        let ck = x.join("checkpoint");
+        let o = fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "40"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains("is not the output of the run in") || err.contains("fewer than the"),
+            "{name}: {err}"
+        );
+        assert!(err.contains("nothing was changed"), "{name}: {err}");
+        assert!(contents(&x) == before, "{name}: a file was touched");
+    }
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+#[test]
+fn force_leaves_only_the_new_runs_files_and_resume_records_what_ran() {
+    let t = tmpdir("force");
+    let cfg = write(&t, "a.toml", &config(3, 1));
+    let dir = t.join("run");
+    run_to(&cfg, &dir, &[]);
+    assert!(dir.join("trajectory.xyz").exists());
+    let no_traj = write(
+        &t,
+        "b.toml",
+        &config(3, 1).replace("trajectory_every = 10", "trajectory_every = 0"),
+    );
+    run_to(&no_traj, &dir, &["--force", "--steps", "20"]);
+    assert!(!dir.join("trajectory.xyz").exists(), "the old trajectory stayed");
+    // The configuration as run follows a resume that extends the run.
+    let ck = dir.join("checkpoint");
+    ok(&fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "40"]));
+    let as_run = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(as_run.contains("steps = 40"), "{as_run}");
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+#[test]
+fn a_closed_standard_output_ends_quietly_and_a_full_one_is_an_error() {
+    let t = tmpdir("stdout");
+    let cfg = write(&t, "a.toml", &config(3, 1));
+    // A reader that closes at once.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fpmd"))
+        .args(["check", cfg.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    if Path::new("/dev/full").exists() {
+        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_fpmd"))
+            .args(["check", cfg.to_str().unwrap()])
+            .stdout(full)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains("cannot write to standard output"), "{err}");
+    }
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+#[test]
+fn the_matrix_noise_is_refused_under_pair_split() {
+    let t = tmpdir("matrix");
+    let text = config(3, 1).replace(
+        "kind = \"dpd-vv\"\ntimestep = 0.02",
+        "kind = \"pair-split\"\ntimestep = 0.02\nnoise = \"matrix\"",
+    );
+    let cfg = write(&t, "a.toml", &text);
+    let o = fpmd(&["check", cfg.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("integrator.noise = \"matrix\" applies to kind = \"dpd-vv\" only"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+#[test]
+fn a_configuration_that_is_not_a_file_or_is_huge_is_refused_before_parsing() {
+    let t = tmpdir("huge");
+    let o = fpmd(&["check", "/dev/zero"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("not a configuration file"), "{err}");
+    // 5 MB under an unknown key.
+    let mut text = config(3, 1);
+    text.push_str("junk = [");
+    text.push_str(&"0,".repeat(2_500_000));
+    text.push_str("0]\n");
+    let cfg = write(&t, "big.toml", &text);
+    let o = fpmd(&["check", cfg.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("larger than 4 MiB"), "{err}");
+    std::fs::remove_dir_all(&t).unwrap();
+}
