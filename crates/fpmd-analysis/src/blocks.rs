@@ -35,6 +35,13 @@ pub struct BlockSums {
 }
 
 impl BlockSums {
+    /// The most bytes the sums of `width` components take with the default bound on
+    /// the number of blocks (sums and weights of every block, and one block more
+    /// while two are merged), saturating.
+    pub fn memory_bytes(width: usize) -> u64 {
+        (width as u64).saturating_mul(2 * 8 * (DEFAULT_MAX_BLOCKS as u64 + 1))
+    }
+
     /// `width` components, blocks of `initial_block_len` units (doubling as needed), at
     /// most `max_blocks` blocks (even, at least 4).
     pub fn new(width: usize, initial_block_len: u64, max_blocks: usize) -> Self {

@@ -76,6 +76,15 @@ pub(crate) struct OriginRing {
 }
 
 impl OriginRing {
+    /// The bytes of a ring of `width` numbers per origin, saturating.
+    pub(crate) fn memory_bytes(width: usize, max_lag: usize, every: usize) -> u64 {
+        let slots = (max_lag / every.max(1)) as u64 + 1;
+        slots
+            .saturating_mul(width as u64)
+            .saturating_mul(8)
+            .saturating_add(slots.saturating_mul(16))
+    }
+
     pub(crate) fn new(width: usize, max_lag: usize, every: usize) -> Self {
         let slots = max_lag / every + 1;
         OriginRing {
@@ -124,6 +133,19 @@ pub struct Autocorrelation<V: VectorOps> {
 }
 
 impl<V: VectorOps> Autocorrelation<V> {
+    /// The bytes that [`Autocorrelation::new`] with these arguments will come to hold
+    /// (the stored origins and the block sums), saturating: for a memory check before
+    /// anything is allocated.
+    pub fn memory_bytes(channels: usize, settings: &CorrelationSettings) -> u64 {
+        let width = (channels as u64).saturating_mul(V::LEN as u64);
+        OriginRing::memory_bytes(
+            width.min(usize::MAX as u64) as usize,
+            settings.max_lag,
+            settings.origin_every,
+        )
+        .saturating_add(BlockSums::memory_bytes(settings.max_lag.saturating_add(1)))
+    }
+
     /// The autocorrelation of a signal of `channels` particles (or independent
     /// channels, averaged over like particles).
     pub fn new(channels: usize, settings: CorrelationSettings) -> Result<Self, SettingError> {

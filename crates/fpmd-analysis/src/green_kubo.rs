@@ -98,6 +98,24 @@ pub struct GreenKubo<D: Dim> {
 }
 
 impl<D: Dim> GreenKubo<D> {
+    /// The bytes that a Green–Kubo measurement up to `max_lag` samples will come to
+    /// hold (both autocorrelations), saturating.
+    pub fn memory_bytes(max_lag: usize, components: ShearComponents) -> u64 {
+        let d = D::D;
+        let off = d * (d - 1) / 2;
+        let symmetric = match components {
+            ShearComponents::OffDiagonal => off,
+            ShearComponents::Traceless => off + d,
+        };
+        let grid = CorrelationSettings {
+            max_lag,
+            origin_every: 1,
+            interval: 1.0,
+        };
+        Autocorrelation::<Vect<1>>::memory_bytes(symmetric, &grid)
+            .saturating_add(Autocorrelation::<Vect<1>>::memory_bytes(off, &grid))
+    }
+
     /// A Green–Kubo measurement; refuses sampling intervals other than the timestep
     /// when the random stress is included (see the module docs).
     pub fn new(settings: GreenKuboSettings) -> Result<Self, SettingError> {

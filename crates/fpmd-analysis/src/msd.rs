@@ -41,6 +41,13 @@ pub struct Msd<D: Dim> {
 }
 
 impl<D: Dim> Msd<D> {
+    /// The bytes that [`Msd::new`] with these arguments will come to hold, saturating.
+    pub fn memory_bytes(particles: usize, settings: &CorrelationSettings) -> u64 {
+        let width = particles.saturating_mul(D::D);
+        OriginRing::memory_bytes(width, settings.max_lag, settings.origin_every)
+            .saturating_add(BlockSums::memory_bytes(settings.max_lag.saturating_add(1)))
+    }
+
     /// The MSD of `particles` particles on this time grid.
     pub fn new(particles: usize, settings: CorrelationSettings) -> Result<Self, SettingError> {
         settings.check("msd")?;

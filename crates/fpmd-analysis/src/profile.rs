@@ -105,6 +105,13 @@ struct Layout {
 }
 
 impl<D: Dim> Profile<D> {
+    /// The bytes that a profile of `nbins` slabs (with the stress, if `stress`) will come
+    /// to hold, with the sums of one sample, saturating.
+    pub fn memory_bytes(nbins: usize, stress: bool) -> u64 {
+        let width = nbins.saturating_mul(Self::layout(stress).width);
+        BlockSums::memory_bytes(width).saturating_add((width as u64).saturating_mul(8))
+    }
+
     /// A profile with these settings.
     pub fn new(settings: ProfileSettings) -> Result<Self, SettingError> {
         if settings.axis >= D::D {

@@ -83,6 +83,14 @@ fn check_box<D: Dim>(r_max: f64, sim_box: &SimBox<D>) -> Result<(), SettingError
 }
 
 impl<D: Dim> Rdf<D> {
+    /// The bytes that a g(r) of `nbins` bins and `types` types will come to hold, with
+    /// the histogram of one sample, saturating (the sorted copy of the positions that a
+    /// sample makes is part of the particles' own estimate).
+    pub fn memory_bytes(nbins: usize, types: usize) -> u64 {
+        let width = nbins.saturating_mul(1usize.saturating_add(Self::partials(types)));
+        BlockSums::memory_bytes(width).saturating_add((width as u64).saturating_mul(8))
+    }
+
     /// A g(r) measurement in this box.
     pub fn new(settings: RdfSettings, sim_box: &SimBox<D>) -> Result<Self, SettingError> {
         if !(settings.r_max > 0.0 && settings.r_max.is_finite()) {

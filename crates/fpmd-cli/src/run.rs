@@ -17,8 +17,8 @@ use std::cell::Cell;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 /// Files of a run folder.
@@ -254,6 +254,7 @@ struct Job {
 
 /// `fpmd run`.
 pub fn run(args: RunArgs, ranks: &mut Ranks) -> Result<(), CliError> {
+    watch_signals()?;
     if args.threads == Some(0) {
         return Err(CliError::input("--threads 0: give at least 1 thread"));
     }
@@ -381,12 +382,16 @@ fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
             .filter(|f| dir.join(f).exists())
             .collect();
         if !held.is_empty() && !force {
+            let resume = if dir.join(CHECKPOINT).exists() {
+                format!(", or --resume {}/{CHECKPOINT} to continue it", dir.display())
+            } else {
+                " (it has no checkpoint to continue from: it stopped before its first one)".into()
+            };
             return Err(CliError::input(format!(
-                "the output folder {} already holds a run ({}); pass --force to overwrite it, \
-                 --output to choose another folder, or --resume {}/{CHECKPOINT} to continue it",
+                "the output folder {} already holds a run ({}); pass --force to overwrite it or --output to \
+                 choose another folder{resume}",
                 dir.display(),
                 held.join(", "),
-                dir.display()
             )));
         }
         // --force: every file of the earlier run goes now, so that the folder never
@@ -664,6 +669,11 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     if !root {
         return follow(&mut sim, total);
     }
+    let caught = CAUGHT.load(Ordering::SeqCst);
+    if caught != 0 {
+        return Err(stopped_at_start(caught, matches!(job.start, Start::Fresh)));
+    }
+    expect_second_signal(&ckpt_path);
     let (mut thermo_out, mut traj_out) = {
         let view = mirror.as_ref().unwrap_or(&sim);
         match &job.start {
@@ -715,6 +725,18 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     // The time spent writing checkpoints in the step loop (summary.json's
     // `checkpoint_s`: part of its wall time, not of stepping).
     let saving = Cell::new(Duration::ZERO);
+    // The step of the checkpoint on disk, for the advice after a failed write.
+    let kept = Cell::new(first_step);
+    let advise = |e: CliError| {
+        CliError::run(format!(
+            "{}. The checkpoint {} (step {}) is kept: fix the cause (free space, for a full disk) and continue \
+             with `fpmd run --resume {}`",
+            e.message,
+            ckpt_path.display(),
+            kept.get(),
+            ckpt_path.display()
+        ))
+    };
     let save = |sim: &Simulation<D>,
                 m: &Option<Measurements<D>>,
                 t: &mut Output,
@@ -735,6 +757,9 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         let written = checkpoint::write_checkpoint(&ckpt_path, sim, &config_text, offsets, &state)
             .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())));
         saving.set(saving.get() + t0.elapsed());
+        if written.is_ok() {
+            kept.set(sim.step);
+        }
         written
     };
     if matches!(job.start, Start::Fresh) {
@@ -755,7 +780,6 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     } else {
         None
     };
-    let signal = watch_signals()?;
     // The other threads wait for work by spinning until the run ends (fpmd_core::threads).
     let _awake = fpmd_core::threads::KeepAwake::start();
     saving.set(Duration::ZERO);
@@ -770,7 +794,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         let ckpt_now = next % ckpt_every == 0 || next == total;
         let virial = thermo_now || measures.as_ref().is_some_and(|m| m.needs_virial(next));
         let observe_now = measures.as_ref().is_some_and(|m| m.needs_state(next));
-        let caught = signal.load(Ordering::Relaxed);
+        let caught = CAUGHT.load(Ordering::Relaxed);
         let gather_now = thermo_now || traj_now || ckpt_now || observe_now || caught != 0;
         agree(&mut sim, [virial as u8 as f64, gather_now as u8 as f64, caught as f64]);
         // Unless something reads the state after this step (the last one writes a
@@ -793,7 +817,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         let view = mirror.as_ref().filter(|_| gather_now).unwrap_or(&sim);
         let row = thermo_now.then(|| view.thermo());
         if let Some(t) = &row {
-            thermo_out.write(&thermo::row(t, d))?;
+            thermo_out.write(&thermo::row(t, d)).map_err(advise)?;
         }
         if let Some(m) = measures.as_mut() {
             if view.decomposition().is_none() {
@@ -802,31 +826,31 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         }
         if let Some(x) = traj_out.as_mut() {
             if traj_now {
-                x.write(&xyz::frame(view))?;
+                x.write(&xyz::frame(view)).map_err(advise)?;
             }
         }
         if ckpt_now {
-            save(view, &measures, &mut thermo_out, &mut traj_out)?;
+            save(view, &measures, &mut thermo_out, &mut traj_out).map_err(advise)?;
         }
         if let Some(pb) = &progress {
             pb.inc(1);
         }
         if caught != 0 && sim.step < total {
-            save(view, &measures, &mut thermo_out, &mut traj_out)?;
+            save(view, &measures, &mut thermo_out, &mut traj_out).map_err(advise)?;
             if let Some(pb) = &progress {
                 pb.finish_and_clear();
             }
             let elapsed = wall.elapsed().as_secs_f64();
             let par = (ranks.size, comm_of(&sim));
             let times = (elapsed, saving.get().as_secs_f64());
-            write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par)?;
+            write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par).map_err(advise)?;
             return Err(stopped_by(caught, sim.step, total, &ckpt_path));
         }
     }
     if let Some(pb) = progress {
         pb.finish_and_clear();
     }
-    thermo_out.flush()?;
+    thermo_out.flush().map_err(advise)?;
     let elapsed = wall.elapsed().as_secs_f64();
     let view = mirror.as_ref().unwrap_or(&sim);
     let par = (ranks.size, comm_of(&sim));
@@ -849,7 +873,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
 
 /// The error that ends a run stopped by a signal (the checkpoint holds its step).
 fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliError {
-    let name = if caught == SIGINT as usize { "SIGINT" } else { "SIGTERM" };
+    let name = signal_name(caught);
     CliError {
         message: format!(
             "stopped by {name} at step {step} of {total}; the checkpoint {} holds that step: continue with \
@@ -885,21 +909,95 @@ fn follow<D: Dim>(sim: &mut Simulation<D>, total: u64) -> Result<(), CliError> {
     Ok(())
 }
 
-/// A flag set to the number of the first SIGINT or SIGTERM received; a second one
-/// ends the process at once (the checkpoint on disk is always complete).
-fn watch_signals() -> Result<Arc<AtomicUsize>, CliError> {
-    let flag = Arc::new(AtomicUsize::new(0));
-    for sig in [SIGINT, SIGTERM] {
-        let armed = Arc::new(AtomicBool::new(false));
-        let setup = || -> std::io::Result<()> {
-            signal_hook::flag::register_conditional_shutdown(sig, 1, armed.clone())?;
-            signal_hook::flag::register(sig, armed.clone())?;
-            signal_hook::flag::register_usize(sig, flag.clone(), sig as usize)?;
-            Ok(())
-        };
-        setup().map_err(|e| CliError::run(format!("cannot install the signal handler: {e}")))?;
+/// The number of the first SIGINT or SIGTERM received (0: none yet). The run checks it
+/// between steps: the first signal means checkpoint and stop.
+static CAUGHT: AtomicUsize = AtomicUsize::new(0);
+
+/// What a second signal prints before it ends the process at once, once the run's
+/// checkpoint is known ([`expect_second_signal`]).
+static SECOND: OnceLock<[Vec<u8>; 2]> = OnceLock::new();
+
+fn signal_name(sig: usize) -> &'static str {
+    if sig == SIGINT as usize {
+        "SIGINT"
+    } else {
+        "SIGTERM"
     }
-    Ok(flag)
+}
+
+/// Catch SIGINT and SIGTERM from the start of the process: the first is noted in
+/// [`CAUGHT`]; a second of either kind writes its own message and ends the process at
+/// once with 128 + its number (the checkpoint on disk is always complete: it is
+/// replaced only by rename).
+fn watch_signals() -> Result<(), CliError> {
+    for sig in [SIGINT, SIGTERM] {
+        let handler = move || {
+            if CAUGHT
+                .compare_exchange(0, sig as usize, Ordering::SeqCst, Ordering::SeqCst)
+                .is_ok()
+            {
+                return;
+            }
+            let which = (sig == SIGTERM) as usize;
+            let fallback: &[u8] = if sig == SIGTERM {
+                b"stopped at once by a second signal (SIGTERM) during start-up; no step was run\n"
+            } else {
+                b"stopped at once by a second signal (SIGINT) during start-up; no step was run\n"
+            };
+            let msg = SECOND.get().map_or(fallback, |m| &m[which]);
+            write_stderr(msg);
+            signal_hook::low_level::exit(128 + sig as usize as i32);
+        };
+        // SAFETY: the handler only does what is safe in a signal handler: atomic
+        // operations, a read of a set OnceLock, write(2) and _exit(2).
+        unsafe { signal_hook::low_level::register(sig, handler) }
+            .map_err(|e| CliError::run(format!("cannot install the signal handler: {e}")))?;
+    }
+    Ok(())
+}
+
+/// write(2) to standard error, safe in a signal handler.
+fn write_stderr(msg: &[u8]) {
+    #[cfg(target_os = "linux")]
+    // SAFETY: write(2) of a valid buffer; the result is ignored as nothing can be done.
+    unsafe {
+        libc::write(2, msg.as_ptr().cast(), msg.len());
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = msg;
+}
+
+/// From now on a second signal points to the checkpoint at `ckpt`.
+fn expect_second_signal(ckpt: &Path) {
+    let msg = |sig: usize| {
+        format!(
+            "stopped at once by a second signal ({}): the checkpoint {} is complete (it holds the last step \
+             checkpointed); continue with `fpmd run --resume {}`\n",
+            signal_name(sig),
+            ckpt.display(),
+            ckpt.display()
+        )
+        .into_bytes()
+    };
+    let _ = SECOND.set([msg(SIGINT as usize), msg(SIGTERM as usize)]);
+}
+
+/// The error of a run stopped by a signal during its start-up, before it wrote
+/// anything.
+fn stopped_at_start(caught: usize, fresh: bool) -> CliError {
+    CliError {
+        message: format!(
+            "stopped by {} during start-up, before the first step; {}",
+            signal_name(caught),
+            if fresh {
+                "nothing was written"
+            } else {
+                "the run's files are as they were"
+            }
+        ),
+        code: 128 + caught as u8,
+        lockstep: false,
+    }
 }
 
 /// Write `summary.json`, and the tables and plots of the measurements; returns the

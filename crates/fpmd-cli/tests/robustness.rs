@@ -218,3 +218,138 @@ fn a_configuration_that_is_not_a_file_or_is_huge_is_refused_before_parsing() {
     assert!(err.contains("larger than 4 MiB"), "{err}");
     std::fs::remove_dir_all(&t).unwrap();
 }
+
+fn wait_for_rows(path: &Path, rows: usize) {
+    for _ in 0..4000 {
+        if let Ok(t) = std::fs::read_to_string(path) {
+            if t.lines().count() > rows {
+                return;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    panic!("{} never reached {rows} rows", path.display());
+}
+
+#[cfg(target_os = "linux")]
+fn signal(child: &std::process::Child, sig: i32) {
+    // SAFETY: kill(2) on our own child.
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, sig) }, 0);
+}
+
+/// Two signals 15 ms apart: the first asks for a checkpoint and a stop, the second
+/// stops at once. Either way the exit code is 128 + the number of the signal that
+/// ended the run, with a message, and the checkpoint resumes.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_second_signal_stops_at_once_with_its_own_message() {
+    let t = tmpdir("second");
+    let long = config(3, 1)
+        .replace("steps = 40", "steps = 200000")
+        .replace("thermo_every = 5", "thermo_every = 10")
+        .replace("trajectory_every = 10", "trajectory_every = 0")
+        .replace("checkpoint_every = 10", "checkpoint_every = 50");
+    let cfg = write(&t, "long.toml", &long);
+    for (first, second) in [(libc::SIGTERM, libc::SIGTERM), (libc::SIGTERM, libc::SIGINT)] {
+        let out = t.join(format!("run{first}{second}"));
+        let child = Command::new(env!("CARGO_BIN_EXE_fpmd"))
+            .args(["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_for_rows(&out.join("thermo.csv"), 10);
+        signal(&child, first);
+        std::thread::sleep(std::time::Duration::from_millis(15));
+        signal(&child, second);
+        let o = child.wait_with_output().unwrap();
+        let msg = String::from_utf8_lossy(&o.stderr);
+        let code = o.status.code();
+        if code == Some(128 + second) && msg.contains("second signal") {
+            let name = if second == libc::SIGINT { "SIGINT" } else { "SIGTERM" };
+            assert!(msg.contains(name) && msg.contains("--resume"), "{msg}");
+        } else {
+            // The first stop was complete before the second signal came.
+            assert_eq!(code, Some(128 + first), "{msg}");
+            assert!(msg.contains("stopped by SIGTERM"), "{msg}");
+        }
+        let ck = out.join("checkpoint");
+        ok(&fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "400"]));
+    }
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+/// A signal during the start-up of a large system stops it cleanly, with a message
+/// and 143, before anything is written.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_signal_during_start_up_stops_cleanly() {
+    let t = tmpdir("startup");
+    let big = config(3, 1).replace("box = [4.0, 4.0, 4.0]", "box = [60.0, 60.0, 60.0]");
+    let cfg = write(&t, "big.toml", &big);
+    let out = t.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_fpmd"))
+        .args(["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Before the first checkpoint of 648 000 particles.
+    std::thread::sleep(std::time::Duration::from_millis(100));
+    signal(&child, libc::SIGTERM);
+    let o = child.wait_with_output().unwrap();
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(143), "{msg}");
+    if msg.contains("during start-up") {
+        assert!(msg.contains("nothing was written"), "{msg}");
+        assert!(!out.join("thermo.csv").exists() && !out.join("checkpoint").exists());
+    } else {
+        assert!(msg.contains("stopped by SIGTERM at step"), "{msg}");
+    }
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+/// A write that fails mid-run (here the checkpoint's temporary file is /dev/full)
+/// names the file, the step of the checkpoint that is kept and how to continue; and
+/// continuing from it gives the run that never failed.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_failed_write_names_the_kept_checkpoint_and_how_to_continue() {
+    let t = tmpdir("full");
+    let cfg = write(&t, "a.toml", &config(3, 1));
+    let straight = t.join("straight");
+    run_to(&cfg, &straight, &[]);
+    let dir = t.join("run");
+    run_to(&cfg, &dir, &["--steps", "20"]);
+    std::os::unix::fs::symlink("/dev/full", dir.join(".checkpoint.tmp")).unwrap();
+    let ck = dir.join("checkpoint");
+    let o = fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "40"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot write the checkpoint"), "{err}");
+    assert!(err.contains("(step 20) is kept") && err.contains("--resume"), "{err}");
+    let _ = std::fs::remove_file(dir.join(".checkpoint.tmp"));
+    ok(&fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "40"]));
+    for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
+        assert!(
+            std::fs::read(straight.join(f)).unwrap() == std::fs::read(dir.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+/// A folder left by a run stopped before its first checkpoint: the advice does not
+/// offer a checkpoint that does not exist.
+#[test]
+fn a_run_without_a_checkpoint_is_not_offered_for_resume() {
+    let t = tmpdir("early");
+    let cfg = write(&t, "a.toml", &config(3, 1));
+    let dir = t.join("early");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("thermo.csv"), "step,time\n").unwrap();
+    let o = fpmd(&["run", cfg.to_str().unwrap(), "--output", dir.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--force") && !err.contains("--resume"), "{err}");
+    assert!(err.contains("no checkpoint"), "{err}");
+    std::fs::remove_dir_all(&t).unwrap();
+}

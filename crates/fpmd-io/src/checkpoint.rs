@@ -827,6 +827,7 @@ mod tests {
         w.u64(0).unwrap();
         w.u64(0).unwrap();
         w.u64(0).unwrap();
+        w.bytes(&[0; 18]).unwrap(); // no output fingerprints
         w.str("").unwrap();
         w.u64(1 << 40).unwrap();
         let ck = decode(&seal(&w.out)).unwrap();

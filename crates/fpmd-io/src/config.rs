@@ -858,6 +858,9 @@ impl Config {
                 Some(a.resolve(&context, &mut warnings)?)
             }
         };
+        if let Some(plan) = &analysis {
+            check_memory_with(n, d, fewer, &plan.memory_bytes(n as usize, d))?;
+        }
         // Resolving the model checks pair coverage and noise consistency.
         fpmd_core::model::Model::new(&model_spec).map_err(|e| ConfigError(e.0))?;
         Ok(Resolved {
@@ -1190,28 +1193,59 @@ fn dissipation(c: &DissipationConfig, key: &str) -> Result<Dissipation, ConfigEr
     })
 }
 
-/// Bytes the state of `n` particles in `d` dimensions needs, roughly.
-fn memory_need(n: u64, d: usize) -> u64 {
-    // State, forces, neighbour reference and a full Verlet list of ~40 neighbours.
-    let per_particle = (9 * d * 8 + 3 * 8 + 12 + 40 * 4 + 16) as u64;
-    n.saturating_mul(per_particle)
+/// Bytes the state of `n` particles in `d` dimensions needs at its peak, a little more
+/// than measured: positions, velocities and forces (d numbers each), spins and torques
+/// (1 in 2D, 3 in 3D), type, tag and image counters (20 bytes), and the cell list,
+/// sort order and sort buffers (28 bytes), with 15 % to spare. The test
+/// `the_memory_estimate_tracks_the_measured_peak` compares it with the measured peak.
+pub fn memory_need(n: u64, d: usize) -> u64 {
+    let spin = if d == 2 { 1 } else { 3 };
+    let per_particle = (8 * (3 * d + 2 * spin) + 48) as f64 * 1.15;
+    n.saturating_mul(per_particle.ceil() as u64)
+}
+
+fn gib(bytes: u64) -> String {
+    let g = bytes as f64 / (1u64 << 30) as f64;
+    if g < 0.1 {
+        format!("{:.1} MiB", bytes as f64 / (1u64 << 20) as f64)
+    } else {
+        format!("{g:.1} GiB")
+    }
 }
 
 /// Refuse systems whose state would not fit in the memory available now (`fewer`: how
 /// to ask for fewer particles).
 fn check_memory(n: u64, d: usize, fewer: &str) -> Result<(), ConfigError> {
-    let need = memory_need(n, d);
-    if let Some(avail) = available_memory() {
-        if need > avail {
-            return err(format!(
-                "system: {n} particles need about {:.1} GiB, more than the {:.1} GiB of memory available; \
-                 use {fewer}",
-                need as f64 / (1u64 << 30) as f64,
-                avail as f64 / (1u64 << 30) as f64
-            ));
-        }
+    check_memory_with(n, d, fewer, &[])
+}
+
+/// [`check_memory`] with the measurements' memory (by configuration key) added.
+fn check_memory_with(n: u64, d: usize, fewer: &str, measurements: &[(&str, u64)]) -> Result<(), ConfigError> {
+    let particles = memory_need(n, d);
+    let need = measurements.iter().fold(particles, |a, (_, b)| a.saturating_add(*b));
+    let Some(avail) = available_memory() else { return Ok(()) };
+    if need <= avail {
+        return Ok(());
     }
-    Ok(())
+    match measurements.iter().max_by_key(|(_, b)| *b) {
+        Some((key, bytes)) if *bytes > particles => err(format!(
+            "{key} needs about {} (its bins or lags), which with the particles' {} is more than the {} of \
+             memory available; ask for fewer bins or a shorter max_lag",
+            gib(*bytes),
+            gib(particles),
+            gib(avail)
+        )),
+        _ => err(format!(
+            "system: {n} particles need about {}{}, more than the {} of memory available; use {fewer}",
+            gib(particles),
+            if measurements.is_empty() {
+                String::new()
+            } else {
+                format!(" ({} with the measurements)", gib(need))
+            },
+            gib(avail)
+        )),
+    }
 }
 
 fn available_memory() -> Option<u64> {

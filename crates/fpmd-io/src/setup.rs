@@ -122,7 +122,52 @@ fn checked_snapshot<D: Dim>(r: &Resolved, model: &Model, ck: &Checkpoint) -> Res
     if snap.particles.len() != n || snap.particles.types.iter().any(|&t| t as usize >= model.ntypes()) {
         return Err("the checkpoint's particles do not match its configuration (corrupted)".into());
     }
+    check_state(&snap, &sim_box::<D>(r))?;
     Ok(snap)
+}
+
+/// A checkpoint's state must be finite, and its positions inside the box along the
+/// periodic axes (where a run keeps them wrapped); a state that is not names the
+/// particle and what is wrong.
+fn check_state<D: Dim>(snap: &Snapshot<D>, b: &SimBox<D>) -> Result<(), String> {
+    let p = &snap.particles;
+    let bad = |k: usize, what: &str| {
+        Err(format!(
+            "the checkpoint holds a non-finite {what} for the particle of tag {} (it was written by a run that \
+             went wrong, or it is corrupted): it cannot be continued",
+            p.tags[k]
+        ))
+    };
+    for k in 0..p.len() {
+        if !p.positions[k].is_finite() {
+            return bad(k, "position");
+        }
+        if !p.velocities[k].is_finite() {
+            return bad(k, "velocity");
+        }
+        if !p.spins[k].is_finite() {
+            return bad(k, "spin");
+        }
+        if !snap.forces[k].is_finite() {
+            return bad(k, "force");
+        }
+        if !snap.torques[k].is_finite() {
+            return bad(k, "torque");
+        }
+        for a in 0..D::D {
+            let (x, l) = (p.positions[k][a], b.lengths[a]);
+            // A run wraps positions into [0, L) along a periodic axis; a little slack
+            // for round-off, none for a position many box lengths away.
+            if b.periodic[a] && !(-l..2.0 * l).contains(&x) {
+                return Err(format!(
+                    "the checkpoint puts the particle of tag {} at {x} along axis {a}, outside the periodic box \
+                     [0, {l}) (corrupted): it cannot be continued",
+                    p.tags[k]
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A resumed run keeps the forces of its checkpoint (they carry that step's noise and

@@ -41,8 +41,8 @@ steps = 10
     )
 }
 
-/// After one sampled step: Σ_slabs (stress × slab volume), and V (Π_xa + Π_ax)/2 from
-/// the thermo of that step.
+/// After one sampled step: Σ_slabs (stress × slab volume), and V Π_ax (the flux of
+/// x-momentum across planes normal to the axis) from the thermo of that step.
 fn stress_sum_and_thermo<D: Dim>(text: &str, axis: usize) -> (f64, f64) {
     let resolved = Config::parse(text).unwrap().resolve().unwrap();
     let mut sim = setup::fresh::<D>(&resolved).unwrap();
@@ -61,10 +61,7 @@ fn stress_sum_and_thermo<D: Dim>(text: &str, axis: usize) -> (f64, f64) {
     let stress = report.profile().unwrap().stress.clone().unwrap();
     let slab = volume / stress.len() as f64;
     let sum = stress.iter().map(|e| e.mean * slab).sum::<f64>();
-    (
-        sum,
-        0.5 * volume * (t.pressure_tensor[0][axis] + t.pressure_tensor[axis][0]),
-    )
+    (sum, volume * t.pressure_tensor[axis][0])
 }
 
 #[test]

@@ -45,7 +45,8 @@ fn settings(components: ShearComponents, max_lag: usize, dt: f64) -> GreenKuboSe
 }
 
 /// 3D: three independent off-diagonal components, each an OU part plus a white part,
-/// plus an antisymmetric part that the symmetrisation must remove. The white part's
+/// plus an antisymmetric part that the symmetric channels must not see and the
+/// rotational channels must (white, variance 25). The white part's
 /// share is the half delta at lag 0: this fails if lag 0 gets the weight Δ or 0.
 #[test]
 fn ou_plus_white_noise_stress_gives_the_known_viscosity() {
@@ -95,7 +96,13 @@ fn ou_plus_white_noise_stress_gives_the_known_viscosity() {
     let mut csv = Vec::new();
     r.write_csv(&mut csv).unwrap();
     let text = String::from_utf8(csv).unwrap();
-    assert!(text.starts_with("t,acf,acf_err,eta,eta_err\n0,"));
+    assert!(text.starts_with("t,acf,acf_err,eta,eta_err,eta_r,eta_r_err,eta_flow,eta_flow_err\n0,"));
+    // The antisymmetric part, white with variance 25 per sample: its integral is the
+    // half delta 25 Δ/2, and the flow sees η + η_r.
+    let rot = r.rotational.as_ref().expect("the rotational part is measured");
+    let eta_r = factor * 0.5 * dt * 25.0;
+    within_4_sigma("η_r", rot.viscosity, eta_r);
+    within_4_sigma("η + η_r", rot.flow_viscosity, eta + eta_r);
     assert_eq!(text.lines().count(), max_lag + 2);
 }
 

@@ -11,7 +11,12 @@
 //! `flow.shear_rate` is set).
 
 use super::{ConfigError, Flow};
-use fpmd_analysis::green_kubo::ShearComponents;
+use fpmd_analysis::correlation::{Autocorrelation, CorrelationSettings};
+use fpmd_analysis::green_kubo::{GreenKubo, ShearComponents};
+use fpmd_analysis::msd::Msd;
+use fpmd_analysis::profile::Profile;
+use fpmd_analysis::rdf::Rdf;
+use fpmd_core::math::{Dim, D2, D3};
 use serde::{Deserialize, Serialize};
 
 fn err<T>(msg: impl Into<String>) -> Result<T, ConfigError> {
@@ -211,6 +216,50 @@ pub struct GreenKuboPlan {
     pub components: ShearComponents,
 }
 
+impl AnalysisPlan {
+    /// The memory each measurement will hold, by configuration key, for `n` particles
+    /// in `d` dimensions (the spin autocorrelation counted as if every particle had a
+    /// spin): what the memory check adds to the particles' own.
+    pub fn memory_bytes(&self, n: usize, d: usize) -> Vec<(&'static str, u64)> {
+        if d == 2 {
+            self.memory_in::<D2>(n)
+        } else {
+            self.memory_in::<D3>(n)
+        }
+    }
+
+    fn memory_in<D: Dim>(&self, n: usize) -> Vec<(&'static str, u64)> {
+        let mut out = vec![];
+        if let Some(p) = &self.profile {
+            out.push(("analysis.profile", Profile::<D>::memory_bytes(p.bins, p.stress)));
+        }
+        if let Some(r) = &self.rdf {
+            out.push(("analysis.rdf", Rdf::<D>::memory_bytes(r.bins, r.types)));
+        }
+        let grid = |c: &CorrelationPlan| CorrelationSettings {
+            max_lag: c.max_lag,
+            origin_every: c.origin_every,
+            interval: 1.0,
+        };
+        if let Some(v) = &self.vacf {
+            let g = grid(v);
+            let bytes = Autocorrelation::<D::Vector>::memory_bytes(n, &g)
+                .saturating_add(Autocorrelation::<D::Spin>::memory_bytes(n, &g));
+            out.push(("analysis.vacf", bytes));
+        }
+        if let Some(m) = &self.msd {
+            out.push(("analysis.msd", Msd::<D>::memory_bytes(n, &grid(&m.grid))));
+        }
+        if let Some(g) = &self.green_kubo {
+            out.push((
+                "analysis.green_kubo",
+                GreenKubo::<D>::memory_bytes(g.max_lag, g.components),
+            ));
+        }
+        out
+    }
+}
+
 /// What `[analysis]` is checked against.
 pub(super) struct Context<'a> {
     pub dimension: usize,
@@ -361,7 +410,11 @@ impl AnalysisConfig {
                 "vacf",
                 "the self-diffusion coefficient from the velocity autocorrelation",
             )?;
-            short("analysis.vacf (max_lag × every)", v.max_lag as u64 * v.every, warnings);
+            short(
+                "analysis.vacf (max_lag × every)",
+                (v.max_lag as u64).saturating_mul(v.every),
+                warnings,
+            );
             plan.vacf = Some(CorrelationPlan {
                 max_lag: v.max_lag,
                 every: v.every,
@@ -388,7 +441,11 @@ impl AnalysisConfig {
                 },
             };
             c.equilibrium("msd", "self-diffusion")?;
-            short("analysis.msd (max_lag × every)", m.max_lag as u64 * m.every, warnings);
+            short(
+                "analysis.msd (max_lag × every)",
+                (m.max_lag as u64).saturating_mul(m.every),
+                warnings,
+            );
             plan.msd = Some(MsdPlan {
                 grid: CorrelationPlan {
                     max_lag: m.max_lag,
