@@ -31,17 +31,15 @@
 
 use crate::math::{Dim, VectorOps};
 use crate::system::SimBox;
+pub use crate::system::SortBuffers;
 use crate::threads::share_start;
+pub use crate::threads::CHUNK;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Blocks per unit of parallel work: fixed, so that per-group sums do not depend on
 /// the thread count.
 pub const BLOCK_GROUP: usize = 8;
-
-/// Particles per chunk of parallel work in per-particle loops: fixed for the same
-/// reason.
-pub const CHUNK: usize = 512;
 
 /// What sizes the cell grid besides the box: the number of particles and their
 /// extent along each axis (used along open axes). Spans of parts of the system merge
@@ -305,29 +303,6 @@ impl Grid {
             }
         }
         Some((c, shift))
-    }
-}
-
-/// The working arrays of the sort by cell and of the permutation after it, kept
-/// from one sort to the next so that a sort allocates, and zeroes, nothing per
-/// particle once they have grown to the particles: the order found
-/// ([`SortBuffers::order`], 32-bit: the tags are, so there are fewer than 2³²
-/// particles), a 32-bit word per particle (the cell of each particle while sorting;
-/// then the spare the tags and types are gathered into, and swapped with), the
-/// spare of the image counters, and the per-cell counts (of each member of a team
-/// that sorts, and then its next places: `sort_shared`).
-#[derive(Clone, Debug, Default)]
-pub struct SortBuffers {
-    pub(crate) order: Vec<u32>,
-    pub(crate) words: Vec<u32>,
-    pub(crate) images: Vec<[i32; 3]>,
-    pub(crate) counts: Vec<u32>,
-}
-
-impl SortBuffers {
-    /// The order of the last sort: new index k holds old index `order[k]`.
-    pub fn order(&self) -> &[u32] {
-        &self.order
     }
 }
 

@@ -27,9 +27,9 @@
 
 use crate::cells::{CellList, CellRange, Grid, GridSpan, Pass, SharedMut, SortBuffers};
 use crate::exact::{ExactSum, ExactVirial};
-use crate::forces::Tensor;
 use crate::math::{Dim, VectorOps};
 use crate::system::{Particles, SimBox};
+use crate::virial::Tensor;
 use std::sync::{Arc, Barrier, Mutex};
 
 /// Message passing between the ranks of one run.

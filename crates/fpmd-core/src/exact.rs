@@ -7,7 +7,7 @@
 //! same bits. The range is ±2⁶³ ≈ 9·10¹⁸ and the resolution 5·10⁻²⁰, far beyond the
 //! sums of a simulation (the virial of 10⁷ particles is about 10⁹).
 
-use crate::forces::{Tensor, Virial};
+use crate::virial::{Tensor, Virial};
 
 /// The fixed-point scale, 2⁶⁴.
 const SCALE: f64 = 18_446_744_073_709_551_616.0;

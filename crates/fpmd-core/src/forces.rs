@@ -24,6 +24,8 @@ use crate::model::{pair_force, pair_torque, Model, NoiseSource};
 use crate::scan::{lanes_avx2, Lanes, LANES};
 use crate::scan::{select, within, Isa, KEPT};
 use crate::system::{Particles, SimBox};
+use crate::virial::outer_add;
+pub use crate::virial::{Tensor, Virial};
 use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
@@ -36,31 +38,6 @@ enum BatchModel {}
 thread_local! {
     /// Each thread's batch of pending pairs ([`crate::batch`]).
     static PAIRS: std::cell::RefCell<Box<PairBatch>> = std::cell::RefCell::new(PairBatch::new());
-}
-
-/// A 3×3 tensor (the first D×D entries are used).
-pub type Tensor = [[f64; 3]; 3];
-
-/// The pair virial `Σ_pairs r_ij ⊗ F_ij`, split by force, and the potential energy.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Virial {
-    /// Conservative part.
-    pub conservative: Tensor,
-    /// Dissipative (friction) part.
-    pub dissipative: Tensor,
-    /// Random part.
-    pub random: Tensor,
-    /// `Σ_pairs V(r_ij)`.
-    pub potential_energy: f64,
-}
-
-#[inline(always)]
-pub(crate) fn outer_add<D: Dim>(t: &mut Tensor, r: D::Vector, f: D::Vector, w: f64) {
-    for a in 0..D::D {
-        for b in 0..D::D {
-            t[a][b] += w * r[a] * f[b];
-        }
-    }
 }
 
 /// What one evaluation of the pair forces needs besides the particles.

@@ -15,7 +15,8 @@
 //!   four candidates at a time, and `batch`, the pair terms four pairs at a time, both
 //!   with AVX2); [`simulation`]: the integrators;
 //! * [`domain`]: a box split between processes; [`threads`]: keeping the pool awake;
-//! * [`exact`]: sums that do not depend on their order;
+//! * [`exact`]: sums that do not depend on their order; [`virial`]: the pair virial
+//!   tensor;
 //! * [`observe`]: temperatures, pressure tensor, momenta; [`stats`]: block averages.
 //!
 //! A minimal run, Groot–Warren DPD in 3D:
@@ -66,6 +67,7 @@ mod split;
 pub mod stats;
 pub mod system;
 pub mod threads;
+pub mod virial;
 
 /// The names most programs need.
 pub mod prelude {

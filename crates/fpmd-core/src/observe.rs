@@ -19,9 +19,9 @@
 //! depend on the number of threads.
 
 use crate::cells::CHUNK;
-use crate::forces::{Tensor, Virial};
 use crate::math::{Dim, D3};
 use crate::simulation::Simulation;
+use crate::virial::{Tensor, Virial};
 use rayon::prelude::*;
 
 /// The observables at one step.

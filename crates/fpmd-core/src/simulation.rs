@@ -22,12 +22,13 @@
 use crate::cells::{CellList, GridSpan, SortBuffers, CHUNK};
 use crate::domain::{Carried, Decomposition};
 use crate::exact::ExactVirial;
-use crate::forces::{compute_forces_exact, ForceInput, Tensor, Virial};
+use crate::forces::{compute_forces_exact, ForceInput};
 use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::rng::{Rng, Stream};
 use crate::scan::Isa;
 use crate::system::{permute, spins_are_zero, Leave, Particles, SimBox};
+use crate::virial::{Tensor, Virial};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 

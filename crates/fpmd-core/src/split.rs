@@ -31,12 +31,12 @@
 use crate::cells::{CellList, Pass, SharedMut};
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
-use crate::forces::{Tensor, Virial};
 use crate::math::{Dim, VectorOps};
 use crate::model::Model;
 use crate::rng::{Rng, Stream};
 use crate::scan::within;
 use crate::system::{Particles, SimBox};
+use crate::virial::{outer_add, Tensor, Virial};
 
 /// What a sweep reads besides the particles.
 pub(crate) struct SweepContext<'a, D: Dim> {
@@ -355,8 +355,8 @@ unsafe fn pair_update<D: Dim, const IMAGE: bool>(
         }
         if let Some((st, weight)) = stress {
             let share = 0.5 * weight * inv_h;
-            crate::forces::outer_add::<D>(st.at(i), rij, jimp, share);
-            crate::forces::outer_add::<D>(st.at(j), rij, jimp, share);
+            outer_add::<D>(st.at(i), rij, jimp, share);
+            outer_add::<D>(st.at(j), rij, jimp, share);
         }
     }
 }

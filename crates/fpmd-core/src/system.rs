@@ -5,8 +5,8 @@
 //! sorted by cell for memory locality), so everything random is keyed by tags and
 //! every output is written in tag order.
 
-use crate::cells::{SortBuffers, CHUNK};
 use crate::math::{Dim, VectorOps};
+use crate::threads::CHUNK;
 use rayon::prelude::*;
 
 /// An orthorhombic box, periodic or open along each axis, optionally sheared by
@@ -381,6 +381,29 @@ fn gather_into<T: Copy + Send + Sync>(src: &[T], order: &[u32], out: &mut [std::
                 x.write(src[k as usize]);
             }
         });
+}
+
+/// The working arrays of the sort by cell and of the permutation after it, kept
+/// from one sort to the next so that a sort allocates, and zeroes, nothing per
+/// particle once they have grown to the particles: the order found
+/// ([`SortBuffers::order`], 32-bit: the tags are, so there are fewer than 2³²
+/// particles), a 32-bit word per particle (the cell of each particle while sorting;
+/// then the spare the tags and types are gathered into, and swapped with), the
+/// spare of the image counters, and the per-cell counts (of each member of a team
+/// that sorts, and then its next places: `sort_shared`).
+#[derive(Clone, Debug, Default)]
+pub struct SortBuffers {
+    pub(crate) order: Vec<u32>,
+    pub(crate) words: Vec<u32>,
+    pub(crate) images: Vec<[i32; 3]>,
+    pub(crate) counts: Vec<u32>,
+}
+
+impl SortBuffers {
+    /// The order of the last sort: new index k holds old index `order[k]`.
+    pub fn order(&self) -> &[u32] {
+        &self.order
+    }
 }
 
 #[cfg(test)]

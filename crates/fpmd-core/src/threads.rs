@@ -25,6 +25,10 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 
+/// Particles per chunk of parallel work in per-particle loops: fixed, so that per-chunk
+/// results do not depend on the thread count.
+pub const CHUNK: usize = 512;
+
 /// The first of the `len` items of member `t`'s stretch when `threads` members of a
 /// team ([`together`]) share them in order.
 pub fn share_start(len: usize, t: usize, threads: usize) -> usize {
