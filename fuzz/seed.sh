@@ -1,10 +1,17 @@
 #!/usr/bin/env bash
-# Seed the fuzz corpora: every example and fixture configuration, and the state of a
-# small real checkpoint (its payload, which the checkpoint target seals itself).
+# Seed the fuzz corpora from the seeds kept in fuzz/seeds/ (configurations with every
+# measurement, a real checkpoint raw and as its payload, and a resume input: the
+# payload, thermo.csv and trajectory of a real run, each behind its u32 length), and
+# from every example and fixture configuration. `fuzz/seed.sh --renew` remakes the
+# checkpoint seeds from a fresh run first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p fuzz/corpus/config fuzz/corpus/checkpoint
-cp examples/*.toml crates/fpmd-io/tests/fixtures/good/*.toml crates/fpmd-io/tests/fixtures/bad/*.toml fuzz/corpus/config/
+cp examples/*.toml crates/fpmd-io/tests/fixtures/good/*.toml crates/fpmd-io/tests/fixtures/bad/*.toml fuzz/seeds/config/* fuzz/corpus/config/
+if [ "${1:-}" != "--renew" ]; then
+  cp fuzz/seeds/checkpoint/* fuzz/corpus/checkpoint/
+  exit 0
+fi
 cargo build --release -p fpmd
 dir=$(mktemp -d)
 cat > "$dir/c.toml" <<'TOML'
@@ -30,8 +37,20 @@ timestep = 0.01
 [run]
 steps = 10
 thermo_every = 5
+trajectory_every = 5
 TOML
 target/release/fpmd run "$dir/c.toml" --output "$dir/out"
-cp "$dir/out/checkpoint" fuzz/corpus/checkpoint/sealed
-tail -c +29 "$dir/out/checkpoint" > fuzz/corpus/checkpoint/payload
+mkdir -p fuzz/seeds/checkpoint
+cp "$dir/out/checkpoint" fuzz/seeds/checkpoint/sealed
+tail -c +29 "$dir/out/checkpoint" > fuzz/seeds/checkpoint/payload
+python3 - "$dir/out" fuzz/seeds/checkpoint/resume <<'PY'
+import struct, sys
+out, dest = sys.argv[1], sys.argv[2]
+payload = open(f"{out}/checkpoint", "rb").read()[28:]
+thermo = open(f"{out}/thermo.csv", "rb").read()
+traj = open(f"{out}/trajectory.xyz", "rb").read()
+with open(dest, "wb") as f:
+    f.write(struct.pack("<I", len(payload)) + payload + struct.pack("<I", len(thermo)) + thermo + traj)
+PY
 rm -rf "$dir"
+cp fuzz/seeds/checkpoint/* fuzz/corpus/checkpoint/

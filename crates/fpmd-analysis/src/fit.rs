@@ -33,6 +33,7 @@
 //! follows from a straight-line fit of the measured `v_x(y)` profile ([`fit_line`]).
 
 use crate::{Estimate, SettingError};
+use fpmd_core::math::VectorOps;
 use serde::Serialize;
 
 /// A weighted linear least-squares fit `y ≈ Σ_p β_p x_p`.
@@ -318,5 +319,59 @@ pub fn lees_edwards_viscosity(pressure_yx: Estimate, shear_rate: Estimate) -> Es
         mean: -pressure_yx.mean / g,
         stderr: (from_p * from_p + from_g * from_g).sqrt(),
         samples: pressure_yx.samples,
+    }
+}
+/// The shape of the flow that the profile is fitted to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlowShape {
+    /// `v_x = γ̇ (y − L/2) + u_0`.
+    Shear,
+    /// `v_x = A f(y) + c`, f the periodic Poiseuille shape.
+    Poiseuille,
+}
+
+impl FlowShape {
+    /// The function of y multiplying the first parameter.
+    pub fn basis(self, y: f64, length: f64) -> f64 {
+        match self {
+            FlowShape::Shear => y - 0.5 * length,
+            FlowShape::Poiseuille => poiseuille_shape(y, length),
+        }
+    }
+}
+
+/// Mass-weighted least squares `v_x ≈ p0 b(y) + p1` over the particles of one sample.
+pub fn fit_flow_sample<V: VectorOps>(
+    positions: &[V],
+    velocities: &[V],
+    mass: impl Fn(usize) -> f64,
+    basis: impl Fn(f64) -> f64,
+) -> Option<[f64; 2]> {
+    let (mut sbb, mut sb, mut sm, mut sbu, mut su) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..positions.len() {
+        let (m, b, u) = (mass(i), basis(positions[i][1]), velocities[i][0]);
+        sbb += m * b * b;
+        sb += m * b;
+        sm += m;
+        sbu += m * b * u;
+        su += m * u;
+    }
+    let det = sbb * sm - sb * sb;
+    (det > 0.0).then(|| [(sbu * sm - sb * su) / det, (sbb * su - sb * sbu) / det])
+}
+
+/// `χ²` per degree of freedom of `curve` against a profile with error bars, over the
+/// slabs with a positive error (`fitted` parameters).
+pub fn chi2_per_dof(x: &[f64], y: &[Estimate], curve: impl Fn(f64) -> f64, fitted: usize) -> f64 {
+    let used: Vec<f64> = x
+        .iter()
+        .zip(y)
+        .filter(|(_, e)| e.mean.is_finite() && e.stderr.is_finite() && e.stderr > 0.0)
+        .map(|(&x, e)| ((e.mean - curve(x)) / e.stderr).powi(2))
+        .collect();
+    if used.len() <= fitted {
+        f64::NAN
+    } else {
+        used.iter().sum::<f64>() / (used.len() - fitted) as f64
     }
 }

@@ -408,3 +408,40 @@ impl RdfResult {
         write_table(w, &columns, &rows)
     }
 }
+/// The first peak of g(r): the bin of the largest g, refined by the parabola through
+/// it and its two neighbours; returns (position, height).
+pub fn first_peak(g: &[f64], r: &[f64], dr: f64) -> (f64, f64) {
+    let Some(k) = (0..g.len())
+        .filter(|&k| g[k].is_finite())
+        .max_by(|&a, &b| g[a].total_cmp(&g[b]))
+    else {
+        return (f64::NAN, f64::NAN);
+    };
+    if k == 0 || k + 1 >= g.len() {
+        return (r[k], g[k]);
+    }
+    let (a, b, c) = (g[k - 1], g[k], g[k + 1]);
+    let curvature = a - 2.0 * b + c;
+    if curvature.is_nan() || curvature >= 0.0 {
+        return (r[k], b);
+    }
+    let shift = 0.5 * (a - c) / curvature;
+    (r[k] + shift * dr, b - 0.25 * (a - c) * shift)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_peak_of_a_parabola_is_found_between_bins() {
+        let dr = 0.1;
+        let r: Vec<f64> = (0..20).map(|k| (k as f64 + 0.5) * dr).collect();
+        let g: Vec<f64> = r.iter().map(|&x| 2.0 - (x - 0.87) * (x - 0.87)).collect();
+        let (at, height) = first_peak(&g, &r, dr);
+        assert!(
+            (at - 0.87).abs() < 1e-12 && (height - 2.0).abs() < 1e-12,
+            "{at} {height}"
+        );
+    }
+}

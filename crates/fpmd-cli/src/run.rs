@@ -9,13 +9,14 @@ use fpmd_core::simulation::Simulation;
 use fpmd_io::checkpoint::{self, Fingerprinter, OutputOffsets};
 use fpmd_io::config::{Config, Resolved};
 use fpmd_io::measure::{self, Measurements};
+use fpmd_io::outputs::{check_prefix, AppendFile, ResumeError};
 use fpmd_io::{setup, summary, thermo, xyz};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 use signal_hook::consts::{SIGINT, SIGTERM};
 use std::cell::Cell;
-use std::fs::{File, OpenOptions};
-use std::io::{BufWriter, IsTerminal, Write};
+use std::fs::File;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
@@ -482,96 +483,41 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
     })
 }
 
-/// An output file that knows how many bytes it holds, and their fingerprint (which
-/// the checkpoint records, binding it to this run's files).
-struct Output {
-    file: BufWriter<File>,
-    len: u64,
-    fingerprint: Fingerprinter,
-    path: PathBuf,
-}
-
-/// Check, before anything is cut, that the first `len` bytes of the output at `path`
-/// are those that the run of the checkpoint wrote (`expected`: their fingerprint, if
-/// the checkpoint recorded it); returns the fingerprint to continue from.
-fn check_output(path: &Path, len: u64, expected: Option<u64>, ckpt: &Path) -> Result<Fingerprinter, CliError> {
-    let have = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-    let found = checkpoint::fingerprint_of_file(path, len)
-        .map_err(|e| CliError::run(format!("cannot read {} to continue it: {e}", path.display())))?;
-    let Some(found) = found else {
-        return Err(CliError::input(format!(
-            "{} holds {have} bytes, fewer than the {len} it had at the checkpoint {}: it was changed since, or              the checkpoint belongs to another run; nothing was changed",
-            path.display(),
-            ckpt.display()
-        )));
-    };
-    if expected.is_some_and(|x| x != found) {
-        return Err(CliError::input(format!(
-            "{} is not the output of the run in {}: its first {len} bytes differ from those that run wrote (the              checkpoint belongs to another run, or the file was changed); nothing was changed. Resume a              checkpoint in its own run's folder, or start a new run with --output",
-            path.display(),
-            ckpt.display()
-        )));
-    }
-    // Only the length is known of a file that an older checkpoint did not fingerprint:
-    // continue with the fingerprint of what is there.
-    Ok(Fingerprinter::from_value(found))
-}
+/// An output file being appended to, with the errors of the command.
+struct Output(AppendFile);
 
 impl Output {
     fn create(path: PathBuf) -> Result<Self, CliError> {
-        let f = File::create(&path).map_err(|e| CliError::run(format!("cannot create {}: {e}", path.display())))?;
-        Ok(Output {
-            file: BufWriter::new(f),
-            len: 0,
-            fingerprint: Fingerprinter::default(),
-            path,
-        })
+        AppendFile::create(path).map(Output).map_err(CliError::run)
     }
 
-    /// Open for appending after cutting the file back to `len` bytes, whose
-    /// fingerprint [`check_output`] gave.
     fn resume(path: PathBuf, len: u64, fingerprint: Fingerprinter) -> Result<Self, CliError> {
-        let f = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(&path)
-            .map_err(|e| CliError::run(format!("cannot open {} to continue it: {e}", path.display())))?;
-        let have = f.metadata().map(|m| m.len()).unwrap_or(0);
-        if have < len {
-            return Err(CliError::run(format!(
-                "{} holds {have} bytes, fewer than the {len} it had at the checkpoint: it was changed since; \
-                 cannot continue this run consistently",
-                path.display()
-            )));
-        }
-        f.set_len(len)
-            .map_err(|e| CliError::run(format!("cannot cut {} back to the checkpoint: {e}", path.display())))?;
-        let mut f = f;
-        use std::io::Seek;
-        f.seek(std::io::SeekFrom::End(0))
-            .map_err(|e| CliError::run(format!("cannot seek in {}: {e}", path.display())))?;
-        Ok(Output {
-            file: BufWriter::new(f),
-            len,
-            fingerprint,
-            path,
-        })
+        AppendFile::resume(path, len, fingerprint)
+            .map(Output)
+            .map_err(resume_error)
     }
 
     fn write(&mut self, s: &str) -> Result<(), CliError> {
-        self.file
-            .write_all(s.as_bytes())
-            .map_err(|e| CliError::run(format!("cannot write {}: {e}", self.path.display())))?;
-        self.len += s.len() as u64;
-        self.fingerprint.update(s.as_bytes());
-        Ok(())
+        self.0.write(s).map_err(CliError::run)
     }
 
     fn flush(&mut self) -> Result<(), CliError> {
-        self.file
-            .flush()
-            .map_err(|e| CliError::run(format!("cannot write {}: {e}", self.path.display())))
+        self.0.flush().map_err(CliError::run)
     }
+}
+
+/// A file that does not belong to the checkpoint is bad input; one that cannot be
+/// read or cut, a failed run.
+fn resume_error(e: ResumeError) -> CliError {
+    match e {
+        ResumeError::Mismatch(m) => CliError::input(m),
+        ResumeError::Io(m) => CliError::run(m),
+    }
+}
+
+/// [`check_prefix`] with the errors of the command.
+fn check_output(path: &Path, len: u64, expected: Option<u64>, ckpt: &Path) -> Result<Fingerprinter, CliError> {
+    check_prefix(path, len, expected, ckpt).map_err(resume_error)
 }
 
 fn build_simulation<D: Dim>(job: &Job, ranks: &mut Ranks) -> Result<Simulation<D>, CliError> {
@@ -747,10 +693,10 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             x.flush()?;
         }
         let offsets = OutputOffsets {
-            thermo: t.len,
-            trajectory: x.as_ref().map_or(0, |x| x.len),
-            thermo_fingerprint: Some(t.fingerprint.value()),
-            trajectory_fingerprint: x.as_ref().map(|x| x.fingerprint.value()),
+            thermo: t.0.len(),
+            trajectory: x.as_ref().map_or(0, |x| x.0.len()),
+            thermo_fingerprint: Some(t.0.fingerprint()),
+            trajectory_fingerprint: x.as_ref().map(|x| x.0.fingerprint()),
         };
         let state = m.as_ref().map(|m| m.state()).unwrap_or_default();
         let t0 = Instant::now();
@@ -1047,6 +993,14 @@ fn write_summary<D: Dim>(
             "cell_sorts": sim.cell_sorts(),
         },
     });
+    let flow = &job.resolved.flow;
+    if flow.poiseuille_force != 0.0 || flow.body_force.iter().flatten().any(|&f| f != 0.0) {
+        value["temperature_note"] = json!(
+            "statistics.temperature is Σ m |v − V_cm|² / (D (N − 1)): under a driving force it includes the \
+             kinetic energy of the mean flow. The temperature relative to the local flow is that of the slabs, \
+             analysis.profile.temperature (their mean: analysis.profile.mean_temperature)"
+        );
+    }
     if let Some(c) = comm {
         // Rank 0's share, over the step loop (as wall_time_s): the time in the
         // collectives includes waiting for the others.

@@ -2,7 +2,8 @@
 //!
 //! * [`config`]: the versioned TOML configuration and its validation;
 //! * [`thermo`]: `thermo.csv`; [`xyz`]: extended-XYZ trajectories;
-//! * [`checkpoint`]: exact, atomic, checksummed checkpoints;
+//! * [`checkpoint`]: exact, atomic, checksummed checkpoints; [`outputs`]: the
+//!   append-only outputs, bound to their checkpoint by a fingerprint;
 //! * [`summary`]: `summary.json`, means and standard errors of the thermo columns;
 //! * [`measure`]: the measurements of `[analysis]` (profiles, correlation functions,
 //!   viscosities, g(r)), sampled during a run and written as CSV, PNG and summary
@@ -13,6 +14,7 @@ pub mod checkpoint;
 pub mod compat;
 pub mod config;
 pub mod measure;
+pub mod outputs;
 pub mod setup;
 pub mod summary;
 pub mod thermo;

@@ -47,12 +47,12 @@ use crate::config::{AnalysisPlan, Resolved};
 use crate::summary::finite;
 use fpmd_analysis::blocks::ScalarSeries;
 use fpmd_analysis::correlation::{Autocorrelation, CorrelationResult, CorrelationSettings};
-use fpmd_analysis::fit::{lees_edwards_viscosity, poiseuille_shape};
+use fpmd_analysis::fit::{chi2_per_dof, fit_flow_sample, lees_edwards_viscosity, FlowShape};
 use fpmd_analysis::green_kubo::{GreenKubo, GreenKuboResult, GreenKuboSettings, ShearComponents};
 use fpmd_analysis::msd::{DiffusionFit, Msd, MsdResult};
 use fpmd_analysis::plot::{correlation_plot, profile_plot, rdf_plot, Axes, Points, Reference};
 use fpmd_analysis::profile::{Masses, Profile, ProfileResult, ProfileSample, ProfileSettings};
-use fpmd_analysis::rdf::{Rdf, RdfResult, RdfSettings};
+use fpmd_analysis::rdf::{first_peak, Rdf, RdfResult, RdfSettings};
 use fpmd_analysis::split_estimates;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::observe::Thermo;
@@ -123,7 +123,7 @@ pub struct Measurements<D: Dim> {
     /// that series is dropped and sampling starts again.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     lees_edwards_restarted: Option<String>,
-    /// The two parameters of the flow fit of each sampled profile ([`FlowKind`]).
+    /// The two parameters of the flow fit of each sampled profile ([`FlowShape`]).
     flow_fit: Option<Vec<ScalarSeries>>,
     /// The mean spin of the spinning particles at the thermo rows, per component.
     mean_spin: Vec<ScalarSeries>,
@@ -472,7 +472,7 @@ impl<D: Dim> Measurements<D> {
             let ly = sim.sim_box.lengths[1];
             let basis = |y: f64| kind.basis(y.rem_euclid(ly), ly);
             let masses = |i: usize| self.context.masses[types[i] as usize];
-            if let Some(params) = fit_sample(&positions, &velocities, masses, basis) {
+            if let Some(params) = fit_flow_sample(&positions, &velocities, masses, basis) {
                 for (s, x) in series.iter_mut().zip(params) {
                     s.push(x);
                 }
@@ -493,7 +493,7 @@ impl<D: Dim> Measurements<D> {
             (Some(p), Some(kind)) if p.axis == 1 => self.flow_fit.as_ref().map(|series| {
                 let ly = c.box_lengths[1];
                 let parameters = [series[0].estimate(), series[1].estimate()];
-                let viscosity = (kind == FlowKind::Poiseuille).then(|| {
+                let viscosity = (kind == FlowShape::Poiseuille).then(|| {
                     let a = parameters[0];
                     let eta = c.number_density * c.poiseuille_force / (2.0 * a.mean);
                     Estimate {
@@ -586,75 +586,20 @@ impl<D: Dim> Measurements<D> {
     }
 }
 
-/// The shape of the flow that the profile is fitted to.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum FlowKind {
-    /// `v_x = γ̇ (y − L/2) + u_0`.
-    Shear,
-    /// `v_x = A f(y) + c`, f the periodic Poiseuille shape.
-    Poiseuille,
-}
-
-impl FlowKind {
-    /// The function of y multiplying the first parameter.
-    fn basis(self, y: f64, length: f64) -> f64 {
-        match self {
-            FlowKind::Shear => y - 0.5 * length,
-            FlowKind::Poiseuille => poiseuille_shape(y, length),
-        }
-    }
-}
-
-fn flow_kind(c: &Context) -> Option<FlowKind> {
+fn flow_kind(c: &Context) -> Option<FlowShape> {
     if c.shear_rate != 0.0 {
-        Some(FlowKind::Shear)
+        Some(FlowShape::Shear)
     } else if c.poiseuille_force != 0.0 {
-        Some(FlowKind::Poiseuille)
+        Some(FlowShape::Poiseuille)
     } else {
         None
-    }
-}
-
-/// Mass-weighted least squares `v_x ≈ p0 b(y) + p1` over the particles of one sample.
-fn fit_sample<V: VectorOps>(
-    positions: &[V],
-    velocities: &[V],
-    mass: impl Fn(usize) -> f64,
-    basis: impl Fn(f64) -> f64,
-) -> Option<[f64; 2]> {
-    let (mut sbb, mut sb, mut sm, mut sbu, mut su) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for i in 0..positions.len() {
-        let (m, b, u) = (mass(i), basis(positions[i][1]), velocities[i][0]);
-        sbb += m * b * b;
-        sb += m * b;
-        sm += m;
-        sbu += m * b * u;
-        su += m * u;
-    }
-    let det = sbb * sm - sb * sb;
-    (det > 0.0).then(|| [(sbu * sm - sb * su) / det, (sbb * su - sb * sbu) / det])
-}
-
-/// `χ²` per degree of freedom of `curve` against a profile with error bars, over the
-/// slabs with a positive error (`fitted` parameters).
-fn chi2_per_dof(x: &[f64], y: &[Estimate], curve: impl Fn(f64) -> f64, fitted: usize) -> f64 {
-    let used: Vec<f64> = x
-        .iter()
-        .zip(y)
-        .filter(|(_, e)| e.mean.is_finite() && e.stderr.is_finite() && e.stderr > 0.0)
-        .map(|(&x, e)| ((e.mean - curve(x)) / e.stderr).powi(2))
-        .collect();
-    if used.len() <= fitted {
-        f64::NAN
-    } else {
-        used.iter().sum::<f64>() / (used.len() - fitted) as f64
     }
 }
 
 /// A fit of the `v_x(y)` profile.
 #[derive(Clone, Debug)]
 struct FlowFit {
-    kind: FlowKind,
+    kind: FlowShape,
     /// γ̇ and u_0 (shear), or A and c (Poiseuille).
     parameters: [Estimate; 2],
     /// `n g / (2A)` (Poiseuille).
@@ -716,27 +661,6 @@ pub fn plus_minus(e: &Estimate) -> String {
     format!("{:.*} ± {:.*}", decimals, e.mean, decimals, e.stderr)
 }
 
-/// The first peak of g(r): the bin of the largest g, refined by the parabola through
-/// it and its two neighbours; returns (position, height).
-fn first_peak(g: &[f64], r: &[f64], dr: f64) -> (f64, f64) {
-    let Some(k) = (0..g.len())
-        .filter(|&k| g[k].is_finite())
-        .max_by(|&a, &b| g[a].total_cmp(&g[b]))
-    else {
-        return (f64::NAN, f64::NAN);
-    };
-    if k == 0 || k + 1 >= g.len() {
-        return (r[k], g[k]);
-    }
-    let (a, b, c) = (g[k - 1], g[k], g[k + 1]);
-    let curvature = a - 2.0 * b + c;
-    if curvature.is_nan() || curvature >= 0.0 {
-        return (r[k], b);
-    }
-    let shift = 0.5 * (a - c) / curvature;
-    (r[k] + shift * dr, b - 0.25 * (a - c) * shift)
-}
-
 impl Report {
     /// The profiles, when measured and sampled.
     pub fn profile(&self) -> Option<&ProfileResult> {
@@ -788,16 +712,28 @@ impl Report {
             o.insert("axis".into(), json!(AXES[p.axis]));
             o.insert("bins".into(), json!(p.centres.len()));
             o.insert("samples".into(), json!(p.samples));
+            // Each slab's temperature is relative to its own mean flow: their mean is
+            // the temperature of a driven fluid (the thermo column includes the flow).
+            let t = &p.temperature;
+            if !t.is_empty() {
+                let k = t.len() as f64;
+                let mean = t.iter().map(|e| e.mean).sum::<f64>() / k;
+                let err = t.iter().map(|e| e.stderr * e.stderr).sum::<f64>().sqrt() / k;
+                o.insert(
+                    "mean_temperature".into(),
+                    json!({ "mean": finite(mean), "stderr": finite(err), "samples": p.samples }),
+                );
+            }
             if let Some(f) = &self.flow_fit {
                 let [a, b] = &f.parameters;
                 let fit = match f.kind {
-                    FlowKind::Shear => json!({
+                    FlowShape::Shear => json!({
                         "shear_rate": estimate_json(a),
                         "imposed_shear_rate": self.shear_rate,
                         "velocity_at_centre": estimate_json(b),
                         "chi2_per_dof": finite(f.chi2_per_dof),
                     }),
-                    FlowKind::Poiseuille => json!({
+                    FlowShape::Poiseuille => json!({
                         "viscosity": f.viscosity.as_ref().map(estimate_json),
                         "amplitude": estimate_json(a),
                         "offset": estimate_json(b),
@@ -805,8 +741,8 @@ impl Report {
                     }),
                 };
                 let key = match f.kind {
-                    FlowKind::Shear => "shear_fit",
-                    FlowKind::Poiseuille => "poiseuille_fit",
+                    FlowShape::Shear => "shear_fit",
+                    FlowShape::Poiseuille => "poiseuille_fit",
                 };
                 o.insert(key.into(), fit);
             }
@@ -926,7 +862,7 @@ impl Report {
                 format!("⟨(Π_xy − Π_yx)/2⟩ = {}", plus_minus(&le.antisymmetric_stress)),
             );
         }
-        if let Some(f) = self.flow_fit.as_ref().filter(|f| f.kind == FlowKind::Shear) {
+        if let Some(f) = self.flow_fit.as_ref().filter(|f| f.kind == FlowShape::Shear) {
             line(
                 "shear rate, profile fit",
                 format!(
@@ -951,7 +887,7 @@ impl Report {
             };
             line("mean spin", parts.join(", ") + &expected);
         }
-        if let Some(f) = self.flow_fit.as_ref().filter(|f| f.kind == FlowKind::Poiseuille) {
+        if let Some(f) = self.flow_fit.as_ref().filter(|f| f.kind == FlowShape::Poiseuille) {
             let eta = f.viscosity.as_ref().map_or("n/a".into(), plus_minus);
             line(
                 "viscosity, Poiseuille fit",
@@ -1124,8 +1060,8 @@ impl Report {
             };
         // The velocity along the flow direction x, with the fit that applies.
         let fit_label = self.flow_fit.as_ref().map_or(String::new(), |f| match f.kind {
-            FlowKind::Shear => format!("fit, γ̇ = {}", plus_minus(&f.parameters[0])),
-            FlowKind::Poiseuille => format!(
+            FlowShape::Shear => format!("fit, γ̇ = {}", plus_minus(&f.parameters[0])),
+            FlowShape::Poiseuille => format!(
                 "Poiseuille fit, η = {}",
                 f.viscosity.as_ref().map_or("n/a".into(), plus_minus)
             ),
@@ -1219,17 +1155,5 @@ mod tests {
         assert_eq!(plus_minus(&e(123.4, 5.0)), "123.4 ± 5.0");
         assert_eq!(plus_minus(&e(1234.0, 56.0)), "1234 ± 56");
         assert_eq!(plus_minus(&e(f64::NAN, 1.0)), "n/a");
-    }
-
-    #[test]
-    fn the_peak_of_a_parabola_is_found_between_bins() {
-        let dr = 0.1;
-        let r: Vec<f64> = (0..20).map(|k| (k as f64 + 0.5) * dr).collect();
-        let g: Vec<f64> = r.iter().map(|&x| 2.0 - (x - 0.87) * (x - 0.87)).collect();
-        let (at, height) = first_peak(&g, &r, dr);
-        assert!(
-            (at - 0.87).abs() < 1e-12 && (height - 2.0).abs() < 1e-12,
-            "{at} {height}"
-        );
     }
 }
