@@ -37,12 +37,16 @@ pub struct RunArgs {
     /// output intervals); without a file the checkpoint's own configuration is used.
     #[arg(required_unless_present = "resume")]
     pub config: Option<PathBuf>,
-    /// Continue the run whose checkpoint is given (DIR/checkpoint); outputs are appended in DIR.
+    /// Continue the run whose checkpoint is given (DIR/checkpoint, or the folder DIR);
+    /// outputs are appended in DIR.
     #[arg(long, value_name = "CHECKPOINT")]
     pub resume: Option<PathBuf>,
     /// Total number of steps (overrides run.steps).
     #[arg(long)]
     pub steps: Option<u64>,
+    /// Steps of equilibration before statistics (overrides run.equilibration).
+    #[arg(long, conflicts_with = "resume")]
+    pub equilibration: Option<u64>,
     /// Number of threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -79,6 +83,14 @@ impl CliError {
         CliError {
             message: message.into(),
             code: 2,
+            lockstep: false,
+        }
+    }
+    /// Nothing to do, and why (exit 0, the message on standard error).
+    pub fn nothing_to_do(message: impl Into<String>) -> Self {
+        CliError {
+            message: message.into(),
+            code: 0,
             lockstep: false,
         }
     }
@@ -121,6 +133,10 @@ fn main() -> ExitCode {
     }
     let code = match &result {
         Ok(()) => return ExitCode::SUCCESS,
+        Err(e) if e.code == 0 => {
+            eprintln!("{}", e.message);
+            return ExitCode::SUCCESS;
+        }
         Err(e) if e.code >= 128 => {
             eprintln!("{}", e.message);
             e.code

@@ -75,6 +75,15 @@ fn resolve(config: &Config, origin: &str) -> Result<Resolved, CliError> {
     Ok(resolved)
 }
 
+/// The command as the user ran it, for the commands that messages suggest: `fpmd`
+/// when it was found on the PATH, else the path it was run by (`target/release/fpmd`).
+pub fn program() -> String {
+    match std::env::args().next() {
+        Some(p) if p.contains('/') => p,
+        _ => "fpmd".into(),
+    }
+}
+
 /// Write `text` to standard output. A closed pipe (`fpmd check ... | head -1`) is a
 /// normal way to stop reading and ends quietly; any other failure (a full disk) is an
 /// error.
@@ -191,7 +200,11 @@ pub fn check(path: &Path) -> Result<(), CliError> {
             est.limit()
         );
     }
-    outln!("{}", rank_advice(&resolved, &model, n));
+    if cfg!(feature = "mpi") {
+        outln!("{}", rank_advice(&resolved, &model, n));
+    } else {
+        outln!("MPI: this build has none (build with --features mpi to split a run between processes)");
+    }
     emit(&out)
 }
 
@@ -334,11 +347,16 @@ fn prepare_fresh(args: &RunArgs, threads: usize, root: bool) -> Result<Job, CliE
         .as_ref()
         .expect("clap requires a configuration without --resume");
     let mut config = read_config(path)?;
+    if let Some(e) = args.equilibration {
+        config.run.equilibration = e;
+    }
     if let Some(s) = args.steps {
         if s < config.run.equilibration {
             return Err(CliError::input(format!(
-                "--steps {s} is shorter than run.equilibration = {}",
-                config.run.equilibration
+                "--steps {s} is shorter than run.equilibration = {}: give fewer equilibration steps with it, \
+                 e.g. --equilibration {}",
+                config.run.equilibration,
+                s / 2
             )));
         }
         config.run.steps = s;
@@ -424,6 +442,9 @@ fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
 }
 
 fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, CliError> {
+    // A run's folder stands for its checkpoint.
+    let in_folder = path.join(CHECKPOINT);
+    let path = if path.is_dir() { in_folder.as_path() } else { path };
     let ck = checkpoint::read(path).map_err(CliError::input)?;
     if ck.program_version != env!("CARGO_PKG_VERSION") {
         eprintln!(
@@ -466,6 +487,18 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
             )));
         }
         config.run.steps = s;
+    }
+    if ck.step >= config.run.steps {
+        return Err(CliError::nothing_to_do(format!(
+            "the run of {} is complete: its checkpoint holds step {} of {}. To extend it, give the new total: \
+             `{} run --resume {} --steps {}`",
+            path.display(),
+            ck.step,
+            config.run.steps,
+            program(),
+            path.display(),
+            2 * ck.step.max(1)
+        )));
     }
     let resolved = resolve(&config, &path.display().to_string())?;
     let dir = path
@@ -676,10 +709,11 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let advise = |e: CliError| {
         CliError::run(format!(
             "{}. The checkpoint {} (step {}) is kept: fix the cause (free space, for a full disk) and continue \
-             with `fpmd run --resume {}`",
+             with `{} run --resume {}`",
             e.message,
             ckpt_path.display(),
             kept.get(),
+            program(),
             ckpt_path.display()
         ))
     };
@@ -823,8 +857,9 @@ fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliErro
     CliError {
         message: format!(
             "stopped by {name} at step {step} of {total}; the checkpoint {} holds that step: continue with \
-             `fpmd run --resume {}`",
+             `{} run --resume {}`",
             ckpt_path.display(),
+            program(),
             ckpt_path.display()
         ),
         code: 128 + caught as u8,
@@ -918,9 +953,10 @@ fn expect_second_signal(ckpt: &Path) {
     let msg = |sig: usize| {
         format!(
             "stopped at once by a second signal ({}): the checkpoint {} is complete (it holds the last step \
-             checkpointed); continue with `fpmd run --resume {}`\n",
+             checkpointed); continue with `{} run --resume {}`\n",
             signal_name(sig),
             ckpt.display(),
+            program(),
             ckpt.display()
         )
         .into_bytes()

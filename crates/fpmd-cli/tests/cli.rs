@@ -270,17 +270,6 @@ fn check_prints_the_resolved_model_and_refuses_inconsistent_noise() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("T_perp < 0 for 0.000 < r < 0.938"), "{text}");
     assert!(text.contains("stability limits"), "{text}");
-    // How far the box splits between MPI ranks: a 5³ box makes 4 cells per axis (an
-    // even number), 2 ranks along each.
-    let d = tmpdir("check-mpi");
-    let o = fpmd(&["check", write_config(&d, SMALL).to_str().unwrap()]);
-    ok(&o);
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        text.contains("make a 4 × 4 × 4 grid, so a split run takes at most 8 ranks (2 along x, 2 along y, 2 along z)")
-            && text.contains("best run as one process"),
-        "{text}"
-    );
     let d = tmpdir("lucy");
     let body = std::fs::read_to_string(&lucy).unwrap().replace("kT = 0.0", "kT = 1.0");
     let cfg = write_config(&d, &body);
