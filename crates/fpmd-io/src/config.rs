@@ -1,9 +1,11 @@
 //! The versioned TOML configuration of a run, and its validation.
 //!
 //! Parsing is strict: unknown keys are errors, every value is checked, and every
-//! message names the key and what is allowed. [`Config::parse`] returns a [`Config`]
-//! whose [`Config::model_spec`], [`Config::sim_box_lengths`], [`Config::settings`] and
-//! [`Config::type_counts`] feed the core directly. The README documents every key.
+//! message names the key and what is allowed. [`Config::parse`] returns a [`Config`];
+//! [`Config::resolve`] checks it as a whole (the model, the box, the memory it needs,
+//! the measurements) and gives the [`Resolved`] run: the model specification, box,
+//! particle counts, numerical settings, flow and measurement plan that the core and
+//! [`crate::setup`] take. The README documents every key.
 
 use fpmd_core::model::{Amplitude, Conservative, Dissipation, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight};
 use fpmd_core::simulation::{Integrator, Settings, SplitOrder};
