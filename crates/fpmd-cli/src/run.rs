@@ -488,18 +488,6 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
         }
         config.run.steps = s;
     }
-    if ck.step >= config.run.steps {
-        return Err(CliError::nothing_to_do(format!(
-            "the run of {} is complete: its checkpoint holds step {} of {}. To extend it, give the new total: \
-             `{} run --resume {} --steps {}`",
-            path.display(),
-            ck.step,
-            config.run.steps,
-            program(),
-            path.display(),
-            2 * ck.step.max(1)
-        )));
-    }
     let resolved = resolve(&config, &path.display().to_string())?;
     let dir = path
         .parent()
@@ -689,6 +677,18 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
                 } else {
                     None
                 };
+                if ck.step >= total {
+                    return Err(CliError::nothing_to_do(format!(
+                        "the run of {} is complete: its checkpoint holds step {} of {}. To extend it, give the \
+                         new total: `{} run --resume {} --steps {}`",
+                        ckpt_path.display(),
+                        ck.step,
+                        total,
+                        program(),
+                        dir.display(),
+                        2 * ck.step.max(1)
+                    )));
+                }
                 // The configuration as run is the one that continues (--steps, [run]).
                 checkpoint::write_atomic(&dir.join(CONFIG_COPY), config_text.as_bytes())
                     .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;

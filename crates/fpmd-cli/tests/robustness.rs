@@ -1,6 +1,8 @@
 //! Faults found by independent testing (docs/robustness.md): a checkpoint in another
 //! run's folder, `--force` over an old run, the configuration as run after a resume,
-//! a closed or full standard output.
+//! a closed or full standard output, signals, failed writes; and command-line habits:
+//! a folder for --resume, a finished run said to be finished, --equilibration for
+//! short test runs, no MPI line from a build without MPI.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -54,6 +56,20 @@ trajectory_every = 10
 checkpoint_every = 10
 "#
     )
+}
+
+/// The 2D system with 1000 steps, 500 of them equilibration, as `c.toml` in `dir`.
+fn long_2d(dir: &Path) -> PathBuf {
+    let text = config(2, 5).replace("steps = 40", "steps = 1000\nequilibration = 500");
+    write(
+        dir,
+        "c.toml",
+        &text.replace("trajectory_every = 10", "trajectory_every = 0"),
+    )
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -351,5 +367,83 @@ fn a_run_without_a_checkpoint_is_not_offered_for_resume() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("--force") && !err.contains("--resume"), "{err}");
     assert!(err.contains("no checkpoint"), "{err}");
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+#[test]
+fn a_short_run_takes_equilibration_from_the_command_line() {
+    let t = tmpdir("equilibration");
+    let cfg = long_2d(&t);
+    let out = t.join("run");
+    let o = fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--steps",
+        "10",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--equilibration"), "{}", stderr(&o));
+    let o = fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--steps",
+        "10",
+        "--equilibration",
+        "0",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let as_run = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(as_run.contains("equilibration = 0"), "{as_run}");
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+#[test]
+fn resume_takes_a_folder_and_says_when_a_run_is_complete() {
+    let t = tmpdir("resume-folder");
+    let cfg = long_2d(&t);
+    let out = t.join("run");
+    let o = fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--steps",
+        "20",
+        "--equilibration",
+        "0",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The folder stands for its checkpoint.
+    let o = fpmd(&["run", "--resume", out.to_str().unwrap(), "--steps", "40"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let thermo = std::fs::read_to_string(out.join("thermo.csv")).unwrap();
+    assert_eq!(thermo.lines().count(), 1 + 9, "{thermo}");
+    // Complete: said so, with the command that extends it; nothing is changed.
+    let before = std::fs::read(out.join("checkpoint")).unwrap();
+    let o = fpmd(&["run", "--resume", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("is complete") && stderr(&o).contains("--steps 80"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(std::fs::read(out.join("checkpoint")).unwrap() == before);
+    std::fs::remove_dir_all(&t).unwrap();
+}
+
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn check_says_that_a_build_without_mpi_has_none() {
+    let t = tmpdir("check");
+    let cfg = long_2d(&t);
+    let o = fpmd(&["check", cfg.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(text.contains("MPI: this build has none"), "{text}");
+    assert!(!text.contains("a split run takes"), "{text}");
     std::fs::remove_dir_all(&t).unwrap();
 }
