@@ -10,7 +10,7 @@ drives it from Python with numpy arrays::
     t = sim.thermo()                   # thermo history: dict of arrays (thermo.csv columns)
     sim.save_checkpoint("runs/a/checkpoint")   # continue with `fpmd run --resume`
 
-A configuration is the TOML schema of the ``fpmd`` command (see the fpmd README), given
+A configuration is the TOML schema of the ``fpmd`` command (docs/configuration.md of the fpmd repository), given
 as a file, a string or a dict. The same configuration and seed give the same run, bit
 for bit, as ``fpmd run CONFIG``.
 

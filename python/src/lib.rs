@@ -477,7 +477,7 @@ fn check_steps(steps: i64, what: &str) -> PyResult<u64> {
 #[pymethods]
 impl PySimulation {
     /// Build a simulation from a TOML configuration file (the `fpmd` command's
-    /// format; see the fpmd README). `seed` overrides `system.seed` (as `fpmd run
+    /// format; see docs/configuration.md). `seed` overrides `system.seed` (as `fpmd run
     /// --seed`), `threads` sets the number of threads of this simulation (default: all
     /// cores), which never changes the results.
     ///

@@ -17,6 +17,7 @@
 //! * [`domain`]: a box split between processes; [`threads`]: keeping the pool awake;
 //! * [`exact`]: sums that do not depend on their order; [`virial`]: the pair virial
 //!   tensor;
+//! * [`initial`]: where the particles of a new run come from;
 //! * [`observe`]: temperatures, pressure tensor, momenta; [`stats`]: block averages.
 //!
 //! A minimal run, Groot–Warren DPD in 3D:
@@ -57,6 +58,7 @@ pub mod cells;
 pub mod domain;
 pub mod exact;
 pub mod forces;
+pub mod initial;
 pub mod math;
 pub mod model;
 pub mod observe;

@@ -5,7 +5,7 @@
 //! [`Config::resolve`] checks it as a whole (the model, the box, the memory it needs,
 //! the measurements) and gives the [`Resolved`] run: the model specification, box,
 //! particle counts, numerical settings, flow and measurement plan that the core and
-//! [`crate::setup`] take. The README documents every key.
+//! [`crate::setup`] take. docs/configuration.md documents every key.
 
 use fpmd_core::model::{Amplitude, Conservative, Dissipation, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight};
 use fpmd_core::simulation::{Integrator, Settings, SplitOrder};

@@ -6,9 +6,10 @@
 use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
 use fpmd_core::domain::Decomposition;
+use fpmd_core::initial::{InitialState, RandomPlacement};
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
-use fpmd_core::simulation::{random_particles, ExternalForces, Simulation, Snapshot};
+use fpmd_core::simulation::{ExternalForces, Simulation, Snapshot};
 use fpmd_core::system::Particles;
 use fpmd_core::system::SimBox;
 
@@ -48,12 +49,17 @@ fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
     sim
 }
 
-/// A new simulation at step 0: random positions, Maxwell velocities and spins.
+/// Where the particles of a new run of `r` come from.
+pub fn initial_state<D: Dim>(r: &Resolved) -> impl InitialState<D> {
+    RandomPlacement { seed: r.settings.seed }
+}
+
+/// A new simulation at step 0, from [`initial_state`].
 pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
-    let particles = random_particles(&model, &b, &r.counts, r.settings.seed);
+    let particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
     Ok(with_flow(Simulation::new(model, b, particles, r.settings), r))
 }
 
@@ -64,8 +70,10 @@ pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> R
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
+    // Only rank 0 makes the particles: a provider that can fail (a file) must be
+    // checked before the ranks part, as the configuration is.
     let particles = if decomposition.rank() == 0 {
-        random_particles(&model, &b, &r.counts, r.settings.seed)
+        initial_state::<D>(r).particles(&model, &b, &r.counts)?
     } else {
         Particles::new(0)
     };
