@@ -279,45 +279,18 @@ fn bad_rank_grids_are_refused_clearly() {
 /// axis (an even number), 2 ranks along each.
 #[test]
 fn check_gives_the_rank_grid_a_box_allows() {
-    let d = std::env::temp_dir().join(format!("fpmd-mpi-check-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
+    let d = tmpdir("check");
     let cfg = d.join("c.toml");
-    std::fs::write(
-        &cfg,
-        r#"version = 1
-[system]
-dimension = 3
-box = [5.0, 5.0, 5.0]
-number_density = 3.0
-kT = 1.0
-seed = 11
-[[types]]
-name = "fluid"
-mass = 1.0
-inertia = 0.1
-[[pairs]]
-types = ["fluid", "fluid"]
-cutoff = 1.0
-conservative = { kind = "dpd", a = 25.0 }
-dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }
-[integrator]
-kind = "dpd-vv"
-timestep = 0.01
-[run]
-steps = 10
-"#,
-    )
-    .unwrap();
+    std::fs::write(&cfg, FLUID.replace("box = [8.0, 8.0, 8.0]", "box = [5.0, 5.0, 5.0]")).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_fpmd"))
         .args(["check", cfg.to_str().unwrap()])
         .output()
         .unwrap();
+    ok(&o, "check");
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
         text.contains("make a 4 × 4 × 4 grid, so a split run takes at most 8 ranks (2 along x, 2 along y, 2 along z)")
             && text.contains("best run as one process"),
         "{text}"
     );
-    std::fs::remove_dir_all(&d).unwrap();
 }
