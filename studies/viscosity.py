@@ -1,16 +1,20 @@
 #!/usr/bin/env python3
-"""Shear viscosity three ways, self-diffusion two ways, spin under shear (issue: flow).
+"""Shear viscosity three ways, self-diffusion two ways, spin under shear (issues: flow, 28).
 
-For Groot-Warren DPD and for an FPM fluid with spin (I = 0.1, gamma_par = gamma_perp
-= 4.5), all at rho = 3, a = 25, kT = 1, r_c = 1, s = 2, with the pair-split integrator
-at dt = 0.04, runs `fpmd`
+For Groot-Warren DPD, transverse DPD (spins frozen, gamma_par = gamma_perp = 4.5, as
+LAMMPS dpd/ext) and an FPM fluid with spin (I = 0.1, gamma_par = gamma_perp = 4.5), all
+at rho = 3, a = 25, kT = 1, r_c = 1, s = 2, with the pair-split integrator at dt = 0.04,
+runs `fpmd`
 
-  1. at equilibrium: Green-Kubo viscosity (full pressure tensor every step), velocity
+  1. at equilibrium: Green-Kubo viscosities (full pressure tensor every step): eta from
+     the symmetric stress, the rotational viscosity eta_r from the antisymmetric stress,
+     and eta + eta_r, the viscosity a shear flow sees (docs/model.md section 6); velocity
      autocorrelation and mean-square displacement (self-diffusion), spin
      autocorrelation, g(r);
-  2. under Lees-Edwards shear (gamma_dot = 0.5): viscosity = -<Pi_xy>/gamma_dot, the
-     velocity profile (its slope against gamma_dot), the mean spin against
-     -gamma_dot/2;
+  2. under Lees-Edwards shear (gamma_dot = 0.25 and 0.5): viscosity = -<Pi_yx>/gamma_dot
+     (the x-momentum flux across y-planes), the antisymmetric stress
+     <(Pi_xy - Pi_yx)/2>, the velocity profile (its slope against gamma_dot), the mean
+     spin against -gamma_dot/2;
   3. in the periodic Poiseuille set-up (Backer et al. 2005): viscosity from the fit of
      the two parabolas of the velocity profile;
 
@@ -19,14 +23,18 @@ estimates of docs/kinetic-theory.md, with g = 1 and with the measured g(r)) and
 docs/viscosity.json, and copies the profile plots fpmd drew into docs/viscosity/.
 
     cargo build --release
-    python3 studies/viscosity.py          # about 20 minutes on 2 cores
+    python3 studies/viscosity.py          # about 90 minutes on one thread (--threads 1)
     python3 studies/viscosity.py --quick  # a 2-minute smoke test (numbers not converged)
 
 Every number comes from the run folders under studies/runs/viscosity/ (kept), so the
-tables can be checked against fpmd's own summary.json files.
+tables can be checked against fpmd's own summary.json files. A run is reused only when
+both its configuration and the fpmd binary are the same as when it was made. The FPMD
+environment variable names the binary; --threads (default 1) is passed to every run
+(results do not depend on it).
 """
 import argparse
 import csv
+import hashlib
 import json
 import math
 import os
@@ -49,11 +57,25 @@ POISEUILLE_FORCE = 0.02
 # The channel flow starts from rest and develops over ~ρ (L_y/2)²/(π² η) ≈ 35 time
 # units: 200 time units before measuring.
 POISEUILLE_EQUILIBRATION = 5000
+# LAMMPS Mueller-Plathe viscosity of transverse DPD (dpd/ext, dt = 0.01), issue 28.
+LAMMPS_TRANSVERSE = (1.296, 0.004)
+
+THREADS = 1
 
 FLUIDS = {
     "dpd": dict(name="Groot-Warren DPD", inertia='"frozen"', gamma_perp=0.0),
+    "tdpd": dict(name="transverse DPD (spins frozen, gamma_perp = gamma_par)", inertia='"frozen"', gamma_perp=GAMMA),
     "fpm": dict(name="FPM with spin (I = 0.1, gamma_perp = gamma_par)", inertia="0.1", gamma_perp=GAMMA),
 }
+
+
+def binary_id():
+    """The fpmd binary's SHA-256: part of the cache key, so that a rebuilt fpmd reruns."""
+    h = hashlib.sha256()
+    with open(FPMD, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def config(fluid, box, steps, equilibration, seed, flow="", analysis=""):
@@ -101,15 +123,20 @@ def run(name, text):
     with open(path, "w") as f:
         f.write(text)
     summary = os.path.join(folder, "summary.json")
-    # A run is reused when it finished with exactly this configuration.
+    # A run is reused when it finished with exactly this configuration and this binary.
     done = os.path.join(RUNS, name + ".done")
-    if os.path.exists(summary) and os.path.exists(done) and open(done).read() == text:
+    key = text + "\n# fpmd " + binary_id() + "\n"
+    if os.path.exists(summary) and os.path.exists(done) and open(done).read() == key:
         print(f"  {name}: cached", flush=True)
     else:
         print(f"  {name}: running", flush=True)
-        subprocess.run([FPMD, "run", path, "--output", folder, "--force"], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [FPMD, "run", path, "--output", folder, "--force", "--threads", str(THREADS)],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         with open(done, "w") as f:
-            f.write(text)
+            f.write(key)
     with open(summary) as f:
         return folder, json.load(f)
 
@@ -126,6 +153,29 @@ def read_rdf(folder):
     return r, g
 
 
+def block_stderr(x):
+    """Standard error of the mean of a correlated series (Flyvbjerg-Petersen blocking:
+    the largest estimate over the levels that keep at least 32 blocks)."""
+    n = len(x)
+    mean = sum(x) / n
+    best = 0.0
+    while len(x) >= 32:
+        m = len(x)
+        var = sum((v - mean) ** 2 for v in x) / (m - 1)
+        best = max(best, math.sqrt(var / m))
+        x = [0.5 * (x[2 * i] + x[2 * i + 1]) for i in range(m // 2)]
+    return best
+
+
+def symmetric_average_viscosity(folder, rate, equilibration):
+    """-<(Pi_xy + Pi_yx)/2>/gamma_dot from the thermo rows after equilibration: the
+    Lees-Edwards estimate before issue 28, right only for a symmetric stress."""
+    with open(os.path.join(folder, "thermo.csv")) as f:
+        rows = [r for r in csv.DictReader(f) if int(r["step"]) > equilibration]
+    x = [-0.5 * (float(r["pressure_xy"]) + float(r["pressure_yx"])) / rate for r in rows]
+    return (sum(x) / len(x), block_stderr(x)) if x else (math.nan, math.nan)
+
+
 def profile_temperature(folder):
     """The mean of the slab temperatures (each relative to its slab's own flow)."""
     with open(os.path.join(folder, "profile.csv")) as f:
@@ -134,8 +184,16 @@ def profile_temperature(folder):
 
 
 def kinetic_theory(fluid, rdf=None):
-    """docs/kinetic-theory.md: zeta, D, eta_K, eta_D with g = 1 or the given g(r)."""
+    """docs/kinetic-theory.md: zeta, D, eta_K, eta_D with g = 1 or the given g(r).
+
+    eta = eta_K + eta_D is the shear viscosity of the symmetric stress (spins at half the
+    vorticity). With frozen spins the perpendicular friction also acts on the rotational
+    part of the shear flow, v_ij = gamma_dot y_ij x: the same mean-field integral for
+    -Pi_yx / gamma_dot gives 2 pi rho^2 (M_4[f_par]/15 + 4 M_4[f_perp]/15), i.e. a
+    rotational viscosity eta_r = 2 pi rho^2 M_4[f_perp]/6 on top of eta; eta_flow is the
+    viscosity the flow sees (eta + eta_r frozen, eta free)."""
     gamma_perp = FLUIDS[fluid]["gamma_perp"]
+    frozen = FLUIDS[fluid]["inertia"] == '"frozen"'
     if rdf is None:
         moments = lambda n: 2.0 / ((n + 1) * (n + 2) * (n + 3))  # int r^n (1 - r)^2 dr
     else:
@@ -150,7 +208,16 @@ def kinetic_theory(fluid, rdf=None):
     d = KT / zeta
     eta_k = RHO * KT / (2 * zeta)
     eta_d = 2 * math.pi * RHO**2 * (GAMMA * m4 / 15 + gamma_perp * m4 / 10)
-    return dict(zeta=zeta, diffusion=d, eta_kinetic=eta_k, eta_dissipative=eta_d, eta=eta_k + eta_d)
+    eta_r = 2 * math.pi * RHO**2 * gamma_perp * m4 / 6 if frozen else 0.0
+    return dict(
+        zeta=zeta,
+        diffusion=d,
+        eta_kinetic=eta_k,
+        eta_dissipative=eta_d,
+        eta=eta_k + eta_d,
+        eta_rotational=eta_r,
+        eta_flow=eta_k + eta_d + eta_r,
+    )
 
 
 def fmt(m, s, digits=3):
@@ -162,7 +229,10 @@ def fmt(m, s, digits=3):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="short runs: a smoke test, not a measurement")
+    ap.add_argument("--threads", type=int, default=1, help="threads of every fpmd run (default 1)")
     args = ap.parse_args()
+    global THREADS
+    THREADS = args.threads
     q = 0.05 if args.quick else 1.0
     eq = 500
     steps = lambda n: eq + int(n * q)
@@ -187,7 +257,7 @@ green_kubo = { max_lag = 50 }""",
             ),
         )
         rdf = read_rdf(folder)
-        _, shear = run(
+        shear_folder, shear = run(
             f"{fluid}_shear",
             config(
                 fluid,
@@ -199,7 +269,7 @@ green_kubo = { max_lag = 50 }""",
                 analysis='profile = { axis = "y", bins = 20, every = 10 }',
             ),
         )
-        _, slow = run(
+        slow_folder, slow = run(
             f"{fluid}_shear_slow",
             config(
                 fluid,
@@ -244,9 +314,16 @@ green_kubo = { max_lag = 50 }""",
             name=FLUIDS[fluid]["name"],
             temperature=stats(equil, "temperature"),
             pressure=stats(equil, "pressure"),
-            eta_green_kubo=est(a_eq["green_kubo"]["viscosity"]),
+            eta_green_kubo_symmetric=est(a_eq["green_kubo"]["viscosity"]),
+            eta_green_kubo_rotational=est(a_eq["green_kubo"].get("rotational_viscosity")),
+            eta_green_kubo=est(a_eq["green_kubo"].get("flow_viscosity")),
             eta_lees_edwards=est(a_sl["lees_edwards"]["viscosity"]),
             eta_lees_edwards_fast=est(a_sh["lees_edwards"]["viscosity"]),
+            antisymmetric_stress=est(a_sl["lees_edwards"].get("antisymmetric_stress")),
+            antisymmetric_stress_fast=est(a_sh["lees_edwards"].get("antisymmetric_stress")),
+            # The old estimate, -<(Pi_xy + Pi_yx)/2>/gamma_dot, from thermo.csv.
+            eta_lees_edwards_symmetric=symmetric_average_viscosity(slow_folder, SLOW_SHEAR_RATE, eq),
+            eta_lees_edwards_symmetric_fast=symmetric_average_viscosity(shear_folder, SHEAR_RATE, eq),
             slow_temperature=stats(slow, "temperature"),
             slow_shear_rate_fit=est(a_sl["profile"]["shear_fit"]["shear_rate"]),
             poiseuille_temperature=profile_temperature(pfolder),
@@ -286,19 +363,78 @@ def write(results, quick):
         "[viscosity.json](viscosity.json). ρ = 3, a = 25, γ = 4.5, kT = 1, r_c = 1, s = 2,",
         f"pair-split integrator at dt = {DT}; box 10³ (N = 3000) at equilibrium and under shear",
         f"(γ̇ = {SLOW_SHEAR_RATE} and {SHEAR_RATE}), 10 × 20 × 10 (N = 6000) for Poiseuille (g = {POISEUILLE_FORCE}).",
-        "Errors are one standard error (block averages).",
+        "Errors are one standard error (block averages). Three fluids: Groot–Warren DPD (central",
+        "friction), transverse DPD (perpendicular friction γ⊥ = γ∥, spins frozen at zero, as",
+        "LAMMPS `dpd/ext`) and the FPM with free spins (I = 0.1, γ⊥ = γ∥).",
+        "",
+        "## What changed (issue 28)",
+        "",
+        "The pressure tensor Π of these models is not symmetric when there is perpendicular",
+        "friction: its antisymmetric part (Π − Πᵀ)/2 is minus the torque density on the spins",
+        "(docs/model.md §6). The x-momentum that a shear flow carries across y-planes is Π_yx",
+        "alone, so the Lees–Edwards viscosity is now −⟨Π_yx⟩/γ̇; earlier versions reported",
+        "−⟨(Π_xy + Π_yx)/2⟩/γ̇, which is right only for a symmetric stress. Likewise the",
+        "Green–Kubo integral of the symmetric stress gives η only; the antisymmetric stress adds",
+        "the rotational viscosity η_r, and the flow sees η + η_r (Green–Kubo `flow_viscosity`).",
+        "With frozen spins (transverse DPD) −⟨Π_yx⟩/γ̇ = η + η_r and −⟨Π_xy⟩/γ̇ = η − η_r: the",
+        "stress is strongly non-symmetric and the symmetric average returns η, not the flow's",
+        "viscosity. With free spins (FPM) the spins turn at half the vorticity, the",
+        "antisymmetric stress averages to zero under shear and the flow sees η; for Groot–Warren",
+        "DPD (central forces) Π is symmetric at every step. So only transverse DPD changes.",
         "",
         "## Viscosity",
         "",
-        f"| fluid | Lees–Edwards (γ̇ = {SLOW_SHEAR_RATE}) | Poiseuille | Green–Kubo | kinetic theory, g = 1 | with measured g(r) |",
+        "The viscosity that a shear flow sees, three ways: Lees–Edwards −⟨Π_yx⟩/γ̇, the",
+        "Poiseuille fit, and Green–Kubo η + η_r (the integral of ⟨Π_yx Π_yx⟩):",
+        "",
+        f"| fluid | Lees–Edwards (γ̇ = {SLOW_SHEAR_RATE}) | Poiseuille | Green–Kubo η + η_r | "
+        "kinetic theory, g = 1 | with measured g(r) |",
         "|---|---|---|---|---|---|",
     ]
     for r in results.values():
         lines.append(
             f"| {r['name']} | {fmt(*r['eta_lees_edwards'])} | {fmt(*r['eta_poiseuille'])} | "
-            f"{fmt(*r['eta_green_kubo'])} | {r['theory_g1']['eta']:.3f} | {r['theory_measured_g']['eta']:.3f} |"
+            f"{fmt(*r['eta_green_kubo'])} | {r['theory_g1']['eta_flow']:.3f} | {r['theory_measured_g']['eta_flow']:.3f} |"
+        )
+    t = results.get("tdpd")
+    if t:
+        (le, sle), (po, spo), (gk, sgk) = t["eta_lees_edwards"], t["eta_poiseuille"], t["eta_green_kubo"]
+        old = t["eta_lees_edwards_symmetric"]
+        lines += [
+            "",
+            f"For transverse DPD the three agree, {fmt(le, sle)}, {fmt(po, spo)} and {fmt(gk, sgk)}, and with",
+            f"LAMMPS Müller-Plathe, {fmt(*LAMMPS_TRANSVERSE)} (`dpd/ext`, dpd-vv at dt = 0.01; issue 28). The",
+            f"symmetric average that fpmd reported before gives {fmt(*old)} from the same run",
+            f"({100 * (old[0] / le - 1):+.0f} %; the issue measured 0.986 ± 0.005 at dt = 0.01).",
+        ]
+    lines += [
+        "",
+        "The two Green–Kubo parts, next to what Lees–Edwards gives for them: the antisymmetric",
+        "stress a = ⟨(Π_xy − Π_yx)/2⟩ under shear is η_r γ̇ where the spins are frozen, so",
+        "a/γ̇ estimates η_r and −⟨(Π_xy + Π_yx)/2⟩/γ̇ (the old Lees–Edwards number) estimates η.",
+        "For free spins a is zero and the old and new Lees–Edwards numbers agree. The Green–Kubo",
+        "η_r of the FPM is the full integral up to the largest lag (t = 2, about four spin decay",
+        "times), which returns to zero for free spins (V times the antisymmetric stress is the",
+        "rate of change of the total spin, docs/model.md §6), so there η + η_r = η.",
+        "",
+        f"| fluid | Green–Kubo η | Green–Kubo η_r | a, γ̇ = {SLOW_SHEAR_RATE} | a/γ̇ | "
+        f"−⟨(Π_xy + Π_yx)/2⟩/γ̇ | a, γ̇ = {SHEAR_RATE} |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results.values():
+        a, sa = r["antisymmetric_stress"]
+        lines.append(
+            f"| {r['name']} | {fmt(*r['eta_green_kubo_symmetric'])} | {fmt(*r['eta_green_kubo_rotational'])} | "
+            f"{fmt(a, sa, 4)} | {fmt(a / SLOW_SHEAR_RATE, sa / SLOW_SHEAR_RATE)} | "
+            f"{fmt(*r['eta_lees_edwards_symmetric'])} | {fmt(*r['antisymmetric_stress_fast'], 4)} |"
         )
     lines += [
+        "",
+        "Kinetic theory (docs/kinetic-theory.md) gives η = η_K + η_D for spins at half the",
+        "vorticity. With frozen spins the perpendicular friction also resists the rotational",
+        "part of the shear flow; the same mean-field integral for −Π_yx/γ̇ gives",
+        "η_D,flow = 2πρ²(M_4[f∥]/15 + 4 M_4[f⊥]/15), i.e. η_r = 2πρ² M_4[f⊥]/6 (0.404 at g = 1)",
+        "on top of η; the first table lists η + η_r for transverse DPD and η for the others.",
         "",
         "The temperature of each measurement (kinetic, relative to the local flow; kT = 1 is set),",
         f"and Lees–Edwards at the faster rate γ̇ = {SHEAR_RATE}, where viscous heating is larger:",
@@ -318,12 +454,16 @@ def write(results, quick):
                 "",
                 f"Finite size: the same Poiseuille run of {r['name']} in a box only 5 thick along z",
                 f"(10 × 20 × 5, N = 3000) gives η = {fmt(*r['eta_poiseuille_thin_box'])}, "
-                f"{100 * (r['eta_poiseuille_thin_box'][0] / r['eta_poiseuille'][0] - 1):+.1f} % from the 10 × 20 × 10 box:",
-                "a box a few cutoffs thick across the flow changes the result, so the table uses the thicker one.",
+                f"{100 * (r['eta_poiseuille_thin_box'][0] / r['eta_poiseuille'][0] - 1):+.1f} % from the 10 × 20 × 10 box "
+                f"({(r['eta_poiseuille_thin_box'][0] - r['eta_poiseuille'][0]) / math.hypot(r['eta_poiseuille_thin_box'][1], r['eta_poiseuille'][1]):+.1f} σ).",
+                "The table uses the thicker one. The box height L_y = 20 of the Poiseuille runs is itself",
+                "a finite wavelength: docs/poiseuille_size.md measures the Poiseuille viscosity of",
+                "Groot–Warren DPD against L_y and extrapolates it to L_y → ∞.",
             ]
     lines += [
         "",
-        "Agreement between the methods (difference over its standard error, and in percent):",
+        "Agreement between the methods (difference over its standard error, and in percent;",
+        "Green–Kubo is η + η_r):",
         "",
     ]
     for r in results.values():
@@ -387,6 +527,7 @@ def write(results, quick):
             lines.append(
                 f"- {r['name']}, {label}: ζ = {t['zeta']:.3f}, D = {t['diffusion']:.3f}, "
                 f"η_K = {t['eta_kinetic']:.3f}, η_D = {t['eta_dissipative']:.3f}"
+                + (f", η_r = {t['eta_rotational']:.3f}" if t["eta_rotational"] else "")
             )
     if quick:
         print("\n".join(lines))
