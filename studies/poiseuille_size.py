@@ -473,6 +473,8 @@ def main():
     for key in ["eta_fpmd", "slabs_all", "slabs_excluded", "fourier_1"]:
         if len(boxes) >= 2:
             fits[key] = fit_inverse_square([(b["ly"], *b[key]) for b in boxes])
+    if len(boxes) >= 2:
+        fits["eta_fpmd_block"] = fit_inverse_square([(b["ly"], b["eta_fpmd"][0], b["eta_fpmd_block_error"]) for b in boxes])
     elapsed = time.time() - start
     results = dict(boxes=boxes, lees_edwards=lees_edwards, fits=fits, elapsed_s=elapsed)
     with open(os.path.join(RUNS, "results.json"), "w") as f:
@@ -487,8 +489,8 @@ def write(res, args):
     lines = [
         "# Periodic-Poiseuille viscosity against the box height",
         "",
-        f"Made by `FPMD=target/release/fpmd {cmd}` (issue 28; the script's docstring describes",
-        f"the method). The runs took {wall / 60:.0f} minutes of fpmd wall time on {args.threads} thread"
+        f"Made by `{cmd}` (issue 28; FPMD=path selects the binary; the script's docstring",
+        f"describes the method). The runs took {wall / 60:.0f} minutes of fpmd wall time on {args.threads} thread"
         f"{'s' if args.threads > 1 else ''} (Python adds",
         "seconds; runs already made are reused). Groot–Warren DPD, ρ = 3, a = 25, γ = 4.5, kT = 1,",
         f"r_c = 1, s = 2, dpd-vv at dt = {DT}; Poiseuille boxes {WIDTH:g} × L_y × {WIDTH:g} with g L_y = {G_TIMES_L}",
@@ -517,7 +519,7 @@ def write(res, args):
         "- *Errors*: where the run is only a few τ long (L_y = 20 and 40) block averaging cannot see",
         "  the slowest mode's correlations, so every error is at least the one the thermal",
         "  fluctuations of that mode give (the script's `mode_error`); fpmd's own block error is",
-        "  listed beside. At L_y = 10 (110 τ) the two agree.",
+        f"  listed beside. At L_y = {boxes[0]['ly']:g} ({boxes[0]['production_time'] / boxes[0]['tau']:.0f} τ) the two agree.",
         "- *Slab refit*: the mean slab profile fitted to the slab averages of the two parabolas",
         "  plus an offset, slabs equally weighted (weighted by their inverse variances: "
         + ", ".join(fmt(*b["slabs_weighted"]) for b in boxes)
@@ -557,6 +559,7 @@ def write(res, args):
     ]
     labels = dict(
         eta_fpmd="fpmd fit",
+        eta_fpmd_block="fpmd fit, with its block errors",
         slabs_all="slab refit",
         slabs_excluded=f"slab refit without the slabs within {EXCLUDE:g} of the planes",
         fourier_1="η(k_1)",
@@ -566,7 +569,9 @@ def write(res, args):
         lines.append(f"| {labels[key]} | {fmt(*f['eta_inf'])} | {fmt(*f['c'], 2)} | {chi2} |")
     lines += [
         "",
-        "(A χ²/dof well below 1 says the errors used are generous rather than small.)",
+        "(A χ²/dof well below 1 says the errors used are generous rather than small; with fpmd's",
+        "block errors, which cannot see the slowest mode at L_y = 20 and 40, the fit still has",
+        "χ²/dof below 1 and the same η_∞.)",
         "",
         "## Lees–Edwards, same fluid and integrator",
         "",
@@ -646,6 +651,11 @@ def write(res, args):
             + "; and against "
             + versus("LAMMPS Müller-Plathe", LAMMPS, 3)
             + ".",
+            f"- So the Poiseuille and Lees–Edwards methods of fpmd agree, at {fmt(ei, si)} and {fmt(*e_both)}",
+            "  (both rates). This study does not reproduce the Lees–Edwards 0.865 ± 0.005 quoted in",
+            "  the issue for fpmd (its box, rate and run length are not given there). What remains is",
+            f"  a {100 * (1 - ei / LAMMPS[0]):.1f} % difference between fpmd, by both methods, and the LAMMPS",
+            "  Müller-Plathe reference, which these runs cannot settle.",
         ]
     text = "\n".join(lines) + "\n"
     print(text)

@@ -359,7 +359,8 @@ def write(results, quick):
     lines = [
         "# Shear viscosity three ways, self-diffusion two ways",
         "",
-        "Made by `python3 studies/viscosity.py` (see its docstring for the runs); numbers in",
+        "Made by `python3 studies/viscosity.py` (see its docstring for the runs; about 90 minutes",
+        "on one thread, `--threads 1`, the default); numbers in",
         "[viscosity.json](viscosity.json). ρ = 3, a = 25, γ = 4.5, kT = 1, r_c = 1, s = 2,",
         f"pair-split integrator at dt = {DT}; box 10³ (N = 3000) at equilibrium and under shear",
         f"(γ̇ = {SLOW_SHEAR_RATE} and {SHEAR_RATE}), 10 × 20 × 10 (N = 6000) for Poiseuille (g = {POISEUILLE_FORCE}).",
@@ -458,7 +459,8 @@ def write(results, quick):
                 f"({(r['eta_poiseuille_thin_box'][0] - r['eta_poiseuille'][0]) / math.hypot(r['eta_poiseuille_thin_box'][1], r['eta_poiseuille'][1]):+.1f} σ).",
                 "The table uses the thicker one. The box height L_y = 20 of the Poiseuille runs is itself",
                 "a finite wavelength: docs/poiseuille_size.md measures the Poiseuille viscosity of",
-                "Groot–Warren DPD against L_y and extrapolates it to L_y → ∞.",
+                "Groot–Warren DPD against L_y (dpd-vv, dt = 0.01); at L_y = 20 it is 0.4 ± 0.15 % below",
+                "its L_y → ∞ value, which agrees with Lees–Edwards.",
             ]
     lines += [
         "",
