@@ -46,8 +46,8 @@
 use crate::blocks::BlockCurves;
 use crate::correlation::{scale, Autocorrelation, CorrelationResult, CorrelationSettings};
 use crate::{write_table, Estimate, SettingError};
-use fpmd_core::forces::Tensor;
 use fpmd_core::math::{Dim, Vect};
+use fpmd_core::virial::Tensor;
 use serde::{Deserialize, Serialize};
 use std::marker::PhantomData;
 

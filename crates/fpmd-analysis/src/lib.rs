@@ -24,7 +24,7 @@
 //! ```
 //! use fpmd_analysis::profile::{Masses, Profile, ProfileSample, ProfileSettings};
 //! use fpmd_core::math::{Vect, D2};
-//! use fpmd_core::system::SimBox;
+//! use fpmd_core::boundary::SimBox;
 //! let sim_box = SimBox::<D2>::new(Vect([4.0, 4.0]), [true; 3]);
 //! let settings = ProfileSettings { axis: 1, nbins: 2, stress: false };
 //! let mut profile = Profile::<D2>::new(settings).unwrap();

@@ -24,8 +24,8 @@
 
 use crate::blocks::{BlockSums, DEFAULT_MAX_BLOCKS};
 use crate::{write_table, Estimate, SettingError, AXES};
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Dim, VectorOps};
-use fpmd_core::system::SimBox;
 use serde::{Deserialize, Serialize};
 use std::marker::PhantomData;
 

@@ -22,8 +22,8 @@
 
 use crate::blocks::{BlockCurves, BlockSums, DEFAULT_MAX_BLOCKS};
 use crate::{write_table, Estimate, SettingError};
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Dim, VectorOps};
-use fpmd_core::system::SimBox;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::marker::PhantomData;

@@ -13,11 +13,11 @@
 //! whole-program comparison with LAMMPS.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use fpmd_core::cells::CellList;
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Vect, D3};
 use fpmd_core::model::{pair_force, Conservative, Dissipation, NoiseForm, NoiseSource, PairModel, PairSpec, Weight};
+use fpmd_core::neighbor::CellList;
 use fpmd_core::rng::{philox4x32_10, Rng, Stream};
-use fpmd_core::system::SimBox;
 use fpmd_core::threads::KeepAwake;
 use std::hint::black_box;
 

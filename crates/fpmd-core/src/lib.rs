@@ -8,16 +8,16 @@
 //! DPD are special cases.
 //!
 //! * [`math`]: vectors, and the dimension as a type ([`math::D2`], [`math::D3`]);
-//! * [`model`]: weight functions, the three ways of stating a model, the pair force;
+//! * [`model`]: weight functions, the three ways of stating a model, the pair terms;
 //! * [`rng`]: counter-based random numbers (Philox4x32-10);
-//! * [`system`]: box and particles; [`cells`]: the cell list and its blocks of pairs;
-//! * [`forces`]: the loop over pairs (with two private modules: `scan`, the distance test
-//!   four candidates at a time, and `batch`, the pair terms four pairs at a time, both
-//!   with AVX2); [`simulation`]: the integrators;
-//! * [`domain`]: a box split between processes; [`threads`]: keeping the pool awake;
+//! * [`state`]: the particles, and where those of a new run come from
+//!   ([`state::initial`]); [`boundary`]: the box, periodic, open or sheared;
+//! * [`neighbor`]: the cell list and its blocks of pairs;
+//! * [`forces`]: the loop over pairs, and the force terms beside it;
+//!   [`integrate`]: the integrators; [`simulation`]: the state that they step;
+//! * [`domain`]: a box split between processes; [`threads`]: the threads of one;
 //! * [`exact`]: sums that do not depend on their order; [`virial`]: the pair virial
 //!   tensor;
-//! * [`initial`]: where the particles of a new run come from;
 //! * [`observe`]: temperatures, pressure tensor, momenta; [`stats`]: block averages.
 //!
 //! A minimal run, Groot–Warren DPD in 3D:
@@ -52,27 +52,25 @@
 //! ```
 #![warn(missing_docs)]
 
-#[cfg(target_arch = "x86_64")]
-mod batch;
-pub mod cells;
+pub mod boundary;
 pub mod domain;
 pub mod exact;
 pub mod forces;
-pub mod initial;
+pub mod integrate;
 pub mod math;
 pub mod model;
+pub mod neighbor;
 pub mod observe;
 pub mod rng;
-mod scan;
 pub mod simulation;
-mod split;
+pub mod state;
 pub mod stats;
-pub mod system;
 pub mod threads;
 pub mod virial;
 
 /// The names most programs need.
 pub mod prelude {
+    pub use crate::boundary::SimBox;
     pub use crate::math::{Dim, Vect, VectorOps, D2, D3};
     pub use crate::model::{
         Amplitude, Conservative, Dissipation, Model, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight,
@@ -82,5 +80,5 @@ pub mod prelude {
     pub use crate::simulation::{
         random_particles, ExternalForces, Integrator, RunError, Settings, Simulation, Snapshot, SplitOrder,
     };
-    pub use crate::system::{Particles, SimBox};
+    pub use crate::state::Particles;
 }

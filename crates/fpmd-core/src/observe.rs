@@ -18,9 +18,9 @@
 //! Sums run over fixed chunks and then over chunks in order, so the values do not
 //! depend on the number of threads.
 
-use crate::cells::CHUNK;
 use crate::math::{Dim, D3};
 use crate::simulation::Simulation;
+use crate::threads::CHUNK;
 use crate::virial::{Tensor, Virial};
 use rayon::prelude::*;
 

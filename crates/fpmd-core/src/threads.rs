@@ -17,7 +17,7 @@
 //! `transfer_probe` example measures it). So the sort by cell runs as one team
 //! ([`together`]) whose member t works on the t-th stretch of the particles
 //! throughout, the first on the calling thread, as the first share of the force
-//! loop's team is (`crate::cells`): no member writes a line that another wrote in
+//! loop's team is (`crate::neighbor`): no member writes a line that another wrote in
 //! the same sort. The other passes over the particles keep rayon's splitting, which hands
 //! the pieces out as the threads come for them: in fixed stretches, a pass would
 //! wait for the slower thread whenever the host takes time from one of the CPUs.

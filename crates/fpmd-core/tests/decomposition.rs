@@ -9,9 +9,9 @@ mod common;
 
 use common::*;
 use fpmd_core::domain::{Decomposition, LocalTransport};
-use fpmd_core::forces::Tensor;
 use fpmd_core::math::{Vect, D2, D3};
 use fpmd_core::prelude::*;
+use fpmd_core::virial::Tensor;
 
 /// What a run leaves: the state in storage order, the virial of every virial step and
 /// the per-particle stresses of the last step.
@@ -22,7 +22,7 @@ struct Outcome<D: Dim> {
     stress: Option<Vec<Tensor>>,
 }
 
-fn virial_bits(v: &fpmd_core::forces::Virial) -> [u64; 28] {
+fn virial_bits(v: &fpmd_core::virial::Virial) -> [u64; 28] {
     let mut out = [0u64; 28];
     let mut k = 0;
     for t in [&v.conservative, &v.dissipative, &v.random] {

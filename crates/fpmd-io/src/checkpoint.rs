@@ -32,7 +32,7 @@
 
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::simulation::{Simulation, Snapshot};
-use fpmd_core::system::Particles;
+use fpmd_core::state::Particles;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 

@@ -5,13 +5,13 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
+use fpmd_core::boundary::SimBox;
 use fpmd_core::domain::Decomposition;
-use fpmd_core::initial::{InitialState, RandomPlacement};
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
 use fpmd_core::simulation::{ExternalForces, Simulation, Snapshot};
-use fpmd_core::system::Particles;
-use fpmd_core::system::SimBox;
+use fpmd_core::state::initial::{InitialState, RandomPlacement};
+use fpmd_core::state::Particles;
 
 /// The box of a resolved configuration.
 pub fn sim_box<D: Dim>(r: &Resolved) -> SimBox<D> {

@@ -7,8 +7,8 @@ use fpmd_analysis::green_kubo::{GreenKubo, GreenKuboSettings, ShearComponents};
 use fpmd_analysis::msd::Msd;
 use fpmd_analysis::profile::{Masses, Profile, ProfileSample, ProfileSettings};
 use fpmd_analysis::rdf::{Rdf, RdfSettings};
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Vect, D2};
-use fpmd_core::system::SimBox;
 use serde::{de::DeserializeOwned, Serialize};
 
 fn resumed<T: Serialize + DeserializeOwned>(x: &T) -> T {

@@ -1,7 +1,7 @@
 use fpmd_analysis::plot::{correlation_plot, profile_plot, rdf_plot, Axes, Points, Reference, SIZE};
 use fpmd_analysis::rdf::{Rdf, RdfSettings};
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Vect, D3};
-use fpmd_core::system::SimBox;
 use std::path::PathBuf;
 
 fn out(name: &str) -> PathBuf {

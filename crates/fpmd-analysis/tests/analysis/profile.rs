@@ -2,8 +2,8 @@ use crate::{within_4_sigma, Gen};
 use fpmd_analysis::fit::fit_line;
 use fpmd_analysis::profile::{Masses, Profile, ProfileSample, ProfileSettings};
 use fpmd_analysis::split_estimates;
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Vect, D2, D3};
-use fpmd_core::system::SimBox;
 
 /// Uniform positions, v_x = γ̇ (y - L/2) + thermal noise at k_B T for two masses:
 /// the profile must give back the slope, the temperature in every slab, the density.

@@ -1,7 +1,7 @@
 use crate::Gen;
 use fpmd_analysis::rdf::{shell_volume, Rdf, RdfSettings};
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Dim, Vect, VectorOps, D2, D3};
-use fpmd_core::system::SimBox;
 
 fn uniform_points<D: Dim>(gen: &mut Gen, n: usize, sim_box: &SimBox<D>) -> Vec<D::Vector> {
     (0..n)

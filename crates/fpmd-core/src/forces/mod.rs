@@ -2,41 +2,46 @@
 //!
 //! Generic over the dimension and monomorphised, with the pair formula of
 //! [`crate::model::pair_force`] inlined. Each pair is computed once, from the cell list
-//! ([`crate::cells`]), and its force is added to i and subtracted from j (its torque
+//! ([`crate::neighbor`]), and its force is added to i and subtracted from j (its torque
 //! added to both), in the fixed block order of [`CellList::for_each_block`]; the
 //! virial and the potential energy are summed per block and the blocks' sums added
 //! exactly ([`crate::exact`]), so the result is bit-identical for any number of
 //! threads and any split of the box between processes.
 //!
 //! On x86-64 with AVX2, in 3D, the distance test takes four candidates at a time
-//! (`crate::scan`), and on the steps without the virial the pair terms of the models
-//! it covers are computed four pairs at a time (`crate::batch`) and added in the order
+//! (`crate::neighbor::scan`), and on the steps without the virial the pair terms of the models
+//! it covers are computed four pairs at a time (`crate::forces::batch`) and added in the order
 //! the pairs were found; both give the same forces to the bit (tested below).
 
 #[cfg(target_arch = "x86_64")]
-use crate::batch::{Arrays, BatchModel, PairBatch};
-use crate::cells::{BlockPairs, CellList, Pass, SharedMut, CHUNK};
+mod batch;
+
+use crate::boundary::SimBox;
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, NoiseSource};
 #[cfg(target_arch = "x86_64")]
-use crate::scan::{lanes_avx2, Lanes, LANES};
-use crate::scan::{select, within, Isa, KEPT};
-use crate::system::{Particles, SimBox};
+use crate::neighbor::scan::{lanes_avx2, Lanes, LANES};
+use crate::neighbor::scan::{select, within, Isa, KEPT};
+use crate::neighbor::{BlockPairs, CellList, Pass, SharedMut};
+use crate::state::Particles;
+use crate::threads::CHUNK;
 use crate::virial::outer_add;
-pub use crate::virial::{Tensor, Virial};
+use crate::virial::{Tensor, Virial};
+#[cfg(target_arch = "x86_64")]
+use batch::{Arrays, BatchModel, PairBatch};
 use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
 
-/// Without AVX2 there is no batch form of the pair terms ([`crate::batch`]).
+/// Without AVX2 there is no batch form of the pair terms ([`crate::forces::batch`]).
 #[cfg(not(target_arch = "x86_64"))]
 enum BatchModel {}
 
 #[cfg(target_arch = "x86_64")]
 thread_local! {
-    /// Each thread's batch of pending pairs ([`crate::batch`]).
+    /// Each thread's batch of pending pairs ([`crate::forces::batch`]).
     static PAIRS: std::cell::RefCell<Box<PairBatch>> = std::cell::RefCell::new(PairBatch::new());
 }
 
@@ -109,7 +114,7 @@ pub(crate) fn compute_forces_exact<D: Dim>(
         .with_min_len(CHUNK)
         .for_each(|f| *f = D::Vector::zero());
     if torques_zero {
-        debug_assert!(crate::system::spins_are_zero::<D>(torques));
+        debug_assert!(crate::state::spins_are_zero::<D>(torques));
     } else {
         torques
             .par_iter_mut()
@@ -278,7 +283,7 @@ fn shear_pass<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
 }
 
 /// Every pair of one block (the rows of [`CellList::for_each_block`]), with the
-/// distance test of [`crate::scan`] in the form `isa`.
+/// distance test of [`crate::neighbor::scan`] in the form `isa`.
 ///
 /// # Safety
 /// The caller guarantees that no other thread touches these cells' particles, and
@@ -453,7 +458,7 @@ fn fetch_ahead<D: Dim>(
 }
 
 /// [`block_rows`] without the virial, for 3D with AVX2: up to four particles i of a
-/// cell side by side against each candidate j ([`crate::scan::lanes_avx2`]). The pairs
+/// cell side by side against each candidate j ([`crate::neighbor::scan::lanes_avx2`]). The pairs
 /// come in another order, j by j and the i of a j in turn, but every particle's force
 /// and torque receive the same terms in the same order as in [`block_rows`]: an i's
 /// pairs come partner by partner and j by j as there, a j's from the i in ascending
@@ -507,7 +512,7 @@ unsafe fn block_by_lanes<D: Dim, const CONSERVATIVE: bool>(
     }
 }
 
-/// [`block_by_lanes`] with the pair terms four at a time ([`crate::batch`]): each
+/// [`block_by_lanes`] with the pair terms four at a time ([`crate::forces::batch`]): each
 /// pair found is recorded in `pairs`, with the group of lanes it came from; when the
 /// batch is full, and at the end of the block, the pairs' terms are computed and
 /// added to the running sums of their i and taken from their j in the order the pairs

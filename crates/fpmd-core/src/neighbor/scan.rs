@@ -24,7 +24,7 @@ pub(crate) enum Isa {
     /// One candidate at a time: every processor.
     Scalar,
     /// Four candidates at a time (3D), on x86-64 with AVX2 and FMA (the pair
-    /// batch's first pass, `crate::batch`, fuses its squares; nothing that is
+    /// batch's first pass, `crate::forces::batch`, fuses its squares; nothing that is
     /// computed does).
     #[cfg(target_arch = "x86_64")]
     Avx2,

@@ -20,11 +20,11 @@
 //! does not cover (tabulated weights, other exponents, the matrix noise, pair models
 //! that differ in being central or in their exponents) take the loop's own pair code.
 
-use crate::cells::Partner;
 use crate::math::Dim;
 use crate::model::{Model, NoiseForm, NoiseSource};
+use crate::neighbor::scan::{columns, test_lanes, Columns, LANES};
+use crate::neighbor::Partner;
 use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
-use crate::scan::{columns, test_lanes, Columns, LANES};
 use std::arch::x86_64::*;
 
 /// The pairs of one batch.
@@ -481,7 +481,7 @@ impl PairBatch {
 
     /// Record the pairs of particles `first..first + count` (1 ≤ count ≤ 4, side by
     /// side) with the candidates of their cell's `partners`, from partner `from.0`
-    /// and candidate `from.1` on (the scan of `crate::scan::lanes_avx2`: the same
+    /// and candidate `from.1` on (the scan of `crate::neighbor::scan::lanes_avx2`: the same
     /// test, then the pair model's own cutoff), until the partners are done (`None`)
     /// or the batch is full (`Some` of where to go on). Each stretch of up to
     /// [`FILTER`] candidates of a run in two passes: the candidates with a kept lane
@@ -916,7 +916,7 @@ fn power(x: __m256d, s: f64) -> __m256d {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scan::{uniforms, within};
+    use crate::neighbor::scan::{uniforms, within};
 
     /// The first pass keeps every candidate of which the full test keeps a lane: at
     /// separations a few units in the last place inside the cutoff (where the fused

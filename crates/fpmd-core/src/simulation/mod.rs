@@ -19,16 +19,19 @@
 //! step's closing kick to the next step, whose first pass over the particles then
 //! applies both half-kicks and the drift: the same numbers, one pass fewer.
 
-use crate::cells::{CellList, GridSpan, SortBuffers, CHUNK};
+use crate::boundary::SimBox;
 use crate::domain::{Carried, Decomposition};
 use crate::exact::ExactVirial;
 use crate::forces::{compute_forces_exact, ForceInput};
-pub use crate::initial::random_particles;
 use crate::math::{Dim, VectorOps};
 use crate::model::{Model, NoiseForm, NoiseSource};
+use crate::neighbor::scan::Isa;
+use crate::neighbor::{CellList, GridSpan};
 use crate::rng::{Rng, Stream};
-use crate::scan::Isa;
-use crate::system::{permute, spins_are_zero, Leave, Particles, SimBox};
+pub use crate::state::initial::random_particles;
+use crate::state::SortBuffers;
+use crate::state::{permute, spins_are_zero, Leave, Particles};
+use crate::threads::CHUNK;
 use crate::virial::{Tensor, Virial};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -464,7 +467,7 @@ impl<D: Dim> Simulation<D> {
         if !root {
             return None;
         }
-        let span = span.unwrap_or_else(|| crate::cells::GridSpan::of::<D>(&whole.positions, &self.sim_box));
+        let span = span.unwrap_or_else(|| crate::neighbor::GridSpan::of::<D>(&whole.positions, &self.sim_box));
         let mut sort = SortBuffers::default();
         let cutoff = self.model.max_cutoff;
         CellList::sort_into::<D>(
@@ -1067,18 +1070,18 @@ impl<D: Dim> Simulation<D> {
         self.sort_by_cell();
         self.size_particle_stress(want_virial);
         let t0 = Instant::now();
-        let ctx = crate::split::SweepContext {
+        let ctx = crate::integrate::sweep::SweepContext {
             model: &self.model,
             sim_box: &self.sim_box,
             inv_mass: &self.inv_mass,
             inv_inertia: &self.inv_inertia,
             seed: self.settings.seed,
         };
-        let v = crate::split::sweep(
+        let v = crate::integrate::sweep::sweep(
             &ctx,
             &self.cells,
             &mut self.particles,
-            crate::split::Sweep { h, step, stage },
+            crate::integrate::sweep::Sweep { h, step, stage },
             want_virial,
             (want_virial && self.stress_wanted).then_some((&mut self.particle_stress[..], weight)),
             self.decomposition.as_mut(),

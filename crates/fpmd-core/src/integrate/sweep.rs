@@ -24,18 +24,19 @@
 //!
 //! **Order of the sweep.** Pairs are updated one after another, so the result depends
 //! on the order; the order is fixed, and chosen so that it can run in parallel: the
-//! block order of [`crate::cells`], the same one the forces use. Two blocks of one
+//! block order of [`crate::neighbor`], the same one the forces use. Two blocks of one
 //! colour share no particle, so their updates commute, and the parallel sweep is
 //! exactly the serial one, for any thread count.
 
-use crate::cells::{CellList, Pass, SharedMut};
+use crate::boundary::SimBox;
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
 use crate::model::Model;
+use crate::neighbor::scan::within;
+use crate::neighbor::{CellList, Pass, SharedMut};
 use crate::rng::{Rng, Stream};
-use crate::scan::within;
-use crate::system::{Particles, SimBox};
+use crate::state::Particles;
 use crate::virial::{outer_add, Tensor, Virial};
 
 /// What a sweep reads besides the particles.
@@ -174,7 +175,7 @@ pub(crate) fn sweep<D: Dim>(
 unsafe fn sweep_block<D: Dim>(
     ctx: &SweepContext<'_, D>,
     fixed: &Fixed<'_, D>,
-    block: &crate::cells::BlockPairs<D>,
+    block: &crate::neighbor::BlockPairs<D>,
     (v, w): (SharedMut<D::Vector>, SharedMut<D::Spin>),
     stress: Option<&(SharedMut<Tensor>, f64)>,
     (rng, s, want_virial): (&Rng, &Sweep, bool),
@@ -196,7 +197,7 @@ unsafe fn sweep_block<D: Dim>(
 unsafe fn sweep_rows<D: Dim, const IMAGE: bool>(
     ctx: &SweepContext<'_, D>,
     fixed: &Fixed<'_, D>,
-    block: &crate::cells::BlockPairs<D>,
+    block: &crate::neighbor::BlockPairs<D>,
     (v, w): (SharedMut<D::Vector>, SharedMut<D::Spin>),
     stress: Option<&(SharedMut<Tensor>, f64)>,
     (rng, s, want_virial): (&Rng, &Sweep, bool),

@@ -3,10 +3,11 @@
 //! 0..N in storage order; [`RandomPlacement`] is the one a configuration gets today,
 //! and states read from files or built on lattices join it as providers of their own.
 
+use crate::boundary::SimBox;
 use crate::math::{Dim, VectorOps};
 use crate::model::Model;
 use crate::rng::{Rng, Stream};
-use crate::system::{Particles, SimBox};
+use crate::state::Particles;
 
 /// A source of the particles of a new run.
 pub trait InitialState<D: Dim> {

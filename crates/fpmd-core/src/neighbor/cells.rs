@@ -29,11 +29,11 @@
 //! With fixed periodic shifts per cell pair no pair needs the minimum image, except
 //! along periodic axes that have a single cell (boxes shorter than 4 cutoffs there).
 
+use crate::boundary::SimBox;
 use crate::math::{Dim, VectorOps};
-use crate::system::SimBox;
-pub use crate::system::SortBuffers;
+use crate::state::SortBuffers;
 use crate::threads::share_start;
-pub use crate::threads::CHUNK;
+use crate::threads::CHUNK;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -199,7 +199,7 @@ impl Grid {
     pub(crate) fn cells_of<D: Dim>(&self, positions: &[D::Vector], out: &mut [u32]) {
         assert_eq!(positions.len(), out.len());
         #[cfg(target_arch = "x86_64")]
-        if D::D == 3 && crate::scan::Isa::detect() != crate::scan::Isa::Scalar {
+        if D::D == 3 && crate::neighbor::scan::Isa::detect() != crate::neighbor::scan::Isa::Scalar {
             // SAFETY: the processor has AVX2.
             return unsafe { self.cells_of_avx2(D::flat(positions), out) };
         }
@@ -245,7 +245,7 @@ impl Grid {
             // SAFETY: the 12 numbers from 3i are in `x`.
             let (cx, cy, cz) = unsafe {
                 let p = x.as_ptr().add(3 * i);
-                crate::scan::columns(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)), _mm256_loadu_pd(p.add(8)))
+                crate::neighbor::scan::columns(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)), _mm256_loadu_pd(p.add(8)))
             };
             let (ix, iy, iz) = (cell(cx, ax), cell(cy, ay), cell(cz, az));
             let index = _mm_add_epi32(_mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(iz, ny), iy), nx), ix);

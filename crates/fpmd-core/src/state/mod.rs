@@ -1,178 +1,15 @@
-//! The state: the simulation box and the particles (docs/model.md §1).
+//! The state: the particles (docs/model.md §1); their box is [`crate::boundary`].
 //!
 //! Particles are stored as structure-of-arrays with plural names. Each particle has a
 //! global `tag` (0..N) that never changes; the storage order may change (particles are
 //! sorted by cell for memory locality), so everything random is keyed by tags and
 //! every output is written in tag order.
 
+pub mod initial;
+
 use crate::math::{Dim, VectorOps};
 use crate::threads::CHUNK;
 use rayon::prelude::*;
-
-/// An orthorhombic box, periodic or open along each axis, optionally sheared by
-/// Lees–Edwards boundaries.
-///
-/// **Lees–Edwards** (Lees & Edwards, J. Phys. C 5, 1921 (1972)): simple shear
-/// `v_x = γ̇ y` with flow along x and gradient along y. The periodic images above the
-/// box (y + L_y) are displaced along x by `δ(t) = γ̇ L_y t (mod L_x)` and move at
-/// `+γ̇ L_y` along x; those below by the opposite. So a particle that leaves through
-/// the top re-enters at the bottom shifted by `-δ` in x with `-γ̇ L_y` added to
-/// v_x, and a pair that straddles the y boundary sees the image's position and
-/// velocity, both shifted ([`SimBox::minimum_image_sheared`]). x and y must both be
-/// periodic.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SimBox<D: Dim> {
-    /// Edge lengths. Along an open axis this is the region the particles start in
-    /// (and the volume used for the pressure), not a wall.
-    pub lengths: D::Vector,
-    /// Whether each axis (of the first D) is periodic.
-    pub periodic: [bool; 3],
-    /// The Lees–Edwards shear rate γ̇ (0: no shear).
-    pub shear_rate: f64,
-    /// The current image displacement δ ∈ [0, L_x) of the Lees–Edwards boundary.
-    pub shear_offset: f64,
-}
-
-impl<D: Dim> SimBox<D> {
-    /// A box of the given lengths, periodic along the axes where `periodic` is true.
-    pub fn new(lengths: D::Vector, periodic: [bool; 3]) -> Self {
-        SimBox {
-            lengths,
-            periodic,
-            shear_rate: 0.0,
-            shear_offset: 0.0,
-        }
-    }
-
-    /// This box with Lees–Edwards shear at rate `shear_rate` (flow x, gradient y).
-    pub fn sheared(mut self, shear_rate: f64) -> Self {
-        self.shear_rate = shear_rate;
-        self
-    }
-
-    /// Whether Lees–Edwards shear is on.
-    #[inline(always)]
-    pub fn is_sheared(&self) -> bool {
-        self.shear_rate != 0.0
-    }
-
-    /// Set the Lees–Edwards displacement for time `t`: `δ = γ̇ L_y t (mod L_x)`.
-    pub fn set_shear_time(&mut self, t: f64) {
-        if self.is_sheared() {
-            let (lx, ly) = (self.lengths[0], self.lengths[1]);
-            self.shear_offset = (self.shear_rate * ly * t).rem_euclid(lx);
-            if self.shear_offset >= lx {
-                self.shear_offset = 0.0;
-            }
-        }
-    }
-
-    /// The velocity of the image box above, relative to the box: `γ̇ L_y` along x.
-    #[inline(always)]
-    pub fn shear_velocity(&self) -> f64 {
-        self.shear_rate * self.lengths[1]
-    }
-
-    /// The imposed streaming velocity `γ̇ (y - L_y/2)` along x at height y (zero total
-    /// momentum for a uniform fluid).
-    #[inline(always)]
-    pub fn streaming_velocity(&self, y: f64) -> f64 {
-        self.shear_rate * (y - 0.5 * self.lengths[1])
-    }
-
-    /// The volume (area in 2D).
-    pub fn volume(&self) -> f64 {
-        (0..D::D).map(|k| self.lengths[k]).product()
-    }
-
-    /// Whether the box is open along every axis (angular momentum is conserved).
-    pub fn is_open(&self) -> bool {
-        (0..D::D).all(|k| !self.periodic[k])
-    }
-
-    /// The minimum-image separation of two positions inside the box (so that each
-    /// component of `d` is within (-L, L)). Exactly antisymmetric:
-    /// `minimum_image(-d) == -minimum_image(d)` bitwise. With shear, see
-    /// [`SimBox::minimum_image_sheared`], which also gives the velocity shift.
-    ///
-    /// A compare-and-shift rather than `d - L round(d/L)`: `f64::round` is a library
-    /// call on baseline x86-64, and this function runs for every pair.
-    #[inline(always)]
-    pub fn minimum_image(&self, d: D::Vector) -> D::Vector {
-        self.minimum_image_sheared(d).0
-    }
-
-    /// The minimum image of `d = x_i - x_j` and the number of times (−1, 0, 1) the
-    /// image of j was taken across the sheared y boundary upward: the pair's relative
-    /// velocity is then `v_i - v_j - crossings · γ̇ L_y x̂`.
-    #[inline(always)]
-    pub fn minimum_image_sheared(&self, mut d: D::Vector) -> (D::Vector, i32) {
-        let mut crossings = 0;
-        if self.is_sheared() {
-            let ly = self.lengths[1];
-            if d[1] > 0.5 * ly {
-                // j's image above: x_j + δ, y_j + L_y.
-                d[1] -= ly;
-                d[0] -= self.shear_offset;
-                crossings = 1;
-            } else if d[1] < -0.5 * ly {
-                d[1] += ly;
-                d[0] += self.shear_offset;
-                crossings = -1;
-            }
-        }
-        for k in 0..D::D {
-            if self.periodic[k] {
-                let l = self.lengths[k];
-                // Two passes along x: the shear displacement can add up to one L_x.
-                for _ in 0..if k == 0 && crossings != 0 { 2 } else { 1 } {
-                    if d[k] > 0.5 * l {
-                        d[k] -= l;
-                    } else if d[k] < -0.5 * l {
-                        d[k] += l;
-                    }
-                }
-            }
-        }
-        (d, crossings)
-    }
-
-    /// Wrap a position into [0, L) along periodic axes; returns the image shifts made.
-    /// Without shear only (the velocity does not change); see [`SimBox::wrap_sheared`].
-    #[inline(always)]
-    pub fn wrap(&self, x: &mut D::Vector, image: &mut [i32; 3]) {
-        for k in 0..D::D {
-            if self.periodic[k] {
-                let l = self.lengths[k];
-                if x[k] < 0.0 || x[k] >= l {
-                    let s = (x[k] / l).floor();
-                    x[k] -= s * l;
-                    if x[k] >= l {
-                        // x was a tiny negative number: x + l rounds to l.
-                        x[k] = 0.0;
-                    }
-                    image[k] += s as i32;
-                }
-            }
-        }
-    }
-
-    /// Wrap a position into the box, applying the Lees–Edwards jump of x and v_x when
-    /// it crosses the sheared y boundary.
-    #[inline(always)]
-    pub fn wrap_sheared(&self, x: &mut D::Vector, v: &mut D::Vector, image: &mut [i32; 3]) {
-        if self.is_sheared() {
-            let ly = self.lengths[1];
-            if x[1] < 0.0 || x[1] >= ly {
-                let s = (x[1] / ly).floor();
-                // Leaving through the top (s = 1) re-enters shifted by -δ, -γ̇ L_y.
-                x[0] -= s * self.shear_offset;
-                v[0] -= s * self.shear_velocity();
-            }
-        }
-        self.wrap(x, image);
-    }
-}
 
 /// Which per-particle arrays a reordering of the particles leaves as they are
 /// ([`Particles::permute_swapping`]): those that hold one value throughout, and the
@@ -409,7 +246,7 @@ impl SortBuffers {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::{Vect, D2, D3};
+    use crate::math::{Vect, D3};
 
     #[test]
     fn permutation_is_a_gather() {
@@ -478,65 +315,5 @@ mod tests {
                 assert_eq!(spare_spins, old_w);
             }
         }
-    }
-
-    fn close(a: f64, b: f64) -> bool {
-        (a - b).abs() < 1e-12
-    }
-
-    /// Lees–Edwards known answers: a 10 × 8 box sheared at γ̇ = 0.5, so the image
-    /// box above moves at γ̇ L_y = 4 and is displaced by δ = 4 t (mod 10).
-    #[test]
-    fn lees_edwards_images_positions_and_velocities() {
-        let mut b = SimBox::<D2>::new(Vect([10.0, 8.0]), [true; 3]).sheared(0.5);
-        assert_eq!(b.shear_velocity(), 4.0);
-        for (t, delta) in [(0.0, 0.0), (0.5, 2.0), (3.0, 2.0), (4.5, 8.0), (7.25, 9.0)] {
-            b.set_shear_time(t);
-            assert!(close(b.shear_offset, delta), "t = {t}: δ = {}", b.shear_offset);
-            // i near the top, j near the bottom: j's image above is at
-            // (x_j + δ mod 10, y_j + 8) with velocity v_j + 4 x̂.
-            let (xi, xj) = (Vect([1.0, 7.8]), Vect([9.5, 0.3]));
-            let (d, crossings) = b.minimum_image_sheared(xi - xj);
-            assert_eq!(crossings, 1);
-            let mut want_x = 1.0 - (9.5 + delta);
-            while want_x < -5.0 {
-                want_x += 10.0;
-            }
-            assert!(close(d[0], want_x) && close(d[1], -0.5), "t = {t}: {d:?}");
-            // Seen from j, the image of i is below, with the opposite shift.
-            let (d2, c2) = b.minimum_image_sheared(xj - xi);
-            assert_eq!(c2, -1);
-            assert!(close(d2[0], -d[0]) && close(d2[1], -d[1]));
-            // A particle leaving through the top re-enters at the bottom, moved back
-            // by δ along x and slowed by 4 along x; through the bottom the opposite.
-            let (mut x, mut v, mut image) = (Vect([1.0, 8.1]), Vect([0.3, 1.0]), [0; 3]);
-            b.wrap_sheared(&mut x, &mut v, &mut image);
-            assert!(close(x[1], 0.1) && close(v[0], 0.3 - 4.0) && close(v[1], 1.0));
-            assert!(close(x[0], (1.0 - delta).rem_euclid(10.0)), "t = {t}: x = {}", x[0]);
-            assert_eq!(image[1], 1);
-            let (mut x, mut v, mut image) = (Vect([1.0, -0.1]), Vect([0.3, -1.0]), [0; 3]);
-            b.wrap_sheared(&mut x, &mut v, &mut image);
-            assert!(close(x[1], 7.9) && close(v[0], 4.3));
-            assert!(close(x[0], (1.0 + delta).rem_euclid(10.0)));
-            assert_eq!(image[1], -1);
-        }
-        // Pairs that do not straddle the boundary are unaffected by the shear.
-        b.set_shear_time(0.5);
-        let (d, c) = b.minimum_image_sheared(Vect([9.6, 1.0]) - Vect([0.2, 2.0]));
-        assert_eq!(c, 0);
-        assert!(close(d[0], -0.6) && close(d[1], -1.0));
-    }
-
-    #[test]
-    fn lees_edwards_in_3d_leaves_z_alone() {
-        let mut b = SimBox::<D3>::new(Vect([10.0, 8.0, 6.0]), [true; 3]).sheared(-0.25);
-        b.set_shear_time(1.0);
-        // δ = -2 (mod 10) = 8.
-        assert!(close(b.shear_offset, 8.0));
-        let (d, c) = b.minimum_image_sheared(Vect([5.0, 0.2, 5.9]) - Vect([5.5, 7.9, 0.1]));
-        assert_eq!(c, -1);
-        // j's image below: (5.5 - 8, 7.9 - 8, 0.1 + 6).
-        assert!(close(d[0], 5.0 - (5.5 - 8.0)) || close(d[0], 5.0 - (5.5 - 8.0) - 10.0));
-        assert!(close(d[1], 0.3) && close(d[2], -0.2));
     }
 }

@@ -1,7 +1,7 @@
 //! Splitting the system between processes: spatial domain decomposition.
 //!
 //! The processes ("ranks") form a grid `P_x × P_y × P_z`; each owns a box of whole
-//! cells of the global cell grid ([`crate::cells`]), cut at even cell indices so that
+//! cells of the global cell grid ([`crate::neighbor`]), cut at even cell indices so that
 //! every rank has its share of each block colour. A particle belongs to the rank that
 //! owns its cell. A rank holds its own particles and, as *ghosts*, copies of the
 //! particles in the other ranks' cells that its blocks reach (one cell layer beyond
@@ -25,10 +25,12 @@
 //! runs ranks as threads of one process, which is how the tests check the exactness
 //! without MPI.
 
-use crate::cells::{CellList, CellRange, Grid, GridSpan, Pass, SharedMut, SortBuffers};
+use crate::boundary::SimBox;
 use crate::exact::{ExactSum, ExactVirial};
 use crate::math::{Dim, VectorOps};
-use crate::system::{Particles, SimBox};
+use crate::neighbor::{CellList, CellRange, Grid, GridSpan, Pass, SharedMut};
+use crate::state::Particles;
+use crate::state::SortBuffers;
 use crate::virial::Tensor;
 use std::sync::{Arc, Barrier, Mutex};
 
@@ -327,9 +329,9 @@ impl<D: Dim> FieldData<D> {
 
     fn permute(&mut self, order: &[u32]) {
         match self {
-            FieldData::Vector(v) => crate::system::permute(v, order),
-            FieldData::Spin(v) => crate::system::permute(v, order),
-            FieldData::Tensor(v) => crate::system::permute(v, order),
+            FieldData::Vector(v) => crate::state::permute(v, order),
+            FieldData::Spin(v) => crate::state::permute(v, order),
+            FieldData::Tensor(v) => crate::state::permute(v, order),
         }
     }
 
@@ -847,7 +849,7 @@ impl Decomposition {
                 p.permute(order);
                 rd.iter_mut().for_each(|f| f.permute(order));
                 wr.iter_mut().for_each(|f| f.permute(order));
-                crate::system::permute(&mut origin, order);
+                crate::state::permute(&mut origin, order);
                 let mut rows = ShearRows {
                     particles: p,
                     cells: list,

@@ -1,0 +1,3 @@
+//! Time integration (docs/model.md §5).
+
+pub(crate) mod sweep;
