@@ -71,14 +71,13 @@ pub mod virial;
 /// The names most programs need.
 pub mod prelude {
     pub use crate::boundary::SimBox;
+    pub use crate::integrate::{Integrator, RunError, SplitOrder};
     pub use crate::math::{Dim, Vect, VectorOps, D2, D3};
     pub use crate::model::{
         Amplitude, Conservative, Dissipation, Model, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight,
         WeightFunction,
     };
     pub use crate::observe::Thermo;
-    pub use crate::simulation::{
-        random_particles, ExternalForces, Integrator, RunError, Settings, Simulation, Snapshot, SplitOrder,
-    };
+    pub use crate::simulation::{random_particles, ExternalForces, Settings, Simulation, Snapshot};
     pub use crate::state::Particles;
 }

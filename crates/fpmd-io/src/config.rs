@@ -7,8 +7,9 @@
 //! particle counts, numerical settings, flow and measurement plan that the core and
 //! [`crate::setup`] take. docs/configuration.md documents every key.
 
+use fpmd_core::integrate::{Integrator, SplitOrder};
 use fpmd_core::model::{Amplitude, Conservative, Dissipation, ModelSpec, NoiseForm, PairSpec, ParticleType, Weight};
-use fpmd_core::simulation::{Integrator, Settings, SplitOrder};
+use fpmd_core::simulation::Settings;
 use serde::{Deserialize, Serialize};
 
 pub mod analysis;

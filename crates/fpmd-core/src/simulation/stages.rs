@@ -1,0 +1,539 @@
+//! The operations a step is made of ([`Stages`]), on the simulation's state: the
+//! drift with the wrap into the box, the kicks, the force evaluation (the sort by
+//! cell, the pair loop and the other force terms), the pair sweep and the checks.
+//! The integrators ([`crate::integrate`]) compose them into steps.
+
+use super::*;
+use crate::integrate::kick::{first_not_finite, Kick};
+use crate::integrate::Stages;
+
+impl<D: Dim> Simulation<D> {
+    /// Sort the particles by cell (every per-particle array) and rebuild the cell
+    /// list, unless the positions are unchanged since the last sort. In a split run,
+    /// first hand the particles that left this rank's cells to their new owners and
+    /// fetch the ghosts.
+    pub(super) fn sort_by_cell(&mut self) {
+        self.sort_by_cell_keeping(true);
+    }
+
+    /// [`Simulation::sort_by_cell`]; the forces and torques are reordered with the
+    /// particles only if `keep_forces` (an evaluation about to overwrite them need not).
+    pub(super) fn sort_by_cell_keeping(&mut self, keep_forces: bool) {
+        if let Err(e) = self.try_sort_by_cell(keep_forces) {
+            // Only a first distribution can fail (the rank grid is fixed after it).
+            panic!("{e}");
+        }
+    }
+
+    pub(super) fn try_sort_by_cell(&mut self, keep_forces: bool) -> Result<(), String> {
+        if self.cells_current && self.cells.len() == self.particles.len() {
+            return Ok(());
+        }
+        let t0 = Instant::now();
+        let cutoff = self.model.max_cutoff;
+        let (span, domain) = match self.decomposition.as_mut() {
+            None => (GridSpan::of::<D>(&self.particles.positions, &self.sim_box), None),
+            Some(dec) => {
+                let with_stress = self.stress_wanted && self.stress_live;
+                if with_stress {
+                    self.particle_stress.resize(self.particles.len(), [[0.0; 3]; 3]);
+                }
+                let (span, domain) = dec.redistribute(
+                    &self.sim_box,
+                    cutoff,
+                    &mut Carried {
+                        particles: &mut self.particles,
+                        forces: &mut self.forces,
+                        torques: &mut self.torques,
+                        stress: &mut self.particle_stress,
+                        with_stress,
+                    },
+                )?;
+                if !with_stress {
+                    self.particle_stress.clear();
+                }
+                (span, Some(domain))
+            }
+        };
+        let p = &self.particles;
+        let cells = CellList::sort_into::<D>(
+            &p.positions,
+            &p.tags,
+            &span,
+            &self.sim_box,
+            cutoff,
+            domain,
+            &mut self.sort,
+        );
+        let order = self.sort.order();
+        let moved = order
+            .par_chunks(CHUNK)
+            .enumerate()
+            .any(|(c, o)| o.iter().enumerate().any(|(k, &i)| i as usize != c * CHUNK + k));
+        // Arrays of one value throughout, which a permutation leaves as they are: the
+        // types of a one-type model; the spins, when still (each rank of a split run
+        // takes particles from the others, whose spins it has not seen).
+        let leave = Leave {
+            types: self.model.types.len() == 1,
+            spins: self.still_spins && self.decomposition.is_none(),
+            images: self.images_held,
+        };
+        if moved {
+            if !self.particle_stress.is_empty() {
+                permute(&mut self.particle_stress, order);
+            }
+            if keep_forces {
+                // One array at a time: each permutation holds a scratch copy of its array.
+                self.particles.permute_leaving(order, leave);
+                permute(&mut self.forces, order);
+                if !self.zero_torques {
+                    permute(&mut self.torques, order);
+                }
+            } else {
+                // The evaluation after this sort overwrites the forces and torques
+                // (sized to the particles, whatever they held): their arrays take the
+                // gathered vectors.
+                let n = self.particles.len();
+                self.forces.resize(n, D::Vector::zero());
+                self.torques.resize(n, D::Spin::zero());
+                self.particles
+                    .permute_swapping(&mut self.sort, (&mut self.forces, &mut self.torques), leave);
+                // The torques' array now holds the old spins, unless they stayed.
+                self.zero_torques &= leave.spins;
+            }
+        }
+        if let Some(dec) = self.decomposition.as_mut() {
+            dec.mark_owned(&cells);
+        }
+        self.cells = cells;
+        self.cells_current = true;
+        self.sorts += 1;
+        self.timings.neighbors += t0.elapsed();
+        Ok(())
+    }
+
+    /// The virial of an evaluation: summed over the ranks of a split run.
+    pub(super) fn total_virial(&mut self, v: Option<ExactVirial>) -> Option<Virial> {
+        let v = v?;
+        Some(match self.decomposition.as_mut() {
+            Some(dec) => dec.sum_virial(&v).value(),
+            None => v.value(),
+        })
+    }
+
+    /// Agree between the ranks of a split run on the first failure: the one one
+    /// process would report, at the smallest (cell, tag) of the storage order.
+    pub(super) fn agree_on_failure(&mut self, local: Option<(usize, RunError)>) -> Result<(), RunError> {
+        let Some(dec) = self.decomposition.as_mut() else {
+            return local.map_or(Ok(()), |(_, e)| Err(e));
+        };
+        let mine = match &local {
+            None => vec![],
+            Some((i, e)) => {
+                let (kind, d, limit) = match e {
+                    RunError::NonFinite { .. } => (0.0, 0.0, 0.0),
+                    RunError::TooFast {
+                        displacement, limit, ..
+                    } => (1.0, *displacement, *limit),
+                };
+                let (step, tag) = match e {
+                    RunError::NonFinite { step, tag } | RunError::TooFast { step, tag, .. } => (*step, *tag),
+                };
+                vec![
+                    self.cells.cell_holding(*i) as f64,
+                    tag as f64,
+                    kind,
+                    d,
+                    limit,
+                    step as f64,
+                ]
+            }
+        };
+        let all = dec.all_gather(mine);
+        let first = all
+            .iter()
+            .filter(|w| !w.is_empty())
+            .min_by(|a, b| (a[0], a[1]).partial_cmp(&(b[0], b[1])).unwrap());
+        match first {
+            None => Ok(()),
+            Some(w) => Err(if w[2] == 0.0 {
+                RunError::NonFinite {
+                    step: w[5] as u64,
+                    tag: w[1] as u32,
+                }
+            } else {
+                RunError::TooFast {
+                    step: w[5] as u64,
+                    tag: w[1] as u32,
+                    displacement: w[3],
+                    limit: w[4],
+                }
+            }),
+        }
+    }
+
+    /// Evaluate forces at the current positions, with the predicted velocities
+    /// `v + h F/m` (and spins) in the friction when `predict` is `Some(h)`.
+    pub(super) fn evaluate(&mut self, step: u64, want_virial: bool, predict: Option<f64>) {
+        // The evaluation overwrites the forces and torques; only the prediction reads
+        // them before that.
+        self.sort_by_cell_keeping(predict.is_some());
+        let t0 = Instant::now();
+        match predict {
+            Some(h) => self.predict(h),
+            None => {
+                self.predicted_velocities.clear();
+                self.predicted_spins.clear();
+            }
+        }
+        self.timings.integration += t0.elapsed();
+        let t1 = Instant::now();
+        self.size_particle_stress(want_virial);
+        let predicted = !self.predicted_velocities.is_empty();
+        let input = ForceInput {
+            model: &self.model,
+            sim_box: &self.sim_box,
+            cells: &self.cells,
+            velocities: if predicted {
+                &self.predicted_velocities
+            } else {
+                &self.particles.velocities
+            },
+            spins: if predicted {
+                &self.predicted_spins
+            } else {
+                &self.particles.spins
+            },
+            noise: self.noise(step, 0),
+            conservative_only: self.settings.integrator.conservative_only(),
+        };
+        let stress = (want_virial && self.stress_wanted).then_some(&mut self.particle_stress[..]);
+        let exact = compute_forces_exact(
+            &input,
+            &self.particles,
+            &mut self.forces,
+            (&mut self.torques, self.zero_torques),
+            want_virial,
+            stress,
+            self.decomposition.as_mut(),
+            Isa::detect(),
+        );
+        // Zeroed, or zero already; and central pairs exert no torque.
+        self.zero_torques = self.decomposition.is_none() && self.model.central();
+        self.virial = self.total_virial(exact);
+        if !self.external.is_none() {
+            let ly = self.sim_box.lengths[1];
+            let (ext, p) = (&self.external, &self.particles);
+            self.forces.par_chunks_mut(CHUNK).enumerate().for_each(|(c, fs)| {
+                for (k, f) in fs.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    *f += ext.on(p.types[i] as usize, p.positions[i][1], ly);
+                }
+            });
+        }
+        self.timings.forces += t1.elapsed();
+    }
+
+    /// At a step boundary the positions are at `step · dt` exactly (no sum of
+    /// sub-steps), so that a resumed run sees the same shear displacement.
+    pub(super) fn sync_position_time(&mut self) {
+        self.position_time = self.step as f64 * self.settings.timestep;
+        let before = self.sim_box.shear_offset;
+        self.sim_box.set_shear_time(self.position_time);
+        if self.sim_box.shear_offset != before {
+            // The cell list carries the displacement: rebuild it (a re-sort of
+            // unmoved particles leaves their order as it is).
+            self.cells_current = false;
+        }
+    }
+
+    /// [`Simulation::kick`], then [`Simulation::check_finite`] in the same pass over
+    /// the particles (a pass over every velocity and spin fewer).
+    pub(super) fn kick_checked(&mut self, h: f64) -> Result<(), RunError> {
+        let kick = Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
+        let types = &self.particles.types;
+        let xs = &self.particles.positions;
+        let dec = self.decomposition.as_ref();
+        let check_spins = !self.still_spins;
+        let bad: Vec<Option<usize>> = self
+            .particles
+            .velocities
+            .par_chunks_mut(CHUNK)
+            .zip(self.particles.spins.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, (vs, ws))| {
+                let first = c * CHUNK;
+                kick.chunk(first, types, vs, ws);
+                let ws = check_spins.then_some(&*ws);
+                first_not_finite::<D>(first, &xs[first..first + vs.len()], vs, ws, dec)
+            })
+            .collect();
+        let bad = bad.into_iter().flatten().next();
+        self.report_not_finite(bad)
+    }
+
+    pub(super) fn predict(&mut self, h: f64) {
+        let p = &self.particles;
+        self.predicted_velocities.clear();
+        self.predicted_spins.clear();
+        for i in 0..p.len() {
+            let t = p.types[i] as usize;
+            self.predicted_velocities
+                .push(p.velocities[i] + self.forces[i] * (h * self.inv_mass[t]));
+            self.predicted_spins
+                .push(p.spins[i] + self.torques[i] * (h * self.inv_inertia[t]));
+        }
+    }
+
+    /// The failure of the check that every number is finite, at particle `bad` if
+    /// there is one, agreed between the ranks of a split run.
+    pub(super) fn report_not_finite(&mut self, bad: Option<usize>) -> Result<(), RunError> {
+        let failure = bad.map(|i| {
+            (
+                i,
+                RunError::NonFinite {
+                    step: self.step,
+                    tag: self.particles.tags[i],
+                },
+            )
+        });
+        self.agree_on_failure(failure)
+    }
+
+    /// `r += h v`, wrapping into the box, after the kick `kick` if there is one; fails
+    /// if a particle moves too far. Before those, in the same pass over the particles,
+    /// the last step's closing kick `held` if there is one and the check of that
+    /// step's state (of [`Simulation::kick_checked`]), whose failure comes first.
+    pub(super) fn drift_pass(&mut self, held: Option<f64>, kick: Option<f64>, h: f64) -> Result<(), RunError> {
+        self.cells_current = false;
+        self.position_time += h;
+        self.sim_box.set_shear_time(self.position_time);
+        let sim_box = &self.sim_box;
+        let limit = self.model.min_cutoff;
+        let limit2 = limit * limit;
+        let p = &mut self.particles;
+        let kick_of = |h| Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
+        let (held_kick, kick) = (held.map(kick_of), kick.map(kick_of));
+        let types = &p.types;
+        let dec = self.decomposition.as_ref();
+        let check_spins = !self.still_spins;
+        let plain = !sim_box.is_sheared() && dec.is_none();
+        let too_far = |d2: f64| d2 > limit2 || d2.is_nan();
+        // Coordinates below the first or at or past the second are wrapped along the
+        // periodic axes (an infinite one along an open axis is let through to `wrap`,
+        // which leaves it). The bounds are chosen here, once per pass: chosen inside
+        // `SimBox::wrap` at every call, they made the pass slower.
+        let (lower, upper): ([f64; 3], [f64; 3]) = {
+            let periodic = |a: usize| a < D::D && sim_box.periodic[a];
+            (
+                std::array::from_fn(|a| if periodic(a) { 0.0 } else { f64::NEG_INFINITY }),
+                std::array::from_fn(|a| if periodic(a) { sim_box.lengths[a] } else { f64::INFINITY }),
+            )
+        };
+        // The image counters are not read here: each chunk lists the particles that
+        // wrapped, with the change of their counters, for after the pass (a few in a
+        // thousand a step), so that the pass leaves the counters' array alone.
+        let passes = p
+            .positions
+            .par_chunks_mut(CHUNK)
+            .zip(p.velocities.par_chunks_mut(CHUNK))
+            .zip(p.spins.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, ((xs, vs), ws))| {
+                let first = c * CHUNK;
+                let bad = held_kick.as_ref().and_then(|held| {
+                    held.chunk(first, types, vs, ws);
+                    first_not_finite::<D>(first, xs, vs, check_spins.then_some(&*ws), dec)
+                });
+                if let Some(kick) = &kick {
+                    kick.chunk(first, types, vs, ws);
+                }
+                let mut worst: Option<(usize, f64)> = None;
+                let mut wrapped = Vec::new();
+                // Without shear or a split, and with no particle of the chunk too fast:
+                // the drift over the components one after another (it vectorises),
+                // then each position wrapped. The same operations as the loop below.
+                let far = || {
+                    vs.iter().fold(false, |any, &v| {
+                        let dx = v * h;
+                        any | too_far(dx.dot(dx))
+                    })
+                };
+                if plain && !far() {
+                    for (x, &v) in D::flat_mut(xs).iter_mut().zip(D::flat(vs)) {
+                        *x += v * h;
+                    }
+                    for (k, x) in xs.iter_mut().enumerate() {
+                        // Outside the box along some axis (a test with no branch per
+                        // axis): then wrapped, as `wrap` tests each axis again.
+                        let out = (0..D::D).fold(false, |o, a| o | (x[a] < lower[a]) | (x[a] >= upper[a]));
+                        if out {
+                            let mut change = [0; 3];
+                            sim_box.wrap(x, &mut change);
+                            if change != [0; 3] {
+                                wrapped.push((c * CHUNK + k, change));
+                            }
+                        }
+                    }
+                    return (bad, worst, wrapped);
+                }
+                for k in 0..xs.len() {
+                    let dx = vs[k] * h;
+                    let d2 = dx.dot(dx);
+                    if too_far(d2) && worst.is_none() && dec.is_none_or(|d| d.owns(c * CHUNK + k)) {
+                        worst = Some((c * CHUNK + k, d2));
+                    }
+                    xs[k] += dx;
+                    let mut change = [0; 3];
+                    sim_box.wrap_sheared(&mut xs[k], &mut vs[k], &mut change);
+                    if change != [0; 3] {
+                        wrapped.push((c * CHUNK + k, change));
+                    }
+                }
+                (bad, worst, wrapped)
+            })
+            .collect::<Vec<_>>();
+        // The counters of the particles that wrapped, where they are held.
+        let held_by_tag = self.images_held;
+        for (k, change) in passes.iter().flat_map(|(_, _, w)| w) {
+            let image = if held_by_tag {
+                &mut self.sort.images[self.particles.tags[*k] as usize]
+            } else {
+                &mut self.particles.images[*k]
+            };
+            for a in 0..3 {
+                image[a] += change[a];
+            }
+        }
+        if held.is_some() {
+            // The held step's failure (its number is still `self.step`).
+            let bad = passes.iter().find_map(|&(bad, _, _)| bad);
+            self.report_not_finite(bad)?;
+        }
+        let p = &self.particles;
+        let worst = passes.iter().find_map(|&(_, worst, _)| worst);
+        let failure = worst.map(|(i, d2)| {
+            let tag = p.tags[i];
+            let e = if !d2.is_finite() {
+                RunError::NonFinite {
+                    step: self.step + 1,
+                    tag,
+                }
+            } else {
+                RunError::TooFast {
+                    step: self.step + 1,
+                    tag,
+                    displacement: d2.sqrt(),
+                    limit,
+                }
+            };
+            (i, e)
+        });
+        self.agree_on_failure(failure)
+    }
+}
+
+impl<D: Dim> Stages<D> for Simulation<D> {
+    fn timestep(&self) -> f64 {
+        self.settings.timestep
+    }
+
+    fn step_number(&self) -> u64 {
+        self.step
+    }
+
+    fn take_held_kick(&mut self) -> Option<f64> {
+        self.held_kick.take()
+    }
+
+    fn hold_kick(&mut self, h: f64) {
+        self.held_kick = Some(h);
+    }
+
+    fn settle(&mut self) -> Result<(), RunError> {
+        Simulation::settle(self)
+    }
+
+    fn hold_images(&mut self) {
+        Simulation::hold_images(self);
+    }
+
+    fn drift(&mut self, held: Option<f64>, kick: Option<f64>, h: f64) -> Result<(), RunError> {
+        let t0 = Instant::now();
+        let done = self.drift_pass(held, kick, h);
+        self.timings.integration += t0.elapsed();
+        done
+    }
+
+    fn kick(&mut self, h: f64) {
+        let t0 = Instant::now();
+        let kick = Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
+        let types = &self.particles.types;
+        self.particles
+            .velocities
+            .par_chunks_mut(CHUNK)
+            .zip(self.particles.spins.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (vs, ws))| kick.chunk(c * CHUNK, types, vs, ws));
+        self.timings.integration += t0.elapsed();
+    }
+
+    fn evaluate_forces(&mut self, step: u64, want_virial: bool, predict: Option<f64>) {
+        self.evaluate(step, want_virial, predict);
+    }
+
+    fn sweep(&mut self, h: f64, step: u64, stage: u8, want_virial: bool, weight: f64) -> Option<Virial> {
+        self.sort_by_cell();
+        self.size_particle_stress(want_virial);
+        let t0 = Instant::now();
+        let ctx = crate::integrate::sweep::SweepContext {
+            model: &self.model,
+            sim_box: &self.sim_box,
+            inv_mass: &self.inv_mass,
+            inv_inertia: &self.inv_inertia,
+            seed: self.settings.seed,
+        };
+        let v = crate::integrate::sweep::sweep(
+            &ctx,
+            &self.cells,
+            &mut self.particles,
+            crate::integrate::sweep::Sweep { h, step, stage },
+            want_virial,
+            (want_virial && self.stress_wanted).then_some((&mut self.particle_stress[..], weight)),
+            self.decomposition.as_mut(),
+        );
+        let v = self.total_virial(v);
+        self.timings.forces += t0.elapsed();
+        v
+    }
+
+    fn finish_step(&mut self) {
+        self.step += 1;
+        self.sync_position_time();
+    }
+
+    fn set_friction_virial(&mut self, f: Virial) {
+        if let Some(v) = self.virial.as_mut() {
+            v.dissipative = f.dissipative;
+            v.random = f.random;
+        }
+    }
+
+    fn check_finite(&mut self) -> Result<(), RunError> {
+        let p = &self.particles;
+        let n = p.len();
+        let dec = self.decomposition.as_ref();
+        let check_spins = !self.still_spins;
+        let bad = (0..n.div_ceil(CHUNK)).into_par_iter().find_map_first(|c| {
+            let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+            first_not_finite::<D>(
+                c * CHUNK,
+                &p.positions[r.clone()],
+                &p.velocities[r.clone()],
+                check_spins.then_some(&p.spins[r]),
+                dec,
+            )
+        });
+        self.report_not_finite(bad)
+    }
+}
