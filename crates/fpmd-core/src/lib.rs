@@ -71,6 +71,7 @@ pub mod virial;
 /// The names most programs need.
 pub mod prelude {
     pub use crate::boundary::SimBox;
+    pub use crate::forces::term::ExternalForces;
     pub use crate::integrate::{Integrator, RunError, SplitOrder};
     pub use crate::math::{Dim, Vect, VectorOps, D2, D3};
     pub use crate::model::{
@@ -78,6 +79,7 @@ pub mod prelude {
         WeightFunction,
     };
     pub use crate::observe::Thermo;
-    pub use crate::simulation::{random_particles, ExternalForces, Settings, Simulation, Snapshot};
+    pub use crate::simulation::{Settings, Simulation, Snapshot};
+    pub use crate::state::initial::random_particles;
     pub use crate::state::Particles;
 }

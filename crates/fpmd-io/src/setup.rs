@@ -7,9 +7,10 @@ use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
 use fpmd_core::boundary::SimBox;
 use fpmd_core::domain::Decomposition;
+use fpmd_core::forces::term::ExternalForces;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
-use fpmd_core::simulation::{ExternalForces, Simulation, Snapshot};
+use fpmd_core::simulation::{Simulation, Snapshot};
 use fpmd_core::state::initial::{InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
 

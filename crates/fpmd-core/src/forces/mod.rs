@@ -15,6 +15,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod batch;
+pub mod term;
 
 use crate::boundary::SimBox;
 use crate::domain::{Decomposition, Field, ShearRows};

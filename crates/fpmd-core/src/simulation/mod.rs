@@ -22,6 +22,8 @@
 use crate::boundary::SimBox;
 use crate::domain::{Carried, Decomposition};
 use crate::exact::ExactVirial;
+use crate::forces::term::ExternalForces;
+use crate::forces::term::ForceTerm;
 use crate::forces::{compute_forces_exact, ForceInput};
 use crate::integrate::{Integrator, RunError};
 use crate::math::{Dim, VectorOps};
@@ -29,12 +31,12 @@ use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::neighbor::scan::Isa;
 use crate::neighbor::{CellList, GridSpan};
 use crate::rng::{Rng, Stream};
-pub use crate::state::initial::random_particles;
 use crate::state::SortBuffers;
 use crate::state::{permute, spins_are_zero, Leave, Particles};
 use crate::threads::CHUNK;
 use crate::virial::{Tensor, Virial};
 use rayon::prelude::*;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 mod stages;
@@ -65,43 +67,6 @@ pub struct Timings {
     pub forces: Duration,
     /// Kicks and drifts.
     pub integration: Duration,
-}
-
-/// External forces on the particles, added to the pair forces at every evaluation.
-///
-/// * A constant body force per type (gravity, a pressure gradient).
-/// * The periodic Poiseuille set-up (Backer et al., J. Chem. Phys. 122, 154503
-///   (2005)): `+g x̂` on every particle with `y < L_y/2` and `-g x̂` on the others, so
-///   that the total force is zero on average and the two halves of the box carry
-///   opposite parabolic flows.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ExternalForces<D: Dim> {
-    /// The body force on each particle of each type (empty: none).
-    pub per_type: Vec<D::Vector>,
-    /// The periodic Poiseuille force g along x (0: none).
-    pub poiseuille: f64,
-}
-
-impl<D: Dim> ExternalForces<D> {
-    /// Whether there is no external force.
-    pub fn is_none(&self) -> bool {
-        self.poiseuille == 0.0 && self.per_type.iter().all(|f| *f == D::Vector::zero())
-    }
-
-    /// The external force on a particle of type `t` at height `y` in a box of height
-    /// `ly`.
-    #[inline(always)]
-    pub fn on(&self, t: usize, y: f64, ly: f64) -> D::Vector {
-        let mut f = self.per_type.get(t).copied().unwrap_or(D::Vector::zero());
-        if self.poiseuille != 0.0 {
-            f[0] += if y < 0.5 * ly {
-                self.poiseuille
-            } else {
-                -self.poiseuille
-            };
-        }
-        f
-    }
 }
 
 /// A split run's whole state on rank 0: see [`Simulation::gather`].
@@ -148,6 +113,8 @@ pub struct Simulation<D: Dim> {
     cells_current: bool,
     sorts: u64,
     external: ExternalForces<D>,
+    /// The force terms added to the pair forces and the external forces, in order.
+    terms: Vec<Arc<dyn ForceTerm<D>>>,
     /// Whether steps that compute the virial also give each particle's share.
     stress_wanted: bool,
     /// Each particle's share of the pair virial of the last step that computed it.
@@ -243,6 +210,7 @@ impl<D: Dim> Simulation<D> {
             cells_current: false,
             sorts: 0,
             external: ExternalForces::default(),
+            terms: vec![],
             stress_wanted: false,
             particle_stress: vec![],
             position_time: step as f64 * settings.timestep,
@@ -426,6 +394,7 @@ impl<D: Dim> Simulation<D> {
         );
         m.virial = self.virial;
         m.external = self.external.clone();
+        m.terms = self.terms.clone();
         m.stress_wanted = self.stress_wanted;
         if let Some(st) = gathered.particle_stress {
             m.particle_stress = st;
@@ -477,6 +446,16 @@ impl<D: Dim> Simulation<D> {
     /// forces (a run resumed from a snapshot whose forces already include them).
     pub fn set_external_forces_from_now(&mut self, external: ExternalForces<D>) {
         self.external = external;
+    }
+
+    /// Add a force term ([`crate::forces::term`]) from now on, after those already
+    /// added, and recompute the current forces with it.
+    pub fn add_force_term(&mut self, term: Arc<dyn ForceTerm<D>>) {
+        self.assert_settled("Simulation::add_force_term");
+        self.terms.push(term);
+        self.cells_current = false;
+        self.stress_live = self.stress_wanted;
+        self.evaluate(self.step, true, None);
     }
 
     /// Ask steps that compute the virial (`step(true)`) to give also each particle's
@@ -670,8 +649,90 @@ impl<D: Dim> Simulation<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::forces::term::TermInput;
     use crate::integrate::{SplitOrder, Stages};
     use crate::math::{Vect, D3};
+    use crate::state::initial::random_particles;
+
+    /// A force term written outside the core's own: a constant pull on type 1, and a
+    /// harmonic potential `k/2 (y - L_y/2)²` on every particle whose energy and
+    /// virial it reports.
+    struct PullAndTrap {
+        pull: Vect<3>,
+        k: f64,
+    }
+
+    impl ForceTerm<D3> for PullAndTrap {
+        fn add(
+            &self,
+            input: &TermInput<'_, D3>,
+            forces: &mut [Vect<3>],
+            _: &mut [Vect<3>],
+            virial: Option<&mut ExactVirial>,
+        ) {
+            let p = input.particles;
+            let mid = 0.5 * input.sim_box.lengths[1];
+            let mut v = Virial::default();
+            for i in 0..p.len() {
+                if p.types[i] == 1 {
+                    forces[i] += self.pull;
+                }
+                let dy = p.positions[i][1] - mid;
+                forces[i][1] -= self.k * dy;
+                v.potential_energy += 0.5 * self.k * dy * dy;
+                v.conservative[1][1] -= dy * self.k * dy;
+            }
+            if let Some(total) = virial {
+                total.add(&v);
+            }
+        }
+    }
+
+    /// A term added through the plug-in gives, step for step and to the bit, the run
+    /// of the same force given as the built-in external forces; its energy and virial
+    /// enter the thermo.
+    #[test]
+    fn a_force_term_plugs_in_beside_the_pair_forces() {
+        let model = crate::forces::tests::model(3, 4.5, 1.0);
+        let b = SimBox::<D3>::new(Vect([6.0, 6.0, 6.0]), [true; 3]);
+        let p = random_particles(&model, &b, &[300, 348], 5);
+        let settings = spinning_settings(0.5);
+        let pull = Vect([0.3, 0.0, -0.1]);
+        let mut built_in = Simulation::new(model.clone(), b.clone(), p.clone(), settings);
+        built_in.set_external_forces(ExternalForces {
+            per_type: vec![Vect([0.0; 3]), pull],
+            poiseuille: 0.0,
+        });
+        let mut plugged = Simulation::new(model, b, p, settings);
+        plugged.add_force_term(Arc::new(PullAndTrap { pull, k: 0.0 }));
+        for _ in 0..30 {
+            built_in.step(true).unwrap();
+            plugged.step(true).unwrap();
+        }
+        let (a, b) = (built_in.snapshot(), plugged.snapshot());
+        assert_eq!(
+            (a.particles.positions, a.particles.velocities),
+            (b.particles.positions, b.particles.velocities)
+        );
+        assert_eq!((a.forces, a.particles.tags), (b.forces, b.particles.tags));
+        assert_eq!(built_in.thermo(), plugged.thermo());
+        // With the trap on, its energy and its virial join the pair terms'.
+        let pairs = *plugged.virial().unwrap();
+        let k = 0.7;
+        plugged.add_force_term(Arc::new(PullAndTrap {
+            pull: Vect([0.0; 3]),
+            k,
+        }));
+        let v = *plugged.virial().unwrap();
+        let ys = plugged.particles.positions.iter().map(|x| x[1] - 3.0);
+        let energy: f64 = ys.clone().map(|dy| 0.5 * k * dy * dy).sum();
+        let yy: f64 = ys.map(|dy| -k * dy * dy).sum();
+        let trap_energy = v.potential_energy - pairs.potential_energy;
+        assert!((trap_energy - energy).abs() < 1e-9 * energy, "{trap_energy} {energy}");
+        let trap_yy = v.conservative[1][1] - pairs.conservative[1][1];
+        assert!((trap_yy - yy).abs() < 1e-9 * yy.abs(), "{trap_yy} {yy}");
+        assert_eq!(v.conservative[0][0], pairs.conservative[0][0]);
+    }
 
     fn spinning_settings(lambda: f64) -> Settings {
         Settings {

@@ -4,6 +4,7 @@
 //! The integrators ([`crate::integrate`]) compose them into steps.
 
 use super::*;
+use crate::forces::term::{ForceTerm, TermInput};
 use crate::integrate::kick::{first_not_finite, Kick};
 use crate::integrate::Stages;
 
@@ -219,18 +220,20 @@ impl<D: Dim> Simulation<D> {
             Isa::detect(),
         );
         // Zeroed, or zero already; and central pairs exert no torque.
-        self.zero_torques = self.decomposition.is_none() && self.model.central();
-        self.virial = self.total_virial(exact);
-        if !self.external.is_none() {
-            let ly = self.sim_box.lengths[1];
-            let (ext, p) = (&self.external, &self.particles);
-            self.forces.par_chunks_mut(CHUNK).enumerate().for_each(|(c, fs)| {
-                for (k, f) in fs.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    *f += ext.on(p.types[i] as usize, p.positions[i][1], ly);
-                }
-            });
+        self.zero_torques =
+            self.decomposition.is_none() && self.model.central() && !self.terms.iter().any(|t| t.exerts_torques());
+        let mut exact = exact;
+        let term_input = TermInput {
+            particles: &self.particles,
+            sim_box: &self.sim_box,
+            step,
+            decomposition: self.decomposition.as_ref(),
+        };
+        let terms = std::iter::once(&self.external as &dyn ForceTerm<D>).chain(self.terms.iter().map(|t| &**t));
+        for term in terms {
+            term.add(&term_input, &mut self.forces, &mut self.torques, exact.as_mut());
         }
+        self.virial = self.total_virial(exact);
         self.timings.forces += t1.elapsed();
     }
 
