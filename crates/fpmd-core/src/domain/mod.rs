@@ -25,6 +25,8 @@
 //! runs ranks as threads of one process, which is how the tests check the exactness
 //! without MPI.
 
+mod gather;
+
 use crate::boundary::SimBox;
 use crate::exact::{ExactSum, ExactVirial};
 use crate::math::{Dim, VectorOps};

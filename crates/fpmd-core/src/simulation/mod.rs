@@ -41,10 +41,6 @@ use std::time::{Duration, Instant};
 
 mod stages;
 
-/// The most particles a rank sends to rank 0 in one piece of [`Simulation::gather`]
-/// (about 2 MB of records each).
-const GATHER_PIECE: usize = 1 << 14;
-
 /// Numerical settings of a run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Settings {
@@ -304,82 +300,22 @@ impl<D: Dim> Simulation<D> {
             });
         };
         let with_stress = self.stress_wanted && self.particle_stress.len() == self.particles.len();
-        let all_stress = dec
-            .all_gather(vec![with_stress as u8 as f64])
-            .iter()
-            .all(|w| w[0] == 1.0);
-        // Every rank's own particles go to rank 0 in pieces of at most GATHER_PIECE,
-        // all ranks a piece at a time, so that no rank packs, and rank 0 receives, a
-        // copy of its whole part at once.
-        let root = dec.rank() == 0;
         let mine = Carried {
             particles: &mut self.particles,
             forces: &mut self.forces,
             torques: &mut self.torques,
             stress: &mut self.particle_stress,
-            with_stress: all_stress,
+            with_stress,
         };
-        let owned: Vec<usize> = (0..mine.len()).filter(|&i| dec.owns(i)).collect();
-        let counts = dec.all_gather(vec![owned.len() as f64]);
-        let total = counts.iter().map(|c| c[0] as usize).sum();
-        let pieces = counts
-            .iter()
-            .map(|c| (c[0] as usize).div_ceil(GATHER_PIECE))
-            .max()
-            .unwrap_or(0);
-        let span = dec.span();
-        let mut whole = Particles::<D>::new(0);
-        let (mut f, mut t, mut st) = (vec![], vec![], vec![]);
-        {
-            let mut c = Carried {
-                particles: &mut whole,
-                forces: &mut f,
-                torques: &mut t,
-                stress: &mut st,
-                with_stress: all_stress,
-            };
-            if root {
-                c.reserve_exact(total);
-            }
-            for k in 0..pieces {
-                let mut data = vec![];
-                let piece = owned.chunks(GATHER_PIECE).nth(k).unwrap_or(&[]);
-                mine.pack_each(piece, &mut data);
-                for part in dec.gather_to_root(data).into_iter().flatten() {
-                    c.unpack_all(&part, false);
-                }
-            }
-        }
-        if !root {
-            return None;
-        }
-        let span = span.unwrap_or_else(|| crate::neighbor::GridSpan::of::<D>(&whole.positions, &self.sim_box));
-        let mut sort = SortBuffers::default();
-        let cutoff = self.model.max_cutoff;
-        CellList::sort_into::<D>(
-            &whole.positions,
-            &whole.tags,
-            &span,
-            &self.sim_box,
-            cutoff,
-            None,
-            &mut sort,
-        );
-        let order = sort.order();
-        whole.permute(order);
-        permute(&mut f, order);
-        permute(&mut t, order);
-        if all_stress {
-            permute(&mut st, order);
-        }
+        let whole = dec.gather_whole(mine, &self.sim_box, self.model.max_cutoff)?;
         Some(Gathered {
             snapshot: Snapshot {
                 step: self.step,
-                particles: whole,
-                forces: f,
-                torques: t,
+                particles: whole.particles,
+                forces: whole.forces,
+                torques: whole.torques,
             },
-            particle_stress: all_stress.then_some(st),
+            particle_stress: whole.stress,
         })
     }
 

@@ -128,34 +128,27 @@ impl<D: Dim> Simulation<D> {
         let Some(dec) = self.decomposition.as_mut() else {
             return local.map_or(Ok(()), |(_, e)| Err(e));
         };
-        let mine = match &local {
-            None => vec![],
-            Some((i, e)) => {
-                let (kind, d, limit) = match e {
-                    RunError::NonFinite { .. } => (0.0, 0.0, 0.0),
-                    RunError::TooFast {
-                        displacement, limit, ..
-                    } => (1.0, *displacement, *limit),
-                };
-                let (step, tag) = match e {
-                    RunError::NonFinite { step, tag } | RunError::TooFast { step, tag, .. } => (*step, *tag),
-                };
-                vec![
-                    self.cells.cell_holding(*i) as f64,
-                    tag as f64,
-                    kind,
-                    d,
-                    limit,
-                    step as f64,
-                ]
-            }
-        };
-        let all = dec.all_gather(mine);
-        let first = all
-            .iter()
-            .filter(|w| !w.is_empty())
-            .min_by(|a, b| (a[0], a[1]).partial_cmp(&(b[0], b[1])).unwrap());
-        match first {
+        // The record of a failure: the cell and tag of its particle first.
+        let mine = local.map(|(i, e)| {
+            let (kind, d, limit) = match e {
+                RunError::NonFinite { .. } => (0.0, 0.0, 0.0),
+                RunError::TooFast {
+                    displacement, limit, ..
+                } => (1.0, displacement, limit),
+            };
+            let (step, tag) = match e {
+                RunError::NonFinite { step, tag } | RunError::TooFast { step, tag, .. } => (step, tag),
+            };
+            vec![
+                self.cells.cell_holding(i) as f64,
+                tag as f64,
+                kind,
+                d,
+                limit,
+                step as f64,
+            ]
+        });
+        match dec.first_failure(mine) {
             None => Ok(()),
             Some(w) => Err(if w[2] == 0.0 {
                 RunError::NonFinite {
