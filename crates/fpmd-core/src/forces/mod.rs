@@ -21,7 +21,7 @@ use crate::boundary::SimBox;
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
-use crate::model::{pair_force, pair_torque, Model, NoiseSource};
+use crate::model::{conservative_force, pair_force, pair_torque, Model, NoiseSource};
 #[cfg(target_arch = "x86_64")]
 use crate::neighbor::scan::{lanes_avx2, Lanes, LANES};
 use crate::neighbor::scan::{select, within, Isa, KEPT};
@@ -679,13 +679,12 @@ unsafe fn pair<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
         return;
     }
     if CONSERVATIVE {
-        let r = r2.sqrt();
-        let fc = rij * (pm.conservative.force.value(r, pm.cutoff) / r);
+        let fc = conservative_force::<D>(pm, rij, r2);
         *fi += fc;
         unsafe { *out.forces.at(j) -= fc };
         if VIRIAL {
             outer_add::<D>(&mut vir.conservative, rij, fc, 1.0);
-            vir.potential_energy += pm.potential(r);
+            vir.potential_energy += pm.potential(r2.sqrt());
             if let Some(st) = &out.stress {
                 unsafe { share_stress::<D>(st, i, j, rij, fc, 1.0) };
             }

@@ -32,7 +32,7 @@ use crate::boundary::SimBox;
 use crate::domain::{Decomposition, Field, ShearRows};
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
-use crate::model::Model;
+use crate::model::{contact_velocity, pair_torque, radial_functions, Model, PairNormals};
 use crate::neighbor::scan::within;
 use crate::neighbor::{CellList, Pass, SharedMut};
 use crate::rng::{Rng, Stream};
@@ -302,7 +302,7 @@ unsafe fn pair_update<D: Dim, const IMAGE: bool>(
     let mob_perp = mob_par + 0.25 * r2 * (iii + iij);
     let (vi, vj) = (v.at(i), v.at(j));
     let (wi, wj) = (w.at(i), w.at(j));
-    let u = *vi - *vj - vshift + D::cross_vs(rij * 0.5, *wi + *wj);
+    let u = contact_velocity::<D>(*vi - *vj - vshift, rij, *wi + *wj);
     let ue = u.dot(e);
     let upar = e * ue;
     let uperp = u - upar;
@@ -310,19 +310,14 @@ unsafe fn pair_update<D: Dim, const IMAGE: bool>(
     // normal of its own (one draw); otherwise D normals projected on e and across it.
     let (xpar, xperp) = if kt == 0.0 {
         (0.0, D::Vector::zero())
-    } else if pm.central {
-        (
-            rng.pair_normal(s.step, s.stage, 0, fx.tags[i], fx.tags[j]),
-            D::Vector::zero(),
-        )
     } else {
-        let xi = rng.pair_normals(s.step, s.stage, 0, fx.tags[i], fx.tags[j]);
-        let mut x = D::Vector::zero();
-        for k in 0..D::D {
-            x[k] = xi[k];
-        }
-        let xpar = x.dot(e);
-        (xpar, x - e * xpar)
+        let x = PairNormals::<D>::draw(*rng, (s.step, s.stage), (fx.tags[i], fx.tags[j]), e, pm.central);
+        let across = if pm.central {
+            D::Vector::zero()
+        } else {
+            x.full - e * x.along
+        };
+        (x.along, across)
     };
     // Each component: u' - u = u (e^{-λh} - 1) + sqrt(kT Mob (1 - e^{-2λh})) ξ, from one
     // expm1: with m = e^{-λh} - 1, 1 - e^{-2λh} = -m (2 + m).
@@ -330,12 +325,11 @@ unsafe fn pair_update<D: Dim, const IMAGE: bool>(
         let m = (-lam).exp_m1();
         (m, (kt * mob * (-m * (2.0 + m))).max(0.0).sqrt())
     };
-    let fpar = pm.friction_par.value(r, pm.cutoff);
+    let (_, fpar, fperp) = radial_functions(pm, r);
     let (m, amp) = relax(fpar * mob_par * s.h, mob_par);
     let mut j_det = upar * (m / mob_par);
     let mut j_rand = e * (amp * xpar / mob_par);
     if !pm.central {
-        let fperp = pm.friction_perp.value(r, pm.cutoff);
         let (m, amp) = relax(fperp * mob_perp * s.h, mob_perp);
         j_det += uperp * (m / mob_perp);
         j_rand += xperp * (amp / mob_perp);
@@ -343,7 +337,7 @@ unsafe fn pair_update<D: Dim, const IMAGE: bool>(
     let jimp = j_det + j_rand;
     *vi += jimp * imi;
     *vj -= jimp * imj;
-    let torque = D::cross_vv(rij, jimp) * -0.5;
+    let torque = pair_torque::<D>(rij, jimp);
     *wi += torque * iii;
     *wj += torque * iij;
     if want_virial {

@@ -34,7 +34,10 @@
 mod pair;
 mod weight;
 
-pub use pair::{pair_force, pair_torque, NoiseForm, NoiseSource, PairTerms};
+pub use pair::{
+    conservative_force, contact_velocity, pair_force, pair_torque, radial_functions, NoiseForm, NoiseSource,
+    PairNormals, PairTerms,
+};
 pub use weight::{Kernel, Weight, WeightFunction};
 
 use serde::Serialize;

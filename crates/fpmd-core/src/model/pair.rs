@@ -73,6 +73,81 @@ pub fn pair_torque<D: Dim>(rij: D::Vector, f: D::Vector) -> D::Spin {
     D::cross_vv(rij, f) * -0.5
 }
 
+/// The radial functions of a pair at distance r: the conservative force F(r) and the
+/// frictions f_par(r), f_perp(r) (zero for a central or frictionless pair). In closed
+/// form for powers of 1 - r/r_c, with the same operations as their general form (the
+/// same bits), else looked up.
+#[inline(always)]
+pub fn radial_functions(pm: &PairModel, r: f64) -> (f64, f64, f64) {
+    let rc = pm.cutoff;
+    match &pm.power_form {
+        Some(k) => {
+            let x = 1.0 - r / rc;
+            let fperp = if pm.central {
+                0.0
+            } else {
+                k.gamma_perp * power(x, k.s_perp)
+            };
+            (k.a * x, k.gamma_par * power(x, k.s_par), fperp)
+        }
+        None if pm.frictionless => (pm.conservative.force.value(r, rc), 0.0, 0.0),
+        None => (
+            pm.conservative.force.value(r, rc),
+            pm.friction_par.value(r, rc),
+            if pm.central { 0.0 } else { pm.friction_perp.value(r, rc) },
+        ),
+    }
+}
+
+/// The conservative force alone of j on i, `r_ij F(r)/r` (`r2 = |r_ij|²`): what the
+/// pair loop computes when the integrator applies friction and noise itself.
+#[inline(always)]
+pub fn conservative_force<D: Dim>(pm: &PairModel, rij: D::Vector, r2: f64) -> D::Vector {
+    let r = r2.sqrt();
+    rij * (pm.conservative.force.value(r, pm.cutoff) / r)
+}
+
+/// The contact velocity `u = v_ij + (r_ij/2) × (ω_i + ω_j)` of a pair, from its
+/// relative velocity and its spin sum `wsum`.
+#[inline(always)]
+pub fn contact_velocity<D: Dim>(vij: D::Vector, rij: D::Vector, wsum: D::Spin) -> D::Vector {
+    vij + D::cross_vs(rij * 0.5, wsum)
+}
+
+/// The standard normals of one pair's projected noise at one stage of a step, keyed
+/// by the unordered tag pair: for a central pair only the component along e, one
+/// draw of its own; otherwise D normals `full` and their component along e.
+#[derive(Clone, Copy, Debug)]
+pub struct PairNormals<D: Dim> {
+    /// `ξ · e` (for a central pair, ξ_e itself).
+    pub along: f64,
+    /// ξ (zero for a central pair).
+    pub full: D::Vector,
+}
+
+impl<D: Dim> PairNormals<D> {
+    /// The normals of the pair of tags `tags` at `(step, stage)`, for the unit vector
+    /// `e` of the pair.
+    #[inline(always)]
+    pub fn draw(rng: Rng, (step, stage): (u64, u8), (tag_i, tag_j): (u32, u32), e: D::Vector, central: bool) -> Self {
+        if central {
+            return PairNormals {
+                along: rng.pair_normal(step, stage, 0, tag_i, tag_j),
+                full: D::Vector::zero(),
+            };
+        }
+        let xi = rng.pair_normals(step, stage, 0, tag_i, tag_j);
+        let mut full = D::Vector::zero();
+        for k in 0..D::D {
+            full[k] = xi[k];
+        }
+        PairNormals {
+            along: full.dot(e),
+            full,
+        }
+    }
+}
+
 /// The force of j on i for a pair at separation `rij` (`r2 = |rij|² < r_c²`, r > 0),
 /// relative velocity `vij` and spin sum `wsum = ω_i + ω_j`.
 ///
@@ -112,28 +187,9 @@ pub fn pair_force<D: Dim>(
     tag_i: u32,
     tag_j: u32,
 ) -> PairTerms<D> {
-    let rc = pm.cutoff;
     let r = r2.sqrt();
     let e = rij * (1.0 / r);
-    // The radial functions: in closed form for powers of 1 - r/r_c, with the same
-    // operations as their general form (the same bits), else looked up.
-    let (fc, fpar, fperp) = match &pm.power_form {
-        Some(k) => {
-            let x = 1.0 - r / rc;
-            let fperp = if pm.central {
-                0.0
-            } else {
-                k.gamma_perp * power(x, k.s_perp)
-            };
-            (k.a * x, k.gamma_par * power(x, k.s_par), fperp)
-        }
-        None if pm.frictionless => (pm.conservative.force.value(r, rc), 0.0, 0.0),
-        None => (
-            pm.conservative.force.value(r, rc),
-            pm.friction_par.value(r, rc),
-            if pm.central { 0.0 } else { pm.friction_perp.value(r, rc) },
-        ),
-    };
+    let (fc, fpar, fperp) = radial_functions(pm, r);
     let conservative = e * fc;
     if pm.frictionless {
         return PairTerms {
@@ -145,7 +201,7 @@ pub fn pair_force<D: Dim>(
     let u = if pm.central {
         vij
     } else {
-        vij + D::cross_vs(rij * 0.5, wsum)
+        contact_velocity::<D>(vij, rij, wsum)
     };
     let ue = u.dot(e);
     let upar = e * ue;
@@ -179,21 +235,15 @@ fn projected_noise<D: Dim>(
     tag_j: u32,
 ) -> D::Vector {
     let apar = friction_par.max(0.0).sqrt();
+    let x = PairNormals::<D>::draw(noise.rng, (noise.step, noise.stage), (tag_i, tag_j), e, pm.central);
     if pm.central {
-        // Only ξ·e matters, and it is a standard normal: draw just that. It is
-        // symmetric in i and j, and e is antisymmetric, so F~ needs no tag sign.
-        let xe = noise.rng.pair_normal(noise.step, noise.stage, 0, tag_i, tag_j);
-        return e * (noise.scale * apar * xe);
+        // e is antisymmetric in i and j and ξ·e is not, so F~ needs no tag sign.
+        return e * (noise.scale * apar * x.along);
     }
     let sign = if tag_i < tag_j { noise.scale } else { -noise.scale };
-    let xi = noise.rng.pair_normals(noise.step, noise.stage, 0, tag_i, tag_j);
-    let mut x = D::Vector::zero();
-    for k in 0..D::D {
-        x[k] = xi[k];
-    }
-    let xpar = e * x.dot(e);
+    let xpar = e * x.along;
     let aperp = friction_perp.max(0.0).sqrt();
-    (xpar * apar + (x - xpar) * aperp) * sign
+    (xpar * apar + (x.full - xpar) * aperp) * sign
 }
 
 fn matrix_noise<D: Dim>(
