@@ -15,6 +15,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod batch;
+pub mod bonds;
 pub mod term;
 
 use crate::boundary::SimBox;
