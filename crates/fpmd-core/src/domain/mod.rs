@@ -550,7 +550,7 @@ impl Decomposition {
 
     /// Whether stored particle `i` is this rank's own (not a ghost).
     #[inline(always)]
-    pub(crate) fn owns(&self, i: usize) -> bool {
+    pub fn owns(&self, i: usize) -> bool {
         self.owned.get(i).copied().unwrap_or(true)
     }
 

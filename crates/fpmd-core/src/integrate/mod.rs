@@ -1,11 +1,11 @@
 //! Time integration (docs/model.md §5).
 //!
-//! An integrator is a part of its own ([`velocity_verlet`], [`pair_split`]) that makes
-//! one step out of the operations of [`Stages`]: drifts, kicks, force evaluations and
-//! pair sweeps, which the simulation implements over its state. [`Integrator`] is the
-//! choice a configuration makes; [`Integrator::step`] hands the step to its part. A
-//! new integrator is a new file here, a variant of [`Integrator`] and its line in
-//! [`Integrator::step`].
+//! An integrator is a part of its own (`velocity_verlet.rs`, `pair_split.rs`) that
+//! makes one step out of the operations of the `Stages` trait: drifts, kicks, force
+//! evaluations and pair sweeps, which the simulation implements over its state.
+//! [`Integrator`] is the choice a configuration makes; `Integrator::step` hands the
+//! step to its part. A new integrator is a new file here, a variant of [`Integrator`]
+//! and its line in `Integrator::step`.
 
 pub(crate) mod kick;
 mod pair_split;
@@ -23,7 +23,7 @@ pub enum Integrator {
         /// λ.
         lambda: f64,
     },
-    /// Exact pairwise splitting of friction and noise (docs/model.md §5, `split.rs`)
+    /// Exact pairwise splitting of friction and noise (docs/model.md §5, `integrate/sweep.rs`)
     /// with velocity Verlet for the conservative force.
     PairSplit {
         /// The order of the sub-steps.

@@ -1,19 +1,7 @@
 //! A simulation: state, model, neighbour list and integrator, stepped in time.
 //!
-//! The integrator is Groot & Warren's modified velocity Verlet (J. Chem. Phys. 107,
-//! 4423 (1997)) applied to velocities and spins together (docs/model.md §5), written as
-//! kick–drift–kick:
-//!
-//! ```text
-//! v ← v + (dt/2) F/m,           ω ← ω + (dt/2) N/I
-//! r ← r + dt v
-//! ṽ = v + (λ - 1/2) dt F/m,     ω̃ = ω + (λ - 1/2) dt N/I     (= GW's v + λ dt F(t)/m)
-//! F, N ← forces at (r, ṽ, ω̃) with the noise of the new step
-//! v ← v + (dt/2) F/m,           ω ← ω + (dt/2) N/I
-//! ```
-//!
-//! Force and torque kicks are applied at the same positions, so total angular
-//! momentum is conserved to round-off in an open box (docs/model.md §3).
+//! The integrators ([`crate::integrate`]) step it through the operations it implements
+//! in `stages.rs`.
 //!
 //! Between steps whose state nobody reads, [`Simulation::step_holding`] leaves a
 //! step's closing kick to the next step, whose first pass over the particles then
