@@ -38,7 +38,8 @@ fn fail<E: std::fmt::Display>(e: E) -> PlotError {
     PlotError(e.to_string())
 }
 
-/// Title and axis labels (names with units or symbols, e.g. "y (r_c)", "v_x").
+/// Title and axis labels: a quantity and its unit, e.g. "y (ℓ)", "v_x (ℓ/τ)" in the
+/// reduced units of docs/units.md.
 #[derive(Clone, Copy, Debug)]
 pub struct Axes<'a> {
     /// The title above the plot.
@@ -99,6 +100,54 @@ fn padded((lo, hi): (f64, f64), fraction: f64) -> std::ops::Range<f64> {
     (lo - fraction * span)..(hi + fraction * span)
 }
 
+/// A tick label: at most four decimals beyond the tick spacing's, no trailing zeros,
+/// and no "−0".
+fn tick_label(v: f64, span: f64) -> String {
+    let digits = if span > 0.0 && span.is_finite() {
+        (2.0 - span.log10().floor()).clamp(0.0, 8.0) as usize
+    } else {
+        2
+    };
+    let mut t = format!("{v:.digits$}");
+    if t.contains('.') {
+        t = t.trim_end_matches('0').trim_end_matches('.').to_string();
+    }
+    if t.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        return "0".into();
+    }
+    t.replace('-', "−")
+}
+
+/// How an entry of the legend is drawn.
+#[derive(Clone, Copy)]
+enum Mark {
+    Dot(RGBColor),
+    Line(RGBColor, u32),
+}
+
+/// The legend, in a strip of its own below the chart, so that it covers no data.
+fn draw_legend(
+    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    entries: &[(Mark, String)],
+) -> Result<(), PlotError> {
+    let style = TextStyle::from((FAMILY, 18).into_font()).color(&BLACK);
+    let mut x = 110;
+    let y = 22;
+    for (mark, label) in entries {
+        match *mark {
+            Mark::Dot(c) => area.draw(&Circle::new((x + 10, y), 4, c.filled())).map_err(fail)?,
+            Mark::Line(c, w) => area
+                .draw(&PathElement::new([(x, y), (x + 24, y)], c.stroke_width(w)))
+                .map_err(fail)?,
+        }
+        area.draw(&Text::new(label.as_str(), (x + 32, y - 10), style.clone()))
+            .map_err(fail)?;
+        let (w, _) = area.estimate_text_size(label, &style).map_err(fail)?;
+        x += 32 + w as i32 + 36;
+    }
+    Ok(())
+}
+
 fn draw(
     path: &Path,
     axes: &Axes<'_>,
@@ -136,12 +185,17 @@ fn draw(
 
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(fail)?;
-    let mut chart = ChartBuilder::on(&root)
+    let has_legend = !data.label.is_empty() || reference.is_some() || baseline.is_some();
+    let (upper, strip) = root.split_vertically(SIZE.1 - if has_legend { 50 } else { 0 });
+    let x_span = padded(x_range, 0.02);
+    let y_span = padded(y_range, 0.06);
+    let (dx, dy) = (x_span.end - x_span.start, y_span.end - y_span.start);
+    let mut chart = ChartBuilder::on(&upper)
         .caption(axes.title, (FAMILY, 26))
         .margin(20)
         .x_label_area_size(55)
         .y_label_area_size(85)
-        .build_cartesian_2d(padded(x_range, 0.02), padded(y_range, 0.06))
+        .build_cartesian_2d(x_span, y_span)
         .map_err(fail)?;
     chart
         .configure_mesh()
@@ -150,10 +204,13 @@ fn draw(
         .axis_desc_style((FAMILY, 20))
         .label_style((FAMILY, 16))
         .light_line_style(WHITE)
+        .x_label_formatter(&|v| tick_label(*v, dx))
+        .y_label_formatter(&|v| tick_label(*v, dy))
         .draw()
         .map_err(fail)?;
 
     let color = BLUE;
+    let mut legend: Vec<(Mark, String)> = vec![];
     if let Some((level, label)) = baseline {
         let (x0, x1) = x_range;
         chart
@@ -161,12 +218,11 @@ fn draw(
                 [(x0, level), (x1, level)],
                 BLACK.mix(0.5).stroke_width(1),
             ))
-            .map_err(fail)?
-            .label(label)
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.5)));
+            .map_err(fail)?;
+        legend.push((Mark::Line(RGBColor(128, 128, 128), 1), label.to_string()));
     }
     let points: Vec<(f64, f64)> = finite.iter().map(|&i| (data.x[i], data.y[i])).collect();
-    let series = match style {
+    match style {
         Style::Markers => chart
             .draw_series(points.iter().map(|&p| Circle::new(p, 3, color.filled())))
             .map_err(fail)?,
@@ -175,11 +231,11 @@ fn draw(
             .map_err(fail)?,
     };
     if !data.label.is_empty() {
-        let series = series.label(data.label);
-        match style {
-            Style::Markers => series.legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled())),
-            Style::Line => series.legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2))),
+        let mark = match style {
+            Style::Markers => Mark::Dot(color),
+            Style::Line => Mark::Line(color, 2),
         };
+        legend.push((mark, data.label.to_string()));
     }
     if data.err.is_some() {
         // At most about 60 error bars, so that a long correlation function stays legible.
@@ -197,19 +253,11 @@ fn draw(
     if let Some(r) = reference {
         chart
             .draw_series(LineSeries::new(curve, RED.stroke_width(2)))
-            .map_err(fail)?
-            .label(r.label)
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RED.stroke_width(2)));
-    }
-    if !data.label.is_empty() || reference.is_some() || baseline.is_some() {
-        chart
-            .configure_series_labels()
-            .label_font((FAMILY, 18))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
             .map_err(fail)?;
+        legend.push((Mark::Line(RED, 2), r.label.to_string()));
+    }
+    if has_legend {
+        draw_legend(&strip, &legend)?;
     }
     root.present().map_err(fail)?;
     Ok(())
@@ -244,7 +292,7 @@ pub fn rdf_plot(path: &Path, title: &str, rdf: &RdfResult) -> Result<(), PlotErr
     let err: Vec<f64> = rdf.g.iter().map(|e| e.stderr).collect();
     let axes = Axes {
         title,
-        x_label: "r",
+        x_label: "r (ℓ)",
         y_label: "g(r)",
     };
     let data = Points {
@@ -254,4 +302,20 @@ pub fn rdf_plot(path: &Path, title: &str, rdf: &RdfResult) -> Result<(), PlotErr
         label: "g(r)",
     };
     draw(path, &axes, &data, None, Style::Line, Some((1.0, "ideal gas")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_have_no_negative_zero_and_no_trailing_zeros() {
+        assert_eq!(tick_label(-0.0, 1.0), "0");
+        assert_eq!(tick_label(-1e-17, 0.5), "0");
+        assert_eq!(tick_label(-0.25, 1.0), "−0.25");
+        assert_eq!(tick_label(0.5, 1.0), "0.5");
+        assert_eq!(tick_label(3.0, 10.0), "3");
+        assert_eq!(tick_label(1.2345, 0.01), "1.2345");
+        assert_eq!(tick_label(150.0, 400.0), "150");
+    }
 }

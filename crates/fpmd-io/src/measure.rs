@@ -994,8 +994,8 @@ impl Report {
                 &dir.join("msd.png"),
                 &Axes {
                     title: "Mean-square displacement",
-                    x_label: "t",
-                    y_label: "⟨|r(t) − r(0)|²⟩",
+                    x_label: "t (τ)",
+                    y_label: "⟨|r(t) − r(0)|²⟩ (ℓ²)",
                 },
                 &Points {
                     x: &m.times(),
@@ -1011,12 +1011,13 @@ impl Report {
             table("green_kubo.csv", &|w| g.write_csv(w))?;
             let (y, e) = split_estimates(&g.running_viscosity);
             let label = format!("η = {}", plus_minus(&g.viscosity));
+            let y_label = format!("η(t) = V/kT ∫₀ᵗ ⟨P(0) P(s)⟩ ds ({})", viscosity_unit(self.dimension));
             let r = correlation_plot(
                 &dir.join("green_kubo.png"),
                 &Axes {
                     title: "Green–Kubo viscosity",
-                    x_label: "t",
-                    y_label: "η(t) = V/kT ∫₀ᵗ ⟨P(0) P(s)⟩ ds",
+                    x_label: "t (τ)",
+                    y_label: &y_label,
                 },
                 &Points {
                     x: &g.times(),
@@ -1037,6 +1038,8 @@ impl Report {
         p: &ProfileResult,
     ) -> Vec<(&'static str, Result<(), fpmd_analysis::plot::PlotError>)> {
         let axis = AXES[self.profile_axis.unwrap_or(p.axis)];
+        let x_label = format!("{axis} (ℓ)");
+        let volume = if self.dimension == 2 { "ℓ⁻²" } else { "ℓ⁻³" };
         let mut out = vec![];
         let mut draw =
             |name: &'static str, title: &str, y_label: &str, e: &[Estimate], reference: Option<&Reference>| {
@@ -1045,7 +1048,7 @@ impl Report {
                     &dir.join(name),
                     &Axes {
                         title,
-                        x_label: axis,
+                        x_label: &x_label,
                         y_label,
                     },
                     &Points {
@@ -1060,7 +1063,7 @@ impl Report {
             };
         // The velocity along the flow direction x, with the fit that applies.
         let fit_label = self.flow_fit.as_ref().map_or(String::new(), |f| match f.kind {
-            FlowShape::Shear => format!("fit, γ̇ = {}", plus_minus(&f.parameters[0])),
+            FlowShape::Shear => format!("fit, shear rate {}", plus_minus(&f.parameters[0])),
             FlowShape::Poiseuille => format!(
                 "Poiseuille fit, η = {}",
                 f.viscosity.as_ref().map_or("n/a".into(), plus_minus)
@@ -1071,15 +1074,21 @@ impl Report {
         draw(
             "profile_velocity.png",
             "Velocity profile",
-            "v_x",
+            "v_x (ℓ/τ)",
             &p.velocity[0],
             reference.as_ref(),
         );
-        draw("profile_density.png", "Number density", "n", &p.density, None);
+        draw(
+            "profile_density.png",
+            "Number density",
+            &format!("n ({volume})"),
+            &p.density,
+            None,
+        );
         draw(
             "profile_temperature.png",
             "Kinetic temperature",
-            "kT",
+            "kT (ε)",
             &p.temperature,
             None,
         );
@@ -1087,14 +1096,20 @@ impl Report {
             let half_vorticity = -0.5 * self.shear_rate;
             let constant = move |_: f64| half_vorticity;
             let spin_ref = (self.shear_rate != 0.0).then_some(Reference {
-                label: "−γ̇/2",
+                label: "−(shear rate)/2",
                 f: &constant,
             });
             let last = p.spin.len() - 1;
-            draw("profile_spin.png", "Mean spin", "ω_z", &p.spin[last], spin_ref.as_ref());
+            draw(
+                "profile_spin.png",
+                "Mean spin",
+                "ω_z (τ⁻¹)",
+                &p.spin[last],
+                spin_ref.as_ref(),
+            );
         }
         if let Some(s) = &p.stress {
-            let label = format!("Π_{axis}x");
+            let label = format!("Π_{axis}x (ε {volume})");
             // Under shear, the mean over the box from the thermo rows.
             let mean = self
                 .lees_edwards
@@ -1108,6 +1123,15 @@ impl Report {
             draw("profile_stress.png", "Shear stress", &label, s, box_mean.as_ref());
         }
         out
+    }
+}
+
+/// The unit of a viscosity in D dimensions: mass per length^(D-2) per time.
+fn viscosity_unit(dimension: usize) -> &'static str {
+    if dimension == 2 {
+        "m τ⁻¹"
+    } else {
+        "m ℓ⁻¹ τ⁻¹"
     }
 }
 
@@ -1127,7 +1151,7 @@ fn correlation_png(
         path,
         &Axes {
             title,
-            x_label: "t",
+            x_label: "t (τ)",
             y_label,
         },
         &Points {
