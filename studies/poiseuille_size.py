@@ -653,9 +653,10 @@ def write(res, args):
             + ".",
             f"- So the Poiseuille and Lees–Edwards methods of fpmd agree, at {fmt(ei, si)} and {fmt(*e_both)}",
             "  (both rates). This study does not reproduce the Lees–Edwards 0.865 ± 0.005 quoted in",
-            "  the issue for fpmd (its box, rate and run length are not given there). What remains is",
-            f"  a {100 * (1 - ei / LAMMPS[0]):.1f} % difference between fpmd, by both methods, and the LAMMPS",
-            "  Müller-Plathe reference, which these runs cannot settle.",
+            "  the issue for fpmd (its box, rate and run length are not given there). The",
+            f"  {100 * (1 - ei / LAMMPS[0]):.1f} % difference from the LAMMPS Müller-Plathe reference is one of time step:",
+            "  the reference is what both codes give at dt = 0.04, and at the dt = 0.01 of these runs",
+            "  LAMMPS agrees with fpmd ([lammps_viscosity.md](lammps_viscosity.md)).",
         ]
     text = "\n".join(lines) + "\n"
     print(text)

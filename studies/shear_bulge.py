@@ -16,8 +16,10 @@ Groot-Warren DPD runs beside it as the control.
     cargo build --release
     python3 studies/shear_bulge.py            # about 10 minutes on one core
     python3 studies/shear_bulge.py --seeds 3  # shorter
+    python3 studies/shear_bulge.py --only dpd --steps 15500  # one fluid (here the control)
 
-Writes docs/shear_bulge.md.
+Writes docs/shear_bulge.md; with --only, which leaves the other fluid out, it prints the
+table (per seed and pooled) and writes it to studies/runs/shear_bulge/KEY.md instead.
 """
 import argparse
 import csv
@@ -113,7 +115,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--steps", type=int, default=20500)
+    ap.add_argument("--only", choices=sorted(FLUIDS), help="run one fluid only; docs/shear_bulge.md is left alone")
     args = ap.parse_args()
+    fluids = {k: v for k, v in FLUIDS.items() if args.only in (None, k)}
     lines = [
         "# Is there an even bulge in the sheared velocity profile?",
         "",
@@ -126,7 +130,8 @@ def main():
         "| fluid | c (cos part) | s (sin part) | b (slope) | seeds |",
         "|---|---|---|---|---|",
     ]
-    for key, (label, inertia, gperp) in FLUIDS.items():
+    seeds = []
+    for key, (label, inertia, gperp) in fluids.items():
         cs, ss, bs = [], [], []
         for k in range(args.seeds):
             y, v, e = run(f"{key}_{k}", config(inertia, gperp, 100 + k, args.steps))
@@ -134,6 +139,7 @@ def main():
             cs.append(c)
             ss.append(s)
             bs.append(b)
+            seeds.append(f"| {label} | {100 + k} | {c:+.4f} | {s:+.4f} | {b:.4f} |")
             print(f"{key} seed {k}: c = {c:+.4f}, s = {s:+.4f}, b = {b:.4f}", flush=True)
 
         def pooled(x):
@@ -148,7 +154,11 @@ def main():
         "for DPD; the conclusion below is written from the table of the last run.",
         "",
     ]
-    out = os.path.join(ROOT, "docs", "shear_bulge.md")
+    lines += ["| fluid | seed | c | s | b |", "|---|---|---|---|---|"] + seeds + [""]
+    if args.only:
+        out = os.path.join(RUNS, args.only + ".md")
+    else:
+        out = os.path.join(ROOT, "docs", "shear_bulge.md")
     with open(out, "w") as f:
         f.write("\n".join(lines))
     print("\n".join(lines))
