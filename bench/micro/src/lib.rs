@@ -1,0 +1,1 @@
+//! Criterion micro-benchmarks of fpmd-core: see `benches/` and bench/README.md.
