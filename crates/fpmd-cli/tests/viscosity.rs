@@ -168,6 +168,7 @@ fn measure(name: &str, fluid: &Fluid, poiseuille: bool) -> [(f64, f64); 4] {
 }
 
 #[test]
+#[ignore = "long statistical tier: cargo test --workspace --release -- --include-ignored (as CI does)"]
 fn transverse_dpd_has_one_viscosity_and_a_rotational_one() {
     let [_, anti, _, rot] = measure("transverse", &TRANSVERSE_DPD, true);
     // Frozen spins: the antisymmetric stress under shear is η_r γ̇, far from zero.
@@ -180,6 +181,7 @@ fn transverse_dpd_has_one_viscosity_and_a_rotational_one() {
 }
 
 #[test]
+#[ignore = "long statistical tier: cargo test --workspace --release -- --include-ignored (as CI does)"]
 fn groot_warren_dpd_and_the_fpm_with_spin_have_a_symmetric_stress() {
     for (name, fluid) in [("groot_warren", &GROOT_WARREN), ("fpm", &FPM)] {
         let [_, anti, _, rot] = measure(name, fluid, false);

@@ -153,11 +153,13 @@ fn check_phantom_chain<D: Dim>(integrator: Integrator, dt: f64, seed: u64) {
 /// Velocity Verlet's own error in the temperature is of order γ dt (docs/integrators.md):
 /// +0.8 % in ⟨b²⟩ at dt = 0.01, so it is tested at dt = 0.0025 (3D only, for time).
 #[test]
+#[ignore = "long statistical tier: cargo test --workspace --release -- --include-ignored (as CI does)"]
 fn a_phantom_chain_is_gaussian_with_velocity_verlet() {
     check_phantom_chain::<D3>(Integrator::DpdVelocityVerlet { lambda: 0.5 }, 0.0025, 3);
 }
 
 #[test]
+#[ignore = "long statistical tier: cargo test --workspace --release -- --include-ignored (as CI does)"]
 fn a_phantom_chain_is_gaussian_with_pair_split() {
     let split = Integrator::PairSplit {
         order: SplitOrder::Symmetric,
