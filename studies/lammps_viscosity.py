@@ -55,6 +55,7 @@ import os
 import subprocess
 import sys
 import time
+from studylib import solve
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
@@ -246,20 +247,6 @@ def lstsq_slope(ys, vs, halves):
     m = [[sum(r[i] * r[j] for r, _ in rows) for j in range(3)] for i in range(3)]
     b = [sum(r[i] * v for r, v in rows) for i in range(3)]
     return solve(m, b)[0]
-
-
-def solve(m, b):
-    n = len(b)
-    a = [row[:] + [b[i]] for i, row in enumerate(m)]
-    for i in range(n):
-        p = max(range(i, n), key=lambda r: abs(a[r][i]))
-        a[i], a[p] = a[p], a[i]
-        for r in range(n):
-            if r != i:
-                f = a[r][i] / a[i][i]
-                for c in range(i, n + 1):
-                    a[r][c] -= f * a[i][c]
-    return [a[i][n] / a[i][i] for i in range(n)]
 
 
 def halves_for(lo_gap, hi_gap):

@@ -48,7 +48,6 @@ configuration, chunking and the fpmd binary are unchanged.
 """
 import argparse
 import csv
-import hashlib
 import json
 import math
 import os
@@ -56,6 +55,7 @@ import shutil
 import subprocess
 import sys
 import time
+from studylib import solve, file_digest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
@@ -118,14 +118,6 @@ checkpoint_every = 1000000000
 """
 
 
-def binary_id():
-    h = hashlib.sha256()
-    with open(FPMD, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def fpmd(args):
     subprocess.run([FPMD] + args + ["--threads", str(THREADS)], check=True, stdout=subprocess.DEVNULL)
 
@@ -151,7 +143,7 @@ def run_chunked(name, text, equilibration, chunk, chunks):
     path = os.path.join(RUNS, name + ".toml")
     with open(path, "w") as f:
         f.write(text)
-    key = f"{text}\n# chunks {equilibration} {chunk} {chunks}\n# fpmd {binary_id()}\n"
+    key = f"{text}\n# chunks {equilibration} {chunk} {chunks}\n# fpmd {file_digest(FPMD)}\n"
     done = os.path.join(RUNS, name + ".done")
     meta = os.path.join(RUNS, name + ".json")
     if os.path.exists(done) and open(done).read() == key and os.path.exists(meta):
@@ -186,7 +178,7 @@ def run_plain(name, text):
     path = os.path.join(RUNS, name + ".toml")
     with open(path, "w") as f:
         f.write(text)
-    key = f"{text}\n# fpmd {binary_id()}\n"
+    key = f"{text}\n# fpmd {file_digest(FPMD)}\n"
     done = os.path.join(RUNS, name + ".done")
     summary = os.path.join(folder, "summary.json")
     if os.path.exists(done) and open(done).read() == key and os.path.exists(summary):
@@ -223,21 +215,6 @@ def shape(y, length):
     y = y % length
     half = 0.5 * length
     return y * (half - y) if y < half else -(y - half) * (length - y)
-
-
-def solve(m, b):
-    """Solve m x = b (small, symmetric positive definite) by Gaussian elimination."""
-    n = len(b)
-    a = [row[:] + [b[i]] for i, row in enumerate(m)]
-    for i in range(n):
-        p = max(range(i, n), key=lambda r: abs(a[r][i]))
-        a[i], a[p] = a[p], a[i]
-        for r in range(n):
-            if r != i:
-                f = a[r][i] / a[i][i]
-                for c in range(i, n + 1):
-                    a[r][c] -= f * a[i][c]
-    return [a[i][n] / a[i][i] for i in range(n)]
 
 
 def lstsq(rows, y, w):

@@ -26,6 +26,7 @@ import csv
 import math
 import os
 import subprocess
+from studylib import solve
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
@@ -67,21 +68,6 @@ equilibration = 500
 thermo_every = 10
 trajectory_every = 0
 """
-
-
-def solve(a, b):
-    """Gaussian elimination for a small dense system."""
-    n = len(b)
-    m = [row[:] + [b[i]] for i, row in enumerate(a)]
-    for i in range(n):
-        p = max(range(i, n), key=lambda r: abs(m[r][i]))
-        m[i], m[p] = m[p], m[i]
-        for r in range(n):
-            if r != i:
-                f = m[r][i] / m[i][i]
-                for c in range(i, n + 1):
-                    m[r][c] -= f * m[i][c]
-    return [m[i][n] / m[i][i] for i in range(n)]
 
 
 def fit(y, v, e, length):

@@ -34,13 +34,13 @@ environment variable names the binary; --threads (default 1) is passed to every 
 """
 import argparse
 import csv
-import hashlib
 import json
 import math
 import os
 import shutil
 import subprocess
 import sys
+from studylib import file_digest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
@@ -67,15 +67,6 @@ FLUIDS = {
     "tdpd": dict(name="transverse DPD (spins frozen, gamma_perp = gamma_par)", inertia='"frozen"', gamma_perp=GAMMA),
     "fpm": dict(name="FPM with spin (I = 0.1, gamma_perp = gamma_par)", inertia="0.1", gamma_perp=GAMMA),
 }
-
-
-def binary_id():
-    """The fpmd binary's SHA-256: part of the cache key, so that a rebuilt fpmd reruns."""
-    h = hashlib.sha256()
-    with open(FPMD, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def config(fluid, box, steps, equilibration, seed, flow="", analysis=""):
@@ -125,7 +116,7 @@ def run(name, text):
     summary = os.path.join(folder, "summary.json")
     # A run is reused when it finished with exactly this configuration and this binary.
     done = os.path.join(RUNS, name + ".done")
-    key = text + "\n# fpmd " + binary_id() + "\n"
+    key = text + "\n# fpmd " + file_digest(FPMD) + "\n"
     if os.path.exists(summary) and os.path.exists(done) and open(done).read() == key:
         print(f"  {name}: cached", flush=True)
     else:
