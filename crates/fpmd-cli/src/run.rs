@@ -7,7 +7,8 @@ use fpmd_core::math::{Dim, D2, D3};
 use fpmd_core::model::Model;
 use fpmd_core::simulation::Simulation;
 use fpmd_io::checkpoint::{self, Fingerprinter, OutputOffsets};
-use fpmd_io::config::{Config, Resolved};
+use fpmd_io::config::{Config, Resolved, TrajectoryFormat};
+use fpmd_io::files::{gsd, lammps_data};
 use fpmd_io::measure::{self, Measurements};
 use fpmd_io::outputs::{check_prefix, AppendFile, ResumeError};
 use fpmd_io::{setup, summary, thermo, xyz};
@@ -25,6 +26,8 @@ use std::time::{Duration, Instant};
 /// Files of a run folder.
 const THERMO: &str = "thermo.csv";
 const TRAJECTORY: &str = "trajectory.xyz";
+const TRAJECTORY_GSD: &str = "trajectory.gsd";
+const FINAL_DATA: &str = "final.data";
 const CHECKPOINT: &str = "checkpoint";
 const SUMMARY: &str = "summary.json";
 const CONFIG_COPY: &str = "config.toml";
@@ -36,6 +39,35 @@ const CONFIG_LIMIT: u64 = 4 << 20;
 /// Read a configuration: a regular file, or a pipe or standard input given on purpose
 /// (`/dev/stdin`), never more than [`CONFIG_LIMIT`] bytes of it.
 fn read_config(path: &Path) -> Result<Config, CliError> {
+    let (config, base) = parse_config_file(path)?;
+    fpmd_io::initial::complete(&config, &base).map_err(|e| CliError::input(format!("{}: {}", path.display(), e.0)))
+}
+
+/// A configuration given to continue the run of `stored`: what it leaves to an
+/// [initial] file is what the stored one took from it (the file is not read again).
+fn read_config_for_resume(path: &Path, stored: &Config) -> Result<Config, CliError> {
+    let (mut config, _) = parse_config_file(path)?;
+    if config.awaits_file() {
+        if config.system.box_lengths.is_empty() {
+            config.system.box_lengths = stored.system.box_lengths.clone();
+        }
+        if config.system.particles.is_none() && config.system.number_density.is_none() {
+            config.system.particles = stored.system.particles;
+            config.system.number_density = stored.system.number_density;
+        }
+        for (t, s) in config.types.iter_mut().zip(&stored.types) {
+            if t.count.is_none() && t.fraction.is_none() {
+                t.count = s.count;
+            }
+        }
+    }
+    config.initial = stored.initial.clone();
+    Ok(config)
+}
+
+/// Parse a configuration file ([`read_config`] without the [initial] file); the
+/// folder its [initial] file is named relative to.
+fn parse_config_file(path: &Path) -> Result<(Config, PathBuf), CliError> {
     use std::io::Read;
     let cannot =
         |e: &dyn std::fmt::Display| CliError::input(format!("cannot read the configuration {}: {e}", path.display()));
@@ -62,7 +94,14 @@ fn read_config(path: &Path) -> Result<Config, CliError> {
         )));
     }
     let text = String::from_utf8(bytes).map_err(|_| cannot(&"it is not UTF-8 text"))?;
-    Config::parse(&text).map_err(|e| CliError::input(format!("{}: {}", path.display(), e.0)))
+    let config = Config::parse(&text).map_err(|e| CliError::input(format!("{}: {}", path.display(), e.0)))?;
+    // An [initial] file is named relative to the configuration's folder (to the
+    // working folder for a pipe).
+    let base = match path.parent() {
+        Some(dir) if meta.is_file() => dir.to_path_buf(),
+        _ => PathBuf::new(),
+    };
+    Ok((config, base))
 }
 
 fn resolve(config: &Config, origin: &str) -> Result<Resolved, CliError> {
@@ -396,7 +435,7 @@ fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
                 dir.display()
             )));
         }
-        let held: Vec<&str> = [THERMO, TRAJECTORY, CHECKPOINT, SUMMARY]
+        let held: Vec<&str> = [THERMO, TRAJECTORY, TRAJECTORY_GSD, CHECKPOINT, SUMMARY]
             .into_iter()
             .filter(|f| dir.join(f).exists())
             .collect();
@@ -416,7 +455,15 @@ fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
         // --force: every file of the earlier run goes now, so that the folder never
         // holds a mix of two runs (a new run need not write them all, and may be
         // stopped before it writes its summary).
-        let earlier = [THERMO, TRAJECTORY, CHECKPOINT, SUMMARY, CONFIG_COPY];
+        let earlier = [
+            THERMO,
+            TRAJECTORY,
+            TRAJECTORY_GSD,
+            FINAL_DATA,
+            CHECKPOINT,
+            SUMMARY,
+            CONFIG_COPY,
+        ];
         for f in earlier.iter().chain(measure::OUTPUT_FILES) {
             let path = dir.join(f);
             match std::fs::remove_file(&path) {
@@ -465,7 +512,7 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
     let mut config = match &args.config {
         None => stored,
         Some(file) => {
-            let new = read_config(file)?;
+            let new = read_config_for_resume(file, &stored)?;
             let changes = fpmd_io::compat::physics_changes(&stored, &new);
             if !changes.is_empty() {
                 return Err(CliError::input(format!(
@@ -474,6 +521,14 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
                     file.display(),
                     path.display(),
                     changes.join("; ")
+                )));
+            }
+            if new.run.trajectory_format() != stored.run.trajectory_format() {
+                return Err(CliError::input(format!(
+                    "{} changes run.trajectory_format of the run in {}: a run keeps the format of its \
+                     trajectory (start a new run to change it)",
+                    file.display(),
+                    path.display()
                 )));
             }
             new
@@ -524,6 +579,86 @@ impl Output {
 
     fn flush(&mut self) -> Result<(), CliError> {
         self.0.flush().map_err(CliError::run)
+    }
+}
+
+/// The trajectory, in the format of `run.trajectory_format`.
+enum Trajectory {
+    Xyz(Output),
+    Gsd(gsd::Trajectory),
+}
+
+impl Trajectory {
+    fn path(dir: &Path, format: TrajectoryFormat) -> PathBuf {
+        dir.join(match format {
+            TrajectoryFormat::Xyz => TRAJECTORY,
+            TrajectoryFormat::Gsd => TRAJECTORY_GSD,
+        })
+    }
+
+    fn create(dir: &Path, format: TrajectoryFormat) -> Result<Self, CliError> {
+        let path = Self::path(dir, format);
+        Ok(match format {
+            TrajectoryFormat::Xyz => Trajectory::Xyz(Output::create(path)?),
+            TrajectoryFormat::Gsd => Trajectory::Gsd(gsd::Trajectory::create(path).map_err(CliError::run)?),
+        })
+    }
+
+    /// Check the trajectory against the checkpoint's offsets before anything is cut.
+    fn check(dir: &Path, format: TrajectoryFormat, o: &OutputOffsets, ckpt: &Path) -> Result<Fingerprinter, CliError> {
+        let path = Self::path(dir, format);
+        match format {
+            TrajectoryFormat::Xyz => check_output(&path, o.trajectory, o.trajectory_fingerprint, ckpt),
+            TrajectoryFormat::Gsd => {
+                gsd::check_prefix(&path, o.trajectory, o.trajectory_fingerprint, ckpt).map_err(resume_error)
+            }
+        }
+    }
+
+    fn resume<D: Dim>(
+        dir: &Path,
+        format: TrajectoryFormat,
+        len: u64,
+        at: Fingerprinter,
+        sim: &Simulation<D>,
+    ) -> Result<Self, CliError> {
+        let path = Self::path(dir, format);
+        Ok(match format {
+            TrajectoryFormat::Xyz => Trajectory::Xyz(Output::resume(path, len, at)?),
+            TrajectoryFormat::Gsd => {
+                let names: Vec<String> = sim.model.types.iter().map(|t| t.name.clone()).collect();
+                let t = gsd::Trajectory::resume(path, len, at, sim.particles.len(), &names).map_err(resume_error)?;
+                Trajectory::Gsd(t)
+            }
+        })
+    }
+
+    fn write<D: Dim>(&mut self, sim: &Simulation<D>) -> Result<(), CliError> {
+        match self {
+            Trajectory::Xyz(x) => x.write(&xyz::frame(sim)),
+            Trajectory::Gsd(g) => g.write_simulation(sim).map_err(CliError::run),
+        }
+    }
+
+    fn flush(&mut self) -> Result<(), CliError> {
+        match self {
+            Trajectory::Xyz(x) => x.flush(),
+            Trajectory::Gsd(g) => g.flush().map_err(CliError::run),
+        }
+    }
+
+    fn len(&self) -> u64 {
+        match self {
+            Trajectory::Xyz(x) => x.0.len(),
+            Trajectory::Gsd(g) => g.len(),
+        }
+    }
+
+    fn fingerprint(&self) -> u64 {
+        match self {
+            Trajectory::Xyz(x) => x.0.fingerprint(),
+            Trajectory::Gsd(g) => g.fingerprint(),
+        }
     }
 }
 
@@ -630,6 +765,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let d = D::D;
     let config_text = job.config.to_toml();
     let traj_every = run.trajectory_every;
+    let traj_format = run.trajectory_format();
     let ckpt_path = dir.join(CHECKPOINT);
     let ckpt_every = job.config.checkpoint_every();
     let first_step = sim.step;
@@ -655,8 +791,8 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
                 t.write(&thermo::header(d))?;
                 t.write(&thermo::row(&view.thermo(), d))?;
                 let traj = if traj_every > 0 {
-                    let mut x = Output::create(dir.join(TRAJECTORY))?;
-                    x.write(&xyz::frame(view))?;
+                    let mut x = Trajectory::create(dir, traj_format)?;
+                    x.write(view)?;
                     Some(x)
                 } else {
                     None
@@ -668,12 +804,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
                 let o = &ck.offsets;
                 let thermo_at = check_output(&dir.join(THERMO), o.thermo, o.thermo_fingerprint, &ckpt_path)?;
                 let traj_at = if traj_every > 0 {
-                    Some(check_output(
-                        &dir.join(TRAJECTORY),
-                        o.trajectory,
-                        o.trajectory_fingerprint,
-                        &ckpt_path,
-                    )?)
+                    Some(Trajectory::check(dir, traj_format, o, &ckpt_path)?)
                 } else {
                     None
                 };
@@ -694,7 +825,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
                     .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
                 let t = Output::resume(dir.join(THERMO), o.thermo, thermo_at)?;
                 let traj = match traj_at {
-                    Some(at) => Some(Output::resume(dir.join(TRAJECTORY), o.trajectory, at)?),
+                    Some(at) => Some(Trajectory::resume(dir, traj_format, o.trajectory, at, view)?),
                     None => None,
                 };
                 (t, traj)
@@ -720,7 +851,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let save = |sim: &Simulation<D>,
                 m: &Option<Measurements<D>>,
                 t: &mut Output,
-                x: &mut Option<Output>|
+                x: &mut Option<Trajectory>|
      -> Result<(), CliError> {
         t.flush()?;
         if let Some(x) = x.as_mut() {
@@ -728,9 +859,9 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         }
         let offsets = OutputOffsets {
             thermo: t.0.len(),
-            trajectory: x.as_ref().map_or(0, |x| x.0.len()),
+            trajectory: x.as_ref().map_or(0, |x| x.len()),
             thermo_fingerprint: Some(t.0.fingerprint()),
-            trajectory_fingerprint: x.as_ref().map(|x| x.0.fingerprint()),
+            trajectory_fingerprint: x.as_ref().map(|x| x.fingerprint()),
         };
         let state = m.as_ref().map(|m| m.state()).unwrap_or_default();
         let t0 = Instant::now();
@@ -806,7 +937,7 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         }
         if let Some(x) = traj_out.as_mut() {
             if traj_now {
-                x.write(&xyz::frame(view)).map_err(advise)?;
+                x.write(view).map_err(advise)?;
             }
         }
         if ckpt_now {
@@ -833,6 +964,11 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     thermo_out.flush().map_err(advise)?;
     let elapsed = wall.elapsed().as_secs_f64();
     let view = mirror.as_ref().unwrap_or(&sim);
+    if run.final_data == Some(true) {
+        let path = dir.join(FINAL_DATA);
+        checkpoint::write_atomic(&path, lammps_data::write_simulation(view).as_bytes())
+            .map_err(|e| CliError::run(format!("cannot write {}: {e}", path.display())))?;
+    }
     let par = (ranks.size, comm_of(&sim));
     let times = (elapsed, saving.get().as_secs_f64());
     if let Some(lines) = write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par)? {

@@ -12,6 +12,7 @@ use fpmd_core::simulation::{Integrator, Settings, SplitOrder};
 use serde::{Deserialize, Serialize};
 
 pub mod analysis;
+pub use crate::initial::{InitialConfig, InitialPlan};
 pub use analysis::{AnalysisConfig, AnalysisPlan};
 
 /// The configuration format version this program reads.
@@ -54,6 +55,9 @@ pub struct Config {
     pub analysis: Option<AnalysisConfig>,
     /// Run length and output intervals.
     pub run: RunConfig,
+    /// Where the particles come from (optional; default: at random).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial: Option<InitialConfig>,
 }
 
 /// `[flow]`: what drives the fluid out of equilibrium.
@@ -100,8 +104,9 @@ pub struct Flow {
 pub struct SystemConfig {
     /// 2 or 3.
     pub dimension: usize,
-    /// Edge lengths, one per dimension.
-    #[serde(rename = "box")]
+    /// Edge lengths, one per dimension (may be left out when `[initial]` reads a
+    /// file: then the file's, filled in by [`crate::initial::complete`]).
+    #[serde(rename = "box", default, skip_serializing_if = "Vec::is_empty")]
     pub box_lengths: Vec<f64>,
     /// "periodic" (default), "open", or an array of those, one per axis.
     #[serde(default)]
@@ -544,6 +549,33 @@ pub struct RunConfig {
     /// communication; `--rank-grid` overrides it). Results do not depend on it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rank_grid: Option<Vec<usize>>,
+    /// The trajectory's format: "xyz" (extended XYZ, `trajectory.xyz`, default) or
+    /// "gsd" (HOOMD's GSD, `trajectory.gsd`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory_format: Option<String>,
+    /// Write the final state as a LAMMPS data file, `final.data` (default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_data: Option<bool>,
+}
+
+/// The trajectory formats.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TrajectoryFormat {
+    /// Extended XYZ.
+    #[default]
+    Xyz,
+    /// GSD, HOOMD schema.
+    Gsd,
+}
+
+impl RunConfig {
+    /// The trajectory's format (checked by [`Config::resolve`]).
+    pub fn trajectory_format(&self) -> TrajectoryFormat {
+        match self.trajectory_format.as_deref() {
+            Some("gsd") => TrajectoryFormat::Gsd,
+            _ => TrajectoryFormat::Xyz,
+        }
+    }
 }
 
 fn default_thermo() -> u64 {
@@ -569,14 +601,31 @@ pub struct Resolved {
     pub analysis: Option<AnalysisPlan>,
     /// Things the user should know that do not stop the run.
     pub warnings: Vec<String>,
+    /// Where the particles come from.
+    pub initial: InitialPlan,
 }
 
 impl Config {
     /// Parse and validate TOML text.
     pub fn parse(text: &str) -> Result<Config, ConfigError> {
         let config: Config = toml::from_str(text).map_err(|e| ConfigError(format_toml_error(&e, text)))?;
+        // A box or count left to the [initial] file is known once the file is read
+        // (crate::initial::complete); until then only [initial] itself is checked.
+        if config.awaits_file() {
+            if let Some(i) = &config.initial {
+                i.resolve(&config.types)?;
+            }
+            return Ok(config);
+        }
         config.resolve()?;
         Ok(config)
+    }
+
+    /// Whether `[system]` leaves the box or the particle count to `[initial]`'s file.
+    pub fn awaits_file(&self) -> bool {
+        let s = &self.system;
+        let from_file = self.initial.as_ref().is_some_and(|i| i.file.is_some());
+        from_file && (s.box_lengths.is_empty() || (s.particles.is_none() && s.number_density.is_none()))
     }
 
     /// This configuration as TOML text (what checkpoints store).
@@ -602,6 +651,22 @@ impl Config {
         if d != 2 && d != 3 {
             return err(format!("system.dimension = {d}: allowed values are 2 and 3"));
         }
+        let initial = match &self.initial {
+            Some(i) => i.resolve(&self.types)?,
+            None => InitialPlan::Random,
+        };
+        if s.box_lengths.is_empty() {
+            return err(match initial {
+                InitialPlan::File(_) => {
+                    "system.box is left to the [initial] file, which has not been read yet \
+                                         (fpmd run reads it; elsewhere give system.box)"
+                }
+                InitialPlan::Random => {
+                    "system.box is missing: give one edge length per dimension, or read a \
+                                        state with its box from a file ([initial] file = ...)"
+                }
+            });
+        }
         if s.box_lengths.len() != d {
             return err(format!(
                 "system.box has {} entries: give one edge length per dimension ({d})",
@@ -622,6 +687,12 @@ impl Config {
         let n = match (s.number_density, s.particles) {
             (Some(_), Some(_)) => {
                 return err("system.number_density and system.particles are both given: give one of them")
+            }
+            (None, None) if matches!(initial, InitialPlan::File(_)) => {
+                return err(
+                    "system leaves the particle count to the [initial] file, which has not been read yet (fpmd \
+                     run reads it; elsewhere give system.particles)",
+                )
             }
             (None, None) => return err("system: give either number_density or particles"),
             (Some(rho), None) => {
@@ -838,6 +909,15 @@ impl Config {
                 ));
             }
         }
+        match r.trajectory_format.as_deref() {
+            None | Some("xyz") | Some("gsd") => {}
+            Some(other) => {
+                return err(format!(
+                    "run.trajectory_format = \"{other}\": allowed are \"xyz\" (extended XYZ, default) and \"gsd\" \
+                     (HOOMD's GSD)"
+                ))
+            }
+        }
         if r.equilibration > r.steps {
             return err(format!(
                 "run.equilibration = {} is longer than run.steps = {}",
@@ -879,6 +959,7 @@ impl Config {
             flow,
             analysis,
             warnings,
+            initial,
         })
     }
 }

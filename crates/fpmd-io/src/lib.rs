@@ -1,6 +1,8 @@
 //! # fpmd-io: configuration, outputs and checkpoints
 //!
 //! * [`config`]: the versioned TOML configuration and its validation;
+//! * [`initial`]: where a run's particles come from; [`files`]: the LAMMPS data, GSD
+//!   and extended-XYZ files read and written;
 //! * [`thermo`]: `thermo.csv`; [`xyz`]: extended-XYZ trajectories;
 //! * [`checkpoint`]: exact, atomic, checksummed checkpoints; [`outputs`]: the
 //!   append-only outputs, bound to their checkpoint by a fingerprint;
@@ -13,6 +15,8 @@
 pub mod checkpoint;
 pub mod compat;
 pub mod config;
+pub mod files;
+pub mod initial;
 pub mod measure;
 pub mod outputs;
 pub mod setup;

@@ -5,6 +5,7 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
+use crate::initial::{FileState, InitialPlan, Provider};
 use fpmd_core::domain::Decomposition;
 use fpmd_core::initial::{InitialState, RandomPlacement};
 use fpmd_core::math::{Dim, VectorOps};
@@ -49,9 +50,15 @@ fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
     sim
 }
 
-/// Where the particles of a new run of `r` come from.
+/// Where the particles of a new run of `r` come from (`[initial]`).
 pub fn initial_state<D: Dim>(r: &Resolved) -> impl InitialState<D> {
-    RandomPlacement { seed: r.settings.seed }
+    match &r.initial {
+        InitialPlan::Random => Provider::Random(RandomPlacement { seed: r.settings.seed }),
+        InitialPlan::File(spec) => Provider::File(FileState {
+            spec: spec.clone(),
+            seed: r.settings.seed,
+        }),
+    }
 }
 
 /// A new simulation at step 0, from [`initial_state`].
@@ -70,12 +77,19 @@ pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> R
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
-    // Only rank 0 makes the particles: a provider that can fail (a file) must be
-    // checked before the ranks part, as the configuration is.
+    // Only rank 0 makes the particles (it alone reads a file); the others must hear
+    // if that failed before they wait for the first distribution.
+    let mut decomposition = decomposition;
     let particles = if decomposition.rank() == 0 {
-        initial_state::<D>(r).particles(&model, &b, &r.counts)?
+        initial_state::<D>(r).particles(&model, &b, &r.counts)
     } else {
-        Particles::new(0)
+        Ok(Particles::new(0))
+    };
+    let failed = decomposition.broadcast(vec![particles.is_err() as u8 as f64]);
+    let particles = match (particles, failed.first() == Some(&1.0)) {
+        (Ok(p), false) => p,
+        (Err(e), _) => return Err(e),
+        (Ok(_), true) => return Err("rank 0 could not make the initial state".into()),
     };
     let sim = Simulation::new_decomposed(model, b, particles, r.settings, decomposition)?;
     Ok(with_flow(sim, r))
