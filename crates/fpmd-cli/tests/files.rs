@@ -289,9 +289,9 @@ steps = 0
 fn a_2d_sphere_data_file_keeps_its_spins() {
     let d = tmpdir("sphere2d");
     let data = d.join("s.data");
-    // diameter sqrt(10 I / m) = 1 makes LAMMPS's 0.4 m r² the inertia 0.1; in 2D,
-    // mass = density × π r².
-    let rho = 1.0 / (std::f64::consts::PI * 0.25);
+    // diameter sqrt(10 I / m) = 1 makes LAMMPS's 0.4 m r² the inertia 0.1; mass =
+    // density × 4π r³/3 (in 2D too, as LAMMPS reads it).
+    let rho = 1.0 / (4.0 / 3.0 * std::f64::consts::PI * 0.125);
     std::fs::write(
         &data,
         format!(

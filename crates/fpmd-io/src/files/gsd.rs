@@ -35,6 +35,8 @@ use std::path::{Path, PathBuf};
 const MAGIC: u64 = 0x65DF_65DF_65DF_65DF;
 const HEADER: usize = 256;
 const ENTRY: usize = 32;
+/// The name list is allocated in segments of this many bytes.
+const NAME_SEGMENT: usize = 64;
 /// File layer 2.0.
 const GSD_VERSION: u32 = 2 << 16;
 /// HOOMD schema 1.4.
@@ -118,7 +120,8 @@ impl<'a> GsdFile<'a> {
         let index_at = u64_at(bytes, 8) as usize;
         let index_entries = u64_at(bytes, 16) as usize;
         let names_at = u64_at(bytes, 24) as usize;
-        let names_len = u64_at(bytes, 32) as usize;
+        // The name list's size, in segments of 64 bytes (its names packed within).
+        let names_len = (u64_at(bytes, 32) as usize).saturating_mul(NAME_SEGMENT);
         let version = u32_at(bytes, 44);
         if version >> 16 != 2 {
             return Err(bad(&format!(
@@ -419,9 +422,9 @@ fn names_block() -> Vec<u8> {
         b.extend_from_slice(name.as_bytes());
         b.push(0);
     }
-    // An empty name ends the list; pad to 8 bytes.
+    // An empty name ends the list; pad to whole segments.
     b.push(0);
-    while !b.len().is_multiple_of(8) {
+    while !b.len().is_multiple_of(NAME_SEGMENT) {
         b.push(0);
     }
     b
@@ -538,7 +541,7 @@ impl Trajectory {
             shape: None,
         };
         let names = names_block();
-        t.put(&header(0, 0, names.len() as u64))?;
+        t.put(&header(0, 0, (names.len() / NAME_SEGMENT) as u64))?;
         t.put(&names)?;
         t.fingerprint.update(&names);
         t.end = data_start();
@@ -585,8 +588,8 @@ impl Trajectory {
         for e in &self.index {
             e.encode(&mut idx);
         }
-        let names = names_block().len() as u64;
-        let head = header(self.end, self.index.len() as u64, names);
+        let segments = (names_block().len() / NAME_SEGMENT) as u64;
+        let head = header(self.end, self.index.len() as u64, segments);
         let path = self.path.clone();
         self.file.flush().map_err(|e| io(e, &path))?;
         let f = self.file.get_mut();
@@ -747,13 +750,13 @@ pub fn check_prefix(
     Ok(fp)
 }
 
-fn header(index_at: u64, entries: u64, names_len: u64) -> Vec<u8> {
+fn header(index_at: u64, entries: u64, name_segments: u64) -> Vec<u8> {
     let mut h = Vec::with_capacity(HEADER);
     h.extend_from_slice(&MAGIC.to_le_bytes());
     h.extend_from_slice(&index_at.to_le_bytes());
     h.extend_from_slice(&entries.to_le_bytes());
     h.extend_from_slice(&(HEADER as u64).to_le_bytes());
-    h.extend_from_slice(&names_len.to_le_bytes());
+    h.extend_from_slice(&name_segments.to_le_bytes());
     h.extend_from_slice(&SCHEMA_VERSION.to_le_bytes());
     h.extend_from_slice(&GSD_VERSION.to_le_bytes());
     let mut text = |s: &str, len: usize| {

@@ -324,7 +324,7 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
         .all(|p| p.position[2] == 0.0 && p.velocity.is_none_or(|v| v[2] == 0.0));
     let flat = all_flat && !particles.is_empty();
     for (p, (diameter, density)) in particles.iter_mut().zip(shapes) {
-        p.mass = Some(sphere_mass(diameter, density, flat));
+        p.mass = Some(sphere_mass(diameter, density));
     }
     // Tags follow the atom ids.
     particles.sort_by_key(|p| p.id);
@@ -342,14 +342,12 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
     })
 }
 
-/// LAMMPS's mass of a sphere: density × volume (3D) or × area (a 2D file: every
-/// particle at z = 0), or the density itself for a point particle (diameter 0).
-fn sphere_mass(diameter: f64, density: f64, flat: bool) -> f64 {
+/// LAMMPS's mass of a sphere: density × its volume 4π r³/3 (in 2D runs too, as
+/// LAMMPS 2025 reads it), or the density itself for a point particle (diameter 0).
+fn sphere_mass(diameter: f64, density: f64) -> f64 {
     let r = 0.5 * diameter;
     if diameter == 0.0 {
         density
-    } else if flat {
-        std::f64::consts::PI * r * r * density
     } else {
         4.0 / 3.0 * std::f64::consts::PI * r * r * r * density
     }
@@ -413,8 +411,9 @@ pub struct AtomType {
 
 /// A data file of the state, readable by LAMMPS's `read_data` and by [`parse`]:
 /// `atom_style sphere` if `sphere` (each type's diameter makes LAMMPS's
-/// `0.4 m r²` equal its inertia; a frozen type is a point particle), `atomic`
-/// otherwise. Numbers in Rust's shortest round-trip form, so nothing is lost. In 2D
+/// `0.4 m r²` equal its inertia; a frozen type is a point particle; the type names
+/// in `Atom Type Labels`, as LAMMPS takes no Masses for a per-atom mass), `atomic`
+/// otherwise (the names as `# name` after the Masses). Numbers in Rust's shortest round-trip form, so nothing is lost. In 2D
 /// the box spans z from -0.5 to 0.5 and every z is 0 (LAMMPS's `dimension 2`).
 pub fn write(
     title: &str,
@@ -435,9 +434,17 @@ pub fn write(
     } else {
         let _ = writeln!(s, "0 {} zlo zhi", lengths[2]);
     }
-    let _ = writeln!(s, "\nMasses\n");
-    for (k, t) in types.iter().enumerate() {
-        let _ = writeln!(s, "{} {} # {}", k + 1, t.mass, t.name);
+    if sphere {
+        // LAMMPS refuses Masses for a per-atom mass: the names go to type labels.
+        let _ = writeln!(s, "\nAtom Type Labels\n");
+        for (k, t) in types.iter().enumerate() {
+            let _ = writeln!(s, "{} {}", k + 1, t.name);
+        }
+    } else {
+        let _ = writeln!(s, "\nMasses\n");
+        for (k, t) in types.iter().enumerate() {
+            let _ = writeln!(s, "{} {} # {}", k + 1, t.mass, t.name);
+        }
     }
     let style = if sphere { "sphere" } else { "atomic" };
     let _ = writeln!(s, "\nAtoms # {style}\n");
@@ -447,13 +454,7 @@ pub fn write(
         .map(|t| match t.inertia {
             Some(i) => {
                 let d = (i / (SPHERE_INERTIA * t.mass)).sqrt() * 2.0;
-                let r = 0.5 * d;
-                let measure = if dimension == 2 {
-                    std::f64::consts::PI * r * r
-                } else {
-                    4.0 / 3.0 * std::f64::consts::PI * r * r * r
-                };
-                (d, t.mass / measure)
+                (d, t.mass / sphere_mass(d, 1.0))
             }
             None => (0.0, t.mass),
         })
