@@ -535,3 +535,89 @@ pub fn write_simulation<D: fpmd_core::math::Dim>(sim: &fpmd_core::simulation::Si
     );
     write(&title, D::vector_xyz(sim.sim_box.lengths), D::D, &types, &atoms, sphere)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FULL: &str = "chain\n\n3 atoms\n2 atom types\n2 bonds\n1 bond types\n\n0 3 xlo xhi\n0 3 ylo yhi\n\
+                        0 3 zlo zhi\n\nMasses\n\n1 1.0 # bead\n2 2.0\n\nPair Coeffs # dpd\n\n1 25 4.5\n2 25 4.5\n\n\
+                        Atoms # full\n\n3 1 2 0.0 2.5 0.5 0.5 1 0 0\n1 1 1 0.0 0.5 0.5 0.5 0 0 0\n\
+                        2 1 1 0.0 1.5 0.5 0.5 0 0 0\n\nBonds\n\n1 1 1 2\n2 1 2 3\n";
+
+    #[test]
+    fn a_full_style_file_keeps_its_bonds_and_names() {
+        let s = parse(FULL, "chain.data", &ReadOptions::default()).unwrap();
+        assert_eq!(s.type_names, vec!["bead", "2"]);
+        assert_eq!(s.type_masses, vec![Some(1.0), Some(2.0)]);
+        // Sorted by atom id; the Pair Coeffs section is skipped.
+        let ids: Vec<u64> = s.particles.iter().map(|p| p.id).collect();
+        assert_eq!(ids, vec![1, 2, 3]);
+        assert_eq!(s.particles[2].type_index, 1);
+        assert_eq!(s.particles[2].image, [1, 0, 0]);
+        assert_eq!(s.particles[2].place, Place::Line { line: 24, id: 3 });
+        assert_eq!(
+            s.bonds[1],
+            Bond {
+                kind: "1".into(),
+                ids: [2, 3]
+            }
+        );
+        assert_eq!(s.dimension, 3);
+        // The configuration's names come first.
+        let named = ReadOptions {
+            type_names: Some(vec!["a".into(), "b".into()]),
+            ..Default::default()
+        };
+        assert_eq!(parse(FULL, "chain.data", &named).unwrap().type_names, vec!["a", "b"]);
+        let bad = FULL.replace("2 1 2 3\n", "2 1 2 4\n");
+        let err = parse(&bad, "chain.data", &ReadOptions::default()).unwrap_err();
+        assert_eq!(
+            err,
+            "chain.data, line 31: the bond names atom 4, which Atoms does not hold"
+        );
+    }
+
+    #[test]
+    fn written_files_read_back_exactly() {
+        let types = [
+            AtomType {
+                name: "fluid".into(),
+                mass: 1.5,
+                inertia: Some(0.3),
+            },
+            AtomType {
+                name: "wall".into(),
+                mass: 2.0,
+                inertia: None,
+            },
+        ];
+        let atoms = [
+            Atom {
+                type_number: 1,
+                position: [0.1, 0.2, 0.30000000000000004],
+                velocity: [1.0 / 3.0, -2.0, 0.5],
+                spin: [0.25, 0.5, -1.0],
+                image: [0, -1, 2],
+            },
+            Atom {
+                type_number: 2,
+                position: [1.0, 2.0, 3.0],
+                velocity: [0.0; 3],
+                spin: [0.0; 3],
+                image: [0; 3],
+            },
+        ];
+        let text = write("t", [4.0, 5.0, 6.0], 3, &types, &atoms, true);
+        let s = parse(&text, "t.data", &ReadOptions::default()).unwrap();
+        assert_eq!(s.type_names, vec!["fluid", "wall"]);
+        let p = &s.particles[0];
+        assert_eq!(p.position, atoms[0].position);
+        assert_eq!(p.velocity, Some(atoms[0].velocity));
+        assert_eq!(p.spin, Some(atoms[0].spin));
+        assert_eq!(p.image, atoms[0].image);
+        assert!((p.mass.unwrap() - 1.5).abs() < 1e-14);
+        assert_eq!(s.particles[1].mass, Some(2.0));
+        assert_eq!(s.lengths, [4.0, 5.0, 6.0]);
+    }
+}
