@@ -464,3 +464,103 @@ fn bad_states_are_refused_with_their_file_line_and_particle() {
         &["run.trajectory_format = \"dcd\": allowed are \"xyz\""],
     );
 }
+
+/// Two types that differ by name only, on a lattice or at random, by region.
+fn mixture(initial: &str) -> String {
+    let mut s = gw("", "steps = 0\ntrajectory_every = 1")
+        .replace("seed = 1", "seed = 1\nbox = [6.0, 6.0, 6.0]\nnumber_density = 3.0");
+    s = s.replace(
+        "[[pairs]]",
+        "[[types]]\nname = \"drop\"\nmass = 1.0\ninertia = \"frozen\"\n[[pairs]]\ntypes = [\"fluid\", \"drop\"]\ncutoff = 1.0\n\
+         conservative = { kind = \"dpd\", a = 25.0 }\ndissipation = { kind = \"friction\", gamma_par = 4.5 }\n\
+         [[pairs]]\ntypes = [\"drop\", \"drop\"]\ncutoff = 1.0\nconservative = { kind = \"dpd\", a = 25.0 }\n\
+         dissipation = { kind = \"friction\", gamma_par = 4.5 }\n[[pairs]]",
+    );
+    s.replace("[initial]\n\n", &format!("[initial]\n{initial}\n"))
+}
+
+/// The frame-0 lines of a run's trajectory.xyz: (type name, x, y, z).
+fn frame0(out: &Path) -> Vec<(String, [f64; 3])> {
+    let text = String::from_utf8(read(&out.join("trajectory.xyz"))).unwrap();
+    let n: usize = text.lines().next().unwrap().parse().unwrap();
+    text.lines()
+        .skip(2)
+        .take(n)
+        .map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            (
+                w[0].to_string(),
+                [w[2].parse().unwrap(), w[3].parse().unwrap(), w[4].parse().unwrap()],
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn lattices_and_regions_place_the_particles_and_their_types() {
+    let d = tmpdir("generated");
+    // A drop in a random fluid: the positions of a plain random start, types by region.
+    let plain = run_ok(&d, &mixture(""), &[]);
+    let p = frame0(&plain);
+    let with_drop = d.join("drop");
+    std::fs::create_dir_all(&with_drop).unwrap();
+    let region = "[[initial.regions]]\ntype = \"drop\"\nsphere = { center = [0.0, 0.0, 0.0], radius = 2.0 }";
+    let r = frame0(&run_ok(&with_drop, &mixture(region), &[]));
+    assert_eq!(p.len(), r.len());
+    let mut drops = 0;
+    for ((_, x), (name, y)) in p.iter().zip(&r) {
+        assert_eq!(x, y);
+        // Within 2 of a corner, through the periodic images.
+        let r2: f64 = x.iter().map(|c| (c - 6.0 * (c / 6.0).round()).powi(2)).sum();
+        assert_eq!(name == "drop", r2 <= 4.0, "{name} at {x:?}");
+        drops += (name == "drop") as usize;
+    }
+    assert!(drops > 60 && drops < 140, "{drops}");
+    // An fcc lattice with a slab of the second type.
+    let lattice = d.join("lattice");
+    std::fs::create_dir_all(&lattice).unwrap();
+    let slab = "kind = \"lattice\"\nlattice = \"fcc\"\n[[initial.regions]]\ntype = \"drop\"\nslab = { axis = \"z\", from = 0.0, to = 3.0 }";
+    let out = run_ok(&lattice, &mixture(slab), &[]);
+    let f = frame0(&out);
+    assert_eq!(f.len(), 648);
+    assert!(f.iter().all(|(name, x)| (name == "drop") == (x[2] < 3.0)));
+    let config = String::from_utf8(read(&out.join("config.toml"))).unwrap();
+    assert!(config.contains("count = 324"), "{config}");
+    // Bad input.
+    run_fails(
+        &d,
+        &mixture("kind = \"lattice\"\nlattice = \"bcc\""),
+        &["initial.lattice = \"bcc\": allowed are \"fcc\""],
+    );
+    run_fails(
+        &d,
+        &mixture("[[initial.regions]]\ntype = \"oil\"\nslab = { axis = \"x\", from = 0.0, to = 1.0 }"),
+        &["initial.regions[0].type = \"oil\" is not a type"],
+    );
+    run_fails(
+        &d,
+        &mixture("[[initial.regions]]\ntype = \"drop\"\nslab = { axis = \"x\", from = 2.0, to = 1.0 }"),
+        &["initial.regions[0].slab: from = 2 must be below to = 1"],
+    );
+    run_fails(
+        &d,
+        &mixture("[[initial.regions]]\ntype = \"drop\""),
+        &["initial.regions[0]: give exactly one shape: slab, sphere or box"],
+    );
+    run_fails(
+        &d,
+        &mixture(region).replace(
+            "inertia = \"frozen\"\n[[pairs]]",
+            "inertia = \"frozen\"\ncount = 10\n[[pairs]]",
+        ),
+        &[
+            "initial.regions give type \"drop\"",
+            "types[1] 10 (its count or fraction)",
+        ],
+    );
+    run_fails(
+        &d,
+        &mixture("kind = \"lattice\"\nframe = 1"),
+        &["initial.frame applies to kind = \"file\" only"],
+    );
+}

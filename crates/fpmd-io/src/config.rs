@@ -613,7 +613,7 @@ impl Config {
         // (crate::initial::complete); until then only [initial] itself is checked.
         if config.awaits_file() {
             if let Some(i) = &config.initial {
-                i.resolve(&config.types)?;
+                i.resolve(&config.types, config.system.dimension)?;
             }
             return Ok(config);
         }
@@ -652,7 +652,7 @@ impl Config {
             return err(format!("system.dimension = {d}: allowed values are 2 and 3"));
         }
         let initial = match &self.initial {
-            Some(i) => i.resolve(&self.types)?,
+            Some(i) => i.resolve(&self.types, d)?,
             None => InitialPlan::Random,
         };
         if s.box_lengths.is_empty() {
@@ -661,7 +661,7 @@ impl Config {
                     "system.box is left to the [initial] file, which has not been read yet \
                                          (fpmd run reads it; elsewhere give system.box)"
                 }
-                InitialPlan::Random => {
+                InitialPlan::Random | InitialPlan::Generated(_) => {
                     "system.box is missing: give one edge length per dimension, or read a \
                                         state with its box from a file ([initial] file = ...)"
                 }

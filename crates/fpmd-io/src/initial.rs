@@ -17,6 +17,7 @@
 
 use crate::config::{Config, ConfigError, TypeConfig};
 use crate::files::{self, Format, LoadedState, ReadOptions};
+use crate::generate::{self, GenSpec, Generated, Lattice, RegionConfig};
 use fpmd_core::initial::{InitialState, RandomPlacement};
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
@@ -50,6 +51,15 @@ pub struct InitialConfig {
     /// Remove the centre-of-mass velocity of the loaded state (default false).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub remove_drift: Option<bool>,
+    /// kind = "lattice": "sc" or "fcc" (default "fcc").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lattice: Option<String>,
+    /// Regions that give their particles a type (kinds "random" and "lattice").
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub regions: Vec<RegionConfig>,
+    /// The type of particles outside every region (default: the first type).
+    #[serde(rename = "type", default, skip_serializing_if = "Option::is_none")]
+    pub fill_type: Option<String>,
 }
 
 /// The resolved `[initial]`.
@@ -60,6 +70,8 @@ pub enum InitialPlan {
     Random,
     /// A state read from a file.
     File(FileSpec),
+    /// Particles on a lattice, or at random with types placed by region.
+    Generated(GenSpec),
 }
 
 /// A state to read.
@@ -80,36 +92,70 @@ pub struct FileSpec {
 const LAMMPS_STYLES: [&str; 5] = ["atomic", "sphere", "molecular", "bond", "full"];
 
 impl InitialConfig {
-    /// Check `[initial]` against the type names; the plan of the run.
-    pub fn resolve(&self, types: &[TypeConfig]) -> Result<InitialPlan, ConfigError> {
+    /// Check `[initial]` against the types of a `d`-dimensional run; the plan of the run.
+    pub fn resolve(&self, types: &[TypeConfig], d: usize) -> Result<InitialPlan, ConfigError> {
         let e = |m: String| Err(ConfigError(m));
         let kind = self
             .kind
             .as_deref()
             .unwrap_or(if self.file.is_some() { "file" } else { "random" });
+        let file_keys = [
+            ("file", self.file.is_some()),
+            ("format", self.format.is_some()),
+            ("frame", self.frame.is_some()),
+            ("atom_style", self.atom_style.is_some()),
+            ("type_names", self.type_names.is_some()),
+            ("remove_drift", self.remove_drift.is_some()),
+        ];
+        let generated_keys = [
+            ("lattice", self.lattice.is_some()),
+            ("regions", !self.regions.is_empty()),
+            ("type", self.fill_type.is_some()),
+        ];
+        let refuse = |keys: &[(&str, bool)], applies: &str| -> Result<(), ConfigError> {
+            match keys.iter().find(|(_, given)| *given) {
+                Some((k, _)) => Err(ConfigError(format!(
+                    "initial.{k} applies to {applies} only, not to kind = \"{kind}\""
+                ))),
+                None => Ok(()),
+            }
+        };
         match kind {
-            "random" => {
-                let given: Vec<&str> = [
-                    ("file", self.file.is_some()),
-                    ("format", self.format.is_some()),
-                    ("frame", self.frame.is_some()),
-                    ("atom_style", self.atom_style.is_some()),
-                    ("type_names", self.type_names.is_some()),
-                    ("remove_drift", self.remove_drift.is_some()),
-                ]
-                .iter()
-                .filter(|(_, g)| *g)
-                .map(|(k, _)| *k)
-                .collect();
-                if let Some(k) = given.first() {
-                    return e(format!(
-                        "initial.{k} applies to kind = \"file\" only; kind = \"random\" places the particles at \
-                         random"
-                    ));
+            "random" | "lattice" => {
+                refuse(&file_keys, "kind = \"file\"")?;
+                let lattice = match (kind, self.lattice.as_deref()) {
+                    ("random", Some(_)) => return e("initial.lattice applies to kind = \"lattice\" only".into()),
+                    ("random", None) => None,
+                    (_, None | Some("fcc")) => Some(Lattice::Fcc),
+                    (_, Some("sc")) => Some(Lattice::Sc),
+                    (_, Some(other)) => {
+                        return e(format!(
+                            "initial.lattice = \"{other}\": allowed are \"fcc\" (default; in 2D the centred square \
+                             lattice) and \"sc\" (simple cubic; in 2D square)"
+                        ))
+                    }
+                };
+                if kind == "random" && self.regions.is_empty() {
+                    refuse(&generated_keys, "regions")?;
+                    return Ok(InitialPlan::Random);
                 }
-                Ok(InitialPlan::Random)
+                let names: Vec<String> = types.iter().map(|t| t.name.clone()).collect();
+                let regions = generate::resolve_regions(&self.regions, &names, d)?;
+                let fill = match &self.fill_type {
+                    None => 0,
+                    Some(name) => match names.iter().position(|n| n == name) {
+                        Some(t) => t,
+                        None => {
+                            return e(format!(
+                                "initial.type = \"{name}\" is not a type; the types are {names:?}"
+                            ))
+                        }
+                    },
+                };
+                Ok(InitialPlan::Generated(GenSpec { lattice, regions, fill }))
             }
             "file" => {
+                refuse(&generated_keys, "kinds \"random\" and \"lattice\"")?;
                 let Some(file) = &self.file else {
                     return e("initial.kind = \"file\" needs initial.file, the file to read".into());
                 };
@@ -178,7 +224,7 @@ impl InitialConfig {
                 }))
             }
             other => e(format!(
-                "initial.kind = \"{other}\": allowed are \"random\" (default) and \"file\""
+                "initial.kind = \"{other}\": allowed are \"random\" (default), \"lattice\" and \"file\""
             )),
         }
     }
@@ -224,12 +270,16 @@ fn type_names(config: &Config) -> Vec<String> {
 pub fn complete(config: &Config, base: &Path) -> Result<Config, ConfigError> {
     let mut c = config.clone();
     let Some(initial) = &mut c.initial else { return Ok(c) };
-    let plan = initial.resolve(&config.types)?;
+    let d = config.system.dimension;
+    let plan = initial.resolve(&config.types, d)?;
+    if let InitialPlan::Generated(spec) = &plan {
+        complete_regions(&mut c, spec)?;
+        return Ok(c);
+    }
     let InitialPlan::File(spec) = plan else { return Ok(c) };
     let path = base.join(&spec.path);
     initial.file = Some(path.display().to_string());
     let state = files::read_state(&path, spec.format, spec.frame, &spec.options).map_err(ConfigError)?;
-    let d = config.system.dimension;
     check_dimension(&state, d).map_err(ConfigError)?;
     if c.system.box_lengths.is_empty() {
         c.system.box_lengths = state.lengths[..d.min(3)].to_vec();
@@ -253,12 +303,56 @@ pub fn complete(config: &Config, base: &Path) -> Result<Config, ConfigError> {
     Ok(c)
 }
 
+/// Fill each type's count with the particles the regions give it; a count or
+/// fraction the configuration gives must be that. A configuration whose box or count
+/// is not valid is left for [`Config::resolve`] to refuse.
+fn complete_regions(c: &mut Config, spec: &GenSpec) -> Result<(), ConfigError> {
+    let s = &c.system;
+    if spec.regions.is_empty() || s.box_lengths.len() != s.dimension || c.types.len() < 2 {
+        return Ok(());
+    }
+    let volume: f64 = s.box_lengths.iter().product();
+    let n = match (s.particles, s.number_density) {
+        (Some(n), None) => n as usize,
+        (None, Some(rho)) if rho > 0.0 && (rho * volume).is_finite() => (rho * volume).round() as usize,
+        _ => return Ok(()),
+    };
+    if n as u64 > u32::MAX as u64 {
+        return Ok(());
+    }
+    // The boundaries, for spheres across a periodic edge (a configuration that does
+    // not resolve keeps its counts, and fails later with its own message).
+    let Ok(resolved) = c.resolve() else { return Ok(()) };
+    let periodic = resolved.periodic;
+    let s = &c.system;
+    let x = generate::positions(spec.lattice, &s.box_lengths, n, s.seed);
+    let t = generate::types(spec, &x, &s.box_lengths, &periodic, &[]);
+    let counts = generate::region_counts(&t, c.types.len());
+    for (k, (ty, count)) in resolved.counts.iter().zip(&counts).enumerate() {
+        let given = &c.types[k];
+        if (given.count.is_some() || given.fraction.is_some()) && ty != count {
+            return Err(ConfigError(format!(
+                "initial.regions give type \"{}\" {count} particles, types[{k}] {ty} (its count or fraction): \
+                 leave count and fraction out, and the regions decide",
+                given.name
+            )));
+        }
+    }
+    for (ty, count) in c.types.iter_mut().zip(counts) {
+        ty.count = Some(count as u64);
+        ty.fraction = None;
+    }
+    Ok(())
+}
+
 /// Where the particles of a new run come from.
 pub enum Provider {
     /// At random.
     Random(RandomPlacement),
     /// From a file.
     File(FileState),
+    /// On a lattice, or by region.
+    Generated(Generated),
 }
 
 impl<D: Dim> InitialState<D> for Provider {
@@ -266,6 +360,7 @@ impl<D: Dim> InitialState<D> for Provider {
         match self {
             Provider::Random(r) => r.particles(model, sim_box, counts),
             Provider::File(f) => f.particles(model, sim_box, counts),
+            Provider::Generated(g) => g.particles(model, sim_box, counts),
         }
     }
 }

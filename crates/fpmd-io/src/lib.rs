@@ -16,6 +16,7 @@ pub mod checkpoint;
 pub mod compat;
 pub mod config;
 pub mod files;
+pub mod generate;
 pub mod initial;
 pub mod measure;
 pub mod outputs;

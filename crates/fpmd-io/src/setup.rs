@@ -5,6 +5,7 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
+use crate::generate::Generated;
 use crate::initial::{FileState, InitialPlan, Provider};
 use fpmd_core::domain::Decomposition;
 use fpmd_core::initial::{InitialState, RandomPlacement};
@@ -55,6 +56,10 @@ pub fn initial_state<D: Dim>(r: &Resolved) -> impl InitialState<D> {
     match &r.initial {
         InitialPlan::Random => Provider::Random(RandomPlacement { seed: r.settings.seed }),
         InitialPlan::File(spec) => Provider::File(FileState {
+            spec: spec.clone(),
+            seed: r.settings.seed,
+        }),
+        InitialPlan::Generated(spec) => Provider::Generated(Generated {
             spec: spec.clone(),
             seed: r.settings.seed,
         }),
