@@ -15,7 +15,8 @@ use fpmd_core::model::Model;
 use fpmd_core::simulation::Simulation as CoreSim;
 use fpmd_core::system::{Particles, SimBox};
 use fpmd_io::checkpoint::{self, OutputOffsets};
-use fpmd_io::config::{Config, Resolved};
+use fpmd_io::config::{Config, InitialConfig, Resolved};
+use fpmd_io::files::{gsd, lammps_data};
 use fpmd_io::{setup, thermo, xyz};
 use numpy::ndarray::Array1;
 use numpy::IntoPyArray;
@@ -192,12 +193,44 @@ fn rows_beside(dir: &Path, len: u64, d: usize) -> Vec<Vec<f64>> {
     }
 }
 
+/// The folder a new simulation's `[initial]` file is named relative to.
+struct Start {
+    base: PathBuf,
+}
+
+/// The configuration in `text`, starting from the state in the file `initial` (its
+/// `frame`) instead of its `[initial]` where given.
+fn parse_starting(text: &str, initial: Option<PathBuf>, frame: Option<i64>) -> Result<Config, String> {
+    let initial = match (initial, frame) {
+        (Some(file), frame) => Some(InitialConfig {
+            file: Some(file.display().to_string()),
+            frame,
+            ..Default::default()
+        }),
+        (None, Some(_)) => return Err("frame applies with initial = a GSD or XYZ file only".into()),
+        (None, None) => None,
+    };
+    Config::parse_with_initial(text, initial).map_err(|e| e.0)
+}
+
 impl PySimulation {
-    fn build(config: Config, origin: Option<&str>, seed: Option<u64>, threads: Option<usize>) -> PyResult<Self> {
+    /// `start.base`: the folder an `[initial]` file is named relative to.
+    fn build(
+        config: Config,
+        origin: Option<&str>,
+        start: Start,
+        seed: Option<u64>,
+        threads: Option<usize>,
+    ) -> PyResult<Self> {
         let mut config = config;
         if let Some(s) = seed {
             config.system.seed = s;
         }
+        let in_origin = |e: fpmd_io::config::ConfigError| match origin {
+            Some(o) => value_error(format!("{o}: {}", e.0)),
+            None => value_error(e.0),
+        };
+        let config = fpmd_io::initial::complete(&config, &start.base).map_err(in_origin)?;
         let resolved = config.resolve().map_err(|e| match origin {
             Some(o) => value_error(format!("{o}: {}", e.0)),
             None => value_error(e.0),
@@ -483,22 +516,62 @@ impl PySimulation {
     ///
     /// Raises OSError if the file cannot be read, ValueError (with the message
     /// `fpmd run` prints) if the configuration is invalid.
+    ///
+    /// `initial` starts from the state in a file instead of the configuration's
+    /// `[initial]`: a LAMMPS data file, a GSD or an extended-XYZ file (`frame`: which
+    /// frame, default the last), whose box and counts fill what `[system]` leaves out
+    /// (docs/configuration.md, "Initial state"). An `[initial]` file of the
+    /// configuration is named relative to its folder.
     #[staticmethod]
-    #[pyo3(signature = (path, *, seed = None, threads = None))]
-    fn from_file(path: PathBuf, seed: Option<u64>, threads: Option<usize>) -> PyResult<Self> {
+    #[pyo3(signature = (path, *, seed = None, threads = None, initial = None, frame = None))]
+    fn from_file(
+        path: PathBuf,
+        seed: Option<u64>,
+        threads: Option<usize>,
+        initial: Option<PathBuf>,
+        frame: Option<i64>,
+    ) -> PyResult<Self> {
         let text = std::fs::read_to_string(&path)
             .map_err(|e| os_error(&e, format!("cannot read the configuration {}: {e}", path.display())))?;
         let origin = path.display().to_string();
-        let config = Config::parse(&text).map_err(|e| value_error(format!("{origin}: {}", e.0)))?;
-        Self::build(config, Some(&origin), seed, threads)
+        let config = parse_starting(&text, initial, frame).map_err(|e| value_error(format!("{origin}: {e}")))?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let start = Start { base };
+        Self::build(config, Some(&origin), start, seed, threads)
     }
 
-    /// Build a simulation from the text of a TOML configuration. See `from_file`.
+    /// Build a simulation from the text of a TOML configuration. See `from_file`
+    /// (files are named relative to the working folder).
     #[staticmethod]
-    #[pyo3(signature = (text, *, seed = None, threads = None))]
-    fn from_toml(text: &str, seed: Option<u64>, threads: Option<usize>) -> PyResult<Self> {
-        let config = Config::parse(text).map_err(|e| value_error(e.0))?;
-        Self::build(config, None, seed, threads)
+    #[pyo3(signature = (text, *, seed = None, threads = None, initial = None, frame = None))]
+    fn from_toml(
+        text: &str,
+        seed: Option<u64>,
+        threads: Option<usize>,
+        initial: Option<PathBuf>,
+        frame: Option<i64>,
+    ) -> PyResult<Self> {
+        let config = parse_starting(text, initial, frame).map_err(value_error)?;
+        let start = Start { base: PathBuf::new() };
+        Self::build(config, None, start, seed, threads)
+    }
+
+    /// Write the current state as a one-frame GSD file (HOOMD schema, float32; the
+    /// spin in `log/particles/spin`), as `run.trajectory_format = "gsd"` writes frames.
+    fn write_gsd(&self, path: PathBuf) -> PyResult<()> {
+        self.check_usable()?;
+        let io = |e: String| PyOSError::new_err(e);
+        let mut t = gsd::Trajectory::create(path).map_err(io)?;
+        with_sim!(&self.inner, s => t.write_simulation(s)).map_err(io)?;
+        t.flush().map_err(io)
+    }
+
+    /// Write the current state as a LAMMPS data file (`atom_style sphere` where some
+    /// type has spin, `atomic` otherwise), as `run.final_data = true` writes final.data.
+    fn write_data(&self, path: PathBuf) -> PyResult<()> {
+        self.check_usable()?;
+        let text = with_sim!(&self.inner, s => lammps_data::write_simulation(s));
+        std::fs::write(&path, text).map_err(|e| os_error(&e, format!("cannot write {}: {e}", path.display())))
     }
 
     /// Build a simulation from a dict with the schema of the TOML configuration
@@ -517,7 +590,8 @@ impl PySimulation {
         let text = toml::to_string(&value)
             .map_err(|e| value_error(format!("the configuration cannot be written as TOML: {e}")))?;
         let config = Config::parse(&text).map_err(|e| value_error(e.0))?;
-        Self::build(config, None, seed, threads)
+        let start = Start { base: PathBuf::new() };
+        Self::build(config, None, start, seed, threads)
     }
 
     /// Continue exactly from a checkpoint written by `fpmd run` or by

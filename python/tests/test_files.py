@@ -174,3 +174,32 @@ def test_an_xyz_file_written_by_ase_starts_a_run(tmp_path, cli):
     np.testing.assert_allclose(a[:, 4:7], back.get_velocities(), rtol=1e-15, atol=0)
     row = first_row(out)
     assert math.isfinite(row["potential_energy"])
+
+
+def test_python_starts_from_a_file_sets_a_state_and_writes_gsd_and_data(tmp_path):
+    fpmd = pytest.importorskip("fpmd")
+    sim = fpmd.Simulation.from_toml(config(run="steps = 10"))
+    n = len(sim)
+    rng = np.random.default_rng(1)
+    # A whole state from numpy arrays, before the first step.
+    sim.positions = rng.random((n, 3)) * np.array([5.0, 6.0, 7.0])
+    sim.velocities = rng.normal(size=(n, 3))
+    sim.types = np.where(np.arange(n) % 3 == 0, 1, 0).astype(np.uint32)
+    spins = rng.normal(size=(n, 3))
+    spins[sim.types == 1] = 0.0
+    sim.spins = spins
+    data, gsd_path = tmp_path / "state.data", tmp_path / "state.gsd"
+    sim.write_data(data)
+    sim.write_gsd(gsd_path)
+    # Both start a simulation in the same state (the data file exactly, GSD to float32).
+    text = config(system="", wall="", run="steps = 10")
+    again = fpmd.Simulation.from_toml(text, initial=data)
+    np.testing.assert_array_equal(again.positions, sim.positions)
+    np.testing.assert_array_equal(again.velocities, sim.velocities)
+    np.testing.assert_array_equal(again.spins, sim.spins)
+    np.testing.assert_array_equal(again.types, sim.types)
+    from_gsd = fpmd.Simulation.from_toml(text, initial=gsd_path, frame=0)
+    np.testing.assert_allclose(from_gsd.positions, sim.positions, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(from_gsd.velocities, sim.velocities, rtol=2**-23)
+    with pytest.raises(ValueError, match="frame applies with initial"):
+        fpmd.Simulation.from_toml(config(), frame=0)

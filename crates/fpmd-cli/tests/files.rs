@@ -422,8 +422,8 @@ fn bad_states_are_refused_with_their_file_line_and_particle() {
     );
     run_fails(
         &d,
-        &gw("kind = \"lattice\"", steps),
-        &["initial.kind = \"lattice\": allowed are \"random\" (default) and \"file\""],
+        &gw("kind = \"crystal\"", steps),
+        &["initial.kind = \"crystal\": allowed are \"random\" (default), \"lattice\" and \"file\""],
     );
     run_fails(
         &d,
@@ -563,4 +563,30 @@ fn lattices_and_regions_place_the_particles_and_their_types() {
         &mixture("kind = \"lattice\"\nframe = 1"),
         &["initial.frame applies to kind = \"file\" only"],
     );
+}
+
+#[test]
+fn the_loaded_drift_stays_unless_removed_and_ase_momenta_are_divided_by_the_mass() {
+    let d = tmpdir("drift");
+    let xyz = d.join("drift.xyz");
+    // ASE's columns: momenta without a mass column, divided by the type's mass (2).
+    std::fs::write(
+        &xyz,
+        "3\nLattice=\"4 0 0 0 4 0 0 0 4\" Properties=species:S:1:pos:R:3:momenta:R:3 pbc=\"T T T\"\n\
+         fluid 0.5 0.5 0.5 2 0 0\nfluid 2.5 0.5 0.5 2 0 0\nfluid 0.5 2.5 2.5 2 0 0\n",
+    )
+    .unwrap();
+    let config = |extra: &str| {
+        gw(
+            &format!("file = {:?}\n{extra}", xyz.to_str().unwrap()),
+            "steps = 0\ntrajectory_every = 1",
+        )
+        .replace("mass = 1.0", "mass = 2.0")
+    };
+    let kept = run_ok(&d, &config(""), &[]);
+    assert_eq!(first_row(&kept)["momentum_x"], 6.0);
+    let traj = String::from_utf8(read(&kept.join("trajectory.xyz"))).unwrap();
+    assert!(traj.contains("fluid 0 0.5 0.5 0.5 1 0 0 0 0 0\n"), "{traj}");
+    let removed = run_ok(&d, &config("remove_drift = true"), &[]);
+    assert_eq!(first_row(&removed)["momentum_x"], 0.0);
 }

@@ -294,3 +294,69 @@ fn check_gives_the_rank_grid_a_box_allows() {
         "{text}"
     );
 }
+
+/// Groot–Warren DPD from the LAMMPS fixture of tests/files.rs, box and count from the
+/// file, with a GSD trajectory and final.data.
+fn from_file(file: &Path) -> String {
+    format!(
+        r#"
+version = 1
+[system]
+dimension = 3
+kT = 1.0
+seed = 1
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = "frozen"
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = 25.0 }}
+dissipation = {{ kind = "friction", gamma_par = 4.5, gamma_perp = 0.0, s_par = 2.0 }}
+[integrator]
+kind = "dpd-vv"
+timestep = 0.04
+[run]
+steps = 40
+thermo_every = 10
+trajectory_every = 20
+trajectory_format = "gsd"
+final_data = true
+[initial]
+file = {:?}
+"#,
+        file.to_str().unwrap()
+    )
+}
+
+#[test]
+fn a_state_read_by_rank_0_runs_as_in_one_process() {
+    let d = tmpdir("from-file");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/gw_lammps.data");
+    let cfg = d.join("gw.toml");
+    std::fs::write(&cfg, from_file(&data)).unwrap();
+    let one = d.join("one");
+    run(0, &cfg, &one, &[]);
+    let two = d.join("two");
+    run(2, &cfg, &two, &[]);
+    assert_same_outputs(
+        &one,
+        &two,
+        &["thermo.csv", "trajectory.gsd", "final.data", "checkpoint"],
+        "2 ranks",
+    );
+    // A bad file stops every rank with the message, instead of leaving them waiting.
+    let bad = d.join("bad.data");
+    let text = std::fs::read_to_string(&data).unwrap().replace("\n1 1\n", "\n1 2.0\n");
+    std::fs::write(&bad, text).unwrap();
+    let cfg = d.join("bad.toml");
+    std::fs::write(&cfg, from_file(&bad)).unwrap();
+    let out = d.join("bad-out");
+    let o = fpmd(2, &["run", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("Masses gives type 1 (\"fluid\") mass 2"),
+        "{err}"
+    );
+}

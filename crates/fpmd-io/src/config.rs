@@ -608,7 +608,16 @@ pub struct Resolved {
 impl Config {
     /// Parse and validate TOML text.
     pub fn parse(text: &str) -> Result<Config, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError(format_toml_error(&e, text)))?;
+        Self::parse_with_initial(text, None)
+    }
+
+    /// [`Config::parse`], with `initial` (where given) in place of the text's
+    /// `[initial]`, before the configuration is checked.
+    pub fn parse_with_initial(text: &str, initial: Option<InitialConfig>) -> Result<Config, ConfigError> {
+        let mut config: Config = toml::from_str(text).map_err(|e| ConfigError(format_toml_error(&e, text)))?;
+        if initial.is_some() {
+            config.initial = initial;
+        }
         // A box or count left to the [initial] file is known once the file is read
         // (crate::initial::complete); until then only [initial] itself is checked.
         if config.awaits_file() {
