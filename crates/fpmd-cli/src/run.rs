@@ -881,6 +881,25 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             &mut traj_out,
         )?;
     }
+    // Without a terminal (a batch job, nohup, CI) the progress goes to standard output
+    // as plain lines, as the logs of LAMMPS and HOOMD do: one at the start, one every
+    // tenth of the run, and one at the end.
+    let log_lines = !std::io::stderr().is_terminal();
+    if log_lines {
+        let n = mirror.as_ref().unwrap_or(&sim).particles.len();
+        let split = if ranks.size > 1 {
+            format!(" on each of {} ranks", ranks.size)
+        } else {
+            String::new()
+        };
+        emit(&format!(
+            "fpmd run: {n} particles in {}D, steps {first_step} to {total}, {} thread{}{split}; outputs in {}\n",
+            D::D,
+            job.threads,
+            if job.threads == 1 { "" } else { "s" },
+            dir.display()
+        ))?;
+    }
     let progress = if std::io::stderr().is_terminal() && total > first_step {
         let pb = ProgressBar::new(total - first_step);
         pb.set_style(
@@ -946,6 +965,16 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         if let Some(pb) = &progress {
             pb.inc(1);
         }
+        let (span, done) = (total - first_step, sim.step - first_step);
+        if log_lines && done < span && done * 10 / span > (done - 1) * 10 / span {
+            let elapsed = wall.elapsed().as_secs_f64();
+            emit(&format!(
+                "step {} of {total} ({}%), {elapsed:.1} s, {:.0} steps/s\n",
+                sim.step,
+                done * 100 / span,
+                done as f64 / elapsed.max(1e-9)
+            ))?;
+        }
         if caught != 0 && sim.step < total {
             save(view, &measures, &mut thermo_out, &mut traj_out).map_err(advise)?;
             if let Some(pb) = &progress {
@@ -974,16 +1003,18 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     if let Some(lines) = write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par)? {
         emit(&format!("{}\n", lines.join("\n")))?;
     }
-    if !std::io::stderr().is_terminal() {
-        return Ok(());
-    }
-    eprintln!(
+    let done = format!(
         "done: {} steps of {} particles in {:.1} s; outputs in {}",
         sim.step - first_step,
         view.particles.len(),
         elapsed,
         dir.display()
     );
+    if log_lines {
+        emit(&format!("{done}\n"))?;
+    } else {
+        eprintln!("{done}");
+    }
     Ok(())
 }
 

@@ -447,3 +447,33 @@ fn check_says_that_a_build_without_mpi_has_none() {
     assert!(!text.contains("a split run takes"), "{text}");
     std::fs::remove_dir_all(&t).unwrap();
 }
+
+/// Without a terminal, a run logs plain lines on standard output: where it starts, a
+/// line every tenth of the run, and where it ends.
+#[test]
+fn a_run_without_a_terminal_logs_its_progress_in_lines() {
+    let t = tmpdir("log");
+    let cfg = write(&t, "a.toml", &config(3, 1));
+    let out = t.join("out");
+    let o = fpmd(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--threads",
+        "1",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(
+        lines[0].starts_with("fpmd run: ") && lines[0].contains("particles in 3D, steps 0 to 40, 1 thread;"),
+        "{text}"
+    );
+    let progress: Vec<&&str> = lines.iter().filter(|l| l.starts_with("step ")).collect();
+    assert_eq!(progress.len(), 9, "{text}");
+    assert!(progress[0].starts_with("step 4 of 40 (10%), "), "{text}");
+    assert!(progress[8].starts_with("step 36 of 40 (90%), "), "{text}");
+    assert!(lines.last().unwrap().starts_with("done: 40 steps of "), "{text}");
+    std::fs::remove_dir_all(&t).unwrap();
+}
