@@ -10,10 +10,10 @@
 mod convert;
 
 use convert::{array2, by_tag, int_array2, py_value, read_ints, read_rows, toml_value};
+use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Dim, VectorOps, D2, D3};
 use fpmd_core::model::Model;
 use fpmd_core::simulation::Simulation as CoreSim;
-use fpmd_core::boundary::SimBox;
 use fpmd_core::state::Particles;
 use fpmd_io::checkpoint::{self, OutputOffsets};
 use fpmd_io::config::{Config, InitialConfig, Resolved};
