@@ -34,7 +34,8 @@ def read_last_frame(path, d):
     assert np.array_equal(ids, np.arange(len(rows))), "frames are in tag order"
     x = np.array([[float(v) for v in r[2:5]] for r in rows])
     v = np.array([[float(v) for v in r[5:8]] for r in rows])
-    w = np.array([[float(v) for v in r[8:]] for r in rows])
+    spin = 1 if d == 2 else 3  # then the image counters and the type name
+    w = np.array([[float(v) for v in r[8 : 8 + spin]] for r in rows])
     return x[:, :d], v[:, :d], (w[:, 0] if d == 2 else w)
 
 

@@ -54,13 +54,14 @@ def config(system="box = [5.0, 6.0, 7.0]\nnumber_density = 3.0", wall="fraction 
 
 
 def xyz_frames(path):
-    """fpmd's extended XYZ frames: (species, the number columns) for each."""
+    """fpmd's extended XYZ frames: (type names, the number columns) for each."""
     lines = path.read_text().splitlines()
     frames, k = [], 0
     while k < len(lines):
         n = int(lines[k])
         rows = [line.split() for line in lines[k + 2 : k + 2 + n]]
-        frames.append((np.array([r[0] for r in rows]), np.array([[float(x) for x in r[1:]] for r in rows])))
+        # species (a chemical symbol), the numbers, and last the type name.
+        frames.append((np.array([r[-1] for r in rows]), np.array([[float(x) for x in r[1:-1]] for r in rows])))
         k += n + 2
     return frames
 
@@ -203,3 +204,24 @@ def test_python_starts_from_a_file_sets_a_state_and_writes_gsd_and_data(tmp_path
     np.testing.assert_allclose(from_gsd.velocities, sim.velocities, rtol=2**-23)
     with pytest.raises(ValueError, match="frame applies with initial"):
         fpmd.Simulation.from_toml(config(), frame=0)
+
+
+def test_ase_reads_fpmds_trajectory(tmp_path, cli):
+    ase = pytest.importorskip("ase")
+    import ase.io
+
+    text = config(run="steps = 40\ntrajectory_every = 20")
+    out = run(cli, tmp_path, "for-ase", text)
+    frames = ase.io.read(out / "trajectory.xyz", index=":")
+    xyz = xyz_frames(out / "trajectory.xyz")
+    assert len(frames) == len(xyz) == 3
+    for atoms, (names, a) in zip(frames, xyz):
+        # The species are chemical symbols, one per type; the names are kept beside them.
+        assert sorted(set(atoms.get_chemical_symbols())) == ["H", "He"]
+        assert (atoms.arrays["type_name"] == names).all()
+        assert ((atoms.arrays["type_name"] == "fluid") == (np.array(atoms.get_chemical_symbols()) == "H")).all()
+        np.testing.assert_array_equal(atoms.get_positions(), a[:, 1:4])
+        np.testing.assert_array_equal(atoms.arrays["velo"], a[:, 4:7])
+        # The image counters unwrap the positions: x + image L.
+        np.testing.assert_array_equal(atoms.arrays["image"], a[:, 10:13].astype(int))
+        np.testing.assert_array_equal(atoms.cell.lengths(), [5.0, 6.0, 7.0])

@@ -308,9 +308,9 @@ fn a_2d_sphere_data_file_keeps_its_spins() {
     );
     let out = run_ok(&d, &config, &[]);
     let traj = String::from_utf8(read(&out.join("trajectory.xyz"))).unwrap();
-    // Particle 3 at x = 4.5 is wrapped to 0.5.
-    assert!(traj.contains("fluid 2 0.5 3 0 -0.1 0 0 -1\n"), "{traj}");
-    assert!(traj.contains("fluid 0 0.5 0.5 0 0.1 0 0 2.5\n"), "{traj}");
+    // Particle 3 at x = 4.5 is wrapped to 0.5, one image along x.
+    assert!(traj.contains("H 2 0.5 3 0 -0.1 0 0 -1 1 0 0 fluid\n"), "{traj}");
+    assert!(traj.contains("H 0 0.5 0.5 0 0.1 0 0 2.5 0 0 0 fluid\n"), "{traj}");
     let fin = String::from_utf8(read(&out.join("final.data"))).unwrap();
     assert!(
         fin.contains("Atoms # sphere") && fin.contains("-0.5 0.5 zlo zhi"),
@@ -489,7 +489,7 @@ fn frame0(out: &Path) -> Vec<(String, [f64; 3])> {
         .map(|l| {
             let w: Vec<&str> = l.split_whitespace().collect();
             (
-                w[0].to_string(),
+                w[w.len() - 1].to_string(),
                 [w[2].parse().unwrap(), w[3].parse().unwrap(), w[4].parse().unwrap()],
             )
         })
@@ -586,7 +586,7 @@ fn the_loaded_drift_stays_unless_removed_and_ase_momenta_are_divided_by_the_mass
     let kept = run_ok(&d, &config(""), &[]);
     assert_eq!(first_row(&kept)["momentum_x"], 6.0);
     let traj = String::from_utf8(read(&kept.join("trajectory.xyz"))).unwrap();
-    assert!(traj.contains("fluid 0 0.5 0.5 0.5 1 0 0 0 0 0\n"), "{traj}");
+    assert!(traj.contains("H 0 0.5 0.5 0.5 1 0 0 0 0 0 0 0 0 fluid\n"), "{traj}");
     let removed = run_ok(&d, &config("remove_drift = true"), &[]);
     assert_eq!(first_row(&removed)["momentum_x"], 0.0);
 }

@@ -167,7 +167,12 @@ pub fn parse(text: &str, source: &str, frame: i64) -> Result<LoadedState, String
             other => Ok(other),
         }
     };
-    let species = col(&["species"], &[1])?;
+    // fpmd's own files name the type in `type_name` (their species is a chemical symbol).
+    let species = match col(&["type_name"], &[1])? {
+        Some(c) => Some(c),
+        None => col(&["species"], &[1])?,
+    };
+    let images = col(&["image"], &[3])?;
     let Some(pos) = col(&["pos"], &[3])? else {
         return Err(format!("{here}: Properties has no pos:R:3"));
     };
@@ -228,7 +233,13 @@ pub fn parse(text: &str, source: &str, frame: i64) -> Result<LoadedState, String
             velocity,
             spin,
             mass,
-            image: [0; 3],
+            image: match images {
+                Some(c) => {
+                    let m = |k: usize| super::integer(Some(w[c.start + k]), "image", source, line);
+                    [m(0)? as i32, m(1)? as i32, m(2)? as i32]
+                }
+                None => [0; 3],
+            },
         });
     }
     particles.sort_by_key(|p| p.id);
