@@ -116,7 +116,7 @@ fn a_run_writes_every_output() {
     let traj = String::from_utf8(read(out.join("trajectory.xyz"))).unwrap();
     let frames = traj.lines().filter(|l| l.starts_with("Lattice=")).count();
     assert_eq!(frames, 11);
-    assert!(traj.contains("Properties=species:S:1:id:I:1:pos:R:3:velo:R:3:spin:R:3:image:I:3:type_name:S:1"));
+    assert!(traj.contains("Properties=species:S:1:id:I:1:pos:R:3:velo:R:3:omega:R:3:image:I:3:type_name:S:1"));
     let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
     let t = &summary["statistics"]["temperature"];
     assert_eq!(t["samples"], 15);

@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! N
-//! Lattice="Lx 0 0 0 Ly 0 0 0 Lz" Properties=species:S:1:id:I:1:pos:R:3:velo:R:3:spin:R:3:image:I:3:type_name:S:1 Time=t Step=n pbc="T T T"
+//! Lattice="Lx 0 0 0 Ly 0 0 0 Lz" Properties=species:S:1:id:I:1:pos:R:3:velo:R:3:omega:R:3:image:I:3:type_name:S:1 Time=t Step=n pbc="T T T"
 //! H 17 x y z vx vy vz wx wy wz ix iy iz fluid
 //! ```
 //!
@@ -12,7 +12,7 @@
 //! counters that unwrap them (`x + ix L_x`). `species` must be a chemical symbol for
 //! ASE: the type names themselves where every one is a distinct element symbol, else
 //! H, He, Li, … by type ([`species`]); `type_name` is the configuration's name. In 2D,
-//! z = 0, Lz = 1, pbc's third flag is F and the spin is the single column `spin:R:1`
+//! z = 0, Lz = 1, pbc's third flag is F and the spin is the single column `omega:R:1`
 //! (ω_z).
 
 use fpmd_core::math::Dim;
@@ -46,7 +46,8 @@ pub fn frame<D: Dim>(sim: &Simulation<D>) -> String {
     let l = D::vector_xyz(sim.sim_box.lengths);
     let lz = if D::D == 2 { 1.0 } else { l[2] };
     let flag = |k: usize| if k < D::D && sim.sim_box.periodic[k] { "T" } else { "F" };
-    let spin_cols = if D::D == 2 { "spin:R:1" } else { "spin:R:3" };
+    // Not `spin`: OVITO reads that name as its scalar magnetic Spin property.
+    let spin_cols = if D::D == 2 { "omega:R:1" } else { "omega:R:3" };
     let names: Vec<&str> = sim.model.types.iter().map(|t| t.name.as_str()).collect();
     let symbols = species(&names);
     let mut s = String::with_capacity(n * 120 + 256);

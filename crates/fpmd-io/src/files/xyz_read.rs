@@ -180,7 +180,7 @@ pub fn parse(text: &str, source: &str, frame: i64) -> Result<LoadedState, String
     let velo = col(&["velo", "vel", "velocities"], &[3])?;
     let momenta = col(&["momenta"], &[3])?;
     let masses = col(&["masses", "mass"], &[1])?;
-    let spin = col(&["spin"], &[1, 3])?;
+    let spin = col(&["omega", "spin"], &[1, 3])?;
     let mut type_names: Vec<String> = vec![];
     let mut particles = Vec::with_capacity(n);
     for i in 0..n {
