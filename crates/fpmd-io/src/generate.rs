@@ -15,10 +15,10 @@
 
 use crate::config::ConfigError;
 use fpmd_core::boundary::SimBox;
-use fpmd_core::math::{Dim, VectorOps};
+use fpmd_core::math::Dim;
 use fpmd_core::model::Model;
 use fpmd_core::rng::{Rng, Stream};
-use fpmd_core::state::initial::InitialState;
+use fpmd_core::state::initial::{add_streaming_profile, remove_drift, thermal_spin, thermal_velocity, InitialState};
 use fpmd_core::state::Particles;
 use serde::{Deserialize, Serialize};
 
@@ -346,41 +346,16 @@ impl<D: Dim> InitialState<D> for Generated {
 /// profile under shear.
 pub fn thermalise<D: Dim>(p: &mut Particles<D>, model: &Model, sim_box: &SimBox<D>, seed: u64) {
     let vel_rng = Rng::new(seed, Stream::InitialVelocities);
-    let n = p.len();
-    for i in 0..n {
+    for i in 0..p.len() {
         let tag = i as u32;
         let ty = &model.types[p.types[i] as usize];
-        let xv = vel_rng.particle_normals(0, 0, 0, tag);
-        let sv = (model.kt / ty.mass).sqrt();
-        for k in 0..D::D {
-            p.velocities[i][k] = sv * xv[k];
-        }
+        p.velocities[i] = thermal_velocity::<D>(&vel_rng, model.kt, ty.mass, tag);
         if let Some(inertia) = ty.inertia {
-            let xw = vel_rng.particle_normals(0, 1, 0, tag);
-            let sw = (model.kt / inertia).sqrt();
-            for k in 0..D::SPIN_DOF {
-                p.spins[i][k] = sw * xw[k];
-            }
+            p.spins[i] = thermal_spin::<D>(&vel_rng, model.kt, inertia, tag);
         }
     }
-    let mut mom = D::Vector::zero();
-    let mut mass = 0.0;
-    for i in 0..n {
-        let m = model.types[p.types[i] as usize].mass;
-        mom += p.velocities[i] * m;
-        mass += m;
-    }
-    if mass > 0.0 {
-        let vcm = mom * (1.0 / mass);
-        for v in &mut p.velocities {
-            *v -= vcm;
-        }
-    }
-    if sim_box.is_sheared() {
-        for (v, x) in p.velocities.iter_mut().zip(&p.positions) {
-            v[0] += sim_box.streaming_velocity(x[1]);
-        }
-    }
+    remove_drift(model, p);
+    add_streaming_profile(sim_box, p);
 }
 
 #[cfg(test)]

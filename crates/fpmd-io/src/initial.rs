@@ -19,10 +19,10 @@ use crate::config::{Config, ConfigError, TypeConfig};
 use crate::files::{self, Format, LoadedState, ReadOptions};
 use crate::generate::{self, GenSpec, Generated, Lattice, RegionConfig};
 use fpmd_core::boundary::SimBox;
-use fpmd_core::math::{Dim, VectorOps};
+use fpmd_core::math::Dim;
 use fpmd_core::model::Model;
 use fpmd_core::rng::{Rng, Stream};
-use fpmd_core::state::initial::{InitialState, RandomPlacement};
+use fpmd_core::state::initial::{add_streaming_profile, thermal_spin, thermal_velocity, InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -530,13 +530,7 @@ pub fn convert<D: Dim>(
                 let scale = if state.momenta_unscaled { 1.0 / ty.mass } else { 1.0 };
                 p.velocities[i] = D::vector_from_xyz([v[0] * scale, v[1] * scale, v[2] * scale]);
             }
-            None => {
-                let xv = vel_rng.particle_normals(0, 0, 0, tag);
-                let sv = (model.kt / ty.mass).sqrt();
-                for k in 0..d {
-                    p.velocities[i][k] = sv * xv[k];
-                }
-            }
+            None => p.velocities[i] = thermal_velocity::<D>(&vel_rng, model.kt, ty.mass, tag),
         }
         if let Some(inertia) = ty.inertia {
             match q.spin {
@@ -550,35 +544,15 @@ pub fn convert<D: Dim>(
                     }
                     p.spins[i] = D::spin_from_xyz(w);
                 }
-                None => {
-                    let xw = vel_rng.particle_normals(0, 1, 0, tag);
-                    let sw = (model.kt / inertia).sqrt();
-                    for k in 0..D::SPIN_DOF {
-                        p.spins[i][k] = sw * xw[k];
-                    }
-                }
+                None => p.spins[i] = thermal_spin::<D>(&vel_rng, model.kt, inertia, tag),
             }
         }
     }
     // Drawn velocities carry no drift; loaded ones keep theirs unless asked.
     if !all_velocities || remove_drift {
-        let mut mom = D::Vector::zero();
-        let mut mass = 0.0;
-        for i in 0..n {
-            let m = model.types[p.types[i] as usize].mass;
-            mom += p.velocities[i] * m;
-            mass += m;
-        }
-        if mass > 0.0 {
-            let vcm = mom * (1.0 / mass);
-            for v in &mut p.velocities {
-                *v -= vcm;
-            }
-        }
-        if sim_box.is_sheared() && !all_velocities {
-            for (v, x) in p.velocities.iter_mut().zip(&p.positions) {
-                v[0] += sim_box.streaming_velocity(x[1]);
-            }
+        fpmd_core::state::initial::remove_drift(model, &mut p);
+        if !all_velocities {
+            add_streaming_profile(sim_box, &mut p);
         }
     }
     Ok(p)

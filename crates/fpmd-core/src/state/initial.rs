@@ -58,23 +58,46 @@ pub fn random_particles<D: Dim>(model: &Model, sim_box: &SimBox<D>, counts: &[us
             p.positions[i][k] = u[k] * sim_box.lengths[k];
         }
         let ty = &model.types[p.types[i] as usize];
-        let xv = vel_rng.particle_normals(0, 0, 0, tag);
-        let sv = (kt / ty.mass).sqrt();
-        for k in 0..D::D {
-            p.velocities[i][k] = sv * xv[k];
-        }
+        p.velocities[i] = thermal_velocity::<D>(&vel_rng, kt, ty.mass, tag);
         if let Some(inertia) = ty.inertia {
-            let xw = vel_rng.particle_normals(0, 1, 0, tag);
-            let sw = (kt / inertia).sqrt();
-            for k in 0..D::SPIN_DOF {
-                p.spins[i][k] = sw * xw[k];
-            }
+            p.spins[i] = thermal_spin::<D>(&vel_rng, kt, inertia, tag);
         }
     }
-    // Remove the centre-of-mass velocity.
+    remove_drift(model, &mut p);
+    add_streaming_profile(sim_box, &mut p);
+    p
+}
+
+/// A Maxwell–Boltzmann velocity at `kt` for a particle of mass `mass` and tag `tag`,
+/// from `rng`, the stream of initial velocities (`Stream::InitialVelocities` of the
+/// run's seed).
+pub fn thermal_velocity<D: Dim>(rng: &Rng, kt: f64, mass: f64, tag: u32) -> D::Vector {
+    let xv = rng.particle_normals(0, 0, 0, tag);
+    let sv = (kt / mass).sqrt();
+    let mut v = D::Vector::zero();
+    for k in 0..D::D {
+        v[k] = sv * xv[k];
+    }
+    v
+}
+
+/// A Maxwell–Boltzmann spin at `kt` for a particle of moment of inertia `inertia` and
+/// tag `tag`, from the stream of [`thermal_velocity`] (other numbers of it).
+pub fn thermal_spin<D: Dim>(rng: &Rng, kt: f64, inertia: f64, tag: u32) -> D::Spin {
+    let xw = rng.particle_normals(0, 1, 0, tag);
+    let sw = (kt / inertia).sqrt();
+    let mut w = D::Spin::zero();
+    for k in 0..D::SPIN_DOF {
+        w[k] = sw * xw[k];
+    }
+    w
+}
+
+/// Remove the centre-of-mass velocity.
+pub fn remove_drift<D: Dim>(model: &Model, p: &mut Particles<D>) {
     let mut mom = D::Vector::zero();
     let mut mass = 0.0;
-    for i in 0..n {
+    for i in 0..p.len() {
         let m = model.types[p.types[i] as usize].mass;
         mom += p.velocities[i] * m;
         mass += m;
@@ -85,11 +108,13 @@ pub fn random_particles<D: Dim>(model: &Model, sim_box: &SimBox<D>, counts: &[us
             *v -= vcm;
         }
     }
-    // Under Lees–Edwards shear, start in the steady streaming profile.
+}
+
+/// Under Lees–Edwards shear, add the steady streaming profile to the velocities.
+pub fn add_streaming_profile<D: Dim>(sim_box: &SimBox<D>, p: &mut Particles<D>) {
     if sim_box.is_sheared() {
         for (v, x) in p.velocities.iter_mut().zip(&p.positions) {
             v[0] += sim_box.streaming_velocity(x[1]);
         }
     }
-    p
 }
