@@ -2,8 +2,9 @@
 # CI of the Python package, from a fresh machine with the Rust toolchain and python3 (>= 3.9):
 #
 #   1. format and lint checks of the binding crate (skipped where rustfmt/clippy are missing);
-#   2. a fresh virtual environment with maturin, numpy and pytest from PyPI, and gsd, ase
-#      and MDAnalysis for the tests of fpmd's files;
+#   2. a fresh virtual environment with maturin, numpy, pytest and matplotlib (the
+#      examples' plots) from PyPI, and gsd, ase and MDAnalysis for the tests of fpmd's
+#      files;
 #   3. the abi3 wheel built with maturin and installed into it;
 #   4. the `fpmd` command built (cargo build --release -p fpmd) and copied to a private
 #      place, for the tests that compare Python runs with command-line runs;
@@ -35,7 +36,7 @@ fi
 phase "virtual environment $venv"
 "$python" -m venv --clear "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip
-"$venv/bin/python" -m pip install --quiet "maturin>=1.9.4,<2" numpy pytest
+"$venv/bin/python" -m pip install --quiet "maturin>=1.9.4,<2" numpy pytest matplotlib
 # The readers of fpmd's files, for tests/test_files.py (about 30 s more; skipped
 # with FPMD_SKIP_FILE_TOOLS=1, where those tests skip themselves).
 if [ "${FPMD_SKIP_FILE_TOOLS:-0}" != 1 ]; then

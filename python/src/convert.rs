@@ -120,30 +120,44 @@ pub fn by_tag<V: VectorOps>(items: &[V], tags: &[u32]) -> Vec<f64> {
     out
 }
 
-/// A flat row-major array as a numpy array of shape (n, width), or (n,) if `flat`.
+/// A flat row-major array as a read-only numpy array of shape (n, width), or (n,) if
+/// `flat`.
 pub fn array2(py: Python<'_>, data: Vec<f64>, width: usize, flat: bool) -> Bound<'_, PyAny> {
     let n = data.len().checked_div(width).unwrap_or(0);
-    if flat {
+    let a = if flat {
         Array1::from(data).into_pyarray(py).into_any()
     } else {
         Array2::from_shape_vec((n, width), data)
             .expect("n × width values")
             .into_pyarray(py)
             .into_any()
-    }
+    };
+    read_only(a)
 }
 
-/// Integers as a numpy int64 array of shape (n, width), or (n,) if `flat`.
+/// A fresh array marked read-only: an element assignment such as
+/// `sim.positions[0, 0] += 0.1` would change a copy and nothing else, so it raises
+/// instead of passing silently.
+fn read_only(a: Bound<'_, PyAny>) -> Bound<'_, PyAny> {
+    let flags = PyDict::new(a.py());
+    flags.set_item("write", false).expect("a str key");
+    a.call_method("setflags", (), Some(&flags))
+        .expect("numpy arrays take setflags(write=False)");
+    a
+}
+
+/// Integers as a read-only numpy int64 array of shape (n, width), or (n,) if `flat`.
 pub fn int_array2(py: Python<'_>, data: Vec<i64>, width: usize, flat: bool) -> Bound<'_, PyAny> {
     let n = data.len().checked_div(width).unwrap_or(0);
-    if flat {
+    let a = if flat {
         Array1::from(data).into_pyarray(py).into_any()
     } else {
         Array2::from_shape_vec((n, width), data)
             .expect("n × width values")
             .into_pyarray(py)
             .into_any()
-    }
+    };
+    read_only(a)
 }
 
 /// An array-like of `n` rows of `width` numbers, flattened in row order. With
@@ -200,4 +214,27 @@ pub fn read_ints(obj: &Bound<'_, PyAny>, what: &str, n: usize) -> PyResult<Vec<i
         )));
     }
     Ok(arr.readonly().as_array().iter().copied().collect())
+}
+
+/// Merge `patch` into `base`: tables key by key, arrays of the same length entry by
+/// entry, anything else replaced.
+pub fn merge_into(base: &mut toml::Value, patch: toml::Value) {
+    match (base, patch) {
+        (toml::Value::Table(b), toml::Value::Table(p)) => {
+            for (k, v) in p {
+                match b.get_mut(&k) {
+                    Some(slot) => merge_into(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (toml::Value::Array(b), toml::Value::Array(p)) if b.len() == p.len() => {
+            for (slot, v) in b.iter_mut().zip(p) {
+                merge_into(slot, v);
+            }
+        }
+        (slot, v) => *slot = v,
+    }
 }

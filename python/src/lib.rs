@@ -1,24 +1,30 @@
 //! `fpmd._fpmd`: the native module of the `fpmd` Python package.
 //!
-//! A [`PySimulation`] owns a core simulation (2D or 3D), the configuration it was
-//! built from (with overrides) and the thermo history recorded while it runs. Runs go
-//! step by step exactly as in the `fpmd` command (same configuration and seed give
-//! bit-identical states and thermo rows), in chunks of about 50 ms during which the
-//! GIL is released; between chunks pending signals are handled, so Ctrl-C stops a run
-//! between two steps and leaves the simulation usable.
+//! A [`PySimulation`] owns a core simulation (2D or 3D) and its run
+//! ([`fpmd_io::run::Run`]: the measurements of `[analysis]` and, with an output
+//! folder, the files of `fpmd run`), the configuration it was built from (with
+//! overrides) and the thermo history recorded while it runs. Runs go through the run
+//! loop of the `fpmd` command (same configuration and seed give bit-identical states,
+//! thermo rows and files), in chunks of about 50 ms during which the GIL is released;
+//! between chunks pending signals are handled, so Ctrl-C stops a run between two steps
+//! and leaves the simulation usable.
 
 mod convert;
 
-use convert::{array2, by_tag, int_array2, py_value, read_ints, read_rows, toml_value};
+use convert::{array2, by_tag, int_array2, merge_into, py_value, read_ints, read_rows, toml_value};
 use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Dim, VectorOps, D2, D3};
 use fpmd_core::model::Model;
+use fpmd_core::rng::{Rng, Stream};
 use fpmd_core::simulation::Simulation as CoreSim;
+use fpmd_core::state::initial::{add_streaming_profile, remove_drift, thermal_spin, thermal_velocity};
 use fpmd_core::state::Particles;
 use fpmd_io::checkpoint::{self, OutputOffsets};
 use fpmd_io::config::{Config, InitialConfig, Resolved};
 use fpmd_io::files::{gsd, lammps_data};
-use fpmd_io::{setup, thermo, xyz};
+use fpmd_io::measure::Measurements;
+use fpmd_io::run::{prepare_folder, writers::ThermoRows, Advance, Failure, FolderError, Run};
+use fpmd_io::{setup, summary, thermo, xyz};
 use numpy::ndarray::Array1;
 use numpy::IntoPyArray;
 use pyo3::exceptions::{
@@ -34,25 +40,52 @@ use std::time::Instant;
 /// no more than this latency added by a run).
 const CHUNK_SECONDS: f64 = 0.05;
 
-/// The file names of a run folder, as the `fpmd` command writes them.
-const THERMO: &str = "thermo.csv";
-const TRAJECTORY: &str = "trajectory.xyz";
-const CONFIG_COPY: &str = "config.toml";
+use fpmd_io::run::{CONFIG_COPY, THERMO, TRAJECTORY};
 
-/// A core simulation of either dimension.
+/// A core simulation of either dimension, and its run.
 enum Inner {
-    D2(CoreSim<D2>),
-    D3(CoreSim<D3>),
+    D2(CoreSim<D2>, Run<D2>),
+    D3(CoreSim<D3>, Run<D3>),
 }
 
 /// `with_sim!(inner, s => expr)`: `expr` with `s` the simulation of either dimension.
 macro_rules! with_sim {
     ($inner:expr, $s:ident => $body:expr) => {
         match $inner {
-            Inner::D2($s) => $body,
-            Inner::D3($s) => $body,
+            Inner::D2($s, _) => $body,
+            Inner::D3($s, _) => $body,
         }
     };
+}
+
+/// `with_run!(inner, s, r => expr)`: `expr` with `s` the simulation and `r` its run.
+macro_rules! with_run {
+    ($inner:expr, $s:ident, $r:ident => $body:expr) => {
+        match $inner {
+            Inner::D2($s, $r) => $body,
+            Inner::D3($s, $r) => $body,
+        }
+    };
+}
+
+/// The run of `sim`, measuring `[analysis]` (continued from `state` where a
+/// checkpoint holds it).
+fn start_run<D: Dim>(
+    sim: &mut CoreSim<D>,
+    config: &Config,
+    resolved: &Resolved,
+    state: Option<&str>,
+) -> Result<Run<D>, String> {
+    let mut run = Run::new(config, sim);
+    let equilibration = config.run.equilibration;
+    let m = match state {
+        Some(st) if !st.is_empty() && fpmd_io::measure::wanted(resolved) => {
+            Some(Measurements::restore(resolved, equilibration, st)?)
+        }
+        _ => Measurements::new(resolved, equilibration, sim)?,
+    };
+    run.set_measurements(m, sim);
+    Ok(run)
 }
 
 fn value_error(msg: impl Into<String>) -> PyErr {
@@ -83,6 +116,10 @@ fn os_error(e: &std::io::Error, msg: String) -> PyErr {
 ///
 /// The same configuration and seed give the same run, bit for bit, as
 /// `fpmd run CONFIG`, whatever the number of threads.
+///
+/// The particle arrays (`positions`, `velocities`, `spins`, `types`, `forces`, ...)
+/// are read-only copies in tag order: change the particles by assigning a whole
+/// array, `x = sim.positions.copy(); x[0, 0] += 0.1; sim.positions = x`.
 #[pyclass(module = "fpmd._fpmd", name = "Simulation")]
 pub struct PySimulation {
     inner: Inner,
@@ -90,7 +127,9 @@ pub struct PySimulation {
     resolved: Resolved,
     /// Thermo rows (the columns of `thermo::columns`), step 0 or the loaded
     /// checkpoint's rows first.
-    history: Vec<Vec<f64>>,
+    history: ThermoRows,
+    /// The output folder, when runs write the command's files.
+    output: Option<PathBuf>,
     /// Why the simulation cannot go on, after a blow-up.
     failed: Option<String>,
     pool: Option<Arc<rayon::ThreadPool>>,
@@ -121,34 +160,6 @@ fn install<R: Send>(pool: &Option<Arc<rayon::ThreadPool>>, f: impl FnOnce() -> R
 fn restart<D: Dim>(sim: &mut CoreSim<D>, particles: Particles<D>) {
     sim.particles = particles;
     sim.recompute_forces();
-}
-
-/// Advance `n` steps exactly as the command does (the virial on thermo steps, and on
-/// the last step if `virial_at_end`, so that `observables()` has it then), recording
-/// thermo rows every `thermo_every` steps. Returns the steps done, and the message of
-/// a blow-up.
-fn advance<D: Dim>(
-    sim: &mut CoreSim<D>,
-    n: u64,
-    virial_at_end: bool,
-    thermo_every: u64,
-    history: &mut Vec<Vec<f64>>,
-) -> (u64, Option<String>) {
-    for k in 0..n {
-        let next = sim.step + 1;
-        let thermo_now = next % thermo_every == 0;
-        let last = k + 1 == n;
-        let virial = thermo_now || (virial_at_end && last);
-        // As the command does: nothing reads the state between these steps, so a
-        // step's closing kick can wait for the next step's first pass.
-        if let Err(e) = sim.step_holding(virial, !(thermo_now || last)) {
-            return (k, Some(e.to_string()));
-        }
-        if thermo_now {
-            history.push(thermo::values(&sim.thermo(), D::D));
-        }
-    }
-    (n, None)
 }
 
 /// The thermo values now; the pair parts are NaN when the last force evaluation
@@ -238,8 +249,10 @@ impl PySimulation {
         })?;
         let pool = make_pool(threads)?;
         let inner = install(&pool, || match resolved.model_spec.dimension {
-            2 => setup::fresh::<D2>(&resolved).map(Inner::D2),
-            _ => setup::fresh::<D3>(&resolved).map(Inner::D3),
+            2 => setup::fresh::<D2>(&resolved)
+                .and_then(|mut s| start_run(&mut s, &config, &resolved, None).map(|r| Inner::D2(s, r))),
+            _ => setup::fresh::<D3>(&resolved)
+                .and_then(|mut s| start_run(&mut s, &config, &resolved, None).map(|r| Inner::D3(s, r))),
         })
         .map_err(value_error)?;
         let first = with_sim!(&inner, s => thermo::values(&s.thermo(), s.model.dimension));
@@ -247,10 +260,132 @@ impl PySimulation {
             inner,
             config,
             resolved,
-            history: vec![first],
+            history: ThermoRows(vec![first]),
+            output: None,
             failed: None,
             pool,
         })
+    }
+
+    /// From now on, write the files of `fpmd run` into `dir` (made ready as the command
+    /// does: refused if it holds a run, unless `force`).
+    fn open_output(&mut self, dir: &Path, force: bool) -> PyResult<()> {
+        if self.output.is_some() {
+            return Err(value_error("this simulation already writes an output folder"));
+        }
+        prepare_folder(dir, force).map_err(|e| match e {
+            FolderError::HoldsRun { held, .. } => value_error(format!(
+                "the output folder {} already holds a run ({}); pass force=True to overwrite it, or choose \
+                 another folder",
+                dir.display(),
+                held.join(", ")
+            )),
+            FolderError::Cannot(m) => PyOSError::new_err(m),
+        })?;
+        let config = &self.config;
+        with_run!(&mut self.inner, s, r => install(&self.pool, || r.create_folder(dir, config, s)))
+            .map_err(PyOSError::new_err)?;
+        self.output = Some(dir.to_path_buf());
+        Ok(())
+    }
+
+    /// `config` for the particles of `state` (their count and types).
+    fn config_for(config: Config, state: &Bound<'_, PyAny>) -> PyResult<Config> {
+        let n = state_count(state)?;
+        let names: Vec<String> = config.types.iter().map(|t| t.name.clone()).collect();
+        let types = match state.get_item("types") {
+            Ok(t) => Some(state_types(&t, &names, n)?),
+            Err(_) => None,
+        };
+        config_for_state(config, n, types.as_deref())
+    }
+
+    /// Apply a constructor's `state=` and `output=`.
+    fn with_start(mut self, state: Option<&Bound<'_, PyAny>>, output: Option<PathBuf>, force: bool) -> PyResult<Self> {
+        if let Some(st) = state {
+            self.set_state(st)?;
+        }
+        if let Some(dir) = output {
+            self.open_output(&dir, force)?;
+        }
+        Ok(self)
+    }
+
+    /// Take the particles of a `state=` dict (its count and types are already those
+    /// of the configuration, [`config_for_state`]); what it leaves out is drawn as a new
+    /// run draws it. The run starts again from this state.
+    fn set_state(&mut self, state: &Bound<'_, PyAny>) -> PyResult<()> {
+        let d = state.cast::<PyDict>()?;
+        let (n, dim) = (self.n(), self.dimension());
+        let names: Vec<String> = self.model().types.iter().map(|t| t.name.clone()).collect();
+        let get = |k: &str| d.get_item(k);
+        let types = get("types")?.map(|t| state_types(&t, &names, n)).transpose()?;
+        let x = match get("positions")? {
+            Some(x) => read_rows(&x, "state: positions", n, dim, false)?,
+            None => return Err(value_error("state: positions is required (an array of shape (N, D))")),
+        };
+        let v = get("velocities")?
+            .map(|v| read_rows(&v, "state: velocities", n, dim, false))
+            .transpose()?;
+        let w = if dim == 2 { 1 } else { 3 };
+        let spins = get("spins")?
+            .map(|v| read_rows(&v, "state: spins", n, w, true))
+            .transpose()?;
+        let seed = self.resolved.settings.seed;
+        let types_now = types.clone().unwrap_or_else(|| vec![0; n]);
+        self.edit(|e| {
+            if let Some(t) = &types {
+                e.set_types(t);
+            }
+            e.set_positions(&x);
+            e.thermalize(seed, v.is_none(), spins.is_none());
+            if let Some(v) = &v {
+                e.set_velocities(v);
+            }
+            if let Some(sp) = &spins {
+                e.set_spins(sp).map_err(|tag| {
+                    value_error(format!(
+                        "state: spins: particle {tag} is of type \"{}\", whose spin is frozen (inertia = \"frozen\"): \
+                         its spin must be 0",
+                        names[types_now[tag] as usize]
+                    ))
+                })?;
+            }
+            Ok(())
+        })?;
+        let (config, resolved) = (&self.config, &self.resolved);
+        with_run!(&mut self.inner, s, r => {
+            *r = start_run(s, config, resolved, None).map_err(value_error)?;
+        });
+        let first = with_sim!(&self.inner, s => thermo::values(&s.thermo(), s.model.dimension));
+        self.history = ThermoRows(vec![first]);
+        Ok(())
+    }
+
+    /// With an output folder: the checkpoint of the state now, the summary, and the
+    /// tables and plots of the measurements (as `fpmd run` writes them at its end).
+    fn close_outputs(&mut self, wall_time_s: f64, steps: u64) -> PyResult<()> {
+        let Some(dir) = self.output.clone() else {
+            return Ok(());
+        };
+        let threads = match &self.pool {
+            Some(p) => p.current_num_threads(),
+            None => rayon::current_num_threads(),
+        };
+        let (config, resolved) = (&self.config, &self.resolved);
+        let written = with_run!(&mut self.inner, s, r => install(&self.pool, || {
+            r.checkpoint(s)?;
+            let perf = summary::Performance {
+                wall_time_s,
+                checkpoint_s: r.saving().as_secs_f64(),
+                steps,
+                threads,
+                ranks: 1,
+                communication: None,
+            };
+            summary::write(&dir, config, resolved, s, r.measurements.as_ref(), &perf)
+        }));
+        written.map(|_| ()).map_err(PyOSError::new_err)
     }
 
     fn dimension(&self) -> usize {
@@ -278,17 +413,33 @@ impl PySimulation {
         }
     }
 
-    /// Advance up to `n` steps (no GIL needed): the steps done, and a blow-up.
-    fn advance(&mut self, n: u64, virial_at_end: bool) -> (u64, Option<String>) {
-        let every = self.thermo_every();
+    /// Advance up to `n` steps through the run loop of the command (no GIL needed):
+    /// the steps done, and why it stopped early (a blow-up, or an output that could not
+    /// be written).
+    fn advance(&mut self, n: u64, virial_at_end: bool) -> (u64, Option<PyErr>) {
         let history = &mut self.history;
-        let (done, err) = match &mut self.inner {
-            Inner::D2(s) => install(&self.pool, || advance(s, n, virial_at_end, every, history)),
-            Inner::D3(s) => install(&self.pool, || advance(s, n, virial_at_end, every, history)),
+        let (done, failure) = with_run!(&mut self.inner, s, r => install(&self.pool, || {
+            let first = s.step;
+            let call = Advance {
+                steps: n,
+                virial_at_end,
+                observers: &mut [history],
+                signal: &|| 0,
+            };
+            let failure = r.advance(s, call).err();
+            (s.step - first, failure)
+        }));
+        let err = match failure {
+            None => None,
+            Some(Failure::Step(e)) => {
+                self.failed = Some(e.to_string());
+                Some(PyRuntimeError::new_err(e.to_string()))
+            }
+            Some(Failure::Write { message, kept }) => Some(PyOSError::new_err(match kept {
+                Some(k) => format!("{message}; the checkpoint of step {k} is kept"),
+                None => message,
+            })),
         };
-        if let Some(m) = &err {
-            self.failed = Some(m.clone());
-        }
         (done, err)
     }
 
@@ -296,8 +447,8 @@ impl PySimulation {
     /// index of a tag), then restart the force evaluation at the new state.
     fn edit(&mut self, f: impl Fn(&mut dyn ParticleEdit) -> PyResult<()>) -> PyResult<()> {
         match &mut self.inner {
-            Inner::D2(s) => edit_sim(s, &f)?,
-            Inner::D3(s) => edit_sim(s, &f)?,
+            Inner::D2(s, _) => edit_sim(s, &f)?,
+            Inner::D3(s, _) => edit_sim(s, &f)?,
         }
         self.failed = None;
         Ok(())
@@ -310,10 +461,17 @@ impl PySimulation {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(PyFileNotFoundError::new_err(format!(
+                "cannot write the checkpoint {}: the folder {} does not exist",
+                path.display(),
+                dir.display()
+            )));
+        }
         let mut offsets = OutputOffsets::default();
         if outputs {
             let mut text = thermo::header(d);
-            for row in &self.history {
+            for row in &self.history.0 {
                 text.push_str(&csv_row(row));
             }
             offsets.thermo = text.len() as u64;
@@ -332,7 +490,8 @@ impl PySimulation {
                 write(TRAJECTORY, frame.as_bytes())?;
             }
         }
-        with_sim!(&self.inner, s => checkpoint::write_checkpoint(path, s, &config_text, offsets, ""))
+        let state = with_run!(&self.inner, _s, r => r.record().measurements);
+        with_sim!(&self.inner, s => checkpoint::write_checkpoint(path, s, &config_text, offsets, &state))
             .map_err(|e| os_error(&e, format!("cannot write the checkpoint {}: {e}", path.display())))
     }
 
@@ -351,21 +510,25 @@ impl PySimulation {
             .resolve()
             .map_err(|e| value_error(format!("{}: {}", path.display(), e.0)))?;
         let pool = make_pool(threads)?;
-        let inner = match resolved.model_spec.dimension {
-            2 => setup::from_checkpoint::<D2>(&resolved, &ck).map(Inner::D2),
-            _ => setup::from_checkpoint::<D3>(&resolved, &ck).map(Inner::D3),
-        }
+        let state = Some(ck.measurements.as_str());
+        let inner = install(&pool, || match resolved.model_spec.dimension {
+            2 => setup::from_checkpoint::<D2>(&resolved, &ck)
+                .and_then(|mut s| start_run(&mut s, &config, &resolved, state).map(|r| Inner::D2(s, r))),
+            _ => setup::from_checkpoint::<D3>(&resolved, &ck)
+                .and_then(|mut s| start_run(&mut s, &config, &resolved, state).map(|r| Inner::D3(s, r))),
+        })
         .map_err(|e| value_error(format!("{}: {e}", path.display())))?;
         let dir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        let history = rows_beside(dir, ck.offsets.thermo, resolved.model_spec.dimension);
+        let history = ThermoRows(rows_beside(dir, ck.offsets.thermo, resolved.model_spec.dimension));
         Ok(PySimulation {
             inner,
             config,
             resolved,
             history,
+            output: None,
             failed: None,
             pool,
         })
@@ -381,6 +544,10 @@ trait ParticleEdit {
     fn set_spins(&mut self, data: &[f64]) -> Result<(), usize>;
     /// Set types; zero the spins of particles whose new type is frozen.
     fn set_types(&mut self, data: &[u32]);
+    /// Draw velocities and (or) spins from the Maxwell–Boltzmann distribution at kT for
+    /// each particle's type, as a new run does (its stream of `seed`, keyed by tag; the
+    /// velocities without drift, plus the streaming profile under shear).
+    fn thermalize(&mut self, seed: u64, velocities: bool, spins: bool);
 }
 
 struct Editing<'a, D: Dim> {
@@ -430,6 +597,26 @@ impl<D: Dim> ParticleEdit for Editing<'_, D> {
             if self.model.types[data[tag] as usize].inertia.is_none() {
                 self.p.spins[i] = D::Spin::zero();
             }
+        }
+    }
+    fn thermalize(&mut self, seed: u64, velocities: bool, spins: bool) {
+        let rng = Rng::new(seed, Stream::InitialVelocities);
+        let kt = self.model.kt;
+        for i in 0..self.p.len() {
+            let (tag, ty) = (self.p.tags[i], &self.model.types[self.p.types[i] as usize]);
+            if velocities {
+                self.p.velocities[i] = thermal_velocity::<D>(&rng, kt, ty.mass, tag);
+            }
+            if spins {
+                self.p.spins[i] = match ty.inertia {
+                    Some(inertia) => thermal_spin::<D>(&rng, kt, inertia, tag),
+                    None => D::Spin::zero(),
+                };
+            }
+        }
+        if velocities {
+            remove_drift(self.model, self.p);
+            add_streaming_profile(self.sim_box, self.p);
         }
     }
 }
@@ -482,8 +669,8 @@ fn run_steps(
             py.detach(|| this.advance(n, virial_at_end))
         };
         *done += k;
-        if let Some(m) = err {
-            return Err(PyRuntimeError::new_err(m));
+        if let Some(e) = err {
+            return Err(e);
         }
         let secs = t0.elapsed().as_secs_f64();
         chunk = if secs > 0.0 {
@@ -502,6 +689,142 @@ fn run_steps(
         }
     }
     Ok(())
+}
+
+/// The keys `update` may change (prefixes of the dotted paths of
+/// `fpmd_io::compat::physics_changes`).
+const CHANGEABLE: [&str; 6] = [
+    "system.kT",
+    "pairs",
+    "integrator.timestep",
+    "flow.shear_rate",
+    "flow.body_force",
+    "flow.poiseuille_force",
+];
+
+/// A CSV table (a header line, then numbers) as a dict of numpy arrays by column.
+fn csv_columns<'py>(py: Python<'py>, csv: &str) -> PyResult<Bound<'py, PyDict>> {
+    let mut lines = csv.lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty());
+    let names: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    let mut cols = vec![Vec::new(); names.len()];
+    for line in lines {
+        for (k, x) in line.split(',').enumerate().take(names.len()) {
+            cols[k].push(x.trim().parse::<f64>().unwrap_or(f64::NAN));
+        }
+    }
+    let out = PyDict::new(py);
+    for (name, col) in names.into_iter().zip(cols) {
+        out.set_item(name, Array1::from(col).into_pyarray(py))?;
+    }
+    Ok(out)
+}
+
+/// A seed given to a constructor: an integer from 0 to 2^64 − 1.
+fn seed_arg(seed: Option<i128>) -> PyResult<Option<u64>> {
+    seed.map(|s| {
+        u64::try_from(s).map_err(|_| value_error(format!("seed = {s}: must be an integer from 0 to 2**64 - 1")))
+    })
+    .transpose()
+}
+
+/// The keys of a constructor's `state=`.
+const STATE_KEYS: [&str; 4] = ["positions", "velocities", "spins", "types"];
+
+/// The particle count of a `state=` dict, after checking its keys.
+fn state_count(state: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let d = state.cast::<PyDict>().map_err(|_| {
+        value_error(format!(
+            "state: expected a dict with the keys {}",
+            STATE_KEYS.join(", ")
+        ))
+    })?;
+    for k in d.keys() {
+        let k: String = k.extract().unwrap_or_default();
+        if !STATE_KEYS.contains(&k.as_str()) {
+            return Err(value_error(format!(
+                "state: unknown key {k:?}; allowed are {} (positions required)",
+                STATE_KEYS.join(", ")
+            )));
+        }
+    }
+    let x = d
+        .get_item("positions")?
+        .ok_or_else(|| value_error("state: positions is required (an array of shape (N, D))"))?;
+    let n = x
+        .len()
+        .map_err(|_| value_error("state: positions must be an array of shape (N, D)"))?;
+    if n == 0 {
+        return Err(value_error("state: positions holds no particles"));
+    }
+    Ok(n)
+}
+
+/// The type index of every particle of a `state=` dict's `types` (indices or names).
+fn state_types(types: &Bound<'_, PyAny>, names: &[String], n: usize) -> PyResult<Vec<u32>> {
+    let as_names: Option<Vec<String>> = types.extract().ok().filter(|v: &Vec<String>| !v.is_empty());
+    let indices: Vec<i64> = match as_names {
+        Some(v) => {
+            if v.len() != n {
+                return Err(value_error(format!(
+                    "state: types has {} entries, positions {n}",
+                    v.len()
+                )));
+            }
+            v.iter()
+                .map(|name| {
+                    names.iter().position(|t| t == name).map(|k| k as i64).ok_or_else(|| {
+                        value_error(format!(
+                            "state: types names {name:?}; the types are {}",
+                            names.join(", ")
+                        ))
+                    })
+                })
+                .collect::<PyResult<_>>()?
+        }
+        None => read_ints(types, "state: types", n)?,
+    };
+    indices
+        .iter()
+        .enumerate()
+        .map(|(tag, &t)| {
+            u32::try_from(t)
+                .ok()
+                .filter(|&t| (t as usize) < names.len())
+                .ok_or_else(|| {
+                    value_error(format!(
+                        "state: particle {tag} has type {t}; allowed are 0 to {} (or the names {})",
+                        names.len() - 1,
+                        names.join(", ")
+                    ))
+                })
+        })
+        .collect()
+}
+
+/// `config` made for the `n` particles of a `state=` (their types `types`, if given):
+/// `system.particles = n`, and each type's count.
+fn config_for_state(mut config: Config, n: usize, types: Option<&[u32]>) -> PyResult<Config> {
+    config.system.particles = Some(n as u64);
+    config.system.number_density = None;
+    match types {
+        Some(t) => {
+            for (k, ty) in config.types.iter_mut().enumerate() {
+                ty.count = Some(t.iter().filter(|&&x| x as usize == k).count() as u64);
+                ty.fraction = None;
+            }
+        }
+        None if config.types.len() > 1 => {
+            return Err(value_error(format!(
+                "state: the configuration has {} types: give state[\"types\"] (indices or names)",
+                config.types.len()
+            )))
+        }
+        None => {
+            config.types[0].count = None;
+            config.types[0].fraction = None;
+        }
+    }
+    Ok(config)
 }
 
 fn check_steps(steps: i64, what: &str) -> PyResult<u64> {
@@ -523,38 +846,54 @@ impl PySimulation {
     /// frame, default the last), whose box and counts fill what `[system]` leaves out
     /// (docs/configuration.md, "Initial state"). An `[initial]` file of the
     /// configuration is named relative to its folder.
+    ///
+    /// `output` names a folder that runs write the files of `fpmd run` into (see
+    /// `write_outputs`; `force=True` overwrites a run there).
     #[staticmethod]
-    #[pyo3(signature = (path, *, seed = None, threads = None, initial = None, frame = None))]
+    #[pyo3(signature = (path, *, seed = None, threads = None, initial = None, frame = None, output = None, force = false))]
+    #[allow(clippy::too_many_arguments)]
     fn from_file(
         path: PathBuf,
-        seed: Option<u64>,
+        seed: Option<i128>,
         threads: Option<usize>,
         initial: Option<PathBuf>,
         frame: Option<i64>,
+        output: Option<PathBuf>,
+        force: bool,
     ) -> PyResult<Self> {
+        let seed = seed_arg(seed)?;
         let text = std::fs::read_to_string(&path)
             .map_err(|e| os_error(&e, format!("cannot read the configuration {}: {e}", path.display())))?;
         let origin = path.display().to_string();
         let config = parse_starting(&text, initial, frame).map_err(|e| value_error(format!("{origin}: {e}")))?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let start = Start { base };
-        Self::build(config, Some(&origin), start, seed, threads)
+        Self::build(config, Some(&origin), start, seed, threads)?.with_start(None, output, force)
     }
 
     /// Build a simulation from the text of a TOML configuration. See `from_file`
-    /// (files are named relative to the working folder).
+    /// (files are named relative to the working folder) and, for `state`, `from_dict`.
     #[staticmethod]
-    #[pyo3(signature = (text, *, seed = None, threads = None, initial = None, frame = None))]
+    #[pyo3(signature = (text, *, seed = None, threads = None, initial = None, frame = None, state = None, output = None, force = false))]
+    #[allow(clippy::too_many_arguments)]
     fn from_toml(
         text: &str,
-        seed: Option<u64>,
+        seed: Option<i128>,
         threads: Option<usize>,
         initial: Option<PathBuf>,
         frame: Option<i64>,
+        state: Option<Bound<'_, PyAny>>,
+        output: Option<PathBuf>,
+        force: bool,
     ) -> PyResult<Self> {
+        let seed = seed_arg(seed)?;
         let config = parse_starting(text, initial, frame).map_err(value_error)?;
+        let config = match &state {
+            Some(st) => Self::config_for(config, st)?,
+            None => config,
+        };
         let start = Start { base: PathBuf::new() };
-        Self::build(config, None, start, seed, threads)
+        Self::build(config, None, start, seed, threads)?.with_start(state.as_ref(), output, force)
     }
 
     /// Write the current state as a one-frame GSD file (HOOMD schema, float32; the
@@ -578,21 +917,58 @@ impl PySimulation {
     /// Build a simulation from a dict with the schema of the TOML configuration
     /// (`{"version": 1, "system": {...}, "types": [{...}], "pairs": [{...}],
     /// "integrator": {...}, "run": {...}}`); values are str, int, float, bool, lists
-    /// and dicts (numpy scalars and arrays are accepted too). See `from_file`.
+    /// and dicts (numpy scalars and arrays are accepted too). An error names the key
+    /// path (`system.kT`). See `from_file`.
+    ///
+    /// `state` builds the simulation from arrays: a dict with `positions` (N, D) and,
+    /// optionally, `velocities` (N, D), `spins` ((N,) in 2D, (N, 3) in 3D) and `types`
+    /// (N type indices or names). N is the length of `positions` (`system.particles`
+    /// and each type's count follow from the arrays; the box comes from the
+    /// configuration); velocities and spins left out are drawn from the
+    /// Maxwell–Boltzmann distribution at kT, as a new run draws them.
     #[staticmethod]
-    #[pyo3(signature = (config, *, seed = None, threads = None))]
-    fn from_dict(config: &Bound<'_, PyAny>, seed: Option<u64>, threads: Option<usize>) -> PyResult<Self> {
+    #[pyo3(signature = (config, *, seed = None, threads = None, state = None, output = None, force = false))]
+    fn from_dict(
+        config: &Bound<'_, PyAny>,
+        seed: Option<i128>,
+        threads: Option<usize>,
+        state: Option<Bound<'_, PyAny>>,
+        output: Option<PathBuf>,
+        force: bool,
+    ) -> PyResult<Self> {
+        let seed = seed_arg(seed)?;
         let value = toml_value(config, "")?;
         if !value.is_table() {
             return Err(pyo3::exceptions::PyTypeError::new_err(
                 "from_dict: the configuration must be a dict (a mapping of section names to tables)",
             ));
         }
-        let text = toml::to_string(&value)
-            .map_err(|e| value_error(format!("the configuration cannot be written as TOML: {e}")))?;
-        let config = Config::parse(&text).map_err(|e| value_error(e.0))?;
+        let value = match &state {
+            Some(st) => {
+                let n = state_count(st)?;
+                let mut v = value;
+                if let Some(sys) = v.get_mut("system").and_then(|x| x.as_table_mut()) {
+                    sys.insert("particles".into(), toml::Value::Integer(n as i64));
+                    sys.remove("number_density");
+                }
+                // Each type's count follows from the arrays (`config_for`).
+                if let Some(types) = v.get_mut("types").and_then(|x| x.as_array_mut()) {
+                    for t in types.iter_mut().filter_map(|t| t.as_table_mut()) {
+                        t.remove("count");
+                        t.remove("fraction");
+                    }
+                }
+                v
+            }
+            None => value,
+        };
+        let config = Config::from_value(value).map_err(|e| value_error(e.0))?;
+        let config = match &state {
+            Some(st) => Self::config_for(config, st)?,
+            None => config,
+        };
         let start = Start { base: PathBuf::new() };
-        Self::build(config, None, start, seed, threads)
+        Self::build(config, None, start, seed, threads)?.with_start(state.as_ref(), output, force)
     }
 
     /// Continue exactly from a checkpoint written by `fpmd run` or by
@@ -656,7 +1032,39 @@ impl PySimulation {
             return Err(value_error("every = 0: must be at least 1"));
         }
         let mut done = 0;
-        run_steps(slf, steps, callback.as_ref(), every, &mut done)
+        let t0 = Instant::now();
+        let result = run_steps(slf, steps, callback.as_ref(), every, &mut done);
+        // Whether it ended or was stopped, the folder gets what `fpmd run` writes at
+        // its end, so that nothing is lost.
+        let closed = slf.borrow_mut().close_outputs(t0.elapsed().as_secs_f64(), done);
+        result.and(closed)
+    }
+
+    /// With an output folder (`output=` of the constructors, or `write_outputs`): write
+    /// now the checkpoint of the state, summary.json and the tables and plots of the
+    /// measurements, as `fpmd run` does at its end. `run()` does this itself when it
+    /// ends; call it after `step()` or `iterate()`. Nothing without an output folder.
+    fn finish(&mut self) -> PyResult<()> {
+        self.close_outputs(0.0, 0)
+    }
+
+    /// From now on, write the files of `fpmd run` into the folder `path`: config.toml,
+    /// thermo.csv (from the state now), the trajectory (`run.trajectory_every`), the
+    /// checkpoint every `run.checkpoint_every` steps and at the end of each `run()`,
+    /// summary.json and the measurements' tables and plots. Started at step 0, the files
+    /// are those `fpmd run` writes, byte for byte (summary.json's timings aside).
+    /// A folder that holds a run is refused (ValueError) unless `force=True`, which
+    /// removes that run's files first.
+    #[pyo3(signature = (path, *, force = false))]
+    fn write_outputs(&mut self, path: PathBuf, force: bool) -> PyResult<()> {
+        self.check_usable()?;
+        self.open_output(&path, force)
+    }
+
+    /// The output folder runs write into, or None.
+    #[getter]
+    fn output(&self) -> Option<String> {
+        self.output.as_ref().map(|p| p.display().to_string())
     }
 
     /// Advance one time step.
@@ -693,21 +1101,30 @@ impl PySimulation {
     /// An exact, independent copy (continuing it gives the same run as continuing
     /// this one), with the same thermo history.
     fn copy(&self) -> Self {
-        fn dup<D: Dim>(s: &CoreSim<D>) -> CoreSim<D> {
+        fn dup<D: Dim>(s: &CoreSim<D>, r: &Run<D>, config: &Config) -> (CoreSim<D>, Run<D>) {
             let mut c = CoreSim::from_snapshot(s.model.clone(), s.sim_box.clone(), s.snapshot(), s.settings);
             c.set_external_forces_from_now(s.external_forces().clone());
             c.timings = s.timings;
-            c
+            let mut run = Run::new(config, &mut c);
+            run.set_measurements(r.measurements.clone(), &mut c);
+            (c, run)
         }
         let inner = match &self.inner {
-            Inner::D2(s) => Inner::D2(dup(s)),
-            Inner::D3(s) => Inner::D3(dup(s)),
+            Inner::D2(s, r) => {
+                let (s, r) = dup(s, r, &self.config);
+                Inner::D2(s, r)
+            }
+            Inner::D3(s, r) => {
+                let (s, r) = dup(s, r, &self.config);
+                Inner::D3(s, r)
+            }
         };
         PySimulation {
             inner,
             config: self.config.clone(),
             resolved: self.resolved.clone(),
             history: self.history.clone(),
+            output: None,
             failed: self.failed.clone(),
             pool: self.pool.clone(),
         }
@@ -749,10 +1166,10 @@ impl PySimulation {
         let out = PyDict::new(py);
         for (k, name) in cols.iter().enumerate() {
             if k == 0 {
-                let v: Vec<i64> = self.history.iter().map(|r| r[0] as i64).collect();
+                let v: Vec<i64> = self.history.0.iter().map(|r| r[0] as i64).collect();
                 out.set_item(name, Array1::from(v).into_pyarray(py))?;
             } else {
-                let v: Vec<f64> = self.history.iter().map(|r| r[k]).collect();
+                let v: Vec<f64> = self.history.0.iter().map(|r| r[k]).collect();
                 out.set_item(name, Array1::from(v).into_pyarray(py))?;
             }
         }
@@ -770,7 +1187,7 @@ impl PySimulation {
 
     /// Forget the thermo history recorded so far (rows recorded from now on only).
     fn clear_thermo(&mut self) {
-        self.history.clear();
+        self.history.0.clear();
     }
 
     /// The resolved model of every pair of types, as `fpmd check` prints it, sampled
@@ -827,7 +1244,7 @@ impl PySimulation {
     }
 
     /// Positions r_i, shape (N, D), rows in tag order, wrapped into the box along
-    /// periodic axes. Assigning sets them (array-like of shape (N, D)): they are
+    /// periodic axes (a read-only copy). Assigning sets them (array-like of shape (N, D)): they are
     /// wrapped into the box, the image counters are reset so that the unwrapped
     /// positions are the ones given, and forces, torques and virial are recomputed at
     /// the new state as at a fresh start (particles re-sorted, neighbour list rebuilt,
@@ -849,7 +1266,7 @@ impl PySimulation {
         })
     }
 
-    /// Velocities v_i, shape (N, D), in tag order. Assigning sets them and recomputes
+    /// Velocities v_i, shape (N, D), in tag order (a read-only copy). Assigning sets them and recomputes
     /// the forces (the friction depends on the velocities). The centre-of-mass
     /// velocity is not removed.
     #[getter]
@@ -948,8 +1365,14 @@ impl PySimulation {
         int_array2(py, data, d, false)
     }
 
-    /// Forces F_i of the last evaluation, shape (N, D), in tag order (with that step's
-    /// noise; read-only).
+    /// Forces F_i of the last evaluation, shape (N, D), in tag order (read-only). What
+    /// they hold depends on the integrator:
+    ///
+    /// * `dpd-vv`: the total force of the last step, conservative, friction and noise
+    ///   (that step's draw), plus body forces;
+    /// * `pair-split`: the conservative pair force plus body forces only. Friction and
+    ///   noise are applied by the pair sweeps as exact updates of the velocities, not
+    ///   as forces; `pair_forces()` gives them at the current state.
     #[getter]
     fn forces<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
         let d = self.dimension();
@@ -958,11 +1381,126 @@ impl PySimulation {
     }
 
     /// Torques N_i of the last evaluation, in tag order: (N,) in 2D, (N, 3) in 3D
-    /// (read-only).
+    /// (read-only). As for `forces`: under `pair-split` the pair torques, which come
+    /// from friction and noise only, are zero here; `pair_forces()` gives them.
     #[getter]
     fn torques<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
         let (data, w) = with_sim!(&self.inner, s => (by_tag(s.torques(), &s.particles.tags), spin_width(s)));
         array2(py, data, w, self.dimension() == 2)
+    }
+
+    /// Recompute the forces, torques and virial at the current state (the current
+    /// step's noise), without stepping; `forces`, `torques` and `observables()` then
+    /// hold them.
+    fn compute_forces(&mut self) -> PyResult<()> {
+        self.check_usable()?;
+        let pool = self.pool.clone();
+        with_sim!(&mut self.inner, s => install(&pool, || s.recompute_forces()));
+        Ok(())
+    }
+
+    /// The full pair forces and torques at the current state, whatever the
+    /// integrator: conservative, friction (with the current velocities and spins) and
+    /// noise (the current step's draw, as `dpd-vv` takes it), without body forces. A
+    /// dict of `forces` (N, D) and `torques` ((N,) in 2D, (N, 3) in 3D), tag order.
+    /// The state does not change.
+    fn pair_forces<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.check_usable()?;
+        let (d, pool) = (self.dimension(), self.pool.clone());
+        let (f, t, w) = with_sim!(&mut self.inner, s => install(&pool, || {
+            let (f, t) = s.pair_forces();
+            (by_tag(&f, &s.particles.tags), by_tag(&t, &s.particles.tags), spin_width(s))
+        }));
+        let out = PyDict::new(py);
+        out.set_item("forces", array2(py, f, d, false))?;
+        out.set_item("torques", array2(py, t, w, d == 2))?;
+        Ok(out)
+    }
+
+    /// The measurements of `[analysis]` so far, or None without `[analysis]` (and
+    /// without a shear flow): a dict with `summary` (the `"analysis"` block of
+    /// summary.json: every estimate with its standard error) and, for each table the
+    /// run writes (`profile`, `rdf`, `vacf`, `spin_acf`, `msd`, `green_kubo`), a dict
+    /// of numpy arrays keyed by the CSV file's columns (values and their `_err`).
+    fn measurements<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let found = with_run!(&self.inner, _s, r => r.measurements.as_ref().map(|m| {
+            let report = m.report();
+            (report.summary().to_string(), report.tables())
+        }));
+        let Some((summary, tables)) = found else {
+            return Ok(None);
+        };
+        let out = PyDict::new(py);
+        out.set_item("summary", py.import("json")?.call_method1("loads", (summary,))?)?;
+        for (name, csv) in tables {
+            out.set_item(name, csv_columns(py, &csv)?)?;
+        }
+        Ok(Some(out))
+    }
+
+    /// Change parameters between runs: `changes` is a dict in the schema of the
+    /// configuration, merged into it (tables key by key; a list of tables, such as
+    /// `pairs`, entry by entry when it has as many entries): for example
+    /// `{"system": {"kT": 1.5}}`, `{"pairs": [{"conservative": {"a": 18.0}}]}`,
+    /// `{"flow": {"body_force": [{"force": [0.1, 0, 0]}]}}` or `{"run": {"thermo_every": 50}}`.
+    ///
+    /// What may change: kT, the pair models, the time step, the shear rate, the body
+    /// and Poiseuille forces, and `[run]`. The step counter and the seed carry on, so
+    /// that the continuation is as reproducible as the run before it; the time and the
+    /// Lees–Edwards offset go on from their values now (`time` stays continuous); forces
+    /// are recomputed at the state now, and the measurements of `[analysis]` start
+    /// again (their accumulators belong to the old parameters). Refused, with
+    /// ValueError: the dimension, box, particles, types and seed (they define the state
+    /// and its noise), the integrator's kind and options, `[analysis]`, and the
+    /// trajectory of an output folder. Checkpoints store the changed configuration and
+    /// the clock, so that `fpmd run --resume` continues the changed run exactly.
+    fn update(&mut self, changes: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.check_usable()?;
+        let patch = toml_value(changes, "")?;
+        if !patch.is_table() {
+            return Err(pyo3::exceptions::PyTypeError::new_err(
+                "update: the changes must be a dict in the schema of the configuration",
+            ));
+        }
+        let mut value = toml::Value::try_from(&self.config).expect("a configuration serialises");
+        merge_into(&mut value, patch);
+        let new = Config::from_value(value).map_err(|e| value_error(e.0))?;
+        let changed = fpmd_io::compat::physics_changes(&self.config, &new);
+        let mut refused: Vec<String> = changed
+            .iter()
+            .filter(|c| !CHANGEABLE.iter().any(|p| c.starts_with(p)))
+            .cloned()
+            .collect();
+        let old_run = &self.config.run;
+        if self.output.is_some()
+            && (new.run.trajectory_every != old_run.trajectory_every
+                || new.run.trajectory_format() != old_run.trajectory_format())
+        {
+            refused
+                .push("run.trajectory_every or run.trajectory_format (an output folder keeps its trajectory)".into());
+        }
+        if !refused.is_empty() {
+            return Err(value_error(format!(
+                "update: cannot change {} during a run; what may change is system.kT, pairs, \
+                 integrator.timestep, flow.shear_rate, flow.body_force, flow.poiseuille_force and [run] (start a new \
+                 simulation, e.g. from_dict(..., state=...), to change the rest)",
+                refused.join("; ")
+            )));
+        }
+        let resolved = new.resolve().map_err(|e| value_error(e.0))?;
+        let (pool, dir) = (self.pool.clone(), self.output.clone());
+        let physics = !changed.is_empty();
+        with_run!(&mut self.inner, s, r => install(&pool, || -> PyResult<()> {
+            if physics {
+                *s = setup::continued_under(&resolved, s).map_err(value_error)?;
+                let m = Measurements::new(&resolved, new.run.equilibration, s).map_err(value_error)?;
+                r.set_measurements(m, s);
+            }
+            r.set_config(&new, dir.as_deref()).map_err(PyOSError::new_err)
+        }))?;
+        self.config = new;
+        self.resolved = resolved;
+        Ok(())
     }
 
     /// The step counter: steps since the start of the run (step 0), the step of the

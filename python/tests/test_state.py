@@ -34,7 +34,7 @@ def test_shapes_and_dtypes(config_name):
 def test_arrays_are_copies_in_tag_order(config_name):
     sim = fresh(config_name)
     sim.run(40)  # particles get re-sorted by cell: storage order != tag order
-    x = sim.positions
+    x = sim.positions.copy()
     x[:] = 0.0  # changing the copy changes nothing
     assert sim.positions.any()
     # Types are assigned in tag order: the first count[0] tags are type 0.

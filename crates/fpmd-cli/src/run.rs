@@ -2,35 +2,27 @@
 
 use crate::parallel::Ranks;
 use crate::{CliError, RunArgs};
-use fpmd_core::domain::{CommStats, Decomposition};
+use fpmd_core::domain::Decomposition;
 use fpmd_core::math::{Dim, D2, D3};
 use fpmd_core::model::Model;
 use fpmd_core::simulation::Simulation;
-use fpmd_io::checkpoint::{self, Fingerprinter, OutputOffsets};
-use fpmd_io::config::{Config, Resolved, TrajectoryFormat};
-use fpmd_io::files::{gsd, lammps_data};
+use fpmd_io::checkpoint;
+use fpmd_io::config::{Config, Resolved};
+use fpmd_io::files::lammps_data;
 use fpmd_io::measure::{self, Measurements};
-use fpmd_io::outputs::{check_prefix, AppendFile, ResumeError};
-use fpmd_io::{setup, summary, thermo, xyz};
+use fpmd_io::outputs::ResumeError;
+use fpmd_io::run::{
+    agree, follow, prepare_folder, Advance, Ended, Failure, FolderError, Run, Seen, Writer, CHECKPOINT, FINAL_DATA,
+};
+use fpmd_io::{setup, summary};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::json;
 use signal_hook::consts::{SIGINT, SIGTERM};
-use std::cell::Cell;
 use std::fs::File;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
-use std::time::{Duration, Instant};
-
-/// Files of a run folder.
-const THERMO: &str = "thermo.csv";
-const TRAJECTORY: &str = "trajectory.xyz";
-const TRAJECTORY_GSD: &str = "trajectory.gsd";
-const FINAL_DATA: &str = "final.data";
-const CHECKPOINT: &str = "checkpoint";
-const SUMMARY: &str = "summary.json";
-const CONFIG_COPY: &str = "config.toml";
+use std::time::Instant;
 
 /// The largest configuration read (a configuration is a few kB; anything near this is
 /// not one, and parsing it would take minutes and gigabytes).
@@ -428,64 +420,23 @@ fn prepare_fresh(args: &RunArgs, threads: usize, root: bool) -> Result<Job, CliE
 }
 
 fn prepare_output_dir(dir: &Path, force: bool) -> Result<(), CliError> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            return Err(CliError::input(format!(
-                "the output path {} exists and is not a folder",
-                dir.display()
-            )));
-        }
-        let held: Vec<&str> = [THERMO, TRAJECTORY, TRAJECTORY_GSD, CHECKPOINT, SUMMARY]
-            .into_iter()
-            .filter(|f| dir.join(f).exists())
-            .collect();
-        if !held.is_empty() && !force {
-            let resume = if dir.join(CHECKPOINT).exists() {
+    prepare_folder(dir, force).map_err(|e| match e {
+        FolderError::HoldsRun { held, checkpoint } => {
+            let resume = if checkpoint {
                 format!(", or --resume {}/{CHECKPOINT} to continue it", dir.display())
             } else {
                 " (it has no checkpoint to continue from: it stopped before its first one)".into()
             };
-            return Err(CliError::input(format!(
+            CliError::input(format!(
                 "the output folder {} already holds a run ({}); pass --force to overwrite it or --output to \
                  choose another folder{resume}",
                 dir.display(),
                 held.join(", "),
-            )));
+            ))
         }
-        // --force: every file of the earlier run goes now, so that the folder never
-        // holds a mix of two runs (a new run need not write them all, and may be
-        // stopped before it writes its summary).
-        let earlier = [
-            THERMO,
-            TRAJECTORY,
-            TRAJECTORY_GSD,
-            FINAL_DATA,
-            CHECKPOINT,
-            SUMMARY,
-            CONFIG_COPY,
-        ];
-        for f in earlier.iter().chain(measure::OUTPUT_FILES) {
-            let path = dir.join(f);
-            match std::fs::remove_file(&path) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                    return Err(CliError::input(format!(
-                        "--force: cannot remove {} of the earlier run: {e}",
-                        path.display()
-                    )));
-                }
-                _ => {}
-            }
-        }
-    }
-    std::fs::create_dir_all(dir)
-        .map_err(|e| CliError::input(format!("cannot create the output folder {}: {e}", dir.display())))?;
-    // Fail now, not after the first steps, if the folder is not writable.
-    let probe = dir.join(".fpmd-write-test");
-    File::create(&probe)
-        .and_then(|mut f| f.write_all(b"ok"))
-        .map_err(|e| CliError::input(format!("cannot write in the output folder {}: {e}", dir.display())))?;
-    let _ = std::fs::remove_file(probe);
-    Ok(())
+        FolderError::Cannot(m) if m.starts_with("cannot remove") => CliError::input(format!("--force: {m}")),
+        FolderError::Cannot(m) => CliError::input(m),
+    })
 }
 
 fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, CliError> {
@@ -559,109 +510,6 @@ fn prepare_resume(path: &Path, args: &RunArgs, threads: usize) -> Result<Job, Cl
     })
 }
 
-/// An output file being appended to, with the errors of the command.
-struct Output(AppendFile);
-
-impl Output {
-    fn create(path: PathBuf) -> Result<Self, CliError> {
-        AppendFile::create(path).map(Output).map_err(CliError::run)
-    }
-
-    fn resume(path: PathBuf, len: u64, fingerprint: Fingerprinter) -> Result<Self, CliError> {
-        AppendFile::resume(path, len, fingerprint)
-            .map(Output)
-            .map_err(resume_error)
-    }
-
-    fn write(&mut self, s: &str) -> Result<(), CliError> {
-        self.0.write(s).map_err(CliError::run)
-    }
-
-    fn flush(&mut self) -> Result<(), CliError> {
-        self.0.flush().map_err(CliError::run)
-    }
-}
-
-/// The trajectory, in the format of `run.trajectory_format`.
-enum Trajectory {
-    Xyz(Output),
-    Gsd(gsd::Trajectory),
-}
-
-impl Trajectory {
-    fn path(dir: &Path, format: TrajectoryFormat) -> PathBuf {
-        dir.join(match format {
-            TrajectoryFormat::Xyz => TRAJECTORY,
-            TrajectoryFormat::Gsd => TRAJECTORY_GSD,
-        })
-    }
-
-    fn create(dir: &Path, format: TrajectoryFormat) -> Result<Self, CliError> {
-        let path = Self::path(dir, format);
-        Ok(match format {
-            TrajectoryFormat::Xyz => Trajectory::Xyz(Output::create(path)?),
-            TrajectoryFormat::Gsd => Trajectory::Gsd(gsd::Trajectory::create(path).map_err(CliError::run)?),
-        })
-    }
-
-    /// Check the trajectory against the checkpoint's offsets before anything is cut.
-    fn check(dir: &Path, format: TrajectoryFormat, o: &OutputOffsets, ckpt: &Path) -> Result<Fingerprinter, CliError> {
-        let path = Self::path(dir, format);
-        match format {
-            TrajectoryFormat::Xyz => check_output(&path, o.trajectory, o.trajectory_fingerprint, ckpt),
-            TrajectoryFormat::Gsd => {
-                gsd::check_prefix(&path, o.trajectory, o.trajectory_fingerprint, ckpt).map_err(resume_error)
-            }
-        }
-    }
-
-    fn resume<D: Dim>(
-        dir: &Path,
-        format: TrajectoryFormat,
-        len: u64,
-        at: Fingerprinter,
-        sim: &Simulation<D>,
-    ) -> Result<Self, CliError> {
-        let path = Self::path(dir, format);
-        Ok(match format {
-            TrajectoryFormat::Xyz => Trajectory::Xyz(Output::resume(path, len, at)?),
-            TrajectoryFormat::Gsd => {
-                let names: Vec<String> = sim.model.types.iter().map(|t| t.name.clone()).collect();
-                let t = gsd::Trajectory::resume(path, len, at, sim.particles.len(), &names).map_err(resume_error)?;
-                Trajectory::Gsd(t)
-            }
-        })
-    }
-
-    fn write<D: Dim>(&mut self, sim: &Simulation<D>) -> Result<(), CliError> {
-        match self {
-            Trajectory::Xyz(x) => x.write(&xyz::frame(sim)),
-            Trajectory::Gsd(g) => g.write_simulation(sim).map_err(CliError::run),
-        }
-    }
-
-    fn flush(&mut self) -> Result<(), CliError> {
-        match self {
-            Trajectory::Xyz(x) => x.flush(),
-            Trajectory::Gsd(g) => g.flush().map_err(CliError::run),
-        }
-    }
-
-    fn len(&self) -> u64 {
-        match self {
-            Trajectory::Xyz(x) => x.0.len(),
-            Trajectory::Gsd(g) => g.len(),
-        }
-    }
-
-    fn fingerprint(&self) -> u64 {
-        match self {
-            Trajectory::Xyz(x) => x.0.fingerprint(),
-            Trajectory::Gsd(g) => g.fingerprint(),
-        }
-    }
-}
-
 /// A file that does not belong to the checkpoint is bad input; one that cannot be
 /// read or cut, a failed run.
 fn resume_error(e: ResumeError) -> CliError {
@@ -669,11 +517,6 @@ fn resume_error(e: ResumeError) -> CliError {
         ResumeError::Mismatch(m) => CliError::input(m),
         ResumeError::Io(m) => CliError::run(m),
     }
-}
-
-/// [`check_prefix`] with the errors of the command.
-fn check_output(path: &Path, len: u64, expected: Option<u64>, ckpt: &Path) -> Result<Fingerprinter, CliError> {
-    check_prefix(path, len, expected, ckpt).map_err(resume_error)
 }
 
 fn build_simulation<D: Dim>(job: &Job, ranks: &mut Ranks) -> Result<Simulation<D>, CliError> {
@@ -719,26 +562,6 @@ fn build_measurements<D: Dim>(job: &Job, sim: &Simulation<D>) -> Result<Option<M
     }
 }
 
-/// The whole state on rank 0 of a split run (`None` on the others); every rank
-/// calls this together. One process needs no copy: `None` there too, and the
-/// simulation itself is the view.
-fn gather_view<D: Dim>(sim: &mut Simulation<D>) -> Option<Simulation<D>> {
-    sim.decomposition()?;
-    let g = sim.gather()?;
-    Some(sim.mirror(g))
-}
-
-/// Rank 0's word for this step, the same on every rank of a split run.
-fn agree<D: Dim>(sim: &mut Simulation<D>, words: [f64; 3]) -> [f64; 3] {
-    match sim.decomposition_mut() {
-        None => words,
-        Some(dec) => {
-            let w = dec.broadcast(words.to_vec());
-            [w[0], w[1], w[2]]
-        }
-    }
-}
-
 fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let root = ranks.rank == 0;
     let mut sim = build_simulation::<D>(&job, ranks)?;
@@ -747,146 +570,72 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
         ck.release_state();
     }
     // A split run keeps the whole state on rank 0 only when it is written out.
-    let mut mirror = gather_view(&mut sim);
-    let mut measures = if root {
-        build_measurements(&job, mirror.as_ref().unwrap_or(&sim))?
-    } else {
-        None
-    };
-    if let Some(m) = &measures {
-        m.prepare(&mut sim);
+    let mut run = Run::new(&job.config, &mut sim);
+    if root {
+        let m = build_measurements(&job, run.view(&sim))?;
+        run.set_measurements(m, &mut sim);
     }
     let asked = sim.particle_stress_requested() as u8 as f64;
     let stress = agree(&mut sim, [asked, 0.0, 0.0])[0] == 1.0;
     sim.request_particle_stress(stress);
-    let run = &job.config.run;
-    let total = run.steps;
-    let dir = &job.dir;
-    let d = D::D;
-    let config_text = job.config.to_toml();
-    let traj_every = run.trajectory_every;
-    let traj_format = run.trajectory_format();
+    let total = job.config.run.steps;
+    let dir = job.dir.clone();
     let ckpt_path = dir.join(CHECKPOINT);
-    let ckpt_every = job.config.checkpoint_every();
     let first_step = sim.step;
     if !root {
-        return follow(&mut sim, total);
+        let _awake = fpmd_core::threads::KeepAwake::start();
+        return match follow(&mut sim, total).map_err(|e| CliError::run(e.to_string()).in_lockstep())? {
+            Ended::Done => Ok(()),
+            Ended::Signal(sig) => Err(CliError {
+                message: String::new(),
+                code: 128 + sig as u8,
+                lockstep: true,
+            }),
+        };
     }
     let caught = CAUGHT.load(Ordering::SeqCst);
     if caught != 0 {
         return Err(stopped_at_start(caught, matches!(job.start, Start::Fresh)));
     }
     expect_second_signal(&ckpt_path);
-    let (mut thermo_out, mut traj_out) = {
-        let view = mirror.as_ref().unwrap_or(&sim);
-        match &job.start {
-            Start::Fresh => {
-                // Tables and plots of an earlier run in this folder (--force) would mislead.
-                for f in measure::OUTPUT_FILES {
-                    let _ = std::fs::remove_file(dir.join(f));
-                }
-                std::fs::write(dir.join(CONFIG_COPY), &config_text)
-                    .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
-                let mut t = Output::create(dir.join(THERMO))?;
-                t.write(&thermo::header(d))?;
-                t.write(&thermo::row(&view.thermo(), d))?;
-                let traj = if traj_every > 0 {
-                    let mut x = Trajectory::create(dir, traj_format)?;
-                    x.write(view)?;
-                    Some(x)
-                } else {
-                    None
-                };
-                (t, traj)
+    match &job.start {
+        Start::Fresh => run.create_folder(&dir, &job.config, &sim).map_err(CliError::run)?,
+        Start::Resume(ck) => {
+            // Every file is checked before any is cut or written.
+            let checked = Run::<D>::check_folder(&dir, &job.config, ck, &ckpt_path).map_err(resume_error)?;
+            if ck.step >= total {
+                return Err(CliError::nothing_to_do(format!(
+                    "the run of {} is complete: its checkpoint holds step {} of {}. To extend it, give the \
+                     new total: `{} run --resume {} --steps {}`",
+                    ckpt_path.display(),
+                    ck.step,
+                    total,
+                    program(),
+                    dir.display(),
+                    2 * ck.step.max(1)
+                )));
             }
-            Start::Resume(ck) => {
-                // Every file is checked before any is cut or written.
-                let o = &ck.offsets;
-                let thermo_at = check_output(&dir.join(THERMO), o.thermo, o.thermo_fingerprint, &ckpt_path)?;
-                let traj_at = if traj_every > 0 {
-                    Some(Trajectory::check(dir, traj_format, o, &ckpt_path)?)
-                } else {
-                    None
-                };
-                if ck.step >= total {
-                    return Err(CliError::nothing_to_do(format!(
-                        "the run of {} is complete: its checkpoint holds step {} of {}. To extend it, give the \
-                         new total: `{} run --resume {} --steps {}`",
-                        ckpt_path.display(),
-                        ck.step,
-                        total,
-                        program(),
-                        dir.display(),
-                        2 * ck.step.max(1)
-                    )));
-                }
-                // The configuration as run is the one that continues (--steps, [run]).
-                checkpoint::write_atomic(&dir.join(CONFIG_COPY), config_text.as_bytes())
-                    .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
-                let t = Output::resume(dir.join(THERMO), o.thermo, thermo_at)?;
-                let traj = match traj_at {
-                    Some(at) => Some(Trajectory::resume(dir, traj_format, o.trajectory, at, view)?),
-                    None => None,
-                };
-                (t, traj)
-            }
+            // The configuration as run is the one that continues (--steps, [run]).
+            run.resume_folder(&dir, &job.config, checked, &sim)
+                .map_err(resume_error)?;
         }
-    };
-    // The time spent writing checkpoints in the step loop (summary.json's
-    // `checkpoint_s`: part of its wall time, not of stepping).
-    let saving = Cell::new(Duration::ZERO);
-    // The step of the checkpoint on disk, for the advice after a failed write.
-    let kept = Cell::new(first_step);
-    let advise = |e: CliError| {
+    }
+    let advise = |message: String, kept: Option<u64>| {
         CliError::run(format!(
-            "{}. The checkpoint {} (step {}) is kept: fix the cause (free space, for a full disk) and continue \
-             with `{} run --resume {}`",
-            e.message,
+            "{message}. The checkpoint {} (step {}) is kept: fix the cause (free space, for a full disk) and \
+             continue with `{} run --resume {}`",
             ckpt_path.display(),
-            kept.get(),
+            kept.unwrap_or(first_step),
             program(),
             ckpt_path.display()
         ))
     };
-    let save = |sim: &Simulation<D>,
-                m: &Option<Measurements<D>>,
-                t: &mut Output,
-                x: &mut Option<Trajectory>|
-     -> Result<(), CliError> {
-        t.flush()?;
-        if let Some(x) = x.as_mut() {
-            x.flush()?;
-        }
-        let offsets = OutputOffsets {
-            thermo: t.0.len(),
-            trajectory: x.as_ref().map_or(0, |x| x.len()),
-            thermo_fingerprint: Some(t.0.fingerprint()),
-            trajectory_fingerprint: x.as_ref().map(|x| x.fingerprint()),
-        };
-        let state = m.as_ref().map(|m| m.state()).unwrap_or_default();
-        let t0 = Instant::now();
-        let written = checkpoint::write_checkpoint(&ckpt_path, sim, &config_text, offsets, &state)
-            .map_err(|e| CliError::run(format!("cannot write the checkpoint {}: {e}", ckpt_path.display())));
-        saving.set(saving.get() + t0.elapsed());
-        if written.is_ok() {
-            kept.set(sim.step);
-        }
-        written
-    };
-    if matches!(job.start, Start::Fresh) {
-        save(
-            mirror.as_ref().unwrap_or(&sim),
-            &measures,
-            &mut thermo_out,
-            &mut traj_out,
-        )?;
-    }
     // Without a terminal (a batch job, nohup, CI) the progress goes to standard output
     // as plain lines, as the logs of LAMMPS and HOOMD do: one at the start, one every
     // tenth of the run, and one at the end.
     let log_lines = !std::io::stderr().is_terminal();
     if log_lines {
-        let n = mirror.as_ref().unwrap_or(&sim).particles.len();
+        let n = run.view(&sim).particles.len();
         let split = if ranks.size > 1 {
             format!(" on each of {} ranks", ranks.size)
         } else {
@@ -900,107 +649,55 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
             dir.display()
         ))?;
     }
-    let progress = if std::io::stderr().is_terminal() && total > first_step {
-        let pb = ProgressBar::new(total - first_step);
-        pb.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  {elapsed} elapsed, {eta} left")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        Some(pb)
-    } else {
-        None
-    };
     // The other threads wait for work by spinning until the run ends (fpmd_core::threads).
     let _awake = fpmd_core::threads::KeepAwake::start();
-    saving.set(Duration::ZERO);
+    run.reset_clock();
     let wall = Instant::now();
     // The step loop's communication, without the start-up's (distribution, first forces).
     let comm_start = sim.decomposition().map(|d| d.comm_stats()).unwrap_or_default();
-    let comm_of = |sim: &Simulation<D>| sim.decomposition().map(|d| d.comm_stats().since(&comm_start));
-    while sim.step < total {
-        let next = sim.step + 1;
-        let thermo_now = next % run.thermo_every == 0;
-        let traj_now = traj_out.is_some() && next % traj_every == 0;
-        let ckpt_now = next % ckpt_every == 0 || next == total;
-        let virial = thermo_now || measures.as_ref().is_some_and(|m| m.needs_virial(next));
-        let observe_now = measures.as_ref().is_some_and(|m| m.needs_state(next));
-        let caught = CAUGHT.load(Ordering::Relaxed);
-        let gather_now = thermo_now || traj_now || ckpt_now || observe_now || caught != 0;
-        agree(&mut sim, [virial as u8 as f64, gather_now as u8 as f64, caught as f64]);
-        // Unless something reads the state after this step (the last one writes a
-        // checkpoint), its closing kick can wait for the next step's first pass.
-        if let Err(e) = sim.step_holding(virial, !gather_now) {
-            let _ = thermo_out.flush();
-            if let Some(x) = traj_out.as_mut() {
-                let _ = x.flush();
-            }
+    let mut progress = Progress::new(first_step, total, log_lines, wall);
+    let ended = run.advance(
+        &mut sim,
+        Advance {
+            steps: total.saturating_sub(first_step),
+            virial_at_end: false,
+            observers: &mut [&mut progress],
+            signal: &|| CAUGHT.load(Ordering::Relaxed),
+        },
+    );
+    progress.finish();
+    let ended = match ended {
+        Ok(e) => e,
+        Err(Failure::Step(e)) => {
             return Err(CliError::run(format!(
                 "{e}. The last good checkpoint is {} (it was not overwritten).",
                 ckpt_path.display()
             ))
-            .in_lockstep());
+            .in_lockstep())
         }
-        if gather_now {
-            drop(mirror.take()); // one copy of the whole state at a time
-            mirror = gather_view(&mut sim);
-        }
-        let view = mirror.as_ref().filter(|_| gather_now).unwrap_or(&sim);
-        let row = thermo_now.then(|| view.thermo());
-        if let Some(t) = &row {
-            thermo_out.write(&thermo::row(t, d)).map_err(advise)?;
-        }
-        if let Some(m) = measures.as_mut() {
-            if view.decomposition().is_none() {
-                m.observe(view, row.as_ref());
-            }
-        }
-        if let Some(x) = traj_out.as_mut() {
-            if traj_now {
-                x.write(view).map_err(advise)?;
-            }
-        }
-        if ckpt_now {
-            save(view, &measures, &mut thermo_out, &mut traj_out).map_err(advise)?;
-        }
-        if let Some(pb) = &progress {
-            pb.inc(1);
-        }
-        let (span, done) = (total - first_step, sim.step - first_step);
-        if log_lines && done < span && done * 10 / span > (done - 1) * 10 / span {
-            let elapsed = wall.elapsed().as_secs_f64();
-            emit(&format!(
-                "step {} of {total} ({}%), {elapsed:.1} s, {:.0} steps/s\n",
-                sim.step,
-                done * 100 / span,
-                done as f64 / elapsed.max(1e-9)
-            ))?;
-        }
-        if caught != 0 && sim.step < total {
-            save(view, &measures, &mut thermo_out, &mut traj_out).map_err(advise)?;
-            if let Some(pb) = &progress {
-                pb.finish_and_clear();
-            }
-            let elapsed = wall.elapsed().as_secs_f64();
-            let par = (ranks.size, comm_of(&sim));
-            let times = (elapsed, saving.get().as_secs_f64());
-            write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par).map_err(advise)?;
-            return Err(stopped_by(caught, sim.step, total, &ckpt_path));
-        }
-    }
-    if let Some(pb) = progress {
-        pb.finish_and_clear();
-    }
-    thermo_out.flush().map_err(advise)?;
+        Err(Failure::Write { message, kept }) => return Err(advise(message, kept)),
+    };
+    run.flush().map_err(|m| advise(m, run.kept()))?;
     let elapsed = wall.elapsed().as_secs_f64();
-    let view = mirror.as_ref().unwrap_or(&sim);
-    if run.final_data == Some(true) {
+    let perf = summary::Performance {
+        wall_time_s: elapsed,
+        checkpoint_s: run.saving().as_secs_f64(),
+        steps: sim.step - first_step,
+        threads: job.threads,
+        ranks: ranks.size,
+        communication: sim.decomposition().map(|d| d.comm_stats().since(&comm_start)),
+    };
+    let view = run.view(&sim);
+    if let Ended::Signal(sig) = ended {
+        write_summary(&job, view, run.measurements.as_ref(), &perf).map_err(|m| advise(m, run.kept()))?;
+        return Err(stopped_by(sig, sim.step, total, &ckpt_path));
+    }
+    if job.config.run.final_data == Some(true) {
         let path = dir.join(FINAL_DATA);
         checkpoint::write_atomic(&path, lammps_data::write_simulation(view).as_bytes())
             .map_err(|e| CliError::run(format!("cannot write {}: {e}", path.display())))?;
     }
-    let par = (ranks.size, comm_of(&sim));
-    let times = (elapsed, saving.get().as_secs_f64());
-    if let Some(lines) = write_summary(&job, view, measures.as_ref(), times, sim.step - first_step, par)? {
+    if let Some(lines) = write_summary(&job, view, run.measurements.as_ref(), &perf).map_err(CliError::run)? {
         emit(&format!("{}\n", lines.join("\n")))?;
     }
     let done = format!(
@@ -1018,6 +715,62 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The progress of a run: a bar on a terminal, else a plain line at every tenth.
+struct Progress {
+    first: u64,
+    total: u64,
+    bar: Option<ProgressBar>,
+    log_lines: bool,
+    wall: Instant,
+}
+
+impl Progress {
+    fn new(first: u64, total: u64, log_lines: bool, wall: Instant) -> Self {
+        let bar = (std::io::stderr().is_terminal() && total > first).then(|| {
+            let pb = ProgressBar::new(total - first);
+            pb.set_style(
+                ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  {elapsed} elapsed, {eta} left")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            pb
+        });
+        Progress {
+            first,
+            total,
+            bar,
+            log_lines,
+            wall,
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(pb) = &self.bar {
+            pb.finish_and_clear();
+        }
+    }
+}
+
+impl<D: Dim> Writer<D> for Progress {
+    fn write(&mut self, seen: &Seen<D>) -> Result<(), String> {
+        if let Some(pb) = &self.bar {
+            pb.inc(1);
+        }
+        let (span, done) = (self.total - self.first, seen.sim.step - self.first);
+        if self.log_lines && done < span && done * 10 / span > (done - 1) * 10 / span {
+            let elapsed = self.wall.elapsed().as_secs_f64();
+            emit(&format!(
+                "step {} of {} ({}%), {elapsed:.1} s, {:.0} steps/s\n",
+                seen.sim.step,
+                self.total,
+                done * 100 / span,
+                done as f64 / elapsed.max(1e-9)
+            ))
+            .map_err(|e| e.message)?;
+        }
+        Ok(())
+    }
+}
+
 /// The error that ends a run stopped by a signal (the checkpoint holds its step).
 fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliError {
     let name = signal_name(caught);
@@ -1032,29 +785,6 @@ fn stopped_by(caught: usize, step: u64, total: u64, ckpt_path: &Path) -> CliErro
         code: 128 + caught as u8,
         lockstep: true,
     }
-}
-
-/// The loop of a rank other than 0 in a split run: step as rank 0 says, and take
-/// part in its gathers.
-fn follow<D: Dim>(sim: &mut Simulation<D>, total: u64) -> Result<(), CliError> {
-    let _awake = fpmd_core::threads::KeepAwake::start();
-    while sim.step < total {
-        let [virial, gather_now, caught] = agree(sim, [0.0; 3]);
-        // Holding the closing kick as rank 0 does.
-        sim.step_holding(virial == 1.0, gather_now != 1.0)
-            .map_err(|e| CliError::run(e.to_string()).in_lockstep())?;
-        if gather_now == 1.0 {
-            gather_view(sim);
-        }
-        if caught != 0.0 && sim.step < total {
-            return Err(CliError {
-                message: String::new(),
-                code: 128 + caught as u8,
-                lockstep: true,
-            });
-        }
-    }
-    Ok(())
 }
 
 /// The number of the first SIGINT or SIGTERM received (0: none yet). The run checks it
@@ -1150,84 +880,16 @@ fn stopped_at_start(caught: usize, fresh: bool) -> CliError {
 }
 
 /// Write `summary.json`, and the tables and plots of the measurements; returns the
-/// lines that tell the user what was measured. `(elapsed, checkpoint_s)`: the step
-/// loop's wall time, and the part of it spent writing checkpoints.
+/// lines that tell the user what was measured.
 fn write_summary<D: Dim>(
     job: &Job,
     sim: &Simulation<D>,
     measures: Option<&Measurements<D>>,
-    (elapsed, checkpoint_s): (f64, f64),
-    steps: u64,
-    (ranks, comm): (usize, Option<CommStats>),
-) -> Result<Option<Vec<String>>, CliError> {
-    let dir = &job.dir;
-    let text = std::fs::read_to_string(dir.join(THERMO))
-        .map_err(|e| CliError::run(format!("cannot read back {}: {e}", dir.join(THERMO).display())))?;
-    let (cols, rows) = thermo::parse(&text).map_err(CliError::run)?;
-    let stats = summary::column_statistics(&cols, &rows, job.config.run.equilibration);
-    let n = sim.particles.len();
-    let est = sim.model.estimate_timestep(job.resolved.model_spec.number_density);
-    let t = sim.timings;
-    let mut value = json!({
-        "program": "fpmd",
-        "version": env!("CARGO_PKG_VERSION"),
-        "dimension": D::D,
-        "particles": n,
-        "steps": sim.step,
-        "equilibration": job.config.run.equilibration,
-        "timestep": job.resolved.settings.timestep,
-        "seed": job.resolved.settings.seed,
-        "threads": job.threads,
-        "ranks": ranks,
-        "statistics": stats,
-        "model": {
-            "kT": sim.model.kt,
-            "pairs": sim.model.describe(8),
-            "timestep_limits": est,
-        },
-        "performance": {
-            "wall_time_s": elapsed,
-            "steps_this_invocation": steps,
-            "particle_steps_per_second": if elapsed > 0.0 { (n as f64 * steps as f64) / elapsed } else { 0.0 },
-            "neighbor_s": t.neighbors.as_secs_f64(),
-            "forces_s": t.forces.as_secs_f64(),
-            "integration_s": t.integration.as_secs_f64(),
-            "checkpoint_s": checkpoint_s,
-            "cell_sorts": sim.cell_sorts(),
-        },
-    });
-    let flow = &job.resolved.flow;
-    if flow.poiseuille_force != 0.0 || flow.body_force.iter().flatten().any(|&f| f != 0.0) {
-        value["temperature_note"] = json!(
-            "statistics.temperature is Σ m |v − V_cm|² / (D (N − 1)): under a driving force it includes the \
-             kinetic energy of the mean flow. The temperature relative to the local flow is that of the slabs, \
-             analysis.profile.temperature (their mean: analysis.profile.mean_temperature)"
-        );
+    perf: &summary::Performance,
+) -> Result<Option<Vec<String>>, String> {
+    let written = summary::write(&job.dir, &job.config, &job.resolved, sim, measures, perf)?;
+    for note in written.warnings {
+        eprintln!("warning: {note}");
     }
-    if let Some(c) = comm {
-        // Rank 0's share, over the step loop (as wall_time_s): the time in the
-        // collectives includes waiting for the others.
-        value["performance"]["communication"] = json!({
-            "rank": 0,
-            "exchanges": c.exchanges,
-            "messages": c.messages,
-            "bytes_sent": c.bytes,
-            "seconds": c.seconds,
-        });
-    }
-    let lines = match measures {
-        None => None,
-        Some(m) => {
-            let report = m.report();
-            for note in report.write_files(dir).map_err(CliError::run)? {
-                eprintln!("warning: {note}");
-            }
-            value["analysis"] = report.summary();
-            Some(report.lines())
-        }
-    };
-    let text = serde_json::to_string_pretty(&value).map_err(|e| CliError::run(e.to_string()))? + "\n";
-    checkpoint::write_atomic(&dir.join(SUMMARY), text.as_bytes())
-        .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(SUMMARY).display())))?;
-    Ok(lines)
+    Ok(written.lines)
 }

@@ -31,13 +31,13 @@
 //! foreign file gives an error, never a panic or a wrong state.
 
 use fpmd_core::math::{Dim, VectorOps};
-use fpmd_core::simulation::{Simulation, Snapshot};
+use fpmd_core::simulation::{Clock, Simulation, Snapshot};
 use fpmd_core::state::Particles;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"FPMDCKPT";
-const FORMAT: u32 = 4;
+const FORMAT: u32 = 5;
 /// The oldest format this fpmd still reads.
 const OLDEST_FORMAT: u32 = 1;
 
@@ -122,6 +122,8 @@ pub struct Checkpoint {
     pub offsets: OutputOffsets,
     /// The measurement state (JSON; empty: none, and always so before format 3).
     pub measurements: String,
+    /// Where the run's time is counted from (the default before format 5).
+    pub clock: Clock,
     format: u32,
     state: State,
 }
@@ -291,7 +293,7 @@ pub fn encode_with_measurements<D: Dim>(
 ) -> Vec<u8> {
     let mut w = Writer::new(vec![0u8; 28]);
     payload(&mut w, sim, config, offsets, measurements).expect("writing to memory cannot fail");
-    let header = header_of(w.len, w.hash);
+    let header = header_of(format_of(sim), w.len, w.hash);
     let mut out = w.out;
     out[..28].copy_from_slice(&header);
     out
@@ -319,7 +321,7 @@ pub fn write_checkpoint<D: Dim>(
         w.out.flush()?;
         drop(w);
         file.seek(SeekFrom::Start(0))?;
-        file.write_all(&header_of(len, hash))
+        file.write_all(&header_of(format_of(sim), len, hash))
     })
 }
 
@@ -344,6 +346,12 @@ fn payload<D: Dim, W: Write>(
         w.u64(f.unwrap_or(0))?;
     }
     w.str(measurements)?;
+    if format_of(sim) >= 5 {
+        let c = sim.clock();
+        w.u64(c.step)?;
+        w.f64(c.time)?;
+        w.f64(c.shear_offset)?;
+    }
     w.u64(p.len() as u64)?;
     w.vectors(&p.positions)?;
     w.vectors(&p.velocities)?;
@@ -363,17 +371,28 @@ fn payload<D: Dim, W: Write>(
     w.vectors(sim.torques())
 }
 
-fn header_of(len: u64, hash: u64) -> [u8; 28] {
+/// The format a checkpoint of `sim` is written in: 5 holds the clock of a run whose
+/// time step or shear rate changed; a run that never changed them is written as
+/// format 4, byte for byte as before.
+fn format_of<D: Dim>(sim: &Simulation<D>) -> u32 {
+    if sim.clock() == Clock::default() {
+        4
+    } else {
+        5
+    }
+}
+
+fn header_of(format: u32, len: u64, hash: u64) -> [u8; 28] {
     let mut h = [0u8; 28];
     h[..8].copy_from_slice(MAGIC);
-    h[8..12].copy_from_slice(&FORMAT.to_le_bytes());
+    h[8..12].copy_from_slice(&format.to_le_bytes());
     h[12..20].copy_from_slice(&len.to_le_bytes());
     h[20..28].copy_from_slice(&hash.to_le_bytes());
     h
 }
 
 fn header(payload: &[u8]) -> [u8; 28] {
-    header_of(payload.len() as u64, fnv1a64(payload))
+    header_of(FORMAT, payload.len() as u64, fnv1a64(payload))
 }
 
 /// A payload with the header (magic, format, length, checksum) in front: a complete
@@ -491,6 +510,19 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
         offsets.trajectory_fingerprint = fingerprint()?;
     }
     let measurements = if format >= 3 { r.str()? } else { String::new() };
+    let clock = if format >= 5 {
+        let c = Clock {
+            step: r.u64()?,
+            time: r.f64()?,
+            shear_offset: r.f64()?,
+        };
+        if c.step > step || !c.time.is_finite() || !c.shear_offset.is_finite() {
+            return Err("the checkpoint's clock does not decode (corrupted)".into());
+        }
+        c
+    } else {
+        Clock::default()
+    };
     Ok(Checkpoint {
         program_version,
         config,
@@ -498,6 +530,7 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
         step,
         offsets,
         measurements,
+        clock,
         format,
         state: State::Bytes(vec![]),
     })
@@ -620,6 +653,7 @@ impl Checkpoint {
         Ok((
             Snapshot {
                 step: self.step,
+                clock: self.clock,
                 particles: p,
                 forces,
                 torques,
@@ -656,6 +690,11 @@ mod tests {
         }
         if format >= 3 {
             w2.str("{\"x\":1}").unwrap(); // measurement state
+        }
+        if format >= 5 {
+            w2.u64(2).unwrap(); // the clock: step 2, time 0.5, shear offset 0.25
+            w2.f64(0.5).unwrap();
+            w2.f64(0.25).unwrap();
         }
         w2.u64(1).unwrap(); // one particle
         w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]).unwrap(); // positions

@@ -619,16 +619,35 @@ impl Config {
         if initial.is_some() {
             config.initial = initial;
         }
-        // A box or count left to the [initial] file is known once the file is read
-        // (crate::initial::complete); until then only [initial] itself is checked.
-        if config.awaits_file() {
-            if let Some(i) = &config.initial {
-                i.resolve(&config.types, config.system.dimension)?;
+        config.checked()
+    }
+
+    /// The configuration, once checked. A box or count left to the `[initial]` file is
+    /// known once the file is read (`crate::initial::complete`); until then only
+    /// `[initial]` itself is checked.
+    fn checked(self) -> Result<Config, ConfigError> {
+        if self.awaits_file() {
+            if let Some(i) = &self.initial {
+                i.resolve(&self.types, self.system.dimension)?;
             }
-            return Ok(config);
+            return Ok(self);
         }
-        config.resolve()?;
-        Ok(config)
+        self.resolve()?;
+        Ok(self)
+    }
+
+    /// A configuration given as a value (Python's `from_dict`) rather than as text: an
+    /// error names the key path (`system.temperature`), as the value has no lines.
+    pub fn from_value(value: toml::Value) -> Result<Config, ConfigError> {
+        let config: Config = serde_path_to_error::deserialize(value).map_err(|e| {
+            let path = e.path().to_string();
+            let msg = e.inner().to_string().trim().replace('\n', " ");
+            ConfigError(match path.as_str() {
+                "." | "" => format!("{msg} at the top level of the configuration"),
+                p => format!("{p}: {msg}"),
+            })
+        })?;
+        config.checked()
     }
 
     /// Whether `[system]` leaves the box or the particle count to `[initial]`'s file.

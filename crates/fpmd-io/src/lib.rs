@@ -6,6 +6,8 @@
 //! * [`thermo`]: `thermo.csv`; [`xyz`]: extended-XYZ trajectories;
 //! * [`checkpoint`]: exact, atomic, checksummed checkpoints; [`outputs`]: the
 //!   append-only outputs, bound to their checkpoint by a fingerprint;
+//! * [`run`]: the run loop of the command and of Python, and the writers it hands
+//!   each step to;
 //! * [`summary`]: `summary.json`, means and standard errors of the thermo columns;
 //! * [`measure`]: the measurements of `[analysis]` (profiles, correlation functions,
 //!   viscosities, g(r)), sampled during a run and written as CSV, PNG and summary
@@ -20,6 +22,7 @@ pub mod generate;
 pub mod initial;
 pub mod measure;
 pub mod outputs;
+pub mod run;
 pub mod setup;
 pub mod summary;
 pub mod thermo;

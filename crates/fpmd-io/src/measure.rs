@@ -932,6 +932,37 @@ impl Report {
         out
     }
 
+    /// The tables of the measurements, as their CSV files hold them: `(name, text)`
+    /// with the name of the file without `.csv` (`profile`, `rdf`, `vacf`,
+    /// `spin_acf`, `msd`, `green_kubo`).
+    pub fn tables(&self) -> Vec<(&'static str, String)> {
+        let mut out = vec![];
+        let mut table = |name: &'static str, write: &dyn Fn(&mut Vec<u8>) -> std::io::Result<()>| {
+            let mut bytes = Vec::new();
+            write(&mut bytes).expect("a table is written into memory");
+            out.push((name, String::from_utf8(bytes).expect("tables are UTF-8")));
+        };
+        if let Some(p) = &self.profile {
+            table("profile", &|w| p.write_csv(w));
+        }
+        if let Some(r) = &self.rdf {
+            table("rdf", &|w| r.write_csv(w));
+        }
+        if let Some(v) = &self.vacf {
+            table("vacf", &|w| v.write_csv(w));
+        }
+        if let Some(w) = &self.spin_acf {
+            table("spin_acf", &|out| w.write_csv(out));
+        }
+        if let Some((m, _)) = &self.msd {
+            table("msd", &|w| m.write_csv(w));
+        }
+        if let Some(g) = &self.green_kubo {
+            table("green_kubo", &|w| g.write_csv(w));
+        }
+        out
+    }
+
     /// Write the tables and plots into `dir`; returns notes on plots that could not be
     /// drawn (a table that cannot be written is an error).
     pub fn write_files(&self, dir: &Path) -> Result<Vec<String>, String> {

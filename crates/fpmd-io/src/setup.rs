@@ -12,7 +12,7 @@ use fpmd_core::domain::Decomposition;
 use fpmd_core::forces::term::ExternalForces;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
-use fpmd_core::simulation::{Simulation, Snapshot};
+use fpmd_core::simulation::{Clock, Simulation, Snapshot};
 use fpmd_core::state::initial::{InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
 
@@ -116,17 +116,26 @@ pub fn from_checkpoint_decomposed<D: Dim>(
         Some(ck) => checked_snapshot::<D>(r, &model, ck),
         None => Ok(Snapshot {
             step,
+            clock: Clock::default(),
             particles: Particles::new(0),
             forces: vec![],
             torques: vec![],
         }),
     };
-    // Rank 0 alone decodes the state: the others must hear if it failed.
-    let failed = decomposition.broadcast(vec![snap.is_err() as u8 as f64]);
-    let snap = match (snap, failed.first() == Some(&1.0)) {
+    // Rank 0 alone decodes the state: the others must hear if it failed, and take its
+    // clock.
+    let c = snap.as_ref().map(|s| s.clock).unwrap_or_default();
+    let words = vec![snap.is_err() as u8 as f64, c.step as f64, c.time, c.shear_offset];
+    let heard = decomposition.broadcast(words);
+    let mut snap = match (snap, heard.first() == Some(&1.0)) {
         (Ok(s), false) => s,
         (Err(e), _) => return Err(e),
         (Ok(_), true) => return Err("rank 0 could not decode the checkpoint".into()),
+    };
+    snap.clock = Clock {
+        step: heard[1] as u64,
+        time: heard[2],
+        shear_offset: heard[3],
     };
     let sim = Simulation::from_snapshot_decomposed(model, sim_box::<D>(r), snap, r.settings, decomposition)?;
     Ok(with_flow_resumed(sim, r))
@@ -214,4 +223,23 @@ fn check_dimension<D: Dim>(r: &Resolved) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// `sim` continued from its state and step under the changed configuration `r` (a
+/// new kT, model, body force): the forces are those of `r` at the state now. The
+/// caller has checked that `r` keeps what cannot change mid-run (dimension, box,
+/// types, particles, seed, integrator). A new time step or shear rate takes effect from
+/// the time and the Lees–Edwards offset of now ([`fpmd_core::simulation::Clock`]).
+pub fn continued_under<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> Result<Simulation<D>, String> {
+    check_dimension::<D>(r)?;
+    let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
+    let mut snap = sim.snapshot();
+    // A new time step or shear rate counts the time and the shear from here.
+    if r.settings.timestep != sim.settings.timestep || sim_box::<D>(r).shear_rate != sim.sim_box.shear_rate {
+        snap.clock = sim.clock_now();
+    }
+    let mut next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
+    next.request_particle_stress(sim.particle_stress_requested());
+    next.recompute_forces();
+    Ok(next)
 }

@@ -25,11 +25,24 @@ impl<D: Dim> SimBox<D> {
         self.shear_rate != 0.0
     }
 
-    /// Set the Lees–Edwards displacement for time `t`: `δ = γ̇ L_y t (mod L_x)`.
+    /// Count the displacement from `offset` at time `time` (after a change of the shear
+    /// rate: the boundary moves on from where it was).
+    pub fn set_shear_origin(&mut self, time: f64, offset: f64) {
+        self.shear_origin = (time, offset);
+    }
+
+    /// Set the Lees–Edwards displacement for time `t`: `δ = γ̇ L_y t (mod L_x)`, or
+    /// `δ = δ₀ + γ̇ L_y (t − t₀)` from the origin of [`SimBox::set_shear_origin`].
     pub fn set_shear_time(&mut self, t: f64) {
         if self.is_sheared() {
             let (lx, ly) = (self.lengths[0], self.lengths[1]);
-            self.shear_offset = (self.shear_rate * ly * t).rem_euclid(lx);
+            let (t0, d0) = self.shear_origin;
+            let moved = if t0 == 0.0 && d0 == 0.0 {
+                self.shear_rate * ly * t
+            } else {
+                d0 + self.shear_rate * ly * (t - t0)
+            };
+            self.shear_offset = moved.rem_euclid(lx);
             if self.shear_offset >= lx {
                 self.shear_offset = 0.0;
             }

@@ -27,6 +27,9 @@ pub struct SimBox<D: Dim> {
     pub shear_rate: f64,
     /// The current image displacement δ ∈ [0, L_x) of the Lees–Edwards boundary.
     pub shear_offset: f64,
+    /// The time and the displacement the displacement is counted from (`(0, 0)`
+    /// unless the shear rate changed during the run).
+    pub(crate) shear_origin: (f64, f64),
 }
 
 impl<D: Dim> SimBox<D> {
@@ -37,6 +40,7 @@ impl<D: Dim> SimBox<D> {
             periodic,
             shear_rate: 0.0,
             shear_offset: 0.0,
+            shear_origin: (0.0, 0.0),
         }
     }
 

@@ -66,12 +66,40 @@ pub struct Gathered<D: Dim> {
 pub struct Snapshot<D: Dim> {
     /// The step counter.
     pub step: u64,
+    /// Where the simulated time is counted from.
+    pub clock: Clock,
     /// The particles, in storage order.
     pub particles: Particles<D>,
     /// The forces of the last evaluation (they carry that step's noise).
     pub forces: Vec<D::Vector>,
     /// The torques of the last evaluation.
     pub torques: Vec<D::Spin>,
+}
+
+/// Where the simulated time is counted from: the step and the time of the last change
+/// of the time step or of the shear rate, and the Lees–Edwards offset then. A run that
+/// never changed them has the default, from step 0 at time 0: its time is `step · dt`
+/// and its offset `γ̇ L_y t`, to the bit.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Clock {
+    /// The step of the change.
+    pub step: u64,
+    /// The time then.
+    pub time: f64,
+    /// The Lees–Edwards offset then.
+    pub shear_offset: f64,
+}
+
+impl Clock {
+    /// The time at `step` (at or after the clock's step) with the time step `dt`.
+    pub fn time_at(&self, step: u64, dt: f64) -> f64 {
+        let t = (step - self.step) as f64 * dt;
+        if self.step == 0 && self.time == 0.0 {
+            t
+        } else {
+            self.time + t
+        }
+    }
 }
 
 /// A running simulation.
@@ -103,8 +131,9 @@ pub struct Simulation<D: Dim> {
     stress_wanted: bool,
     /// Each particle's share of the pair virial of the last step that computed it.
     particle_stress: Vec<Tensor>,
-    /// The time of the current positions (differs from `step · dt` inside a step).
+    /// The time of the current positions (differs from the step's time inside a step).
     position_time: f64,
+    clock: Clock,
     inv_mass: Vec<f64>,
     inv_inertia: Vec<f64>,
     virial: Option<Virial>,
@@ -149,13 +178,14 @@ impl<D: Dim> Simulation<D> {
         }
         let n = particles.len();
         let arrays = (vec![D::Vector::zero(); n], vec![D::Spin::zero(); n]);
-        Self::bare(model, sim_box, particles, settings, 0, arrays)
+        Self::bare(model, sim_box, particles, settings, (0, Clock::default()), arrays)
     }
 
     /// Continue exactly from a snapshot taken by [`Simulation::snapshot`].
     pub fn from_snapshot(model: Model, sim_box: SimBox<D>, snapshot: Snapshot<D>, settings: Settings) -> Self {
         let Snapshot {
             step,
+            clock,
             particles,
             forces,
             torques,
@@ -163,7 +193,7 @@ impl<D: Dim> Simulation<D> {
         // The snapshot's arrays themselves: zeroed arrays made only to be replaced by
         // them were written, so resident, at the peak of a resumed run (48 bytes per
         // particle in 3D).
-        Self::bare(model, sim_box, particles, settings, step, (forces, torques))
+        Self::bare(model, sim_box, particles, settings, (step, clock), (forces, torques))
     }
 
     /// A simulation at `step` with these forces and torques (a slot per particle).
@@ -172,10 +202,12 @@ impl<D: Dim> Simulation<D> {
         mut sim_box: SimBox<D>,
         particles: Particles<D>,
         settings: Settings,
-        step: u64,
+        (step, clock): (u64, Clock),
         (forces, torques): (Vec<D::Vector>, Vec<D::Spin>),
     ) -> Self {
-        sim_box.set_shear_time(step as f64 * settings.timestep);
+        let time = clock.time_at(step, settings.timestep);
+        sim_box.set_shear_origin(clock.time, clock.shear_offset);
+        sim_box.set_shear_time(time);
         let inv_mass = model.types.iter().map(|t| 1.0 / t.mass).collect();
         let inv_inertia = model.types.iter().map(|t| t.inertia.map_or(0.0, |i| 1.0 / i)).collect();
         let (cells, _) = CellList::sorted::<D>(&[], &[], &sim_box, model.max_cutoff);
@@ -197,7 +229,8 @@ impl<D: Dim> Simulation<D> {
             terms: vec![],
             stress_wanted: false,
             particle_stress: vec![],
-            position_time: step as f64 * settings.timestep,
+            position_time: time,
+            clock,
             inv_mass,
             inv_inertia,
             virial: None,
@@ -299,6 +332,7 @@ impl<D: Dim> Simulation<D> {
         Some(Gathered {
             snapshot: Snapshot {
                 step: self.step,
+                clock: self.clock,
                 particles: whole.particles,
                 forces: whole.forces,
                 torques: whole.torques,
@@ -350,6 +384,7 @@ impl<D: Dim> Simulation<D> {
         self.assert_settled("Simulation::snapshot");
         Snapshot {
             step: self.step,
+            clock: self.clock,
             particles: self.particles.clone(),
             forces: self.forces.clone(),
             torques: self.torques.clone(),
@@ -417,9 +452,25 @@ impl<D: Dim> Simulation<D> {
         &self.external
     }
 
-    /// The simulated time `step · dt`.
+    /// The simulated time: `step · dt`, counted from the last change of the time step
+    /// ([`Clock`]).
     pub fn time(&self) -> f64 {
-        self.step as f64 * self.settings.timestep
+        self.clock.time_at(self.step, self.settings.timestep)
+    }
+
+    /// Where the time is counted from.
+    pub fn clock(&self) -> Clock {
+        self.clock
+    }
+
+    /// The clock of a continuation from now with another time step or shear rate: the
+    /// time and the Lees–Edwards offset from here on are counted from this step's.
+    pub fn clock_now(&self) -> Clock {
+        Clock {
+            step: self.step,
+            time: self.time(),
+            shear_offset: self.sim_box.shear_offset,
+        }
     }
 
     /// Forces of the last evaluation, in storage order.

@@ -230,10 +230,44 @@ impl<D: Dim> Simulation<D> {
         self.timings.forces += t1.elapsed();
     }
 
-    /// At a step boundary the positions are at `step · dt` exactly (no sum of
+    /// The full pair forces and torques of the current state, in storage order:
+    /// conservative, friction (with the actual velocities and spins) and noise (the
+    /// current step's draw, as the velocity-Verlet integrator takes it), whatever the
+    /// integrator. Under pair-split, whose friction and noise are exact updates of the
+    /// velocities rather than forces, this is how to read them. The simulation's own
+    /// forces, and the state, are left as they are (the particles may be re-sorted).
+    pub fn pair_forces(&mut self) -> (Vec<D::Vector>, Vec<D::Spin>) {
+        self.assert_settled("Simulation::pair_forces");
+        self.sort_by_cell_keeping(true);
+        let n = self.particles.len();
+        let mut forces = vec![D::Vector::zero(); n];
+        let mut torques = vec![D::Spin::zero(); n];
+        let input = ForceInput {
+            model: &self.model,
+            sim_box: &self.sim_box,
+            cells: &self.cells,
+            velocities: &self.particles.velocities,
+            spins: &self.particles.spins,
+            noise: self.noise(self.step, 0),
+            conservative_only: false,
+        };
+        compute_forces_exact(
+            &input,
+            &self.particles,
+            &mut forces,
+            (&mut torques, false),
+            false,
+            None,
+            self.decomposition.as_mut(),
+            Isa::detect(),
+        );
+        (forces, torques)
+    }
+
+    /// At a step boundary the positions are at the step's time exactly (no sum of
     /// sub-steps), so that a resumed run sees the same shear displacement.
     pub(super) fn sync_position_time(&mut self) {
-        self.position_time = self.step as f64 * self.settings.timestep;
+        self.position_time = self.time();
         let before = self.sim_box.shear_offset;
         self.sim_box.set_shear_time(self.position_time);
         if self.sim_box.shear_offset != before {
