@@ -27,6 +27,9 @@ pub fn physics_changes(stored: &Config, new: &Config) -> Vec<String> {
 fn diff(path: &str, a: Option<&toml::Value>, b: Option<&toml::Value>, out: &mut Vec<String>) {
     use toml::Value::{Array, Table};
     match (a, b) {
+        // A section present on one side only: compare it key by key with an empty one.
+        (Some(Table(_)), None) => diff(path, a, Some(&Table(toml::map::Map::new())), out),
+        (None, Some(Table(_))) => diff(path, Some(&Table(toml::map::Map::new())), b, out),
         (Some(Table(x)), Some(Table(y))) => {
             let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
             keys.sort();
