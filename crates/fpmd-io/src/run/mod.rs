@@ -219,6 +219,20 @@ struct Checkpoints {
     saving: Duration,
 }
 
+impl Checkpoints {
+    /// The checkpoints of the run folder `dir` under `config` (as TOML, `text`), the
+    /// one on disk at `kept`.
+    fn new(dir: &Path, config: &Config, text: String, kept: u64) -> Self {
+        Checkpoints {
+            path: dir.join(CHECKPOINT),
+            every: config.checkpoint_every(),
+            config: text,
+            kept,
+            saving: Duration::ZERO,
+        }
+    }
+}
+
 /// A run: its writers, checkpoints and, in a split run, rank 0's copy of the whole
 /// state.
 pub struct Run<D: Dim> {
@@ -319,13 +333,7 @@ impl<D: Dim> Run<D> {
             )?));
         }
         self.files = files;
-        self.checkpoints = Some(Checkpoints {
-            path: dir.join(CHECKPOINT),
-            every: config.checkpoint_every(),
-            config: text,
-            kept: sim.step,
-            saving: Duration::ZERO,
-        });
+        self.checkpoints = Some(Checkpoints::new(dir, config, text, sim.step));
         self.checkpoint(sim)
     }
 
@@ -339,7 +347,7 @@ impl<D: Dim> Run<D> {
             _ => Some(Trajectory::check(dir, config.run.trajectory_format(), o, ckpt)?),
         };
         Ok(Checked {
-            offsets: o.clone(),
+            offsets: *o,
             thermo,
             trajectory,
         })
@@ -366,13 +374,7 @@ impl<D: Dim> Run<D> {
             files.push(Box::new(Trajectory::resume(dir, format, every, o, at, self.view(sim))?));
         }
         self.files = files;
-        self.checkpoints = Some(Checkpoints {
-            path: dir.join(CHECKPOINT),
-            every: config.checkpoint_every(),
-            config: text,
-            kept: sim.step,
-            saving: Duration::ZERO,
-        });
+        self.checkpoints = Some(Checkpoints::new(dir, config, text, sim.step));
         Ok(())
     }
 
