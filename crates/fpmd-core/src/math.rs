@@ -9,7 +9,12 @@
 //!
 //! * `a × ω` of a vector and a spin: in 2D `(a_y ω, -a_x ω)`;
 //! * `a × b` of two vectors, a spin: in 2D the scalar `a_x b_y - a_y b_x`.
+//!
+//! Both are written once, over lanes ([`lane`]): one pair's vectors or four pairs'.
 
+pub mod lane;
+
+use lane::{Lane, LaneVect, LaneVectorOps};
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, Div, Index, IndexMut, Mul, Neg, Sub, SubAssign};
 
@@ -221,10 +226,32 @@ pub trait Dim: Copy + Send + Sync + Debug + Default + 'static {
     type Vector: VectorOps;
     /// Angular velocity and torque.
     type Spin: VectorOps;
+    /// A vector whose components are lanes ([`lane`]): `LaneVect<L, D>`.
+    type LaneVector<L: Lane>: LaneVectorOps<L> + Index<usize, Output = L> + IndexMut<usize>;
+    /// A spin whose components are lanes.
+    type LaneSpin<L: Lane>: LaneVectorOps<L> + Index<usize, Output = L> + IndexMut<usize>;
     /// `a × ω` for a vector `a` and a spin `ω` (a vector).
-    fn cross_vs(a: Self::Vector, w: Self::Spin) -> Self::Vector;
+    #[inline(always)]
+    fn cross_vs(a: Self::Vector, w: Self::Spin) -> Self::Vector {
+        Self::from_lanes(Self::lane_cross_vs::<f64>(Self::lanes(a), Self::spin_lanes(w)))
+    }
     /// `a × b` for two vectors (a spin).
-    fn cross_vv(a: Self::Vector, b: Self::Vector) -> Self::Spin;
+    #[inline(always)]
+    fn cross_vv(a: Self::Vector, b: Self::Vector) -> Self::Spin {
+        Self::spin_from_lanes(Self::lane_cross_vv::<f64>(Self::lanes(a), Self::lanes(b)))
+    }
+    /// [`Dim::cross_vs`] over lanes.
+    fn lane_cross_vs<L: Lane>(a: Self::LaneVector<L>, w: Self::LaneSpin<L>) -> Self::LaneVector<L>;
+    /// [`Dim::cross_vv`] over lanes.
+    fn lane_cross_vv<L: Lane>(a: Self::LaneVector<L>, b: Self::LaneVector<L>) -> Self::LaneSpin<L>;
+    /// A vector as one lane per component (the same numbers).
+    fn lanes(a: Self::Vector) -> Self::LaneVector<f64>;
+    /// [`Dim::lanes`] undone.
+    fn from_lanes(a: Self::LaneVector<f64>) -> Self::Vector;
+    /// A spin as one lane per component.
+    fn spin_lanes(w: Self::Spin) -> Self::LaneSpin<f64>;
+    /// [`Dim::spin_lanes`] undone.
+    fn spin_from_lanes(w: Self::LaneSpin<f64>) -> Self::Spin;
     /// The spin as three components (x, y, z), for output.
     fn spin_xyz(w: Self::Spin) -> [f64; 3];
     /// The vector as three components, z = 0 in 2D, for output.
@@ -256,13 +283,31 @@ impl Dim for D2 {
     const SPIN_DOF: usize = 1;
     type Vector = Vect<2>;
     type Spin = Vect<1>;
+    type LaneVector<L: Lane> = LaneVect<L, 2>;
+    type LaneSpin<L: Lane> = LaneVect<L, 1>;
     #[inline(always)]
-    fn cross_vs(a: Vect<2>, w: Vect<1>) -> Vect<2> {
-        Vect([a.0[1] * w.0[0], -a.0[0] * w.0[0]])
+    fn lane_cross_vs<L: Lane>(a: LaneVect<L, 2>, w: LaneVect<L, 1>) -> LaneVect<L, 2> {
+        LaneVect([a.0[1] * w.0[0], -a.0[0] * w.0[0]])
     }
     #[inline(always)]
-    fn cross_vv(a: Vect<2>, b: Vect<2>) -> Vect<1> {
-        Vect([a.0[0] * b.0[1] - a.0[1] * b.0[0]])
+    fn lane_cross_vv<L: Lane>(a: LaneVect<L, 2>, b: LaneVect<L, 2>) -> LaneVect<L, 1> {
+        LaneVect([a.0[0] * b.0[1] - a.0[1] * b.0[0]])
+    }
+    #[inline(always)]
+    fn lanes(a: Vect<2>) -> LaneVect<f64, 2> {
+        LaneVect(a.0)
+    }
+    #[inline(always)]
+    fn from_lanes(a: LaneVect<f64, 2>) -> Vect<2> {
+        Vect(a.0)
+    }
+    #[inline(always)]
+    fn spin_lanes(w: Vect<1>) -> LaneVect<f64, 1> {
+        LaneVect(w.0)
+    }
+    #[inline(always)]
+    fn spin_from_lanes(w: LaneVect<f64, 1>) -> Vect<1> {
+        Vect(w.0)
     }
     fn spin_xyz(w: Vect<1>) -> [f64; 3] {
         [0.0, 0.0, w.0[0]]
@@ -299,17 +344,35 @@ impl Dim for D3 {
     const SPIN_DOF: usize = 3;
     type Vector = Vect<3>;
     type Spin = Vect<3>;
+    type LaneVector<L: Lane> = LaneVect<L, 3>;
+    type LaneSpin<L: Lane> = LaneVect<L, 3>;
     #[inline(always)]
-    fn cross_vs(a: Vect<3>, w: Vect<3>) -> Vect<3> {
-        Self::cross_vv(a, w)
+    fn lane_cross_vs<L: Lane>(a: LaneVect<L, 3>, w: LaneVect<L, 3>) -> LaneVect<L, 3> {
+        Self::lane_cross_vv(a, w)
     }
     #[inline(always)]
-    fn cross_vv(a: Vect<3>, b: Vect<3>) -> Vect<3> {
-        Vect([
+    fn lane_cross_vv<L: Lane>(a: LaneVect<L, 3>, b: LaneVect<L, 3>) -> LaneVect<L, 3> {
+        LaneVect([
             a.0[1] * b.0[2] - a.0[2] * b.0[1],
             a.0[2] * b.0[0] - a.0[0] * b.0[2],
             a.0[0] * b.0[1] - a.0[1] * b.0[0],
         ])
+    }
+    #[inline(always)]
+    fn lanes(a: Vect<3>) -> LaneVect<f64, 3> {
+        LaneVect(a.0)
+    }
+    #[inline(always)]
+    fn from_lanes(a: LaneVect<f64, 3>) -> Vect<3> {
+        Vect(a.0)
+    }
+    #[inline(always)]
+    fn spin_lanes(w: Vect<3>) -> LaneVect<f64, 3> {
+        LaneVect(w.0)
+    }
+    #[inline(always)]
+    fn spin_from_lanes(w: LaneVect<f64, 3>) -> Vect<3> {
+        Vect(w.0)
     }
     fn spin_xyz(w: Vect<3>) -> [f64; 3] {
         w.0

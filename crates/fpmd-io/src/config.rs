@@ -513,7 +513,7 @@ pub struct IntegratorConfig {
     /// Groot–Warren λ (default 0.5).
     #[serde(default)]
     pub lambda: Option<f64>,
-    /// "projected" (default) or "matrix".
+    /// A key of `NoiseForm::ALL`: "projected" (default) or "matrix".
     #[serde(default)]
     pub noise: Option<String>,
     /// Accepted for fpmd 0.1 files and ignored, with a warning (there is no Verlet
@@ -888,21 +888,25 @@ impl Config {
                 ))
             }
         };
-        let noise_form = match ig.noise.as_deref().unwrap_or("projected") {
-            "projected" => NoiseForm::Projected,
-            "matrix" if matches!(integrator, Integrator::PairSplit { .. }) => {
-                return err(
-                    "integrator.noise = \"matrix\" applies to kind = \"dpd-vv\" only: the pair-split integrator \
-                     draws the noise of its exact update along and across r_ij (the projected form, which has the \
-                     same law); leave integrator.noise out or set it to \"projected\"",
-                )
-            }
-            "matrix" => NoiseForm::Matrix,
-            other => {
+        let noise_form = match ig.noise.as_deref().map(|k| (k, NoiseForm::from_key(k))) {
+            None => NoiseForm::Projected,
+            Some((key, Some(form))) if !form.pair_split() && matches!(integrator, Integrator::PairSplit { .. }) => {
                 return err(format!(
-                    "integrator.noise = \"{other}\": allowed are \"projected\" (D normals per pair, default) \
-                     and \"matrix\" (the paper's D×D Wiener matrix)"
+                    "integrator.noise = \"{key}\" applies to kind = \"dpd-vv\" only: the pair-split integrator \
+                     draws the noise of its exact update along and across r_ij (the projected form, which has the \
+                     same law); leave integrator.noise out or set it to \"projected\""
                 ))
+            }
+            Some((_, Some(form))) => form,
+            Some((other, None)) => {
+                let allowed: Vec<String> = NoiseForm::ALL
+                    .iter()
+                    .map(|(_, key, what)| format!("\"{key}\" ({what})"))
+                    .collect();
+                return err(format!(
+                    "integrator.noise = \"{other}\": allowed are {}",
+                    allowed.join(" and ")
+                ));
             }
         };
         let r = &self.run;

@@ -13,15 +13,22 @@
 //! are first listed ([`PairBatch::list`]) and tested in stretches across the partner
 //! cells, not run by run: the same candidates in the same order.
 //!
-//! Each pair's terms are those of [`crate::model::pair_force`] (the closed form of
-//! [`crate::model::PowerForm`], the projected noise): the same IEEE operations in the
-//! same order, lane by lane, with no fused multiply–add, and the random numbers of
-//! [`crate::rng`]'s four-pair form, so they are the same to the bit. Models the batch
-//! does not cover (tabulated weights, other exponents, the matrix noise, pair models
-//! that differ in being central or in their exponents) take the loop's own pair code.
+//! Each pair's terms are computed by the scalar path's own code, `crate::model::pair`'s
+//! `pair_terms` (with the closed form of [`crate::model::PowerForm`] and the projected
+//! noise), over four lanes ([`F64x4`]): the same IEEE operations in the same order,
+//! lane by lane, with no fused multiply–add, and the random numbers of
+//! [`crate::rng`]'s four-pair form, so they are the same to the bit. This module only
+//! gathers their inputs, draws the normals and stores the results. Models the batch
+//! does not cover (tabulated weights, exponents other than [`CLOSED_EXPONENTS`], the
+//! matrix noise, pair models that differ in being central or in their exponents) take
+//! the loop's own pair code.
 
-use crate::math::Dim;
-use crate::model::{Model, NoiseForm, NoiseSource};
+use crate::math::lane::{F64x4, Lane, LaneVect};
+use crate::math::{Dim, D3};
+use crate::model::{
+    along, lane_pair_torque, pair_terms, projected_noise, Model, NoiseForm, NoiseLanes, NoiseSource, PairShape,
+    PairState, PowerLanes, CLOSED_EXPONENTS,
+};
 use crate::neighbor::scan::{columns, test_lanes, Columns, LANES};
 use crate::neighbor::Partner;
 use crate::rng::avx2::{pair_normal4, pair_normals4, Keys};
@@ -37,10 +44,6 @@ const FILTER: usize = 32;
 /// The length of its arrays: a batch with room for another candidate's pairs takes
 /// a whole register of them.
 const ROOM: usize = BATCH + 4;
-
-/// The exponents of `1 - r/r_c` that the batch evaluates, as `crate::model::weight`
-/// does: `x²`, `x`, `1`, `√x`, `√√x`.
-const EXPONENTS: [f64; 5] = [2.0, 1.0, 0.0, 0.5, 0.25];
 
 /// The model as the batch reads it, for one evaluation of the forces.
 pub(crate) struct BatchModel {
@@ -82,7 +85,7 @@ impl BatchModel {
         let same_exponents = forms
             .iter()
             .all(|f| f.s_par == s_par && (central || f.s_perp == s_perp));
-        let covered = EXPONENTS.contains(&s_par) && EXPONENTS.contains(&s_perp);
+        let covered = CLOSED_EXPONENTS.contains(&s_par) && CLOSED_EXPONENTS.contains(&s_perp);
         if !same_exponents || !covered || (noise.scale != 0.0 && noise.form != NoiseForm::Projected) {
             return None;
         }
@@ -732,9 +735,8 @@ impl PairBatch {
     #[target_feature(enable = "avx2")]
     pub(crate) unsafe fn compute<const CENTRAL: bool, const SINGLE: bool>(&mut self, m: &BatchModel) {
         debug_assert!(CENTRAL == m.central && SINGLE == m.single);
-        let (zero, one) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0));
+        let zero = _mm256_setzero_pd();
         let noise = m.noise;
-        let scale = _mm256_set1_pd(noise.scale);
         // The normals first, in a loop of their own: the four-pair draws are long
         // chains of dependent operations, which the processor overlaps only when
         // nothing else stands between them.
@@ -762,110 +764,66 @@ impl PairBatch {
             }
         }
         let mut g = 0;
+        let shape = PairShape {
+            central: CENTRAL,
+            frictionless: false,
+        };
         while g < self.len {
             // SAFETY: g < len <= BATCH, and the arrays have 4 of slack; the lanes past
             // `len` hold earlier pairs or zeros, and their results are not read.
-            let at = |a: &[f64; ROOM]| unsafe { _mm256_loadu_pd(a.as_ptr().add(g)) };
+            let at = |a: &[f64; ROOM]| F64x4(unsafe { _mm256_loadu_pd(a.as_ptr().add(g)) });
+            let at3 = |a: &[[f64; ROOM]; 3]| LaneVect([at(&a[0]), at(&a[1]), at(&a[2])]);
             let at_int = |a: &[u64; ROOM]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
-            let (rx, ry, rz, r2) = (at(&self.r[0]), at(&self.r[1]), at(&self.r[2]), at(&self.r[3]));
             let kind = at_int(&self.kind);
             let lanes = _mm256_castsi256_pd(_mm256_cmpgt_epi64(
                 _mm256_set1_epi64x((self.len - g) as i64),
                 _mm256_setr_epi64x(0, 1, 2, 3),
             ));
             let param = |table: &[f64]| {
-                if SINGLE {
+                F64x4(if SINGLE {
                     _mm256_set1_pd(table[0])
                 } else {
                     // SAFETY: the kinds of the valid lanes index the table
                     // (`Group::load`); the other lanes are not read.
                     unsafe { _mm256_mask_i64gather_pd::<8>(zero, table.as_ptr(), kind, lanes) }
-                }
+                })
             };
-            let (rc, a, gamma_par) = (param(&m.cutoff), param(&m.a), param(&m.gamma_par));
-            // pair_force: r, e, x = 1 - r/r_c, and the radial functions.
-            let r = _mm256_sqrt_pd(r2);
-            let inv = _mm256_div_pd(one, r);
-            let (ex, ey, ez) = (_mm256_mul_pd(rx, inv), _mm256_mul_pd(ry, inv), _mm256_mul_pd(rz, inv));
-            let x = _mm256_sub_pd(one, _mm256_div_pd(r, rc));
-            let fc = _mm256_mul_pd(a, x);
-            let fpar = _mm256_mul_pd(gamma_par, power(x, m.s_par));
-            let fperp = if CENTRAL {
-                zero
-            } else {
-                _mm256_mul_pd(param(&m.gamma_perp), power(x, m.s_perp))
+            let form = PowerLanes {
+                cutoff: param(&m.cutoff),
+                a: param(&m.a),
+                gamma_par: param(&m.gamma_par),
+                gamma_perp: if CENTRAL { F64x4(zero) } else { param(&m.gamma_perp) },
+                s_par: m.s_par,
+                s_perp: m.s_perp,
+                central: CENTRAL,
             };
-            let (cx, cy, cz) = (_mm256_mul_pd(ex, fc), _mm256_mul_pd(ey, fc), _mm256_mul_pd(ez, fc));
-            let (vx, vy, vz) = (at(&self.v[0]), at(&self.v[1]), at(&self.v[2]));
-            let (ux, uy, uz) = if CENTRAL {
-                (vx, vy, vz)
-            } else {
-                let half = _mm256_set1_pd(0.5);
-                let (hx, hy, hz) = (
-                    _mm256_mul_pd(rx, half),
-                    _mm256_mul_pd(ry, half),
-                    _mm256_mul_pd(rz, half),
-                );
-                let (wx, wy, wz) = (at(&self.w[0]), at(&self.w[1]), at(&self.w[2]));
-                let (sx, sy, sz) = cross((hx, hy, hz), (wx, wy, wz));
-                (_mm256_add_pd(vx, sx), _mm256_add_pd(vy, sy), _mm256_add_pd(vz, sz))
+            let rij = LaneVect([at(&self.r[0]), at(&self.r[1]), at(&self.r[2])]);
+            let state = PairState {
+                rij,
+                r2: at(&self.r[3]),
+                vij: at3(&self.v),
+                // Central models read no spins.
+                wsum: if CENTRAL { LaneVect::zero() } else { at3(&self.w) },
             };
-            let ue = dot((ux, uy, uz), (ex, ey, ez));
-            let (px, py, pz) = (_mm256_mul_pd(ex, ue), _mm256_mul_pd(ey, ue), _mm256_mul_pd(ez, ue));
-            let minus_fpar = _mm256_xor_pd(fpar, _mm256_set1_pd(-0.0));
-            let (dx, dy, dz) = if CENTRAL {
-                (
-                    _mm256_mul_pd(px, minus_fpar),
-                    _mm256_mul_pd(py, minus_fpar),
-                    _mm256_mul_pd(pz, minus_fpar),
-                )
-            } else {
-                let d = |p, u| _mm256_sub_pd(_mm256_mul_pd(p, minus_fpar), _mm256_mul_pd(_mm256_sub_pd(u, p), fperp));
-                (d(px, ux), d(py, uy), d(pz, uz))
+            let normals = Normals::<CENTRAL> {
+                batch: self,
+                g,
+                scale: noise.scale,
             };
-            // The projected noise.
-            let (qx, qy, qz) = if noise.scale == 0.0 {
-                (zero, zero, zero)
-            } else {
-                let apar = _mm256_sqrt_pd(_mm256_max_pd(fpar, zero));
-                if CENTRAL {
-                    let xe = at(&self.xi[0]);
-                    let k = _mm256_mul_pd(_mm256_mul_pd(scale, apar), xe);
-                    (_mm256_mul_pd(ex, k), _mm256_mul_pd(ey, k), _mm256_mul_pd(ez, k))
-                } else {
-                    let (xi0, xi1, xi2) = (at(&self.xi[0]), at(&self.xi[1]), at(&self.xi[2]));
-                    let (ti, tj) = (at_int(&self.tag_i), at_int(&self.tag_j));
-                    // +scale where tag_i < tag_j (tags below 2^32, so the signed
-                    // 64-bit compare is exact).
-                    let below = _mm256_castsi256_pd(_mm256_cmpgt_epi64(tj, ti));
-                    let sign = _mm256_blendv_pd(_mm256_xor_pd(scale, _mm256_set1_pd(-0.0)), scale, below);
-                    let aperp = _mm256_sqrt_pd(_mm256_max_pd(fperp, zero));
-                    let xd = dot((xi0, xi1, xi2), (ex, ey, ez));
-                    let q = |e, xi| {
-                        let xpar = _mm256_mul_pd(e, xd);
-                        let along = _mm256_mul_pd(xpar, apar);
-                        let across = _mm256_mul_pd(_mm256_sub_pd(xi, xpar), aperp);
-                        _mm256_mul_pd(_mm256_add_pd(along, across), sign)
-                    };
-                    (q(ex, xi0), q(ey, xi1), q(ez, xi2))
-                }
-            };
-            let total = |c, d, q| _mm256_add_pd(_mm256_add_pd(c, d), q);
-            let (fx, fy, fz) = (total(cx, dx, qx), total(cy, dy, qy), total(cz, dz, qz));
+            let terms = pair_terms::<D3, F64x4>(shape, state, form, normals);
+            let f = terms.total();
             // SAFETY: g < BATCH, 4 of slack.
             unsafe {
-                _mm256_storeu_pd(self.f[0].as_mut_ptr().add(g), fx);
-                _mm256_storeu_pd(self.f[1].as_mut_ptr().add(g), fy);
-                _mm256_storeu_pd(self.f[2].as_mut_ptr().add(g), fz);
+                for k in 0..3 {
+                    _mm256_storeu_pd(self.f[k].as_mut_ptr().add(g), f[k].0);
+                }
             }
             if !CENTRAL {
-                // pair_torque: -(r_ij × F_ij) / 2.
-                let (tx, ty, tz) = cross((rx, ry, rz), (fx, fy, fz));
-                let m_half = _mm256_set1_pd(-0.5);
+                let t = lane_pair_torque::<D3, F64x4>(rij, f);
                 unsafe {
-                    _mm256_storeu_pd(self.t[0].as_mut_ptr().add(g), _mm256_mul_pd(tx, m_half));
-                    _mm256_storeu_pd(self.t[1].as_mut_ptr().add(g), _mm256_mul_pd(ty, m_half));
-                    _mm256_storeu_pd(self.t[2].as_mut_ptr().add(g), _mm256_mul_pd(tz, m_half));
+                    for k in 0..3 {
+                        _mm256_storeu_pd(self.t[k].as_mut_ptr().add(g), t[k].0);
+                    }
                 }
             }
             g += 4;
@@ -873,43 +831,34 @@ impl PairBatch {
     }
 }
 
-type V3 = (__m256d, __m256d, __m256d);
-
-/// `a · b` as `Vect::dot` sums it: `((0 + a_x b_x) + a_y b_y) + a_z b_z`.
-#[target_feature(enable = "avx2")]
-#[inline]
-fn dot(a: V3, b: V3) -> __m256d {
-    let s = _mm256_add_pd(_mm256_setzero_pd(), _mm256_mul_pd(a.0, b.0));
-    let s = _mm256_add_pd(s, _mm256_mul_pd(a.1, b.1));
-    _mm256_add_pd(s, _mm256_mul_pd(a.2, b.2))
+/// The projected noise of the pairs `g..g + 4` of `batch`, from the normals that
+/// [`PairBatch::compute`] drew for them (none at `scale` zero).
+struct Normals<'a, const CENTRAL: bool> {
+    batch: &'a PairBatch,
+    g: usize,
+    scale: f64,
 }
 
-/// `a × b` as `D3::cross_vv` forms it.
-#[target_feature(enable = "avx2")]
-#[inline]
-fn cross(a: V3, b: V3) -> V3 {
-    (
-        _mm256_sub_pd(_mm256_mul_pd(a.1, b.2), _mm256_mul_pd(a.2, b.1)),
-        _mm256_sub_pd(_mm256_mul_pd(a.2, b.0), _mm256_mul_pd(a.0, b.2)),
-        _mm256_sub_pd(_mm256_mul_pd(a.0, b.1), _mm256_mul_pd(a.1, b.0)),
-    )
-}
-
-/// `x^s` as `crate::model::weight`'s `power` computes it, for `s` in [`EXPONENTS`].
-#[target_feature(enable = "avx2")]
-#[inline]
-fn power(x: __m256d, s: f64) -> __m256d {
-    if s == 2.0 {
-        _mm256_mul_pd(x, x)
-    } else if s == 1.0 {
-        x
-    } else if s == 0.0 {
-        _mm256_set1_pd(1.0)
-    } else if s == 0.5 {
-        _mm256_sqrt_pd(x)
-    } else {
-        debug_assert_eq!(s, 0.25);
-        _mm256_sqrt_pd(_mm256_sqrt_pd(x))
+impl<const CENTRAL: bool> NoiseLanes<D3, F64x4> for Normals<'_, CENTRAL> {
+    #[inline(always)]
+    fn force(&self, _: F64x4, e: LaneVect<F64x4, 3>, frictions: (F64x4, F64x4)) -> LaneVect<F64x4, 3> {
+        if self.scale == 0.0 {
+            return LaneVect::zero();
+        }
+        let (b, g) = (self.batch, self.g);
+        // SAFETY: an `F64x4` exists, so the processor has AVX2; g < BATCH, and the
+        // arrays have 4 of slack.
+        let at = |a: &[f64; ROOM]| F64x4(unsafe { _mm256_loadu_pd(a.as_ptr().add(g)) });
+        let at_int = |a: &[u64; ROOM]| unsafe { _mm256_loadu_si256(a.as_ptr().add(g).cast::<__m256i>()) };
+        let normals = if CENTRAL {
+            (at(&b.xi[0]), LaneVect::zero())
+        } else {
+            let full = LaneVect([at(&b.xi[0]), at(&b.xi[1]), at(&b.xi[2])]);
+            (along::<D3, F64x4>(full, e), full)
+        };
+        // tag_i < tag_j (tags below 2^32, so the signed 64-bit compare is exact).
+        let oriented = unsafe { _mm256_castsi256_pd(_mm256_cmpgt_epi64(at_int(&b.tag_j), at_int(&b.tag_i))) };
+        projected_noise::<D3, F64x4>(e, frictions, normals, (F64x4::splat(self.scale), oriented), CENTRAL)
     }
 }
 

@@ -710,9 +710,7 @@ unsafe fn pair<D: Dim, const VIRIAL: bool, const CONSERVATIVE: bool>(
         unsafe { *out.torques.at(j) += tq };
     }
     if VIRIAL {
-        outer_add::<D>(&mut vir.conservative, rij, terms.conservative, 1.0);
-        outer_add::<D>(&mut vir.dissipative, rij, terms.dissipative, 1.0);
-        outer_add::<D>(&mut vir.random, rij, terms.random, 1.0);
+        terms.add_virial(rij, vir);
         vir.potential_energy += pm.potential(r2.sqrt());
         if let Some(st) = &out.stress {
             unsafe { share_stress::<D>(st, i, j, rij, ft, 1.0) };

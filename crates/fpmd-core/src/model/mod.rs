@@ -34,10 +34,14 @@
 mod pair;
 mod weight;
 
+pub(crate) use pair::{
+    along, lane_pair_torque, pair_terms, projected_noise, NoiseLanes, PairShape, PairState, PowerLanes,
+};
 pub use pair::{
     conservative_force, contact_velocity, pair_force, pair_torque, radial_functions, NoiseForm, NoiseSource,
     PairNormals, PairTerms,
 };
+pub(crate) use weight::CLOSED_EXPONENTS;
 pub use weight::{Kernel, Weight, WeightFunction};
 
 use serde::Serialize;

@@ -17,11 +17,24 @@
 //! is antisymmetric through `e`. Every operation is exactly antisymmetric under
 //! `i ↔ j` in floating point (negation is exact), so a pair computed from either side
 //! gives forces that are bitwise negatives of each other.
+//!
+//! The terms are written once, over a lane type ([`crate::math::lane`]): `pair_terms`
+//! with the radial functions of [`PowerForm`] (`PowerLanes`), the projected noise
+//! (`projected_noise`) and the torque (`lane_pair_torque`) are the scalar pair loop's
+//! ([`pair_force`], `f64`) and the four-pair AVX2 batch's (`crate::forces::batch`,
+//! `F64x4`), which only loads and stores around them and draws its normals four pairs
+//! at a time. The pair-split sweep (`crate::integrate`) takes its radial functions,
+//! contact velocity, normals and torque from here too. The forms the batch sends to
+//! the scalar path stay `f64`: the looked-up radial functions and the matrix noise.
+//! So a new friction form or noise form is written here (its key in [`NoiseForm::ALL`]),
+//! and a new weight in `weight.rs`.
 
 use super::weight::power;
-use super::PairModel;
+use super::{PairModel, PowerForm};
+use crate::math::lane::{Lane, LaneVectorOps};
 use crate::math::{Dim, VectorOps};
 use crate::rng::Rng;
+use crate::virial::{outer_add, Virial};
 
 /// How the pair noise is drawn; both have the same law.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -31,6 +44,25 @@ pub enum NoiseForm {
     Projected,
     /// The paper's D×D Wiener matrix per pair (reference).
     Matrix,
+}
+
+impl NoiseForm {
+    /// Every form: its key in configurations (`integrator.noise`) and what it is.
+    pub const ALL: [(NoiseForm, &'static str, &'static str); 2] = [
+        (NoiseForm::Projected, "projected", "D normals per pair, default"),
+        (NoiseForm::Matrix, "matrix", "the paper's D×D Wiener matrix"),
+    ];
+
+    /// The form of configuration key `key`.
+    pub fn from_key(key: &str) -> Option<NoiseForm> {
+        Self::ALL.iter().find(|(_, k, _)| *k == key).map(|(f, _, _)| *f)
+    }
+
+    /// Whether the pair-split integrator's exact update (`crate::integrate`) draws
+    /// its noise in this form; it draws the projected form, of the same law.
+    pub fn pair_split(self) -> bool {
+        self == NoiseForm::Projected
+    }
 }
 
 /// The random numbers of one force evaluation: generator, counter and scale.
@@ -65,37 +97,185 @@ impl<D: Dim> PairTerms<D> {
     pub fn total(&self) -> D::Vector {
         self.conservative + self.dissipative + self.random
     }
+
+    /// Add the pair's virial `r_ij ⊗ F` to `vir`, term by term.
+    #[inline(always)]
+    pub(crate) fn add_virial(&self, rij: D::Vector, vir: &mut Virial) {
+        outer_add::<D>(&mut vir.conservative, rij, self.conservative, 1.0);
+        outer_add::<D>(&mut vir.dissipative, rij, self.dissipative, 1.0);
+        outer_add::<D>(&mut vir.random, rij, self.random, 1.0);
+    }
+}
+
+/// [`PairTerms`] over lanes: the terms of one pair (`f64`) or of four.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LaneTerms<D: Dim, L: Lane> {
+    pub(crate) conservative: D::LaneVector<L>,
+    pub(crate) dissipative: D::LaneVector<L>,
+    pub(crate) random: D::LaneVector<L>,
+}
+
+impl<D: Dim, L: Lane> LaneTerms<D, L> {
+    /// The total force `F_ij`, `(F^C + F^D) + F~`.
+    #[inline(always)]
+    pub(crate) fn total(&self) -> D::LaneVector<L> {
+        self.conservative + self.dissipative + self.random
+    }
+}
+
+/// What a pair model is: central (no perpendicular friction, no spin coupling) or
+/// not, and frictionless (no friction, no noise) or not.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PairShape {
+    pub(crate) central: bool,
+    pub(crate) frictionless: bool,
+}
+
+/// What the terms of a pair (or of one pair per lane) depend on: the separation
+/// `r_ij`, `r2 = |r_ij|²` (`0 < r2 < r_c²`), the relative velocity `v_ij` and the spin
+/// sum `ω_i + ω_j`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PairState<D: Dim, L: Lane> {
+    pub(crate) rij: D::LaneVector<L>,
+    pub(crate) r2: L,
+    pub(crate) vij: D::LaneVector<L>,
+    pub(crate) wsum: D::LaneSpin<L>,
+}
+
+/// The terms of one pair, or of one pair per lane: the formula of the module
+/// documentation, written once for the scalar pair loop ([`pair_force`], `L = f64`)
+/// and for the four-pair batch (`crate::forces::batch`).
+///
+/// `radial` gives the radial functions and `noise` the random force.
+#[inline(always)]
+pub(crate) fn pair_terms<D: Dim, L: Lane>(
+    shape: PairShape,
+    PairState { rij, r2, vij, wsum }: PairState<D, L>,
+    radial: impl RadialLanes<L>,
+    noise: impl NoiseLanes<D, L>,
+) -> LaneTerms<D, L> {
+    let r = r2.sqrt();
+    let e = rij * (L::splat(1.0) / r);
+    let (fc, fpar, fperp) = radial.at(r);
+    let conservative = e * fc;
+    if shape.frictionless {
+        let zero = <D::LaneVector<L> as LaneVectorOps<L>>::zero();
+        return LaneTerms {
+            conservative,
+            dissipative: zero,
+            random: zero,
+        };
+    }
+    let u = if shape.central {
+        vij
+    } else {
+        lane_contact_velocity::<D, L>(vij, rij, wsum)
+    };
+    let ue = u.dot(e);
+    let upar = e * ue;
+    let dissipative = if shape.central {
+        upar * -fpar
+    } else {
+        upar * -fpar - (u - upar) * fperp
+    };
+    LaneTerms {
+        conservative,
+        dissipative,
+        random: noise.force(r, e, (fpar, fperp)),
+    }
+}
+
+/// The radial functions of the pair in each lane at distance `r`: `(F(r), f_par(r),
+/// f_perp(r))`. (A trait, not a closure, so that its `#[inline(always)]` holds.)
+pub(crate) trait RadialLanes<L: Lane> {
+    /// `(F(r), f_par(r), f_perp(r))`.
+    fn at(&self, r: L) -> (L, L, L);
+}
+
+/// The random force `F~` of the pair in each lane, from r, e and the frictions (zero
+/// without noise).
+pub(crate) trait NoiseLanes<D: Dim, L: Lane> {
+    /// `F~`.
+    fn force(&self, r: L, e: D::LaneVector<L>, frictions: (L, L)) -> D::LaneVector<L>;
 }
 
 /// The torque that the pair force `f` exerts on each of i and j: `-(r_ij × F_ij)/2`.
 #[inline(always)]
 pub fn pair_torque<D: Dim>(rij: D::Vector, f: D::Vector) -> D::Spin {
-    D::cross_vv(rij, f) * -0.5
+    D::spin_from_lanes(lane_pair_torque::<D, f64>(D::lanes(rij), D::lanes(f)))
+}
+
+/// [`pair_torque`] over lanes.
+#[inline(always)]
+pub(crate) fn lane_pair_torque<D: Dim, L: Lane>(rij: D::LaneVector<L>, f: D::LaneVector<L>) -> D::LaneSpin<L> {
+    D::lane_cross_vv::<L>(rij, f) * L::splat(-0.5)
 }
 
 /// The radial functions of a pair at distance r: the conservative force F(r) and the
 /// frictions f_par(r), f_perp(r) (zero for a central or frictionless pair). In closed
-/// form for powers of 1 - r/r_c, with the same operations as their general form (the
-/// same bits), else looked up.
+/// form for powers of 1 - r/r_c ([`PowerLanes`]), with the same operations as their
+/// general form (the same bits), else looked up.
 #[inline(always)]
 pub fn radial_functions(pm: &PairModel, r: f64) -> (f64, f64, f64) {
     let rc = pm.cutoff;
     match &pm.power_form {
-        Some(k) => {
-            let x = 1.0 - r / rc;
-            let fperp = if pm.central {
-                0.0
-            } else {
-                k.gamma_perp * power(x, k.s_perp)
-            };
-            (k.a * x, k.gamma_par * power(x, k.s_par), fperp)
-        }
+        Some(k) => PowerLanes::of(k, rc, pm.central).at(r),
         None if pm.frictionless => (pm.conservative.force.value(r, rc), 0.0, 0.0),
         None => (
             pm.conservative.force.value(r, rc),
             pm.friction_par.value(r, rc),
             if pm.central { 0.0 } else { pm.friction_perp.value(r, rc) },
         ),
+    }
+}
+
+impl RadialLanes<f64> for &PairModel {
+    #[inline(always)]
+    fn at(&self, r: f64) -> (f64, f64, f64) {
+        radial_functions(self, r)
+    }
+}
+
+/// A [`PowerForm`] with its cutoff and coefficients in lanes (one pair model per lane)
+/// and its exponents shared: `F(r) = a x`, `f_par = γ_par x^s_par`, `f_perp = γ_perp
+/// x^s_perp` (zero when `central`), `x = 1 - r/r_c`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PowerLanes<L> {
+    pub(crate) cutoff: L,
+    pub(crate) a: L,
+    pub(crate) gamma_par: L,
+    pub(crate) gamma_perp: L,
+    pub(crate) s_par: f64,
+    pub(crate) s_perp: f64,
+    pub(crate) central: bool,
+}
+
+impl PowerLanes<f64> {
+    /// The form `k` with cutoff `cutoff` in one lane.
+    #[inline(always)]
+    pub(crate) fn of(k: &PowerForm, cutoff: f64, central: bool) -> Self {
+        PowerLanes {
+            cutoff,
+            a: k.a,
+            gamma_par: k.gamma_par,
+            gamma_perp: k.gamma_perp,
+            s_par: k.s_par,
+            s_perp: k.s_perp,
+            central,
+        }
+    }
+}
+
+impl<L: Lane> RadialLanes<L> for PowerLanes<L> {
+    #[inline(always)]
+    fn at(&self, r: L) -> (L, L, L) {
+        let x = L::splat(1.0) - r / self.cutoff;
+        let fperp = if self.central {
+            L::splat(0.0)
+        } else {
+            self.gamma_perp * power(x, self.s_perp)
+        };
+        (self.a * x, self.gamma_par * power(x, self.s_par), fperp)
     }
 }
 
@@ -111,7 +291,21 @@ pub fn conservative_force<D: Dim>(pm: &PairModel, rij: D::Vector, r2: f64) -> D:
 /// relative velocity and its spin sum `wsum`.
 #[inline(always)]
 pub fn contact_velocity<D: Dim>(vij: D::Vector, rij: D::Vector, wsum: D::Spin) -> D::Vector {
-    vij + D::cross_vs(rij * 0.5, wsum)
+    D::from_lanes(lane_contact_velocity::<D, f64>(
+        D::lanes(vij),
+        D::lanes(rij),
+        D::spin_lanes(wsum),
+    ))
+}
+
+/// [`contact_velocity`] over lanes.
+#[inline(always)]
+pub(crate) fn lane_contact_velocity<D: Dim, L: Lane>(
+    vij: D::LaneVector<L>,
+    rij: D::LaneVector<L>,
+    wsum: D::LaneSpin<L>,
+) -> D::LaneVector<L> {
+    vij + D::lane_cross_vs::<L>(rij * L::splat(0.5), wsum)
 }
 
 /// The standard normals of one pair's projected noise at one stage of a step, keyed
@@ -127,7 +321,8 @@ pub struct PairNormals<D: Dim> {
 
 impl<D: Dim> PairNormals<D> {
     /// The normals of the pair of tags `tags` at `(step, stage)`, for the unit vector
-    /// `e` of the pair.
+    /// `e` of the pair. (The four-pair batch draws the same numbers with
+    /// `crate::rng::avx2`.)
     #[inline(always)]
     pub fn draw(rng: Rng, (step, stage): (u64, u8), (tag_i, tag_j): (u32, u32), e: D::Vector, central: bool) -> Self {
         if central {
@@ -142,10 +337,16 @@ impl<D: Dim> PairNormals<D> {
             full[k] = xi[k];
         }
         PairNormals {
-            along: full.dot(e),
+            along: along::<D, f64>(D::lanes(full), D::lanes(e)),
             full,
         }
     }
+}
+
+/// The component `ξ · e` of a pair's normals along e.
+#[inline(always)]
+pub(crate) fn along<D: Dim, L: Lane>(full: D::LaneVector<L>, e: D::LaneVector<L>) -> L {
+    full.dot(e)
 }
 
 /// The force of j on i for a pair at separation `rij` (`r2 = |rij|² < r_c²`, r > 0),
@@ -187,65 +388,85 @@ pub fn pair_force<D: Dim>(
     tag_i: u32,
     tag_j: u32,
 ) -> PairTerms<D> {
-    let r = r2.sqrt();
-    let e = rij * (1.0 / r);
-    let (fc, fpar, fperp) = radial_functions(pm, r);
-    let conservative = e * fc;
-    if pm.frictionless {
-        return PairTerms {
-            conservative,
-            dissipative: D::Vector::zero(),
-            random: D::Vector::zero(),
-        };
-    }
-    let u = if pm.central {
-        vij
-    } else {
-        contact_velocity::<D>(vij, rij, wsum)
+    let shape = PairShape {
+        central: pm.central,
+        frictionless: pm.frictionless,
     };
-    let ue = u.dot(e);
-    let upar = e * ue;
-    let dissipative = if pm.central {
-        upar * -fpar
-    } else {
-        upar * -fpar - (u - upar) * fperp
+    let state = PairState {
+        rij: D::lanes(rij),
+        r2,
+        vij: D::lanes(vij),
+        wsum: D::spin_lanes(wsum),
     };
-    let random = if noise.scale == 0.0 {
-        D::Vector::zero()
-    } else {
-        match noise.form {
-            NoiseForm::Projected => projected_noise::<D>(pm, e, (fpar, fperp), noise, tag_i, tag_j),
-            NoiseForm::Matrix => matrix_noise::<D>(pm, r, e, noise, tag_i, tag_j),
-        }
-    };
+    let t = pair_terms::<D, f64>(
+        shape,
+        state,
+        pm,
+        PairNoise {
+            pm,
+            noise,
+            tags: (tag_i, tag_j),
+        },
+    );
     PairTerms {
-        conservative,
-        dissipative,
-        random,
+        conservative: D::from_lanes(t.conservative),
+        dissipative: D::from_lanes(t.dissipative),
+        random: D::from_lanes(t.random),
     }
 }
 
+/// The noise of one pair in either form, drawn by the scalar generator.
+struct PairNoise<'a> {
+    pm: &'a PairModel,
+    noise: &'a NoiseSource,
+    tags: (u32, u32),
+}
+
+impl<D: Dim> NoiseLanes<D, f64> for PairNoise<'_> {
+    #[inline(always)]
+    fn force(&self, r: f64, e: D::LaneVector<f64>, frictions: (f64, f64)) -> D::LaneVector<f64> {
+        let (pm, noise, (tag_i, tag_j)) = (self.pm, self.noise, self.tags);
+        if noise.scale == 0.0 {
+            return <D::LaneVector<f64> as LaneVectorOps<f64>>::zero();
+        }
+        match noise.form {
+            NoiseForm::Projected => {
+                let when = (noise.step, noise.stage);
+                let x = PairNormals::<D>::draw(noise.rng, when, self.tags, D::from_lanes(e), pm.central);
+                let normals = (x.along, D::lanes(x.full));
+                projected_noise::<D, f64>(e, frictions, normals, (noise.scale, tag_i < tag_j), pm.central)
+            }
+            NoiseForm::Matrix => D::lanes(matrix_noise::<D>(pm, r, D::from_lanes(e), noise, tag_i, tag_j)),
+        }
+    }
+}
+
+/// The projected noise `F~ = s [sqrt(f_par) ξ_par + sqrt(f_perp) ξ_perp]` of the
+/// pair's normals (`ξ · e`, ξ), over lanes, with `s = scale = sqrt(2 kT / dt)` where
+/// `oriented` (tag_i < tag_j: the normals belong to the pair oriented so), else
+/// `-scale`. A central pair's needs no sign: e is antisymmetric in i and j, and its
+/// own ξ_e is not.
 #[inline(always)]
-fn projected_noise<D: Dim>(
-    pm: &PairModel,
-    e: D::Vector,
-    (friction_par, friction_perp): (f64, f64),
-    noise: &NoiseSource,
-    tag_i: u32,
-    tag_j: u32,
-) -> D::Vector {
-    let apar = friction_par.max(0.0).sqrt();
-    let x = PairNormals::<D>::draw(noise.rng, (noise.step, noise.stage), (tag_i, tag_j), e, pm.central);
-    if pm.central {
-        // e is antisymmetric in i and j and ξ·e is not, so F~ needs no tag sign.
-        return e * (noise.scale * apar * x.along);
+pub(crate) fn projected_noise<D: Dim, L: Lane>(
+    e: D::LaneVector<L>,
+    (friction_par, friction_perp): (L, L),
+    (along, full): (L, D::LaneVector<L>),
+    (scale, oriented): (L, L::Mask),
+    central: bool,
+) -> D::LaneVector<L> {
+    let zero = L::splat(0.0);
+    let apar = friction_par.max(zero).sqrt();
+    if central {
+        return e * (scale * apar * along);
     }
-    let sign = if tag_i < tag_j { noise.scale } else { -noise.scale };
-    let xpar = e * x.along;
-    let aperp = friction_perp.max(0.0).sqrt();
-    (xpar * apar + (x.full - xpar) * aperp) * sign
+    let sign = L::select(oriented, scale, -scale);
+    let xpar = e * along;
+    let aperp = friction_perp.max(zero).sqrt();
+    (xpar * apar + (full - xpar) * aperp) * sign
 }
 
+/// The matrix noise (one pair, `f64` only: its amplitudes are general radial
+/// functions, and the batch sends this form to the scalar path).
 fn matrix_noise<D: Dim>(
     pm: &PairModel,
     r: f64,
@@ -330,6 +551,148 @@ mod tests {
                 assert_eq!(a.total(), -b.total(), "2D γ_perp = {gamma_perp}, {form:?}");
             }
         }
+    }
+
+    /// The pair terms in four lanes are those of `pair_force` lane by lane, to the
+    /// bit: central and transverse friction, exponents the batch takes and one it
+    /// does not (`powf`), with and without noise, pair models differing per lane.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn four_lanes_give_pair_force_to_the_bit() {
+        use crate::math::lane::{F64x4, Lane, LaneVect};
+        use std::arch::x86_64::*;
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        // The projected noise of four pairs, their normals drawn one pair at a time.
+        struct Drawn {
+            noise: NoiseSource,
+            tags: [(u32, u32); 4],
+            central: bool,
+        }
+        impl NoiseLanes<D3, F64x4> for Drawn {
+            fn force(&self, _: F64x4, e: LaneVect<F64x4, 3>, frictions: (F64x4, F64x4)) -> LaneVect<F64x4, 3> {
+                let (noise, tags, central) = (self.noise, self.tags, self.central);
+                if noise.scale == 0.0 {
+                    return LaneVect::zero();
+                }
+                let four = |x: [f64; 4]| F64x4(unsafe { _mm256_loadu_pd(x.as_ptr()) });
+                let lanes = |x: F64x4| unsafe { std::mem::transmute::<__m256d, [f64; 4]>(x.0) };
+                let e_of = |l: usize| Vect(std::array::from_fn(|c| lanes(e[c])[l]));
+                let x: [PairNormals<D3>; 4] = std::array::from_fn(|l| {
+                    PairNormals::draw(noise.rng, (noise.step, noise.stage), tags[l], e_of(l), central)
+                });
+                let full = LaneVect(std::array::from_fn(|c| four(std::array::from_fn(|l| x[l].full[c]))));
+                let along = if central {
+                    four(std::array::from_fn(|l| x[l].along))
+                } else {
+                    super::along::<D3, F64x4>(full, e)
+                };
+                let below = tags.map(|(i, j)| -((i < j) as i64));
+                let oriented =
+                    unsafe { _mm256_castsi256_pd(_mm256_setr_epi64x(below[0], below[1], below[2], below[3])) };
+                let scale = F64x4::splat(noise.scale);
+                projected_noise::<D3, F64x4>(e, frictions, (along, full), (scale, oriented), central)
+            }
+        }
+        let spec = |a: f64, s: f64, rc: f64, gamma_perp: f64| PairSpec {
+            types: (0, 0),
+            cutoff: rc,
+            conservative: Conservative::Dpd { a },
+            dissipation: Dissipation::Friction {
+                gamma_par: 4.5,
+                gamma_perp,
+                weight_par: Weight::Power { s },
+                weight_perp: Weight::Power { s: 0.5 },
+            },
+        };
+        let four = |x: [f64; 4]| F64x4(unsafe { _mm256_loadu_pd(x.as_ptr()) });
+        let lanes = |x: F64x4| unsafe { std::mem::transmute::<__m256d, [f64; 4]>(x.0) };
+        let draw = Rng::new(8, Stream::InitialVelocities);
+        let mut checked = 0;
+        for s in [2.0, 0.25, 0.37] {
+            for gamma_perp in [0.0, 3.0] {
+                for scale in [0.0, 7.0] {
+                    let noise = NoiseSource {
+                        rng: Rng::new(3, Stream::PairNoise),
+                        step: 5,
+                        stage: 1,
+                        scale,
+                        form: NoiseForm::Projected,
+                    };
+                    let pms: Vec<PairModel> = [(25.0, 1.0), (18.0, 1.2), (30.0, 0.9), (25.0, 1.1)]
+                        .iter()
+                        .map(|&(a, rc)| PairModel::new(&spec(a, s, rc, gamma_perp), 3, 1.0, 3.0, 1.0).unwrap())
+                        .collect();
+                    let central = pms[0].central;
+                    for k in 0..100u32 {
+                        let u = |l: usize, c: u8| draw.particle_uniforms(k as u64, c, 0, l as u32);
+                        let pair = |l: usize| {
+                            let (x, v, w) = (u(l, 0), u(l, 1), u(l, 2));
+                            let r = Vect([x[0] - 0.5, x[1] - 0.5, x[2] - 0.5]) * (1.1 * pms[l].cutoff);
+                            (
+                                r,
+                                Vect([v[0] - 0.5, v[1], -v[2]]) * 3.0,
+                                Vect([w[0], -w[1], w[2] - 0.5]),
+                            )
+                        };
+                        let pairs: [_; 4] = std::array::from_fn(pair);
+                        let inside = |l: usize| {
+                            let r2 = pairs[l].0.norm2();
+                            r2 < pms[l].cutoff * pms[l].cutoff && r2 > 0.0
+                        };
+                        if !(0..4).all(inside) {
+                            continue;
+                        }
+                        let tags: [(u32, u32); 4] = [(k, k + 1), (k + 9, k), (2 * k, 2 * k + 3), (k + 5, 1)];
+                        let want: [PairTerms<D3>; 4] = std::array::from_fn(|l| {
+                            let (r, v, w) = pairs[l];
+                            pair_force::<D3>(&pms[l], r, r.norm2(), v, w, &noise, tags[l].0, tags[l].1)
+                        });
+                        let column = |f: &dyn Fn(usize) -> Vect<3>| {
+                            LaneVect(std::array::from_fn(|c| four(std::array::from_fn(|l| f(l)[c]))))
+                        };
+                        let param =
+                            |f: fn(&PowerForm) -> f64| four(std::array::from_fn(|l| f(&pms[l].power_form.unwrap())));
+                        let form = PowerLanes {
+                            cutoff: four(std::array::from_fn(|l| pms[l].cutoff)),
+                            a: param(|k| k.a),
+                            gamma_par: param(|k| k.gamma_par),
+                            gamma_perp: param(|k| k.gamma_perp),
+                            s_par: s,
+                            s_perp: if central { 0.0 } else { 0.5 },
+                            central,
+                        };
+                        let rij = column(&|l| pairs[l].0);
+                        let state = PairState {
+                            rij,
+                            r2: four(std::array::from_fn(|l| pairs[l].0.norm2())),
+                            vij: column(&|l| pairs[l].1),
+                            wsum: column(&|l| pairs[l].2),
+                        };
+                        let shape = PairShape {
+                            central,
+                            frictionless: false,
+                        };
+                        let noise = Drawn { noise, tags, central };
+                        let got = pair_terms::<D3, F64x4>(shape, state, form, noise);
+                        let torque = lane_pair_torque::<D3, F64x4>(rij, got.total());
+                        for l in 0..4 {
+                            let at = |v: LaneVect<F64x4, 3>| std::array::from_fn(|c| lanes(v[c])[l].to_bits());
+                            let bits = |v: Vect<3>| v.0.map(f64::to_bits);
+                            let case = format!("s = {s}, γ_perp = {gamma_perp}, scale = {scale}, pair {k}, lane {l}");
+                            assert_eq!(at(got.conservative), bits(want[l].conservative), "{case}");
+                            assert_eq!(at(got.dissipative), bits(want[l].dissipative), "{case}");
+                            assert_eq!(at(got.random), bits(want[l].random), "{case}");
+                            let tq = pair_torque::<D3>(pairs[l].0, want[l].total());
+                            assert_eq!(at(torque), bits(tq), "{case}");
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 100, "{checked} groups of four");
     }
 
     /// The closed form of power weights gives the general path's terms to the bit,

@@ -6,6 +6,7 @@
 //! `s ≥ 0` and the Lucy kernel `(1 + 3q)(1 - q)^3`, `q = r/r_c`. More can be added in
 //! Rust by implementing [`WeightFunction`] and wrapping it in [`Weight::Custom`].
 
+use crate::math::lane::Lane;
 use std::fmt::Debug;
 use std::sync::Arc;
 
@@ -153,15 +154,16 @@ impl Weight {
     }
 }
 
-/// `x^s` for `x ∈ [0, 1]`, exact and fast for the common integer exponents.
+/// `x^s` for `x ∈ [0, 1]`, exact and fast for the common exponents (2, 1, 0, 1/2,
+/// 1/4), in one lane or several (the pair terms', [`crate::math::lane`]).
 #[inline(always)]
-pub(crate) fn power(x: f64, s: f64) -> f64 {
+pub(crate) fn power<L: Lane>(x: L, s: f64) -> L {
     if s == 2.0 {
         x * x
     } else if s == 1.0 {
         x
     } else if s == 0.0 {
-        1.0
+        L::splat(1.0)
     } else if s == 0.5 {
         x.sqrt()
     } else if s == 0.25 {
@@ -170,6 +172,9 @@ pub(crate) fn power(x: f64, s: f64) -> f64 {
         x.powf(s)
     }
 }
+
+/// The exponents that [`power`] takes without `powf`.
+pub(crate) const CLOSED_EXPONENTS: [f64; 5] = [2.0, 1.0, 0.0, 0.5, 0.25];
 
 /// A smoothing kernel `W(r) = norm · w(r)` normalised to `∫ W dV = 1` in D dimensions.
 #[derive(Clone, Debug)]
