@@ -868,6 +868,7 @@ mod tests {
         w.u64(0).unwrap();
         w.bytes(&[0; 18]).unwrap(); // no output fingerprints
         w.str("").unwrap();
+        w.bytes(&[0; 24]).unwrap(); // the clock (format 5): step 0, time 0, offset 0
         w.u64(1 << 40).unwrap();
         let ck = decode(&seal(&w.out)).unwrap();
         assert!(ck.snapshot::<D2>().unwrap_err().contains("particle count"));

@@ -114,6 +114,8 @@ thermo_every = 10
             vec!["analysis.profile.bins: 20 → 10".to_string()]
         );
         let d = physics_changes(&Config::parse(BASE).unwrap(), &base);
-        assert!(d.len() == 1 && d[0].starts_with("analysis: (absent)"), "{d:?}");
+        // A section on one side only is compared key by key with an empty one.
+        assert!(d.contains(&"analysis.profile.bins: (absent) → 20".to_string()), "{d:?}");
+        assert!(d.iter().all(|c| c.starts_with("analysis.profile.")), "{d:?}");
     }
 }
