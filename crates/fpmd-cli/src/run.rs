@@ -788,8 +788,9 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
                 std::fs::write(dir.join(CONFIG_COPY), &config_text)
                     .map_err(|e| CliError::run(format!("cannot write {}: {e}", dir.join(CONFIG_COPY).display())))?;
                 let mut t = Output::create(dir.join(THERMO))?;
-                t.write(&thermo::header(d))?;
-                t.write(&thermo::row(&view.thermo(), d))?;
+                let first = view.thermo();
+                t.write(&thermo::header_for(&first, d))?;
+                t.write(&thermo::row(&first, d))?;
                 let traj = if traj_every > 0 {
                     let mut x = Trajectory::create(dir, traj_format)?;
                     x.write(view)?;

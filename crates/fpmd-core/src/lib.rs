@@ -18,7 +18,8 @@
 //! * [`domain`]: a box split between processes; [`threads`]: the threads of one;
 //! * [`exact`]: sums that do not depend on their order; [`virial`]: the pair virial
 //!   tensor;
-//! * [`observe`]: temperatures, pressure tensor, momenta; [`stats`]: block averages.
+//! * [`observe`]: temperatures, pressure tensor, momenta; [`stats`]: block averages;
+//! * [`walls`]: solid walls of frozen particles, with bounce-back.
 //!
 //! A minimal run, Groot–Warren DPD in 3D:
 //!
@@ -67,6 +68,7 @@ pub mod state;
 pub mod stats;
 pub mod threads;
 pub mod virial;
+pub mod walls;
 
 /// The names most programs need.
 pub mod prelude {

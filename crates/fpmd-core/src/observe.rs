@@ -63,6 +63,9 @@ pub struct Thermo {
     pub potential_energy: f64,
     /// Kinetic energy (translational + rotational) per particle.
     pub kinetic_energy: f64,
+    /// What the walls report (each wall's force on the fluid, particles inside), when
+    /// there are walls.
+    pub walls: Option<crate::walls::WallReport>,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -221,6 +224,7 @@ impl<D: Dim> Simulation<D> {
             angular_momentum: angular,
             potential_energy: potential_energy / nn,
             kinetic_energy: 0.5 * (s.lab_mvv_trace + s.spin_energy2) / nn,
+            walls: self.walls().map(|w| w.report(&p.positions)),
         }
     }
 }

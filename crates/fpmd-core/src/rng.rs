@@ -126,6 +126,8 @@ pub enum Stream {
     InitialVelocities = 3,
     /// Initial particle types.
     InitialTypes = 4,
+    /// The positions of the frozen particles of walls.
+    WallParticles = 5,
 }
 
 const PHILOX_M0: u32 = 0xD251_1F53;

@@ -13,8 +13,10 @@ use fpmd_core::simulation::Settings;
 use serde::{Deserialize, Serialize};
 
 pub mod analysis;
+pub mod walls;
 pub use crate::initial::{InitialConfig, InitialPlan};
 pub use analysis::{AnalysisConfig, AnalysisPlan};
+pub use walls::WallConfig;
 
 /// The configuration format version this program reads.
 pub const CONFIG_VERSION: u32 = 1;
@@ -46,6 +48,9 @@ pub struct Config {
     pub types: Vec<TypeConfig>,
     /// Interactions, one per unordered pair of types.
     pub pairs: Vec<PairConfig>,
+    /// Solid walls (optional).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub walls: Vec<WallConfig>,
     /// The integrator.
     pub integrator: IntegratorConfig,
     /// Driving: shear, body forces, Poiseuille (optional).
@@ -604,6 +609,8 @@ pub struct Resolved {
     pub warnings: Vec<String>,
     /// Where the particles come from.
     pub initial: InitialPlan,
+    /// The walls (empty: none).
+    pub walls: Vec<fpmd_core::walls::WallSpec>,
 }
 
 impl Config {
@@ -693,7 +700,8 @@ impl Config {
         if s.seed >= 1 << 56 {
             return err(format!("system.seed = {}: must be below 2^56 = {}", s.seed, 1u64 << 56));
         }
-        let volume: f64 = s.box_lengths.iter().product();
+        // The volume the fluid fills (inside a pipe, if there is one).
+        let volume = walls::fluid_volume(&self.walls, &s.box_lengths);
         let n = match (s.number_density, s.particles) {
             (Some(_), Some(_)) => {
                 return err("system.number_density and system.particles are both given: give one of them")
@@ -935,6 +943,29 @@ impl Config {
             ));
         }
         let flow = self.resolve_flow(d, &periodic, max_cutoff)?;
+        let cutoffs: Vec<(usize, usize, f64)> = model_spec
+            .pairs
+            .iter()
+            .map(|p| (p.types.0, p.types.1, p.cutoff))
+            .collect();
+        let walls = walls::resolve(
+            &self.walls,
+            &walls::Context {
+                dimension: d,
+                box_lengths: &s.box_lengths,
+                periodic: &periodic,
+                types: &self.types,
+                counts: &counts,
+                cutoffs: &cutoffs,
+                pair_split: matches!(integrator, Integrator::PairSplit { .. }),
+                sheared: flow.shear_rate != 0.0,
+                initial_kind: match initial {
+                    InitialPlan::Random => "random",
+                    InitialPlan::Generated(_) => "generated",
+                    InitialPlan::File(_) => "file",
+                },
+            },
+        )?;
         let analysis = match &self.analysis {
             None => None,
             Some(a) => {
@@ -970,6 +1001,7 @@ impl Config {
             analysis,
             warnings,
             initial,
+            walls,
         })
     }
 }

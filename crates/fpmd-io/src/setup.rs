@@ -12,9 +12,12 @@ use fpmd_core::domain::Decomposition;
 use fpmd_core::forces::term::ExternalForces;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
+use fpmd_core::rng::{Rng, Stream};
 use fpmd_core::simulation::{Simulation, Snapshot};
 use fpmd_core::state::initial::{InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
+use fpmd_core::walls::Walls;
+use std::sync::Arc;
 
 /// The box of a resolved configuration.
 pub fn sim_box<D: Dim>(r: &Resolved) -> SimBox<D> {
@@ -49,7 +52,62 @@ fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
     if !external.is_none() {
         sim.set_external_forces(external);
     }
+    if let Some(w) = walls::<D>(r, &sim.model) {
+        sim.set_walls(Arc::new(w));
+    }
     sim
+}
+
+/// The walls of a resolved configuration, if it has any: their frozen particles
+/// tagged after the fluid's.
+pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Option<Walls<D>> {
+    if r.walls.is_empty() {
+        return None;
+    }
+    let mut lengths = [0.0; 3];
+    lengths[..D::D].copy_from_slice(&r.box_lengths[..D::D]);
+    let n: usize = r.counts.iter().sum();
+    Some(Walls::new(
+        r.walls.clone(),
+        model,
+        lengths,
+        r.periodic,
+        r.model_spec.number_density,
+        n as u32,
+        (r.settings.seed, r.settings.timestep),
+    ))
+}
+
+/// Walls and a start: a random start inside a pipe has the particles that fell
+/// outside it drawn again inside (each from its own fixed draws); a state read
+/// from a file may have no particle inside a wall.
+fn place_inside_walls<D: Dim>(r: &Resolved, model: &Model, particles: &mut Particles<D>) -> Result<(), String> {
+    let Some(w) = walls::<D>(r, model) else { return Ok(()) };
+    let rng = Rng::new(r.settings.seed, Stream::WallParticles);
+    for k in 0..particles.len() {
+        let mut x = D::vector_xyz(particles.positions[k]);
+        if !w.inside(x) {
+            continue;
+        }
+        if !matches!(r.initial, InitialPlan::Random) {
+            return Err(format!(
+                "the initial state puts the particle of tag {} at {:?}, inside a wall: start the fluid outside \
+                 the walls",
+                particles.tags[k], x
+            ));
+        }
+        // Uniform in the box until inside the fluid (a pipe fills most of its box).
+        let mut attempt = 0u8;
+        while w.inside(x) {
+            let u = rng.particle_uniforms(u64::MAX, attempt, 0, particles.tags[k]);
+            for a in 0..D::D {
+                x[a] = u[a] * r.box_lengths[a];
+            }
+            attempt = attempt.wrapping_add(1);
+        }
+        particles.positions[k] = D::vector_from_xyz(x);
+    }
+    Ok(())
 }
 
 /// Where the particles of a new run of `r` come from (`[initial]`).
@@ -72,7 +130,8 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
-    let particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
+    let mut particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
+    place_inside_walls(r, &model, &mut particles)?;
     Ok(with_flow(Simulation::new(model, b, particles, r.settings), r))
 }
 
@@ -81,6 +140,7 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
 /// Every rank calls this together.
 pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
+    no_walls_split(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
     // Only rank 0 makes the particles (it alone reads a file); the others must hear
@@ -110,6 +170,7 @@ pub fn from_checkpoint_decomposed<D: Dim>(
     decomposition: Decomposition,
 ) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
+    no_walls_split(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let mut decomposition = decomposition;
     let snap: Result<Snapshot<D>, String> = match ck {
@@ -202,7 +263,19 @@ fn check_state<D: Dim>(snap: &Snapshot<D>, b: &SimBox<D>) -> Result<(), String> 
 /// already include the external forces): only the forces from now on change.
 fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
     sim.set_external_forces_from_now(external_forces::<D>(r));
+    if let Some(w) = walls::<D>(r, &sim.model) {
+        sim.set_walls_from_now(Arc::new(w));
+    }
     sim
+}
+
+/// Walls do not run split between MPI ranks (their frozen particles are not ghosts).
+fn no_walls_split(r: &Resolved) -> Result<(), String> {
+    if r.walls.is_empty() {
+        Ok(())
+    } else {
+        Err("[[walls]] do not run split between MPI ranks yet: run on one rank (with threads)".into())
+    }
 }
 
 fn check_dimension<D: Dim>(r: &Resolved) -> Result<(), String> {

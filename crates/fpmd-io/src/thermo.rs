@@ -44,7 +44,27 @@ pub fn header(d: usize) -> String {
     columns(d).join(",") + "\n"
 }
 
-/// The values of one row, in the order of [`columns`].
+/// The columns of the rows of `t`: [`columns`], then, with walls, each wall's force
+/// on the fluid (`wall0_fx`, ...) and the number of particles inside a wall.
+pub fn columns_for(t: &Thermo, d: usize) -> Vec<String> {
+    let mut c = columns(d);
+    if let Some(w) = &t.walls {
+        for k in 0..w.forces.len() {
+            for a in &AXES[..d] {
+                c.push(format!("wall{k}_f{a}"));
+            }
+        }
+        c.push("wall_inside".into());
+    }
+    c
+}
+
+/// The header line for rows like `t` (with newline): [`columns_for`].
+pub fn header_for(t: &Thermo, d: usize) -> String {
+    columns_for(t, d).join(",") + "\n"
+}
+
+/// The values of one row, in the order of [`columns_for`].
 pub fn values(t: &Thermo, d: usize) -> Vec<f64> {
     let mut v = vec![
         t.step as f64,
@@ -66,6 +86,12 @@ pub fn values(t: &Thermo, d: usize) -> Vec<f64> {
     v.extend_from_slice(&t.angular_momentum);
     v.push(t.potential_energy);
     v.push(t.kinetic_energy);
+    if let Some(w) = &t.walls {
+        for f in &w.forces {
+            v.extend_from_slice(&f[..d]);
+        }
+        v.push(w.inside as f64);
+    }
     v
 }
 

@@ -13,15 +13,26 @@ use crate::boundary::SimBox;
 use crate::domain::Decomposition;
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
+use crate::model::NoiseSource;
 use crate::state::Particles;
 use crate::threads::CHUNK;
 use rayon::prelude::*;
 
 /// What a force term sees of the state: the particles at the current positions (the
-/// velocities and spins of the step's start), the box and the step.
+/// velocities and spins of the step's start), the velocities and spins the pair
+/// loop's friction saw, its noise, the box, the step and the time.
 pub struct TermInput<'a, D: Dim> {
     /// The particles, in storage order (with ghosts in a split run).
     pub particles: &'a Particles<D>,
+    /// The velocities in the friction of this evaluation (the predicted ones, with a
+    /// prediction), in storage order.
+    pub velocities: &'a [D::Vector],
+    /// The spins in the friction of this evaluation.
+    pub spins: &'a [D::Spin],
+    /// The pair noise of this evaluation.
+    pub noise: NoiseSource,
+    /// The time of the current positions.
+    pub time: f64,
     /// The box.
     pub sim_box: &'a SimBox<D>,
     /// The step whose forces these are.

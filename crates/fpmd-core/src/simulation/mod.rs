@@ -23,6 +23,7 @@ use crate::state::SortBuffers;
 use crate::state::{permute, spins_are_zero, Leave, Particles};
 use crate::threads::CHUNK;
 use crate::virial::{Tensor, Virial};
+use crate::walls::Walls;
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -99,6 +100,8 @@ pub struct Simulation<D: Dim> {
     external: ExternalForces<D>,
     /// The force terms added to the pair forces and the external forces, in order.
     terms: Vec<Arc<dyn ForceTerm<D>>>,
+    /// The walls, if any: one of the terms, and the bounce-back after each drift.
+    walls: Option<Arc<Walls<D>>>,
     /// Whether steps that compute the virial also give each particle's share.
     stress_wanted: bool,
     /// Each particle's share of the pair virial of the last step that computed it.
@@ -195,6 +198,7 @@ impl<D: Dim> Simulation<D> {
             sorts: 0,
             external: ExternalForces::default(),
             terms: vec![],
+            walls: None,
             stress_wanted: false,
             particle_stress: vec![],
             position_time: step as f64 * settings.timestep,
@@ -319,6 +323,7 @@ impl<D: Dim> Simulation<D> {
         m.virial = self.virial;
         m.external = self.external.clone();
         m.terms = self.terms.clone();
+        m.walls = self.walls.clone();
         m.stress_wanted = self.stress_wanted;
         if let Some(st) = gathered.particle_stress {
             m.particle_stress = st;
@@ -380,6 +385,26 @@ impl<D: Dim> Simulation<D> {
         self.cells_current = false;
         self.stress_live = self.stress_wanted;
         self.evaluate(self.step, true, None);
+    }
+
+    /// Add walls ([`crate::walls`]) from now on: their force term after those already
+    /// added, and the bounce-back after every drift; and recompute the current forces
+    /// with them. The particles must all be outside the walls.
+    pub fn set_walls(&mut self, walls: Arc<Walls<D>>) {
+        self.walls = Some(walls.clone());
+        self.add_force_term(walls);
+    }
+
+    /// [`Simulation::set_walls`], keeping the current forces (a run resumed from a
+    /// snapshot whose forces already include the walls').
+    pub fn set_walls_from_now(&mut self, walls: Arc<Walls<D>>) {
+        self.walls = Some(walls.clone());
+        self.terms.push(walls);
+    }
+
+    /// The walls, if any.
+    pub fn walls(&self) -> Option<&Walls<D>> {
+        self.walls.as_deref()
     }
 
     /// Ask steps that compute the virial (`step(true)`) to give also each particle's

@@ -4,6 +4,7 @@
 //! The integrators ([`crate::integrate`]) compose them into steps.
 
 use super::*;
+use crate::exact::ExactSum;
 use crate::forces::term::{ForceTerm, TermInput};
 use crate::integrate::kick::{first_not_finite, Kick};
 use crate::integrate::Stages;
@@ -218,6 +219,18 @@ impl<D: Dim> Simulation<D> {
         let mut exact = exact;
         let term_input = TermInput {
             particles: &self.particles,
+            velocities: if predicted {
+                &self.predicted_velocities
+            } else {
+                &self.particles.velocities
+            },
+            spins: if predicted {
+                &self.predicted_spins
+            } else {
+                &self.particles.spins
+            },
+            noise: self.noise(step, 0),
+            time: self.position_time,
             sim_box: &self.sim_box,
             step,
             decomposition: self.decomposition.as_ref(),
@@ -429,6 +442,71 @@ impl<D: Dim> Simulation<D> {
     }
 }
 
+impl<D: Dim> Simulation<D> {
+    /// After a drift of length `h`: every particle that ended inside a wall is
+    /// bounced back ([`crate::walls::Walls::bounce`]: velocity reversed relative to
+    /// the wall's, spin reversed), wrapped into the box again, and the impulses given
+    /// to the fluid are summed per wall (exactly, so that the thread count does not
+    /// change them).
+    fn bounce_pass(&mut self, h: f64) {
+        let Some(walls) = self.walls.clone() else { return };
+        let nw = walls.len();
+        let sim_box = &self.sim_box;
+        let p = &mut self.particles;
+        let types = &p.types;
+        let passes: Vec<(Vec<[ExactSum; 3]>, u64, Vec<(usize, [i32; 3])>)> = p
+            .positions
+            .par_chunks_mut(CHUNK)
+            .zip(p.velocities.par_chunks_mut(CHUNK))
+            .zip(p.spins.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, ((xs, vs), ws))| {
+                let mut sums = vec![[ExactSum::default(); 3]; nw];
+                let mut count = 0;
+                let mut wrapped = vec![];
+                for k in 0..xs.len() {
+                    let x = D::vector_xyz(xs[k]);
+                    if !walls.inside(x) {
+                        continue;
+                    }
+                    let v = D::vector_xyz(vs[k]);
+                    let Some((w, y, v2)) = walls.bounce(x, v, h) else {
+                        continue;
+                    };
+                    let m = walls.mass(types[c * CHUNK + k] as usize);
+                    for a in 0..3 {
+                        sums[w][a].add(m * (v2[a] - v[a]));
+                    }
+                    count += 1;
+                    xs[k] = D::vector_from_xyz(y);
+                    vs[k] = D::vector_from_xyz(v2);
+                    // −ω, written so that a zero spin stays +0.
+                    ws[k] = D::Spin::zero() - ws[k];
+                    let mut change = [0; 3];
+                    sim_box.wrap(&mut xs[k], &mut change);
+                    if change != [0; 3] {
+                        wrapped.push((c * CHUNK + k, change));
+                    }
+                }
+                (sums, count, wrapped)
+            })
+            .collect();
+        for (k, change) in passes.iter().flat_map(|(_, _, w)| w) {
+            let image = if self.images_held {
+                &mut self.sort.images[self.particles.tags[*k] as usize]
+            } else {
+                &mut self.particles.images[*k]
+            };
+            for a in 0..3 {
+                image[a] += change[a];
+            }
+        }
+        let count = passes.iter().map(|(_, n, _)| n).sum();
+        let parts: Vec<Vec<[ExactSum; 3]>> = passes.into_iter().map(|(s, _, _)| s).collect();
+        walls.record_bounces(crate::walls::sum_impulses(&parts, nw), count);
+    }
+}
+
 impl<D: Dim> Stages<D> for Simulation<D> {
     fn timestep(&self) -> f64 {
         self.settings.timestep
@@ -457,6 +535,9 @@ impl<D: Dim> Stages<D> for Simulation<D> {
     fn drift(&mut self, held: Option<f64>, kick: Option<f64>, h: f64) -> Result<(), RunError> {
         let t0 = Instant::now();
         let done = self.drift_pass(held, kick, h);
+        if done.is_ok() && self.walls.is_some() {
+            self.bounce_pass(h);
+        }
         self.timings.integration += t0.elapsed();
         done
     }
