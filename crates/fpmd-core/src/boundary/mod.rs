@@ -1,7 +1,7 @@
 //! Boundaries: the box and what happens at its faces (docs/model.md §1). Each axis is
 //! periodic or open; [`lees_edwards`] adds simple shear through the y faces of a
-//! periodic box. A boundary that acts by forces (a wall) is a force term
-//! ([`crate::forces::term`]) beside the box, which still says which axes wrap.
+//! periodic box. A boundary that acts by forces, a wall ([`crate::walls`]), is a force
+//! term beside the box, which still says which axes wrap.
 //!
 //! Every piece of the code that crosses a face asks the box: the minimum image of a
 //! pair and the velocity shift of an image across a sheared face

@@ -454,7 +454,9 @@ impl<D: Dim> Simulation<D> {
         let sim_box = &self.sim_box;
         let p = &mut self.particles;
         let types = &p.types;
-        let passes: Vec<(Vec<[ExactSum; 3]>, u64, Vec<(usize, [i32; 3])>)> = p
+        // Per chunk: the impulse per wall, the bounces, the particles that wrapped.
+        type Chunk = (Vec<[ExactSum; 3]>, u64, Vec<(usize, [i32; 3])>);
+        let passes: Vec<Chunk> = p
             .positions
             .par_chunks_mut(CHUNK)
             .zip(p.velocities.par_chunks_mut(CHUNK))

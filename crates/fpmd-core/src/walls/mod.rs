@@ -255,7 +255,12 @@ impl<D: Dim> Walls<D> {
         (seed, timestep): (u64, f64),
     ) -> Self {
         let d = model.dimension;
-        let box_ = BoxInfo { d, lengths, periodic };
+        // Only the first D axes exist (in 2D, z is no axis, neither periodic nor open).
+        let box_ = BoxInfo {
+            d,
+            lengths,
+            periodic: std::array::from_fn(|a| a < d && periodic[a]),
+        };
         let rng = Rng::new(seed, Stream::WallParticles);
         let mut tag = first_tag;
         let mut frozen = vec![];

@@ -1,0 +1,579 @@
+#!/usr/bin/env python3
+"""Solid walls (issue 31): Couette, slit Poiseuille and pipe flow against the
+Lees-Edwards viscosity of the same fluid, the structure next to the wall, the
+bounce-back's penetration count, the FPM spin, and the cost of walls.
+
+Fluids: Groot-Warren DPD (rho = 3, a = 25, gamma = 4.5, kT = 1, r_c = 1, s = 2, spins
+frozen) and the FPM with spin (the same with gamma_perp = 4.5, I = 0.1); dpd-vv at
+dt = 0.01 for every run. Walls are 10 cutoffs apart (y = 0 and y = 10), a pipe has
+radius 5; the wall-fluid pair is the fluid's own.
+
+  1. Couette (DPD): walls at v_x = -2.5 and +2.5 (nominal shear rate 0.5). The bulk
+     profile (slabs more than one cutoff from the walls) is fitted by a line; the
+     slip length b at each wall is how far beyond the surface the line reaches the
+     wall's velocity; eta = (F_x / A) / (dv_x/dy) from each wall's force on the fluid
+     (thermo.csv wall0_fx, wall1_fx, written every step, so that their mean is the
+     time average of the momentum the walls transfer).
+  2. Lees-Edwards viscosity -<Pi_yx>/gamma_dot of the same fluid at gamma_dot = 0.5
+     (summary.json), for DPD and the FPM.
+  3. Slit Poiseuille (FPM with spin): walls at rest, body force g = 0.05; the profile
+     outside one cutoff of the walls is fitted by v = (n g / 2 eta)(y - y0)(H - y0 - y)
+     (n the bulk density); b = -y0. The mean spin is compared with half the
+     vorticity, omega_z = -(1/2) dv_x/dy, of the fitted parabola.
+  4. Pipe (DPD): radius 5 along x, g = 0.05. The slab profile along y averages v_x
+     over the chord of the pipe at that height; for v = (n g / 4 eta)(R^2 - r^2) the
+     chord's mean is (n g / 6 eta)(R^2 - (y - c)^2), fitted for eta and R.
+  5. At rest between still walls (DPD): the density and temperature profiles.
+  6. Cost: steps of the same fluid (N = 1800) with walls and in a periodic box.
+
+Every wall run writes thermo.csv every step, whose wall_inside column counts the
+particles inside a wall at the end of that step: the study adds them up.
+
+    cargo build --release -p fpmd
+    python3 studies/walls.py            # about 15 minutes on two threads
+    python3 studies/walls.py --quick    # a smoke test (numbers not converged)
+
+Needs numpy and matplotlib. FPMD names the binary (default target/release/fpmd);
+--threads (default 2). Runs are kept under studies/runs/walls/ and reused when their
+configuration and the fpmd binary are unchanged. Writes docs/walls.md, docs/walls.json
+and the plots in docs/walls/.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+from studylib import file_digest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
+RUNS = os.path.join(ROOT, "studies", "runs", "walls")
+DOCS = os.path.join(ROOT, "docs")
+PLOTS = os.path.join(DOCS, "walls")
+
+RHO, KT, A, GAMMA = 3.0, 1.0, 25.0, 4.5
+INERTIA = 0.1
+DT = 0.01
+LX, H, LZ = 10.0, 10.0, 6.0
+V_WALL = 2.5
+RATE = 2 * V_WALL / H
+G = 0.05
+RADIUS = 5.0
+PIPE_BOX = [6.0, 12.0, 12.0]
+BINS = 40
+THREADS = 2
+
+
+def pairs(fpm):
+    perp = f", gamma_perp = {GAMMA}" if fpm else ""
+    text = ""
+    for t in (["fluid", "fluid"], ["fluid", "wall"]):
+        text += f"""
+[[pairs]]
+types = {json.dumps(t)}
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = {A} }}
+dissipation = {{ kind = "friction", gamma_par = {GAMMA}{perp} }}
+"""
+    return text + """
+[[pairs]]
+types = ["wall", "wall"]
+cutoff = 1.0
+conservative = { kind = "none" }
+dissipation = { kind = "none" }
+"""
+
+
+def config(box, boundary, seed, fpm, walls, flow, steps, equilibration, thermo_every, profile_axis="y"):
+    inertia = INERTIA if fpm else '"frozen"'
+    return f"""version = 1
+
+[system]
+dimension = 3
+box = {json.dumps(box)}
+boundary = {json.dumps(boundary)}
+number_density = {RHO}
+kT = {KT}
+seed = {seed}
+
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = {inertia}
+
+[[types]]
+name = "wall"
+mass = 1.0
+inertia = "frozen"
+count = 0
+{pairs(fpm)}
+{walls}
+[integrator]
+kind = "dpd-vv"
+timestep = {DT}
+{flow}
+[analysis]
+profile = {{ axis = "{profile_axis}", bins = {BINS}, every = 10 }}
+
+[run]
+steps = {steps}
+equilibration = {equilibration}
+thermo_every = {thermo_every}
+checkpoint_every = 1000000000
+"""
+
+
+def plane_walls(v_lower, v_upper):
+    return f"""
+[[walls]]
+axis = "y"
+side = "lower"
+type = "wall"
+velocity = [{v_lower}, 0.0, 0.0]
+
+[[walls]]
+axis = "y"
+side = "upper"
+type = "wall"
+velocity = [{v_upper}, 0.0, 0.0]
+"""
+
+
+PIPE = f"""
+[[walls]]
+shape = "pipe"
+axis = "x"
+radius = {RADIUS}
+type = "wall"
+"""
+
+BODY = f"""
+[[flow.body_force]]
+force = [{G}, 0.0, 0.0]
+types = ["fluid"]
+"""
+
+
+def run(name, text):
+    """Run `text` (cached by its text and the binary); the summary and the folder."""
+    folder = os.path.join(RUNS, name)
+    os.makedirs(RUNS, exist_ok=True)
+    path = os.path.join(RUNS, name + ".toml")
+    with open(path, "w") as f:
+        f.write(text)
+    key = f"{text}\n# fpmd {file_digest(FPMD)} threads {THREADS}\n"
+    done = os.path.join(RUNS, name + ".done")
+    summary = os.path.join(folder, "summary.json")
+    if os.path.exists(done) and open(done).read() == key and os.path.exists(summary):
+        print(f"  {name}: cached", flush=True)
+    else:
+        print(f"  {name}: running", flush=True)
+        subprocess.run(
+            [FPMD, "run", path, "--output", folder, "--force", "--threads", str(THREADS)],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        with open(done, "w") as f:
+            f.write(key)
+    with open(summary) as f:
+        return json.load(f), folder
+
+
+def profile(folder):
+    with open(os.path.join(folder, "profile.csv")) as f:
+        rows = list(csv.DictReader(f))
+    axis = list(rows[0].keys())[0]
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}, axis
+
+
+def inside_total(folder):
+    """The particles inside a wall, added up over every step (thermo every step)."""
+    total, rows = 0, 0
+    with open(os.path.join(folder, "thermo.csv")) as f:
+        for r in csv.DictReader(f):
+            total += int(float(r["wall_inside"]))
+            rows += 1
+    return total, rows
+
+
+def stat(summary, column):
+    s = summary["statistics"][column]
+    return s["mean"], s["stderr"]
+
+
+def bulk(p, lo, hi):
+    return (p["y"] > lo) & (p["y"] < hi)
+
+
+def fit_line(y, v, w):
+    """Weighted line v = s y + c; (s, c) and their covariance."""
+    X = np.vstack([y, np.ones_like(y)]).T
+    W = np.diag(w)
+    cov = np.linalg.inv(X.T @ W @ X)
+    s, c = cov @ X.T @ W @ v
+    return s, c, cov
+
+
+def couette(quick):
+    eq, prod = (2000, 3000) if quick else (18000, 30000)
+    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 311, False, plane_walls(-V_WALL, V_WALL), "",
+                  eq + prod, eq, 1)
+    s, folder = run("couette_dpd", text)
+    p, _ = profile(folder)
+    m = bulk(p, 1.0, H - 1.0)
+    slope, c, cov = fit_line(p["y"][m], p["v_x"][m], 1.0 / p["v_x_err"][m] ** 2)
+    slope_err = math.sqrt(cov[0, 0])
+    resid = p["v_x"][m] - (slope * p["y"][m] + c)
+    chi2 = float(np.sum((resid / p["v_x_err"][m]) ** 2) / (m.sum() - 2))
+    b_lower = (c - (-V_WALL)) / slope  # the line reaches -V_WALL at y = -b_lower
+    b_upper = (V_WALL - c) / slope - H
+    area = LX * LZ
+    f0, e0 = stat(s, "wall0_fx")
+    f1, e1 = stat(s, "wall1_fx")
+    stress = 0.5 * (f1 - f0) / area
+    stress_err = 0.5 * math.hypot(e0, e1) / area
+    eta = stress / slope
+    eta_err = abs(eta) * math.hypot(stress_err / stress, slope_err / slope)
+    inside, rows = inside_total(folder)
+    return dict(
+        profile=p, slope=(slope, slope_err), intercept=c, chi2=chi2, b=(b_lower, b_upper), wall_fx=((f0, e0), (f1, e1)),
+        stress=(stress, stress_err), eta=(eta, eta_err), inside=inside, rows=rows, particles=s["particles"],
+        temperature=stat(s, "temperature"),
+    )
+
+
+def lees_edwards(fpm, quick):
+    eq, prod = (1000, 3000) if quick else (4000, 30000)
+    text = config([LX, H, LZ], "periodic", 312 + fpm, fpm, "", f"\n[flow]\nshear_rate = {RATE}\n", eq + prod, eq, 10)
+    s, _ = run("lees_edwards_" + ("fpm" if fpm else "dpd"), text)
+    v = s["analysis"]["lees_edwards"]["viscosity"]
+    return v["mean"], v["stderr"]
+
+
+def fit_parabola(y, v, w, y0s):
+    """v = K (y - y0)(H - y0 - y), least squares in K for each y0 of a grid and its
+    refinement; the best (K, y0) and K's standard error."""
+    best = None
+    for _ in range(3):
+        for y0 in y0s:
+            f = (y - y0) * (H - y0 - y)
+            k = np.sum(w * f * v) / np.sum(w * f * f)
+            r = np.sum(w * (v - k * f) ** 2)
+            if best is None or r < best[0]:
+                best = (r, k, y0, math.sqrt(1.0 / np.sum(w * f * f)))
+        step = y0s[1] - y0s[0]
+        y0s = np.linspace(best[2] - step, best[2] + step, 41)
+    return best[1], best[2], best[3], best[0] / (len(y) - 2)
+
+
+def poiseuille(quick):
+    eq, prod = (2000, 3000) if quick else (18000, 30000)
+    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 314, True, plane_walls(0.0, 0.0), BODY,
+                  eq + prod, eq, 1)
+    s, folder = run("poiseuille_fpm", text)
+    p, _ = profile(folder)
+    m = bulk(p, 1.0, H - 1.0)
+    n = float(np.mean(p["density"][m]))
+    w = 1.0 / p["v_x_err"][m] ** 2
+    k, y0, k_err, chi2 = fit_parabola(p["y"][m], p["v_x"][m], w, np.linspace(-1.0, 1.0, 41))
+    eta = n * G / (2 * k)
+    eta_err = eta * k_err / k
+    # Half the vorticity of the fitted parabola, and the spin.
+    half_vorticity = -0.5 * k * (H - 2 * p["y"])
+    inside, rows = inside_total(folder)
+    return dict(
+        profile=p, density=n, k=k, y0=y0, chi2=chi2, eta=(eta, eta_err), b=-y0, half_vorticity=half_vorticity,
+        inside=inside, rows=rows, wall_fx=(stat(s, "wall0_fx"), stat(s, "wall1_fx")), particles=s["particles"],
+    )
+
+
+def pipe(quick):
+    eq, prod = (2000, 3000) if quick else (18000, 30000)
+    text = config(PIPE_BOX, ["periodic", "open", "open"], 315, False, PIPE, BODY, eq + prod, eq, 1)
+    s, folder = run("pipe_dpd", text)
+    p, _ = profile(folder)
+    c = 0.5 * PIPE_BOX[1]
+    m = np.abs(p["y"] - c) < RADIUS - 1.0
+    n = s["particles"] / (math.pi * RADIUS**2 * PIPE_BOX[0])
+    w = 1.0 / p["v_x_err"][m] ** 2
+    # v = K R^2 - K (y - c)^2: linear in (K R^2, K).
+    X = np.vstack([np.ones(m.sum()), -((p["y"][m] - c) ** 2)]).T
+    cov = np.linalg.inv(X.T @ np.diag(w) @ X)
+    a0, k = cov @ X.T @ np.diag(w) @ p["v_x"][m]
+    k_err = math.sqrt(cov[1, 1])
+    eta = n * G / (6 * k)
+    r_eff = math.sqrt(a0 / k)
+    inside, rows = inside_total(folder)
+    resid = p["v_x"][m] - X @ np.array([a0, k])
+    chi2 = float(np.sum(w * resid**2) / (m.sum() - 2))
+    return dict(profile=p, center=c, k=k, r_eff=r_eff, eta=(eta, eta * k_err / k), chi2=chi2, inside=inside,
+                rows=rows, particles=s["particles"], density=n)
+
+
+def rest(quick):
+    eq, prod = (1000, 3000) if quick else (4000, 30000)
+    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 316, False, plane_walls(0.0, 0.0), "",
+                  eq + prod, eq, 1)
+    s, folder = run("rest_dpd", text)
+    p, _ = profile(folder)
+    m = bulk(p, 2.0, H - 2.0)
+    n_bulk = float(np.mean(p["density"][m]))
+    near = (p["y"] < 1.0) | (p["y"] > H - 1.0)
+    dev = (p["density"][near] - n_bulk) / n_bulk
+    worst = int(np.argmax(np.abs(dev)))
+    t_dev = (p["temperature"] - KT) / KT
+    inside, rows = inside_total(folder)
+    t_z = np.abs(p["temperature"] - KT) / p["temperature_err"]
+    return dict(profile=p, n_bulk=n_bulk, density_dev=float(dev[worst]), density_dev_y=float(p["y"][near][worst]),
+                t_max_dev=float(t_dev[np.argmax(np.abs(t_dev))]), t_max_z=float(np.max(t_z)), inside=inside,
+                rows=rows, temperature=stat(s, "temperature"))
+
+
+def cost(quick):
+    steps = 1000 if quick else 4000
+    out = {}
+    for k in range(2):
+        for name, text in [
+            ("periodic", config([LX, H, LZ], "periodic", 317, False, "", "", steps, 0, 1000)),
+            ("walls", config([LX, H, LZ], ["periodic", "open", "periodic"], 317, False, plane_walls(0.0, 0.0), "",
+                             steps, 0, 1000)),
+        ]:
+            s, _ = run(f"cost_{name}_{k}", text.replace("[analysis]\nprofile", "# [analysis]\n# profile"))
+            perf = s["performance"]
+            out.setdefault(name, []).append(perf["wall_time_s"] / (s["particles"] * perf["steps_this_invocation"]))
+    return {k: (float(np.mean(v)) * 1e9, v) for k, v in out.items()}
+
+
+def plots(c, po, pi, r, eta_le):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    os.makedirs(PLOTS, exist_ok=True)
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    p = c["profile"]
+    ax[0].errorbar(p["y"], p["v_x"], p["v_x_err"], fmt=".", label="fpmd")
+    yy = np.linspace(-0.5, H + 0.5, 100)
+    ax[0].plot(yy, c["slope"][0] * yy + c["intercept"], "-", label="bulk fit")
+    ax[0].axhline(-V_WALL, ls=":", c="k")
+    ax[0].axhline(V_WALL, ls=":", c="k")
+    ax[0].axvline(0, c="gray")
+    ax[0].axvline(H, c="gray")
+    ax[0].set(xlabel="y", ylabel="v_x", title="Couette (DPD)")
+    ax[0].legend()
+    p = po["profile"]
+    ax[1].errorbar(p["y"], p["v_x"], p["v_x_err"], fmt=".", label="fpmd")
+    ax[1].plot(yy, po["k"] * (yy - po["y0"]) * (H - po["y0"] - yy), "-", label="parabola fit")
+    ax[1].axvline(0, c="gray")
+    ax[1].axvline(H, c="gray")
+    ax[1].set(xlabel="y", ylabel="v_x", title="slit Poiseuille (FPM with spin)", ylim=(-0.1, None))
+    ax[1].legend()
+    p = pi["profile"]
+    ax[2].errorbar(p["y"], p["v_x"], p["v_x_err"], fmt=".", label="fpmd (slab mean)")
+    ax[2].plot(yy + 1, pi["k"] * (pi["r_eff"] ** 2 - (yy + 1 - pi["center"]) ** 2), "-", label="Hagen-Poiseuille")
+    ax[2].set(xlabel="y", ylabel="v_x", title="pipe (DPD), R = 5", ylim=(-0.1, None))
+    ax[2].legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(PLOTS, "profiles.png"), dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    p = r["profile"]
+    ax[0].errorbar(p["y"], p["density"], p["density_err"], fmt=".-", label="at rest")
+    ax[0].errorbar(c["profile"]["y"], c["profile"]["density"], c["profile"]["density_err"], fmt=".-", label="Couette")
+    ax[0].axhline(RHO, ls=":", c="k")
+    ax[0].set(xlabel="y", ylabel="number density", title="density next to the walls")
+    ax[0].legend()
+    ax[1].errorbar(p["y"], p["temperature"], p["temperature_err"], fmt=".-", label="at rest")
+    ax[1].axhline(KT, ls=":", c="k")
+    ax[1].set(xlabel="y", ylabel="kinetic temperature", title="temperature (still walls)")
+    ax[1].legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(PLOTS, "structure.png"), dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    p = po["profile"]
+    ax.errorbar(p["y"], p["omega_z"], p["omega_z_err"], fmt=".", label="mean spin omega_z")
+    ax.plot(p["y"], po["half_vorticity"], "-", label="-(1/2) dv_x/dy of the fit")
+    ax.axvline(1, c="gray", ls=":")
+    ax.axvline(H - 1, c="gray", ls=":")
+    ax.set(xlabel="y", ylabel="omega_z", title="FPM slit: spin and half the vorticity")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(PLOTS, "spin.png"), dpi=110)
+    plt.close(fig)
+
+
+def main():
+    global THREADS
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--threads", type=int, default=THREADS)
+    args = ap.parse_args()
+    THREADS = args.threads
+    global RUNS
+    if args.quick:
+        RUNS = RUNS + "_quick"
+    print("Couette (DPD)")
+    c = couette(args.quick)
+    print("Lees-Edwards")
+    le_dpd = lees_edwards(False, args.quick)
+    le_fpm = lees_edwards(True, args.quick)
+    print("slit Poiseuille (FPM)")
+    po = poiseuille(args.quick)
+    print("pipe (DPD)")
+    pi = pipe(args.quick)
+    print("at rest")
+    r = rest(args.quick)
+    print("cost")
+    co = cost(args.quick)
+    if args.quick:
+        print(json.dumps(dict(couette_eta=c["eta"], le_dpd=le_dpd, le_fpm=le_fpm, poiseuille_eta=po["eta"],
+                              pipe_eta=pi["eta"], inside=[c["inside"], po["inside"], pi["inside"], r["inside"]],
+                              cost=co), indent=1))
+        return
+    plots(c, po, pi, r, le_dpd)
+    write_doc(c, le_dpd, le_fpm, po, pi, r, co)
+
+
+def pct(a, b):
+    return 100.0 * (a / b - 1.0)
+
+
+def write_doc(c, le_dpd, le_fpm, po, pi, r, co):
+    inside = c["inside"] + po["inside"] + pi["inside"] + r["inside"]
+    steps = c["rows"] + po["rows"] + pi["rows"] + r["rows"]
+    p = po["profile"]
+    bulk_m = bulk(p, 1.0, H - 1.0)
+    spin_diff = p["omega_z"][bulk_m] - po["half_vorticity"][bulk_m]
+    spin_z = float(np.sqrt(np.mean((spin_diff / p["omega_z_err"][bulk_m]) ** 2)))
+    # The spin's slope against half the vorticity in the bulk.
+    hv = po["half_vorticity"][bulk_m]
+    spin_ratio = float(np.sum(hv * p["omega_z"][bulk_m]) / np.sum(hv * hv))
+    near = ~bulk_m
+    near_rows = [(float(y), float(w), float(e), float(h)) for y, w, e, h in
+                 zip(p["y"][near], p["omega_z"][near], p["omega_z_err"][near], po["half_vorticity"][near])]
+    data = dict(
+        couette=dict(slope=c["slope"], b=c["b"], stress=c["stress"], eta=c["eta"], chi2=c["chi2"],
+                     wall_fx=c["wall_fx"], inside=c["inside"], steps=c["rows"]),
+        lees_edwards=dict(dpd=le_dpd, fpm=le_fpm),
+        poiseuille=dict(eta=po["eta"], b=po["b"], density=po["density"], chi2=po["chi2"], spin_ratio=spin_ratio,
+                        spin_rms_z=spin_z, inside=po["inside"]),
+        pipe=dict(eta=pi["eta"], r_eff=pi["r_eff"], chi2=pi["chi2"], inside=pi["inside"]),
+        rest=dict(n_bulk=r["n_bulk"], density_dev=r["density_dev"], density_dev_y=r["density_dev_y"],
+                  t_max_dev=r["t_max_dev"], t_max_z=r["t_max_z"], temperature=r["temperature"]),
+        cost_ns=dict(periodic=co["periodic"][0], walls=co["walls"][0]),
+        penetrations=inside, steps_checked=steps,
+    )
+    with open(os.path.join(DOCS, "walls.json"), "w") as f:
+        json.dump(data, f, indent=1)
+    e, le = c["eta"], le_dpd
+    ep, lf = po["eta"], le_fpm
+    eh = pi["eta"]
+    text = f"""# Solid walls: Couette, slit and pipe flow
+
+Solid walls ([configuration.md](configuration.md#walls), [model.md §9](model.md#9-walls)) are
+frozen particles at the fluid's density in a layer one cutoff thick beyond each surface,
+acting on the fluid through the pair forces of the `[[pairs]]` entry of their type, plus a
+bounce-back of every fluid particle that crosses a surface. This page checks them against
+the Lees–Edwards viscosity of the same fluid. Every number here comes from
+[`studies/walls.py`](../studies/walls.py) (`python3 studies/walls.py`, about 15 minutes on
+two threads; the numbers are also in [walls.json](walls.json)).
+
+Fluids: Groot–Warren DPD (ρ = 3, a = 25, γ = 4.5, k_BT = 1, r_c = 1, s = 2, spins frozen)
+and the FPM with spin (the same with γ⊥ = 4.5, I = 0.1), dpd-vv at dt = 0.01 for every run.
+The walls are at y = 0 and y = {H:g} (10 cutoffs apart) in a box {LX:g} × {H:g} × {LZ:g}
+({c["particles"]} particles); the wall–fluid pair is the fluid's own. Each run starts at
+rest, equilibrates for 180 time units (5 times the slowest shear mode's relaxation time,
+H²/(π²ν)) and then runs 300 time units. thermo.csv is written every step, so that the
+mean of each wall's force over its rows is the time average of the momentum it transfers,
+and so that its `wall_inside` column counts the particles inside a wall at the end of
+every step.
+
+![velocity profiles](walls/profiles.png)
+
+## Couette flow (DPD)
+
+Walls moving at v_x = ∓{V_WALL:g} (nominal shear rate {RATE:g}).
+
+| quantity | value |
+|---|---|
+| bulk shear rate dv_x/dy (line fitted to the slabs more than 1 r_c from the walls) | {c["slope"][0]:.4f} ± {c["slope"][1]:.4f} (χ²/dof {c["chi2"]:.2f}) |
+| slip length b, lower / upper wall | {c["b"][0]:+.3f} / {c["b"][1]:+.3f} r_c |
+| wall force F_x, lower / upper (per step, mean ± block error) | {c["wall_fx"][0][0]:.2f} ± {c["wall_fx"][0][1]:.2f} / {c["wall_fx"][1][0]:.2f} ± {c["wall_fx"][1][1]:.2f} |
+| shear stress at the walls (F_x,upper − F_x,lower)/(2A) | {c["stress"][0]:.4f} ± {c["stress"][1]:.4f} |
+| η from the wall force, (F_x/A)/(dv_x/dy) | {e[0]:.4f} ± {e[1]:.4f} |
+| η from Lees–Edwards at γ̇ = {RATE:g}, −⟨Π_yx⟩/γ̇ | {le[0]:.4f} ± {le[1]:.4f} |
+| difference | {pct(e[0], le[0]):+.2f} % |
+
+The profile is linear in the bulk and the fitted line reaches the walls' velocities
+within |b| ≤ {max(abs(c["b"][0]), abs(c["b"][1])):.3f} r_c of their surfaces (the issue asks
+≤ 0.1 r_c).
+
+## Slit Poiseuille flow (FPM with spin)
+
+Walls at rest, body force g = {G:g} along x on the fluid. The bulk density is
+{po["density"]:.4f}; the parabola v = (n g / 2η)(y − y₀)(H − y₀ − y), fitted outside one
+cutoff of the walls (χ²/dof {po["chi2"]:.2f}), gives
+
+| quantity | value |
+|---|---|
+| η from the parabola | {ep[0]:.4f} ± {ep[1]:.4f} |
+| η from Lees–Edwards at γ̇ = {RATE:g} (FPM) | {lf[0]:.4f} ± {lf[1]:.4f} |
+| difference | {pct(ep[0], lf[0]):+.2f} % |
+| slip length b = −y₀ | {po["b"]:+.3f} r_c |
+
+**Spin.** In the bulk the mean spin follows half the vorticity of the fitted parabola,
+ω_z = −½ dv_x/dy: the slope of ω_z against −½ dv_x/dy is {spin_ratio:.3f}, and the RMS
+deviation is {spin_z:.2f} standard errors of the slab means. Within a cutoff of the walls:
+
+| y | ω_z | −½ dv_x/dy |
+|---|---|---|
+""" + "".join(f"| {y:.3f} | {w:+.4f} ± {e:.4f} | {h:+.4f} |\n" for y, w, e, h in near_rows) + f"""
+![spin](walls/spin.png)
+
+## Pipe flow (DPD)
+
+A pipe of radius {RADIUS:g} along x in a box {PIPE_BOX[0]:g} × {PIPE_BOX[1]:g} × {PIPE_BOX[2]:g}
+({pi["particles"]} particles, n = {pi["density"]:.4f}), g = {G:g}. The slab profile along y is
+the mean of v_x over the chord at that height; for the Hagen–Poiseuille profile
+v = (n g / 4η)(R² − r²) that mean is (n g / 6η)(R² − (y − c)²), fitted within {RADIUS - 1:g} of
+the axis (χ²/dof {pi["chi2"]:.2f}): η = {eh[0]:.4f} ± {eh[1]:.4f}, {pct(eh[0], le[0]):+.2f} % from the
+Lees–Edwards value {le[0]:.4f}; the fitted radius where the profile vanishes is
+{pi["r_eff"]:.3f} (the surface is at {RADIUS:g}).
+
+## Next to the wall (DPD, at rest between still walls)
+
+![density and temperature](walls/structure.png)
+
+- Density: bulk (more than 2 r_c from the walls) {r["n_bulk"]:.4f}; the largest deviation
+  within one cutoff of a wall is {100 * r["density_dev"]:+.1f} %, at y = {r["density_dev_y"]:.3f}
+  (the issue aims at ≤ 10 %).
+- Temperature: the slab temperatures deviate from k_BT by at most {100 * r["t_max_dev"]:+.2f} %
+  ({r["t_max_z"]:.1f} standard errors at most); the whole fluid's is {r["temperature"][0]:.4f} ±
+  {r["temperature"][1]:.4f}. (`crates/fpmd-io/tests/walls.rs` tests the same, at 4 standard
+  errors, for every slab.)
+- Penetration: over every step of every wall run of this study ({steps} steps), the number
+  of particles inside a wall at the end of a step added up to **{inside}**.
+
+## Cost
+
+Wall time per particle and step, DPD, {c["particles"]} particles, {THREADS} threads, the
+mean of two runs each (a shared machine: a few per cent of noise):
+periodic box {co["periodic"][0]:.1f} ns, between walls {co["walls"][0]:.1f} ns
+({pct(co["walls"][0], co["periodic"][0]):+.0f} %). The walls' term visits only the fluid
+particles within a cutoff of a surface, and the frozen particles never meet each other.
+"""
+    with open(os.path.join(DOCS, "walls.md"), "w") as f:
+        f.write(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
