@@ -398,3 +398,50 @@ fn resume_refuses_a_configuration_that_changes_the_physics() {
     let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
     assert_eq!(summary["steps"], 240);
 }
+
+/// The Couette example between walls: resumed on two threads it writes what one
+/// straight run on one thread writes; a wall that does not fit is one message.
+#[test]
+fn walls_resume_bit_identically_and_refuse_with_one_message() {
+    let d = tmpdir("walls");
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/couette_walls.toml");
+    let text = std::fs::read_to_string(example)
+        .unwrap()
+        .replace("steps = 4000", "steps = 200")
+        .replace("equilibration = 1000", "equilibration = 50");
+    let cfg = write_config(&d, &text);
+    let straight = d.join("straight");
+    run_to(&cfg, &straight, &["--threads", "1"]);
+    let split = d.join("split");
+    run_to(&cfg, &split, &["--steps", "130", "--threads", "2"]);
+    resume(&split, &["--steps", "200", "--threads", "2"]);
+    for f in ["thermo.csv", "profile.csv", "checkpoint"] {
+        assert!(
+            read(straight.join(f)) == read(split.join(f)),
+            "{f} differs after resume"
+        );
+    }
+    let header = String::from_utf8(read(straight.join("thermo.csv"))).unwrap();
+    assert!(header
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",wall0_fx,wall0_fy,wall0_fz,wall1_fx,wall1_fy,wall1_fz,wall_inside"));
+    let bad = text.replace(
+        r#"boundary = ["periodic", "open", "periodic"]"#,
+        r#"boundary = "periodic""#,
+    );
+    let cfg = write_config(&d, &bad);
+    let out = d.join("x");
+    for sub in ["run", "check"] {
+        let args = [sub, cfg.to_str().unwrap(), "--output", out.to_str().unwrap()];
+        let o = fpmd(&args[..if sub == "run" { 4 } else { 2 }]);
+        let msg = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{sub}: {msg}");
+        assert!(msg.contains("walls[0]") && msg.contains("periodic"), "{sub}: {msg}");
+        assert!(
+            !msg.contains("panicked") && msg.trim().lines().count() == 1,
+            "{sub}: {msg}"
+        );
+    }
+}

@@ -359,3 +359,31 @@ fn a_pipe_holds_the_fluid_inside_at_the_number_density() {
     }
     assert!(s.walls().unwrap().bounces() > 0);
 }
+
+#[test]
+fn walls_work_in_2d() {
+    // The slit of the 3D tests, in the plane: the walls push on the fluid (their pair
+    // forces hold the pressure) and drag it along; nothing gets inside.
+    let text = slit([6.0, 6.0, 0.0], 2.0, true, 7, 0.02)
+        .replace("dimension = 3", "dimension = 2")
+        .replace("box = [6, 6, 0]", "box = [6, 6]")
+        .replace(r#"["periodic", "open", "periodic"]"#, r#"["periodic", "open"]"#)
+        .replace("velocity = [2, 0.0, 0.0]", "velocity = [2, 0.0]");
+    let r = Config::parse(&text).unwrap().resolve().unwrap();
+    let mut s = setup::fresh::<fpmd_core::math::D2>(&r).unwrap();
+    let mut push = 0.0;
+    for _ in 0..200 {
+        s.step(false).unwrap();
+        let w = s.walls().unwrap();
+        assert!(s
+            .particles
+            .positions
+            .iter()
+            .all(|x| !w.inside(fpmd_core::math::D2::vector_xyz(*x))));
+        push += w.pair_forces()[0][1] - w.pair_forces()[1][1];
+    }
+    // Each wall's normal force holds the fluid's pressure (about 24) over its length 6.
+    assert!(push / 200.0 > 200.0, "the walls' mean push {}", push / 200.0);
+    let p: f64 = s.particles.velocities.iter().map(|v| v[0]).sum();
+    assert!(p > 20.0, "the moving wall dragged the fluid too little: {p}");
+}
