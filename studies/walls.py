@@ -26,11 +26,12 @@ radius 5; the wall-fluid pair is the fluid's own.
   5. At rest between still walls (DPD): the density and temperature profiles.
   6. Cost: steps of the same fluid (N = 1800) with walls and in a periodic box.
 
-Every wall run writes thermo.csv every step, whose wall_inside column counts the
-particles inside a wall at the end of that step: the study adds them up.
+The Couette and rest runs write thermo.csv every step (the slit and pipe runs every 10th,
+to halve their cost: a row computes the virial); its wall_inside column counts the
+particles inside a wall at the end of that step, and the study adds them up.
 
     cargo build --release -p fpmd
-    python3 studies/walls.py            # about 15 minutes on two threads
+    python3 studies/walls.py            # about 40 minutes on two busy cores
     python3 studies/walls.py --quick    # a smoke test (numbers not converged)
 
 Needs numpy and matplotlib. FPMD names the binary (default target/release/fpmd);
@@ -239,7 +240,13 @@ def couette(quick):
     eta = stress / slope
     eta_err = abs(eta) * math.hypot(stress_err / stress, slope_err / slope)
     inside, rows = inside_total(folder)
+    # The bulk's own stress: Pi_yx of the slabs (fluid pairs and kinetic part), whose
+    # errors are correlated between slabs (the same flux): their mean error is kept.
+    pyx = float(np.mean(p["stress"][m]))
+    pyx_err = float(np.mean(p["stress_err"][m]))
+    eta_bulk = (-pyx / slope, abs(pyx_err / slope))
     return dict(
+        eta_bulk=eta_bulk,
         profile=p, slope=(slope, slope_err), intercept=c, chi2=chi2, b=(b_lower, b_upper), wall_fx=((f0, e0), (f1, e1)),
         stress=(stress, stress_err), eta=(eta, eta_err), inside=inside, rows=rows, particles=s["particles"],
         temperature=stat(s, "temperature"),
@@ -273,7 +280,7 @@ def fit_parabola(y, v, w, y0s):
 def poiseuille(quick):
     eq, prod = (2000, 3000) if quick else (18000, 30000)
     text = config([LX, H, LZ], ["periodic", "open", "periodic"], 314, True, plane_walls(0.0, 0.0), BODY,
-                  eq + prod, eq, 1)
+                  eq + prod, eq, 10)
     s, folder = run("poiseuille_fpm", text)
     p, _ = profile(folder)
     m = bulk(p, 1.0, H - 1.0)
@@ -293,7 +300,7 @@ def poiseuille(quick):
 
 def pipe(quick):
     eq, prod = (2000, 3000) if quick else (18000, 30000)
-    text = config(PIPE_BOX, ["periodic", "open", "open"], 315, False, PIPE, BODY, eq + prod, eq, 1)
+    text = config(PIPE_BOX, ["periodic", "open", "open"], 315, False, PIPE, BODY, eq + prod, eq, 10)
     s, folder = run("pipe_dpd", text)
     p, _ = profile(folder)
     c = 0.5 * PIPE_BOX[1]
@@ -315,7 +322,7 @@ def pipe(quick):
 
 
 def rest(quick):
-    eq, prod = (1000, 3000) if quick else (4000, 30000)
+    eq, prod = (1000, 3000) if quick else (4000, 20000)
     text = config([LX, H, LZ], ["periodic", "open", "periodic"], 316, False, plane_walls(0.0, 0.0), "",
                   eq + prod, eq, 1)
     s, folder = run("rest_dpd", text)
@@ -446,6 +453,11 @@ def pct(a, b):
     return 100.0 * (a / b - 1.0)
 
 
+def versus(x, y):
+    """The difference of two estimates (mean, error): per cent, and in combined errors."""
+    return f"{pct(x[0], y[0]):+.2f} % ({(x[0] - y[0]) / math.hypot(x[1], y[1]):+.1f} combined standard errors; the error of the ratio is {100 * math.hypot(x[1] / x[0], y[1] / y[0]):.1f} %)"
+
+
 def write_doc(c, le_dpd, le_fpm, po, pi, r, co):
     inside = c["inside"] + po["inside"] + pi["inside"] + r["inside"]
     steps = c["rows"] + po["rows"] + pi["rows"] + r["rows"]
@@ -460,7 +472,8 @@ def write_doc(c, le_dpd, le_fpm, po, pi, r, co):
     near_rows = [(float(y), float(w), float(e), float(h)) for y, w, e, h in
                  zip(p["y"][near], p["omega_z"][near], p["omega_z_err"][near], po["half_vorticity"][near])]
     data = dict(
-        couette=dict(slope=c["slope"], b=c["b"], stress=c["stress"], eta=c["eta"], chi2=c["chi2"],
+        couette=dict(slope=c["slope"], b=c["b"], stress=c["stress"], eta=c["eta"], eta_bulk=c["eta_bulk"],
+                     chi2=c["chi2"],
                      wall_fx=c["wall_fx"], inside=c["inside"], steps=c["rows"]),
         lees_edwards=dict(dpd=le_dpd, fpm=le_fpm),
         poiseuille=dict(eta=po["eta"], b=po["b"], density=po["density"], chi2=po["chi2"], spin_ratio=spin_ratio,
@@ -483,18 +496,18 @@ frozen particles at the fluid's density in a layer one cutoff thick beyond each 
 acting on the fluid through the pair forces of the `[[pairs]]` entry of their type, plus a
 bounce-back of every fluid particle that crosses a surface. This page checks them against
 the Lees–Edwards viscosity of the same fluid. Every number here comes from
-[`studies/walls.py`](../studies/walls.py) (`python3 studies/walls.py`, about 15 minutes on
-two threads; the numbers are also in [walls.json](walls.json)).
+[`studies/walls.py`](../studies/walls.py) (`python3 studies/walls.py`, about 40 minutes on
+two busy cores; the numbers are also in [walls.json](walls.json)).
 
 Fluids: Groot–Warren DPD (ρ = 3, a = 25, γ = 4.5, k_BT = 1, r_c = 1, s = 2, spins frozen)
 and the FPM with spin (the same with γ⊥ = 4.5, I = 0.1), dpd-vv at dt = 0.01 for every run.
 The walls are at y = 0 and y = {H:g} (10 cutoffs apart) in a box {LX:g} × {H:g} × {LZ:g}
 ({c["particles"]} particles); the wall–fluid pair is the fluid's own. Each run starts at
 rest, equilibrates for 180 time units (5 times the slowest shear mode's relaxation time,
-H²/(π²ν)) and then runs 300 time units. thermo.csv is written every step, so that the
-mean of each wall's force over its rows is the time average of the momentum it transfers,
-and so that its `wall_inside` column counts the particles inside a wall at the end of
-every step.
+H²/(π²ν)) and then runs 300 time units (the run at rest: 40 and 200). The Couette run
+writes thermo.csv every step, so that the mean of each wall's force over its rows is the
+time average of the momentum it transfers; its `wall_inside` column counts the particles
+inside a wall at the end of the step of each row.
 
 ![velocity profiles](walls/profiles.png)
 
@@ -510,7 +523,8 @@ Walls moving at v_x = ∓{V_WALL:g} (nominal shear rate {RATE:g}).
 | shear stress at the walls (F_x,upper − F_x,lower)/(2A) | {c["stress"][0]:.4f} ± {c["stress"][1]:.4f} |
 | η from the wall force, (F_x/A)/(dv_x/dy) | {e[0]:.4f} ± {e[1]:.4f} |
 | η from Lees–Edwards at γ̇ = {RATE:g}, −⟨Π_yx⟩/γ̇ | {le[0]:.4f} ± {le[1]:.4f} |
-| difference | {pct(e[0], le[0]):+.2f} % |
+| difference | {versus(e, le)} |
+| η from the bulk's own stress, −Π_yx of the slabs (profile) / (dv_x/dy) | {c["eta_bulk"][0]:.4f} ± {c["eta_bulk"][1]:.4f} ({versus(c["eta_bulk"], le)}) |
 
 The profile is linear in the bulk and the fitted line reaches the walls' velocities
 within |b| ≤ {max(abs(c["b"][0]), abs(c["b"][1])):.3f} r_c of their surfaces (the issue asks
@@ -526,7 +540,7 @@ cutoff of the walls (χ²/dof {po["chi2"]:.2f}), gives
 |---|---|
 | η from the parabola | {ep[0]:.4f} ± {ep[1]:.4f} |
 | η from Lees–Edwards at γ̇ = {RATE:g} (FPM) | {lf[0]:.4f} ± {lf[1]:.4f} |
-| difference | {pct(ep[0], lf[0]):+.2f} % |
+| difference | {versus(ep, lf)} |
 | slip length b = −y₀ | {po["b"]:+.3f} r_c |
 
 **Spin.** In the bulk the mean spin follows half the vorticity of the fitted parabola,
@@ -544,8 +558,8 @@ A pipe of radius {RADIUS:g} along x in a box {PIPE_BOX[0]:g} × {PIPE_BOX[1]:g} 
 ({pi["particles"]} particles, n = {pi["density"]:.4f}), g = {G:g}. The slab profile along y is
 the mean of v_x over the chord at that height; for the Hagen–Poiseuille profile
 v = (n g / 4η)(R² − r²) that mean is (n g / 6η)(R² − (y − c)²), fitted within {RADIUS - 1:g} of
-the axis (χ²/dof {pi["chi2"]:.2f}): η = {eh[0]:.4f} ± {eh[1]:.4f}, {pct(eh[0], le[0]):+.2f} % from the
-Lees–Edwards value {le[0]:.4f}; the fitted radius where the profile vanishes is
+the axis (χ²/dof {pi["chi2"]:.2f}): η = {eh[0]:.4f} ± {eh[1]:.4f}, {versus(eh, le)} from
+the Lees–Edwards value {le[0]:.4f} ± {le[1]:.4f}; the fitted radius where the profile vanishes is
 {pi["r_eff"]:.3f} (the surface is at {RADIUS:g}).
 
 ## Next to the wall (DPD, at rest between still walls)
@@ -559,8 +573,10 @@ Lees–Edwards value {le[0]:.4f}; the fitted radius where the profile vanishes i
   ({r["t_max_z"]:.1f} standard errors at most); the whole fluid's is {r["temperature"][0]:.4f} ±
   {r["temperature"][1]:.4f}. (`crates/fpmd-io/tests/walls.rs` tests the same, at 4 standard
   errors, for every slab.)
-- Penetration: over every step of every wall run of this study ({steps} steps), the number
-  of particles inside a wall at the end of a step added up to **{inside}**.
+- Penetration: over every thermo row of every wall run of this study ({steps} rows: every
+  step of the Couette and rest runs, every 10th step of the slit and pipe runs), the
+  number of particles inside a wall at the end of the step added up to **{inside}**
+  (`crates/fpmd-io/tests/walls.rs` checks every step of its runs).
 
 ## Cost
 
