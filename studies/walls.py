@@ -317,8 +317,17 @@ def pipe(quick):
     inside, rows = inside_total(folder)
     resid = p["v_x"][m] - X @ np.array([a0, k])
     chi2 = float(np.sum(w * resid**2) / (m.sum() - 2))
+    # The same fit within other distances of the axis.
+    ranges = {}
+    for lim in (3.0, RADIUS - 0.5):
+        mm = np.abs(p["y"] - c) < lim
+        ww = 1.0 / p["v_x_err"][mm] ** 2
+        XX = np.vstack([np.ones(mm.sum()), -((p["y"][mm] - c) ** 2)]).T
+        cc = np.linalg.inv(XX.T @ np.diag(ww) @ XX)
+        kk = (cc @ XX.T @ np.diag(ww) @ p["v_x"][mm])[1]
+        ranges[lim] = (n * G / (6 * kk), n * G / (6 * kk) * math.sqrt(cc[1, 1]) / kk)
     return dict(profile=p, center=c, k=k, r_eff=r_eff, eta=(eta, eta * k_err / k), chi2=chi2, inside=inside,
-                rows=rows, particles=s["particles"], density=n)
+                rows=rows, particles=s["particles"], density=n, ranges=ranges)
 
 
 def rest(quick):
@@ -526,6 +535,10 @@ Walls moving at v_x = ∓{V_WALL:g} (nominal shear rate {RATE:g}).
 | difference | {versus(e, le)} |
 | η from the bulk's own stress, −Π_yx of the slabs (profile) / (dv_x/dy) | {c["eta_bulk"][0]:.4f} ± {c["eta_bulk"][1]:.4f} ({versus(c["eta_bulk"], le)}) |
 
+The wall-force viscosity's error comes from the noise of the walls' force per step (the
+pair noise and the bounces): here {100 * e[1] / e[0]:.1f} %. Resolving the issue's 2 % needs
+about 1 %, a production about {(e[1] / e[0] / 0.01) ** 2:.0f} times longer than this run's.
+
 The profile is linear in the bulk and the fitted line reaches the walls' velocities
 within |b| ≤ {max(abs(c["b"][0]), abs(c["b"][1])):.3f} r_c of their surfaces (the issue asks
 ≤ 0.1 r_c).
@@ -542,6 +555,10 @@ cutoff of the walls (χ²/dof {po["chi2"]:.2f}), gives
 | η from Lees–Edwards at γ̇ = {RATE:g} (FPM) | {lf[0]:.4f} ± {lf[1]:.4f} |
 | difference | {versus(ep, lf)} |
 | slip length b = −y₀ | {po["b"]:+.3f} r_c |
+
+The error of the fitted η treats the slabs as independent; their errors are correlated
+(the slowest shear mode moves them together), so it understates the true error, and the
+comparison is limited by the Lees–Edwards error.
 
 **Spin.** In the bulk the mean spin follows half the vorticity of the fitted parabola,
 ω_z = −½ dv_x/dy: the slope of ω_z against −½ dv_x/dy is {spin_ratio:.3f}, and the RMS
@@ -560,7 +577,11 @@ the mean of v_x over the chord at that height; for the Hagen–Poiseuille profil
 v = (n g / 4η)(R² − r²) that mean is (n g / 6η)(R² − (y − c)²), fitted within {RADIUS - 1:g} of
 the axis (χ²/dof {pi["chi2"]:.2f}): η = {eh[0]:.4f} ± {eh[1]:.4f}, {versus(eh, le)} from
 the Lees–Edwards value {le[0]:.4f} ± {le[1]:.4f}; the fitted radius where the profile vanishes is
-{pi["r_eff"]:.3f} (the surface is at {RADIUS:g}).
+{pi["r_eff"]:.3f} (the surface is at {RADIUS:g}). Fitted within other distances of the axis:
+""" + "; ".join(f"{lim:g}: η = {v[0]:.4f} ± {v[1]:.4f}" for lim, v in pi["ranges"].items()) + f""".
+The pipe's viscosity is below the Lees–Edwards value by more than the issue's 3 %: the
+pipe flows faster than Hagen–Poiseuille with the bulk viscosity predicts. Not explained
+yet (the slit and Couette flows agree with Lees–Edwards); see the open points below.
 
 ## Next to the wall (DPD, at rest between still walls)
 
@@ -568,7 +589,11 @@ the Lees–Edwards value {le[0]:.4f} ± {le[1]:.4f}; the fitted radius where the
 
 - Density: bulk (more than 2 r_c from the walls) {r["n_bulk"]:.4f}; the largest deviation
   within one cutoff of a wall is {100 * r["density_dev"]:+.1f} %, at y = {r["density_dev_y"]:.3f}
-  (the issue aims at ≤ 10 %).
+  (the issue aims at ≤ 10 %); the first slab (0.25 wide) at each wall:
+  {100 * (r["profile"]["density"][0] / r["n_bulk"] - 1):+.1f} % (lower),
+  {100 * (r["profile"]["density"][-1] / r["n_bulk"] - 1):+.1f} % (upper). The fluid layers
+  against the frozen particles (a peak at the surface, a dip 0.4 r_c in); the two walls
+  differ, each having its own random frozen particles.
 - Temperature: the slab temperatures deviate from k_BT by at most {100 * r["t_max_dev"]:+.2f} %
   ({r["t_max_z"]:.1f} standard errors at most); the whole fluid's is {r["temperature"][0]:.4f} ±
   {r["temperature"][1]:.4f}. (`crates/fpmd-io/tests/walls.rs` tests the same, at 4 standard
@@ -581,10 +606,25 @@ the Lees–Edwards value {le[0]:.4f} ± {le[1]:.4f}; the fitted radius where the
 ## Cost
 
 Wall time per particle and step, DPD, {c["particles"]} particles, {THREADS} threads, the
-mean of two runs each (a shared machine: a few per cent of noise):
+mean of two runs each, on a shared machine that other builds kept busy (the absolute
+times are several times those of an idle machine, and the ratio is uncertain by several
+per cent):
 periodic box {co["periodic"][0]:.1f} ns, between walls {co["walls"][0]:.1f} ns
 ({pct(co["walls"][0], co["periodic"][0]):+.0f} %). The walls' term visits only the fluid
 particles within a cutoff of a surface, and the frozen particles never meet each other.
+
+## Open points
+
+- The pipe's viscosity is {pct(eh[0], le[0]):+.1f} % from the Lees–Edwards value (the issue asks 3 %).
+- The density next to a wall deviates by up to {100 * abs(r["density_dev"]):.0f} % (the issue aims at 10 %):
+  the frozen particles are an ideal gas, and the fluid layers against them; frozen
+  particles taken from an equilibrated fluid, or placed in even layers along the normal,
+  are the next thing to try.
+- The Couette comparison's error ({100 * e[1] / e[0]:.1f} %) needs a longer run to resolve 2 %.
+- Slip lengths: Couette {c["b"][0]:+.3f} and {c["b"][1]:+.3f} r_c, slit {po["b"]:+.3f} r_c (the issue asks
+  |b| ≤ 0.1 r_c); their errors are not estimated here.
+- Not yet: walls with the pair-split integrator, under MPI, plane walls away from the box
+  faces, and walls on two axes (corners).
 """
     with open(os.path.join(DOCS, "walls.md"), "w") as f:
         f.write(text)
