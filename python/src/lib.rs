@@ -167,7 +167,7 @@ fn restart<D: Dim>(sim: &mut CoreSim<D>, particles: Particles<D>) {
 fn observables<D: Dim>(sim: &CoreSim<D>) -> Vec<f64> {
     let mut v = thermo::values(&sim.thermo(), D::D);
     if sim.virial().is_none() {
-        for (k, name) in thermo::columns(D::D).iter().enumerate() {
+        for (k, name) in thermo::columns_for(&sim.thermo(), D::D).iter().enumerate() {
             if (name.starts_with("pressure") && name != "pressure_kinetic") || name == "potential_energy" {
                 v[k] = f64::NAN;
             }
@@ -188,8 +188,8 @@ fn csv_row(values: &[f64]) -> String {
 }
 
 /// The thermo rows of `dir/thermo.csv` up to `len` bytes, if that file is there and
-/// belongs to a run of dimension `d`.
-fn rows_beside(dir: &Path, len: u64, d: usize) -> Vec<Vec<f64>> {
+/// has the thermo `columns` of the run.
+fn rows_beside(dir: &Path, len: u64, columns: &[String]) -> Vec<Vec<f64>> {
     let Ok(bytes) = std::fs::read(dir.join(THERMO)) else {
         return vec![];
     };
@@ -200,7 +200,7 @@ fn rows_beside(dir: &Path, len: u64, d: usize) -> Vec<Vec<f64>> {
         return vec![];
     };
     match thermo::parse(text) {
-        Ok((cols, rows)) if cols == thermo::columns(d) => rows,
+        Ok((cols, rows)) if cols == columns => rows,
         _ => vec![],
     }
 }
@@ -392,6 +392,11 @@ impl PySimulation {
         self.resolved.model_spec.dimension
     }
 
+    /// The thermo columns of this simulation (with walls, theirs after the others).
+    fn columns(&self) -> Vec<String> {
+        with_sim!(&self.inner, s => thermo::columns_for(&s.thermo(), s.model.dimension))
+    }
+
     fn n(&self) -> usize {
         with_sim!(&self.inner, s => s.particles.len())
     }
@@ -455,7 +460,6 @@ impl PySimulation {
     }
 
     fn save(&self, path: &Path, outputs: bool) -> PyResult<()> {
-        let d = self.dimension();
         let config_text = self.config.to_toml();
         let dir = path
             .parent()
@@ -470,7 +474,7 @@ impl PySimulation {
         }
         let mut offsets = OutputOffsets::default();
         if outputs {
-            let mut text = thermo::header(d);
+            let mut text = self.columns().join(",") + "\n";
             for row in &self.history.0 {
                 text.push_str(&csv_row(row));
             }
@@ -522,7 +526,8 @@ impl PySimulation {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        let history = ThermoRows(rows_beside(dir, ck.offsets.thermo, resolved.model_spec.dimension));
+        let columns = with_sim!(&inner, s => thermo::columns_for(&s.thermo(), s.model.dimension));
+        let history = ThermoRows(rows_beside(dir, ck.offsets.thermo, &columns));
         Ok(PySimulation {
             inner,
             config,
@@ -1142,10 +1147,9 @@ impl PySimulation {
     /// did not compute them (right after `load_checkpoint`, or after a run stopped by
     /// KeyboardInterrupt off a thermo step) until the next `run()` or `step()`.
     fn observables<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = self.dimension();
         let values = with_sim!(&self.inner, s => observables(s));
         let out = PyDict::new(py);
-        for (name, v) in thermo::columns(d).iter().zip(values) {
+        for (name, v) in self.columns().iter().zip(values) {
             if name == "step" {
                 out.set_item(name, v as u64)?;
             } else {
@@ -1162,7 +1166,7 @@ impl PySimulation {
     /// `as_frame=True` a pandas DataFrame (ImportError without pandas).
     #[pyo3(signature = (*, as_frame = false))]
     fn thermo<'py>(&self, py: Python<'py>, as_frame: bool) -> PyResult<Bound<'py, PyAny>> {
-        let cols = thermo::columns(self.dimension());
+        let cols = self.columns();
         let out = PyDict::new(py);
         for (k, name) in cols.iter().enumerate() {
             if k == 0 {
@@ -1589,7 +1593,7 @@ impl PySimulation {
     /// The names of the thermo columns, as in thermo.csv.
     #[getter]
     fn thermo_columns(&self) -> Vec<String> {
-        thermo::columns(self.dimension())
+        self.columns()
     }
 
     /// The configuration as run (with overrides) as a dict, in the schema of the TOML

@@ -19,8 +19,9 @@ impl ThermoFile {
     /// A new file with its header and the row of the state now.
     pub fn create<D: Dim>(path: PathBuf, sim: &Simulation<D>) -> Result<Self, String> {
         let mut f = AppendFile::create(path)?;
-        f.write(&thermo::header(D::D))?;
-        f.write(&thermo::row(&sim.thermo(), D::D))?;
+        let first = sim.thermo();
+        f.write(&thermo::header_for(&first, D::D))?;
+        f.write(&thermo::row(&first, D::D))?;
         Ok(ThermoFile(f))
     }
 
