@@ -426,16 +426,18 @@ impl PySimulation {
                 observers: &mut [history],
                 signal: &|| 0,
             };
-            let failure = r.advance(s, call).err();
+            // A force term's own account of a blow-up (a bond overstretched) first.
+            let failure = r.advance(s, call).err().map(|f| (s.term_failure(), f));
             (s.step - first, failure)
         }));
         let err = match failure {
             None => None,
-            Some(Failure::Step(e)) => {
-                self.failed = Some(e.to_string());
-                Some(PyRuntimeError::new_err(e.to_string()))
+            Some((cause, Failure::Step(e))) => {
+                let m = cause.unwrap_or_else(|| e.to_string());
+                self.failed = Some(m.clone());
+                Some(PyRuntimeError::new_err(m))
             }
-            Some(Failure::Write { message, kept }) => Some(PyOSError::new_err(match kept {
+            Some((_, Failure::Write { message, kept })) => Some(PyOSError::new_err(match kept {
                 Some(k) => format!("{message}; the checkpoint of step {k} is kept"),
                 None => message,
             })),

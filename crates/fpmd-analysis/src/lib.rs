@@ -14,6 +14,7 @@
 //! * [`green_kubo`]: shear viscosity from the pressure-tensor autocorrelation;
 //! * [`rdf`]: the radial distribution function g(r) with a cell list;
 //! * [`fit`]: periodic Poiseuille and Lees–Edwards viscosities, linear fits;
+//! * [`polymer`]: bond length, end-to-end distance and radius of gyration of chains;
 //! * [`plot`]: PNG plots with an embedded font (no system libraries).
 //!
 //! Per-particle signals must come in a fixed particle order (tag order): the core
@@ -52,6 +53,7 @@ pub mod fit;
 pub mod green_kubo;
 pub mod msd;
 pub mod plot;
+pub mod polymer;
 pub mod profile;
 pub mod rdf;
 

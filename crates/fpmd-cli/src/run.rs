@@ -669,11 +669,13 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     let ended = match ended {
         Ok(e) => e,
         Err(Failure::Step(e)) => {
+            // A force term's own account of the blow-up (a bond overstretched) first.
+            let e = sim.term_failure().unwrap_or_else(|| e.to_string());
             return Err(CliError::run(format!(
                 "{e}. The last good checkpoint is {} (it was not overwritten).",
                 ckpt_path.display()
             ))
-            .in_lockstep())
+            .in_lockstep());
         }
         Err(Failure::Write { message, kept }) => return Err(advise(message, kept)),
     };

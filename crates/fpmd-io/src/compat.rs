@@ -17,7 +17,16 @@ pub fn physics_changes(stored: &Config, new: &Config) -> Vec<String> {
     let b = toml::Value::try_from(new).expect("configurations serialise");
     let mut out = vec![];
     if let (toml::Value::Table(a), toml::Value::Table(b)) = (a, b) {
-        for key in ["system", "types", "pairs", "integrator", "flow", "analysis"] {
+        for key in [
+            "system",
+            "types",
+            "pairs",
+            "integrator",
+            "flow",
+            "analysis",
+            "bond_types",
+            "chains",
+        ] {
             diff(key, a.get(key), b.get(key), &mut out);
         }
     }

@@ -13,8 +13,10 @@ use fpmd_core::simulation::Settings;
 use serde::{Deserialize, Serialize};
 
 pub mod analysis;
+pub mod polymers;
 pub use crate::initial::{InitialConfig, InitialPlan};
 pub use analysis::{AnalysisConfig, AnalysisPlan};
+pub use polymers::{BondTypeConfig, ChainConfig, PolymerPlan};
 
 /// The configuration format version this program reads.
 pub const CONFIG_VERSION: u32 = 1;
@@ -59,6 +61,12 @@ pub struct Config {
     /// Where the particles come from (optional; default: at random).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial: Option<InitialConfig>,
+    /// Bond potentials (optional; [`polymers`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bond_types: Vec<BondTypeConfig>,
+    /// Generated linear chains (optional; [`polymers`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub chains: Vec<ChainConfig>,
 }
 
 /// `[flow]`: what drives the fluid out of equilibrium.
@@ -604,6 +612,8 @@ pub struct Resolved {
     pub warnings: Vec<String>,
     /// Where the particles come from.
     pub initial: InitialPlan,
+    /// The bonds (`None`: no `[[bond_types]]`).
+    pub polymers: Option<PolymerPlan>,
 }
 
 impl Config {
@@ -954,6 +964,20 @@ impl Config {
             ));
         }
         let flow = self.resolve_flow(d, &periodic, max_cutoff)?;
+        let type_names: Vec<String> = self.types.iter().map(|t| t.name.clone()).collect();
+        let polymers = polymers::resolve(
+            &self.bond_types,
+            &self.chains,
+            &polymers::Context {
+                dimension: d,
+                kt: s.kt,
+                types: &type_names,
+                counts: &counts,
+                box_lengths: &s.box_lengths,
+                periodic: &periodic,
+                initial: &initial,
+            },
+        )?;
         let analysis = match &self.analysis {
             None => None,
             Some(a) => {
@@ -965,6 +989,7 @@ impl Config {
                     kt: s.kt,
                     types: self.types.len(),
                     production: r.steps - r.equilibration,
+                    bond_reach: polymers.as_ref().map(|p| p.histogram_reach(s.kt)),
                 };
                 Some(a.resolve(&context, &mut warnings)?)
             }
@@ -989,6 +1014,7 @@ impl Config {
             analysis,
             warnings,
             initial,
+            polymers,
         })
     }
 }

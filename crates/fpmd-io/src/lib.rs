@@ -8,6 +8,7 @@
 //!   append-only outputs, bound to their checkpoint by a fingerprint;
 //! * [`run`]: the run loop of the command and of Python, and the writers it hands
 //!   each step to;
+//! * [`polymers`]: bonded chains: their topology, layout and force term;
 //! * [`summary`]: `summary.json`, means and standard errors of the thermo columns;
 //! * [`measure`]: the measurements of `[analysis]` (profiles, correlation functions,
 //!   viscosities, g(r)), sampled during a run and written as CSV, PNG and summary
@@ -22,6 +23,7 @@ pub mod generate;
 pub mod initial;
 pub mod measure;
 pub mod outputs;
+pub mod polymers;
 pub mod run;
 pub mod setup;
 pub mod summary;

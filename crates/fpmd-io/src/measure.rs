@@ -51,6 +51,7 @@ use fpmd_analysis::fit::{chi2_per_dof, fit_flow_sample, lees_edwards_viscosity, 
 use fpmd_analysis::green_kubo::{GreenKubo, GreenKuboResult, GreenKuboSettings, ShearComponents};
 use fpmd_analysis::msd::{DiffusionFit, Msd, MsdResult};
 use fpmd_analysis::plot::{correlation_plot, profile_plot, rdf_plot, Axes, Points, Reference};
+use fpmd_analysis::polymer::{linear_chains, ChainResult, ChainStatics};
 use fpmd_analysis::profile::{Masses, Profile, ProfileResult, ProfileSample, ProfileSettings};
 use fpmd_analysis::rdf::{first_peak, Rdf, RdfResult, RdfSettings};
 use fpmd_analysis::split_estimates;
@@ -81,6 +82,10 @@ pub const OUTPUT_FILES: &[&str] = &[
     "msd.png",
     "green_kubo.csv",
     "green_kubo.png",
+    "polymer.csv",
+    "polymer_bonds.csv",
+    "polymer_bonds.png",
+    "polymer_sizes.png",
 ];
 
 const AXES: [&str; 3] = ["x", "y", "z"];
@@ -99,6 +104,8 @@ struct Context {
     number_density: f64,
     timestep: f64,
     box_lengths: Vec<f64>,
+    /// The linear chains, by tag (only with `analysis.polymer`).
+    chains: Vec<Vec<u32>>,
 }
 
 /// The accumulators of a run.
@@ -127,6 +134,9 @@ pub struct Measurements<D: Dim> {
     flow_fit: Option<Vec<ScalarSeries>>,
     /// The mean spin of the spinning particles at the thermo rows, per component.
     mean_spin: Vec<ScalarSeries>,
+    /// Chain statics (absent from the checkpoints of runs without them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    polymer: Option<ChainStatics>,
     #[serde(skip)]
     context: Context,
 }
@@ -142,7 +152,30 @@ fn context(resolved: &Resolved, equilibration: u64) -> Context {
         number_density: spec.number_density,
         timestep: resolved.settings.timestep,
         box_lengths: resolved.box_lengths.clone(),
+        chains: vec![],
     }
+}
+
+/// The linear chains of the bonds of `resolved`, by tag, when `analysis.polymer`
+/// measures them (else none), and a note on the molecules that are not linear chains.
+fn chains_of(resolved: &Resolved) -> Result<(Vec<Vec<u32>>, Option<String>), String> {
+    let wanted = resolved.analysis.as_ref().is_some_and(|a| a.polymer.is_some());
+    let (true, Some(plan)) = (wanted, &resolved.polymers) else {
+        return Ok((vec![], None));
+    };
+    let bonds: Vec<(u32, u32)> = crate::polymers::topology(plan, resolved)?
+        .iter()
+        .map(|b| b.tags)
+        .collect();
+    let n: usize = resolved.counts.iter().sum();
+    let (chains, other) = linear_chains(&bonds, n);
+    if chains.is_empty() {
+        return Err("analysis.polymer: the bonds form no linear chain (every molecule is branched or a ring)".into());
+    }
+    let note = (other > 0).then(|| {
+        format!("polymer: {other} bonded molecules that are not linear chains (branched, rings) are left out")
+    });
+    Ok((chains, note))
 }
 
 /// `values` re-ordered by tag (`index[tag]` is the storage index).
@@ -251,6 +284,13 @@ impl<D: Dim> Measurements<D> {
         } else {
             vec![]
         };
+        let mut context = context;
+        let (chains, _) = chains_of(resolved)?;
+        context.chains = chains;
+        let polymer = match &plan.polymer {
+            None => None,
+            Some(p) => Some(ChainStatics::new(p.settings.clone(), &context.chains).map_err(fail)?),
+        };
         Ok(Some(Measurements {
             plan,
             sheared,
@@ -265,6 +305,7 @@ impl<D: Dim> Measurements<D> {
             lees_edwards_restarted: None,
             flow_fit,
             mean_spin,
+            polymer,
             context,
         }))
     }
@@ -294,6 +335,7 @@ impl<D: Dim> Measurements<D> {
             );
         }
         m.context = context(resolved, equilibration);
+        m.context.chains = chains_of(resolved)?.0;
         Ok(m)
     }
 
@@ -337,6 +379,7 @@ impl<D: Dim> Measurements<D> {
             || self.plan.rdf.as_ref().is_some_and(|r| due(r.every))
             || self.plan.vacf.as_ref().is_some_and(|v| due(v.every))
             || self.plan.msd.as_ref().is_some_and(|m| due(m.grid.every))
+            || self.plan.polymer.as_ref().is_some_and(|p| due(p.every))
     }
 
     /// Sample what is due after a step. `thermo_row` is the thermo of this step when a
@@ -385,11 +428,17 @@ impl<D: Dim> Measurements<D> {
         let rdf_due = self.plan.rdf.as_ref().is_some_and(|r| due(r.every));
         let vacf_due = self.plan.vacf.as_ref().is_some_and(|v| due(v.every));
         let msd_due = self.plan.msd.as_ref().is_some_and(|m| due(m.grid.every));
-        if !(profile_due || rdf_due || vacf_due || msd_due) {
+        let polymer_due = self.plan.polymer.as_ref().is_some_and(|p| due(p.every));
+        if !(profile_due || rdf_due || vacf_due || msd_due || polymer_due) {
             return;
         }
         let p = &sim.particles;
         let index = p.index_by_tag();
+        if polymer_due {
+            if let Some(stats) = &mut self.polymer {
+                stats.sample(&sim.sim_box, &by_tag(&p.positions, &index), &self.context.chains);
+            }
+        }
         let types = by_tag(&p.types, &index);
         if profile_due {
             self.sample_profile(sim, &index, &types);
@@ -560,6 +609,10 @@ impl<D: Dim> Measurements<D> {
         if self.green_kubo.as_ref().is_some_and(|g| g.samples() == 0) {
             notes.push(self.no_samples("green_kubo"));
         }
+        let polymer = self.polymer.as_ref().filter(|p| p.samples() > 0).map(|p| p.finish());
+        if self.polymer.as_ref().is_some_and(|p| p.samples() == 0) {
+            notes.push(self.no_samples("polymer"));
+        }
         Report {
             dimension: D::D,
             equilibration: c.equilibration,
@@ -574,6 +627,7 @@ impl<D: Dim> Measurements<D> {
             spin_acf,
             msd,
             green_kubo,
+            polymer,
             notes,
         }
     }
@@ -630,6 +684,7 @@ pub struct Report {
     spin_acf: Option<CorrelationResult>,
     msd: Option<(MsdResult, Result<DiffusionFit, String>)>,
     green_kubo: Option<GreenKuboResult>,
+    polymer: Option<ChainResult>,
     notes: Vec<String>,
 }
 
@@ -690,6 +745,11 @@ impl Report {
     /// The Green–Kubo viscosity, when measured and sampled.
     pub fn green_kubo(&self) -> Option<&GreenKuboResult> {
         self.green_kubo.as_ref()
+    }
+
+    /// The chain statics, when measured and sampled.
+    pub fn polymer(&self) -> Option<&ChainResult> {
+        self.polymer.as_ref()
     }
 
     /// The `"analysis"` object of `summary.json`.
@@ -818,6 +878,27 @@ impl Report {
                 }),
             );
         }
+        if let Some(p) = &self.polymer {
+            let per_length: Vec<Value> = (0..p.lengths.len())
+                .map(|k| {
+                    json!({
+                        "length": p.lengths[k],
+                        "chains": p.counts[k],
+                        "bond_length_squared": estimate_json(&p.b2[k]),
+                        "end_to_end_squared": estimate_json(&p.ree2[k]),
+                        "gyration_radius_squared": estimate_json(&p.rg2[k]),
+                    })
+                })
+                .collect();
+            out.insert(
+                "polymer".into(),
+                json!({
+                    "chains": per_length,
+                    "bonds_beyond_histogram": finite(p.beyond),
+                    "samples": p.samples,
+                }),
+            );
+        }
         if !self.notes.is_empty() {
             out.insert("notes".into(), json!(self.notes));
         }
@@ -926,6 +1007,19 @@ impl Report {
                 format!("r = {}, g = {}", plus_minus(&position), plus_minus(&height)),
             );
         }
+        if let Some(p) = &self.polymer {
+            for k in 0..p.lengths.len() {
+                line(
+                    &format!("chains of {} beads ({})", p.lengths[k], p.counts[k]),
+                    format!(
+                        "⟨b²⟩ = {}, ⟨R_ee²⟩ = {}, ⟨R_g²⟩ = {}",
+                        plus_minus(&p.b2[k]),
+                        plus_minus(&p.ree2[k]),
+                        plus_minus(&p.rg2[k])
+                    ),
+                );
+            }
+        }
         for n in &self.notes {
             out.push(format!("  note: {n}"));
         }
@@ -959,6 +1053,10 @@ impl Report {
         }
         if let Some(g) = &self.green_kubo {
             table("green_kubo", &|w| g.write_csv(w));
+        }
+        if let Some(p) = &self.polymer {
+            table("polymer", &|w| p.write_csv(w));
+            table("polymer_bonds", &|w| p.write_bond_csv(w));
         }
         out
     }
@@ -1059,6 +1157,47 @@ impl Report {
                 None,
             );
             plotted(r, "green_kubo.png");
+        }
+        if let Some(p) = &self.polymer {
+            table("polymer.csv", &|w| p.write_csv(w))?;
+            table("polymer_bonds.csv", &|w| p.write_bond_csv(w))?;
+            let (y, e) = split_estimates(&p.bond_density);
+            let r = correlation_plot(
+                &dir.join("polymer_bonds.png"),
+                &Axes {
+                    title: "Bond-length distribution",
+                    x_label: "b (ℓ)",
+                    y_label: "p(b) (ℓ⁻¹)",
+                },
+                &Points {
+                    x: &p.r,
+                    y: &y,
+                    err: Some(&e),
+                    label: "measured",
+                },
+                None,
+            );
+            plotted(r, "polymer_bonds.png");
+            if p.lengths.len() > 1 {
+                let n: Vec<f64> = p.lengths.iter().map(|&l| l as f64).collect();
+                let (y, e) = split_estimates(&p.rg2);
+                let r = profile_plot(
+                    &dir.join("polymer_sizes.png"),
+                    &Axes {
+                        title: "Radius of gyration",
+                        x_label: "N (beads)",
+                        y_label: "⟨R_g²⟩ (ℓ²)",
+                    },
+                    &Points {
+                        x: &n,
+                        y: &y,
+                        err: Some(&e),
+                        label: "measured",
+                    },
+                    None,
+                );
+                plotted(r, "polymer_sizes.png");
+            }
         }
         Ok(notes)
     }

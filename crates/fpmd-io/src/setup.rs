@@ -7,6 +7,7 @@ use crate::checkpoint::Checkpoint;
 use crate::config::Resolved;
 use crate::generate::Generated;
 use crate::initial::{FileState, InitialPlan, Provider};
+use crate::polymers;
 use fpmd_core::boundary::SimBox;
 use fpmd_core::domain::Decomposition;
 use fpmd_core::forces::term::ExternalForces;
@@ -15,6 +16,7 @@ use fpmd_core::model::Model;
 use fpmd_core::simulation::{Clock, Simulation, Snapshot};
 use fpmd_core::state::initial::{InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
+use std::sync::Arc;
 
 /// The box of a resolved configuration.
 pub fn sim_box<D: Dim>(r: &Resolved) -> SimBox<D> {
@@ -72,8 +74,33 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
-    let particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
-    Ok(with_flow(Simulation::new(model, b, particles, r.settings), r))
+    let mut particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
+    if let Some(plan) = &r.polymers {
+        polymers::lay_out_chains(plan, &mut particles, &b, r.settings.seed);
+    }
+    let bonds = polymers::bonds_term(r, &particles, &b)?;
+    let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r);
+    if let Some(bonds) = bonds {
+        sim.add_force_term(Arc::new(bonds));
+    }
+    Ok(sim)
+}
+
+/// A split run refuses bonds (every rank finds it, before any exchange).
+fn refuse_bonds_split(r: &Resolved) -> Result<(), String> {
+    match r.polymers {
+        Some(_) => Err(polymers::NOT_SPLIT.into()),
+        None => Ok(()),
+    }
+}
+
+/// The bonds of `r` added to a simulation continued from a state whose forces already
+/// include them.
+fn with_bonds_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
+    if let Some(bonds) = polymers::bonds_term(r, &sim.particles, &sim.sim_box)? {
+        sim.add_force_term_from_now(Arc::new(bonds));
+    }
+    Ok(sim)
 }
 
 /// One rank's part of a new split run ([`fpmd_core::domain`]): rank 0 makes the
@@ -81,6 +108,7 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
 /// Every rank calls this together.
 pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
+    refuse_bonds_split(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
     // Only rank 0 makes the particles (it alone reads a file); the others must hear
@@ -110,6 +138,7 @@ pub fn from_checkpoint_decomposed<D: Dim>(
     decomposition: Decomposition,
 ) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
+    refuse_bonds_split(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let mut decomposition = decomposition;
     let snap: Result<Snapshot<D>, String> = match ck {
@@ -146,10 +175,10 @@ pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulati
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let snap = checked_snapshot::<D>(r, &model, ck)?;
-    Ok(with_flow_resumed(
-        Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings),
+    with_bonds_resumed(
+        with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r),
         r,
-    ))
+    )
 }
 
 /// The checkpoint's state, checked against its configuration.
@@ -238,7 +267,8 @@ pub fn continued_under<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> Result<Simu
     if r.settings.timestep != sim.settings.timestep || sim_box::<D>(r).shear_rate != sim.sim_box.shear_rate {
         snap.clock = sim.clock_now();
     }
-    let mut next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
+    let next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
+    let mut next = with_bonds_resumed(next, r)?;
     next.request_particle_stress(sim.particle_stress_requested());
     next.recompute_forces();
     Ok(next)

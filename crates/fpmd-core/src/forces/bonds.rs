@@ -287,6 +287,10 @@ impl<D: Dim> ForceTerm<D> for Bonds {
             total.add(&v);
         }
     }
+
+    fn failure(&self) -> Option<String> {
+        self.overstretched().map(|o| o.to_string())
+    }
 }
 
 #[cfg(test)]

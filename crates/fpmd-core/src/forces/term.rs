@@ -50,6 +50,12 @@ pub trait ForceTerm<D: Dim>: Send + Sync {
     fn exerts_torques(&self) -> bool {
         false
     }
+
+    /// What went wrong in the last evaluation that made the forces not finite, in
+    /// the user's words (a bond stretched past its largest extension), if anything.
+    fn failure(&self) -> Option<String> {
+        None
+    }
 }
 
 /// External forces on the particles, added to the pair forces at every evaluation.

@@ -417,6 +417,18 @@ impl<D: Dim> Simulation<D> {
         self.evaluate(self.step, true, None);
     }
 
+    /// Add a force term from now on, keeping the current forces (a run resumed from a
+    /// snapshot whose forces already include it).
+    pub fn add_force_term_from_now(&mut self, term: Arc<dyn ForceTerm<D>>) {
+        self.terms.push(term);
+    }
+
+    /// What a force term says went wrong in the last evaluation, if any (the first
+    /// term that says so): the cause of forces that are not finite.
+    pub fn term_failure(&self) -> Option<String> {
+        self.terms.iter().find_map(|t| t.failure())
+    }
+
     /// Ask steps that compute the virial (`step(true)`) to give also each particle's
     /// share of it ([`Simulation::particle_stress`]).
     pub fn request_particle_stress(&mut self, wanted: bool) {

@@ -14,6 +14,7 @@ use super::{ConfigError, Flow};
 use fpmd_analysis::correlation::{Autocorrelation, CorrelationSettings};
 use fpmd_analysis::green_kubo::{GreenKubo, ShearComponents};
 use fpmd_analysis::msd::Msd;
+use fpmd_analysis::polymer::{ChainSettings, ChainStatics};
 use fpmd_analysis::profile::Profile;
 use fpmd_analysis::rdf::Rdf;
 use fpmd_core::math::{Dim, D2, D3};
@@ -42,6 +43,25 @@ pub struct AnalysisConfig {
     /// Green–Kubo viscosity.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub green_kubo: Option<GreenKuboConfig>,
+    /// Chain statics: bond length, end-to-end distance, radius of gyration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polymer: Option<PolymerConfig>,
+}
+
+/// `analysis.polymer`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PolymerConfig {
+    /// Steps between samples (default 10).
+    #[serde(default = "default_profile_every")]
+    pub every: u64,
+    /// Bins of the bond-length histogram (default 100).
+    #[serde(default = "default_rdf_bins")]
+    pub bins: usize,
+    /// The longest bond of the histogram (default: the largest FENE extension, or
+    /// for harmonic bonds r0 + 6 √(kT/k)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r_max: Option<f64>,
 }
 
 /// `analysis.profile`.
@@ -159,6 +179,18 @@ pub struct AnalysisPlan {
     pub msd: Option<MsdPlan>,
     /// Green–Kubo viscosity.
     pub green_kubo: Option<GreenKuboPlan>,
+    /// Chain statics (absent from the checkpoints of runs without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polymer: Option<PolymerPlan>,
+}
+
+/// Chain statics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolymerPlan {
+    /// Steps between samples.
+    pub every: u64,
+    /// The bond-length histogram.
+    pub settings: ChainSettings,
 }
 
 /// Profiles along `axis`.
@@ -256,6 +288,9 @@ impl AnalysisPlan {
                 GreenKubo::<D>::memory_bytes(g.max_lag, g.components),
             ));
         }
+        if let Some(p) = &self.polymer {
+            out.push(("analysis.polymer", ChainStatics::memory_bytes(p.settings.bins, 16)));
+        }
         out
     }
 }
@@ -270,6 +305,8 @@ pub(super) struct Context<'a> {
     pub types: usize,
     /// Steps after equilibration.
     pub production: u64,
+    /// The default longest bond of the bond-length histogram (`None`: no bonds).
+    pub bond_reach: Option<f64>,
 }
 
 impl Context<'_> {
@@ -482,6 +519,25 @@ impl AnalysisConfig {
             plan.green_kubo = Some(GreenKuboPlan {
                 max_lag: g.max_lag,
                 components,
+            });
+        }
+
+        if let Some(p) = &self.polymer {
+            let Some(reach) = c.bond_reach else {
+                return err(
+                    "analysis.polymer measures chains, but the configuration has no bonds: give [[bond_types]] \
+                     and [[chains]], or an [initial] file with bonds",
+                );
+            };
+            at_least_one("analysis.polymer.every", p.every)?;
+            at_least_one("analysis.polymer.bins", p.bins as u64)?;
+            let r_max = p.r_max.unwrap_or(reach);
+            if !(r_max.is_finite() && r_max > 0.0) {
+                return err(format!("analysis.polymer.r_max = {r_max}: must be a finite number > 0"));
+            }
+            plan.polymer = Some(PolymerPlan {
+                every: p.every,
+                settings: ChainSettings { r_max, bins: p.bins },
             });
         }
         Ok(plan)

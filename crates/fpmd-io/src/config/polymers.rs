@@ -1,0 +1,421 @@
+//! `[[bond_types]]` and `[[chains]]`: bonded chains (docs/configuration.md,
+//! "Polymers"), and their validation.
+//!
+//! A bond type names a potential ([`BondStyle`]: harmonic, FENE with or without the
+//! WCA repulsion). The bonds come either from `[[chains]]`, linear chains laid out by
+//! random walk at the start of a new run ([`crate::polymers`]), or from the `Bonds`
+//! (LAMMPS) or `bonds/*` (GSD) of the `[initial]` file. Either way the topology is a
+//! function of the configuration and that file, so a resumed run rebuilds it.
+
+use super::{ConfigError, InitialPlan};
+use fpmd_core::forces::bonds::BondStyle;
+use serde::{Deserialize, Serialize};
+
+fn err<T>(msg: impl Into<String>) -> Result<T, ConfigError> {
+    Err(ConfigError(msg.into()))
+}
+
+/// `[[bond_types]]`: one bond potential.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BondTypeConfig {
+    /// The name, which `[[chains]]` and the file's bond types refer to.
+    pub name: String,
+    /// "harmonic" or "fene".
+    pub style: String,
+    /// The spring constant k.
+    pub k: f64,
+    /// harmonic: the rest length (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r0: Option<f64>,
+    /// fene: the largest extension R0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r_max: Option<f64>,
+    /// fene: the WCA repulsion, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wca: Option<WcaConfig>,
+}
+
+/// `bond_types.wca`: `4ε[(σ/r)¹² - (σ/r)⁶] + ε` below `2^(1/6) σ`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WcaConfig {
+    /// ε.
+    pub epsilon: f64,
+    /// σ.
+    pub sigma: f64,
+}
+
+/// `[[chains]]`: linear chains generated at the start of a new run.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ChainConfig {
+    /// How many chains.
+    pub count: u64,
+    /// Beads per chain (at least 2).
+    pub length: u64,
+    /// The type of the beads.
+    #[serde(rename = "type")]
+    pub bead_type: String,
+    /// The bond type (default: the only one of `[[bond_types]]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bond_type: Option<String>,
+    /// The step of the random walk (default: the root-mean-square length of a free
+    /// bond at kT).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bond_length: Option<f64>,
+}
+
+/// Chains of one `[[chains]]` entry, resolved: chain `c`'s bead `b` is the particle of
+/// tag `first_tag + c·length + b`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChainSpec {
+    /// How many chains.
+    pub count: usize,
+    /// Beads per chain.
+    pub length: usize,
+    /// The bead type.
+    pub bead_type: usize,
+    /// The bond type.
+    pub bond_type: usize,
+    /// The step of the random walk that lays them out.
+    pub step: f64,
+    /// The tag of the first bead of the first chain.
+    pub first_tag: u32,
+}
+
+/// The bonds of a run, resolved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolymerPlan {
+    /// The bond types' names.
+    pub names: Vec<String>,
+    /// Their potentials.
+    pub styles: Vec<BondStyle>,
+    /// Generated chains (empty when the bonds come from the file).
+    pub chains: Vec<ChainSpec>,
+    /// Whether the bonds are those of the `[initial]` file.
+    pub from_file: bool,
+}
+
+impl PolymerPlan {
+    /// The longest bond a histogram of bond lengths needs: the largest FENE extension,
+    /// or for a harmonic spring r0 + 6 √(kT/k) (six standard deviations of one
+    /// component).
+    pub fn histogram_reach(&self, kt: f64) -> f64 {
+        self.styles
+            .iter()
+            .map(|s| match *s {
+                BondStyle::Harmonic { k, r0 } => r0 + 6.0 * (kt / k).sqrt(),
+                BondStyle::Fene { r_max, .. } => r_max,
+            })
+            .fold(0.0, f64::max)
+            .max(1e-3)
+    }
+}
+
+/// What the validation of the bonds needs of the rest of the configuration.
+pub struct Context<'a> {
+    /// The dimension.
+    pub dimension: usize,
+    /// kT.
+    pub kt: f64,
+    /// The type names.
+    pub types: &'a [String],
+    /// The particles of each type.
+    pub counts: &'a [usize],
+    /// The box.
+    pub box_lengths: &'a [f64],
+    /// Periodic along each axis.
+    pub periodic: &'a [bool; 3],
+    /// Where the particles come from.
+    pub initial: &'a InitialPlan,
+}
+
+fn positive(key: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        err(format!("{key} = {x}: must be a finite number > 0"))
+    }
+}
+
+impl BondTypeConfig {
+    fn resolve(&self, key: &str) -> Result<BondStyle, ConfigError> {
+        positive(&format!("{key}.k"), self.k)?;
+        let only = |style: &str, keys: &[(&str, bool)]| -> Result<(), ConfigError> {
+            match keys.iter().find(|(_, given)| *given) {
+                Some((k, _)) => err(format!("{key}.{k} does not apply to style = \"{style}\"")),
+                None => Ok(()),
+            }
+        };
+        match self.style.as_str() {
+            "harmonic" => {
+                only(
+                    "harmonic",
+                    &[("r_max", self.r_max.is_some()), ("wca", self.wca.is_some())],
+                )?;
+                let r0 = self.r0.unwrap_or(0.0);
+                if !(r0.is_finite() && r0 >= 0.0) {
+                    return err(format!("{key}.r0 = {r0}: must be a finite number ≥ 0"));
+                }
+                Ok(BondStyle::Harmonic { k: self.k, r0 })
+            }
+            "fene" => {
+                only("fene", &[("r0", self.r0.is_some())])?;
+                let Some(r_max) = self.r_max else {
+                    return err(format!("{key}: a FENE bond needs r_max, its largest extension R0"));
+                };
+                positive(&format!("{key}.r_max"), r_max)?;
+                let wca = match &self.wca {
+                    None => None,
+                    Some(w) => {
+                        positive(&format!("{key}.wca.epsilon"), w.epsilon)?;
+                        positive(&format!("{key}.wca.sigma"), w.sigma)?;
+                        Some((w.epsilon, w.sigma))
+                    }
+                };
+                Ok(BondStyle::Fene { k: self.k, r_max, wca })
+            }
+            other => err(format!(
+                "{key}.style = \"{other}\": allowed are \"harmonic\" ((k/2)(r - r0)²) and \"fene\" \
+                 (-(k R0²/2) ln(1 - (r/R0)²), with the WCA repulsion if wca is given)"
+            )),
+        }
+    }
+}
+
+/// The bonds of a configuration: `None` without `[[bond_types]]` and `[[chains]]`.
+pub fn resolve(
+    bond_types: &[BondTypeConfig],
+    chains: &[ChainConfig],
+    c: &Context,
+) -> Result<Option<PolymerPlan>, ConfigError> {
+    if bond_types.is_empty() {
+        if !chains.is_empty() {
+            return err("[[chains]] are given without [[bond_types]]: give the bond type of their bonds");
+        }
+        return Ok(None);
+    }
+    let mut names = vec![];
+    let mut styles = vec![];
+    for (k, b) in bond_types.iter().enumerate() {
+        let key = format!("bond_types[{k}]");
+        if b.name.is_empty() || b.name.contains(char::is_whitespace) {
+            return err(format!(
+                "{key}.name = \"{}\": must be non-empty, without spaces",
+                b.name
+            ));
+        }
+        if names.contains(&b.name) {
+            return err(format!("{key}.name = \"{}\": the name is used twice", b.name));
+        }
+        let style = b.resolve(&format!("{key} (\"{}\")", b.name))?;
+        // Along a periodic axis a bond is measured by the minimum image: it must stay
+        // shorter than half the box.
+        let reach = match style {
+            BondStyle::Harmonic { r0, .. } => r0,
+            BondStyle::Fene { r_max, .. } => r_max,
+        };
+        for a in 0..c.dimension {
+            let half = 0.5 * c.box_lengths[a];
+            if c.periodic[a] && reach >= half {
+                return err(format!(
+                    "{key} (\"{}\"): its length {reach} ({}) is not shorter than half the periodic box along \
+                     {} ({half}); bonds are measured by the minimum image, so make the box longer than {}",
+                    b.name,
+                    if matches!(style, BondStyle::Harmonic { .. }) {
+                        "r0"
+                    } else {
+                        "r_max"
+                    },
+                    ["x", "y", "z"][a],
+                    2.0 * reach
+                ));
+            }
+        }
+        names.push(b.name.clone());
+        styles.push(style);
+    }
+    let from_file = matches!(c.initial, InitialPlan::File(_));
+    if chains.is_empty() && !from_file {
+        return err(
+            "[[bond_types]] are given but no bonds: add [[chains]] (generated chains) or read a state with its \
+             bonds from a file ([initial] file = ..., with a Bonds section or bonds/*)",
+        );
+    }
+    if !chains.is_empty() {
+        match c.initial {
+            InitialPlan::Random => {}
+            InitialPlan::File(_) => {
+                return err(
+                    "[[chains]] generate chains at random, and an [initial] file brings its own state and bonds: \
+                     give one or the other",
+                )
+            }
+            InitialPlan::Generated(_) => {
+                return err(
+                    "[[chains]] are laid out by random walk, which needs [initial] kind = \"random\" (the \
+                     default) without regions",
+                )
+            }
+        }
+    }
+    // The tags of each type's particles in a random start: type 0 first, then 1, ...
+    let mut next_tag: Vec<usize> = c
+        .counts
+        .iter()
+        .scan(0, |start, &n| {
+            let s = *start;
+            *start += n;
+            Some(s)
+        })
+        .collect();
+    let ends: Vec<usize> = next_tag.iter().zip(c.counts).map(|(s, n)| s + n).collect();
+    let mut out = vec![];
+    for (k, ch) in chains.iter().enumerate() {
+        let key = format!("chains[{k}]");
+        if ch.count == 0 {
+            return err(format!("{key}.count = 0: must be at least 1"));
+        }
+        if ch.length < 2 {
+            return err(format!("{key}.length = {}: a chain has at least 2 beads", ch.length));
+        }
+        let Some(t) = c.types.iter().position(|n| *n == ch.bead_type) else {
+            return err(format!(
+                "{key}.type = \"{}\" is not a type; the types are {:?}",
+                ch.bead_type, c.types
+            ));
+        };
+        let bond_type = match &ch.bond_type {
+            Some(name) => match names.iter().position(|n| n == name) {
+                Some(b) => b,
+                None => {
+                    return err(format!(
+                        "{key}.bond_type = \"{name}\" is not a bond type; the bond types are {names:?}"
+                    ))
+                }
+            },
+            None if names.len() == 1 => 0,
+            None => return err(format!("{key}: give bond_type, one of the bond types {names:?}")),
+        };
+        let beads = ch.count.saturating_mul(ch.length);
+        let left = (ends[t] - next_tag[t]) as u64;
+        if beads > left {
+            let used: u64 = chains[..k]
+                .iter()
+                .filter(|o| o.bead_type == ch.bead_type)
+                .map(|o| o.count * o.length)
+                .sum();
+            return err(format!(
+                "{key} needs {beads} beads of type \"{}\" ({} chains of {}), but the type has {} particles{}: \
+                 give the type (at least) that count in [[types]]",
+                ch.bead_type,
+                ch.count,
+                ch.length,
+                c.counts[t],
+                if used > 0 {
+                    format!(", {used} of them in earlier [[chains]]")
+                } else {
+                    String::new()
+                },
+            ));
+        }
+        let step = match ch.bond_length {
+            Some(l) => {
+                positive(&format!("{key}.bond_length"), l)?;
+                l
+            }
+            None => rms_length(&styles[bond_type], c.kt, c.dimension),
+        };
+        if !(step.is_finite() && step > 0.0) {
+            return err(format!(
+                "{key}: the bond type \"{}\" has no free length at kT = {} to lay the chains out with: give \
+                 {key}.bond_length",
+                names[bond_type], c.kt
+            ));
+        }
+        if let Some(limit) = styles[bond_type].max_length() {
+            if step >= limit {
+                return err(format!(
+                    "{key}.bond_length = {step} is not shorter than the largest extension {limit} of the FENE \
+                     bond type \"{}\"",
+                    names[bond_type]
+                ));
+            }
+        }
+        out.push(ChainSpec {
+            count: ch.count as usize,
+            length: ch.length as usize,
+            bead_type: t,
+            bond_type,
+            step,
+            first_tag: next_tag[t] as u32,
+        });
+        next_tag[t] += beads as usize;
+    }
+    Ok(Some(PolymerPlan {
+        names,
+        styles,
+        chains: out,
+        from_file,
+    }))
+}
+
+/// The root-mean-square length of one free bond at `kt` in `d` dimensions,
+/// `⟨b²⟩ = ∫ r^(d+1) e^(-V/kT) dr / ∫ r^(d-1) e^(-V/kT) dr` (by the midpoint rule on
+/// 20 000 points), or at kT = 0 the length of least energy: the step of the random walk
+/// that lays chains out near equilibrium. A harmonic spring of rest length 0 gives
+/// `√(d kT/k)`.
+pub fn rms_length(style: &BondStyle, kt: f64, d: usize) -> f64 {
+    let top = match *style {
+        BondStyle::Harmonic { k, r0 } => r0 + 12.0 * (kt.max(1e-300) / k).sqrt() + 1e-12,
+        BondStyle::Fene { r_max, .. } => r_max,
+    };
+    let n = 20_000;
+    let h = top / n as f64;
+    let energy = |r: f64| style.energy_force(r).map_or(f64::INFINITY, |(v, _)| v);
+    if kt == 0.0 {
+        return (0..n)
+            .map(|i| (i as f64 + 0.5) * h)
+            .min_by(|a, b| energy(*a).total_cmp(&energy(*b)))
+            .unwrap_or(0.0);
+    }
+    let v_min = (0..n)
+        .map(|i| energy((i as f64 + 0.5) * h))
+        .fold(f64::INFINITY, f64::min);
+    let (mut z, mut m2) = (0.0, 0.0);
+    for i in 0..n {
+        let r = (i as f64 + 0.5) * h;
+        let w = (-(energy(r) - v_min) / kt).exp() * r.powi(d as i32 - 1);
+        z += w;
+        m2 += w * r * r;
+    }
+    (m2 / z).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_free_bond_length_of_a_zero_length_spring_is_exact() {
+        for d in [2, 3] {
+            let s = BondStyle::Harmonic { k: 4.0, r0: 0.0 };
+            let b = rms_length(&s, 1.0, d);
+            let exact = (d as f64 / 4.0).sqrt();
+            assert!((b - exact).abs() < 1e-6 * exact, "{d}D: {b} against {exact}");
+        }
+        // A stiff spring sits at its rest length; FENE-WCA near 0.97 σ (Kremer–Grest).
+        let stiff = rms_length(&BondStyle::Harmonic { k: 1e6, r0: 0.8 }, 1.0, 3);
+        assert!((stiff - 0.8).abs() < 1e-3, "{stiff}");
+        let kg = BondStyle::Fene {
+            k: 30.0,
+            r_max: 1.5,
+            wca: Some((1.0, 1.0)),
+        };
+        let b = rms_length(&kg, 1.0, 3);
+        assert!((0.9..1.02).contains(&b), "{b}");
+        let at_zero = rms_length(&kg, 0.0, 3);
+        assert!((at_zero - 0.96).abs() < 0.02, "{at_zero}");
+    }
+}
