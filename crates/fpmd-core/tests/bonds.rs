@@ -308,3 +308,62 @@ fn an_overstretched_fene_bond_is_named() {
         "the bond between particles 7 and 8 is 1.6000 long at the start, past its largest extension 1.5 (a FENE bond)"
     );
 }
+
+/// The bonds' virial is in the pressure: at kT = 0, with no pair force (a = 0) and
+/// the particles at rest, `P = (1/(D V)) Σ r_ij · F_ij = −(k/(D V)) Σ r²` for springs of
+/// rest length 0, and the tensor is `−(k/V) Σ r ⊗ r`; the energy is `(k/2) Σ r²` per
+/// particle of the thermo.
+#[test]
+fn the_bonds_virial_is_in_the_pressure_tensor() {
+    for k in [1.0, 7.5] {
+        let model = Model::new(&model_spec(
+            3,
+            0.0,
+            3.0,
+            one_type(1.0, None),
+            Conservative::Dpd { a: 0.0 },
+            friction(4.5, 0.0),
+        ))
+        .unwrap();
+        let sim_box = SimBox::<D3>::new(Vect([5.0; 3]), [true; 3]);
+        let (chains, length) = (10, 6);
+        let p = chain_particles(&model, &sim_box, chains, length, 0.8, 4);
+        let n = p.len();
+        let bonds = chain_bonds(chains, length);
+        let (mut sum_rr, mut sum_r2) = ([[0.0; 3]; 3], 0.0);
+        let index = p.index_by_tag();
+        for b in &bonds {
+            let (i, j) = (index[b.tags.0 as usize], index[b.tags.1 as usize]);
+            let d = sim_box.minimum_image(p.positions[i] - p.positions[j]);
+            sum_r2 += d.dot(d);
+            for a in 0..3 {
+                for c in 0..3 {
+                    sum_rr[a][c] += d[a] * d[c];
+                }
+            }
+        }
+        let term = Bonds::new(vec![BondStyle::Harmonic { k, r0: 0.0 }], bonds, n).unwrap();
+        let mut sim = Simulation::new(model, sim_box.clone(), p, settings(0.01, 0.5, NoiseForm::Projected, 4));
+        sim.add_force_term(Arc::new(term));
+        let t = sim.thermo();
+        let v = sim_box.volume();
+        let want = -k * sum_r2 / (3.0 * v);
+        assert!(
+            (t.pressure - want).abs() < 1e-12 * want.abs(),
+            "{} against {want}",
+            t.pressure
+        );
+        for a in 0..3 {
+            for c in 0..3 {
+                let w = -k * sum_rr[a][c] / v;
+                assert!((t.pressure_tensor[a][c] - w).abs() < 1e-12 * want.abs(), "P_{a}{c}");
+            }
+        }
+        let energy = 0.5 * k * sum_r2 / n as f64;
+        assert!(
+            (t.potential_energy - energy).abs() < 1e-12 * energy,
+            "{}",
+            t.potential_energy
+        );
+    }
+}

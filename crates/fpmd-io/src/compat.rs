@@ -3,8 +3,8 @@
 //! A checkpoint stores the configuration it was written under. Resuming with another
 //! configuration is allowed only where the change cannot alter the trajectory:
 //! `[run]` (more steps, other output intervals). Anything in `[system]`, `[[types]]`,
-//! `[[pairs]]`, `[integrator]` or `[flow]` changes the physics or the random numbers,
-//! and is refused with the keys that differ. `[analysis]` does not change the
+//! `[[pairs]]`, `[integrator]`, `[flow]`, `[[bond_types]]` or `[[chains]]` changes the
+//! physics or the random numbers, and is refused with the keys that differ. `[analysis]` does not change the
 //! trajectory, but the checkpoint holds the accumulators it set up: a changed
 //! `[analysis]` could not continue them, so it is refused as well.
 

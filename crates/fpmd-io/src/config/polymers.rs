@@ -396,6 +396,136 @@ pub fn rms_length(style: &BondStyle, kt: f64, d: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::Config;
+
+    const BASE: &str = r#"
+version = 1
+[system]
+dimension = 3
+box = [5.0, 5.0, 5.0]
+number_density = 3.0
+kT = 1.0
+seed = 1
+[[types]]
+name = "solvent"
+mass = 1.0
+inertia = "frozen"
+[[types]]
+name = "bead"
+mass = 1.0
+inertia = "frozen"
+count = 100
+[[pairs]]
+types = ["solvent", "solvent"]
+cutoff = 1.0
+conservative = { kind = "dpd", a = 25.0 }
+dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 0.0 }
+[[pairs]]
+types = ["solvent", "bead"]
+cutoff = 1.0
+conservative = { kind = "dpd", a = 25.0 }
+dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 0.0 }
+[[pairs]]
+types = ["bead", "bead"]
+cutoff = 1.0
+conservative = { kind = "dpd", a = 25.0 }
+dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 0.0 }
+[integrator]
+kind = "dpd-vv"
+timestep = 0.01
+[run]
+steps = 10
+"#;
+
+    const SPRING: &str = "[[bond_types]]\nname = \"spring\"\nstyle = \"harmonic\"\nk = 4.0\n";
+    const FENE: &str = "[[bond_types]]\nname = \"fene\"\nstyle = \"fene\"\nk = 30.0\nr_max = 1.5\n\
+                        wca = { epsilon = 1.0, sigma = 1.0 }\n";
+
+    fn chains(count: u64, length: u64, extra: &str) -> String {
+        format!("[[chains]]\ncount = {count}\nlength = {length}\ntype = \"bead\"\n{extra}")
+    }
+
+    fn error(text: &str) -> String {
+        Config::parse(&format!("{BASE}{text}")).expect_err("refused").0
+    }
+
+    #[test]
+    fn chains_take_the_tags_of_their_type_in_order() {
+        let text = format!(
+            "{BASE}{SPRING}{FENE}{}{}",
+            chains(4, 10, "bond_type = \"spring\"\n"),
+            chains(6, 10, "bond_type = \"fene\"\n")
+        );
+        let r = Config::parse(&text).unwrap().resolve().unwrap();
+        let plan = r.polymers.unwrap();
+        // 375 particles: 275 solvent (tags 0..275), then the 100 beads.
+        assert_eq!(plan.chains[0].first_tag, 275);
+        assert_eq!(plan.chains[1].first_tag, 315);
+        assert_eq!(plan.chains[1].bond_type, 1);
+        assert!((plan.chains[0].step - (3.0f64 / 4.0).sqrt()).abs() < 1e-6);
+        let bonds = crate::polymers::chain_bonds(&plan);
+        assert_eq!(bonds.len(), 4 * 9 + 6 * 9);
+        assert_eq!(bonds[9].tags, (285, 286));
+        assert_eq!(bonds.last().unwrap().tags, (373, 374));
+    }
+
+    #[test]
+    fn bad_bonds_in_the_configuration_are_refused_with_what_is_wrong() {
+        assert_eq!(
+            error(&chains(2, 10, "")),
+            "[[chains]] are given without [[bond_types]]: give the bond type of their bonds"
+        );
+        assert!(error(SPRING).starts_with("[[bond_types]] are given but no bonds"));
+        assert_eq!(
+            error(&format!("{SPRING}{}", chains(11, 10, ""))),
+            "chains[0] needs 110 beads of type \"bead\" (11 chains of 10), but the type has 100 particles: give \
+             the type (at least) that count in [[types]]"
+        );
+        assert_eq!(
+            error(&format!("{SPRING}{FENE}{}", chains(2, 10, ""))),
+            "chains[0]: give bond_type, one of the bond types [\"spring\", \"fene\"]"
+        );
+        assert_eq!(
+            error(&format!("{SPRING}{}", chains(2, 1, ""))),
+            "chains[0].length = 1: a chain has at least 2 beads"
+        );
+        assert_eq!(
+            error(&format!("{SPRING}{}", chains(2, 5, "bond_type = \"rope\"\n"))),
+            "chains[0].bond_type = \"rope\" is not a bond type; the bond types are [\"spring\"]"
+        );
+        assert_eq!(
+            error(&format!("{}{}", FENE.replace("r_max = 1.5\n", ""), chains(2, 5, ""))),
+            "bond_types[0] (\"fene\"): a FENE bond needs r_max, its largest extension R0"
+        );
+        assert_eq!(
+            error(&format!(
+                "{}{}",
+                FENE.replace("r_max = 1.5", "r_max = 1.5\nr0 = 1.0"),
+                chains(2, 5, "")
+            )),
+            "bond_types[0] (\"fene\").r0 does not apply to style = \"fene\""
+        );
+        assert_eq!(
+            error(&format!("{}{}", SPRING.replace("harmonic", "morse"), chains(2, 5, ""))),
+            "bond_types[0] (\"spring\").style = \"morse\": allowed are \"harmonic\" ((k/2)(r - r0)²) and \"fene\" \
+             (-(k R0²/2) ln(1 - (r/R0)²), with the WCA repulsion if wca is given)"
+        );
+        assert!(error(&format!(
+            "{}{}",
+            SPRING.replace("k = 4.0", "k = 4.0\nr0 = 3.0"),
+            chains(2, 5, "")
+        ))
+        .contains("is not shorter than half the periodic box along x (2.5)"));
+        assert_eq!(
+            error(&format!("{FENE}{}", chains(2, 5, "bond_length = 1.6\n"))),
+            "chains[0].bond_length = 1.6 is not shorter than the largest extension 1.5 of the FENE bond type \"fene\""
+        );
+        assert!(
+            error(&format!("{SPRING}{}[initial]\nkind = \"lattice\"\n", chains(2, 5, "")))
+                .contains("needs [initial] kind = \"random\"")
+        );
+        assert!(error("[analysis.polymer]\nevery = 5\n").starts_with("analysis.polymer measures chains"));
+    }
 
     #[test]
     fn the_free_bond_length_of_a_zero_length_spring_is_exact() {

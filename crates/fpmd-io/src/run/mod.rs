@@ -339,7 +339,7 @@ impl<D: Dim> Run<D> {
             _ => Some(Trajectory::check(dir, config.run.trajectory_format(), o, ckpt)?),
         };
         Ok(Checked {
-            offsets: o.clone(),
+            offsets: *o,
             thermo,
             trajectory,
         })
