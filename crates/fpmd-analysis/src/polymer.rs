@@ -165,8 +165,19 @@ impl ChainStatics {
         self.samples
     }
 
-    /// Sample the chains at `positions` (by tag).
-    pub fn sample<D: Dim>(&mut self, sim_box: &SimBox<D>, positions: &[D::Vector], chains: &[Vec<u32>]) {
+    /// The distinct chain lengths, ascending.
+    pub fn lengths(&self) -> &[usize] {
+        &self.lengths
+    }
+
+    /// Sample the chains at `positions` (by tag); each chain's end-to-end vector, in
+    /// the order of `chains`.
+    pub fn sample<D: Dim>(
+        &mut self,
+        sim_box: &SimBox<D>,
+        positions: &[D::Vector],
+        chains: &[Vec<u32>],
+    ) -> Vec<D::Vector> {
         let nl = self.lengths.len();
         let (mut b2, mut ree2, mut rg2) = (vec![0.0; nl], vec![0.0; nl], vec![0.0; nl]);
         let bins = self.settings.bins;
@@ -174,6 +185,7 @@ impl ChainStatics {
         let mut hist = vec![0.0; bins];
         let mut bonds = 0usize;
         let mut at: Vec<D::Vector> = vec![];
+        let mut ends = Vec::with_capacity(chains.len());
         for chain in chains {
             let l = self
                 .lengths
@@ -196,6 +208,7 @@ impl ChainStatics {
                 at.push(last + d);
             }
             let end = *at.last().unwrap();
+            ends.push(end);
             ree2[l] += end.dot(end);
             let n = at.len() as f64;
             let mean = at.iter().fold(D::Vector::zero(), |s, &x| s + x) * (1.0 / n);
@@ -213,6 +226,7 @@ impl ChainStatics {
             w[k] += 1.0;
         }
         self.samples += 1;
+        ends
     }
 
     /// The results.

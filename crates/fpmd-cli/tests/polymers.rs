@@ -83,6 +83,7 @@ type = "bead"
 [analysis.polymer]
 every = 5
 bins = 20
+max_lag = 8
 [integrator]
 kind = "dpd-vv"
 timestep = 0.02
@@ -107,6 +108,7 @@ fn assert_same_outputs(a: &Path, b: &Path, what: &str) {
         "checkpoint",
         "polymer.csv",
         "polymer_bonds.csv",
+        "polymer_ree_acf.csv",
     ] {
         assert!(read(a.join(f)) == read(b.join(f)), "{f} differs {what}");
     }

@@ -86,6 +86,8 @@ pub const OUTPUT_FILES: &[&str] = &[
     "polymer_bonds.csv",
     "polymer_bonds.png",
     "polymer_sizes.png",
+    "polymer_ree_acf.csv",
+    "polymer_ree_acf.png",
 ];
 
 const AXES: [&str; 3] = ["x", "y", "z"];
@@ -137,6 +139,9 @@ pub struct Measurements<D: Dim> {
     /// Chain statics (absent from the checkpoints of runs without them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     polymer: Option<ChainStatics>,
+    /// The end-to-end vector autocorrelation of the chains of each length.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    ree_acf: Vec<Autocorrelation<D::Vector>>,
     #[serde(skip)]
     context: Context,
 }
@@ -291,6 +296,18 @@ impl<D: Dim> Measurements<D> {
             None => None,
             Some(p) => Some(ChainStatics::new(p.settings.clone(), &context.chains).map_err(fail)?),
         };
+        let mut ree_acf = vec![];
+        if let (Some(stats), Some(c)) = (&polymer, plan.polymer.as_ref().and_then(|p| p.acf.as_ref())) {
+            for &l in stats.lengths() {
+                let chains = context.chains.iter().filter(|ch| ch.len() == l).count();
+                let grid = CorrelationSettings {
+                    max_lag: c.max_lag,
+                    origin_every: c.origin_every,
+                    interval: c.every as f64 * dt,
+                };
+                ree_acf.push(Autocorrelation::new(chains, grid).map_err(fail)?);
+            }
+        }
         Ok(Some(Measurements {
             plan,
             sheared,
@@ -306,6 +323,7 @@ impl<D: Dim> Measurements<D> {
             flow_fit,
             mean_spin,
             polymer,
+            ree_acf,
             context,
         }))
     }
@@ -436,7 +454,17 @@ impl<D: Dim> Measurements<D> {
         let index = p.index_by_tag();
         if polymer_due {
             if let Some(stats) = &mut self.polymer {
-                stats.sample(&sim.sim_box, &by_tag(&p.positions, &index), &self.context.chains);
+                let ends = stats.sample(&sim.sim_box, &by_tag(&p.positions, &index), &self.context.chains);
+                let lengths = stats.lengths();
+                for (acf, &l) in self.ree_acf.iter_mut().zip(lengths) {
+                    let of_length: Vec<D::Vector> = ends
+                        .iter()
+                        .zip(&self.context.chains)
+                        .filter(|(_, c)| c.len() == l)
+                        .map(|(e, _)| *e)
+                        .collect();
+                    acf.sample(&of_length);
+                }
             }
         }
         let types = by_tag(&p.types, &index);
@@ -610,6 +638,15 @@ impl<D: Dim> Measurements<D> {
             notes.push(self.no_samples("green_kubo"));
         }
         let polymer = self.polymer.as_ref().filter(|p| p.samples() > 0).map(|p| p.finish());
+        let ree_acf: Vec<(usize, CorrelationResult)> = match &self.polymer {
+            Some(stats) if stats.samples() > 0 => stats
+                .lengths()
+                .iter()
+                .copied()
+                .zip(self.ree_acf.iter().map(|a| a.finish()))
+                .collect(),
+            _ => vec![],
+        };
         if self.polymer.as_ref().is_some_and(|p| p.samples() == 0) {
             notes.push(self.no_samples("polymer"));
         }
@@ -628,6 +665,7 @@ impl<D: Dim> Measurements<D> {
             msd,
             green_kubo,
             polymer,
+            ree_acf,
             notes,
         }
     }
@@ -685,6 +723,8 @@ pub struct Report {
     msd: Option<(MsdResult, Result<DiffusionFit, String>)>,
     green_kubo: Option<GreenKuboResult>,
     polymer: Option<ChainResult>,
+    /// The end-to-end autocorrelation per chain length.
+    ree_acf: Vec<(usize, CorrelationResult)>,
     notes: Vec<String>,
 }
 
@@ -881,13 +921,18 @@ impl Report {
         if let Some(p) = &self.polymer {
             let per_length: Vec<Value> = (0..p.lengths.len())
                 .map(|k| {
-                    json!({
+                    let mut o = json!({
                         "length": p.lengths[k],
                         "chains": p.counts[k],
                         "bond_length_squared": estimate_json(&p.b2[k]),
                         "end_to_end_squared": estimate_json(&p.ree2[k]),
                         "gyration_radius_squared": estimate_json(&p.rg2[k]),
-                    })
+                    });
+                    if let Some((_, c)) = self.ree_acf.iter().find(|(l, _)| *l == p.lengths[k]) {
+                        o["end_to_end_decay_time"] = estimate_json(&c.decay_time);
+                        o["end_to_end_fitted_decay_time"] = estimate_json(&c.fitted_decay_time);
+                    }
+                    o
                 })
                 .collect();
             out.insert(
@@ -1012,10 +1057,14 @@ impl Report {
                 line(
                     &format!("chains of {} beads ({})", p.lengths[k], p.counts[k]),
                     format!(
-                        "⟨b²⟩ = {}, ⟨R_ee²⟩ = {}, ⟨R_g²⟩ = {}",
+                        "⟨b²⟩ = {}, ⟨R_ee²⟩ = {}, ⟨R_g²⟩ = {}{}",
                         plus_minus(&p.b2[k]),
                         plus_minus(&p.ree2[k]),
-                        plus_minus(&p.rg2[k])
+                        plus_minus(&p.rg2[k]),
+                        match self.ree_acf.iter().find(|(l, _)| *l == p.lengths[k]) {
+                            Some((_, c)) => format!(", τ_ee = {}", plus_minus(&c.fitted_decay_time)),
+                            None => String::new(),
+                        }
                     ),
                 );
             }
@@ -1057,6 +1106,9 @@ impl Report {
         if let Some(p) = &self.polymer {
             table("polymer", &|w| p.write_csv(w));
             table("polymer_bonds", &|w| p.write_bond_csv(w));
+        }
+        if !self.ree_acf.is_empty() {
+            table("polymer_ree_acf", &|w| write_ree_acf(w, &self.ree_acf));
         }
         out
     }
@@ -1161,6 +1213,17 @@ impl Report {
         if let Some(p) = &self.polymer {
             table("polymer.csv", &|w| p.write_csv(w))?;
             table("polymer_bonds.csv", &|w| p.write_bond_csv(w))?;
+            if let Some((l, c)) = self.ree_acf.last() {
+                table("polymer_ree_acf.csv", &|w| write_ree_acf(w, &self.ree_acf))?;
+                let title = format!("End-to-end vector autocorrelation, N = {l}");
+                let r = correlation_png(
+                    &dir.join("polymer_ree_acf.png"),
+                    &title,
+                    "⟨R_ee(0)·R_ee(t)⟩ / ⟨R_ee²⟩",
+                    c,
+                );
+                plotted(r, "polymer_ree_acf.png");
+            }
             let (y, e) = split_estimates(&p.bond_density);
             let r = correlation_plot(
                 &dir.join("polymer_bonds.png"),
@@ -1306,6 +1369,18 @@ fn viscosity_unit(dimension: usize) -> &'static str {
 }
 
 /// A normalised correlation function with its exponential fit.
+/// The end-to-end autocorrelations, normalised: `t,N,acf,acf_err`, one block of rows
+/// per chain length.
+fn write_ree_acf(mut w: impl std::io::Write, acfs: &[(usize, CorrelationResult)]) -> std::io::Result<()> {
+    writeln!(w, "t,N,acf,acf_err")?;
+    for (l, c) in acfs {
+        for (t, e) in c.times().iter().zip(&c.normalized) {
+            writeln!(w, "{t},{l},{},{}", e.mean, e.stderr)?;
+        }
+    }
+    Ok(())
+}
+
 fn correlation_png(
     path: &Path,
     title: &str,

@@ -62,6 +62,13 @@ pub struct PolymerConfig {
     /// for harmonic bonds r0 + 6 √(kT/k)).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub r_max: Option<f64>,
+    /// The largest lag of the end-to-end vector autocorrelation, in samples (none: not
+    /// measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_lag: Option<usize>,
+    /// Samples between its time origins (default: max_lag / 20, rounded up).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_every: Option<usize>,
 }
 
 /// `analysis.profile`.
@@ -191,6 +198,9 @@ pub struct PolymerPlan {
     pub every: u64,
     /// The bond-length histogram.
     pub settings: ChainSettings,
+    /// The end-to-end vector autocorrelation (its grid: `every` is the plan's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub acf: Option<CorrelationPlan>,
 }
 
 /// Profiles along `axis`.
@@ -289,7 +299,12 @@ impl AnalysisPlan {
             ));
         }
         if let Some(p) = &self.polymer {
-            out.push(("analysis.polymer", ChainStatics::memory_bytes(p.settings.bins, 16)));
+            let mut bytes = ChainStatics::memory_bytes(p.settings.bins, 16);
+            if let Some(c) = &p.acf {
+                // At most n/2 chains (of two beads or more).
+                bytes = bytes.saturating_add(Autocorrelation::<D::Vector>::memory_bytes(n / 2, &grid(c)));
+            }
+            out.push(("analysis.polymer", bytes));
         }
         out
     }
@@ -535,9 +550,32 @@ impl AnalysisConfig {
             if !(r_max.is_finite() && r_max > 0.0) {
                 return err(format!("analysis.polymer.r_max = {r_max}: must be a finite number > 0"));
             }
+            let acf = match p.max_lag {
+                None if p.origin_every.is_some() => {
+                    return err("analysis.polymer.origin_every needs max_lag (the end-to-end autocorrelation)")
+                }
+                None => None,
+                Some(max_lag) => {
+                    at_least_one("analysis.polymer.max_lag", max_lag as u64)?;
+                    if let Some(o) = p.origin_every {
+                        at_least_one("analysis.polymer.origin_every", o as u64)?;
+                    }
+                    short(
+                        "analysis.polymer (max_lag × every)",
+                        (max_lag as u64).saturating_mul(p.every),
+                        warnings,
+                    );
+                    Some(CorrelationPlan {
+                        max_lag,
+                        every: p.every,
+                        origin_every: p.origin_every.unwrap_or(default_origin_every(max_lag)),
+                    })
+                }
+            };
             plan.polymer = Some(PolymerPlan {
                 every: p.every,
                 settings: ChainSettings { r_max, bins: p.bins },
+                acf,
             });
         }
         Ok(plan)
