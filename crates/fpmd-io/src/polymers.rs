@@ -184,3 +184,75 @@ fn bonds_origin(plan: &PolymerPlan) -> &'static str {
 pub const NOT_SPLIT: &str = "bonds ([[bond_types]]) are not supported yet in a run split between MPI processes \
                              (a bond's two beads may sit on different ranks): run on one process, with threads \
                              (--threads)";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::files::{Bond as FileBond, LoadedParticle, Place};
+    use fpmd_core::forces::bonds::BondStyle;
+
+    fn state(ids: &[u64], bonds: &[(&str, [u64; 2])]) -> LoadedState {
+        LoadedState {
+            source: "chains.gsd, frame 0".into(),
+            dimension: 3,
+            lower: [0.0; 3],
+            lengths: [4.0; 3],
+            type_names: vec!["bead".into()],
+            type_masses: vec![None],
+            single_precision: true,
+            momenta_unscaled: false,
+            particles: ids
+                .iter()
+                .enumerate()
+                .map(|(k, &id)| LoadedParticle {
+                    place: Place::Index(k),
+                    id,
+                    type_index: 0,
+                    position: [0.5 * k as f64, 0.0, 0.0],
+                    velocity: None,
+                    spin: None,
+                    mass: None,
+                    image: [0; 3],
+                })
+                .collect(),
+            bonds: bonds
+                .iter()
+                .map(|&(kind, ids)| FileBond { kind: kind.into(), ids })
+                .collect(),
+        }
+    }
+
+    fn plan() -> PolymerPlan {
+        let spring = BondStyle::Harmonic { k: 4.0, r0: 0.0 };
+        PolymerPlan {
+            names: vec!["soft".into(), "stiff".into()],
+            styles: vec![spring, spring],
+            chains: vec![],
+            from_file: true,
+        }
+    }
+
+    #[test]
+    fn a_files_bonds_become_tags_and_bond_types_by_name_or_number() {
+        // Ids 10, 20, 30 are tags 0, 1, 2; "stiff" by name, "1" (a LAMMPS number) is "soft".
+        let s = state(&[10, 20, 30], &[("stiff", [10, 20]), ("1", [30, 20])]);
+        let bonds = file_bonds(&plan(), &s).unwrap();
+        assert_eq!(
+            bonds,
+            vec![Bond { tags: (0, 1), style: 1 }, Bond { tags: (2, 1), style: 0 }]
+        );
+        let e = file_bonds(&plan(), &state(&[10, 20], &[("rope", [10, 20])])).unwrap_err();
+        assert_eq!(
+            e,
+            "chains.gsd, frame 0: bond 1 has bond type \"rope\", which is not one of [[bond_types]] [\"soft\", \
+             \"stiff\"] (by name; LAMMPS bond type n is the n-th bond type)"
+        );
+        let e = file_bonds(&plan(), &state(&[10, 20], &[("soft", [10, 40])])).unwrap_err();
+        assert_eq!(
+            e,
+            "chains.gsd, frame 0: bond 1 names particle 40, which the file does not hold"
+        );
+        let e = file_bonds(&plan(), &state(&[10, 20], &[])).unwrap_err();
+        assert!(e.starts_with("chains.gsd, frame 0 holds no bonds"), "{e}");
+    }
+}
