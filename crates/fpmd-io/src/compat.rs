@@ -3,8 +3,8 @@
 //! A checkpoint stores the configuration it was written under. Resuming with another
 //! configuration is allowed only where the change cannot alter the trajectory:
 //! `[run]` (more steps, other output intervals). Anything in `[system]`, `[[types]]`,
-//! `[[pairs]]`, `[integrator]` or `[flow]` changes the physics or the random numbers,
-//! and is refused with the keys that differ. `[analysis]` does not change the
+//! `[[pairs]]`, `[integrator]`, `[flow]`, `[[bond_types]]` or `[[chains]]` changes the
+//! physics or the random numbers, and is refused with the keys that differ. `[analysis]` does not change the
 //! trajectory, but the checkpoint holds the accumulators it set up: a changed
 //! `[analysis]` could not continue them, so it is refused as well.
 
@@ -17,7 +17,17 @@ pub fn physics_changes(stored: &Config, new: &Config) -> Vec<String> {
     let b = toml::Value::try_from(new).expect("configurations serialise");
     let mut out = vec![];
     if let (toml::Value::Table(a), toml::Value::Table(b)) = (a, b) {
-        for key in ["system", "types", "pairs", "integrator", "flow", "analysis"] {
+        for key in [
+            "system",
+            "types",
+            "pairs",
+            "integrator",
+            "flow",
+            "analysis",
+            "bond_types",
+            "chains",
+            "walls",
+        ] {
             diff(key, a.get(key), b.get(key), &mut out);
         }
     }

@@ -13,9 +13,11 @@ use fpmd_core::simulation::Settings;
 use serde::{Deserialize, Serialize};
 
 pub mod analysis;
+pub mod polymers;
 pub mod walls;
 pub use crate::initial::{InitialConfig, InitialPlan};
 pub use analysis::{AnalysisConfig, AnalysisPlan};
+pub use polymers::{BondTypeConfig, ChainConfig, PolymerPlan};
 pub use walls::WallConfig;
 
 /// The configuration format version this program reads.
@@ -64,6 +66,12 @@ pub struct Config {
     /// Where the particles come from (optional; default: at random).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial: Option<InitialConfig>,
+    /// Bond potentials (optional; [`polymers`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bond_types: Vec<BondTypeConfig>,
+    /// Generated linear chains (optional; [`polymers`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub chains: Vec<ChainConfig>,
 }
 
 /// `[flow]`: what drives the fluid out of equilibrium.
@@ -611,6 +619,8 @@ pub struct Resolved {
     pub initial: InitialPlan,
     /// The walls (empty: none).
     pub walls: Vec<fpmd_core::walls::WallSpec>,
+    /// The bonds (`None`: no `[[bond_types]]`).
+    pub polymers: Option<PolymerPlan>,
 }
 
 impl Config {
@@ -989,6 +999,26 @@ impl Config {
                 },
             },
         )?;
+        let type_names: Vec<String> = self.types.iter().map(|t| t.name.clone()).collect();
+        let polymers = polymers::resolve(
+            &self.bond_types,
+            &self.chains,
+            &polymers::Context {
+                dimension: d,
+                kt: s.kt,
+                types: &type_names,
+                counts: &counts,
+                box_lengths: &s.box_lengths,
+                periodic: &periodic,
+                initial: &initial,
+            },
+        )?;
+        if polymers.is_some() && !walls.is_empty() {
+            return err(
+                "[[chains]] or bonds with [[walls]]: bonded chains between walls are not supported yet (a chain's \
+                 random walk does not avoid the walls); run chains in a periodic box, or walls without bonds",
+            );
+        }
         let analysis = match &self.analysis {
             None => None,
             Some(a) => {
@@ -1000,6 +1030,7 @@ impl Config {
                     kt: s.kt,
                     types: self.types.len(),
                     production: r.steps - r.equilibration,
+                    bond_reach: polymers.as_ref().map(|p| p.histogram_reach(s.kt)),
                 };
                 Some(a.resolve(&context, &mut warnings)?)
             }
@@ -1025,6 +1056,7 @@ impl Config {
             warnings,
             initial,
             walls,
+            polymers,
         })
     }
 }
