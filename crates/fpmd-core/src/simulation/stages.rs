@@ -184,22 +184,20 @@ impl<D: Dim> Simulation<D> {
         self.timings.integration += t0.elapsed();
         let t1 = Instant::now();
         self.size_particle_stress(want_virial);
-        let predicted = !self.predicted_velocities.is_empty();
+        // The friction's velocities and spins: predicted, or the particles' own.
+        let (velocities, spins) = if self.predicted_velocities.is_empty() {
+            (&self.particles.velocities, &self.particles.spins)
+        } else {
+            (&self.predicted_velocities, &self.predicted_spins)
+        };
+        let noise = self.noise(step, 0);
         let input = ForceInput {
             model: &self.model,
             sim_box: &self.sim_box,
             cells: &self.cells,
-            velocities: if predicted {
-                &self.predicted_velocities
-            } else {
-                &self.particles.velocities
-            },
-            spins: if predicted {
-                &self.predicted_spins
-            } else {
-                &self.particles.spins
-            },
-            noise: self.noise(step, 0),
+            velocities,
+            spins,
+            noise,
             conservative_only: self.settings.integrator.conservative_only(),
         };
         let stress = (want_virial && self.stress_wanted).then_some(&mut self.particle_stress[..]);
@@ -219,17 +217,9 @@ impl<D: Dim> Simulation<D> {
         let mut exact = exact;
         let term_input = TermInput {
             particles: &self.particles,
-            velocities: if predicted {
-                &self.predicted_velocities
-            } else {
-                &self.particles.velocities
-            },
-            spins: if predicted {
-                &self.predicted_spins
-            } else {
-                &self.particles.spins
-            },
-            noise: self.noise(step, 0),
+            velocities,
+            spins,
+            noise,
             time: self.position_time,
             sim_box: &self.sim_box,
             step,
