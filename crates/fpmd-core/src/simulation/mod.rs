@@ -94,12 +94,8 @@ pub struct Clock {
 impl Clock {
     /// The time at `step` (at or after the clock's step) with the time step `dt`.
     pub fn time_at(&self, step: u64, dt: f64) -> f64 {
-        let t = (step - self.step) as f64 * dt;
-        if self.step == 0 && self.time == 0.0 {
-            t
-        } else {
-            self.time + t
-        }
+        // The default clock adds +0 to a non-negative time: `step · dt` to the bit.
+        self.time + (step - self.step) as f64 * dt
     }
 }
 
