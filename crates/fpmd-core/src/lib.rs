@@ -53,6 +53,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod bodies;
 pub mod boundary;
 pub mod domain;
 pub mod exact;
@@ -64,6 +65,7 @@ pub mod neighbor;
 pub mod observe;
 pub mod rng;
 pub mod simulation;
+pub mod solid;
 pub mod state;
 pub mod stats;
 pub mod threads;

@@ -8,7 +8,8 @@
 //!   symmetric: its antisymmetric part is minus the torque density on the spins.
 //!   The pair part is that of the last force evaluation.
 //! * Total momentum `Σ m v` and angular momentum `Σ (r × m v + I ω)`, with r the
-//!   unwrapped position (r + image · L).
+//!   unwrapped position (r + image · L); with rigid bodies, theirs added
+//!   (`M V`, `R × M V + L`).
 //! * Under Lees–Edwards shear the temperature and the kinetic part of the pressure
 //!   use the peculiar velocity `v - γ̇ (y - L_y/2) x̂` (the imposed streaming removed),
 //!   and the rotational temperature the spin relative to the mean spin
@@ -66,6 +67,9 @@ pub struct Thermo {
     /// What the walls report (each wall's force on the fluid, particles inside), when
     /// there are walls.
     pub walls: Option<crate::walls::WallReport>,
+    /// What the rigid bodies report (each one's state, force and torque), when there
+    /// are bodies.
+    pub bodies: Option<crate::bodies::BodyReport>,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -199,6 +203,16 @@ impl<D: Dim> Simulation<D> {
         for a in 0..3 {
             angular[a] = s.orbital[a] + s.spin_momentum[a];
         }
+        // The momentum of fluid and bodies together, which the pairs and bounces
+        // between them conserve.
+        let mut momentum = s.momentum;
+        if let Some(b) = self.bodies() {
+            let (pb, lb) = b.momentum();
+            for a in 0..3 {
+                momentum[a] += pb[a];
+                angular[a] += lb[a];
+            }
+        }
         if d == 2 {
             angular[0] = 0.0;
             angular[1] = 0.0;
@@ -220,11 +234,12 @@ impl<D: Dim> Simulation<D> {
             conservative_tensor: pc,
             dissipative_tensor: pd,
             random_tensor: pr,
-            momentum: s.momentum,
+            momentum,
             angular_momentum: angular,
             potential_energy: potential_energy / nn,
             kinetic_energy: 0.5 * (s.lab_mvv_trace + s.spin_energy2) / nn,
             walls: self.walls().map(|w| w.report(&p.positions)),
+            bodies: self.bodies().map(|b| b.report(&p.positions)),
         }
     }
 }

@@ -128,6 +128,8 @@ pub enum Stream {
     InitialTypes = 4,
     /// The positions of the frozen particles of walls.
     WallParticles = 5,
+    /// The positions of the constituents of rigid bodies.
+    BodyParticles = 6,
 }
 
 const PHILOX_M0: u32 = 0xD251_1F53;

@@ -7,6 +7,8 @@
 //! payload = program version, configuration TOML, dimension u32, step u64,
 //!           thermo.csv length u64, trajectory length u64,
 //!           thermo.csv fingerprint, trajectory fingerprint, measurement state,
+//!           [clock: step u64, time f64, shear offset f64]      (format ≥ 5)
+//!           [bodies: count u64, 19 f64 each]                    (format 6)
 //!           N u64, positions, velocities, spins, types, tags, images, forces, torques
 //! fingerprint = u8 (1: present, 0: absent), fnv1a64 of the file's first `length` bytes u64
 //! ```
@@ -30,6 +32,7 @@
 //! before decoding, and decoding checks every length: a corrupted, truncated or
 //! foreign file gives an error, never a panic or a wrong state.
 
+use fpmd_core::bodies::BodyState;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::simulation::{Clock, Simulation, Snapshot};
 use fpmd_core::state::Particles;
@@ -37,7 +40,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"FPMDCKPT";
-const FORMAT: u32 = 5;
+const FORMAT: u32 = 6;
 /// The oldest format this fpmd still reads.
 const OLDEST_FORMAT: u32 = 1;
 
@@ -124,6 +127,8 @@ pub struct Checkpoint {
     pub measurements: String,
     /// Where the run's time is counted from (the default before format 5).
     pub clock: Clock,
+    /// The rigid bodies' states (format 6; none before).
+    pub bodies: Vec<BodyState>,
     format: u32,
     state: State,
 }
@@ -352,6 +357,15 @@ fn payload<D: Dim, W: Write>(
         w.f64(c.time)?;
         w.f64(c.shear_offset)?;
     }
+    if format_of(sim) >= 6 {
+        let states = sim.bodies().map(|b| b.states()).unwrap_or_default();
+        w.u64(states.len() as u64)?;
+        for b in &states {
+            for x in body_words(b) {
+                w.f64(x)?;
+            }
+        }
+    }
     w.u64(p.len() as u64)?;
     w.vectors(&p.positions)?;
     w.vectors(&p.velocities)?;
@@ -371,16 +385,47 @@ fn payload<D: Dim, W: Write>(
     w.vectors(sim.torques())
 }
 
-/// The format a checkpoint of `sim` is written in: 5 holds the clock of a run whose
-/// time step or shear rate changed; a run that never changed them is written as
-/// format 4, byte for byte as before.
+/// The format a checkpoint of `sim` is written in: 6 holds the states of rigid
+/// bodies (and the clock); 5 the clock of a run whose time step or shear rate
+/// changed; a run with neither is written as format 4, byte for byte as before.
 fn format_of<D: Dim>(sim: &Simulation<D>) -> u32 {
-    if sim.clock() == Clock::default() {
+    if sim.bodies().is_some() {
+        6
+    } else if sim.clock() == Clock::default() {
         4
     } else {
         5
     }
 }
+
+/// The numbers of one body's state, in the order of the checkpoint: position,
+/// orientation, velocity, angular momentum, force, torque.
+fn body_words(b: &BodyState) -> Vec<f64> {
+    let parts: [&[f64]; 6] = [
+        &b.position,
+        &b.orientation,
+        &b.velocity,
+        &b.angular_momentum,
+        &b.force,
+        &b.torque,
+    ];
+    parts.concat()
+}
+
+fn body_from_words(w: &[f64]) -> BodyState {
+    let at = |k: usize| -> [f64; 3] { [w[k], w[k + 1], w[k + 2]] };
+    BodyState {
+        position: at(0),
+        orientation: [w[3], w[4], w[5], w[6]],
+        velocity: at(7),
+        angular_momentum: at(10),
+        force: at(13),
+        torque: at(16),
+    }
+}
+
+/// The numbers per body in a checkpoint.
+const BODY_WORDS: usize = 19;
 
 fn header_of(format: u32, len: u64, hash: u64) -> [u8; 28] {
     let mut h = [0u8; 28];
@@ -523,6 +568,20 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
     } else {
         Clock::default()
     };
+    let mut bodies = vec![];
+    if format >= 6 {
+        let n = r.u64()?;
+        if n > 1 << 24 {
+            return Err("the checkpoint's body count does not decode (corrupted)".into());
+        }
+        for _ in 0..n {
+            let mut w = [0.0; BODY_WORDS];
+            for x in w.iter_mut() {
+                *x = r.f64()?;
+            }
+            bodies.push(body_from_words(&w));
+        }
+    }
     Ok(Checkpoint {
         program_version,
         config,
@@ -531,6 +590,7 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
         offsets,
         measurements,
         clock,
+        bodies,
         format,
         state: State::Bytes(vec![]),
     })
@@ -695,6 +755,9 @@ mod tests {
             w2.u64(2).unwrap(); // the clock: step 2, time 0.5, shear offset 0.25
             w2.f64(0.5).unwrap();
             w2.f64(0.25).unwrap();
+        }
+        if format >= 6 {
+            w2.u64(0).unwrap(); // no bodies
         }
         w2.u64(1).unwrap(); // one particle
         w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]).unwrap(); // positions

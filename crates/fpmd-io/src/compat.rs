@@ -27,6 +27,8 @@ pub fn physics_changes(stored: &Config, new: &Config) -> Vec<String> {
             "bond_types",
             "chains",
             "walls",
+            "bodies",
+            "body_contact",
         ] {
             diff(key, a.get(key), b.get(key), &mut out);
         }

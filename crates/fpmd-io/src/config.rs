@@ -13,10 +13,12 @@ use fpmd_core::simulation::Settings;
 use serde::{Deserialize, Serialize};
 
 pub mod analysis;
+pub mod bodies;
 pub mod polymers;
 pub mod walls;
 pub use crate::initial::{InitialConfig, InitialPlan};
 pub use analysis::{AnalysisConfig, AnalysisPlan};
+pub use bodies::{BodyConfig, BodyContactConfig};
 pub use polymers::{BondTypeConfig, ChainConfig, PolymerPlan};
 pub use walls::WallConfig;
 
@@ -53,6 +55,12 @@ pub struct Config {
     /// Solid walls (optional).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub walls: Vec<WallConfig>,
+    /// Rigid bodies (optional).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bodies: Vec<BodyConfig>,
+    /// The repulsion between bodies, and between a body and a wall (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_contact: Option<BodyContactConfig>,
     /// The integrator.
     pub integrator: IntegratorConfig,
     /// Driving: shear, body forces, Poiseuille (optional).
@@ -619,6 +627,10 @@ pub struct Resolved {
     pub initial: InitialPlan,
     /// The walls (empty: none).
     pub walls: Vec<fpmd_core::walls::WallSpec>,
+    /// The rigid bodies (empty: none).
+    pub bodies: Vec<bodies::BodyPlan>,
+    /// The repulsion between bodies (`None`: none).
+    pub body_repulsion: Option<fpmd_core::bodies::Repulsion>,
     /// The bonds (`None`: no `[[bond_types]]`).
     pub polymers: Option<PolymerPlan>,
 }
@@ -729,8 +741,12 @@ impl Config {
         if s.seed >= 1 << 56 {
             return err(format!("system.seed = {}: must be below 2^56 = {}", s.seed, 1u64 << 56));
         }
-        // The volume the fluid fills (inside a pipe, if there is one).
-        let volume = walls::fluid_volume(&self.walls, &s.box_lengths);
+        // The volume the fluid fills (inside a pipe, if there is one; outside the
+        // spheres among the bodies).
+        let volume = walls::fluid_volume(&self.walls, &s.box_lengths) - bodies::sphere_volume(&self.bodies, d);
+        if volume <= 0.0 {
+            return err("[[bodies]]: the spheres fill the whole box, leaving no room for the fluid");
+        }
         let n = match (s.number_density, s.particles) {
             (Some(_), Some(_)) => {
                 return err("system.number_density and system.particles are both given: give one of them")
@@ -999,6 +1015,26 @@ impl Config {
                 },
             },
         )?;
+        let (bodies, body_repulsion) = bodies::resolve(
+            &self.bodies,
+            self.body_contact.as_ref(),
+            &bodies::Context {
+                dimension: d,
+                box_lengths: &s.box_lengths,
+                periodic: &periodic,
+                types: &self.types,
+                counts: &counts,
+                cutoffs: &cutoffs,
+                walls: &walls,
+                number_density,
+                sheared: flow.shear_rate != 0.0,
+                initial_kind: match initial {
+                    InitialPlan::Random => "random",
+                    InitialPlan::Generated(_) => "generated",
+                    InitialPlan::File(_) => "file",
+                },
+            },
+        )?;
         let type_names: Vec<String> = self.types.iter().map(|t| t.name.clone()).collect();
         let polymers = polymers::resolve(
             &self.bond_types,
@@ -1013,6 +1049,12 @@ impl Config {
                 initial: &initial,
             },
         )?;
+        if polymers.is_some() && !bodies.is_empty() {
+            return err(
+                "[[chains]] or bonds with [[bodies]]: bonded chains around bodies are not supported yet (a chain's \
+                 random walk does not avoid them)",
+            );
+        }
         if polymers.is_some() && !walls.is_empty() {
             return err(
                 "[[chains]] or bonds with [[walls]]: bonded chains between walls are not supported yet (a chain's \
@@ -1056,6 +1098,8 @@ impl Config {
             warnings,
             initial,
             walls,
+            bodies,
+            body_repulsion,
             polymers,
         })
     }

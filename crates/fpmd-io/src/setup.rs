@@ -4,10 +4,12 @@
 //! same initial state from the same configuration and seed.
 
 use crate::checkpoint::Checkpoint;
+use crate::config::bodies::BodyShape;
 use crate::config::Resolved;
 use crate::generate::Generated;
 use crate::initial::{FileState, InitialPlan, Provider};
 use crate::polymers;
+use fpmd_core::bodies::{Bodies, BodySpec, BodyState, Surface};
 use fpmd_core::boundary::SimBox;
 use fpmd_core::domain::Decomposition;
 use fpmd_core::forces::term::ExternalForces;
@@ -15,6 +17,7 @@ use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
 use fpmd_core::rng::{Rng, Stream};
 use fpmd_core::simulation::{Clock, Simulation, Snapshot};
+use fpmd_core::solid::{Keeper, Solid};
 use fpmd_core::state::initial::{InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
 use fpmd_core::walls::Walls;
@@ -56,7 +59,94 @@ fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
     if let Some(w) = walls::<D>(r, &sim.model) {
         sim.set_walls(Arc::new(w));
     }
+    if let Some(b) = bodies::<D>(r, &sim.model) {
+        sim.set_bodies(Arc::new(b));
+    }
     sim
+}
+
+/// The rigid bodies of a resolved configuration, if it has any, at their initial
+/// state: a sphere's constituents fill its ball at the fluid's number density, at
+/// uniformly random positions (a fixed draw of the seed, the ball of each body its
+/// own), shifted so that their centre of mass is the configured centre; tagged after
+/// the fluid and the walls.
+pub fn bodies<D: Dim>(r: &Resolved, model: &Model) -> Option<Bodies<D>> {
+    if r.bodies.is_empty() {
+        return None;
+    }
+    let d = D::D;
+    let mut lengths = [0.0; 3];
+    lengths[..d].copy_from_slice(&r.box_lengths[..d]);
+    let fluid: usize = r.counts.iter().sum();
+    let frozen = walls::<D>(r, model).map_or(0, |w| w.frozen_total());
+    let rng = Rng::new(r.settings.seed, Stream::BodyParticles);
+    let n = r.model_spec.number_density;
+    let specs = r
+        .bodies
+        .iter()
+        .enumerate()
+        .map(|(b, plan)| {
+            let (mut points, surface) = match &plan.shape {
+                BodyShape::Sphere { radius } => {
+                    let volume = plan.volume(d, n);
+                    let count = ((n * volume).round() as usize).max(2);
+                    let points: Vec<[f64; 3]> = (0..count)
+                        .map(|k| loop_in_ball(&rng, b as u64, k as u32, *radius, d))
+                        .collect();
+                    (points, Surface::Sphere(*radius))
+                }
+                BodyShape::Points {
+                    offsets,
+                    contact_radius,
+                } => (offsets.clone(), Surface::Balls(*contact_radius)),
+            };
+            // The centre of mass at the configured centre (one type: equal masses).
+            let mut mean = [0.0; 3];
+            for p in &points {
+                for a in 0..d {
+                    mean[a] += p[a] / points.len() as f64;
+                }
+            }
+            for p in points.iter_mut() {
+                for a in 0..d {
+                    p[a] += plan.centre[a] - mean[a];
+                }
+            }
+            BodySpec {
+                constituents: points,
+                surface,
+                type_index: plan.type_index,
+                velocity: plan.velocity,
+                angular_velocity: plan.angular_velocity,
+                fixed: plan.fixed,
+            }
+        })
+        .collect();
+    Some(Bodies::new(
+        specs,
+        model,
+        (lengths, r.periodic),
+        r.walls.iter().map(|w| w.shape).collect(),
+        (fluid + frozen) as u32,
+        r.body_repulsion,
+        r.settings.timestep,
+    ))
+}
+
+/// A uniformly random point in the ball (disc in 2D) of `radius` about the origin:
+/// draws of the cube until one falls inside (each attempt its own fixed draw).
+fn loop_in_ball(rng: &Rng, body: u64, k: u32, radius: f64, d: usize) -> [f64; 3] {
+    for attempt in 0u8.. {
+        let u = rng.particle_uniforms(body, attempt, 0, k);
+        let mut p = [0.0; 3];
+        for a in 0..d {
+            p[a] = (2.0 * u[a] - 1.0) * radius;
+        }
+        if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < radius * radius {
+            return p;
+        }
+    }
+    unreachable!("the ball fills over half its cube: some attempt falls inside")
 }
 
 /// The walls of a resolved configuration, if it has any: their frozen particles
@@ -82,24 +172,34 @@ pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Option<Walls<D>> {
 /// Walls and a start: a random start inside a pipe has the particles that fell
 /// outside it drawn again inside (each from its own fixed draws); a state read
 /// from a file may have no particle inside a wall.
-fn place_inside_walls<D: Dim>(r: &Resolved, model: &Model, particles: &mut Particles<D>) -> Result<(), String> {
-    let Some(w) = walls::<D>(r, model) else { return Ok(()) };
+fn place_outside_solids<D: Dim>(r: &Resolved, model: &Model, particles: &mut Particles<D>) -> Result<(), String> {
+    let w = walls::<D>(r, model);
+    let b = bodies::<D>(r, model);
+    if w.is_none() && b.is_none() {
+        return Ok(());
+    }
+    let keepers: Vec<Box<dyn Keeper + '_>> = w
+        .iter()
+        .map(|w| Solid::<D>::keeper(w))
+        .chain(b.iter().map(|b| Solid::<D>::keeper(b)))
+        .collect();
+    let inside = |x: [f64; 3]| keepers.iter().any(|k| k.inside(x));
     let rng = Rng::new(r.settings.seed, Stream::WallParticles);
     for k in 0..particles.len() {
         let mut x = D::vector_xyz(particles.positions[k]);
-        if !w.inside(x) {
+        if !inside(x) {
             continue;
         }
         if !matches!(r.initial, InitialPlan::Random) {
             return Err(format!(
-                "the initial state puts the particle of tag {} at {:?}, inside a wall: start the fluid outside \
-                 the walls",
+                "the initial state puts the particle of tag {} at {:?}, inside a wall or a body: start the fluid \
+                 outside them",
                 particles.tags[k], x
             ));
         }
         // Uniform in the box until inside the fluid (a pipe fills most of its box).
         let mut attempt = 0u8;
-        while w.inside(x) {
+        while inside(x) {
             let u = rng.particle_uniforms(u64::MAX, attempt, 0, particles.tags[k]);
             for a in 0..D::D {
                 x[a] = u[a] * r.box_lengths[a];
@@ -132,7 +232,7 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
     let mut particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
-    place_inside_walls(r, &model, &mut particles)?;
+    place_outside_solids(r, &model, &mut particles)?;
     if let Some(plan) = &r.polymers {
         polymers::lay_out_chains(plan, &mut particles, &b, r.settings.seed);
     }
@@ -235,10 +335,8 @@ pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulati
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let snap = checked_snapshot::<D>(r, &model, ck)?;
-    with_bonds_resumed(
-        with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r),
-        r,
-    )
+    let sim = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
+    with_bonds_resumed(with_body_states(sim, &ck.bodies)?, r)
 }
 
 /// The checkpoint's state, checked against its configuration.
@@ -303,15 +401,45 @@ fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation
     if let Some(w) = walls::<D>(r, &sim.model) {
         sim.set_walls_from_now(Arc::new(w));
     }
+    if let Some(b) = bodies::<D>(r, &sim.model) {
+        sim.set_bodies_from_now(Arc::new(b));
+    }
     sim
 }
 
-/// Walls do not run split between MPI ranks (their frozen particles are not ghosts).
+/// Put the bodies of a resumed run where its checkpoint (or the run it continues)
+/// had them.
+fn with_body_states<D: Dim>(sim: Simulation<D>, states: &[BodyState]) -> Result<Simulation<D>, String> {
+    let have = sim.bodies().map_or(0, |b| b.len());
+    if have != states.len() {
+        return Err(format!(
+            "the checkpoint holds the state of {} bodies, and its configuration has {have} (corrupted)",
+            states.len()
+        ));
+    }
+    if let Some(b) = sim.bodies() {
+        let finite = states.iter().all(|s| {
+            let mut all = s.position.iter().chain(&s.orientation).chain(&s.velocity);
+            let more = s.angular_momentum.iter().chain(&s.force).chain(&s.torque);
+            all.all(|x| x.is_finite()) && more.clone().all(|x| x.is_finite())
+        });
+        if !finite {
+            return Err("the checkpoint holds a non-finite body state: it cannot be continued".into());
+        }
+        b.set_states(states.to_vec());
+    }
+    Ok(sim)
+}
+
+/// Walls and bodies do not run split between MPI ranks (their particles are not
+/// ghosts).
 fn no_walls_split(r: &Resolved) -> Result<(), String> {
-    if r.walls.is_empty() {
-        Ok(())
-    } else {
+    if !r.walls.is_empty() {
         Err("[[walls]] do not run split between MPI ranks yet: run on one rank (with threads)".into())
+    } else if !r.bodies.is_empty() {
+        Err("[[bodies]] do not run split between MPI ranks yet: run on one rank (with threads)".into())
+    } else {
+        Ok(())
     }
 }
 
@@ -340,7 +468,8 @@ pub fn continued_under<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> Result<Simu
         snap.clock = sim.clock_now();
     }
     let next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
-    let mut next = with_bonds_resumed(next, r)?;
+    let states = sim.bodies().map(|b| b.states()).unwrap_or_default();
+    let mut next = with_bonds_resumed(with_body_states(next, &states)?, r)?;
     next.request_particle_stress(sim.particle_stress_requested());
     next.recompute_forces();
     Ok(next)

@@ -45,7 +45,11 @@ pub fn header(d: usize) -> String {
 }
 
 /// The columns of the rows of `t`: [`columns`], then, with walls, each wall's force
-/// on the fluid (`wall0_fx`, ...) and the number of particles inside a wall.
+/// on the fluid (`wall0_fx`, ...) and the number of particles inside a wall; with
+/// rigid bodies, each body's centre of mass (`body0_x`, ..., not wrapped into the
+/// box), orientation quaternion (`body0_qw`, ...), velocity (`body0_vx`), angular
+/// velocity (`body0_wx`; only `wz` in 2D), force (`body0_fx`) and torque
+/// (`body0_tx`), and the number of fluid particles inside a body.
 pub fn columns_for(t: &Thermo, d: usize) -> Vec<String> {
     let mut c = columns(d);
     if let Some(w) = &t.walls {
@@ -55,6 +59,23 @@ pub fn columns_for(t: &Thermo, d: usize) -> Vec<String> {
             }
         }
         c.push("wall_inside".into());
+    }
+    if let Some(b) = &t.bodies {
+        let rot: &[&str] = if d == 3 { &AXES } else { &["z"] };
+        for k in 0..b.states.len() {
+            let mut push = |what: &str, axes: &[&str]| {
+                for a in axes {
+                    c.push(format!("body{k}_{what}{a}"));
+                }
+            };
+            push("", &AXES[..d]);
+            push("q", &["w", "x", "y", "z"]);
+            push("v", &AXES[..d]);
+            push("w", rot);
+            push("f", &AXES[..d]);
+            push("t", rot);
+        }
+        c.push("body_inside".into());
     }
     c
 }
@@ -91,6 +112,19 @@ pub fn values(t: &Thermo, d: usize) -> Vec<f64> {
             v.extend_from_slice(&f[..d]);
         }
         v.push(w.inside as f64);
+    }
+    if let Some(b) = &t.bodies {
+        let rot = |x: &[f64; 3]| if d == 3 { x.to_vec() } else { vec![x[2]] };
+        for k in 0..b.states.len() {
+            let s = &b.states[k];
+            v.extend_from_slice(&s.position[..d]);
+            v.extend_from_slice(&s.orientation);
+            v.extend_from_slice(&s.velocity[..d]);
+            v.extend(rot(&b.angular_velocities[k]));
+            v.extend_from_slice(&b.forces[k][..d]);
+            v.extend(rot(&b.torques[k]));
+        }
+        v.push(b.inside as f64);
     }
     v
 }

@@ -7,6 +7,7 @@
 //! step's closing kick to the next step, whose first pass over the particles then
 //! applies both half-kicks and the drift: the same numbers, one pass fewer.
 
+use crate::bodies::Bodies;
 use crate::boundary::SimBox;
 use crate::domain::{Carried, Decomposition};
 use crate::exact::ExactVirial;
@@ -19,6 +20,7 @@ use crate::model::{Model, NoiseForm, NoiseSource};
 use crate::neighbor::scan::Isa;
 use crate::neighbor::{CellList, GridSpan};
 use crate::rng::{Rng, Stream};
+use crate::solid::Solid;
 use crate::state::SortBuffers;
 use crate::state::{permute, spins_are_zero, Leave, Particles};
 use crate::threads::CHUNK;
@@ -124,8 +126,13 @@ pub struct Simulation<D: Dim> {
     external: ExternalForces<D>,
     /// The force terms added to the pair forces and the external forces, in order.
     terms: Vec<Arc<dyn ForceTerm<D>>>,
-    /// The walls, if any: one of the terms, and the bounce-back after each drift.
+    /// The solids (walls, bodies): each one of the terms too, with its bounce-back
+    /// after each drift and, if it moves, its kicks and drifts.
+    solids: Vec<Arc<dyn Solid<D>>>,
+    /// The walls, if any (among the solids).
     walls: Option<Arc<Walls<D>>>,
+    /// The rigid bodies, if any (among the solids).
+    bodies: Option<Arc<Bodies<D>>>,
     /// Whether steps that compute the virial also give each particle's share.
     stress_wanted: bool,
     /// Each particle's share of the pair virial of the last step that computed it.
@@ -226,7 +233,9 @@ impl<D: Dim> Simulation<D> {
             sorts: 0,
             external: ExternalForces::default(),
             terms: vec![],
+            solids: vec![],
             walls: None,
+            bodies: None,
             stress_wanted: false,
             particle_stress: vec![],
             position_time: time,
@@ -353,7 +362,9 @@ impl<D: Dim> Simulation<D> {
         m.virial = self.virial;
         m.external = self.external.clone();
         m.terms = self.terms.clone();
+        m.solids = self.solids.clone();
         m.walls = self.walls.clone();
+        m.bodies = self.bodies.clone();
         m.stress_wanted = self.stress_wanted;
         if let Some(st) = gathered.particle_stress {
             m.particle_stress = st;
@@ -423,6 +434,7 @@ impl<D: Dim> Simulation<D> {
     /// with them. The particles must all be outside the walls.
     pub fn set_walls(&mut self, walls: Arc<Walls<D>>) {
         self.walls = Some(walls.clone());
+        self.solids.push(walls.clone());
         self.add_force_term(walls);
     }
 
@@ -430,12 +442,37 @@ impl<D: Dim> Simulation<D> {
     /// snapshot whose forces already include the walls').
     pub fn set_walls_from_now(&mut self, walls: Arc<Walls<D>>) {
         self.walls = Some(walls.clone());
+        self.solids.push(walls.clone());
         self.terms.push(walls);
     }
 
     /// The walls, if any.
     pub fn walls(&self) -> Option<&Walls<D>> {
         self.walls.as_deref()
+    }
+
+    /// Add rigid bodies ([`crate::bodies`]) from now on: their force term after those
+    /// already added, their integration with the fluid's, and the bounce-back after
+    /// every drift; and recompute the current forces with them (and so the forces on
+    /// the bodies). The particles must all be outside the bodies.
+    pub fn set_bodies(&mut self, bodies: Arc<Bodies<D>>) {
+        self.bodies = Some(bodies.clone());
+        self.solids.push(bodies.clone());
+        self.add_force_term(bodies);
+    }
+
+    /// [`Simulation::set_bodies`], keeping the current forces of the fluid; the
+    /// bodies' own forces are recomputed from the state (a resumed run: the same
+    /// noise and state give the same forces).
+    pub fn set_bodies_from_now(&mut self, bodies: Arc<Bodies<D>>) {
+        self.bodies = Some(bodies.clone());
+        self.solids.push(bodies.clone());
+        self.terms.push(bodies);
+    }
+
+    /// The rigid bodies, if any.
+    pub fn bodies(&self) -> Option<&Bodies<D>> {
+        self.bodies.as_deref()
     }
 
     /// Add a force term from now on, keeping the current forces (a run resumed from a
@@ -591,6 +628,9 @@ impl<D: Dim> Simulation<D> {
         match self.held_kick.take() {
             Some(h) => {
                 let t0 = Instant::now();
+                for s in &self.solids {
+                    s.kick(h);
+                }
                 let checked = self.kick_checked(h);
                 self.timings.integration += t0.elapsed();
                 checked

@@ -8,6 +8,7 @@ use crate::exact::ExactSum;
 use crate::forces::term::{ForceTerm, TermInput};
 use crate::integrate::kick::{first_not_finite, Kick};
 use crate::integrate::Stages;
+use crate::solid::{Crossing, Impulses};
 
 impl<D: Dim> Simulation<D> {
     /// Sort the particles by cell (every per-particle array) and rebuild the cell
@@ -467,19 +468,23 @@ impl<D: Dim> Simulation<D> {
 }
 
 impl<D: Dim> Simulation<D> {
-    /// After a drift of length `h`: every particle that ended inside a wall is
-    /// bounced back ([`crate::walls::Walls::bounce`]: velocity reversed relative to
-    /// the wall's, spin reversed), wrapped into the box again, and the impulses given
-    /// to the fluid are summed per wall (exactly, so that the thread count does not
-    /// change them).
+    /// After a drift of length `h`: every particle that ended inside a solid is
+    /// bounced back by that solid's rule ([`crate::solid::Keeper::bounce`]), wrapped
+    /// into the box again, and the momentum and angular momentum given to the fluid
+    /// are summed per part of the solid (exactly, so that the thread count does not
+    /// change them) and handed to it.
     fn bounce_pass(&mut self, h: f64) {
-        let Some(walls) = self.walls.clone() else { return };
-        let nw = walls.len();
+        let solids = self.solids.clone();
+        let keepers: Vec<_> = solids.iter().map(|s| s.keeper()).collect();
+        let parts: Vec<usize> = solids.iter().map(|s| s.parts()).collect();
         let sim_box = &self.sim_box;
+        let (inv_mass, inv_inertia) = (&self.inv_mass, &self.inv_inertia);
         let p = &mut self.particles;
         let types = &p.types;
-        // Per chunk: the impulse per wall, the bounces, the particles that wrapped.
-        type Chunk = (Vec<[ExactSum; 3]>, u64, Vec<(usize, [i32; 3])>);
+        // Per chunk: momentum and angular momentum per solid and part, the bounces
+        // per solid, the particles that wrapped.
+        type Sums = Vec<Vec<([ExactSum; 3], [ExactSum; 3])>>;
+        type Chunk = (Sums, Vec<u64>, Vec<(usize, [i32; 3])>);
         let passes: Vec<Chunk> = p
             .positions
             .par_chunks_mut(CHUNK)
@@ -487,36 +492,45 @@ impl<D: Dim> Simulation<D> {
             .zip(p.spins.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, ((xs, vs), ws))| {
-                let mut sums = vec![[ExactSum::default(); 3]; nw];
-                let mut count = 0;
+                let mut sums: Sums = parts.iter().map(|&n| vec![Default::default(); n]).collect();
+                let mut counts = vec![0; keepers.len()];
                 let mut wrapped = vec![];
                 for k in 0..xs.len() {
                     let x = D::vector_xyz(xs[k]);
-                    if !walls.inside(x) {
-                        continue;
-                    }
-                    let v = D::vector_xyz(vs[k]);
-                    let Some((w, y, v2)) = walls.bounce(x, v, h) else {
+                    let Some(s) = keepers.iter().position(|kp| kp.inside(x)) else {
                         continue;
                     };
-                    let m = walls.mass(types[c * CHUNK + k] as usize);
+                    let t = types[c * CHUNK + k] as usize;
+                    let crossing = Crossing {
+                        position: x,
+                        velocity: D::vector_xyz(vs[k]),
+                        spin: D::spin_xyz(ws[k]),
+                        h,
+                        mass: 1.0 / inv_mass[t],
+                        inverse_inertia: inv_inertia[t],
+                    };
+                    let Some(b) = keepers[s].bounce(&crossing) else {
+                        continue;
+                    };
+                    let sum = &mut sums[s][b.part];
                     for a in 0..3 {
-                        sums[w][a].add(m * (v2[a] - v[a]));
+                        sum.0[a].add(crossing.mass * (b.velocity[a] - crossing.velocity[a]));
+                        sum.1[a].add(b.angular[a]);
                     }
-                    count += 1;
-                    xs[k] = D::vector_from_xyz(y);
-                    vs[k] = D::vector_from_xyz(v2);
-                    // −ω, written so that a zero spin stays +0.
-                    ws[k] = D::Spin::zero() - ws[k];
+                    counts[s] += 1;
+                    xs[k] = D::vector_from_xyz(b.position);
+                    vs[k] = D::vector_from_xyz(b.velocity);
+                    ws[k] = D::spin_from_xyz(b.spin);
                     let mut change = [0; 3];
                     sim_box.wrap(&mut xs[k], &mut change);
                     if change != [0; 3] {
                         wrapped.push((c * CHUNK + k, change));
                     }
                 }
-                (sums, count, wrapped)
+                (sums, counts, wrapped)
             })
             .collect();
+        drop(keepers);
         for (k, change) in passes.iter().flat_map(|(_, _, w)| w) {
             let image = if self.images_held {
                 &mut self.sort.images[self.particles.tags[*k] as usize]
@@ -527,9 +541,24 @@ impl<D: Dim> Simulation<D> {
                 image[a] += change[a];
             }
         }
-        let count = passes.iter().map(|(_, n, _)| n).sum();
-        let parts: Vec<Vec<[ExactSum; 3]>> = passes.into_iter().map(|(s, _, _)| s).collect();
-        walls.record_bounces(crate::walls::sum_impulses(&parts, nw), count);
+        for (s, solid) in solids.iter().enumerate() {
+            let mut total = vec![([ExactSum::default(); 3], [ExactSum::default(); 3]); parts[s]];
+            let mut count = 0;
+            for (sums, counts, _) in &passes {
+                count += counts[s];
+                for (t, x) in total.iter_mut().zip(&sums[s]) {
+                    for a in 0..3 {
+                        t.0[a].merge(x.0[a]);
+                        t.1[a].merge(x.1[a]);
+                    }
+                }
+            }
+            solid.record_bounces(Impulses {
+                momentum: total.iter().map(|t| t.0.map(|x| x.value())).collect(),
+                angular: total.iter().map(|t| t.1.map(|x| x.value())).collect(),
+                count,
+            });
+        }
     }
 }
 
@@ -560,8 +589,15 @@ impl<D: Dim> Stages<D> for Simulation<D> {
 
     fn drift(&mut self, held: Option<f64>, kick: Option<f64>, h: f64) -> Result<(), RunError> {
         let t0 = Instant::now();
+        // A moving solid first: the fluid's bounces see it where it now is.
+        for s in &self.solids {
+            for k in held.into_iter().chain(kick) {
+                s.kick(k);
+            }
+            s.drift(h);
+        }
         let done = self.drift_pass(held, kick, h);
-        if done.is_ok() && self.walls.is_some() {
+        if done.is_ok() && !self.solids.is_empty() {
             self.bounce_pass(h);
         }
         self.timings.integration += t0.elapsed();
@@ -570,6 +606,9 @@ impl<D: Dim> Stages<D> for Simulation<D> {
 
     fn kick(&mut self, h: f64) {
         let t0 = Instant::now();
+        for s in &self.solids {
+            s.kick(h);
+        }
         let kick = Kick::<D>::new(h, &self.inv_mass, &self.inv_inertia, &self.forces, &self.torques);
         let types = &self.particles.types;
         self.particles

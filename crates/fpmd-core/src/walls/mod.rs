@@ -30,6 +30,8 @@ use crate::forces::term::{ForceTerm, TermInput};
 use crate::math::{Dim, VectorOps};
 use crate::model::{pair_force, pair_torque, Model, PairModel};
 use crate::rng::{Rng, Stream};
+use crate::solid::grid::{Axes, PartnerGrid};
+use crate::solid::{Bounce, Crossing, Impulses, Keeper, Solid};
 use crate::threads::CHUNK;
 use rayon::prelude::*;
 use std::sync::Mutex;
@@ -48,157 +50,6 @@ pub struct WallSpec {
     pub thickness: f64,
 }
 
-/// The frozen particles of one wall, sorted into a cell grid in the wall's frame.
-#[derive(Clone, Debug)]
-struct Frozen {
-    /// The grid's lower corner and cell sizes, and cells per axis (1 along the axes
-    /// of dimension D and beyond).
-    lower: [f64; 3],
-    cell: [f64; 3],
-    cells: [usize; 3],
-    /// Whether each axis wraps (the periodic axes of the box).
-    periodic: [bool; 3],
-    lengths: [f64; 3],
-    /// `start[c]..start[c + 1]` are the particles of cell c.
-    start: Vec<u32>,
-    positions: Vec<[f64; 3]>,
-    tags: Vec<u32>,
-}
-
-impl Frozen {
-    fn new(
-        points: Vec<[f64; 3]>,
-        first_tag: u32,
-        lower: [f64; 3],
-        upper: [f64; 3],
-        cutoff: f64,
-        box_: &BoxInfo,
-    ) -> Self {
-        let mut cell = [1.0; 3];
-        let mut cells = [1usize; 3];
-        let mut lo = lower;
-        for a in 0..box_.d {
-            if box_.periodic[a] {
-                lo[a] = 0.0;
-                let n = (box_.lengths[a] / cutoff).floor() as usize;
-                // Fewer than three cells would visit a cell twice among the neighbours.
-                cells[a] = if n >= 3 { n } else { 1 };
-                cell[a] = box_.lengths[a] / cells[a] as f64;
-            } else {
-                // Cells at least a cutoff wide, so that the neighbours reach every partner.
-                let n = ((upper[a] - lower[a]) / cutoff).floor().max(1.0) as usize;
-                cells[a] = n;
-                cell[a] = ((upper[a] - lower[a]) / n as f64).max(cutoff);
-            }
-        }
-        let mut f = Frozen {
-            lower: lo,
-            cell,
-            cells,
-            periodic: box_.periodic,
-            lengths: box_.lengths,
-            start: vec![],
-            positions: vec![],
-            tags: vec![],
-        };
-        let total = cells[0] * cells[1] * cells[2];
-        let of: Vec<usize> = points.iter().map(|p| f.cell_of(p)).collect();
-        let mut count = vec![0u32; total + 1];
-        for &c in &of {
-            count[c + 1] += 1;
-        }
-        for c in 0..total {
-            count[c + 1] += count[c];
-        }
-        let mut next = count.clone();
-        let mut positions = vec![[0.0; 3]; points.len()];
-        let mut tags = vec![0; points.len()];
-        for (k, (p, &c)) in points.iter().zip(&of).enumerate() {
-            let at = next[c] as usize;
-            positions[at] = *p;
-            tags[at] = first_tag + k as u32;
-            next[c] += 1;
-        }
-        f.start = count;
-        f.positions = positions;
-        f.tags = tags;
-        f
-    }
-
-    fn index(&self, x: &[f64; 3], a: usize) -> isize {
-        ((x[a] - self.lower[a]) / self.cell[a]).floor() as isize
-    }
-
-    fn cell_of(&self, x: &[f64; 3]) -> usize {
-        let mut c = 0;
-        for a in (0..3).rev() {
-            let k = self.index(x, a).clamp(0, self.cells[a] as isize - 1) as usize;
-            c = c * self.cells[a] + k;
-        }
-        c
-    }
-
-    /// Call `f(separation q − p_j, tag_j)` for every frozen particle j in the cells
-    /// around the point `q` (wall frame), the separation taken to the nearest image
-    /// along the periodic axes; in a fixed order.
-    #[inline]
-    fn around(&self, q: &[f64; 3], mut f: impl FnMut([f64; 3], u32)) {
-        let mut range = [(0isize, 0isize); 3];
-        for a in 0..3 {
-            let n = self.cells[a] as isize;
-            if n == 1 {
-                range[a] = (0, 0);
-            } else {
-                let k = self.index(q, a);
-                range[a] = (k - 1, k + 1);
-            }
-        }
-        for kz in range[2].0..=range[2].1 {
-            let Some(cz) = self.wrap_index(kz, 2) else { continue };
-            for ky in range[1].0..=range[1].1 {
-                let Some(cy) = self.wrap_index(ky, 1) else { continue };
-                for kx in range[0].0..=range[0].1 {
-                    let Some(cx) = self.wrap_index(kx, 0) else { continue };
-                    let c = (cz * self.cells[1] + cy) * self.cells[0] + cx;
-                    for j in self.start[c] as usize..self.start[c + 1] as usize {
-                        let p = &self.positions[j];
-                        let mut d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                        for a in 0..3 {
-                            if self.periodic[a] {
-                                let l = self.lengths[a];
-                                if d[a] > 0.5 * l {
-                                    d[a] -= l;
-                                } else if d[a] < -0.5 * l {
-                                    d[a] += l;
-                                }
-                            }
-                        }
-                        f(d, self.tags[j]);
-                    }
-                }
-            }
-        }
-    }
-
-    fn wrap_index(&self, k: isize, a: usize) -> Option<usize> {
-        let n = self.cells[a] as isize;
-        if self.periodic[a] && n > 1 {
-            Some(k.rem_euclid(n) as usize)
-        } else if (0..n).contains(&k) {
-            Some(k as usize)
-        } else {
-            None
-        }
-    }
-}
-
-#[derive(Clone, Copy, Debug)]
-struct BoxInfo {
-    d: usize,
-    lengths: [f64; 3],
-    periodic: [bool; 3],
-}
-
 /// What the walls report at one step ([`crate::observe::Thermo::walls`]).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct WallReport {
@@ -212,14 +63,13 @@ pub struct WallReport {
 /// The walls of a system: the force term of their frozen particles and the bounce-back.
 pub struct Walls<D: Dim> {
     specs: Vec<WallSpec>,
-    frozen: Vec<Frozen>,
+    frozen: Vec<PartnerGrid>,
     /// `pairs[w][t]`: the model of fluid type t with wall w's type.
     pairs: Vec<Vec<PairModel>>,
     /// The longest cutoff of each wall's type.
     reach: Vec<f64>,
-    box_: BoxInfo,
+    box_: Axes,
     timestep: f64,
-    masses: Vec<f64>,
     torques: bool,
     /// The pair forces of the last evaluation on the fluid, per wall.
     forces: Mutex<Vec<[f64; 3]>>,
@@ -256,7 +106,7 @@ impl<D: Dim> Walls<D> {
     ) -> Self {
         let d = model.dimension;
         // Only the first D axes exist (in 2D, z is no axis, neither periodic nor open).
-        let box_ = BoxInfo {
+        let box_ = Axes {
             d,
             lengths,
             periodic: std::array::from_fn(|a| a < d && periodic[a]),
@@ -324,7 +174,7 @@ impl<D: Dim> Walls<D> {
                     p
                 })
                 .collect();
-            frozen.push(Frozen::new(points, tag, lower, upper, cutoff, &box_));
+            frozen.push(PartnerGrid::new(points, tag, lower, upper, cutoff, &box_));
             tag += count as u32;
             pairs.push(ps);
             reach.push(cutoff);
@@ -338,7 +188,6 @@ impl<D: Dim> Walls<D> {
             reach,
             box_,
             timestep,
-            masses: model.types.iter().map(|t| t.mass).collect(),
             torques,
             forces: Mutex::new(vec![[0.0; 3]; nw]),
             impulses: Mutex::new(vec![[0.0; 3]; nw]),
@@ -413,50 +262,6 @@ impl<D: Dim> Walls<D> {
             .map(|(f, j)| std::array::from_fn(|a| f[a] + j[a] / self.timestep))
             .collect();
         WallReport { forces, inside }
-    }
-
-    /// Bounce-back of one particle after a drift of length `h` with velocity `v` that
-    /// ended at `x`: `None` if `x` is in the fluid, else the wall it entered, the new
-    /// position and the new velocity `2 v_w − v` (the caller reverses the spin). The
-    /// path is followed to the surface and back for the rest of the drift; a path that
-    /// would end inside a wall again (a corner, a curved wall) ends where the drift
-    /// started instead, and round-off that leaves it a hair inside is pushed out along
-    /// the normal.
-    #[inline]
-    pub fn bounce(&self, x: [f64; 3], v: [f64; 3], h: f64) -> Option<(usize, [f64; 3], [f64; 3])> {
-        let w = self.specs.iter().position(|s| s.shape.depth(x) > 0.0)?;
-        let s = &self.specs[w];
-        let old: [f64; 3] = std::array::from_fn(|a| x[a] - h * v[a]);
-        let frac = s.shape.crossing(old, x);
-        let vw = s.velocity;
-        let v2: [f64; 3] = std::array::from_fn(|a| 2.0 * vw[a] - v[a]);
-        let mut y: [f64; 3] = std::array::from_fn(|a| old[a] + frac * h * v[a] + (1.0 - frac) * h * v2[a]);
-        if self.inside(y) {
-            y = old;
-        }
-        for _ in 0..4 {
-            let Some(k) = self.specs.iter().position(|s| s.shape.depth(y) > 0.0) else {
-                break;
-            };
-            let sh = &self.specs[k].shape;
-            let (dp, n) = (sh.depth(y), sh.normal(y));
-            let push = dp + 1e-12 * (1.0 + dp.abs());
-            for a in 0..3 {
-                y[a] -= push * n[a];
-            }
-        }
-        Some((w, y, v2))
-    }
-
-    /// The mass of type `t`.
-    pub fn mass(&self, t: usize) -> f64 {
-        self.masses[t]
-    }
-
-    /// Record the bounce impulses (momentum, per wall) of a drift and their number.
-    pub fn record_bounces(&self, impulses: Vec<[f64; 3]>, count: u64) {
-        *self.impulses.lock().unwrap() = impulses;
-        *self.bounces.lock().unwrap() += count;
     }
 
     /// The number of walls.
@@ -551,13 +356,62 @@ impl<D: Dim> ForceTerm<D> for Walls<D> {
     }
 }
 
-/// Exact per-wall sums of the bounce impulses of a drift, merged over chunks.
-pub fn sum_impulses(parts: &[Vec<[ExactSum; 3]>], nw: usize) -> Vec<[f64; 3]> {
-    let mut total = vec![Sum3::default(); nw];
-    for s in parts {
-        for w in 0..nw {
-            merge3(&mut total[w], &s[w]);
-        }
+impl<D: Dim> Solid<D> for Walls<D> {
+    fn parts(&self) -> usize {
+        self.specs.len()
     }
-    total.iter().map(|s| std::array::from_fn(|a| s[a].value())).collect()
+
+    fn keeper(&self) -> Box<dyn Keeper + '_> {
+        Box::new(self)
+    }
+
+    fn record_bounces(&self, impulses: Impulses) {
+        *self.impulses.lock().unwrap() = impulses.momentum;
+        *self.bounces.lock().unwrap() += impulses.count;
+    }
+}
+
+impl<D: Dim> Keeper for &Walls<D> {
+    fn inside(&self, x: [f64; 3]) -> bool {
+        Walls::inside(self, x)
+    }
+
+    /// Bounce-back of a particle that a drift left inside a wall: its path is
+    /// followed to the surface and back for the rest of the drift with the velocity
+    /// `2 v_w − v` and the spin `−ω`. A path that would end inside a wall again (a
+    /// corner, a curved wall) ends where the drift started instead, and round-off that
+    /// leaves it a hair inside is pushed out along the normal.
+    fn bounce(&self, c: &Crossing) -> Option<Bounce> {
+        let (x, v, h) = (c.position, c.velocity, c.h);
+        let w = self.specs.iter().position(|s| s.shape.depth(x) > 0.0)?;
+        let s = &self.specs[w];
+        let old: [f64; 3] = std::array::from_fn(|a| x[a] - h * v[a]);
+        let frac = s.shape.crossing(old, x);
+        let vw = s.velocity;
+        let v2: [f64; 3] = std::array::from_fn(|a| 2.0 * vw[a] - v[a]);
+        let mut y: [f64; 3] = std::array::from_fn(|a| old[a] + frac * h * v[a] + (1.0 - frac) * h * v2[a]);
+        if self.inside(y) {
+            y = old;
+        }
+        for _ in 0..4 {
+            let Some(k) = self.specs.iter().position(|s| s.shape.depth(y) > 0.0) else {
+                break;
+            };
+            let sh = &self.specs[k].shape;
+            let (dp, n) = (sh.depth(y), sh.normal(y));
+            let push = dp + 1e-12 * (1.0 + dp.abs());
+            for a in 0..3 {
+                y[a] -= push * n[a];
+            }
+        }
+        // −ω, written so that a zero spin stays +0.
+        let spin = std::array::from_fn(|a| 0.0 - c.spin[a]);
+        Some(Bounce {
+            part: w,
+            position: y,
+            velocity: v2,
+            spin,
+            angular: [0.0; 3],
+        })
+    }
 }

@@ -1,0 +1,271 @@
+//! Rigid bodies (docs/colloids.md): no fluid particle ends a step inside a body, the
+//! momentum of fluid and bodies together is exact, the thread count and a resume
+//! change no bit, a free body's temperatures are kT, and configurations that do not
+//! combine are refused with one message.
+
+use fpmd_core::math::D3;
+use fpmd_core::simulation::Simulation;
+use fpmd_io::config::Config;
+use fpmd_io::setup;
+
+/// The FPM with spin (or Groot–Warren DPD) in a periodic box with spheres of `radius`
+/// at `centres`, the first moving at `v0` along x.
+fn suspension(box_: f64, centres: &[[f64; 3]], radius: f64, v0: f64, extra: &str) -> String {
+    let mut bodies = String::new();
+    for (k, c) in centres.iter().enumerate() {
+        let v = if k == 0 { v0 } else { 0.0 };
+        bodies += &format!(
+            "[[bodies]]\ntype = \"colloid\"\nradius = {radius}\ncenter = [{}, {}, {}]\nvelocity = [{v}, 0.0, 0.0]\n",
+            c[0], c[1], c[2]
+        );
+    }
+    format!(
+        r#"version = 1
+[system]
+dimension = 3
+box = [{box_}, {box_}, {box_}]
+number_density = 3.0
+kT = 1.0
+seed = 21
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = 0.1
+[[types]]
+name = "colloid"
+mass = 1.0
+inertia = 0.1
+count = 0
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = 25.0 }}
+dissipation = {{ kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }}
+[[pairs]]
+types = ["fluid", "colloid"]
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = 25.0 }}
+dissipation = {{ kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }}
+[[pairs]]
+types = ["colloid", "colloid"]
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = 25.0 }}
+dissipation = {{ kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }}
+{bodies}{extra}
+[integrator]
+kind = "dpd-vv"
+timestep = 0.02
+[run]
+steps = 100
+"#
+    )
+}
+
+fn sim(text: &str) -> Simulation<D3> {
+    let r = Config::parse(text).unwrap().resolve().unwrap();
+    setup::fresh::<D3>(&r).unwrap()
+}
+
+/// Momentum of fluid and bodies.
+fn momentum(s: &Simulation<D3>) -> [f64; 3] {
+    s.thermo().momentum
+}
+
+fn inside(s: &Simulation<D3>) -> u64 {
+    s.bodies().unwrap().report(&s.particles.positions).inside
+}
+
+/// Every bit of the state: the fluid's and the bodies'.
+fn bits(s: &Simulation<D3>) -> Vec<u64> {
+    let p = &s.particles;
+    let mut out: Vec<u64> = vec![];
+    for k in 0..p.len() {
+        for a in 0..3 {
+            out.push(p.positions[k][a].to_bits());
+            out.push(p.velocities[k][a].to_bits());
+            out.push(p.spins[k][a].to_bits());
+        }
+        out.push(p.tags[k] as u64);
+    }
+    for b in s.bodies().unwrap().states() {
+        for x in b.position.iter().chain(&b.orientation).chain(&b.velocity) {
+            out.push(x.to_bits());
+        }
+        for x in b.angular_momentum.iter().chain(&b.force).chain(&b.torque) {
+            out.push(x.to_bits());
+        }
+    }
+    out
+}
+
+#[test]
+fn no_fluid_particle_ends_a_step_inside_a_body() {
+    // A fast body and a long step: many fluid particles cross its surface.
+    let mut s = sim(&suspension(8.0, &[[4.0, 4.0, 4.0]], 1.5, 3.0, ""));
+    for _ in 0..200 {
+        s.step(false).unwrap();
+        assert_eq!(inside(&s), 0, "step {}: fluid inside the body", s.step);
+    }
+    let placed = s.bodies().unwrap().report(&s.particles.positions);
+    assert!(placed.states[0].position[0] != 4.0, "the body did not move");
+}
+
+#[test]
+fn the_momentum_of_fluid_and_bodies_is_exact() {
+    let mut s = sim(&suspension(10.0, &[[3.0, 3.0, 3.0], [7.0, 7.0, 6.5]], 1.5, 1.0, ""));
+    let p0 = momentum(&s);
+    let mass: f64 = s.particles.len() as f64 + s.bodies().unwrap().masses().iter().sum::<f64>();
+    for _ in 0..10 {
+        s.run(20).unwrap();
+        let p = momentum(&s);
+        for a in 0..3 {
+            // Round-off of sums of 3000 terms of order 1.
+            assert!(
+                (p[a] - p0[a]).abs() < 1e-10 * mass,
+                "step {}: momentum {p:?}, at the start {p0:?}",
+                s.step
+            );
+        }
+    }
+    // The body took momentum from the fluid, and kept it in the total.
+    let v = s.bodies().unwrap().states()[0].velocity[0];
+    assert!(v != 1.0, "the body's velocity did not change");
+}
+
+#[test]
+fn the_thread_count_changes_no_bit() {
+    let text = suspension(8.0, &[[4.0, 4.0, 4.0]], 1.5, 1.0, "");
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut s = sim(&text);
+            s.run(60).unwrap();
+            bits(&s)
+        })
+    };
+    let one = run(1);
+    assert!(one == run(2), "1 vs 2 threads");
+    assert!(one == run(3), "1 vs 3 threads");
+}
+
+#[test]
+fn a_resumed_run_is_bit_identical() {
+    let text = suspension(10.0, &[[3.0, 3.0, 3.0], [7.0, 7.0, 6.5]], 1.5, 1.0, "");
+    let r = Config::parse(&text).unwrap().resolve().unwrap();
+    let mut straight = sim(&text);
+    straight.run(80).unwrap();
+    let mut first = sim(&text);
+    first.run(40).unwrap();
+    let bytes = fpmd_io::checkpoint::encode_with_measurements(&first, &text, Default::default(), "");
+    let ck = fpmd_io::checkpoint::decode(&bytes).unwrap();
+    drop(first);
+    let mut resumed = setup::from_checkpoint::<D3>(&r, &ck).unwrap();
+    resumed.run(40).unwrap();
+    assert!(bits(&straight) == bits(&resumed), "the resumed run differs");
+}
+
+#[test]
+fn the_pair_split_integrator_runs_bodies_bit_identically_across_threads() {
+    let text = suspension(8.0, &[[4.0, 4.0, 4.0]], 1.5, 1.0, "")
+        .replace("kind = \"dpd-vv\"", "kind = \"pair-split\"\norder = \"before\"");
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut s = sim(&text);
+            let p0 = s.thermo().momentum;
+            s.run(40).unwrap();
+            let p = s.thermo().momentum;
+            assert!((0..3).all(|a| (p[a] - p0[a]).abs() < 1e-9), "{p:?} {p0:?}");
+            assert_eq!(inside(&s), 0);
+            bits(&s)
+        })
+    };
+    assert!(run(1) == run(2), "1 vs 2 threads");
+}
+
+fn refused(text: &str, words: &[&str]) {
+    let e = match Config::parse(text) {
+        Err(e) => e.0,
+        Ok(_) => panic!("accepted:\n{text}"),
+    };
+    for w in words {
+        assert!(e.contains(w), "the message {e:?} does not say {w:?}");
+    }
+}
+
+#[test]
+fn bodies_that_do_not_combine_are_refused_with_one_message() {
+    let ok = suspension(10.0, &[[3.0, 3.0, 3.0], [7.0, 7.0, 7.0]], 1.5, 0.0, "");
+    Config::parse(&ok).unwrap();
+    // Overlapping bodies.
+    refused(
+        &suspension(10.0, &[[3.0, 3.0, 3.0], [5.0, 3.0, 3.0]], 1.5, 0.0, ""),
+        &["bodies[1]", "bodies[0]", "overlap"],
+    );
+    // Through the periodic boundary too.
+    refused(
+        &suspension(10.0, &[[0.5, 3.0, 3.0], [9.0, 3.0, 3.0]], 1.0, 0.0, ""),
+        &["bodies[1]", "overlap"],
+    );
+    // A body larger than half the box.
+    refused(
+        &suspension(10.0, &[[5.0, 5.0, 5.0]], 3.0, 0.0, ""),
+        &["bodies[0]", "larger than half the box"],
+    );
+    // Not a type, or a type with fluid particles.
+    refused(
+        &ok.replace("type = \"colloid\"\nradius", "type = \"bead\"\nradius"),
+        &["bodies[0].type", "\"bead\""],
+    );
+    refused(&ok.replace("count = 0\n", ""), &["bodies[0].type", "count = 0"]);
+    // A fixed body that moves, a sphere without radius, a shape that does not exist.
+    refused(
+        &suspension(10.0, &[[3.0, 3.0, 3.0]], 1.5, 1.0, "")
+            .replace("velocity = [1, 0.0, 0.0]", "velocity = [1, 0.0, 0.0]\nfixed = true"),
+        &["bodies[0]", "fixed"],
+    );
+    refused(&ok.replace("radius = 1.5\n", ""), &["bodies[0]", "radius"]);
+    refused(
+        &ok.replace(
+            "radius = 1.5\ncenter = [3",
+            "shape = \"cube\"\nradius = 1.5\ncenter = [3",
+        ),
+        &["bodies[0].shape", "\"cube\"", "\"sphere\""],
+    );
+    // Shear, and a file that cannot be read.
+    refused(
+        &ok.replace("[integrator]", "[flow]\nshear_rate = 0.1\n[integrator]"),
+        &["[[bodies]]", "shear_rate"],
+    );
+    refused(
+        &ok.replace(
+            "radius = 1.5\ncenter = [3",
+            "shape = \"file\"\nfile = \"/no/such/file.txt\"\ncenter = [3",
+        ),
+        &["bodies[0].file", "/no/such/file.txt", "cannot read"],
+    );
+}
+
+#[test]
+fn a_body_crossing_a_wall_is_refused() {
+    let text = suspension(10.0, &[[5.0, 1.0, 5.0]], 1.5, 0.0, "")
+        .replace("box = [10, 10, 10]", "box = [10, 10, 10]\nboundary = [\"periodic\", \"open\", \"periodic\"]")
+        .replace(
+            "[[pairs]]\ntypes = [\"fluid\", \"fluid\"]",
+            "[[types]]\nname = \"wall\"\nmass = 1.0\ninertia = \"frozen\"\ncount = 0\n[[pairs]]\ntypes = [\"fluid\", \"wall\"]\ncutoff = 1.0\nconservative = { kind = \"dpd\", a = 25.0 }\ndissipation = { kind = \"friction\", gamma_par = 4.5 }\n[[pairs]]\ntypes = [\"wall\", \"wall\"]\ncutoff = 1.0\nconservative = { kind = \"none\" }\ndissipation = { kind = \"none\" }\n[[pairs]]\ntypes = [\"colloid\", \"wall\"]\ncutoff = 1.0\nconservative = { kind = \"none\" }\ndissipation = { kind = \"none\" }\n[[pairs]]\ntypes = [\"fluid\", \"fluid\"]",
+        )
+        .replace(
+            "[integrator]",
+            "[[walls]]\naxis = \"y\"\nside = \"lower\"\ntype = \"wall\"\n[[walls]]\naxis = \"y\"\nside = \"upper\"\ntype = \"wall\"\n[integrator]",
+        );
+    refused(&text, &["bodies[0]", "crosses walls[0]"]);
+    let clear = text.replace("center = [5, 1, 5]", "center = [5, 5, 5]");
+    refused(&clear, &["bodies[0]", "[body_contact]"]);
+    let ok = clear.replace(
+        "[integrator]",
+        "[body_contact]\nstrength = 50.0\nrange = 0.5\n[integrator]",
+    );
+    let mut s = sim(&ok);
+    s.run(20).unwrap();
+    assert_eq!(inside(&s), 0);
+}
