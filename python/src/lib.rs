@@ -12,6 +12,7 @@
 mod convert;
 
 use convert::{array2, by_tag, int_array2, merge_into, py_value, read_ints, read_rows, toml_value};
+use fpmd_core::bodies::BodyState;
 use fpmd_core::boundary::SimBox;
 use fpmd_core::math::{Dim, VectorOps, D2, D3};
 use fpmd_core::model::Model;
@@ -1403,6 +1404,47 @@ impl PySimulation {
         let pool = self.pool.clone();
         with_sim!(&mut self.inner, s => install(&pool, || s.recompute_forces()));
         Ok(())
+    }
+
+    /// The rigid bodies' state now, or None without `[[bodies]]`: a dict of numpy
+    /// arrays, one row per body in the configuration's order: `position` (B, 3; the
+    /// centre of mass, not wrapped into the box), `orientation` (B, 4; the unit
+    /// quaternion w, x, y, z from the body frame to the space frame), `velocity`
+    /// (B, 3), `angular_velocity` (B, 3), `angular_momentum` (B, 3), `force` and
+    /// `torque` (B, 3; of the last evaluation), `mass` (B,), `principal_moments`
+    /// (B, 3; the inertia in the body frame) and `fixed` (B,). In 2D the third
+    /// components of positions, velocities and forces, and the first two of the
+    /// rotations, are zero.
+    fn bodies<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        type Rows = (Vec<BodyState>, Vec<[f64; 3]>, Vec<f64>, Vec<[f64; 3]>, Vec<bool>);
+        let found: Option<Rows> = with_sim!(&self.inner, s => s.bodies().map(|b| {
+            (
+                b.states(),
+                b.angular_velocities(),
+                b.masses(),
+                b.inertia(),
+                b.specs().iter().map(|x| x.fixed).collect(),
+            )
+        }));
+        let Some((states, omega, mass, moments, fixed)) = found else {
+            return Ok(None);
+        };
+        let out = PyDict::new(py);
+        let rows = |f: &dyn Fn(&BodyState) -> Vec<f64>| states.iter().flat_map(f).collect::<Vec<f64>>();
+        out.set_item("position", array2(py, rows(&|b| b.position.to_vec()), 3, false))?;
+        out.set_item("orientation", array2(py, rows(&|b| b.orientation.to_vec()), 4, false))?;
+        out.set_item("velocity", array2(py, rows(&|b| b.velocity.to_vec()), 3, false))?;
+        out.set_item(
+            "angular_momentum",
+            array2(py, rows(&|b| b.angular_momentum.to_vec()), 3, false),
+        )?;
+        out.set_item("force", array2(py, rows(&|b| b.force.to_vec()), 3, false))?;
+        out.set_item("torque", array2(py, rows(&|b| b.torque.to_vec()), 3, false))?;
+        out.set_item("angular_velocity", array2(py, omega.concat(), 3, false))?;
+        out.set_item("mass", array2(py, mass, 1, true))?;
+        out.set_item("principal_moments", array2(py, moments.concat(), 3, false))?;
+        out.set_item("fixed", numpy::PyArray1::from_vec(py, fixed))?;
+        Ok(Some(out))
     }
 
     /// The full pair forces and torques at the current state, whatever the

@@ -124,6 +124,17 @@ pub fn write<D: Dim>(
              analysis.profile.temperature (their mean: analysis.profile.mean_temperature)"
         );
     }
+    if let Some(b) = sim.bodies() {
+        // What a body's columns in thermo.csv need beside them: its mass and
+        // principal moments (the rotational energy is ½ Σ I_k Ω_k² in its frame).
+        value["bodies"] = b
+            .masses()
+            .iter()
+            .zip(b.inertia())
+            .zip(b.specs())
+            .map(|((m, i), s)| json!({"mass": m, "principal_moments": i, "constituents": s.constituents.len(), "fixed": s.fixed}))
+            .collect();
+    }
     if let Some(c) = &perf.communication {
         // Rank 0's share, over the step loop (as wall_time_s): the time in the
         // collectives includes waiting for the others.

@@ -269,3 +269,38 @@ fn a_body_crossing_a_wall_is_refused() {
     s.run(20).unwrap();
     assert_eq!(inside(&s), 0);
 }
+
+/// A free sphere in the FPM solvent: its translational and rotational kinetic
+/// temperatures, M⟨V²⟩/3 and ⟨L·Ω⟩/3 with the body's own inertia, are kT within 4
+/// standard errors (block averages; the standard errors are about 0.04).
+#[test]
+fn a_free_body_has_the_temperature_of_the_fluid() {
+    // A light body (13 constituents) with much friction for its inertia: dpd-vv's
+    // explicit friction heats its rotation by about 8 % per 0.01 of dt, so a small dt.
+    let text = suspension(6.0, &[[3.0, 3.0, 3.0]], 1.0, 0.0, "").replace("timestep = 0.02", "timestep = 0.005");
+    let mut s = sim(&text);
+    s.run(500).unwrap();
+    let blocks = 20;
+    let (mut trans, mut rot) = (vec![0.0; blocks], vec![0.0; blocks]);
+    let per_block = 100;
+    for b in 0..blocks {
+        for _ in 0..per_block {
+            s.run(10).unwrap();
+            let (t, r) = s.bodies().unwrap().kinetic_energies()[0];
+            trans[b] += 2.0 * t / 3.0 / per_block as f64;
+            rot[b] += 2.0 * r / 3.0 / per_block as f64;
+        }
+    }
+    assert_eq!(inside(&s), 0);
+    for (name, x) in [("translational", &trans), ("rotational", &rot)] {
+        let mean = x.iter().sum::<f64>() / blocks as f64;
+        let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (blocks - 1) as f64;
+        let se = (var / blocks as f64).sqrt();
+        eprintln!("{name}: kT = {mean:.4} ± {se:.4}");
+        assert!(se > 0.0 && se < 0.1, "{name}: standard error {se}");
+        assert!(
+            (mean - 1.0).abs() < 4.0 * se,
+            "{name} temperature of the body {mean:.4} ± {se:.4}, not kT = 1 within 4 standard errors"
+        );
+    }
+}

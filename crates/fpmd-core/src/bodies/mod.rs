@@ -24,10 +24,14 @@
 //!
 //! A fluid particle that a drift leaves inside a body is bounced back relative to the
 //! body's surface: its path relative to the surface is followed to the surface and
-//! back, its velocity becomes `2u − v` with `u = V + Ω × (x_s − R)` the surface's
-//! velocity at the crossing `x_s`, and its spin `2Ω − ω` (unchanged if its type's
-//! spin is frozen). The body takes the opposite momentum at `x_s` and the opposite
-//! angular momentum, so that the total momentum is exact.
+//! back, and its velocity relative to the surface's at the crossing `x_s`,
+//! `u = V + Ω × (x_s − R)`, is reversed by an impulse through the effective mass of
+//! particle and body, in which the body's mobility at `x_s` (translation and
+//! rotation) enters beside the particle's; its spin relative to `Ω` likewise, through
+//! the two moments of inertia (unchanged if its type's spin is frozen). The body takes
+//! the opposite impulses, so that momentum is exact and the bounce keeps the kinetic
+//! energy; against a fixed body (infinite mass) it is the walls' rule, `v' = 2u − v`,
+//! `ω' = −ω`.
 //!
 //! Fixed bodies (obstacles) are never integrated; the force on each is reported.
 
@@ -410,6 +414,19 @@ impl<D: Dim> Bodies<D> {
             .collect()
     }
 
+    /// Body `b`'s inverse mass and inverse inertia tensor in the space frame (zero for
+    /// a fixed body, and about an axis of zero moment).
+    fn mobility(&self, b: usize, p: &Placed) -> (f64, [[f64; 3]; 3]) {
+        if self.specs[b].fixed {
+            return (0.0, [[0.0; 3]; 3]);
+        }
+        let r = &self.rigid[b];
+        let inv: [f64; 3] = r.inertia.map(|i| if i > 0.0 { 1.0 / i } else { 0.0 });
+        let m = &p.matrix;
+        let t = std::array::from_fn(|a| std::array::from_fn(|c| (0..3).map(|k| m[a][k] * inv[k] * m[c][k]).sum()));
+        (1.0 / r.mass, t)
+    }
+
     /// The signed distance of the point at `d` from body `b`'s centre to its surface
     /// (negative inside), and the outward normal there.
     fn distance(&self, b: usize, p: &Placed, d: [f64; 3]) -> (f64, [f64; 3]) {
@@ -523,6 +540,26 @@ impl<D: Dim> Bodies<D> {
             }
         }
     }
+}
+
+/// `[r]×`: the matrix of `v ↦ r × v`.
+fn cross_matrix(r: [f64; 3]) -> [[f64; 3]; 3] {
+    [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]
+}
+
+fn mat_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+/// The inverse of an invertible 3×3 matrix (by its cofactors).
+fn inverse(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let c = |i: usize, j: usize| {
+        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+        let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+        m[i1][j1] * m[i2][j2] - m[i1][j2] * m[i2][j1]
+    };
+    let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
+    std::array::from_fn(|i| std::array::from_fn(|j| c(j, i) / det))
 }
 
 fn norm(v: [f64; 3]) -> f64 {
@@ -719,8 +756,8 @@ impl<D: Dim> Keeper for Placement<'_, D> {
             (lo, std::array::from_fn(|a| old[a] + lo * (d[a] - old[a])))
         };
         let us = surface_velocity(xs);
-        let v2: [f64; 3] = std::array::from_fn(|a| 2.0 * us[a] - c.velocity[a]);
-        let mut y: [f64; 3] = std::array::from_fn(|a| xs[a] - (1.0 - frac) * h * (c.velocity[a] - us[a]));
+        let vrel: [f64; 3] = std::array::from_fn(|a| c.velocity[a] - us[a]);
+        let mut y: [f64; 3] = std::array::from_fn(|a| xs[a] - (1.0 - frac) * h * vrel[a]);
         for _ in 0..8 {
             let (dist, n) = bodies.distance(b, pl, y);
             if dist >= 0.0 {
@@ -731,18 +768,39 @@ impl<D: Dim> Keeper for Placement<'_, D> {
                 y[a] += push * n[a];
             }
         }
+        // The contact velocity reversed by an impulse through the pair's effective
+        // mass, in which the body's mobility (translation and rotation about the
+        // contact) enters with the particle's: K = (1/m + 1/M) 1 − [x_s]× I⁻¹ [x_s]×,
+        // J = −2 K⁻¹ (v − u_s). Elastic: the energy of particle and body is kept.
+        let (inv_m, inv_i) = bodies.mobility(b, pl);
+        let mut k = [[0.0; 3]; 3];
+        let rx = cross_matrix(xs);
+        let rir = mat_mul(&mat_mul(&rx, &inv_i), &rx);
+        for p in 0..3 {
+            for q in 0..3 {
+                k[p][q] = -rir[p][q];
+            }
+            k[p][p] += 1.0 / c.mass + inv_m;
+        }
+        let jv = apply(&inverse(&k), vrel);
+        let j: [f64; 3] = jv.map(|x| -2.0 * x);
+        let v2: [f64; 3] = std::array::from_fn(|a| c.velocity[a] + j[a] / c.mass);
+        let mut angular = cross(xs, j);
+        // The relative spin reversed likewise, through (1/I_f + I⁻¹)⁻¹.
         let spin = if c.inverse_inertia > 0.0 {
-            std::array::from_fn(|a| 2.0 * pl.omega[a] - c.spin[a])
+            let mut ks = inv_i;
+            for (p, row) in ks.iter_mut().enumerate() {
+                row[p] += c.inverse_inertia;
+            }
+            let rel: [f64; 3] = std::array::from_fn(|a| pl.omega[a] - c.spin[a]);
+            let am = apply(&inverse(&ks), rel).map(|x| 2.0 * x);
+            for a in 0..3 {
+                angular[a] += am[a];
+            }
+            std::array::from_fn(|a| c.spin[a] + am[a] * c.inverse_inertia)
         } else {
             c.spin
         };
-        let j: [f64; 3] = std::array::from_fn(|a| c.mass * (v2[a] - c.velocity[a]));
-        let mut angular = cross(xs, j);
-        if c.inverse_inertia > 0.0 {
-            for a in 0..3 {
-                angular[a] += (spin[a] - c.spin[a]) / c.inverse_inertia;
-            }
-        }
         let position = std::array::from_fn(|a| pl.centre[a] + y[a]);
         Some(Bounce {
             part: b,
@@ -812,5 +870,85 @@ impl<D: Dim> Solid<D> for Bodies<D> {
             }
             s.orientation = rigid::free_rotation(s.orientation, s.angular_momentum, self.rigid[b].inertia, h);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::D3;
+    use crate::model::{Conservative, Dissipation, ModelSpec, PairSpec, ParticleType, Weight};
+
+    fn model() -> Model {
+        let t = |name: &str| ParticleType {
+            name: name.into(),
+            mass: 1.0,
+            inertia: Some(0.1),
+        };
+        Model::new(&ModelSpec {
+            dimension: 3,
+            kt: 1.0,
+            number_density: 3.0,
+            types: vec![t("fluid"), t("body")],
+            pairs: [(0, 0), (0, 1), (1, 1)]
+                .into_iter()
+                .map(|types| PairSpec {
+                    types,
+                    cutoff: 1.0,
+                    conservative: Conservative::Dpd { a: 25.0 },
+                    dissipation: Dissipation::Friction {
+                        gamma_par: 4.5,
+                        gamma_perp: 4.5,
+                        weight_par: Weight::Power { s: 2.0 },
+                        weight_perp: Weight::Power { s: 2.0 },
+                    },
+                })
+                .collect(),
+        })
+        .unwrap()
+    }
+
+    /// A free asymmetric body with no fluid: its drifts conserve its momentum and
+    /// angular momentum to round-off and its kinetic energy to the splitting's
+    /// bounded error, over many turns.
+    #[test]
+    fn a_free_body_conserves_its_momenta_and_energy() {
+        let points = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.2, 0.0],
+            [0.1, 0.7, 0.3],
+            [-0.4, 0.1, 0.9],
+            [0.5, -0.6, -0.2],
+        ];
+        let spec = BodySpec {
+            constituents: points,
+            surface: Surface::Balls(0.3),
+            type_index: 1,
+            velocity: [0.1, -0.2, 0.05],
+            angular_velocity: [0.7, -1.3, 2.1],
+            fixed: false,
+        };
+        let bodies = Bodies::<D3>::new(vec![spec], &model(), ([20.0; 3], [true; 3]), vec![], 0, None, 0.01);
+        let (p0, l0) = bodies.momentum();
+        let e0: f64 = bodies.kinetic_energies().iter().map(|(t, r)| t + r).sum();
+        let mut worst: f64 = 0.0;
+        for _ in 0..20000 {
+            Solid::<D3>::kick(&bodies, 0.005);
+            Solid::<D3>::drift(&bodies, 0.01);
+            Solid::<D3>::kick(&bodies, 0.005);
+            let e: f64 = bodies.kinetic_energies().iter().map(|(t, r)| t + r).sum();
+            worst = worst.max((e - e0).abs() / e0);
+        }
+        let (p, l) = bodies.momentum();
+        let s = bodies.states()[0];
+        for a in 0..3 {
+            assert_eq!(p[a], p0[a], "momentum");
+            assert!((l[a] - l0[a]).abs() < 1e-10, "angular momentum {l:?} {l0:?}");
+            assert_eq!(s.angular_momentum[a], bodies.states()[0].angular_momentum[a]);
+        }
+        // Twenty thousand steps turned it about a hundred times.
+        assert!(worst < 1e-4, "energy drift {worst}");
+        let q = s.orientation;
+        assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-14);
     }
 }

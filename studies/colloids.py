@@ -1,0 +1,382 @@
+#!/usr/bin/env python3
+"""Rigid bodies (issue 32): the Stokes drag on a fixed sphere in a periodic box against
+Hasimoto's periodic-array result with the Lees-Edwards viscosity of the same fluid, the
+hydrodynamic radius at two box sizes, the equipartition of a free sphere, and the cost
+of a body.
+
+Fluids: Groot-Warren DPD (rho = 3, a = 25, gamma = 4.5, kT = 1, r_c = 1, s = 2, spins
+frozen) and the FPM with spin (the same with gamma_perp = 4.5, I = 0.1); dpd-vv at
+dt = 0.01. The body's constituents interact with the fluid as the fluid does.
+
+  1. Lees-Edwards viscosity -<Pi_yx>/gamma_dot at gamma_dot = 0.2 (summary.json), box 8^3.
+  2. Drag: a fixed sphere of radius a at the centre of a periodic cube of side L; a body
+     force g along x on every fluid particle. In the steady state the sphere takes the
+     whole force, F = N g (checked against the mean of thermo's body0_fx); U is the mean
+     fluid velocity (thermo's momentum_x / N, the fixed body has none). Hasimoto:
+     F = 6 pi eta a_h U K(phi), K = 1/(1 - 1.7601 phi^(1/3) + phi - 1.5593 phi^2),
+     phi = (4/3) pi a_h^3 / L^3, solved for the hydrodynamic radius a_h.
+  3. A free sphere (FPM): its translational and rotational kinetic temperatures.
+  4. Cost: the same box with and without a fixed sphere, short runs.
+
+    cargo build --release -p fpmd
+    python3 studies/colloids.py            # about 40 minutes on one busy core
+    python3 studies/colloids.py --quick    # a smoke test (numbers not converged)
+
+Needs numpy. FPMD names the binary (default target/release/fpmd); --threads (default
+1). Runs are kept under studies/runs/colloids/ and reused when their configuration and
+the fpmd binary are unchanged. Writes docs/colloids.md and docs/colloids.json.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from studylib import file_digest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FPMD = os.environ.get("FPMD", os.path.join(ROOT, "target", "release", "fpmd"))
+RUNS = os.path.join(ROOT, "studies", "runs", "colloids")
+DOCS = os.path.join(ROOT, "docs")
+
+RHO, KT, A, GAMMA, INERTIA, DT = 3.0, 1.0, 25.0, 4.5, 0.1, 0.01
+RATE = 0.2
+G = 0.004
+RADIUS = 2.0
+# (radius, boxes): each radius at two box sizes, the diameter at most half the box.
+DRAG = [(1.5, [8.0, 10.0]), (2.0, [10.0, 12.0]), (3.0, [12.0])]
+THREADS = 1
+
+
+def config(box, seed, fpm, bodies, flow, steps, equilibration, thermo_every):
+    inertia = INERTIA if fpm else '"frozen"'
+    perp = f", gamma_perp = {GAMMA}, s_perp = 2.0" if fpm else ""
+    pairs = ""
+    for t in (["fluid", "fluid"], ["fluid", "colloid"], ["colloid", "colloid"]):
+        pairs += f"""
+[[pairs]]
+types = {json.dumps(t)}
+cutoff = 1.0
+conservative = {{ kind = "dpd", a = {A} }}
+dissipation = {{ kind = "friction", gamma_par = {GAMMA}, s_par = 2.0{perp} }}
+"""
+    return f"""version = 1
+
+[system]
+dimension = 3
+box = [{box}, {box}, {box}]
+number_density = {RHO}
+kT = {KT}
+seed = {seed}
+
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = {inertia}
+
+[[types]]
+name = "colloid"
+mass = 1.0
+inertia = {inertia}
+count = 0
+{pairs}
+{bodies}
+[integrator]
+kind = "dpd-vv"
+timestep = {DT}
+{flow}
+[run]
+steps = {steps}
+equilibration = {equilibration}
+thermo_every = {thermo_every}
+checkpoint_every = 1000000000
+"""
+
+
+def sphere(box, fixed, radius=None):
+    c = box / 2
+    return f"""
+[[bodies]]
+type = "colloid"
+radius = {radius or RADIUS}
+center = [{c}, {c}, {c}]
+fixed = {"true" if fixed else "false"}
+"""
+
+
+def run(name, text):
+    """Run `text` (cached by its text and the binary); the summary, folder, seconds."""
+    folder = os.path.join(RUNS, name)
+    os.makedirs(RUNS, exist_ok=True)
+    path = os.path.join(RUNS, name + ".toml")
+    with open(path, "w") as f:
+        f.write(text)
+    key = f"{text}\n# fpmd {file_digest(FPMD)} threads {THREADS}\n"
+    done = os.path.join(RUNS, name + ".done")
+    summary = os.path.join(folder, "summary.json")
+    if os.path.exists(done) and open(done).read().startswith(key) and os.path.exists(summary):
+        print(f"  {name}: cached", flush=True)
+    else:
+        print(f"  {name}: running", flush=True)
+        t0 = time.time()
+        subprocess.run(
+            [FPMD, "run", path, "--output", folder, "--force", "--threads", str(THREADS)],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        with open(done, "w") as f:
+            f.write(key + f"# seconds {time.time() - t0}\n")
+    with open(summary) as f:
+        return json.load(f), folder
+
+
+def stat(summary, column):
+    s = summary["statistics"][column]
+    return s["mean"], s["stderr"]
+
+
+def thermo(folder):
+    with open(os.path.join(folder, "thermo.csv")) as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def lees_edwards_job(fpm, quick):
+    eq, prod = (1000, 4000) if quick else (5000, 150000)
+    text = config(8.0, 41 + fpm, fpm, "", f"\n[flow]\nshear_rate = {RATE}\n", eq + prod, eq, 10)
+    return "lees_edwards_" + ("fpm" if fpm else "dpd"), text
+
+
+def lees_edwards(fpm, quick):
+    s, _ = run(*lees_edwards_job(fpm, quick))
+    v = s["analysis"]["lees_edwards"]["viscosity"]
+    return v["mean"], v["stderr"]
+
+
+def hasimoto(phi):
+    return 1.0 / (1.0 - 1.7601 * phi ** (1 / 3) + phi - 1.5593 * phi**2)
+
+
+def hydrodynamic_radius(force, eta, u, box, radius):
+    """Solve F = 6 pi eta a U K(4 pi a^3 / 3 L^3) for a (fixed point)."""
+    a = radius
+    for _ in range(200):
+        phi = 4 * math.pi * a**3 / (3 * box**3)
+        a = force / (6 * math.pi * eta * u * hasimoto(phi))
+    return a
+
+
+def drag_job(fpm, radius, box, quick):
+    eq, prod = (2000, 4000) if quick else (8000, 40000)
+    flow = f"\n[[flow.body_force]]\nforce = [{G}, 0.0, 0.0]\ntypes = [\"fluid\"]\n"
+    name = f"drag_{'fpm' if fpm else 'dpd'}_a{radius}_L{int(box)}"
+    return name, config(box, 50 + int(box) + fpm, fpm, sphere(box, True, radius), flow, eq + prod, eq, 10)
+
+
+def drag(fpm, radius, box, eta, quick):
+    eq = 2000 if quick else 8000
+    s, folder = run(*drag_job(fpm, radius, box, quick))
+    n = s["particles"]
+    t = thermo(folder)
+    keep = t["step"] > eq
+    # Block averages of U (20 blocks) for its standard error.
+    u_rows = t["momentum_x"][keep] / n
+    blocks = np.array_split(u_rows, 20)
+    means = np.array([b.mean() for b in blocks])
+    u, u_err = float(means.mean()), float(means.std(ddof=1) / math.sqrt(len(means)))
+    f_mean, f_err = stat(s, "body0_fx")
+    force = n * G
+    a_h = hydrodynamic_radius(force, eta[0], u, box, radius)
+    # The error of a_h from those of U and eta (a_h ~ 1/(eta U) to first order).
+    rel = math.hypot(u_err / u, eta[1] / eta[0])
+    inside = int(t["body_inside"].sum())
+    return dict(radius=radius, box=box, particles=n, force=force, force_measured=(f_mean, f_err), u=(u, u_err), a_h=(a_h, a_h * rel),
+                a_h_error_u_only=a_h * u_err / u, reynolds=RHO * u * radius / eta[0], inside=inside, rows=len(t["step"]))
+
+
+def free_job(quick):
+    eq, prod = (2000, 8000) if quick else (5000, 100000)
+    box = 10.0
+    return "free_fpm", config(box, 71, True, sphere(box, False), "", eq + prod, eq, 10)
+
+
+def free_sphere(quick):
+    eq = 2000 if quick else 5000
+    s, folder = run(*free_job(quick))
+    t = thermo(folder)
+    keep = t["step"] > eq
+    mass = s["bodies"][0]["mass"]
+    moments = np.array(s["bodies"][0]["principal_moments"])
+    v2 = sum(t[f"body0_v{a}"][keep] ** 2 for a in "xyz")
+    trans = mass * v2 / 3
+    # The rotational energy in the body frame: Omega_b = R(q)^T Omega.
+    qw, qx, qy, qz = (t[f"body0_q{a}"][keep] for a in "wxyz")
+    w = np.stack([t[f"body0_w{a}"][keep] for a in "xyz"], axis=1)
+    rot = np.empty((len(qw), 3, 3))
+    rot[:, 0] = np.stack([1 - 2 * (qy**2 + qz**2), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)], axis=1)
+    rot[:, 1] = np.stack([2 * (qx * qy + qw * qz), 1 - 2 * (qx**2 + qz**2), 2 * (qy * qz - qw * qx)], axis=1)
+    rot[:, 2] = np.stack([2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx**2 + qy**2)], axis=1)
+    wb = np.einsum("nji,nj->ni", rot, w)
+    rotational = (wb**2 * moments).sum(axis=1) / 3
+
+    def block(x):
+        b = np.array([c.mean() for c in np.array_split(x, 20)])
+        return float(b.mean()), float(b.std(ddof=1) / math.sqrt(len(b)))
+
+    return dict(trans=block(trans), rot=block(rotational), mass=mass, moments=moments.tolist(),
+                inside=int(t["body_inside"].sum()), rows=len(t["step"]))
+
+
+def cost(quick):
+    steps = 500 if quick else 3000
+    out = {}
+    for label, bodies in (("fluid", ""), ("fixed_sphere", sphere(12.0, True))):
+        secs = []
+        for k in range(2):
+            name = f"cost_{label}_{k}"
+            text = config(12.0, 80, True, bodies, "", steps, 0, steps) + f"# repeat {k}\n"
+            s, folder = run(name, text)
+            secs.append(s["performance"]["wall_time_s"] / (steps * s["particles"]))
+        out[label] = float(np.mean(secs))
+    return out
+
+
+def main():
+    global THREADS
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--jobs", type=int, default=2, help="runs at once (default 2)")
+    args = ap.parse_args()
+    THREADS = args.threads
+    ap_jobs = args.jobs
+    jobs = [lees_edwards_job(f, args.quick) for f in (True, False)]
+    jobs += [drag_job(f, a, box, args.quick) for f in (True, False) for a, boxes in DRAG for box in boxes]
+    jobs.append(free_job(args.quick))
+    with ThreadPoolExecutor(ap_jobs) as pool:
+        list(pool.map(lambda j: run(*j), jobs))
+    res = {}
+    for fpm in (True, False):
+        label = "fpm" if fpm else "dpd"
+        eta = lees_edwards(fpm, args.quick)
+        res[label] = dict(eta=eta, drag=[drag(fpm, a, box, eta, args.quick) for a, boxes in DRAG for box in boxes])
+    res["free"] = free_sphere(args.quick)
+    res["cost"] = cost(args.quick)
+    with open(os.path.join(DOCS, "colloids.json"), "w") as f:
+        json.dump(res, f, indent=1)
+    write_doc(res, args.quick)
+
+
+def fmt(x, e, n=4):
+    return f"{x:.{n}f} ± {e:.{n}f}"
+
+
+def write_doc(res, quick):
+    lines = [
+        "# Colloids: a rigid sphere in a fluctuating solvent",
+        "",
+        "Rigid bodies ([configuration.md](configuration.md#bodies), [model.md §10](model.md#10-rigid-bodies)) are "
+        "constituent particles at the fluid's density moving as one rigid body, acting on the fluid through the pair "
+        "forces of their type's `[[pairs]]` entries, plus a bounce-back of every fluid particle that crosses the "
+        "body's surface. This page checks them against the Stokes drag of a sphere in a periodic array. Every number "
+        "here comes from [`studies/colloids.py`](../studies/colloids.py) (`python3 studies/colloids.py`; the numbers "
+        "are also in [colloids.json](colloids.json)).",
+        "",
+    ]
+    if quick:
+        lines += ["**This page was made with `--quick`: the numbers are not converged.**", ""]
+    lines += [
+        f"Fluids: Groot–Warren DPD (ρ = {RHO}, a = {A}, γ = {GAMMA}, k_BT = {KT}, r_c = 1, s = 2, spins frozen) and "
+        f"the FPM with spin (the same with γ⊥ = {GAMMA}, I = {INERTIA}), dpd-vv at dt = {DT}. A sphere's "
+        f"constituents fill its ball at ρ = {RHO}, at random positions; the colloid–fluid and colloid–colloid pairs "
+        "are the fluid's own.",
+        "",
+        "## Stokes drag on a fixed sphere",
+        "",
+        f"A body force g = {G} along x on every fluid particle of a periodic cube of side L, the sphere fixed at its "
+        "centre. In the steady state the sphere takes the whole force, F = N g; U is the mean velocity of the fluid. "
+        "Hasimoto's drag on a periodic array of spheres, F = 6πη a_h U K(φ) with "
+        "K(φ) = 1/(1 − 1.7601 φ^{1/3} + φ − 1.5593 φ²) and φ = (4/3)π a_h³/L³, is solved for the hydrodynamic "
+        "radius a_h, with η the Lees–Edwards viscosity of the same fluid (−⟨Π_yx⟩/γ̇ at γ̇ = "
+        f"{RATE}, box 8³).",
+        "",
+        "| fluid | η (Lees–Edwards) | a | L | N | F = N g | ⟨F_x⟩ on the sphere | U | Re = ρUa/η | a_h | a_h / a |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, name in (("fpm", "FPM with spin"), ("dpd", "DPD")):
+        r = res[label]
+        for d in r["drag"]:
+            lines.append(
+                f"| {name} | {fmt(*r['eta'])} | {d['radius']} | {d['box']:.0f} | {d['particles']} | {d['force']:.3f} | "
+                f"{fmt(*d['force_measured'], 2)} | {fmt(*d['u'])} | {d['reynolds']:.2f} | {fmt(*d['a_h'], 3)} | "
+                f"{d['a_h'][0] / d['radius']:.3f} |"
+            )
+    lines.append("")
+    for label, name in (("fpm", "FPM with spin"), ("dpd", "DPD")):
+        for radius in sorted({d["radius"] for d in res[label]["drag"]}):
+            ds = [d for d in res[label]["drag"] if d["radius"] == radius]
+            if len(ds) < 2:
+                continue
+            d0, d1 = ds[:2]
+            diff = d1["a_h"][0] - d0["a_h"][0]
+            # The boxes share the viscosity: the difference's error is from U alone.
+            err = math.hypot(d0["a_h_error_u_only"], d1["a_h_error_u_only"])
+            lines.append(
+                f"- {name}, a = {radius}: a_h changes by {diff:+.3f} ± {err:.3f} from L = {d0['box']:.0f} to "
+                f"L = {d1['box']:.0f} ({abs(diff) / err:.1f} standard errors; the viscosity's error, common to both, "
+                "left out)."
+            )
+    inside = sum(d["inside"] for k in ("fpm", "dpd") for d in res[k]["drag"])
+    rows = sum(d["rows"] for k in ("fpm", "dpd") for d in res[k]["drag"])
+    lines += [
+        f"- Fluid particles inside the sphere, summed over the {rows} thermo rows of the drag runs: **{inside}**.",
+        "",
+        "The error of a_h combines those of U (block averages) and of η; the η error dominates.",
+        "",
+        "## A free sphere: equipartition",
+        "",
+    ]
+    fr = res["free"]
+    t, tr = fr["trans"], fr["rot"]
+    mom = ", ".join(f"{m:.1f}" for m in fr["moments"])
+    lines += [
+        f"The same sphere free in the FPM solvent (L = 10), {fr['rows']} thermo rows (errors from 20 blocks): the "
+        f"translational temperature M⟨V²⟩/3 = {fmt(*t)} (M = {fr['mass']:.0f}, {(t[0] - KT) / t[1]:+.1f} standard "
+        f"errors from k_BT); the rotational temperature ⟨Σ I_k Ω_k²⟩/3 in the body frame (principal moments {mom}, "
+        f"the constituents' spin inertia included) = {fmt(*tr)} ({(tr[0] - KT) / tr[1]:+.1f} standard errors). "
+        f"Fluid particles inside the body over the run: **{fr['inside']}**.",
+        "",
+        "A light body heats: dpd-vv integrates the body–fluid friction explicitly, and a body's friction is large "
+        "for its inertia. `crates/fpmd-io/tests/bodies.rs` (a sphere of radius 1, 13 constituents) found its "
+        "rotational temperature about 8 % high per 0.01 of dt (1.17 at dt = 0.02, 1.09 at 0.01) and tests it at "
+        "dt = 0.005.",
+        "",
+        "## Cost",
+        "",
+    ]
+    c = res["cost"]
+    lines += [
+        f"Wall time per fluid particle and step (FPM, L = 12, one thread, the mean of two runs each, on a shared "
+        f"machine): fluid alone {c['fluid'] * 1e9:.0f} ns, with a fixed sphere of radius {RADIUS} "
+        f"{c['fixed_sphere'] * 1e9:.0f} ns ({(c['fixed_sphere'] / c['fluid'] - 1) * 100:+.0f} %). The body's term "
+        "visits only the fluid particles within its radius plus a cutoff of its centre; each looks up the "
+        "constituents in the body's own grid.",
+        "",
+        "## Not measured yet",
+        "",
+        "- Brownian translational and rotational diffusion of a free sphere against D_L = kT/(6πη a_h) − "
+        "2.837297 kT/(6πηL) and D_r = kT/(8πη a_h³): a 5 % measurement of D needs runs of 10⁴–10⁵ time units "
+        "(hours of CPU), not yet run.",
+        "- Radii 1.5 and 3, and the number of fluid particles each fluid needs for a given accuracy (the paper's "
+        "claim that the FPM's shear forces need fewer).",
+    ]
+    with open(os.path.join(DOCS, "colloids.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
