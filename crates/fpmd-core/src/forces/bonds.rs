@@ -1,16 +1,35 @@
-//! Bonds: springs between particles named by tag, a force term
-//! ([`super::term::ForceTerm`]) beside the pair interactions (docs/model.md §2).
+//! Bonds and angles: springs between particles named by tag and potentials of the
+//! angle between two bonds, one force term ([`super::term::ForceTerm`]) beside the pair
+//! interactions (docs/model.md §2, "Bonded interactions").
 //!
 //! The pair interactions between bonded particles stay on (the DPD convention: the
 //! friction and noise of every pair keep the fluctuation–dissipation balance). Bonds
-//! are kept by tag, so that they survive the sort by cell and a resume unchanged. A
-//! bond's force is central, `F_i = -F_j = F(r) r_ij / r`, so it conserves linear and
-//! angular momentum and exerts no torque; its virial `r_ij ⊗ F_i` and energy enter the
-//! pressure and the thermo.
+//! and angles are kept by tag, so that they survive the sort by cell and a resume
+//! unchanged. A bond's force is central, `F_i = -F_j = F(r) r_ij / r`, so it conserves
+//! linear and angular momentum and exerts no torque; its virial `r_ij ⊗ F_i` and
+//! energy enter the pressure and the thermo.
 //!
-//! The bonds are evaluated one after another in the order they were given, on one
-//! thread: the forces do not depend on the thread count. A run split between
-//! processes has no bonds yet (a bond's partner may be on another rank).
+//! An angle i–j–k (j the vertex) has `V(θ)` of the angle θ between `a = r_i - r_j`
+//! and `b = r_k - r_j`: harmonic in θ, `(k/2)(θ - θ0)²` (LAMMPS `angle_style
+//! harmonic`, whose K is k/2), or harmonic in cos θ, `(k/2)(cos θ - cos θ0)²`
+//! (`cosine/squared`). With the unit vectors `â`, `b̂`, `c = cos θ = â·b̂` and
+//! `s = sin θ = |b̂ - c â|`,
+//!
+//! ```text
+//! F_i = V'(θ) (b̂ - c â) / (s |a|),   F_k = V'(θ) (â - c b̂) / (s |b|),   F_j = -F_i - F_k,
+//! ```
+//!
+//! θ = atan2(s, c), accurate at every angle (acos of c is not, near 0 and π). At
+//! θ → 0 or π the factor `1/s` meets a vector of length s: the force stays finite. At
+//! exactly 0 or π the direction of the force is undefined (θ has a cone point there),
+//! and the force is taken as zero, the mean over the directions; it is zero anyway
+//! for the cosine style and for θ0 at that angle. Three forces that sum to zero and
+//! depend only on the shape of the triangle conserve linear and angular momentum; the
+//! virial is `a ⊗ F_i + b ⊗ F_k`.
+//!
+//! The bonds, then the angles, are evaluated one after another in the order they were
+//! given, on one thread: the forces do not depend on the thread count. A run split
+//! between processes has no bonds yet (a bond's partner may be on another rank).
 
 use super::term::{ForceTerm, TermInput};
 use crate::boundary::SimBox;
@@ -114,6 +133,97 @@ impl BondStyle {
     }
 }
 
+/// The potential of one angle type, of the angle θ ∈ [0, π] at the vertex.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AngleStyle {
+    /// `V = (k/2)(θ - θ0)²`.
+    Harmonic {
+        /// The stiffness k (≥ 0).
+        k: f64,
+        /// The rest angle θ0 in radians, in [0, π].
+        theta0: f64,
+    },
+    /// `V = (k/2)(cos θ - cos θ0)²`.
+    Cosine {
+        /// The stiffness k (≥ 0).
+        k: f64,
+        /// The rest angle θ0 in radians, in [0, π].
+        theta0: f64,
+    },
+}
+
+impl AngleStyle {
+    /// The energy V and its derivative dV/dθ at the angle `theta`, whose cosine and
+    /// sine are `cos` and `sin` (passed in, as the force needs them too).
+    ///
+    /// ```
+    /// use fpmd_core::forces::bonds::AngleStyle;
+    /// let right = std::f64::consts::FRAC_PI_2;
+    /// let h = AngleStyle::Harmonic { k: 2.0, theta0: right };
+    /// // At 60°: V = (2/2)(π/6)² and dV/dθ = 2 (π/3 - π/2) = -π/3.
+    /// let t = std::f64::consts::FRAC_PI_3;
+    /// let (v, d) = h.energy_derivative(t, t.cos(), t.sin());
+    /// assert!((v - 0.27415567780803773).abs() < 1e-15 && (d + 1.0471975511965976).abs() < 1e-15);
+    /// // The cosine style at 60° against 90°: V = (2/2)(1/2)², dV/dθ = -2 (1/2) sin 60°.
+    /// let c = AngleStyle::Cosine { k: 2.0, theta0: right };
+    /// let (v, d) = c.energy_derivative(t, t.cos(), t.sin());
+    /// assert!((v - 0.25).abs() < 1e-15 && (d + 0.8660254037844386).abs() < 1e-15);
+    /// ```
+    pub fn energy_derivative(&self, theta: f64, cos: f64, sin: f64) -> (f64, f64) {
+        match *self {
+            AngleStyle::Harmonic { k, theta0 } => {
+                let x = theta - theta0;
+                (0.5 * k * x * x, k * x)
+            }
+            AngleStyle::Cosine { k, theta0 } => {
+                let x = cos - theta0.cos();
+                (0.5 * k * x * x, -k * x * sin)
+            }
+        }
+    }
+
+    /// Check the parameters: what is wrong, if anything.
+    fn check(&self) -> Result<(), String> {
+        let (AngleStyle::Harmonic { k, theta0 } | AngleStyle::Cosine { k, theta0 }) = *self;
+        if !(k.is_finite() && k >= 0.0) {
+            return Err(format!("an angle's k must be finite and at least 0, not {k}"));
+        }
+        if !(0.0..=std::f64::consts::PI).contains(&theta0) {
+            return Err(format!(
+                "an angle's theta0 must lie in [0, π] (0° to 180°), not {theta0} rad"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One angle: the tags of its three particles, the vertex in the middle (LAMMPS's
+/// order), and the index of its style.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Angle {
+    /// The tags of the end, the vertex and the other end.
+    pub tags: (u32, u32, u32),
+    /// The angle type: an index into [`Bonds::angle_styles`].
+    pub style: usize,
+}
+
+/// The angle at the vertex between `a` and `b` (the two bonds from it), its energy
+/// and the forces on the two ends: `(V, F_i, F_k)`, the vertex taking `-F_i - F_k`
+/// (module docs).
+#[inline]
+pub fn angle_forces<V: VectorOps>(style: &AngleStyle, a: V, b: V) -> (f64, V, V) {
+    let (la, lb) = (a.dot(a).sqrt(), b.dot(b).sqrt());
+    let (ua, ub) = (a * (1.0 / la), b * (1.0 / lb));
+    let c = ua.dot(ub);
+    let (wa, wb) = (ub - ua * c, ua - ub * c);
+    let s = wa.dot(wa).sqrt();
+    let theta = s.atan2(c);
+    let (energy, dv) = style.energy_derivative(theta, c.clamp(-1.0, 1.0), s);
+    // s below the smallest normal number: θ is 0 or π to the last bit (module docs).
+    let scale = if s > f64::MIN_POSITIVE { dv / s } else { 0.0 };
+    (energy, wa * (scale / la), wb * (scale / lb))
+}
+
 /// One bond: the tags of its two particles and the index of its style.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Bond {
@@ -147,11 +257,15 @@ impl std::fmt::Display for Overstretched {
     }
 }
 
-/// The bonds of a system: their styles and the bonds themselves, the force term.
+/// The bonds and angles of a system: their styles and the bonds and angles
+/// themselves, the force term.
 pub struct Bonds {
     /// The bond types.
     pub styles: Vec<BondStyle>,
     bonds: Vec<Bond>,
+    /// The angle types.
+    pub angle_styles: Vec<AngleStyle>,
+    angles: Vec<Angle>,
     /// The storage index of each tag at the last evaluation (kept to spare an
     /// allocation per step).
     index: Mutex<Vec<u32>>,
@@ -195,14 +309,61 @@ impl Bonds {
         Ok(Bonds {
             styles,
             bonds,
+            angle_styles: vec![],
+            angles: vec![],
             index: Mutex::new(vec![]),
             failure: Mutex::new(None),
         })
     }
 
+    /// These bonds with angles of the given styles between the `n` particles tagged
+    /// 0..n. Refuses a style with bad parameters, an angle to a missing tag or with a
+    /// particle twice, an unknown style, and an angle given twice (i–j–k and k–j–i
+    /// are the same angle).
+    pub fn with_angles(mut self, styles: Vec<AngleStyle>, angles: Vec<Angle>, n: usize) -> Result<Bonds, String> {
+        for (k, s) in styles.iter().enumerate() {
+            s.check().map_err(|e| format!("angle type {k}: {e}"))?;
+        }
+        let mut seen = std::collections::HashSet::new();
+        for (k, an) in angles.iter().enumerate() {
+            let (a, v, c) = an.tags;
+            if [a, v, c].iter().any(|&t| t as usize >= n) {
+                return Err(format!(
+                    "angle {k} joins particles {a}, {v} and {c}, but the particles are tagged 0 to {}",
+                    n.saturating_sub(1)
+                ));
+            }
+            if a == v || v == c || a == c {
+                return Err(format!(
+                    "angle {k} ({a}, {v}, {c}) names a particle twice: an angle joins three particles"
+                ));
+            }
+            if an.style >= styles.len() {
+                return Err(format!(
+                    "angle {k} has angle type {}, but the angle types are numbered 0 to {}",
+                    an.style,
+                    styles.len() as i64 - 1
+                ));
+            }
+            if !seen.insert((a.min(c), v, a.max(c))) {
+                return Err(format!(
+                    "the angle {a}-{v}-{c} (vertex {v}) is given twice (angle {k})"
+                ));
+            }
+        }
+        self.angle_styles = styles;
+        self.angles = angles;
+        Ok(self)
+    }
+
     /// The bonds, in the order they are evaluated.
     pub fn bonds(&self) -> &[Bond] {
         &self.bonds
+    }
+
+    /// The angles, in the order they are evaluated.
+    pub fn angles(&self) -> &[Angle] {
+        &self.angles
     }
 
     /// The first bond stretched past its largest extension in an evaluation, if any
@@ -283,6 +444,22 @@ impl<D: Dim> ForceTerm<D> for Bonds {
             outer_add::<D>(&mut v.conservative, rij, fi, 1.0);
             v.potential_energy += energy;
         }
+        for an in &self.angles {
+            let (i, j, k) = (
+                index[an.tags.0 as usize] as usize,
+                index[an.tags.1 as usize] as usize,
+                index[an.tags.2 as usize] as usize,
+            );
+            let (a, _) = input.sim_box.minimum_image_sheared(p.positions[i] - p.positions[j]);
+            let (b, _) = input.sim_box.minimum_image_sheared(p.positions[k] - p.positions[j]);
+            let (energy, fi, fk) = angle_forces(&self.angle_styles[an.style], a, b);
+            forces[i] += fi;
+            forces[k] += fk;
+            forces[j] -= fi + fk;
+            outer_add::<D>(&mut v.conservative, a, fi, 1.0);
+            outer_add::<D>(&mut v.conservative, b, fk, 1.0);
+            v.potential_energy += energy;
+        }
         if let Some(total) = virial {
             total.add(&v);
         }
@@ -296,6 +473,7 @@ impl<D: Dim> ForceTerm<D> for Bonds {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::Vect;
 
     /// Each style's force is minus the derivative of its energy (central differences).
     #[test]
@@ -345,6 +523,137 @@ mod tests {
         );
         assert!((a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6, "{a:?} {b:?}");
         assert_eq!(plain.energy_force(1.5), None);
+    }
+
+    fn rotated(v: [f64; 3]) -> Vect<3> {
+        // An arbitrary rotation, so that no component is special.
+        let (c1, s1, c2, s2) = (0.3f64.cos(), 0.3f64.sin(), 1.1f64.cos(), 1.1f64.sin());
+        let (x, y, z) = (v[0], c1 * v[1] - s1 * v[2], s1 * v[1] + c1 * v[2]);
+        Vect([c2 * x - s2 * y, s2 * x + c2 * y, z])
+    }
+
+    /// The energy of the angle of the particles at `x` (end, vertex, end).
+    fn angle_energy<const N: usize>(style: &AngleStyle, x: &[Vect<N>; 3]) -> f64 {
+        angle_forces(style, x[0] - x[1], x[2] - x[1]).0
+    }
+
+    /// The forces on the three particles against central differences of the energy,
+    /// in 2D and 3D, from 10⁻⁴ rad to π − 10⁻⁴ rad: near 0 and π, where the harmonic
+    /// style's dθ/dx holds a 1/sin θ, too. The step of the differences is 10⁻⁴ of the
+    /// distance to the nearer end, so that θ(x) is smooth over it.
+    #[test]
+    fn each_angle_style_s_forces_are_minus_the_gradient_of_its_energy() {
+        use std::f64::consts::PI;
+        let deg = PI / 180.0;
+        let styles = [
+            AngleStyle::Harmonic { k: 5.0, theta0: 100.0 * deg },
+            AngleStyle::Harmonic { k: 20.0, theta0: PI },
+            AngleStyle::Harmonic { k: 3.0, theta0: 0.0 },
+            AngleStyle::Cosine { k: 5.0, theta0: 100.0 * deg },
+            AngleStyle::Cosine { k: 20.0, theta0: PI },
+        ];
+        let thetas = [1e-4, 1e-3, 0.3, 1.0, 100.0 * deg, 2.5, PI - 1e-3, PI - 1e-4];
+        for style in styles {
+            for theta in thetas {
+                let h = 1e-4 * theta.min(PI - theta).min(1.0);
+                let (la, lb) = (0.8, 1.3);
+                let vertex = Vect([0.2, -0.4, 0.7]);
+                let x3 = [
+                    vertex + rotated([la, 0.0, 0.0]),
+                    vertex,
+                    vertex + rotated([lb * theta.cos(), lb * theta.sin(), 0.0]),
+                ];
+                // In the plane: the ends at 0.4 and 0.4 + θ rad around the vertex.
+                let x2 = [
+                    Vect([0.2 + la * 0.4f64.cos(), -0.4 + la * 0.4f64.sin()]),
+                    Vect([0.2, -0.4]),
+                    Vect([0.2 + lb * (theta + 0.4).cos(), -0.4 + lb * (theta + 0.4).sin()]),
+                ];
+                check_gradient(&style, x3, h, theta);
+                check_gradient(&style, x2, h, theta);
+            }
+        }
+    }
+
+    fn check_gradient<const N: usize>(style: &AngleStyle, x: [Vect<N>; 3], h: f64, theta: f64) {
+        let (_, fi, fk) = angle_forces(style, x[0] - x[1], x[2] - x[1]);
+        let forces = [fi, -(fi + fk), fk];
+        for p in 0..3 {
+            for c in 0..N {
+                let mut plus = x;
+                let mut minus = x;
+                plus[p][c] += h;
+                minus[p][c] -= h;
+                let fd = -(angle_energy(style, &plus) - angle_energy(style, &minus)) / (2.0 * h);
+                let f = forces[p][c];
+                assert!(
+                    (f - fd).abs() < 1e-6 * (1.0 + f.abs()),
+                    "{style:?}, {N}D, θ = {theta}, particle {p}, component {c}: {f} against {fd}"
+                );
+            }
+        }
+    }
+
+    /// At exactly 0 and π the forces are finite: zero where the direction is undefined,
+    /// and zero anyway at the rest angle.
+    #[test]
+    fn a_straight_or_folded_angle_has_finite_forces() {
+        use std::f64::consts::PI;
+        let a = Vect([1.0, 0.0, 0.0]);
+        for b in [Vect([-2.0, 0.0, 0.0]), Vect([2.0, 0.0, 0.0])] {
+            for style in [
+                AngleStyle::Harmonic { k: 5.0, theta0: PI },
+                AngleStyle::Harmonic { k: 5.0, theta0: 1.2 },
+                AngleStyle::Cosine { k: 5.0, theta0: 1.2 },
+            ] {
+                let (v, fi, fk) = angle_forces(&style, a, b);
+                assert!(v.is_finite() && fi == Vect::ZERO && fk == Vect::ZERO, "{style:?} {b:?}: {v} {fi:?} {fk:?}");
+            }
+        }
+        let (v, _, _) = angle_forces(&AngleStyle::Harmonic { k: 5.0, theta0: PI }, a, Vect([-2.0, 0.0, 0.0]));
+        assert_eq!(v, 0.0);
+    }
+
+    #[test]
+    fn bad_angles_are_refused_with_what_is_wrong() {
+        let styles = vec![AngleStyle::Cosine { k: 4.0, theta0: 2.0 }];
+        let angle = |a, v, c| Angle { tags: (a, v, c), style: 0 };
+        let err = |angles: Vec<Angle>| {
+            Bonds::new(vec![], vec![], 10)
+                .unwrap()
+                .with_angles(styles.clone(), angles, 10)
+                .err()
+                .unwrap()
+        };
+        assert_eq!(
+            err(vec![angle(3, 4, 10)]),
+            "angle 0 joins particles 3, 4 and 10, but the particles are tagged 0 to 9"
+        );
+        assert_eq!(
+            err(vec![angle(3, 4, 3)]),
+            "angle 0 (3, 4, 3) names a particle twice: an angle joins three particles"
+        );
+        assert_eq!(
+            err(vec![angle(1, 2, 3), angle(3, 2, 1)]),
+            "the angle 3-2-1 (vertex 2) is given twice (angle 1)"
+        );
+        // The same three particles around another vertex are another angle.
+        assert!(Bonds::new(vec![], vec![], 10)
+            .unwrap()
+            .with_angles(styles.clone(), vec![angle(1, 2, 3), angle(2, 1, 3)], 10)
+            .is_ok());
+        let e = Bonds::new(vec![], vec![], 10)
+            .unwrap()
+            .with_angles(styles.clone(), vec![Angle { tags: (0, 1, 2), style: 1 }], 10)
+            .err()
+            .unwrap();
+        assert_eq!(e, "angle 0 has angle type 1, but the angle types are numbered 0 to 0");
+        let e = Bonds::new(vec![], vec![], 10)
+            .unwrap()
+            .with_angles(vec![AngleStyle::Harmonic { k: -1.0, theta0: 2.0 }], vec![], 10)
+            .err()
+            .unwrap();
+        assert_eq!(e, "angle type 0: an angle's k must be finite and at least 0, not -1");
     }
 
     #[test]
