@@ -80,7 +80,7 @@ fn start_run<D: Dim>(
     let equilibration = config.run.equilibration;
     let m = match state {
         Some(st) if !st.is_empty() && fpmd_io::measure::wanted(resolved) => {
-            Some(Measurements::restore(resolved, equilibration, st)?)
+            Some(Measurements::restore(resolved, equilibration, st, sim)?)
         }
         _ => Measurements::new(resolved, equilibration, sim)?,
     };

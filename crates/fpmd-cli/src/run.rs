@@ -556,7 +556,7 @@ fn build_measurements<D: Dim>(job: &Job, sim: &Simulation<D>) -> Result<Option<M
             Ok(m)
         }
         Start::Resume(_) if !measure::wanted(&job.resolved) => Ok(None),
-        Start::Resume(ck) => Measurements::restore(&job.resolved, equilibration, &ck.measurements)
+        Start::Resume(ck) => Measurements::restore(&job.resolved, equilibration, &ck.measurements, sim)
             .map(Some)
             .map_err(CliError::input),
     }

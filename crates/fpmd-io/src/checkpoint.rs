@@ -7,9 +7,19 @@
 //! payload = program version, configuration TOML, dimension u32, step u64,
 //!           thermo.csv length u64, trajectory length u64,
 //!           thermo.csv fingerprint, trajectory fingerprint, measurement state,
+//!           [clock], [topology],
 //!           N u64, positions, velocities, spins, types, tags, images, forces, torques
 //! fingerprint = u8 (1: present, 0: absent), fnv1a64 of the file's first `length` bytes u64
+//! clock     = step u64, time f64, shear offset f64                       (format ≥ 5)
+//! topology  = bonds u64, (tag u32, tag u32, type u32) per bond,
+//!             angles u64, (tag u32, vertex tag u32, tag u32, type u32) per angle  (format 6)
 //! ```
+//!
+//! The topology (format 6) holds the bonds and angles of the run by tag, so that a
+//! resume does not make them again from the `[initial]` file (which may have moved or
+//! changed). Each format is written only where it is needed: 6 for a run with bonds,
+//! 5 for one whose clock is not the default, else 4, so that a run without them writes
+//! the bytes it always did.
 //!
 //! The fingerprints (format 4) bind a checkpoint to the output files of its own run:
 //! before a resume cuts the files back to the checkpoint's lengths, it checks that
@@ -30,6 +40,8 @@
 //! before decoding, and decoding checks every length: a corrupted, truncated or
 //! foreign file gives an error, never a panic or a wrong state.
 
+use crate::polymers::Topology;
+use fpmd_core::forces::bonds::{Angle, Bond};
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::simulation::{Clock, Simulation, Snapshot};
 use fpmd_core::state::Particles;
@@ -37,7 +49,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"FPMDCKPT";
-const FORMAT: u32 = 5;
+const FORMAT: u32 = 6;
 /// The oldest format this fpmd still reads.
 const OLDEST_FORMAT: u32 = 1;
 
@@ -124,6 +136,9 @@ pub struct Checkpoint {
     pub measurements: String,
     /// Where the run's time is counted from (the default before format 5).
     pub clock: Clock,
+    /// The bonds and angles by tag (format 6; `None`: a run without bonds, or an
+    /// older checkpoint).
+    pub topology: Option<Topology>,
     format: u32,
     state: State,
 }
@@ -352,6 +367,21 @@ fn payload<D: Dim, W: Write>(
         w.f64(c.time)?;
         w.f64(c.shear_offset)?;
     }
+    if let Some(b) = sim.bonds() {
+        w.u64(b.bonds().len() as u64)?;
+        for bond in b.bonds() {
+            w.u32(bond.tags.0)?;
+            w.u32(bond.tags.1)?;
+            w.u32(bond.style as u32)?;
+        }
+        w.u64(b.angles().len() as u64)?;
+        for a in b.angles() {
+            w.u32(a.tags.0)?;
+            w.u32(a.tags.1)?;
+            w.u32(a.tags.2)?;
+            w.u32(a.style as u32)?;
+        }
+    }
     w.u64(p.len() as u64)?;
     w.vectors(&p.positions)?;
     w.vectors(&p.velocities)?;
@@ -371,11 +401,13 @@ fn payload<D: Dim, W: Write>(
     w.vectors(sim.torques())
 }
 
-/// The format a checkpoint of `sim` is written in: 5 holds the clock of a run whose
-/// time step or shear rate changed; a run that never changed them is written as
-/// format 4, byte for byte as before.
+/// The format a checkpoint of `sim` is written in: 6 holds the topology of a run with
+/// bonds (and the clock), 5 the clock of a run whose time step or shear rate changed;
+/// a run with neither is written as format 4, byte for byte as before.
 fn format_of<D: Dim>(sim: &Simulation<D>) -> u32 {
-    if sim.clock() == Clock::default() {
+    if sim.bonds().is_some() {
+        6
+    } else if sim.clock() == Clock::default() {
         4
     } else {
         5
@@ -523,6 +555,7 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
     } else {
         Clock::default()
     };
+    let topology = if format >= 6 { Some(decode_topology(r)?) } else { None };
     Ok(Checkpoint {
         program_version,
         config,
@@ -531,9 +564,35 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
         offsets,
         measurements,
         clock,
+        topology,
         format,
         state: State::Bytes(vec![]),
     })
+}
+
+/// The bonds and angles of a format-6 checkpoint; the tags and types are checked
+/// against the run when its bonds term is made ([`crate::polymers::bonds_term_of`]).
+fn decode_topology<R: Read>(r: &mut Reader<R>) -> Result<Topology, String> {
+    let corrupted = |_| "the checkpoint's bonds and angles do not decode (corrupted)".to_string();
+    let mut t = Topology::default();
+    // Each count is checked by the reads it makes: a count past the payload fails.
+    let bonds = r.u64().map_err(corrupted)?;
+    for _ in 0..bonds {
+        let (a, b, style) = (r.u32(), r.u32(), r.u32());
+        t.bonds.push(Bond {
+            tags: (a.map_err(corrupted)?, b.map_err(corrupted)?),
+            style: style.map_err(corrupted)? as usize,
+        });
+    }
+    let angles = r.u64().map_err(corrupted)?;
+    for _ in 0..angles {
+        let (a, v, c, style) = (r.u32(), r.u32(), r.u32(), r.u32());
+        t.angles.push(Angle {
+            tags: (a.map_err(corrupted)?, v.map_err(corrupted)?, c.map_err(corrupted)?),
+            style: style.map_err(corrupted)? as usize,
+        });
+    }
+    Ok(t)
 }
 
 /// Read and check a checkpoint file: its header, metadata and checksum (the whole
@@ -696,6 +755,13 @@ mod tests {
             w2.f64(0.5).unwrap();
             w2.f64(0.25).unwrap();
         }
+        if format >= 6 {
+            w2.u64(1).unwrap(); // the topology: one bond (of the particle to itself: decoded, not checked)
+            for x in [0, 0, 1] {
+                w2.u32(x).unwrap();
+            }
+            w2.u64(0).unwrap(); // no angle
+        }
         w2.u64(1).unwrap(); // one particle
         w2.vectors(&[fpmd_core::math::Vect([0.5, 0.25])]).unwrap(); // positions
         w2.vectors(&[fpmd_core::math::Vect([1.0, -1.0])]).unwrap(); // velocities
@@ -824,6 +890,8 @@ mod tests {
             (Some(0xfeed), None)
         );
         assert_eq!(ck.measurements, "{\"x\":1}");
+        let t = ck.topology.as_ref().expect("a format-6 checkpoint holds its topology");
+        assert_eq!((t.bonds[0].tags, t.bonds[0].style, t.angles.len()), ((0, 0), 1, 0));
         let snap = ck.snapshot::<D2>().unwrap();
         assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
         assert!(ck.snapshot::<fpmd_core::math::D3>().is_err());
@@ -869,8 +937,18 @@ mod tests {
         w.bytes(&[0; 18]).unwrap(); // no output fingerprints
         w.str("").unwrap();
         w.bytes(&[0; 24]).unwrap(); // the clock (format 5): step 0, time 0, offset 0
+        let before_topology = w.out.clone();
+        w.bytes(&[0; 16]).unwrap(); // the topology (format 6): no bonds, no angles
         w.u64(1 << 40).unwrap();
         let ck = decode(&seal(&w.out)).unwrap();
         assert!(ck.snapshot::<D2>().unwrap_err().contains("particle count"));
+        // A bond count past the end of the payload.
+        let mut w = Writer::new(before_topology);
+        w.u64(1 << 40).unwrap();
+        w.u64(0).unwrap();
+        assert_eq!(
+            decode(&seal(&w.out)).unwrap_err(),
+            "the checkpoint's bonds and angles do not decode (corrupted)"
+        );
     }
 }

@@ -17,7 +17,7 @@ pub mod polymers;
 pub mod walls;
 pub use crate::initial::{InitialConfig, InitialPlan};
 pub use analysis::{AnalysisConfig, AnalysisPlan};
-pub use polymers::{BondTypeConfig, ChainConfig, PolymerPlan};
+pub use polymers::{AngleTypeConfig, BondTypeConfig, ChainConfig, PolymerPlan};
 pub use walls::WallConfig;
 
 /// The configuration format version this program reads.
@@ -69,6 +69,9 @@ pub struct Config {
     /// Bond potentials (optional; [`polymers`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub bond_types: Vec<BondTypeConfig>,
+    /// Angle potentials (optional; [`polymers`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub angle_types: Vec<AngleTypeConfig>,
     /// Generated linear chains (optional; [`polymers`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub chains: Vec<ChainConfig>,
@@ -1002,6 +1005,7 @@ impl Config {
         let type_names: Vec<String> = self.types.iter().map(|t| t.name.clone()).collect();
         let polymers = polymers::resolve(
             &self.bond_types,
+            &self.angle_types,
             &self.chains,
             &polymers::Context {
                 dimension: d,

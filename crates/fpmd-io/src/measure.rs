@@ -161,17 +161,25 @@ fn context(resolved: &Resolved, equilibration: u64) -> Context {
     }
 }
 
-/// The linear chains of the bonds of `resolved`, by tag, when `analysis.polymer`
+/// The linear chains of the bonds of the run, by tag, when `analysis.polymer`
 /// measures them (else none), and a note on the molecules that are not linear chains.
-fn chains_of(resolved: &Resolved) -> Result<(Vec<Vec<u32>>, Option<String>), String> {
+/// The bonds are the simulation's (`bonds`), else those `resolved` makes.
+fn chains_of(
+    resolved: &Resolved,
+    bonds: Option<&fpmd_core::forces::bonds::Bonds>,
+) -> Result<(Vec<Vec<u32>>, Option<String>), String> {
     let wanted = resolved.analysis.as_ref().is_some_and(|a| a.polymer.is_some());
     let (true, Some(plan)) = (wanted, &resolved.polymers) else {
         return Ok((vec![], None));
     };
-    let bonds: Vec<(u32, u32)> = crate::polymers::topology(plan, resolved)?
-        .iter()
-        .map(|b| b.tags)
-        .collect();
+    let bonds: Vec<(u32, u32)> = match bonds {
+        Some(b) => b.bonds().iter().map(|b| b.tags).collect(),
+        None => crate::polymers::topology(plan, resolved)?
+            .bonds
+            .iter()
+            .map(|b| b.tags)
+            .collect(),
+    };
     let n: usize = resolved.counts.iter().sum();
     let (chains, other) = linear_chains(&bonds, n);
     if chains.is_empty() {
@@ -290,7 +298,7 @@ impl<D: Dim> Measurements<D> {
             vec![]
         };
         let mut context = context;
-        let (chains, _) = chains_of(resolved)?;
+        let (chains, _) = chains_of(resolved, sim.bonds())?;
         context.chains = chains;
         let polymer = match &plan.polymer {
             None => None,
@@ -329,8 +337,8 @@ impl<D: Dim> Measurements<D> {
     }
 
     /// The measurements stored in a checkpoint ([`Measurements::state`]), continued
-    /// under `resolved` (which must ask for the same measurements).
-    pub fn restore(resolved: &Resolved, equilibration: u64, state: &str) -> Result<Self, String> {
+    /// under `resolved` (which must ask for the same measurements) for `sim`.
+    pub fn restore(resolved: &Resolved, equilibration: u64, state: &str, sim: &Simulation<D>) -> Result<Self, String> {
         let mut m: Self = serde_json::from_str(state)
             .map_err(|e| format!("the checkpoint's measurement state does not decode (corrupted): {e}"))?;
         let plan = resolved.analysis.clone().unwrap_or_default();
@@ -353,7 +361,7 @@ impl<D: Dim> Measurements<D> {
             );
         }
         m.context = context(resolved, equilibration);
-        m.context.chains = chains_of(resolved)?.0;
+        m.context.chains = chains_of(resolved, sim.bonds())?.0;
         Ok(m)
     }
 

@@ -139,7 +139,7 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     let bonds = polymers::bonds_term(r, &particles, &b)?;
     let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r);
     if let Some(bonds) = bonds {
-        sim.add_force_term(Arc::new(bonds));
+        sim.set_bonds(Arc::new(bonds));
     }
     Ok(sim)
 }
@@ -153,10 +153,24 @@ fn refuse_bonds_split(r: &Resolved) -> Result<(), String> {
 }
 
 /// The bonds of `r` added to a simulation continued from a state whose forces already
-/// include them.
-fn with_bonds_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
-    if let Some(bonds) = polymers::bonds_term(r, &sim.particles, &sim.sim_box)? {
-        sim.add_force_term_from_now(Arc::new(bonds));
+/// include them: on the topology `kept` (`from`: where it was kept, for the messages)
+/// where there is one, else on the one `r` makes ([`polymers::topology`]).
+fn with_bonds_resumed<D: Dim>(
+    mut sim: Simulation<D>,
+    r: &Resolved,
+    kept: Option<(polymers::Topology, &str)>,
+) -> Result<Simulation<D>, String> {
+    let bonds = match (kept, &r.polymers) {
+        (None, _) => polymers::bonds_term(r, &sim.particles, &sim.sim_box)?,
+        (Some((t, from)), Some(plan)) => Some(polymers::bonds_term_of(plan, t, from, &sim.particles, &sim.sim_box)?),
+        (Some((_, from)), None) => {
+            return Err(format!(
+                "{from} holds bonds, but the configuration gives no [[bond_types]] for them"
+            ))
+        }
+    };
+    if let Some(bonds) = bonds {
+        sim.set_bonds_from_now(Arc::new(bonds));
     }
     Ok(sim)
 }
@@ -238,6 +252,7 @@ pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulati
     with_bonds_resumed(
         with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r),
         r,
+        ck.topology.clone().map(|t| (t, "the checkpoint")),
     )
 }
 
@@ -340,7 +355,10 @@ pub fn continued_under<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> Result<Simu
         snap.clock = sim.clock_now();
     }
     let next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
-    let mut next = with_bonds_resumed(next, r)?;
+    let kept = sim
+        .bonds()
+        .map(|b| (polymers::Topology::of(b), "the running simulation"));
+    let mut next = with_bonds_resumed(next, r, kept)?;
     next.request_particle_stress(sim.particle_stress_requested());
     next.recompute_forces();
     Ok(next)

@@ -53,7 +53,7 @@ fn stress_sum_and_thermo<D: Dim>(text: &str, axis: usize) -> (f64, f64) {
     let t = sim.thermo();
     m.observe(&sim, Some(&t));
     let state = m.state();
-    let back = Measurements::<D>::restore(&resolved, 0, &state).unwrap();
+    let back = Measurements::<D>::restore(&resolved, 0, &state, &sim).unwrap();
     assert_eq!(back.state(), state);
 
     let volume = sim.sim_box.volume();

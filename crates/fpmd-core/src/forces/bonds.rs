@@ -346,9 +346,7 @@ impl Bonds {
                 ));
             }
             if !seen.insert((a.min(c), v, a.max(c))) {
-                return Err(format!(
-                    "the angle {a}-{v}-{c} (vertex {v}) is given twice (angle {k})"
-                ));
+                return Err(format!("the angle {a}-{v}-{c} (vertex {v}) is given twice (angle {k})"));
             }
         }
         self.angle_styles = styles;
@@ -546,10 +544,16 @@ mod tests {
         use std::f64::consts::PI;
         let deg = PI / 180.0;
         let styles = [
-            AngleStyle::Harmonic { k: 5.0, theta0: 100.0 * deg },
+            AngleStyle::Harmonic {
+                k: 5.0,
+                theta0: 100.0 * deg,
+            },
             AngleStyle::Harmonic { k: 20.0, theta0: PI },
             AngleStyle::Harmonic { k: 3.0, theta0: 0.0 },
-            AngleStyle::Cosine { k: 5.0, theta0: 100.0 * deg },
+            AngleStyle::Cosine {
+                k: 5.0,
+                theta0: 100.0 * deg,
+            },
             AngleStyle::Cosine { k: 20.0, theta0: PI },
         ];
         let thetas = [1e-4, 1e-3, 0.3, 1.0, 100.0 * deg, 2.5, PI - 1e-3, PI - 1e-4];
@@ -607,7 +611,10 @@ mod tests {
                 AngleStyle::Cosine { k: 5.0, theta0: 1.2 },
             ] {
                 let (v, fi, fk) = angle_forces(&style, a, b);
-                assert!(v.is_finite() && fi == Vect::ZERO && fk == Vect::ZERO, "{style:?} {b:?}: {v} {fi:?} {fk:?}");
+                assert!(
+                    v.is_finite() && fi == Vect::ZERO && fk == Vect::ZERO,
+                    "{style:?} {b:?}: {v} {fi:?} {fk:?}"
+                );
             }
         }
         let (v, _, _) = angle_forces(&AngleStyle::Harmonic { k: 5.0, theta0: PI }, a, Vect([-2.0, 0.0, 0.0]));
@@ -617,7 +624,10 @@ mod tests {
     #[test]
     fn bad_angles_are_refused_with_what_is_wrong() {
         let styles = vec![AngleStyle::Cosine { k: 4.0, theta0: 2.0 }];
-        let angle = |a, v, c| Angle { tags: (a, v, c), style: 0 };
+        let angle = |a, v, c| Angle {
+            tags: (a, v, c),
+            style: 0,
+        };
         let err = |angles: Vec<Angle>| {
             Bonds::new(vec![], vec![], 10)
                 .unwrap()
@@ -644,7 +654,14 @@ mod tests {
             .is_ok());
         let e = Bonds::new(vec![], vec![], 10)
             .unwrap()
-            .with_angles(styles.clone(), vec![Angle { tags: (0, 1, 2), style: 1 }], 10)
+            .with_angles(
+                styles.clone(),
+                vec![Angle {
+                    tags: (0, 1, 2),
+                    style: 1,
+                }],
+                10,
+            )
             .err()
             .unwrap();
         assert_eq!(e, "angle 0 has angle type 1, but the angle types are numbered 0 to 0");

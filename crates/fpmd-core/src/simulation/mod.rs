@@ -10,6 +10,7 @@
 use crate::boundary::SimBox;
 use crate::domain::{Carried, Decomposition};
 use crate::exact::ExactVirial;
+use crate::forces::bonds::Bonds;
 use crate::forces::term::ExternalForces;
 use crate::forces::term::ForceTerm;
 use crate::forces::{compute_forces_exact, ForceInput};
@@ -126,6 +127,8 @@ pub struct Simulation<D: Dim> {
     terms: Vec<Arc<dyn ForceTerm<D>>>,
     /// The walls, if any: one of the terms, and the bounce-back after each drift.
     walls: Option<Arc<Walls<D>>>,
+    /// The bonds and angles, if any: one of the terms, kept for the topology's readers.
+    bonds: Option<Arc<Bonds>>,
     /// Whether steps that compute the virial also give each particle's share.
     stress_wanted: bool,
     /// Each particle's share of the pair virial of the last step that computed it.
@@ -227,6 +230,7 @@ impl<D: Dim> Simulation<D> {
             external: ExternalForces::default(),
             terms: vec![],
             walls: None,
+            bonds: None,
             stress_wanted: false,
             particle_stress: vec![],
             position_time: time,
@@ -354,6 +358,7 @@ impl<D: Dim> Simulation<D> {
         m.external = self.external.clone();
         m.terms = self.terms.clone();
         m.walls = self.walls.clone();
+        m.bonds = self.bonds.clone();
         m.stress_wanted = self.stress_wanted;
         if let Some(st) = gathered.particle_stress {
             m.particle_stress = st;
@@ -436,6 +441,25 @@ impl<D: Dim> Simulation<D> {
     /// The walls, if any.
     pub fn walls(&self) -> Option<&Walls<D>> {
         self.walls.as_deref()
+    }
+
+    /// Add bonds and angles ([`crate::forces::bonds`]) from now on: their force term
+    /// after those already added; and recompute the current forces with them.
+    pub fn set_bonds(&mut self, bonds: Arc<Bonds>) {
+        self.bonds = Some(bonds.clone());
+        self.add_force_term(bonds);
+    }
+
+    /// [`Simulation::set_bonds`], keeping the current forces (a run resumed from a
+    /// snapshot whose forces already include the bonds').
+    pub fn set_bonds_from_now(&mut self, bonds: Arc<Bonds>) {
+        self.bonds = Some(bonds.clone());
+        self.terms.push(bonds);
+    }
+
+    /// The bonds and angles, if any.
+    pub fn bonds(&self) -> Option<&Bonds> {
+        self.bonds.as_deref()
     }
 
     /// Add a force term from now on, keeping the current forces (a run resumed from a

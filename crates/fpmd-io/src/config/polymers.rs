@@ -1,14 +1,17 @@
-//! `[[bond_types]]` and `[[chains]]`: bonded chains (docs/configuration.md,
-//! "Polymers"), and their validation.
+//! `[[bond_types]]`, `[[angle_types]]` and `[[chains]]`: bonded chains
+//! (docs/configuration.md, "Polymers"), and their validation.
 //!
 //! A bond type names a potential ([`BondStyle`]: harmonic, FENE with or without the
 //! WCA repulsion). The bonds come either from `[[chains]]`, linear chains laid out by
 //! random walk at the start of a new run ([`crate::polymers`]), or from the `Bonds`
-//! (LAMMPS) or `bonds/*` (GSD) of the `[initial]` file. Either way the topology is a
-//! function of the configuration and that file, so a resumed run rebuilds it.
+//! (LAMMPS) or `bonds/*` (GSD) of the `[initial]` file. An angle type
+//! ([`AngleStyle`]: harmonic in θ or in cos θ) names the potential of the angle at a
+//! bead between two bonds; the angles come from the `angle_type` of `[[chains]]` (one
+//! at every inner bead) or from the file's `Angles` (LAMMPS) or `angles/*` (GSD). The
+//! checkpoint keeps the topology, so a resumed run does not read the file again.
 
 use super::{ConfigError, InitialPlan};
-use fpmd_core::forces::bonds::BondStyle;
+use fpmd_core::forces::bonds::{AngleStyle, BondStyle};
 use serde::{Deserialize, Serialize};
 
 fn err<T>(msg: impl Into<String>) -> Result<T, ConfigError> {
@@ -46,6 +49,20 @@ pub struct WcaConfig {
     pub sigma: f64,
 }
 
+/// `[[angle_types]]`: one angle potential.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AngleTypeConfig {
+    /// The name, which `[[chains]]` and the file's angle types refer to.
+    pub name: String,
+    /// "harmonic" ((k/2)(θ - θ0)²) or "cosine" ((k/2)(cos θ - cos θ0)²).
+    pub style: String,
+    /// The stiffness k (≥ 0).
+    pub k: f64,
+    /// The rest angle θ0 in degrees, 0 to 180.
+    pub theta0: f64,
+}
+
 /// `[[chains]]`: linear chains generated at the start of a new run.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -60,6 +77,9 @@ pub struct ChainConfig {
     /// The bond type (default: the only one of `[[bond_types]]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bond_type: Option<String>,
+    /// The angle type of the angle at every inner bead (default: no angles).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle_type: Option<String>,
     /// The step of the random walk (default: the root-mean-square length of a free
     /// bond at kT).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -78,6 +98,8 @@ pub struct ChainSpec {
     pub bead_type: usize,
     /// The bond type.
     pub bond_type: usize,
+    /// The angle type of the inner beads' angles, if any.
+    pub angle_type: Option<usize>,
     /// The step of the random walk that lays them out.
     pub step: f64,
     /// The tag of the first bead of the first chain.
@@ -91,6 +113,10 @@ pub struct PolymerPlan {
     pub names: Vec<String>,
     /// Their potentials.
     pub styles: Vec<BondStyle>,
+    /// The angle types' names.
+    pub angle_names: Vec<String>,
+    /// Their potentials.
+    pub angle_styles: Vec<AngleStyle>,
     /// Generated chains (empty when the bonds come from the file).
     pub chains: Vec<ChainSpec>,
     /// Whether the bonds are those of the `[initial]` file.
@@ -184,9 +210,44 @@ impl BondTypeConfig {
     }
 }
 
-/// The bonds of a configuration: `None` without `[[bond_types]]` and `[[chains]]`.
+impl AngleTypeConfig {
+    fn resolve(&self, key: &str) -> Result<AngleStyle, ConfigError> {
+        if !(self.k.is_finite() && self.k >= 0.0) {
+            return err(format!("{key}.k = {}: must be a finite number ≥ 0", self.k));
+        }
+        if !(self.theta0.is_finite() && (0.0..=180.0).contains(&self.theta0)) {
+            return err(format!(
+                "{key}.theta0 = {}: must be an angle in degrees from 0 to 180",
+                self.theta0
+            ));
+        }
+        let (k, theta0) = (self.k, self.theta0.to_radians());
+        match self.style.as_str() {
+            "harmonic" => Ok(AngleStyle::Harmonic { k, theta0 }),
+            "cosine" => Ok(AngleStyle::Cosine { k, theta0 }),
+            other => err(format!(
+                "{key}.style = \"{other}\": allowed are \"harmonic\" ((k/2)(θ - θ0)², LAMMPS angle_style \
+                 harmonic) and \"cosine\" ((k/2)(cos θ - cos θ0)², LAMMPS cosine/squared)"
+            )),
+        }
+    }
+}
+
+/// A type name: non-empty, without spaces, not used before.
+fn check_name(key: &str, name: &str, names: &[String]) -> Result<(), ConfigError> {
+    if name.is_empty() || name.contains(char::is_whitespace) {
+        return err(format!("{key}.name = \"{name}\": must be non-empty, without spaces"));
+    }
+    if names.iter().any(|n| n == name) {
+        return err(format!("{key}.name = \"{name}\": the name is used twice"));
+    }
+    Ok(())
+}
+
+/// The bonds and angles of a configuration: `None` without `[[bond_types]]`.
 pub fn resolve(
     bond_types: &[BondTypeConfig],
+    angle_types: &[AngleTypeConfig],
     chains: &[ChainConfig],
     c: &Context,
 ) -> Result<Option<PolymerPlan>, ConfigError> {
@@ -194,21 +255,27 @@ pub fn resolve(
         if !chains.is_empty() {
             return err("[[chains]] are given without [[bond_types]]: give the bond type of their bonds");
         }
+        if !angle_types.is_empty() {
+            return err(
+                "[[angle_types]] are given without [[bond_types]]: angles are between bonds; give the bond types \
+                 too",
+            );
+        }
         return Ok(None);
+    }
+    let mut angle_names = vec![];
+    let mut angle_styles = vec![];
+    for (k, a) in angle_types.iter().enumerate() {
+        let key = format!("angle_types[{k}]");
+        check_name(&key, &a.name, &angle_names)?;
+        angle_styles.push(a.resolve(&format!("{key} (\"{}\")", a.name))?);
+        angle_names.push(a.name.clone());
     }
     let mut names = vec![];
     let mut styles = vec![];
     for (k, b) in bond_types.iter().enumerate() {
         let key = format!("bond_types[{k}]");
-        if b.name.is_empty() || b.name.contains(char::is_whitespace) {
-            return err(format!(
-                "{key}.name = \"{}\": must be non-empty, without spaces",
-                b.name
-            ));
-        }
-        if names.contains(&b.name) {
-            return err(format!("{key}.name = \"{}\": the name is used twice", b.name));
-        }
+        check_name(&key, &b.name, &names)?;
         let style = b.resolve(&format!("{key} (\"{}\")", b.name))?;
         // Along a periodic axis a bond is measured by the minimum image: it must stay
         // shorter than half the box.
@@ -298,6 +365,24 @@ pub fn resolve(
             None if names.len() == 1 => 0,
             None => return err(format!("{key}: give bond_type, one of the bond types {names:?}")),
         };
+        let angle_type = match &ch.angle_type {
+            None => None,
+            Some(name) => match angle_names.iter().position(|n| n == name) {
+                Some(_) if ch.length < 3 => {
+                    return err(format!(
+                        "{key}.angle_type = \"{name}\": a chain of {} beads has no angle (the angles are at the \
+                         inner beads)",
+                        ch.length
+                    ))
+                }
+                Some(a) => Some(a),
+                None => {
+                    return err(format!(
+                        "{key}.angle_type = \"{name}\" is not an angle type; the angle types are {angle_names:?}"
+                    ))
+                }
+            },
+        };
         let beads = ch.count.saturating_mul(ch.length);
         let left = (ends[t] - next_tag[t]) as u64;
         if beads > left {
@@ -348,14 +433,23 @@ pub fn resolve(
             length: ch.length as usize,
             bead_type: t,
             bond_type,
+            angle_type,
             step,
             first_tag: next_tag[t] as u32,
         });
         next_tag[t] += beads as usize;
     }
+    if !angle_types.is_empty() && !from_file && out.iter().all(|ch| ch.angle_type.is_none()) {
+        return err(
+            "[[angle_types]] are given but no angles: give angle_type in [[chains]], or read a state with its \
+             angles from a file ([initial] file = ..., with an Angles section or angles/*)",
+        );
+    }
     Ok(Some(PolymerPlan {
         names,
         styles,
+        angle_names,
+        angle_styles,
         chains: out,
         from_file,
     }))
@@ -525,6 +619,75 @@ steps = 10
                 .contains("needs [initial] kind = \"random\"")
         );
         assert!(error("[analysis.polymer]\nevery = 5\n").starts_with("analysis.polymer measures chains"));
+    }
+
+    const BEND: &str = "[[angle_types]]\nname = \"bend\"\nstyle = \"harmonic\"\nk = 10.0\ntheta0 = 120.0\n";
+
+    #[test]
+    fn chains_with_an_angle_type_have_an_angle_at_every_inner_bead() {
+        let text = format!(
+            "{BASE}{SPRING}{BEND}{}{}",
+            chains(4, 10, "angle_type = \"bend\"\n"),
+            chains(6, 10, "")
+        );
+        let plan = Config::parse(&text).unwrap().resolve().unwrap().polymers.unwrap();
+        assert_eq!(
+            plan.angle_styles,
+            vec![AngleStyle::Harmonic {
+                k: 10.0,
+                theta0: 120f64.to_radians()
+            }]
+        );
+        let angles = crate::polymers::chain_angles(&plan);
+        // Only the first entry's chains: 4 of 8 angles, from tag 275.
+        assert_eq!(angles.len(), 4 * 8);
+        assert_eq!(angles[0].tags, (275, 276, 277));
+        assert_eq!(angles[8].tags, (285, 286, 287));
+        assert_eq!(angles.last().unwrap().tags, (312, 313, 314));
+    }
+
+    #[test]
+    fn bad_angles_in_the_configuration_are_refused_with_what_is_wrong() {
+        let bend = |from: &str, to: &str| BEND.replace(from, to);
+        let with = |extra: &str| format!("{SPRING}{}", chains(2, 5, extra));
+        assert_eq!(
+            error(&format!(
+                "{}{}",
+                with("angle_type = \"bend\"\n"),
+                bend("k = 10.0", "k = -1.0")
+            )),
+            "angle_types[0] (\"bend\").k = -1: must be a finite number ≥ 0"
+        );
+        assert_eq!(
+            error(&format!(
+                "{}{}",
+                with("angle_type = \"bend\"\n"),
+                bend("120.0", "200.0")
+            )),
+            "angle_types[0] (\"bend\").theta0 = 200: must be an angle in degrees from 0 to 180"
+        );
+        assert_eq!(
+            error(&format!(
+                "{}{}",
+                with("angle_type = \"bend\"\n"),
+                bend("harmonic", "fourier")
+            )),
+            "angle_types[0] (\"bend\").style = \"fourier\": allowed are \"harmonic\" ((k/2)(θ - θ0)², LAMMPS \
+             angle_style harmonic) and \"cosine\" ((k/2)(cos θ - cos θ0)², LAMMPS cosine/squared)"
+        );
+        assert_eq!(
+            error(&format!("{}{BEND}", with("angle_type = \"kink\"\n"))),
+            "chains[0].angle_type = \"kink\" is not an angle type; the angle types are [\"bend\"]"
+        );
+        assert_eq!(
+            error(&format!("{SPRING}{BEND}{}", chains(2, 2, "angle_type = \"bend\"\n"))),
+            "chains[0].angle_type = \"bend\": a chain of 2 beads has no angle (the angles are at the inner beads)"
+        );
+        assert!(error(&format!("{}{BEND}", with(""))).starts_with("[[angle_types]] are given but no angles"));
+        assert!(error(BEND).starts_with("[[angle_types]] are given without [[bond_types]]"));
+        assert!(error(&format!("{}{BEND}{BEND}", with("angle_type = \"bend\"\n")))
+            .ends_with("name = \"bend\": the name is used twice"));
+        assert!(error(&format!("{}{}", with(""), bend("k = 10.0", "k = 1.0\nr0 = 1.0"))).contains("unknown field `r0`"));
     }
 
     #[test]

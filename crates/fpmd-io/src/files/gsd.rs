@@ -27,7 +27,7 @@
 //! fpmd's `x` in [0, L) is written as `x - L/2`. GSD stores float32: a state read
 //! back agrees with the run's to float32 precision (about 6e-8 relative), not exactly.
 
-use super::{Bond, LoadedParticle, LoadedState, Place};
+use super::{Angle, Bond, LoadedParticle, LoadedState, Place};
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -324,6 +324,7 @@ pub fn read_hoomd_frame(bytes: &[u8], source: &str, frame: i64) -> Result<Loaded
         });
     }
     let bonds = read_bonds(&file, f, n, &here)?;
+    let angles = read_angles(&file, f, n, &here)?;
     let ntypes = type_names.len();
     Ok(LoadedState {
         source: here,
@@ -336,6 +337,7 @@ pub fn read_hoomd_frame(bytes: &[u8], source: &str, frame: i64) -> Result<Loaded
         momenta_unscaled: false,
         particles,
         bonds,
+        angles,
     })
 }
 
@@ -367,6 +369,36 @@ fn read_bonds(file: &GsdFile, f: u64, n: usize, here: &str) -> Result<Vec<Bond>,
         });
     }
     Ok(bonds)
+}
+
+fn read_angles(file: &GsdFile, f: u64, n: usize, here: &str) -> Result<Vec<Angle>, String> {
+    let na = file
+        .values(f, "angles/N")
+        .and_then(|(v, _, _)| v.first().copied())
+        .unwrap_or(0.0) as usize;
+    if na == 0 {
+        return Ok(vec![]);
+    }
+    let types = file.strings(f, "angles/types").unwrap_or_default();
+    let typeid = file.rows(f, "angles/typeid", na, 1)?.unwrap_or_else(|| vec![0.0; na]);
+    let Some(group) = file.rows(f, "angles/group", na, 3)? else {
+        return Err(format!("{here}: angles/N = {na} but no angles/group"));
+    };
+    let mut angles = Vec::with_capacity(na);
+    for a in 0..na {
+        let ids = [group[3 * a] as u64, group[3 * a + 1] as u64, group[3 * a + 2] as u64];
+        if ids.iter().any(|&i| i as usize >= n) {
+            return Err(format!(
+                "{here}: angle {a} joins particles {ids:?}, beyond the {n} particles"
+            ));
+        }
+        let t = typeid[a] as usize;
+        angles.push(Angle {
+            kind: types.get(t).cloned().unwrap_or_else(|| t.to_string()),
+            ids,
+        });
+    }
+    Ok(angles)
 }
 
 /// The chunks fpmd writes, in name order (which is also their id order).

@@ -2,7 +2,8 @@
 //!
 //! Read: the header (counts, `xlo xhi`, ...; a non-zero `xy xz yz` tilt is refused:
 //! fpmd's boxes are orthogonal), and the sections `Masses`, `Atoms`, `Velocities`,
-//! `Bonds` and `Atom Type Labels`; every other section is skipped. Atom styles
+//! `Bonds`, `Angles` and `Atom Type Labels`; every other section (the coefficients
+//! among them: the configuration gives the potentials) is skipped. Atom styles
 //! `atomic` (`id type x y z`), `sphere` (`id type diameter density x y z`, velocities
 //! `id vx vy vz wx wy wz`: the spin), `molecular`/`bond` (`id mol type x y z`) and
 //! `full` (`id mol type q x y z`), each with optional image flags. The style is the
@@ -11,7 +12,7 @@
 //! Written ([`write`]): the final state of a run, `atom_style sphere` where some type
 //! has spin, `atomic` otherwise.
 
-use super::{integer, number, Bond, LoadedParticle, LoadedState, Place, ReadOptions};
+use super::{integer, number, Angle, Bond, LoadedParticle, LoadedState, Place, ReadOptions};
 use std::collections::HashMap;
 use std::fmt::Write;
 
@@ -39,6 +40,7 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
     let mut atoms = None;
     let mut ntypes = None;
     let mut nbonds = 0usize;
+    let mut nangles = 0usize;
     let mut bounds = [None; 3];
     let mut at = 1; // the first line is a title
     while at < lines.len() {
@@ -57,6 +59,7 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
             "atoms" => atoms = Some(count(w[0], "atom count", source, line)?),
             "atom types" => ntypes = Some(count(w[0], "number of atom types", source, line)?),
             "bonds" => nbonds = count(w[0], "bond count", source, line)?,
+            "angles" => nangles = count(w[0], "angle count", source, line)?,
             _ if w.len() == 4 && ["xlo xhi", "ylo yhi", "zlo zhi"].contains(&w[2..].join(" ").as_str()) => {
                 let k = ["xlo", "ylo", "zlo"].iter().position(|&a| a == w[2]).unwrap_or(0);
                 let lo = number(Some(w[0]), &format!("{} bound", w[2]), source, line)?;
@@ -111,6 +114,7 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
     let mut atom_lines: Vec<(usize, Vec<String>)> = vec![];
     let mut velocity_lines: Vec<(usize, Vec<String>)> = vec![];
     let mut bond_lines: Vec<(usize, Vec<String>)> = vec![];
+    let mut angle_lines: Vec<(usize, Vec<String>)> = vec![];
     while at < lines.len() {
         let (body, comment) = strip(lines[at]);
         if body.is_empty() {
@@ -126,6 +130,7 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
             }
             "Velocities" => Some(n),
             "Bonds" => Some(nbonds),
+            "Angles" => Some(nangles),
             _ => None,
         };
         at += 1;
@@ -168,6 +173,7 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
             }
             "Atoms" => atom_lines = entries.into_iter().map(|(l, w, _)| (l, w)).collect(),
             "Velocities" => velocity_lines = entries.into_iter().map(|(l, w, _)| (l, w)).collect(),
+            "Angles" => angle_lines = entries.into_iter().map(|(l, w, _)| (l, w)).collect(),
             _ => bond_lines = entries.into_iter().map(|(l, w, _)| (l, w)).collect(),
         }
     }
@@ -319,6 +325,29 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
             ids: [a, b],
         });
     }
+    let mut angles = vec![];
+    for (line, w) in &angle_lines {
+        let line = *line;
+        if w.len() < 5 {
+            return Err(format!(
+                "{source}, line {line}: an angle has 5 columns (id type atom1 atom2 atom3, atom2 the vertex)"
+            ));
+        }
+        let mut ids = [0; 3];
+        for k in 0..3 {
+            ids[k] = atom_id(Some(&w[2 + k]), source, line)?;
+            if !index_of.contains_key(&ids[k]) {
+                return Err(format!(
+                    "{source}, line {line}: the angle names atom {}, which Atoms does not hold",
+                    ids[k]
+                ));
+            }
+        }
+        angles.push(Angle {
+            kind: w[1].clone(),
+            ids,
+        });
+    }
     let all_flat = particles
         .iter()
         .all(|p| p.position[2] == 0.0 && p.velocity.is_none_or(|v| v[2] == 0.0));
@@ -339,6 +368,7 @@ pub fn parse(text: &str, source: &str, options: &ReadOptions) -> Result<LoadedSt
         momenta_unscaled: false,
         particles,
         bonds,
+        angles,
     })
 }
 
@@ -576,6 +606,33 @@ mod tests {
             err,
             "chain.data, line 31: the bond names atom 4, which Atoms does not hold"
         );
+    }
+
+    #[test]
+    fn angles_are_read_with_their_vertex_in_the_middle() {
+        let text = FULL.replace("2 bonds\n", "2 bonds\n1 angles\n")
+            + "\nAngle Coeffs # harmonic\n\n1 5.0 120.0\n\nAngles\n\n1 1 3 2 1\n";
+        let s = parse(&text, "chain.data", &ReadOptions::default()).unwrap();
+        assert_eq!(
+            s.angles,
+            vec![Angle {
+                kind: "1".into(),
+                ids: [3, 2, 1]
+            }]
+        );
+        let bad = text.replace("1 1 3 2 1\n", "1 1 3 2 9\n");
+        assert_eq!(
+            parse(&bad, "chain.data", &ReadOptions::default()).unwrap_err(),
+            "chain.data, line 40: the angle names atom 9, which Atoms does not hold"
+        );
+        let short = text.replace("1 1 3 2 1\n", "1 1 3 2\n");
+        assert!(parse(&short, "chain.data", &ReadOptions::default())
+            .unwrap_err()
+            .contains("an angle has 5 columns"));
+        let missing = text.replace("1 angles\n", "2 angles\n");
+        assert!(parse(&missing, "chain.data", &ReadOptions::default())
+            .unwrap_err()
+            .contains("the Angles section holds 1 entries, not the 2 the header announces"));
     }
 
     #[test]

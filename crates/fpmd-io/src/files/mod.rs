@@ -100,13 +100,23 @@ pub struct LoadedParticle {
 }
 
 /// A bond between two particles, by the file's ids: read from LAMMPS `Bonds` and GSD
-/// `bonds/*`, kept for the bonded chains to come (no force acts along it yet).
+/// `bonds/*` ([`crate::polymers`] makes them the run's bonds).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Bond {
     /// The bond type's name (or number, as text).
     pub kind: String,
     /// The two particles' ids.
     pub ids: [u64; 2],
+}
+
+/// An angle of three particles, by the file's ids, the vertex in the middle: read
+/// from LAMMPS `Angles` and GSD `angles/*`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Angle {
+    /// The angle type's name (or number, as text).
+    pub kind: String,
+    /// The three particles' ids: an end, the vertex, the other end.
+    pub ids: [u64; 3],
 }
 
 /// A state read from a file.
@@ -132,8 +142,10 @@ pub struct LoadedState {
     pub momenta_unscaled: bool,
     /// The particles, in the file's order.
     pub particles: Vec<LoadedParticle>,
-    /// The bonds, kept for later (see [`Bond`]).
+    /// The bonds.
     pub bonds: Vec<Bond>,
+    /// The angles.
+    pub angles: Vec<Angle>,
 }
 
 impl LoadedState {

@@ -262,6 +262,7 @@ pub fn parse(text: &str, source: &str, frame: i64) -> Result<LoadedState, String
         momenta_unscaled: momenta.is_some() && velo.is_none() && masses.is_none(),
         particles,
         bonds: vec![],
+        angles: vec![],
     })
 }
 
