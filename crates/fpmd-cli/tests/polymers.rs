@@ -114,11 +114,27 @@ fn assert_same_outputs(a: &Path, b: &Path, what: &str) {
     }
 }
 
+/// The angle type of [`SOLUTION`]'s chains with angles.
+const BEND: &str = "[[angle_types]]\nname = \"bend\"\nstyle = \"cosine\"\nk = 6.0\ntheta0 = 150.0\n";
+
 #[test]
 fn chains_resume_bit_identically_on_any_thread_count() {
-    for integrator in ["dpd-vv", "pair-split"] {
-        let d = tmpdir(&format!("resume-{integrator}"));
-        let text = SOLUTION.replace("kind = \"dpd-vv\"", &format!("kind = \"{integrator}\""));
+    let with_angles = format!(
+        "{}{BEND}",
+        SOLUTION.replace(
+            "type = \"bead\"\n[analysis",
+            "type = \"bead\"\nangle_type = \"bend\"\n[analysis"
+        )
+    );
+    assert!(with_angles.contains("angle_type"));
+    for (integrator, base, what) in [
+        ("dpd-vv", SOLUTION, "bonds"),
+        ("pair-split", SOLUTION, "bonds"),
+        ("dpd-vv", with_angles.as_str(), "angles"),
+        ("pair-split", with_angles.as_str(), "angles"),
+    ] {
+        let d = tmpdir(&format!("resume-{integrator}-{what}"));
+        let text = base.replace("kind = \"dpd-vv\"", &format!("kind = \"{integrator}\""));
         let cfg = write(&d, "config.toml", &text);
         let (straight, split) = (d.join("straight"), d.join("split"));
         let c = cfg.to_str().unwrap();
@@ -150,7 +166,7 @@ fn chains_resume_bit_identically_on_any_thread_count() {
             "--threads",
             "2",
         ]));
-        assert_same_outputs(&straight, &split, &format!("after resume ({integrator})"));
+        assert_same_outputs(&straight, &split, &format!("after resume ({integrator}, {what})"));
         // The bonds act: the chains keep the size of their springs, not of free beads.
         let summary: serde_json::Value = serde_json::from_slice(&read(straight.join("summary.json"))).unwrap();
         let chains = &summary["analysis"]["polymer"]["chains"][0];
@@ -206,35 +222,129 @@ thermo_every = 10
 trajectory_every = 50
 "#;
 
+/// The angles of [`chains_data`]'s two chains, at their middle beads.
+const ANGLES: &str = "\nAngle Coeffs # harmonic\n\n1 3.0 180.0\n\nAngles\n\n1 1 1 2 3\n2 1 4 5 6\n";
+
+/// [`chains_data`] with [`ANGLES`] and `extra` angles.
+fn chains_data_with_angles(extra: &str) -> String {
+    chains_data("", "").replace(
+        "1 bond types\n",
+        &format!("1 bond types\n{} angles\n1 angle types\n", 2 + extra.lines().count()),
+    ) + ANGLES
+        + extra
+}
+
 #[test]
-fn a_files_bonds_act_and_a_resume_needs_the_file() {
-    let d = tmpdir("file");
-    write(&d, "chains.data", &chains_data("", ""));
-    let cfg = write(&d, "config.toml", FROM_FILE);
+fn a_files_bonds_and_angles_act_and_a_resume_does_not_need_the_file() {
+    let mut thermos = vec![];
+    for (what, data, config) in [
+        ("bonds", chains_data("", ""), FROM_FILE.to_string()),
+        (
+            "angles",
+            chains_data_with_angles(""),
+            format!("{FROM_FILE}[[angle_types]]\nname = \"stiff\"\nstyle = \"harmonic\"\nk = 6.0\ntheta0 = 180.0\n"),
+        ),
+    ] {
+        let d = tmpdir(&format!("file-{what}"));
+        write(&d, "chains.data", &data);
+        let cfg = write(&d, "config.toml", &config);
+        let (straight, out) = (d.join("straight"), d.join("run"));
+        ok(&fpmd(&[
+            "run",
+            cfg.to_str().unwrap(),
+            "--output",
+            straight.to_str().unwrap(),
+        ]));
+        ok(&fpmd(&[
+            "run",
+            cfg.to_str().unwrap(),
+            "--output",
+            out.to_str().unwrap(),
+            "--steps",
+            "50",
+        ]));
+        // The checkpoint holds the topology (format 6): the file may go (or change)
+        // before the resume.
+        let ck = out.join("checkpoint");
+        assert_eq!(read(ck.clone())[8..12], 6u32.to_le_bytes());
+        std::fs::remove_file(d.join("chains.data")).unwrap();
+        ok(&fpmd(&["run", "--resume", ck.to_str().unwrap(), "--steps", "100"]));
+        for f in ["thermo.csv", "trajectory.xyz", "checkpoint"] {
+            assert!(
+                read(straight.join(f)) == read(out.join(f)),
+                "{f} differs after resume ({what})"
+            );
+        }
+        // The angles act.
+        let thermo = read(straight.join("thermo.csv"));
+        assert!(
+            thermos.iter().all(|t| *t != thermo),
+            "{what}: the same thermo as before"
+        );
+        thermos.push(thermo);
+        // The file's atom ids 1..6 are tags 0..5: the chains are 0-1-2 and 3-4-5.
+        let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
+        let chains = &summary["analysis"]["polymer"]["chains"][0];
+        assert_eq!(chains["length"], 3);
+        assert_eq!(chains["chains"], 2);
+    }
+}
+
+#[test]
+fn bad_angles_are_refused_with_what_is_wrong() {
+    let d = tmpdir("bad-angles");
+    let stiff = "[[angle_types]]\nname = \"stiff\"\nstyle = \"harmonic\"\nk = 6.0\ntheta0 = 180.0\n";
+    let cfg = write(&d, "config.toml", &format!("{FROM_FILE}{stiff}"));
     let out = d.join("run");
-    ok(&fpmd(&[
-        "run",
-        cfg.to_str().unwrap(),
-        "--output",
-        out.to_str().unwrap(),
-        "--steps",
-        "50",
-    ]));
-    // The file's atom ids 1..6 are tags 0..5: the chains are 0-1-2 and 3-4-5.
-    std::fs::remove_file(d.join("chains.data")).unwrap();
-    let ck = out.join("checkpoint");
-    let msg = fails(&fpmd(&["run", "--resume", ck.to_str().unwrap()]), 2);
+    let run = |cfg: &Path| {
+        fails(
+            &fpmd(&[
+                "run",
+                cfg.to_str().unwrap(),
+                "--output",
+                out.to_str().unwrap(),
+                "--force",
+            ]),
+            2,
+        )
+    };
+    // An angle to an atom the file does not hold.
+    write(&d, "chains.data", &chains_data_with_angles("3 1 5 6 7\n"));
+    let msg = run(&cfg);
     assert!(
-        msg.contains("the bonds of this run are those of its [initial] file, which cannot be read")
-            && msg.contains("chains.data"),
+        msg.contains("the angle names atom 7, which Atoms does not hold"),
         "{msg}"
     );
+    // An angle given twice (the other way round).
+    write(&d, "chains.data", &chains_data_with_angles("3 1 3 2 1\n"));
+    let msg = run(&cfg);
+    assert!(
+        msg.contains("the angles of the [initial] file: the angle 2-1-0 (vertex 1) is given twice (angle 2)"),
+        "{msg}"
+    );
+    // An angle type the configuration does not have.
+    write(&d, "chains.data", &chains_data_with_angles("3 2 3 2 4\n"));
+    let msg = run(&cfg);
+    assert!(
+        msg.contains("angle 3 has angle type \"2\", which is not one of [[angle_types]] [\"stiff\"]"),
+        "{msg}"
+    );
+    // A negative stiffness.
+    write(&d, "chains.data", &chains_data_with_angles(""));
+    let soft = write(
+        &d,
+        "soft.toml",
+        &format!("{FROM_FILE}{}", stiff.replace("k = 6.0", "k = -6.0")),
+    );
+    let msg = run(&soft);
+    assert!(
+        msg.contains("angle_types[0] (\"stiff\").k = -6: must be a finite number ≥ 0"),
+        "{msg}"
+    );
+    // Angle types, but a file without angles.
     write(&d, "chains.data", &chains_data("", ""));
-    ok(&fpmd(&["run", "--resume", ck.to_str().unwrap()]));
-    let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
-    let chains = &summary["analysis"]["polymer"]["chains"][0];
-    assert_eq!(chains["length"], 3);
-    assert_eq!(chains["chains"], 2);
+    let msg = run(&cfg);
+    assert!(msg.contains("chains.data holds no angles"), "{msg}");
 }
 
 #[test]

@@ -1,11 +1,11 @@
-//! Bonds as a force term: the exact statics of a phantom chain, conservation of
-//! momentum and angular momentum, the same bits on any thread count, and a FENE bond
-//! stretched too far named.
+//! Bonds and angles as a force term: the exact statics of a phantom chain,
+//! conservation of momentum and angular momentum, the same bits on any thread count,
+//! a FENE bond stretched too far named, and the virial of bonds and angles.
 
 mod common;
 
 use common::*;
-use fpmd_core::forces::bonds::{Bond, BondStyle, Bonds};
+use fpmd_core::forces::bonds::{Angle, AngleStyle, Bond, BondStyle, Bonds};
 use fpmd_core::prelude::*;
 use fpmd_core::stats::block_average;
 use std::sync::Arc;
@@ -18,6 +18,21 @@ fn chain_bonds(chains: usize, length: usize) -> Vec<Bond> {
                 let t = (c * length + k) as u32;
                 Bond {
                     tags: (t, t + 1),
+                    style: 0,
+                }
+            })
+        })
+        .collect()
+}
+
+/// The angles at the inner beads of the chains of [`chain_bonds`], of style 0.
+fn chain_angles(chains: usize, length: usize) -> Vec<Angle> {
+    (0..chains)
+        .flat_map(|c| {
+            (1..length - 1).map(move |k| {
+                let t = (c * length + k) as u32;
+                Angle {
+                    tags: (t - 1, t, t + 1),
                     style: 0,
                 }
             })
@@ -170,8 +185,8 @@ fn a_phantom_chain_is_gaussian_with_pair_split() {
 }
 
 /// In an open box, a droplet of FPM particles with spin whose particles are chained
-/// by harmonic and FENE bonds keeps its total linear and angular momentum to
-/// round-off, and the bonds' energy is in the thermo.
+/// by harmonic and FENE bonds, with angles of both styles, keeps its total linear and
+/// angular momentum to round-off, and the bonds' energy is in the thermo.
 #[test]
 fn bonds_conserve_momentum_and_angular_momentum() {
     let (kt, inertia, density) = (0.3, 0.1, 5.0);
@@ -204,9 +219,32 @@ fn bonds_conserve_momentum_and_angular_momentum() {
             style: t as usize % 2,
         })
         .collect();
-    let term = Arc::new(Bonds::new(styles, bonds, n).unwrap());
+    // Angles of both styles at every inner bead, far from their rest angles on the
+    // lattice (straight rows are 180°, the turns 90° or less).
+    let angle_styles = vec![
+        AngleStyle::Harmonic {
+            k: 8.0,
+            theta0: 100f64.to_radians(),
+        },
+        AngleStyle::Cosine {
+            k: 12.0,
+            theta0: 150f64.to_radians(),
+        },
+    ];
+    let angles: Vec<Angle> = (1..n as u32 - 1)
+        .map(|t| Angle {
+            tags: (t - 1, t, t + 1),
+            style: t as usize % 2,
+        })
+        .collect();
+    let term = Arc::new(
+        Bonds::new(styles, bonds, n)
+            .unwrap()
+            .with_angles(angle_styles, angles, n)
+            .unwrap(),
+    );
     term.check_lengths(&sim.particles, &sim.sim_box).unwrap();
-    sim.add_force_term(term.clone());
+    sim.set_bonds(term.clone());
     assert!(sim.virial().unwrap().potential_energy > without);
     let t0 = sim.thermo();
     let scale = angular_momentum_scale(&sim.particles, inertia);
@@ -224,8 +262,8 @@ fn bonds_conserve_momentum_and_angular_momentum() {
     assert_eq!(term.overstretched(), None);
 }
 
-/// The same run on 1 and 2 threads, with chains that cross the cell and periodic
-/// boundaries, gives the same bits.
+/// The same run on 1 and 2 threads, with chains (bonds and angles) that cross the
+/// cell and periodic boundaries, gives the same bits.
 #[test]
 fn bonds_give_the_same_bits_on_one_and_two_threads() {
     let run = |threads: usize| {
@@ -251,10 +289,17 @@ fn bonds_give_the_same_bits_on_one_and_two_threads() {
                 r_max: 2.0,
                 wca: None,
             }];
-            let bonds = Bonds::new(styles, chain_bonds(chains, length), n).unwrap();
+            let bonds = Bonds::new(styles, chain_bonds(chains, length), n)
+                .unwrap()
+                .with_angles(
+                    vec![AngleStyle::Harmonic { k: 6.0, theta0: 2.0 }],
+                    chain_angles(chains, length),
+                    n,
+                )
+                .unwrap();
             bonds.check_lengths(&p, &sim_box).unwrap();
             let mut sim = Simulation::new(model, sim_box, p, settings(0.01, 0.65, NoiseForm::Projected, 8));
-            sim.add_force_term(Arc::new(bonds));
+            sim.set_bonds(Arc::new(bonds));
             sim.run(200).unwrap();
             (sim.snapshot(), sim.thermo())
         })
@@ -366,4 +411,67 @@ fn the_bonds_virial_is_in_the_pressure_tensor() {
             t.potential_energy
         );
     }
+}
+
+/// The angles' virial is in the pressure tensor: at kT = 0 with no pair force and the
+/// particles at rest, the tensor is `(1/V) Σ (a ⊗ F_i + b ⊗ F_k)` over the angles
+/// (a term of angles alone, no bonds), and the energy is the angles' sum.
+#[test]
+fn the_angles_virial_is_in_the_pressure_tensor() {
+    let model = Model::new(&model_spec(
+        3,
+        0.0,
+        3.0,
+        one_type(1.0, None),
+        Conservative::Dpd { a: 0.0 },
+        friction(4.5, 0.0),
+    ))
+    .unwrap();
+    let sim_box = SimBox::<D3>::new(Vect([5.0; 3]), [true; 3]);
+    let (chains, length) = (10, 6);
+    let p = chain_particles(&model, &sim_box, chains, length, 0.8, 5);
+    let n = p.len();
+    let style = AngleStyle::Cosine { k: 7.0, theta0: 1.9 };
+    let angles = chain_angles(chains, length);
+    let index = p.index_by_tag();
+    let (mut want, mut energy) = ([[0.0; 3]; 3], 0.0);
+    for an in &angles {
+        let (i, j, k) = (
+            index[an.tags.0 as usize],
+            index[an.tags.1 as usize],
+            index[an.tags.2 as usize],
+        );
+        let a = sim_box.minimum_image(p.positions[i] - p.positions[j]);
+        let b = sim_box.minimum_image(p.positions[k] - p.positions[j]);
+        let (v, fi, fk) = fpmd_core::forces::bonds::angle_forces(&style, a, b);
+        energy += v;
+        for x in 0..3 {
+            for y in 0..3 {
+                want[x][y] += (a[x] * fi[y] + b[x] * fk[y]) / sim_box.volume();
+            }
+        }
+    }
+    let term = Bonds::new(vec![], vec![], n)
+        .unwrap()
+        .with_angles(vec![style], angles, n)
+        .unwrap();
+    let mut sim = Simulation::new(model, sim_box, p, settings(0.01, 0.5, NoiseForm::Projected, 5));
+    sim.set_bonds(Arc::new(term));
+    let t = sim.thermo();
+    let scale = want.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+    assert!(scale > 0.0);
+    for x in 0..3 {
+        for y in 0..3 {
+            assert!(
+                (t.pressure_tensor[x][y] - want[x][y]).abs() < 1e-12 * scale,
+                "P_{x}{y}: {} against {}",
+                t.pressure_tensor[x][y],
+                want[x][y]
+            );
+        }
+    }
+    // Symmetric: the angles exert no net torque.
+    assert!((t.pressure_tensor[0][1] - t.pressure_tensor[1][0]).abs() < 1e-12 * scale);
+    let per = energy / n as f64;
+    assert!((t.potential_energy - per).abs() < 1e-12 * per, "{}", t.potential_energy);
 }
