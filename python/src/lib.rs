@@ -834,6 +834,21 @@ fn config_for_state(mut config: Config, n: usize, types: Option<&[u32]>) -> PyRe
     Ok(config)
 }
 
+/// The dict of [`PySimulation::bonds`] and [`PySimulation::angles`].
+fn topology_dict<'py>(
+    py: Python<'py>,
+    tags: Vec<i64>,
+    width: usize,
+    types: Vec<i64>,
+    names: Vec<String>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("tags", int_array2(py, tags, width, false))?;
+    d.set_item("types", int_array2(py, types, 1, true))?;
+    d.set_item("type_names", names)?;
+    Ok(d)
+}
+
 fn check_steps(steps: i64, what: &str) -> PyResult<u64> {
     u64::try_from(steps).map_err(|_| value_error(format!("{what} = {steps}: must be ≥ 0")))
 }
@@ -1315,6 +1330,45 @@ impl PySimulation {
                 ))
             })
         })
+    }
+
+    /// The bonds, by tag: a dict of `tags` (M, 2) int64 (the two particles of each
+    /// bond), `types` (M,) int64 (indices into `type_names`) and `type_names` (the
+    /// names of `[[bond_types]]`), in the order the bonds are evaluated; M = 0 without
+    /// bonds.
+    fn bonds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (tags, types) = with_sim!(&self.inner, s => match s.bonds() {
+            Some(b) => b
+                .bonds()
+                .iter()
+                .map(|b| ([b.tags.0 as i64, b.tags.1 as i64], b.style as i64))
+                .unzip(),
+            None => (vec![], vec![]),
+        });
+        let names = self.resolved.polymers.as_ref().map(|p| p.names.clone()).unwrap_or_default();
+        topology_dict(py, tags.concat(), 2, types, names)
+    }
+
+    /// The angles, by tag: a dict of `tags` (M, 3) int64 (an end, the vertex, the
+    /// other end), `types` (M,) int64 (indices into `type_names`) and `type_names`
+    /// (the names of `[[angle_types]]`), in the order the angles are evaluated; M = 0
+    /// without angles.
+    fn angles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (tags, types) = with_sim!(&self.inner, s => match s.bonds() {
+            Some(b) => b
+                .angles()
+                .iter()
+                .map(|a| ([a.tags.0 as i64, a.tags.1 as i64, a.tags.2 as i64], a.style as i64))
+                .unzip(),
+            None => (vec![], vec![]),
+        });
+        let names = self
+            .resolved
+            .polymers
+            .as_ref()
+            .map(|p| p.angle_names.clone())
+            .unwrap_or_default();
+        topology_dict(py, tags.concat(), 3, types, names)
     }
 
     /// Type indices (into `type_names`), shape (N,), in tag order. Assigning sets them
