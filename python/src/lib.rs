@@ -932,7 +932,7 @@ impl PySimulation {
     /// type has spin, `atomic` otherwise), as `run.final_data = true` writes final.data.
     fn write_data(&self, path: PathBuf) -> PyResult<()> {
         self.check_usable()?;
-        let text = with_sim!(&self.inner, s => lammps_data::write_simulation(s));
+        let text = with_sim!(&self.inner, s => lammps_data::write_simulation(s, self.resolved.polymers.as_ref().map(|p| (&p.names[..], &p.angle_names[..]))));
         std::fs::write(&path, text).map_err(|e| os_error(&e, format!("cannot write {}: {e}", path.display())))
     }
 

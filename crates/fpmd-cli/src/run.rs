@@ -696,7 +696,12 @@ fn execute<D: Dim>(mut job: Job, ranks: &mut Ranks) -> Result<(), CliError> {
     }
     if job.config.run.final_data == Some(true) {
         let path = dir.join(FINAL_DATA);
-        checkpoint::write_atomic(&path, lammps_data::write_simulation(view).as_bytes())
+        let names = job
+            .resolved
+            .polymers
+            .as_ref()
+            .map(|p| (&p.names[..], &p.angle_names[..]));
+        checkpoint::write_atomic(&path, lammps_data::write_simulation(view, names).as_bytes())
             .map_err(|e| CliError::run(format!("cannot write {}: {e}", path.display())))?;
     }
     if let Some(lines) = write_summary(&job, view, run.measurements.as_ref(), &perf).map_err(CliError::run)? {

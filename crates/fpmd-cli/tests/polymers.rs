@@ -247,6 +247,7 @@ fn a_files_bonds_and_angles_act_and_a_resume_does_not_need_the_file() {
     ] {
         let d = tmpdir(&format!("file-{what}"));
         write(&d, "chains.data", &data);
+        let config = config.replace("trajectory_every = 50\n", "trajectory_every = 50\nfinal_data = true\n");
         let cfg = write(&d, "config.toml", &config);
         let (straight, out) = (d.join("straight"), d.join("run"));
         ok(&fpmd(&[
@@ -282,6 +283,26 @@ fn a_files_bonds_and_angles_act_and_a_resume_does_not_need_the_file() {
             "{what}: the same thermo as before"
         );
         thermos.push(thermo);
+        // The final state keeps them, and a run starts from it.
+        let last = std::fs::read_to_string(out.join("final.data")).unwrap();
+        assert!(
+            last.contains("\nBonds\n\n1 1 1 2\n2 1 2 3\n3 1 4 5\n4 1 5 6\n"),
+            "{last}"
+        );
+        assert_eq!(
+            last.contains("\nAngles\n\n1 1 1 2 3\n2 1 4 5 6\n"),
+            what == "angles",
+            "{last}"
+        );
+        write(&d, "chains.data", &last);
+        ok(&fpmd(&[
+            "run",
+            cfg.to_str().unwrap(),
+            "--output",
+            d.join("again").to_str().unwrap(),
+            "--steps",
+            "10",
+        ]));
         // The file's atom ids 1..6 are tags 0..5: the chains are 0-1-2 and 3-4-5.
         let summary: serde_json::Value = serde_json::from_slice(&read(out.join("summary.json"))).unwrap();
         let chains = &summary["analysis"]["polymer"]["chains"][0];

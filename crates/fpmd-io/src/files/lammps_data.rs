@@ -10,7 +10,11 @@
 //! comment after `Atoms` (as `write_data` writes it), else the configuration's.
 //!
 //! Written ([`write`]): the final state of a run, `atom_style sphere` where some type
-//! has spin, `atomic` otherwise.
+//! has spin, `atomic` otherwise, or `bond` (molecule id 0) for a run with bonds and no
+//! spin; the bonds and angles in `Bonds` and `Angles`, their types numbered in the
+//! order of `[[bond_types]]` and `[[angle_types]]` and named in `Bond Type Labels` and
+//! `Angle Type Labels`. (LAMMPS reads a sphere file with bonds as `atom_style hybrid
+//! sphere bond` only after its Atoms are rewritten; fpmd reads it as written.)
 
 use super::{integer, number, Angle, Bond, LoadedParticle, LoadedState, Place, ReadOptions};
 use std::collections::HashMap;
@@ -429,6 +433,20 @@ pub struct Atom {
     pub image: [i32; 3],
 }
 
+/// The bonds and angles of a state to write, by atom id (1-based, the tag + 1), with
+/// 1-based type numbers.
+#[derive(Clone, Debug, Default)]
+pub struct Bonded {
+    /// The bond types' names (type n is the n-th).
+    pub bond_types: Vec<String>,
+    /// Each bond: its type and its two atoms.
+    pub bonds: Vec<(usize, [usize; 2])>,
+    /// The angle types' names.
+    pub angle_types: Vec<String>,
+    /// Each angle: its type and its three atoms, the vertex in the middle.
+    pub angles: Vec<(usize, [usize; 3])>,
+}
+
 /// One type of a state to write.
 pub struct AtomType {
     /// Its name (written as the `# name` comment after its mass).
@@ -452,11 +470,22 @@ pub fn write(
     types: &[AtomType],
     atoms: &[Atom],
     sphere: bool,
+    bonded: &Bonded,
 ) -> String {
     let mut s = String::with_capacity(atoms.len() * 140 + 512);
     let _ = writeln!(s, "{title}\n");
     let _ = writeln!(s, "{} atoms", atoms.len());
-    let _ = writeln!(s, "{} atom types\n", types.len());
+    let _ = writeln!(s, "{} atom types", types.len());
+    let has_bonds = !bonded.bond_types.is_empty();
+    if has_bonds {
+        let _ = writeln!(s, "{} bonds", bonded.bonds.len());
+        let _ = writeln!(s, "{} bond types", bonded.bond_types.len());
+    }
+    if !bonded.angle_types.is_empty() {
+        let _ = writeln!(s, "{} angles", bonded.angles.len());
+        let _ = writeln!(s, "{} angle types", bonded.angle_types.len());
+    }
+    let _ = writeln!(s);
     let _ = writeln!(s, "0 {} xlo xhi", lengths[0]);
     let _ = writeln!(s, "0 {} ylo yhi", lengths[1]);
     if dimension == 2 {
@@ -476,7 +505,23 @@ pub fn write(
             let _ = writeln!(s, "{} {} # {}", k + 1, t.mass, t.name);
         }
     }
-    let style = if sphere { "sphere" } else { "atomic" };
+    for (section, names) in [
+        ("Bond Type Labels", &bonded.bond_types),
+        ("Angle Type Labels", &bonded.angle_types),
+    ] {
+        if !names.is_empty() {
+            let _ = writeln!(s, "\n{section}\n");
+            for (k, name) in names.iter().enumerate() {
+                let _ = writeln!(s, "{} {name}", k + 1);
+            }
+        }
+    }
+    let molecular = has_bonds && !sphere;
+    let style = match (sphere, molecular) {
+        (true, _) => "sphere",
+        (false, true) => "bond",
+        (false, false) => "atomic",
+    };
     let _ = writeln!(s, "\nAtoms # {style}\n");
     // Per type: LAMMPS's diameter and density for that mass and inertia.
     let shape: Vec<(f64, f64)> = types
@@ -509,8 +554,9 @@ pub fn write(
         } else {
             let _ = writeln!(
                 s,
-                "{} {} {} {} {} {} {} {}",
+                "{} {}{} {} {} {} {} {} {}",
                 k + 1,
+                if molecular { "0 " } else { "" },
                 a.type_number,
                 x[0],
                 x[1],
@@ -531,11 +577,53 @@ pub fn write(
             let _ = writeln!(s, "{} {} {} {}", k + 1, v[0], v[1], v[2]);
         }
     }
+    if has_bonds {
+        let _ = writeln!(s, "\nBonds\n");
+        for (k, (t, [i, j])) in bonded.bonds.iter().enumerate() {
+            let _ = writeln!(s, "{} {t} {i} {j}", k + 1);
+        }
+    }
+    if !bonded.angle_types.is_empty() {
+        let _ = writeln!(s, "\nAngles\n");
+        for (k, (t, [i, j, l])) in bonded.angles.iter().enumerate() {
+            let _ = writeln!(s, "{} {t} {i} {j} {l}", k + 1);
+        }
+    }
     s
 }
 
-/// The state of `sim` as a data file ([`write`]): `sphere` where some type has spin.
-pub fn write_simulation<D: fpmd_core::math::Dim>(sim: &fpmd_core::simulation::Simulation<D>) -> String {
+/// The state of `sim` as a data file ([`write`]): `sphere` where some type has spin;
+/// its bonds and angles with their types numbered (and named, where `names` gives the
+/// names of the bond types and of the angle types).
+pub fn write_simulation<D: fpmd_core::math::Dim>(
+    sim: &fpmd_core::simulation::Simulation<D>,
+    names: Option<(&[String], &[String])>,
+) -> String {
+    let mut bonded = Bonded::default();
+    if let Some(b) = sim.bonds() {
+        let named = |names: Option<&[String]>, n: usize| -> Vec<String> {
+            (0..n)
+                .map(|k| {
+                    names
+                        .and_then(|v| v.get(k).cloned())
+                        .unwrap_or_else(|| (k + 1).to_string())
+                })
+                .collect()
+        };
+        bonded.bond_types = named(names.map(|n| n.0), b.styles.len());
+        bonded.angle_types = named(names.map(|n| n.1), b.angle_styles.len());
+        let id = |t: u32| t as usize + 1;
+        bonded.bonds = b
+            .bonds()
+            .iter()
+            .map(|b| (b.style + 1, [id(b.tags.0), id(b.tags.1)]))
+            .collect();
+        bonded.angles = b
+            .angles()
+            .iter()
+            .map(|a| (a.style + 1, [id(a.tags.0), id(a.tags.1), id(a.tags.2)]))
+            .collect();
+    }
     let s = super::TagOrdered::of(sim);
     let types: Vec<AtomType> = sim
         .model
@@ -563,7 +651,15 @@ pub fn write_simulation<D: fpmd_core::math::Dim>(sim: &fpmd_core::simulation::Si
         sim.step,
         sim.time()
     );
-    write(&title, D::vector_xyz(sim.sim_box.lengths), D::D, &types, &atoms, sphere)
+    write(
+        &title,
+        D::vector_xyz(sim.sim_box.lengths),
+        D::D,
+        &types,
+        &atoms,
+        sphere,
+        &bonded,
+    )
 }
 
 #[cfg(test)]
@@ -665,7 +761,7 @@ mod tests {
                 image: [0; 3],
             },
         ];
-        let text = write("t", [4.0, 5.0, 6.0], 3, &types, &atoms, true);
+        let text = write("t", [4.0, 5.0, 6.0], 3, &types, &atoms, true, &Bonded::default());
         let s = parse(&text, "t.data", &ReadOptions::default()).unwrap();
         assert_eq!(s.type_names, vec!["fluid", "wall"]);
         let p = &s.particles[0];
@@ -676,5 +772,40 @@ mod tests {
         assert!((p.mass.unwrap() - 1.5).abs() < 1e-14);
         assert_eq!(s.particles[1].mass, Some(2.0));
         assert_eq!(s.lengths, [4.0, 5.0, 6.0]);
+        // With bonds and angles, and without spin: atom style bond.
+        let bonded = Bonded {
+            bond_types: vec!["spring".into()],
+            bonds: vec![(1, [1, 2])],
+            angle_types: vec!["bend".into(), "kink".into()],
+            angles: vec![(2, [2, 1, 2])],
+        };
+        let plain: Vec<AtomType> = types
+            .iter()
+            .map(|t| AtomType {
+                inertia: None,
+                name: t.name.clone(),
+                mass: t.mass,
+            })
+            .collect();
+        for (sphere, types) in [(false, &plain[..]), (true, &types[..])] {
+            let text = write("t", [4.0, 5.0, 6.0], 3, types, &atoms, sphere, &bonded);
+            assert_eq!(text.contains("Atoms # bond"), !sphere);
+            let s = parse(&text, "t.data", &ReadOptions::default()).unwrap();
+            assert_eq!(s.particles[0].position, atoms[0].position);
+            assert_eq!(
+                s.bonds,
+                vec![Bond {
+                    kind: "1".into(),
+                    ids: [1, 2]
+                }]
+            );
+            assert_eq!(
+                s.angles,
+                vec![Angle {
+                    kind: "2".into(),
+                    ids: [2, 1, 2]
+                }]
+            );
+        }
     }
 }
