@@ -1345,7 +1345,12 @@ impl PySimulation {
                 .unzip(),
             None => (vec![], vec![]),
         });
-        let names = self.resolved.polymers.as_ref().map(|p| p.names.clone()).unwrap_or_default();
+        let names = self
+            .resolved
+            .polymers
+            .as_ref()
+            .map(|p| p.names.clone())
+            .unwrap_or_default();
         topology_dict(py, tags.concat(), 2, types, names)
     }
 
