@@ -81,7 +81,7 @@ fn start_run<D: Dim>(
     let equilibration = config.run.equilibration;
     let m = match state {
         Some(st) if !st.is_empty() && fpmd_io::measure::wanted(resolved) => {
-            Some(Measurements::restore(resolved, equilibration, st)?)
+            Some(Measurements::restore(resolved, equilibration, st, sim)?)
         }
         _ => Measurements::new(resolved, equilibration, sim)?,
     };
@@ -835,6 +835,21 @@ fn config_for_state(mut config: Config, n: usize, types: Option<&[u32]>) -> PyRe
     Ok(config)
 }
 
+/// The dict of [`PySimulation::bonds`] and [`PySimulation::angles`].
+fn topology_dict<'py>(
+    py: Python<'py>,
+    tags: Vec<i64>,
+    width: usize,
+    types: Vec<i64>,
+    names: Vec<String>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("tags", int_array2(py, tags, width, false))?;
+    d.set_item("types", int_array2(py, types, 1, true))?;
+    d.set_item("type_names", names)?;
+    Ok(d)
+}
+
 fn check_steps(steps: i64, what: &str) -> PyResult<u64> {
     u64::try_from(steps).map_err(|_| value_error(format!("{what} = {steps}: must be ≥ 0")))
 }
@@ -918,7 +933,7 @@ impl PySimulation {
     /// type has spin, `atomic` otherwise), as `run.final_data = true` writes final.data.
     fn write_data(&self, path: PathBuf) -> PyResult<()> {
         self.check_usable()?;
-        let text = with_sim!(&self.inner, s => lammps_data::write_simulation(s));
+        let text = with_sim!(&self.inner, s => lammps_data::write_simulation(s, self.resolved.polymers.as_ref().map(|p| (&p.names[..], &p.angle_names[..]))));
         std::fs::write(&path, text).map_err(|e| os_error(&e, format!("cannot write {}: {e}", path.display())))
     }
 
@@ -1316,6 +1331,50 @@ impl PySimulation {
                 ))
             })
         })
+    }
+
+    /// The bonds, by tag: a dict of `tags` (M, 2) int64 (the two particles of each
+    /// bond), `types` (M,) int64 (indices into `type_names`) and `type_names` (the
+    /// names of `[[bond_types]]`), in the order the bonds are evaluated; M = 0 without
+    /// bonds.
+    fn bonds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (tags, types) = with_sim!(&self.inner, s => match s.bonds() {
+            Some(b) => b
+                .bonds()
+                .iter()
+                .map(|b| ([b.tags.0 as i64, b.tags.1 as i64], b.style as i64))
+                .unzip(),
+            None => (vec![], vec![]),
+        });
+        let names = self
+            .resolved
+            .polymers
+            .as_ref()
+            .map(|p| p.names.clone())
+            .unwrap_or_default();
+        topology_dict(py, tags.concat(), 2, types, names)
+    }
+
+    /// The angles, by tag: a dict of `tags` (M, 3) int64 (an end, the vertex, the
+    /// other end), `types` (M,) int64 (indices into `type_names`) and `type_names`
+    /// (the names of `[[angle_types]]`), in the order the angles are evaluated; M = 0
+    /// without angles.
+    fn angles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (tags, types) = with_sim!(&self.inner, s => match s.bonds() {
+            Some(b) => b
+                .angles()
+                .iter()
+                .map(|a| ([a.tags.0 as i64, a.tags.1 as i64, a.tags.2 as i64], a.style as i64))
+                .unzip(),
+            None => (vec![], vec![]),
+        });
+        let names = self
+            .resolved
+            .polymers
+            .as_ref()
+            .map(|p| p.angle_names.clone())
+            .unwrap_or_default();
+        topology_dict(py, tags.concat(), 3, types, names)
     }
 
     /// Type indices (into `type_names`), shape (N,), in tag order. Assigning sets them

@@ -8,10 +8,20 @@
 //!           thermo.csv length u64, trajectory length u64,
 //!           thermo.csv fingerprint, trajectory fingerprint, measurement state,
 //!           [clock: step u64, time f64, shear offset f64]      (format ≥ 5)
+//!           [topology: u8 (1: present), bonds and angles by tag] (format 6)
 //!           [bodies: count u64, 19 f64 each]                    (format 6)
 //!           N u64, positions, velocities, spins, types, tags, images, forces, torques
 //! fingerprint = u8 (1: present, 0: absent), fnv1a64 of the file's first `length` bytes u64
+//! clock     = step u64, time f64, shear offset f64                       (format ≥ 5)
+//! topology  = bonds u64, (tag u32, tag u32, type u32) per bond,
+//!             angles u64, (tag u32, vertex tag u32, tag u32, type u32) per angle  (format 6)
 //! ```
+//!
+//! The topology (format 6) holds the bonds and angles of the run by tag, so that a
+//! resume does not make them again from the `[initial]` file (which may have moved or
+//! changed). Each format is written only where it is needed: 6 for a run with bonds,
+//! 5 for one whose clock is not the default, else 4, so that a run without them writes
+//! the bytes it always did.
 //!
 //! The fingerprints (format 4) bind a checkpoint to the output files of its own run:
 //! before a resume cuts the files back to the checkpoint's lengths, it checks that
@@ -32,6 +42,8 @@
 //! before decoding, and decoding checks every length: a corrupted, truncated or
 //! foreign file gives an error, never a panic or a wrong state.
 
+use crate::polymers::Topology;
+use fpmd_core::forces::bonds::{Angle, Bond};
 use fpmd_core::bodies::BodyState;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::simulation::{Clock, Simulation, Snapshot};
@@ -127,6 +139,9 @@ pub struct Checkpoint {
     pub measurements: String,
     /// Where the run's time is counted from (the default before format 5).
     pub clock: Clock,
+    /// The bonds and angles by tag (format 6; `None`: a run without bonds, or an
+    /// older checkpoint).
+    pub topology: Option<Topology>,
     /// The rigid bodies' states (format 6; none before).
     pub bodies: Vec<BodyState>,
     format: u32,
@@ -358,6 +373,24 @@ fn payload<D: Dim, W: Write>(
         w.f64(c.shear_offset)?;
     }
     if format_of(sim) >= 6 {
+        w.bytes(&[sim.bonds().is_some() as u8])?;
+    }
+    if let Some(b) = sim.bonds() {
+        w.u64(b.bonds().len() as u64)?;
+        for bond in b.bonds() {
+            w.u32(bond.tags.0)?;
+            w.u32(bond.tags.1)?;
+            w.u32(bond.style as u32)?;
+        }
+        w.u64(b.angles().len() as u64)?;
+        for a in b.angles() {
+            w.u32(a.tags.0)?;
+            w.u32(a.tags.1)?;
+            w.u32(a.tags.2)?;
+            w.u32(a.style as u32)?;
+        }
+    }
+    if format_of(sim) >= 6 {
         let states = sim.bodies().map(|b| b.states()).unwrap_or_default();
         w.u64(states.len() as u64)?;
         for b in &states {
@@ -385,11 +418,11 @@ fn payload<D: Dim, W: Write>(
     w.vectors(sim.torques())
 }
 
-/// The format a checkpoint of `sim` is written in: 6 holds the states of rigid
-/// bodies (and the clock); 5 the clock of a run whose time step or shear rate
+/// The format a checkpoint of `sim` is written in: 6 holds the topology of a run with
+/// bonds and the states of rigid bodies (and the clock); 5 the clock of a run whose time step or shear rate
 /// changed; a run with neither is written as format 4, byte for byte as before.
 fn format_of<D: Dim>(sim: &Simulation<D>) -> u32 {
-    if sim.bodies().is_some() {
+    if sim.bodies().is_some() || sim.bonds().is_some() {
         6
     } else if sim.clock() == Clock::default() {
         4
@@ -568,6 +601,15 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
     } else {
         Clock::default()
     };
+    let topology = if format >= 6 {
+        match r.u8()? {
+            0 => None,
+            1 => Some(decode_topology(r)?),
+            _ => return Err("the checkpoint's bonds and angles do not decode (corrupted)".into()),
+        }
+    } else {
+        None
+    };
     let mut bodies = vec![];
     if format >= 6 {
         let n = r.u64()?;
@@ -590,10 +632,36 @@ fn decode_metadata<R: Read>(r: &mut Reader<R>, format: u32) -> Result<Checkpoint
         offsets,
         measurements,
         clock,
+        topology,
         bodies,
         format,
         state: State::Bytes(vec![]),
     })
+}
+
+/// The bonds and angles of a format-6 checkpoint; the tags and types are checked
+/// against the run when its bonds term is made ([`crate::polymers::bonds_term_of`]).
+fn decode_topology<R: Read>(r: &mut Reader<R>) -> Result<Topology, String> {
+    let corrupted = |_| "the checkpoint's bonds and angles do not decode (corrupted)".to_string();
+    let mut t = Topology::default();
+    // Each count is checked by the reads it makes: a count past the payload fails.
+    let bonds = r.u64().map_err(corrupted)?;
+    for _ in 0..bonds {
+        let (a, b, style) = (r.u32(), r.u32(), r.u32());
+        t.bonds.push(Bond {
+            tags: (a.map_err(corrupted)?, b.map_err(corrupted)?),
+            style: style.map_err(corrupted)? as usize,
+        });
+    }
+    let angles = r.u64().map_err(corrupted)?;
+    for _ in 0..angles {
+        let (a, v, c, style) = (r.u32(), r.u32(), r.u32(), r.u32());
+        t.angles.push(Angle {
+            tags: (a.map_err(corrupted)?, v.map_err(corrupted)?, c.map_err(corrupted)?),
+            style: style.map_err(corrupted)? as usize,
+        });
+    }
+    Ok(t)
 }
 
 /// Read and check a checkpoint file: its header, metadata and checksum (the whole
@@ -757,6 +825,12 @@ mod tests {
             w2.f64(0.25).unwrap();
         }
         if format >= 6 {
+            w2.bytes(&[1]).unwrap(); // a topology
+            w2.u64(1).unwrap(); // the topology: one bond (of the particle to itself: decoded, not checked)
+            for x in [0, 0, 1] {
+                w2.u32(x).unwrap();
+            }
+            w2.u64(0).unwrap(); // no angle
             w2.u64(0).unwrap(); // no bodies
         }
         w2.u64(1).unwrap(); // one particle
@@ -887,6 +961,8 @@ mod tests {
             (Some(0xfeed), None)
         );
         assert_eq!(ck.measurements, "{\"x\":1}");
+        let t = ck.topology.as_ref().expect("a format-6 checkpoint holds its topology");
+        assert_eq!((t.bonds[0].tags, t.bonds[0].style, t.angles.len()), ((0, 0), 1, 0));
         let snap = ck.snapshot::<D2>().unwrap();
         assert_eq!(snap.particles.velocities[0].0, [1.0, -1.0]);
         assert!(ck.snapshot::<fpmd_core::math::D3>().is_err());
@@ -932,8 +1008,27 @@ mod tests {
         w.bytes(&[0; 18]).unwrap(); // no output fingerprints
         w.str("").unwrap();
         w.bytes(&[0; 24]).unwrap(); // the clock (format 5): step 0, time 0, offset 0
+        let before_topology = w.out.clone();
+        w.bytes(&[1]).unwrap(); // a topology (format 6): no bonds, no angles
+        w.bytes(&[0; 16]).unwrap();
+        w.u64(0).unwrap(); // no bodies
         w.u64(1 << 40).unwrap();
         let ck = decode(&seal(&w.out)).unwrap();
         assert!(ck.snapshot::<D2>().unwrap_err().contains("particle count"));
+        // A bond count past the end of the payload.
+        let mut w = Writer::new(before_topology.clone());
+        w.bytes(&[1]).unwrap();
+        w.u64(1 << 40).unwrap();
+        w.u64(0).unwrap();
+        assert_eq!(
+            decode(&seal(&w.out)).unwrap_err(),
+            "the checkpoint's bonds and angles do not decode (corrupted)"
+        );
+        // A body count past the end of the payload.
+        let mut w = Writer::new(before_topology);
+        w.bytes(&[0]).unwrap();
+        w.u64(1 << 20).unwrap();
+        w.u64(0).unwrap();
+        assert!(decode(&seal(&w.out)).is_err());
     }
 }
