@@ -48,27 +48,28 @@ pub fn external_forces<D: Dim>(r: &Resolved) -> ExternalForces<D> {
     }
 }
 
-fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
+fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
     let external = external_forces::<D>(r);
     if !external.is_none() {
         sim.set_external_forces(external);
     }
-    if let Some(w) = walls::<D>(r, &sim.model) {
+    if let Some(w) = walls::<D>(r, &sim.model)? {
         sim.set_walls(Arc::new(w));
     }
-    sim
+    Ok(sim)
 }
 
 /// The walls of a resolved configuration, if it has any: their frozen particles
-/// tagged after the fluid's.
-pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Option<Walls<D>> {
+/// tagged after the fluid's. An error says why equilibrating their frozen particles
+/// failed.
+pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Result<Option<Walls<D>>, String> {
     if r.walls.is_empty() {
-        return None;
+        return Ok(None);
     }
     let mut lengths = [0.0; 3];
     lengths[..D::D].copy_from_slice(&r.box_lengths[..D::D]);
     let n: usize = r.counts.iter().sum();
-    Some(Walls::new(
+    Walls::new(
         r.walls.clone(),
         model,
         lengths,
@@ -76,18 +77,23 @@ pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Option<Walls<D>> {
         r.model_spec.number_density,
         n as u32,
         (r.settings.seed, r.settings.timestep),
-    ))
+    )
+    .map(Some)
 }
 
 /// Walls and a start: a random start inside a pipe has the particles that fell
 /// outside it drawn again inside (each from its own fixed draws); a state read
 /// from a file may have no particle inside a wall.
-fn place_inside_walls<D: Dim>(r: &Resolved, model: &Model, particles: &mut Particles<D>) -> Result<(), String> {
-    let Some(w) = walls::<D>(r, model) else { return Ok(()) };
+fn place_inside_walls<D: Dim>(r: &Resolved, particles: &mut Particles<D>) -> Result<(), String> {
+    if r.walls.is_empty() {
+        return Ok(());
+    }
+    // Only the shapes are needed, not the frozen particles.
+    let inside = |x: [f64; 3]| r.walls.iter().any(|s| s.shape.depth(x) > 0.0);
     let rng = Rng::new(r.settings.seed, Stream::WallParticles);
     for k in 0..particles.len() {
         let mut x = D::vector_xyz(particles.positions[k]);
-        if !w.inside(x) {
+        if !inside(x) {
             continue;
         }
         if !matches!(r.initial, InitialPlan::Random) {
@@ -99,7 +105,7 @@ fn place_inside_walls<D: Dim>(r: &Resolved, model: &Model, particles: &mut Parti
         }
         // Uniform in the box until inside the fluid (a pipe fills most of its box).
         let mut attempt = 0u8;
-        while w.inside(x) {
+        while inside(x) {
             let u = rng.particle_uniforms(u64::MAX, attempt, 0, particles.tags[k]);
             for a in 0..D::D {
                 x[a] = u[a] * r.box_lengths[a];
@@ -132,12 +138,12 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
     let mut particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
-    place_inside_walls(r, &model, &mut particles)?;
+    place_inside_walls(r, &mut particles)?;
     if let Some(plan) = &r.polymers {
         polymers::lay_out_chains(plan, &mut particles, &b, r.settings.seed);
     }
     let bonds = polymers::bonds_term(r, &particles, &b)?;
-    let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r);
+    let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r)?;
     if let Some(bonds) = bonds {
         sim.add_force_term(Arc::new(bonds));
     }
@@ -185,7 +191,7 @@ pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> R
         (Ok(_), true) => return Err("rank 0 could not make the initial state".into()),
     };
     let sim = Simulation::new_decomposed(model, b, particles, r.settings, decomposition)?;
-    Ok(with_flow(sim, r))
+    with_flow(sim, r)
 }
 
 /// One rank's part of a split run continued from a checkpoint (read by rank 0; the
@@ -227,7 +233,7 @@ pub fn from_checkpoint_decomposed<D: Dim>(
         shear_offset: heard[3],
     };
     let sim = Simulation::from_snapshot_decomposed(model, sim_box::<D>(r), snap, r.settings, decomposition)?;
-    Ok(with_flow_resumed(sim, r))
+    with_flow_resumed(sim, r)
 }
 
 /// The simulation stored in a checkpoint, continuing exactly.
@@ -236,7 +242,7 @@ pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulati
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let snap = checked_snapshot::<D>(r, &model, ck)?;
     with_bonds_resumed(
-        with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r),
+        with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r)?,
         r,
     )
 }
@@ -298,12 +304,12 @@ fn check_state<D: Dim>(snap: &Snapshot<D>, b: &SimBox<D>) -> Result<(), String> 
 
 /// A resumed run keeps the forces of its checkpoint (they carry that step's noise and
 /// already include the external forces): only the forces from now on change.
-fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
+fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
     sim.set_external_forces_from_now(external_forces::<D>(r));
-    if let Some(w) = walls::<D>(r, &sim.model) {
+    if let Some(w) = walls::<D>(r, &sim.model)? {
         sim.set_walls_from_now(Arc::new(w));
     }
-    sim
+    Ok(sim)
 }
 
 /// Walls do not run split between MPI ranks (their frozen particles are not ghosts).
@@ -339,7 +345,7 @@ pub fn continued_under<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> Result<Simu
     if r.settings.timestep != sim.settings.timestep || sim_box::<D>(r).shear_rate != sim.sim_box.shear_rate {
         snap.clock = sim.clock_now();
     }
-    let next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
+    let next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r)?;
     let mut next = with_bonds_resumed(next, r)?;
     next.request_particle_stress(sim.particle_stress_requested());
     next.recompute_forces();

@@ -304,6 +304,11 @@ fn walls_that_do_not_combine_are_refused_with_one_message() {
         &ok.replace(r#"["periodic", "open", "periodic"]"#, r#"["periodic", "open", "open"]"#),
         &["walls[0]", "z is open"],
     );
+    // A structure that is not one.
+    refused(
+        &ok.replacen("type = \"wall\"\n", "type = \"wall\"\nstructure = \"crystal\"\n", 1),
+        &["walls[0].structure", "\"crystal\"", "\"equilibrated\"", "\"random\""],
+    );
     // The pair-split integrator, and shear.
     refused(
         &ok.replace(r#"kind = "dpd-vv""#, r#"kind = "pair-split""#),
@@ -334,6 +339,67 @@ fn walls_that_do_not_combine_are_refused_with_one_message() {
     refused(
         &pipe_only.replace(r#"axis = "x""#, r#"axis = "y""#),
         &["walls[0]", "periodic axis", "y is open"],
+    );
+}
+
+/// The pairs of `points` closer than `r`, the minimum image along x and z (period `l`).
+fn close_pairs(points: &[[f64; 3]], l: [f64; 3], r: f64) -> usize {
+    let mut close = 0;
+    for (i, p) in points.iter().enumerate() {
+        for q in &points[..i] {
+            let d2: f64 = [0, 1, 2]
+                .iter()
+                .map(|&a| {
+                    let d = p[a] - q[a];
+                    let d = if a == 1 { d } else { d - l[a] * (d / l[a]).round() };
+                    d * d
+                })
+                .sum();
+            close += (d2 < r * r) as usize;
+        }
+    }
+    close
+}
+
+#[test]
+fn the_frozen_particles_are_cut_from_an_equilibrated_fluid() {
+    // The default cuts them from an equilibrated block of the fluid: at the number
+    // density, inside the solid, the same for the same seed, and with the fluid's
+    // correlation hole (fewer close pairs than the ideal gas of `structure = "random"`).
+    let text = slit([6.0, 5.0, 5.0], 0.0, false, 8, 0.02);
+    let random = text.replace("type = \"wall\"\n", "type = \"wall\"\nstructure = \"random\"\n");
+    let (a, b, c) = (sim(&text), sim(&text), sim(&random));
+    let (wa, wc) = (a.walls().unwrap(), c.walls().unwrap());
+    let l = [6.0, 5.0, 5.0];
+    let mut close = [0, 0];
+    for w in 0..2 {
+        let p = wa.frozen_positions(w, 0.0);
+        assert!(
+            p == b.walls().unwrap().frozen_positions(w, 0.0),
+            "wall {w}: the same seed, other particles"
+        );
+        // 3 × 30 per wall, within the rounding of the tiles' edges.
+        assert!(
+            (p.len() as f64 - 90.0).abs() < 10.0,
+            "wall {w}: {} frozen particles",
+            p.len()
+        );
+        let (lo, hi) = if w == 0 { (-1.0, 0.0) } else { (5.0, 6.0) };
+        assert!(
+            p.iter().all(|x| x[1] >= lo && x[1] < hi),
+            "wall {w}: a frozen particle outside its solid"
+        );
+        close[0] += close_pairs(&p, l, 0.3);
+        close[1] += close_pairs(&wc.frozen_positions(w, 0.0), l, 0.3);
+    }
+    // An ideal gas has about 2 × 90 · 89/2 · (4π/3) 0.3³ / 30 ≈ 30 such pairs (± 5);
+    // the fluid fewer than half as many.
+    assert!(close[1] > 15, "the random walls have only {} close pairs", close[1]);
+    assert!(
+        2 * close[0] < close[1],
+        "equilibrated: {} close pairs, random: {}",
+        close[0],
+        close[1]
     );
 }
 

@@ -3,9 +3,10 @@
 //!
 //! A wall is a [`Shape`] (its signed distance), a velocity along its surface and a
 //! particle type. The solid next to the surface, at least one cutoff thick, is filled
-//! with frozen particles at the fluid's number density, at uniformly random positions
-//! (a fixed draw of the seed): they are never integrated, move rigidly with the
-//! wall's velocity and have zero spin. They are not in [`crate::state::Particles`]:
+//! with frozen particles at the fluid's number density, cut from an equilibrated
+//! block of the fluid ([`structure`], the default) or at uniformly random positions
+//! (both a fixed function of the seed): they are never integrated, move rigidly with
+//! the wall's velocity and have zero spin. They are not in [`crate::state::Particles`]:
 //! they are partners only, kept in a cell grid of their own in the frame that moves
 //! with the wall, so that pairs of two frozen particles are never looked at and a run
 //! without walls has no branch for them. Each fluid particle within a cutoff of a
@@ -22,6 +23,7 @@
 //! The impulse of each bounce is part of that wall's force on the fluid.
 
 pub mod shape;
+pub mod structure;
 
 pub use shape::Shape;
 
@@ -33,6 +35,13 @@ use crate::rng::{Rng, Stream};
 use crate::threads::CHUNK;
 use rayon::prelude::*;
 use std::sync::Mutex;
+
+/// The cuts of an equilibrated block tried for each wall
+/// ([`structure::most_even`]).
+const CUTS: usize = 32;
+
+/// The layers under a surface, over one cutoff, that [`structure::most_even`] evens.
+const LAYERS: usize = 4;
 
 /// One wall as configured.
 #[derive(Clone, Debug, PartialEq)]
@@ -46,6 +55,21 @@ pub struct WallSpec {
     /// How deep the frozen particles fill the solid (at least the longest cutoff of
     /// its type).
     pub thickness: f64,
+    /// Where its frozen particles sit.
+    pub structure: Structure,
+}
+
+/// Where a wall's frozen particles sit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Structure {
+    /// Cut from an equilibrated periodic block of the fluid of this type
+    /// ([`structure::equilibrated_block`]), tiled over the solid.
+    Equilibrated {
+        /// The fluid type whose self pair the block's run simulates.
+        fluid_type: usize,
+    },
+    /// At uniformly random positions (an ideal gas).
+    Random,
 }
 
 /// The frozen particles of one wall, sorted into a cell grid in the wall's frame.
@@ -230,6 +254,78 @@ pub struct Walls<D: Dim> {
     _d: std::marker::PhantomData<D>,
 }
 
+/// The box around a wall's solid, `(lower, upper)`: a slab beyond a plane, the square
+/// around a cylinder's shell (over the whole box along the other axes).
+fn region(shape: &Shape, thickness: f64, lengths: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [0.0; 3];
+    let mut hi = lengths;
+    match *shape {
+        Shape::Plane { axis, upper, position } => {
+            if upper {
+                lo[axis] = position;
+                hi[axis] = position + thickness;
+            } else {
+                lo[axis] = position - thickness;
+                hi[axis] = position;
+            }
+        }
+        Shape::Cylinder { axis, center, radius } => {
+            let [a, b] = shape::across(axis);
+            let outer = radius + thickness;
+            lo[a] = center[0] - outer;
+            hi[a] = center[0] + outer;
+            lo[b] = center[1] - outer;
+            hi[b] = center[1] + outer;
+        }
+    }
+    (lo, hi)
+}
+
+/// `number_density · V` points at uniformly random positions in wall `w`'s solid
+/// (volume V), each from its own draw of `rng`.
+fn random_points(
+    shape: &Shape,
+    thickness: f64,
+    lengths: [f64; 3],
+    d: usize,
+    number_density: f64,
+    rng: &Rng,
+    w: usize,
+) -> Vec<[f64; 3]> {
+    let (lower, upper) = region(shape, thickness, lengths);
+    let volume = match *shape {
+        Shape::Plane { .. } => (0..d).map(|a| upper[a] - lower[a]).product(),
+        Shape::Cylinder { axis, radius, .. } => {
+            let outer = radius + thickness;
+            std::f64::consts::PI * (outer * outer - radius * radius) * lengths[axis]
+        }
+    };
+    let count = (number_density * volume).round() as usize;
+    (0..count)
+        .map(|k| {
+            let u = rng.particle_uniforms(w as u64, 0, 0, k as u32);
+            let mut p = [0.0; 3];
+            match *shape {
+                Shape::Plane { .. } => {
+                    for a in 0..d {
+                        p[a] = lower[a] + u[a] * (upper[a] - lower[a]);
+                    }
+                }
+                Shape::Cylinder { axis, center, radius } => {
+                    let [a, b] = shape::across(axis);
+                    let outer = radius + thickness;
+                    let r = (radius * radius + u[0] * (outer * outer - radius * radius)).sqrt();
+                    let phi = 2.0 * std::f64::consts::PI * u[1];
+                    p[a] = center[0] + r * phi.cos();
+                    p[b] = center[1] + r * phi.sin();
+                    p[axis] = u[2] * lengths[axis];
+                }
+            }
+            p
+        })
+        .collect()
+}
+
 /// Three exact sums.
 type Sum3 = [ExactSum; 3];
 
@@ -244,7 +340,8 @@ impl<D: Dim> Walls<D> {
     /// frozen particles at `number_density`, tagged from `first_tag` on (the number
     /// of fluid particles), drawn from `seed`. The caller has checked the
     /// configuration (`fpmd_io::config`): surfaces inside the box, wall types with
-    /// their pairs, velocities along periodic axes.
+    /// their pairs, velocities along periodic axes. An error says why the run that
+    /// equilibrates a wall's block of fluid failed ([`structure::equilibrated_block`]).
     pub fn new(
         specs: Vec<WallSpec>,
         model: &Model,
@@ -253,7 +350,7 @@ impl<D: Dim> Walls<D> {
         number_density: f64,
         first_tag: u32,
         (seed, timestep): (u64, f64),
-    ) -> Self {
+    ) -> Result<Self, String> {
         let d = model.dimension;
         // Only the first D axes exist (in 2D, z is no axis, neither periodic nor open).
         let box_ = BoxInfo {
@@ -271,59 +368,68 @@ impl<D: Dim> Walls<D> {
                 .map(|t| model.pair(t, s.type_index).clone())
                 .collect();
             let cutoff = ps.iter().map(|p| p.cutoff).fold(0.0, f64::max);
-            let t = s.thickness;
-            // The solid's region: a slab beyond a plane, a shell outside a cylinder.
-            let (lower, upper, volume) = match s.shape {
-                Shape::Plane { axis, upper, position } => {
-                    let mut lo = [0.0; 3];
-                    let mut hi = lengths;
-                    if upper {
-                        lo[axis] = position;
-                        hi[axis] = position + t;
-                    } else {
-                        lo[axis] = position - t;
-                        hi[axis] = position;
-                    }
-                    let v: f64 = (0..d).map(|a| hi[a] - lo[a]).product();
-                    (lo, hi, v)
-                }
-                Shape::Cylinder { axis, center, radius } => {
-                    let [a, b] = shape::across(axis);
-                    let outer = radius + t;
-                    let mut lo = [0.0; 3];
-                    let mut hi = lengths;
-                    lo[a] = center[0] - outer;
-                    hi[a] = center[0] + outer;
-                    lo[b] = center[1] - outer;
-                    hi[b] = center[1] + outer;
-                    let v = std::f64::consts::PI * (outer * outer - radius * radius) * lengths[axis];
-                    (lo, hi, v)
-                }
-            };
-            let count = (number_density * volume).round() as usize;
-            let points: Vec<[f64; 3]> = (0..count)
-                .map(|k| {
-                    let u = rng.particle_uniforms(w as u64, 0, 0, k as u32);
-                    let mut p = [0.0; 3];
-                    match s.shape {
-                        Shape::Plane { .. } => {
-                            for a in 0..d {
-                                p[a] = lower[a] + u[a] * (upper[a] - lower[a]);
+            let (lower, upper) = region(&s.shape, s.thickness, lengths);
+            let points = match s.structure {
+                Structure::Random => random_points(&s.shape, s.thickness, lengths, d, number_density, &rng, w),
+                Structure::Equilibrated { fluid_type } => {
+                    let own = model.pair(fluid_type, fluid_type).cutoff;
+                    let edges = structure::block_lengths(lengths, box_.periodic, own, d);
+                    // The block's run has a seed of its own, a fixed draw of the
+                    // walls' stream for this wall.
+                    let b = rng.block([w as u32, 1, 0, 0]);
+                    let block_seed = ((b[1] as u64 & 0x00ff_ffff) << 32) | b[0] as u64;
+                    let block =
+                        structure::equilibrated_block(model, fluid_type, number_density, edges, block_seed, timestep)?;
+                    let fill = |shift: [f64; 3]| {
+                        let b = structure::shifted(&block, edges, shift, d);
+                        match s.shape {
+                            Shape::Plane { axis, upper, position } => {
+                                structure::fill_slab(&b, edges, (axis, upper, position), s.thickness, lengths, d)
+                            }
+                            Shape::Cylinder { axis, center, radius } => {
+                                structure::fill_shell(&b, edges, (axis, center, radius), s.thickness, lengths[axis])
                             }
                         }
-                        Shape::Cylinder { axis, center, radius } => {
-                            let [a, b] = shape::across(axis);
-                            let outer = radius + t;
-                            let r = (radius * radius + u[0] * (outer * outer - radius * radius)).sqrt();
-                            let phi = 2.0 * std::f64::consts::PI * u[1];
-                            p[a] = center[0] + r * phi.cos();
-                            p[b] = center[1] + r * phi.sin();
-                            p[axis] = u[2] * lengths[axis];
+                    };
+                    // Cuts of the block at CUTS shifts along the normal (a plane) or
+                    // across the axis (a pipe); the one with the most even layers under
+                    // the surface.
+                    let shifts: Vec<[f64; 3]> = (0..CUTS)
+                        .map(|k| {
+                            let f = k as f64 / CUTS as f64;
+                            let mut v = [0.0; 3];
+                            match s.shape {
+                                Shape::Plane { axis, .. } => v[axis] = f * edges[axis],
+                                Shape::Cylinder { axis, .. } => {
+                                    let [a, b] = shape::across(axis);
+                                    // A lattice of shifts over the block's face, 8 × 4.
+                                    v[a] = (k % 8) as f64 / 8.0 * edges[a];
+                                    v[b] = (k / 8) as f64 / 4.0 * edges[b];
+                                }
+                            }
+                            v
+                        })
+                        .collect();
+                    let fills: Vec<Vec<[f64; 3]>> = shifts.iter().map(|&v| fill(v)).collect();
+                    let volume = |d1: f64, d2: f64| match s.shape {
+                        Shape::Plane { axis, .. } => {
+                            (d2 - d1) * (0..d).filter(|&a| a != axis).map(|a| lengths[a]).product::<f64>()
                         }
-                    }
-                    p
-                })
-                .collect();
+                        Shape::Cylinder { axis, radius, .. } => {
+                            std::f64::consts::PI * ((radius + d2).powi(2) - (radius + d1).powi(2)) * lengths[axis]
+                        }
+                    };
+                    let best = structure::most_even(
+                        &fills,
+                        number_density,
+                        (LAYERS, own / LAYERS as f64),
+                        |x| s.shape.depth(x),
+                        volume,
+                    );
+                    fills.into_iter().nth(best).unwrap()
+                }
+            };
+            let count = points.len();
             frozen.push(Frozen::new(points, tag, lower, upper, cutoff, &box_));
             tag += count as u32;
             pairs.push(ps);
@@ -331,7 +437,7 @@ impl<D: Dim> Walls<D> {
         }
         let torques = pairs.iter().flatten().any(|p| !p.central);
         let nw = specs.len();
-        Walls {
+        Ok(Walls {
             specs,
             frozen,
             pairs,
@@ -344,7 +450,7 @@ impl<D: Dim> Walls<D> {
             impulses: Mutex::new(vec![[0.0; 3]; nw]),
             bounces: Mutex::new(0),
             _d: std::marker::PhantomData,
-        }
+        })
     }
 
     /// The walls as configured.

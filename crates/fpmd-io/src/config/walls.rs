@@ -5,7 +5,7 @@
 //! checks here refuse what does not combine, each with one message.
 
 use super::{axis, err, positive, ConfigError, TypeConfig};
-use fpmd_core::walls::{Shape, WallSpec};
+use fpmd_core::walls::{Shape, Structure, WallSpec};
 use serde::{Deserialize, Serialize};
 
 /// `[[walls]]`: one wall.
@@ -36,6 +36,10 @@ pub struct WallConfig {
     /// the wall's type; at least that).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub thickness: Option<f64>,
+    /// Where the frozen particles sit: `"equilibrated"` (default: cut from an
+    /// equilibrated block of the fluid) or `"random"` (uniformly random, an ideal gas).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub structure: Option<String>,
 }
 
 fn axis_index(name: &str, key: &str, d: usize) -> Result<usize, ConfigError> {
@@ -311,11 +315,27 @@ pub(super) fn resolve(walls: &[WallConfig], c: &Context<'_>) -> Result<Vec<WallS
                 "{key} and walls[{j}] are the same wall (they would overlap): give each face once"
             ));
         }
+        let structure = match w.structure.as_deref().unwrap_or("equilibrated") {
+            "equilibrated" => {
+                // The fluid with the most particles (the first of them on a tie).
+                let fluid_type =
+                    (0..c.counts.len()).fold(0, |best, u| if c.counts[u] > c.counts[best] { u } else { best });
+                Structure::Equilibrated { fluid_type }
+            }
+            "random" => Structure::Random,
+            other => {
+                return err(format!(
+                    "{key}.structure = \"{other}\": allowed are \"equilibrated\" (default: frozen particles cut from \
+                     an equilibrated block of the fluid) and \"random\" (uniformly random positions)"
+                ))
+            }
+        };
         out.push(WallSpec {
             shape,
             velocity,
             type_index: t,
             thickness,
+            structure,
         });
     }
     Ok(out)
