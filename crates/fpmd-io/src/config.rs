@@ -990,7 +990,6 @@ impl Config {
                 types: &self.types,
                 counts: &counts,
                 cutoffs: &cutoffs,
-                pair_split: matches!(integrator, Integrator::PairSplit { .. }),
                 sheared: flow.shear_rate != 0.0,
                 initial_kind: match initial {
                     InitialPlan::Random => "random",

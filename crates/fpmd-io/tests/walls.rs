@@ -117,8 +117,25 @@ fn the_fluid_gains_the_momentum_the_walls_give() {
     // Velocity Verlet: each step's momentum change is half the wall force before
     // the drift, the bounces' impulse, and half the force after it. The pairs
     // between fluid particles add nothing but round-off.
-    let dt = 0.02;
-    let mut s = sim(&slit([4.0, 6.0, 4.0], 2.0, true, 2, dt));
+    momentum_balance(&slit([4.0, 6.0, 4.0], 2.0, true, 2, 0.02));
+}
+
+#[test]
+fn under_pair_split_the_fluid_gains_the_momentum_the_walls_give() {
+    // The same balance: the sweep's pair updates conserve momentum, and the walls'
+    // forces (friction and noise included) enter the kicks around the drift.
+    momentum_balance(&pair_split(&slit([4.0, 6.0, 4.0], 2.0, true, 2, 0.02)));
+}
+
+/// The slit `text` with the pair-split integrator (its default order).
+fn pair_split(text: &str) -> String {
+    text.replace(r#"kind = "dpd-vv""#, r#"kind = "pair-split""#)
+}
+
+fn momentum_balance(text: &str) {
+    let r = Config::parse(text).unwrap().resolve().unwrap();
+    let dt = r.settings.timestep;
+    let mut s = sim(text);
     let wall_force = |s: &Simulation<D3>| {
         let f = s.walls().unwrap().pair_forces();
         std::array::from_fn::<f64, 3, _>(|a| f.iter().map(|w| w[a]).sum())
@@ -217,8 +234,20 @@ fn a_resumed_run_is_bit_identical() {
 /// and its standard error from the spread of the block means.
 #[test]
 fn the_temperature_is_kt_in_every_slab_next_to_still_walls() {
+    kt_in_every_slab(&slit([5.0, 8.0, 5.0], 0.0, false, 5, 0.01));
+}
+
+#[test]
+fn under_pair_split_the_temperature_is_kt_in_every_slab() {
+    // The walls' friction and noise are explicit forces in the kicks, the fluid's
+    // pairs exact updates of the sweep: the fluctuation–dissipation theorem still
+    // holds at the wall to within the same 4 standard errors.
+    kt_in_every_slab(&pair_split(&slit([5.0, 8.0, 5.0], 0.0, false, 5, 0.01)));
+}
+
+fn kt_in_every_slab(text: &str) {
     let ly = 8.0;
-    let mut s = sim(&slit([5.0, ly, 5.0], 0.0, false, 5, 0.01));
+    let mut s = sim(text);
     s.run(1000).unwrap();
     let slabs = 8;
     let blocks = 20;
@@ -308,11 +337,6 @@ fn walls_that_do_not_combine_are_refused_with_one_message() {
     refused(
         &ok.replacen("type = \"wall\"\n", "type = \"wall\"\nstructure = \"crystal\"\n", 1),
         &["walls[0].structure", "\"crystal\"", "\"equilibrated\"", "\"random\""],
-    );
-    // The pair-split integrator, and shear.
-    refused(
-        &ok.replace(r#"kind = "dpd-vv""#, r#"kind = "pair-split""#),
-        &["[[walls]]", "dpd-vv"],
     );
     // A pipe: 3D, along a periodic axis with the others open, inside the box.
     let pipe = ok

@@ -85,8 +85,6 @@ pub(super) struct Context<'a> {
     pub counts: &'a [usize],
     /// `(type a, type b, cutoff)` of every `[[pairs]]` entry.
     pub cutoffs: &'a [(usize, usize, f64)],
-    /// Whether the integrator is pair-split.
-    pub pair_split: bool,
     /// Whether there is Lees–Edwards shear.
     pub sheared: bool,
     /// Where the particles come from: "random", "generated" (a lattice or regions)
@@ -100,12 +98,6 @@ pub(super) fn resolve(walls: &[WallConfig], c: &Context<'_>) -> Result<Vec<WallS
         return Ok(vec![]);
     }
     let d = c.dimension;
-    if c.pair_split {
-        return err(
-            "[[walls]] need integrator.kind = \"dpd-vv\": the pair-split integrator does not sweep the pairs \
-             with frozen wall particles yet",
-        );
-    }
     if c.sheared {
         return err("[[walls]] and flow.shear_rate do not combine: drive the flow by a moving wall's velocity");
     }
