@@ -16,14 +16,20 @@ radius 5; the wall-fluid pair is the fluid's own.
      time average of the momentum the walls transfer).
   2. Lees-Edwards viscosity -<Pi_yx>/gamma_dot of the same fluid at gamma_dot = 0.5
      (summary.json), for DPD and the FPM.
-  3. Slit Poiseuille (FPM with spin): walls at rest, body force g = 0.05; the profile
-     outside one cutoff of the walls is fitted by v = (n g / 2 eta)(y - y0)(H - y0 - y)
-     (n the bulk density); b = -y0. The mean spin is compared with half the
-     vorticity, omega_z = -(1/2) dv_x/dy, of the fitted parabola.
+  3. Slit Poiseuille (FPM with spin, and DPD): walls at rest, body force g = 0.05; the
+     profile outside one cutoff of the walls is fitted by
+     v = (n g / 2 eta)(y - y0)(H - y0 - y) (n the bulk density); b = -y0. The mean spin
+     is compared with half the vorticity, omega_z = -(1/2) dv_x/dy, of the fitted
+     parabola.
   4. Pipe (DPD): radius 5 along x, g = 0.05. The slab profile along y averages v_x
      over the chord of the pipe at that height; for v = (n g / 4 eta)(R^2 - r^2) the
-     chord's mean is (n g / 6 eta)(R^2 - (y - c)^2), fitted for eta and R.
-  5. At rest between still walls (DPD): the density and temperature profiles.
+     chord's mean is (n g / 6 eta)(R^2 - (y - c)^2), fitted for eta and R. The radial
+     profile (rings 0.25 wide about the axis, from trajectory.xyz every 100 steps) is
+     fitted by v = A - (n g / 4 eta) r^2 directly, A = (n g / 4 eta)(R + b)^2 holding
+     the slip b. Once with the default frozen particles (equilibrated) and once with
+     structure = "random", to tell the fit, the slip and the layering apart.
+  5. At rest between still walls (DPD): the density and temperature profiles, with
+     the equilibrated frozen particles and with random ones.
   6. Cost: steps of the same fluid (N = 1800) with walls and in a periodic box.
 
 The Couette and rest runs write thermo.csv every step (the slit and pipe runs every 10th,
@@ -31,7 +37,7 @@ to halve their cost: a row computes the virial); its wall_inside column counts t
 particles inside a wall at the end of that step, and the study adds them up.
 
     cargo build --release -p fpmd
-    python3 studies/walls.py            # about 40 minutes on two busy cores
+    python3 studies/walls.py --threads 1  # about 20 minutes on one core of a busy machine
     python3 studies/walls.py --quick    # a smoke test (numbers not converged)
 
 Needs numpy and matplotlib. FPMD names the binary (default target/release/fpmd);
@@ -277,11 +283,11 @@ def fit_parabola(y, v, w, y0s):
     return best[1], best[2], best[3], best[0] / (len(y) - 2)
 
 
-def poiseuille(quick):
+def poiseuille(quick, fpm=True):
     eq, prod = (2000, 3000) if quick else (18000, 30000)
-    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 314, True, plane_walls(0.0, 0.0), BODY,
-                  eq + prod, eq, 10)
-    s, folder = run("poiseuille_fpm", text)
+    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 314 if fpm else 318, fpm, plane_walls(0.0, 0.0),
+                  BODY, eq + prod, eq, 10)
+    s, folder = run("poiseuille_" + ("fpm" if fpm else "dpd"), text)
     p, _ = profile(folder)
     m = bulk(p, 1.0, H - 1.0)
     n = float(np.mean(p["density"][m]))
@@ -298,14 +304,68 @@ def poiseuille(quick):
     )
 
 
-def pipe(quick):
+def radial_profile(folder, equilibration, radius, box, blocks=10):
+    """v_x and the density in rings 0.25 wide about the pipe's axis, from the frames of
+    trajectory.xyz after `equilibration` (one per time unit: nearly independent); the
+    errors from the spread of `blocks` block means. (r, n, n_err, v, v_err)."""
+    edges = np.arange(0.0, radius + 1e-9, 0.25)
+    c = 0.5 * box[1]
+    sums, counts = [], []
+    with open(os.path.join(folder, "trajectory.xyz")) as f:
+        while True:
+            line = f.readline()
+            if not line:
+                break
+            n = int(line)
+            head = f.readline()
+            step = int(head.split("Step=")[1].split()[0])
+            rows = [f.readline().split() for _ in range(n)]
+            if step <= equilibration:
+                continue
+            a = np.array([[float(r[3]), float(r[4]), float(r[5])] for r in rows])
+            r = np.hypot(a[:, 0] - c, a[:, 1] - c)
+            k = np.digitize(r, edges) - 1
+            ok = (k >= 0) & (k < len(edges) - 1)
+            sums.append(np.bincount(k[ok], weights=a[ok, 2], minlength=len(edges) - 1))
+            counts.append(np.bincount(k[ok], minlength=len(edges) - 1).astype(float))
+    sums, counts = np.array(sums), np.array(counts)
+    ring = math.pi * (edges[1:] ** 2 - edges[:-1] ** 2) * box[0]
+    per = len(sums) // blocks
+    bs = np.array([sums[b * per:(b + 1) * per].sum(0) for b in range(blocks)])
+    bc = np.array([counts[b * per:(b + 1) * per].sum(0) for b in range(blocks)])
+    v_b, n_b = bs / bc, bc / (per * ring)
+    v = sums.sum(0) / counts.sum(0)
+    n = counts.sum(0) / (len(sums) * ring)
+    err = lambda x: x.std(0, ddof=1) / math.sqrt(blocks)
+    return 0.5 * (edges[1:] + edges[:-1]), n, err(n_b), v, err(v_b), len(sums)
+
+
+def fit_radial(r, v, v_err, n, limit):
+    """v = A - K r^2 fitted for r < limit: K = n g / (4 eta), n the density there; eta,
+    its error, the radius where v vanishes (R + slip) and chi^2/dof."""
+    m = r < limit
+    w = 1.0 / v_err[m] ** 2
+    X = np.vstack([np.ones(m.sum()), -(r[m] ** 2)]).T
+    cov = np.linalg.inv(X.T @ np.diag(w) @ X)
+    a0, k = cov @ X.T @ np.diag(w) @ v[m]
+    eta = n * G / (4 * k)
+    resid = v[m] - X @ np.array([a0, k])
+    return eta, eta * math.sqrt(cov[1, 1]) / k, math.sqrt(a0 / k), float(np.sum(w * resid**2) / (m.sum() - 2))
+
+
+def pipe(quick, structure="equilibrated", radius=RADIUS):
     eq, prod = (2000, 3000) if quick else (18000, 30000)
-    text = config(PIPE_BOX, ["periodic", "open", "open"], 315, False, PIPE, BODY, eq + prod, eq, 10)
-    s, folder = run("pipe_dpd", text)
+    box = [PIPE_BOX[0], 2 * radius + 2, 2 * radius + 2]
+    walls = PIPE.replace('type = "wall"\n', f'type = "wall"\nstructure = "{structure}"\n')
+    walls = walls.replace(f"radius = {RADIUS}\n", f"radius = {radius}\n")
+    text = config(box, ["periodic", "open", "open"], 315, False, walls, BODY, eq + prod, eq, 10)
+    text = text.replace("thermo_every = 10\n", "thermo_every = 10\ntrajectory_every = 100\n")
+    name = "pipe_dpd" + ("" if structure == "equilibrated" else "_" + structure)
+    s, folder = run(name + ("" if radius == RADIUS else f"_r{radius:g}"), text)
     p, _ = profile(folder)
-    c = 0.5 * PIPE_BOX[1]
-    m = np.abs(p["y"] - c) < RADIUS - 1.0
-    n = s["particles"] / (math.pi * RADIUS**2 * PIPE_BOX[0])
+    c = 0.5 * box[1]
+    m = np.abs(p["y"] - c) < radius - 1.0
+    n = s["particles"] / (math.pi * radius**2 * box[0])
     w = 1.0 / p["v_x_err"][m] ** 2
     # v = K R^2 - K (y - c)^2: linear in (K R^2, K).
     X = np.vstack([np.ones(m.sum()), -((p["y"][m] - c) ** 2)]).T
@@ -319,22 +379,32 @@ def pipe(quick):
     chi2 = float(np.sum(w * resid**2) / (m.sum() - 2))
     # The same fit within other distances of the axis.
     ranges = {}
-    for lim in (3.0, RADIUS - 0.5):
+    for lim in (3.0, radius - 0.5):
         mm = np.abs(p["y"] - c) < lim
         ww = 1.0 / p["v_x_err"][mm] ** 2
         XX = np.vstack([np.ones(mm.sum()), -((p["y"][mm] - c) ** 2)]).T
         cc = np.linalg.inv(XX.T @ np.diag(ww) @ XX)
         kk = (cc @ XX.T @ np.diag(ww) @ p["v_x"][mm])[1]
         ranges[lim] = (n * G / (6 * kk), n * G / (6 * kk) * math.sqrt(cc[1, 1]) / kk)
-    return dict(profile=p, center=c, k=k, r_eff=r_eff, eta=(eta, eta * k_err / k), chi2=chi2, inside=inside,
-                rows=rows, particles=s["particles"], density=n, ranges=ranges)
+    # The radial profile: rings about the axis, from the trajectory.
+    rr, nr, nr_err, vr, vr_err, frames = radial_profile(folder, eq, radius, box)
+    bulk_r = rr < radius - 1.0
+    ring = rr * 0.25
+    n_bulk = float(np.sum(nr[bulk_r] * ring[bulk_r]) / np.sum(ring[bulk_r]))
+    radial = {lim: fit_radial(rr, vr, vr_err, n_bulk, lim) for lim in (3.0, radius - 1.0, radius - 0.5)}
+    near = rr > radius - 1.0
+    return dict(radius=radius, profile=p, center=c, k=k, r_eff=r_eff, eta=(eta, eta * k_err / k), chi2=chi2, inside=inside,
+                rows=rows, particles=s["particles"], density=n, ranges=ranges,
+                radial=dict(r=rr, n=nr, n_err=nr_err, v=vr, v_err=vr_err, frames=frames, n_bulk=n_bulk, fits=radial,
+                            density_dev=float(np.max(np.abs(nr[near] / n_bulk - 1))),
+                            density_dev_signed=float((nr[near] / n_bulk - 1)[np.argmax(np.abs(nr[near] / n_bulk - 1))])))
 
 
-def rest(quick):
+def rest(quick, structure="equilibrated"):
     eq, prod = (1000, 3000) if quick else (4000, 20000)
-    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 316, False, plane_walls(0.0, 0.0), "",
-                  eq + prod, eq, 1)
-    s, folder = run("rest_dpd", text)
+    walls = plane_walls(0.0, 0.0).replace('type = "wall"\n', f'type = "wall"\nstructure = "{structure}"\n')
+    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 316, False, walls, "", eq + prod, eq, 1)
+    s, folder = run("rest_dpd" + ("" if structure == "equilibrated" else "_" + structure), text)
     p, _ = profile(folder)
     m = bulk(p, 2.0, H - 2.0)
     n_bulk = float(np.mean(p["density"][m]))
@@ -364,14 +434,14 @@ def cost(quick):
     return {k: (float(np.mean(v)) * 1e9, v) for k, v in out.items()}
 
 
-def plots(c, po, pi, r, eta_le):
+def plots(c, po, pi, r, r_random):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     os.makedirs(PLOTS, exist_ok=True)
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, ax = plt.subplots(1, 4, figsize=(17, 3.8))
     p = c["profile"]
     ax[0].errorbar(p["y"], p["v_x"], p["v_x_err"], fmt=".", label="fpmd")
     yy = np.linspace(-0.5, H + 0.5, 100)
@@ -392,15 +462,25 @@ def plots(c, po, pi, r, eta_le):
     p = pi["profile"]
     ax[2].errorbar(p["y"], p["v_x"], p["v_x_err"], fmt=".", label="fpmd (slab mean)")
     ax[2].plot(yy + 1, pi["k"] * (pi["r_eff"] ** 2 - (yy + 1 - pi["center"]) ** 2), "-", label="Hagen-Poiseuille")
-    ax[2].set(xlabel="y", ylabel="v_x", title="pipe (DPD), R = 5", ylim=(-0.1, None))
+    ax[2].set(xlabel="y", ylabel="v_x", title="pipe (DPD), R = 5: slabs", ylim=(-0.1, None))
     ax[2].legend()
+    q = pi["radial"]
+    ax[3].errorbar(q["r"], q["v"], q["v_err"], fmt=".", label="fpmd (rings)")
+    eta_r, _, r0, _ = q["fits"][RADIUS - 1.0]
+    rr = np.linspace(0, RADIUS, 50)
+    ax[3].plot(rr, q["n_bulk"] * G / (4 * eta_r) * (r0**2 - rr**2), "-", label=f"fit r < {RADIUS - 1:g}")
+    ax[3].axvline(RADIUS, c="gray")
+    ax[3].set(xlabel="r", ylabel="v_x", title="pipe (DPD): radial profile", ylim=(-0.1, None))
+    ax[3].legend()
     fig.tight_layout()
     fig.savefig(os.path.join(PLOTS, "profiles.png"), dpi=110)
     plt.close(fig)
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     p = r["profile"]
-    ax[0].errorbar(p["y"], p["density"], p["density_err"], fmt=".-", label="at rest")
+    ax[0].errorbar(p["y"], p["density"], p["density_err"], fmt=".-", label="at rest (equilibrated wall)")
+    q = r_random["profile"]
+    ax[0].errorbar(q["y"], q["density"], q["density_err"], fmt=".-", label="at rest (random wall)")
     ax[0].errorbar(c["profile"]["y"], c["profile"]["density"], c["profile"]["density_err"], fmt=".-", label="Couette")
     ax[0].axhline(RHO, ls=":", c="k")
     ax[0].set(xlabel="y", ylabel="number density", title="density next to the walls")
@@ -441,21 +521,27 @@ def main():
     print("Lees-Edwards")
     le_dpd = lees_edwards(False, args.quick)
     le_fpm = lees_edwards(True, args.quick)
-    print("slit Poiseuille (FPM)")
+    print("slit Poiseuille (FPM, DPD)")
     po = poiseuille(args.quick)
+    po_dpd = poiseuille(args.quick, fpm=False)
     print("pipe (DPD)")
     pi = pipe(args.quick)
+    pi_random = pipe(args.quick, "random")
+    pi_wide = pipe(args.quick, radius=8.0)
     print("at rest")
     r = rest(args.quick)
+    r_random = rest(args.quick, "random")
     print("cost")
     co = cost(args.quick)
     if args.quick:
         print(json.dumps(dict(couette_eta=c["eta"], le_dpd=le_dpd, le_fpm=le_fpm, poiseuille_eta=po["eta"],
-                              pipe_eta=pi["eta"], inside=[c["inside"], po["inside"], pi["inside"], r["inside"]],
+                              pipe_eta=pi["eta"], pipe_radial=pi["radial"]["fits"], slit_dpd=po_dpd["eta"],
+                              density_dev=[r["density_dev"], r_random["density_dev"]],
+                              inside=[c["inside"], po["inside"], pi["inside"], r["inside"]],
                               cost=co), indent=1))
         return
-    plots(c, po, pi, r, le_dpd)
-    write_doc(c, le_dpd, le_fpm, po, pi, r, co)
+    plots(c, po, pi, r, r_random)
+    write_doc(c, le_dpd, le_fpm, (po, po_dpd), (pi, pi_random, pi_wide), (r, r_random), co)
 
 
 def pct(a, b):
@@ -467,9 +553,13 @@ def versus(x, y):
     return f"{pct(x[0], y[0]):+.2f} % ({(x[0] - y[0]) / math.hypot(x[1], y[1]):+.1f} combined standard errors; the error of the ratio is {100 * math.hypot(x[1] / x[0], y[1] / y[0]):.1f} %)"
 
 
-def write_doc(c, le_dpd, le_fpm, po, pi, r, co):
-    inside = c["inside"] + po["inside"] + pi["inside"] + r["inside"]
-    steps = c["rows"] + po["rows"] + pi["rows"] + r["rows"]
+def write_doc(c, le_dpd, le_fpm, slits, pipes, rests, co):
+    po, po_dpd = slits
+    pi, pi_random, pi_wide = pipes
+    r, r_random = rests
+    runs = [c, po, po_dpd, pi, pi_random, pi_wide, r, r_random]
+    inside = sum(x["inside"] for x in runs)
+    steps = sum(x["rows"] for x in runs)
     p = po["profile"]
     bulk_m = bulk(p, 1.0, H - 1.0)
     spin_diff = p["omega_z"][bulk_m] - po["half_vorticity"][bulk_m]
@@ -480,6 +570,16 @@ def write_doc(c, le_dpd, le_fpm, po, pi, r, co):
     near = ~bulk_m
     near_rows = [(float(y), float(w), float(e), float(h)) for y, w, e, h in
                  zip(p["y"][near], p["omega_z"][near], p["omega_z_err"][near], po["half_vorticity"][near])]
+
+    def pipe_data(q):
+        return dict(eta=q["eta"], r_eff=q["r_eff"], chi2=q["chi2"], inside=q["inside"],
+                    radial={f"{lim:g}": f for lim, f in q["radial"]["fits"].items()},
+                    n_bulk=q["radial"]["n_bulk"], density_dev=q["radial"]["density_dev_signed"])
+
+    def rest_data(q):
+        return dict(n_bulk=q["n_bulk"], density_dev=q["density_dev"], density_dev_y=q["density_dev_y"],
+                    t_max_dev=q["t_max_dev"], t_max_z=q["t_max_z"], temperature=q["temperature"])
+
     data = dict(
         couette=dict(slope=c["slope"], b=c["b"], stress=c["stress"], eta=c["eta"], eta_bulk=c["eta_bulk"],
                      chi2=c["chi2"],
@@ -487,9 +587,9 @@ def write_doc(c, le_dpd, le_fpm, po, pi, r, co):
         lees_edwards=dict(dpd=le_dpd, fpm=le_fpm),
         poiseuille=dict(eta=po["eta"], b=po["b"], density=po["density"], chi2=po["chi2"], spin_ratio=spin_ratio,
                         spin_rms_z=spin_z, inside=po["inside"]),
-        pipe=dict(eta=pi["eta"], r_eff=pi["r_eff"], chi2=pi["chi2"], inside=pi["inside"]),
-        rest=dict(n_bulk=r["n_bulk"], density_dev=r["density_dev"], density_dev_y=r["density_dev_y"],
-                  t_max_dev=r["t_max_dev"], t_max_z=r["t_max_z"], temperature=r["temperature"]),
+        poiseuille_dpd=dict(eta=po_dpd["eta"], b=po_dpd["b"], density=po_dpd["density"], chi2=po_dpd["chi2"]),
+        pipe=pipe_data(pi), pipe_random=pipe_data(pi_random), pipe_r8=pipe_data(pi_wide),
+        rest=rest_data(r), rest_random=rest_data(r_random),
         cost_ns=dict(periodic=co["periodic"][0], walls=co["walls"][0]),
         penetrations=inside, steps_checked=steps,
     )
@@ -497,26 +597,72 @@ def write_doc(c, le_dpd, le_fpm, po, pi, r, co):
         json.dump(data, f, indent=1)
     e, le = c["eta"], le_dpd
     ep, lf = po["eta"], le_fpm
+    ed = po_dpd["eta"]
     eh = pi["eta"]
+    q, qr = pi["radial"], pi_random["radial"]
+    eta_rad, eta_rad_err, r0, chi2_rad = q["fits"][RADIUS - 1.0]
+    eta_wide, eta_wide_err, _, _ = pi_wide["radial"]["fits"][pi_wide["radius"] - 1.0]
+    # Whether the deficit shrinks in the wider pipe beyond the errors of the two.
+    shrink = (eta_wide - eta_rad) / math.hypot(eta_wide_err, eta_rad_err)
+    if shrink > 2.0:
+        # A deficit in a layer of fixed width next to the wall would fall as 1/R.
+        layer = pct(eta_rad, le[0]) * RADIUS / pi_wide["radius"]
+        wide_clause = (f"The two differ by {shrink:+.1f} combined standard errors; a deficit from a layer of fixed "
+                       f"width next to the wall would fall as 1/R, to {layer:+.1f} % at R = {pi_wide['radius']:g}, so "
+                       "the narrow pipe's is more than such a layer. What in a cross-section 10 cutoffs across makes "
+                       "the flow faster is open.")
+    else:
+        wide_clause = (f"The wider pipe does not remove it ({shrink:+.1f} combined standard errors between the two "
+                       "radii): it is not a boundary layer whose share falls as 1/R.")
+    b_max = max(abs(c["b"][0]), abs(c["b"][1]), abs(po["b"]), abs(po_dpd["b"]), abs(r0 - RADIUS))
+
+    def first_slabs(q):
+        d = q["profile"]["density"]
+        return f"{100 * (d[0] / q['n_bulk'] - 1):+.1f} % (lower), {100 * (d[-1] / q['n_bulk'] - 1):+.1f} % (upper)"
+
+    def pipe_row(name, x):
+        y = x["radial"]
+        rows = f"| {name}, slabs along y (chord means), fitted within {x['radius'] - 1:g} of the axis | " \
+               f"{x['eta'][0]:.4f} ± {x['eta'][1]:.4f} | {pct(x['eta'][0], le[0]):+.1f} % | R where v = 0: {x['r_eff']:.3f} |\n"
+        for lim, (et, er, rz, ch) in y["fits"].items():
+            rows += f"| {name}, rings, fitted for r < {lim:g} | {et:.4f} ± {er:.4f} | {pct(et, le[0]):+.1f} % | " \
+                    f"R + b = {rz:.3f} (χ²/dof {ch:.2f}) |\n"
+        return rows
+
     text = f"""# Solid walls: Couette, slit and pipe flow
 
 Solid walls ([configuration.md](configuration.md#walls), [model.md §9](model.md#9-walls)) are
 frozen particles at the fluid's density in a layer one cutoff thick beyond each surface,
 acting on the fluid through the pair forces of the `[[pairs]]` entry of their type, plus a
-bounce-back of every fluid particle that crosses a surface. This page checks them against
-the Lees–Edwards viscosity of the same fluid. Every number here comes from
-[`studies/walls.py`](../studies/walls.py) (`python3 studies/walls.py`, about 40 minutes on
-two busy cores; the numbers are also in [walls.json](walls.json)).
+bounce-back of every fluid particle that crosses a surface. By default the frozen
+particles are cut from an equilibrated block of the fluid itself (`structure =
+"equilibrated"`, generated by a short run of the fluid at the start of each run); the
+uniformly random frozen particles of before (`structure = "random"`) are measured beside
+them where they differ. This page checks the walls against the Lees–Edwards viscosity of
+the same fluid. Every number here comes from [`studies/walls.py`](../studies/walls.py)
+(`python3 studies/walls.py --threads 1`, about 20 minutes on one core of a shared
+machine; the numbers are also in [walls.json](walls.json)).
 
 Fluids: Groot–Warren DPD (ρ = 3, a = 25, γ = 4.5, k_BT = 1, r_c = 1, s = 2, spins frozen)
 and the FPM with spin (the same with γ⊥ = 4.5, I = 0.1), dpd-vv at dt = 0.01 for every run.
 The walls are at y = 0 and y = {H:g} (10 cutoffs apart) in a box {LX:g} × {H:g} × {LZ:g}
 ({c["particles"]} particles); the wall–fluid pair is the fluid's own. Each run starts at
 rest, equilibrates for 180 time units (5 times the slowest shear mode's relaxation time,
-H²/(π²ν)) and then runs 300 time units (the run at rest: 40 and 200). The Couette run
+H²/(π²ν)) and then runs 300 time units (the runs at rest: 40 and 200). The Couette run
 writes thermo.csv every step, so that the mean of each wall's force over its rows is the
 time average of the momentum it transfers; its `wall_inside` column counts the particles
 inside a wall at the end of the step of each row.
+
+## Summary against issue 31
+
+| criterion | asked | measured here |
+|---|---|---|
+| frozen particles | at the fluid's density and structure, say which | cut from an equilibrated block of the fluid (generated at the start of the run, [model.md §9](model.md#9-walls)) |
+| largest density deviation within 1 r_c of a wall | ≤ 10 % | {100 * r["density_dev"]:+.1f} % (random frozen particles: {100 * r_random["density_dev"]:+.1f} %) |
+| slip length \\|b\\| | ≤ 0.1 r_c | at most {b_max:.3f} r_c (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slits {po["b"]:+.3f} (FPM) and {po_dpd["b"]:+.3f} (DPD), pipe {r0 - RADIUS:+.3f}) |
+| pipe η against Lees–Edwards | within 3 % | {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g}, {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g} (radial profile, r < R − 1) |
+| temperature | flat within 2 % | slabs within {100 * abs(r["t_max_dev"]):.2f} % of k_BT |
+| penetration | none | {inside} particles inside a wall over {steps} checked rows |
 
 ![velocity profiles](walls/profiles.png)
 
@@ -541,20 +687,22 @@ about 1 %, a production about {(e[1] / e[0] / 0.01) ** 2:.0f} times longer than 
 
 The profile is linear in the bulk and the fitted line reaches the walls' velocities
 within |b| ≤ {max(abs(c["b"][0]), abs(c["b"][1])):.3f} r_c of their surfaces (the issue asks
-≤ 0.1 r_c).
+≤ 0.1 r_c). Their errors are not estimated; the slope's error alone moves each by
+±{0.5 * H * c["slope"][1] / c["slope"][0]:.3f} r_c.
 
-## Slit Poiseuille flow (FPM with spin)
+## Slit Poiseuille flow (FPM with spin, and DPD)
 
-Walls at rest, body force g = {G:g} along x on the fluid. The bulk density is
-{po["density"]:.4f}; the parabola v = (n g / 2η)(y − y₀)(H − y₀ − y), fitted outside one
-cutoff of the walls (χ²/dof {po["chi2"]:.2f}), gives
+Walls at rest, body force g = {G:g} along x on the fluid. The parabola
+v = (n g / 2η)(y − y₀)(H − y₀ − y), n the bulk density, fitted outside one cutoff of the
+walls, gives
 
-| quantity | value |
-|---|---|
-| η from the parabola | {ep[0]:.4f} ± {ep[1]:.4f} |
-| η from Lees–Edwards at γ̇ = {RATE:g} (FPM) | {lf[0]:.4f} ± {lf[1]:.4f} |
-| difference | {versus(ep, lf)} |
-| slip length b = −y₀ | {po["b"]:+.3f} r_c |
+| quantity | FPM with spin | DPD |
+|---|---|---|
+| bulk density n | {po["density"]:.4f} | {po_dpd["density"]:.4f} |
+| η from the parabola (χ²/dof) | {ep[0]:.4f} ± {ep[1]:.4f} ({po["chi2"]:.2f}) | {ed[0]:.4f} ± {ed[1]:.4f} ({po_dpd["chi2"]:.2f}) |
+| η from Lees–Edwards at γ̇ = {RATE:g} | {lf[0]:.4f} ± {lf[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} |
+| difference | {versus(ep, lf)} | {versus(ed, le)} |
+| slip length b = −y₀ | {po["b"]:+.3f} r_c | {po_dpd["b"]:+.3f} r_c |
 
 The error of the fitted η treats the slabs as independent; their errors are correlated
 (the slowest shear mode moves them together), so it understates the true error, and the
@@ -572,32 +720,54 @@ deviation is {spin_z:.2f} standard errors of the slab means. Within a cutoff of 
 ## Pipe flow (DPD)
 
 A pipe of radius {RADIUS:g} along x in a box {PIPE_BOX[0]:g} × {PIPE_BOX[1]:g} × {PIPE_BOX[2]:g}
-({pi["particles"]} particles, n = {pi["density"]:.4f}), g = {G:g}. The slab profile along y is
-the mean of v_x over the chord at that height; for the Hagen–Poiseuille profile
-v = (n g / 4η)(R² − r²) that mean is (n g / 6η)(R² − (y − c)²), fitted within {RADIUS - 1:g} of
-the axis (χ²/dof {pi["chi2"]:.2f}): η = {eh[0]:.4f} ± {eh[1]:.4f}, {versus(eh, le)} from
-the Lees–Edwards value {le[0]:.4f} ± {le[1]:.4f}; the fitted radius where the profile vanishes is
-{pi["r_eff"]:.3f} (the surface is at {RADIUS:g}). Fitted within other distances of the axis:
-""" + "; ".join(f"{lim:g}: η = {v[0]:.4f} ± {v[1]:.4f}" for lim, v in pi["ranges"].items()) + f""".
-The pipe's viscosity is below the Lees–Edwards value by more than the issue's 3 %: the
-pipe flows faster than Hagen–Poiseuille with the bulk viscosity predicts. Not explained
-yet (the slit and Couette flows agree with Lees–Edwards); see the open points below.
+({pi["particles"]} particles, n = {pi["density"]:.4f}), g = {G:g}, and a wider one of radius
+{pi_wide["radius"]:g} in {PIPE_BOX[0]:g} × {2 * pi_wide["radius"] + 2:g} × {2 * pi_wide["radius"] + 2:g} ({pi_wide["particles"]} particles). Two measurements of the same
+runs: the slab profile along y, the mean of v_x over the chord at each height, for which
+Hagen–Poiseuille v = (n g / 4η)(R² − r²) gives (n g / 6η)(R² − (y − c)²); and the radial
+profile, v_x in rings 0.25 wide about the axis from {q["frames"]} frames of trajectory.xyz
+(one per time unit after equilibration, errors from 10 blocks), fitted directly by
+v = A − (n g / 4η) r², where A = (n g / 4η)(R + b)² holds the slip b and n is the density
+of the rings within {RADIUS - 1:g} of the axis ({q["n_bulk"]:.4f}; random walls {qr["n_bulk"]:.4f}).
+Lees–Edwards: {le[0]:.4f} ± {le[1]:.4f}.
+
+| frozen particles, profile, fit | η | from Lees–Edwards | where v vanishes |
+|---|---|---|---|
+""" + pipe_row("equilibrated", pi) + pipe_row("random", pi_random) + pipe_row(f"R = {pi_wide['radius']:g}, equilibrated", pi_wide) + f"""
+The density of the rings within one cutoff of the surface deviates from the bulk's by at
+most {100 * q["density_dev"]:+.1f} % with the equilibrated wall, {100 * qr["density_dev_signed"]:+.1f} % with the random one.
+
+**Where the −8 % comes from.** Not from the chord-mean fit: the radial profile, which
+needs no chord average and no density weighting, gives the same η as the slabs, within
+their errors, for either wall. Not from the layering: the equilibrated wall removes it
+(flat density up to the surface) and η does not move. Not from the slip: both fits leave
+the intercept free, and a slip only shifts the profile by a constant, which does not enter
+the curvature (the fitted R + b is within {abs(r0 - RADIUS):.2f} r_c of the surface). The fluid of the
+narrow pipe really flows faster than Hagen–Poiseuille with the Lees–Edwards viscosity
+predicts. It is the pipe's size: η from the rings within R − 1 of the axis is
+{pct(eta_rad, le[0]):+.1f} % from Lees–Edwards at R = {RADIUS:g} ({(eta_rad - le[0]) / math.hypot(eta_rad_err, le[1]):+.1f} combined standard errors) and
+{pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g} ({(eta_wide - le[0]) / math.hypot(eta_wide_err, le[1]):+.1f}). {wide_clause} The DPD slit between plane walls
+10 r_c apart, with the same fluid, body force and wall, is {pct(ed[0], le[0]):+.1f} % from Lees–Edwards
+({(ed[0] - le[0]) / math.hypot(ed[1], le[1]):+.1f} combined standard errors).
 
 ## Next to the wall (DPD, at rest between still walls)
 
 ![density and temperature](walls/structure.png)
 
-- Density: bulk (more than 2 r_c from the walls) {r["n_bulk"]:.4f}; the largest deviation
-  within one cutoff of a wall is {100 * r["density_dev"]:+.1f} %, at y = {r["density_dev_y"]:.3f}
-  (the issue aims at ≤ 10 %); the first slab (0.25 wide) at each wall:
-  {100 * (r["profile"]["density"][0] / r["n_bulk"] - 1):+.1f} % (lower),
-  {100 * (r["profile"]["density"][-1] / r["n_bulk"] - 1):+.1f} % (upper). The fluid layers
-  against the frozen particles (a peak at the surface, a dip 0.4 r_c in); the two walls
-  differ, each having its own random frozen particles.
-- Temperature: the slab temperatures deviate from k_BT by at most {100 * r["t_max_dev"]:+.2f} %
-  ({r["t_max_z"]:.1f} standard errors at most); the whole fluid's is {r["temperature"][0]:.4f} ±
-  {r["temperature"][1]:.4f}. (`crates/fpmd-io/tests/walls.rs` tests the same, at 4 standard
-  errors, for every slab.)
+| frozen particles | bulk density (more than 2 r_c from the walls) | largest deviation within 1 r_c | where | first slab (0.25 wide) at each wall | slab temperatures, largest deviation from k_BT |
+|---|---|---|---|---|---|
+| equilibrated (default) | {r["n_bulk"]:.4f} | {100 * r["density_dev"]:+.1f} % | y = {r["density_dev_y"]:.3f} | {first_slabs(r)} | {100 * r["t_max_dev"]:+.2f} % ({r["t_max_z"]:.1f} standard errors) |
+| random | {r_random["n_bulk"]:.4f} | {100 * r_random["density_dev"]:+.1f} % | y = {r_random["density_dev_y"]:.3f} | {first_slabs(r_random)} | {100 * r_random["t_max_dev"]:+.2f} % ({r_random["t_max_z"]:.1f} standard errors) |
+
+- Density: against uniformly random frozen particles (an ideal gas, with close pairs and
+  holes the DPD fluid does not have) the fluid layers, a peak at the surface and a dip
+  0.4 r_c in. Cut from an equilibrated block of the fluid, the frozen particles have the
+  fluid's own structure and the fluid's density stays within the issue's 10 % up to the
+  surface. The choice among 32 cuts of the block ([model.md §9](model.md#9-walls)) is part
+  of that: a block of a few hundred particles is one sample of the fluid, its layer under
+  the surface fluctuates by 10–20 %, and the fluid's first layer follows it.
+- Temperature: the whole fluid's is {r["temperature"][0]:.4f} ± {r["temperature"][1]:.4f} (dpd-vv at dt = 0.01
+  runs about 0.5 % hot in a periodic box too, [viscosity.md](viscosity.md)).
+  `crates/fpmd-io/tests/walls.rs` tests every slab at 4 standard errors.
 - Penetration: over every thermo row of every wall run of this study ({steps} rows: every
   step of the Couette and rest runs, every 10th step of the slit and pipe runs), the
   number of particles inside a wall at the end of the step added up to **{inside}**
@@ -605,26 +775,31 @@ yet (the slit and Couette flows agree with Lees–Edwards); see the open points 
 
 ## Cost
 
-Wall time per particle and step, DPD, {c["particles"]} particles, {THREADS} threads, the
-mean of two runs each, on a shared machine that other builds kept busy (the absolute
-times are several times those of an idle machine, and the ratio is uncertain by several
-per cent):
+Wall time per particle and step, DPD, {c["particles"]} particles, {THREADS} thread(s), the
+mean of two runs each, on a shared machine that other builds kept busy (the ratio is
+uncertain by several per cent):
 periodic box {co["periodic"][0]:.1f} ns, between walls {co["walls"][0]:.1f} ns
 ({pct(co["walls"][0], co["periodic"][0]):+.0f} %). The walls' term visits only the fluid
 particles within a cutoff of a surface, and the frozen particles never meet each other.
+Making the frozen particles adds a run of the fluid block (20 time units, a few hundred
+particles per wall) at the start: about a second here.
 
 ## Open points
 
-- The pipe's viscosity is {pct(eh[0], le[0]):+.1f} % from the Lees–Edwards value (the issue asks 3 %).
-- The density next to a wall deviates by up to {100 * abs(r["density_dev"]):.0f} % (the issue aims at 10 %):
-  the frozen particles are an ideal gas, and the fluid layers against them; frozen
-  particles taken from an equilibrated fluid, or placed in even layers along the normal,
-  are the next thing to try.
+- The pipe's viscosity is {pct(eta_wide, le[0]):+.1f} % from the Lees–Edwards value at R = {pi_wide["radius"]:g}, within the
+  issue's 3 %, but {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g}, whichever wall and fit: not the fit, the slip
+  or the layering (above), and more than a wall layer of fixed width would give. Next: a
+  radius between (6.5), the stress the wall transmits by ring against n g R/2, and a
+  longer run of the slit DPD flow, whose {pct(ed[0], le[0]):+.1f} % is not yet resolved from 0.
+- Slip lengths of DPD (spins frozen) exceed the issue's 0.1 r_c a little: Couette
+  {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f} r_c (the FPM with spin: {po["b"]:+.3f}). The FPM's wall
+  friction acts on the spin too; for DPD a wall–fluid friction above the fluid's own γ
+  (a `[[pairs]]` entry of the fluid with the wall type) is the next thing to try.
 - The Couette comparison's error ({100 * e[1] / e[0]:.1f} %) needs a longer run to resolve 2 %.
-- Slip lengths: Couette {c["b"][0]:+.3f} and {c["b"][1]:+.3f} r_c, slit {po["b"]:+.3f} r_c (the issue asks
-  |b| ≤ 0.1 r_c); their errors are not estimated here.
-- Not yet: walls with the pair-split integrator, under MPI, plane walls away from the box
-  faces, and walls on two axes (corners).
+- The slip lengths' errors are not estimated (a block analysis of the fitted intercepts).
+- Not yet: walls under MPI, plane walls away from the box faces, and walls on two axes
+  (corners). The pair-split integrator takes walls (their friction and noise explicit in
+  the kicks, [model.md §9](model.md#9-walls)); this study runs dpd-vv only.
 """
     with open(os.path.join(DOCS, "walls.md"), "w") as f:
         f.write(text)
