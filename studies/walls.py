@@ -13,7 +13,8 @@ radius 5; the wall-fluid pair is the fluid's own.
      slip length b at each wall is how far beyond the surface the line reaches the
      wall's velocity; eta = (F_x / A) / (dv_x/dy) from each wall's force on the fluid
      (thermo.csv wall0_fx, wall1_fx, written every step, so that their mean is the
-     time average of the momentum the walls transfer).
+     time average of the momentum the walls transfer). Once more with twice the
+     fluid-wall friction (gamma = 9), for its slip.
   2. Lees-Edwards viscosity -<Pi_yx>/gamma_dot of the same fluid at gamma_dot = 0.5
      (summary.json), for DPD and the FPM.
   3. Slit Poiseuille (FPM with spin, and DPD): walls at rest, body force g = 0.05; the
@@ -27,7 +28,8 @@ radius 5; the wall-fluid pair is the fluid's own.
      profile (rings 0.25 wide about the axis, from trajectory.xyz every 100 steps) is
      fitted by v = A - (n g / 4 eta) r^2 directly, A = (n g / 4 eta)(R + b)^2 holding
      the slip b. Once with the default frozen particles (equilibrated) and once with
-     structure = "random", to tell the fit, the slip and the layering apart.
+     structure = "random", to tell the fit, the slip and the layering apart; and a
+     pipe of radius 8 (box 6 x 18 x 18), for the size.
   5. At rest between still walls (DPD): the density and temperature profiles, with
      the equilibrated frozen particles and with random ones.
   6. Cost: steps of the same fluid (N = 1800) with walls and in a periodic box.
@@ -225,11 +227,19 @@ def fit_line(y, v, w):
     return s, c, cov
 
 
-def couette(quick):
+def couette(quick, gamma_wall=GAMMA):
     eq, prod = (2000, 3000) if quick else (18000, 30000)
     text = config([LX, H, LZ], ["periodic", "open", "periodic"], 311, False, plane_walls(-V_WALL, V_WALL), "",
                   eq + prod, eq, 1)
-    s, folder = run("couette_dpd", text)
+    name = "couette_dpd"
+    if gamma_wall != GAMMA:
+        # The fluid-wall pair's friction alone changed.
+        old = f'types = ["fluid", "wall"]\ncutoff = 1.0\nconservative = {{ kind = "dpd", a = {A} }}\n' \
+              f'dissipation = {{ kind = "friction", gamma_par = {GAMMA} }}'
+        assert old in text
+        text = text.replace(old, old.replace(f"gamma_par = {GAMMA}", f"gamma_par = {gamma_wall}"))
+        name += f"_gamma{gamma_wall:g}"
+    s, folder = run(name, text)
     p, _ = profile(folder)
     m = bulk(p, 1.0, H - 1.0)
     slope, c, cov = fit_line(p["y"][m], p["v_x"][m], 1.0 / p["v_x_err"][m] ** 2)
@@ -518,6 +528,7 @@ def main():
         RUNS = RUNS + "_quick"
     print("Couette (DPD)")
     c = couette(args.quick)
+    c_friction = couette(args.quick, 2 * GAMMA)
     print("Lees-Edwards")
     le_dpd = lees_edwards(False, args.quick)
     le_fpm = lees_edwards(True, args.quick)
@@ -541,7 +552,7 @@ def main():
                               cost=co), indent=1))
         return
     plots(c, po, pi, r, r_random)
-    write_doc(c, le_dpd, le_fpm, (po, po_dpd), (pi, pi_random, pi_wide), (r, r_random), co)
+    write_doc((c, c_friction), le_dpd, le_fpm, (po, po_dpd), (pi, pi_random, pi_wide), (r, r_random), co)
 
 
 def pct(a, b):
@@ -553,11 +564,12 @@ def versus(x, y):
     return f"{pct(x[0], y[0]):+.2f} % ({(x[0] - y[0]) / math.hypot(x[1], y[1]):+.1f} combined standard errors; the error of the ratio is {100 * math.hypot(x[1] / x[0], y[1] / y[0]):.1f} %)"
 
 
-def write_doc(c, le_dpd, le_fpm, slits, pipes, rests, co):
+def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
+    c, c_friction = couettes
     po, po_dpd = slits
     pi, pi_random, pi_wide = pipes
     r, r_random = rests
-    runs = [c, po, po_dpd, pi, pi_random, pi_wide, r, r_random]
+    runs = [c, c_friction, po, po_dpd, pi, pi_random, pi_wide, r, r_random]
     inside = sum(x["inside"] for x in runs)
     steps = sum(x["rows"] for x in runs)
     p = po["profile"]
@@ -584,6 +596,7 @@ def write_doc(c, le_dpd, le_fpm, slits, pipes, rests, co):
         couette=dict(slope=c["slope"], b=c["b"], stress=c["stress"], eta=c["eta"], eta_bulk=c["eta_bulk"],
                      chi2=c["chi2"],
                      wall_fx=c["wall_fx"], inside=c["inside"], steps=c["rows"]),
+        couette_wall_friction_9=dict(slope=c_friction["slope"], b=c_friction["b"], eta=c_friction["eta"]),
         lees_edwards=dict(dpd=le_dpd, fpm=le_fpm),
         poiseuille=dict(eta=po["eta"], b=po["b"], density=po["density"], chi2=po["chi2"], spin_ratio=spin_ratio,
                         spin_rms_z=spin_z, inside=po["inside"]),
@@ -792,9 +805,12 @@ particles per wall) at the start: about a second here.
   radius between (6.5), the stress the wall transmits by ring against n g R/2, and a
   longer run of the slit DPD flow, whose {pct(ed[0], le[0]):+.1f} % is not yet resolved from 0.
 - Slip lengths of DPD (spins frozen) exceed the issue's 0.1 r_c a little: Couette
-  {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f} r_c (the FPM with spin: {po["b"]:+.3f}). The FPM's wall
-  friction acts on the spin too; for DPD a wall–fluid friction above the fluid's own γ
-  (a `[[pairs]]` entry of the fluid with the wall type) is the next thing to try.
+  {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f} r_c (the FPM with spin: {po["b"]:+.3f}). A stronger
+  wall–fluid friction does not remove it: the same Couette flow with γ = {2 * GAMMA:g} in the
+  fluid–wall `[[pairs]]` entry (the fluid's own {GAMMA:g}) gives b = {c_friction["b"][0]:+.3f} / {c_friction["b"][1]:+.3f} r_c
+  (η from its wall force {c_friction["eta"][0]:.4f} ± {c_friction["eta"][1]:.4f}). The FPM's wall friction acts on the spin
+  too, which may be why its slip is smaller; a DPD wall with γ⊥ (transverse friction) is
+  the next thing to try.
 - The Couette comparison's error ({100 * e[1] / e[0]:.1f} %) needs a longer run to resolve 2 %.
 - The slip lengths' errors are not estimated (a block analysis of the fitted intercepts).
 - Not yet: walls under MPI, plane walls away from the box faces, and walls on two axes
