@@ -13,8 +13,9 @@ radius 5; the wall-fluid pair is the fluid's own.
      slip length b at each wall is how far beyond the surface the line reaches the
      wall's velocity; eta = (F_x / A) / (dv_x/dy) from each wall's force on the fluid
      (thermo.csv wall0_fx, wall1_fx, written every step, so that their mean is the
-     time average of the momentum the walls transfer). Once more with twice the
-     fluid-wall friction (gamma = 9), for its slip.
+     time average of the momentum the walls transfer). Again with twice the
+     fluid-wall friction (gamma = 9), and with a transverse fluid-wall friction
+     (gamma_perp = 4.5), for their slip.
   2. Lees-Edwards viscosity -<Pi_yx>/gamma_dot of the same fluid at gamma_dot = 0.5
      (summary.json), for DPD and the FPM.
   3. Slit Poiseuille (FPM with spin, and DPD): walls at rest, body force g = 0.05; the
@@ -227,18 +228,18 @@ def fit_line(y, v, w):
     return s, c, cov
 
 
-def couette(quick, gamma_wall=GAMMA):
+def couette(quick, wall_friction=None, name="couette_dpd"):
+    """The Couette run; `wall_friction` (e.g. "gamma_par = 9.0") replaces the friction of
+    the fluid-wall pair."""
     eq, prod = (2000, 3000) if quick else (18000, 30000)
     text = config([LX, H, LZ], ["periodic", "open", "periodic"], 311, False, plane_walls(-V_WALL, V_WALL), "",
                   eq + prod, eq, 1)
-    name = "couette_dpd"
-    if gamma_wall != GAMMA:
+    if wall_friction:
         # The fluid-wall pair's friction alone changed.
         old = f'types = ["fluid", "wall"]\ncutoff = 1.0\nconservative = {{ kind = "dpd", a = {A} }}\n' \
               f'dissipation = {{ kind = "friction", gamma_par = {GAMMA} }}'
         assert old in text
-        text = text.replace(old, old.replace(f"gamma_par = {GAMMA}", f"gamma_par = {gamma_wall}"))
-        name += f"_gamma{gamma_wall:g}"
+        text = text.replace(old, old.replace(f"gamma_par = {GAMMA}", wall_friction))
     s, folder = run(name, text)
     p, _ = profile(folder)
     m = bulk(p, 1.0, H - 1.0)
@@ -528,7 +529,8 @@ def main():
         RUNS = RUNS + "_quick"
     print("Couette (DPD)")
     c = couette(args.quick)
-    c_friction = couette(args.quick, 2 * GAMMA)
+    c_friction = couette(args.quick, f"gamma_par = {2 * GAMMA}", "couette_dpd_gamma9")
+    c_perp = couette(args.quick, f"gamma_par = {GAMMA}, gamma_perp = {GAMMA}", "couette_dpd_perp")
     print("Lees-Edwards")
     le_dpd = lees_edwards(False, args.quick)
     le_fpm = lees_edwards(True, args.quick)
@@ -552,7 +554,7 @@ def main():
                               cost=co), indent=1))
         return
     plots(c, po, pi, r, r_random)
-    write_doc((c, c_friction), le_dpd, le_fpm, (po, po_dpd), (pi, pi_random, pi_wide), (r, r_random), co)
+    write_doc((c, c_friction, c_perp), le_dpd, le_fpm, (po, po_dpd), (pi, pi_random, pi_wide), (r, r_random), co)
 
 
 def pct(a, b):
@@ -565,11 +567,11 @@ def versus(x, y):
 
 
 def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
-    c, c_friction = couettes
+    c, c_friction, c_perp = couettes
     po, po_dpd = slits
     pi, pi_random, pi_wide = pipes
     r, r_random = rests
-    runs = [c, c_friction, po, po_dpd, pi, pi_random, pi_wide, r, r_random]
+    runs = [c, c_friction, c_perp, po, po_dpd, pi, pi_random, pi_wide, r, r_random]
     inside = sum(x["inside"] for x in runs)
     steps = sum(x["rows"] for x in runs)
     p = po["profile"]
@@ -597,6 +599,7 @@ def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
                      chi2=c["chi2"],
                      wall_fx=c["wall_fx"], inside=c["inside"], steps=c["rows"]),
         couette_wall_friction_9=dict(slope=c_friction["slope"], b=c_friction["b"], eta=c_friction["eta"]),
+        couette_wall_transverse=dict(slope=c_perp["slope"], b=c_perp["b"], eta=c_perp["eta"]),
         lees_edwards=dict(dpd=le_dpd, fpm=le_fpm),
         poiseuille=dict(eta=po["eta"], b=po["b"], density=po["density"], chi2=po["chi2"], spin_ratio=spin_ratio,
                         spin_rms_z=spin_z, inside=po["inside"]),
@@ -672,7 +675,7 @@ inside a wall at the end of the step of each row.
 |---|---|---|
 | frozen particles | at the fluid's density and structure, say which | cut from an equilibrated block of the fluid (generated at the start of the run, [model.md §9](model.md#9-walls)) |
 | largest density deviation within 1 r_c of a wall | ≤ 10 % | {100 * r["density_dev"]:+.1f} % (random frozen particles: {100 * r_random["density_dev"]:+.1f} %) |
-| slip length \\|b\\| | ≤ 0.1 r_c | at most {b_max:.3f} r_c (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slits {po["b"]:+.3f} (FPM) and {po_dpd["b"]:+.3f} (DPD), pipe {r0 - RADIUS:+.3f}) |
+| slip length \\|b\\| | ≤ 0.1 r_c | at most {b_max:.3f} r_c (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slits {po["b"]:+.3f} (FPM) and {po_dpd["b"]:+.3f} (DPD), pipe {r0 - RADIUS:+.3f}); with a transverse fluid–wall friction (γ⊥ = {GAMMA:g}) the DPD Couette's {c_perp["b"][0]:+.3f} / {c_perp["b"][1]:+.3f} (open points) |
 | pipe η against Lees–Edwards | within 3 % | {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g}, {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g} (radial profile, r < R − 1) |
 | temperature | flat within 2 % | slabs within {100 * abs(r["t_max_dev"]):.2f} % of k_BT |
 | penetration | none | {inside} particles inside a wall over {steps} checked rows |
@@ -808,9 +811,14 @@ particles per wall) at the start: about a second here.
   {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f} r_c (the FPM with spin: {po["b"]:+.3f}). A stronger
   wall–fluid friction does not remove it: the same Couette flow with γ = {2 * GAMMA:g} in the
   fluid–wall `[[pairs]]` entry (the fluid's own {GAMMA:g}) gives b = {c_friction["b"][0]:+.3f} / {c_friction["b"][1]:+.3f} r_c
-  (η from its wall force {c_friction["eta"][0]:.4f} ± {c_friction["eta"][1]:.4f}). The FPM's wall friction acts on the spin
-  too, which may be why its slip is smaller; a DPD wall with γ⊥ (transverse friction) is
-  the next thing to try.
+  (η from its wall force {c_friction["eta"][0]:.4f} ± {c_friction["eta"][1]:.4f}). A transverse friction does: with
+  `gamma_perp = {GAMMA:g}` added to the fluid–wall pair (transverse DPD at the wall, the spins
+  still frozen), b = {c_perp["b"][0]:+.3f} / {c_perp["b"][1]:+.3f} r_c (bulk shear rate {c_perp["slope"][0]:.4f} ± {c_perp["slope"][1]:.4f}, η from the
+  wall force {c_perp["eta"][0]:.4f} ± {c_perp["eta"][1]:.4f}). Central friction damps only the part of a pair's
+  relative velocity along its axis, the transverse one the rest, which next to a wall is
+  mostly the slip (the FPM has γ⊥ at its walls too, and its slit slips by {po["b"]:+.3f} r_c).
+  Not yet measured with it: the density and temperature
+  next to the wall, and the slit and pipe flows.
 - The Couette comparison's error ({100 * e[1] / e[0]:.1f} %) needs a longer run to resolve 2 %.
 - The slip lengths' errors are not estimated (a block analysis of the fitted intercepts).
 - Not yet: walls under MPI, plane walls away from the box faces, and walls on two axes
