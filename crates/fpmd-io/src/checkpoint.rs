@@ -43,8 +43,8 @@
 //! foreign file gives an error, never a panic or a wrong state.
 
 use crate::polymers::Topology;
-use fpmd_core::forces::bonds::{Angle, Bond};
 use fpmd_core::bodies::BodyState;
+use fpmd_core::forces::bonds::{Angle, Bond};
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::simulation::{Clock, Simulation, Snapshot};
 use fpmd_core::state::Particles;

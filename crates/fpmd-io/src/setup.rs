@@ -17,7 +17,7 @@ use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
 use fpmd_core::rng::{Rng, Stream};
 use fpmd_core::simulation::{Clock, Simulation, Snapshot};
-use fpmd_core::solid::{Keeper, Solid};
+use fpmd_core::solid::Solid;
 use fpmd_core::state::initial::{InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
 use fpmd_core::walls::Walls;
@@ -51,34 +51,32 @@ pub fn external_forces<D: Dim>(r: &Resolved) -> ExternalForces<D> {
     }
 }
 
-fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
+fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
     let external = external_forces::<D>(r);
     if !external.is_none() {
         sim.set_external_forces(external);
     }
-    if let Some(w) = walls::<D>(r, &sim.model) {
+    if let Some(w) = walls::<D>(r, &sim.model)? {
         sim.set_walls(Arc::new(w));
     }
-    if let Some(b) = bodies::<D>(r, &sim.model) {
+    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim)) {
         sim.set_bodies(Arc::new(b));
     }
-    sim
+    Ok(sim)
 }
 
 /// The rigid bodies of a resolved configuration, if it has any, at their initial
 /// state: a sphere's constituents fill its ball at the fluid's number density, at
 /// uniformly random positions (a fixed draw of the seed, the ball of each body its
-/// own), shifted so that their centre of mass is the configured centre; tagged after
-/// the fluid and the walls.
-pub fn bodies<D: Dim>(r: &Resolved, model: &Model) -> Option<Bodies<D>> {
+/// own), shifted so that their centre of mass is the configured centre; tagged from
+/// `first_tag` on.
+pub fn bodies<D: Dim>(r: &Resolved, model: &Model, first_tag: u32) -> Option<Bodies<D>> {
     if r.bodies.is_empty() {
         return None;
     }
     let d = D::D;
     let mut lengths = [0.0; 3];
     lengths[..d].copy_from_slice(&r.box_lengths[..d]);
-    let fluid: usize = r.counts.iter().sum();
-    let frozen = walls::<D>(r, model).map_or(0, |w| w.frozen_total());
     let rng = Rng::new(r.settings.seed, Stream::BodyParticles);
     let n = r.model_spec.number_density;
     let specs = r
@@ -127,10 +125,17 @@ pub fn bodies<D: Dim>(r: &Resolved, model: &Model) -> Option<Bodies<D>> {
         model,
         (lengths, r.periodic),
         r.walls.iter().map(|w| w.shape).collect(),
-        (fluid + frozen) as u32,
+        first_tag,
         r.body_repulsion,
         r.settings.timestep,
     ))
+}
+
+/// The first tag of the bodies' constituents: after the fluid's and the walls' frozen
+/// particles of `sim`.
+fn first_body_tag<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> u32 {
+    let fluid: usize = r.counts.iter().sum();
+    (fluid + sim.walls().map_or(0, |w| w.frozen_total())) as u32
 }
 
 /// A uniformly random point in the ball (disc in 2D) of `radius` about the origin:
@@ -150,15 +155,16 @@ fn loop_in_ball(rng: &Rng, body: u64, k: u32, radius: f64, d: usize) -> [f64; 3]
 }
 
 /// The walls of a resolved configuration, if it has any: their frozen particles
-/// tagged after the fluid's.
-pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Option<Walls<D>> {
+/// tagged after the fluid's. An error says why equilibrating their frozen particles
+/// failed.
+pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Result<Option<Walls<D>>, String> {
     if r.walls.is_empty() {
-        return None;
+        return Ok(None);
     }
     let mut lengths = [0.0; 3];
     lengths[..D::D].copy_from_slice(&r.box_lengths[..D::D]);
     let n: usize = r.counts.iter().sum();
-    Some(Walls::new(
+    Walls::new(
         r.walls.clone(),
         model,
         lengths,
@@ -166,24 +172,22 @@ pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Option<Walls<D>> {
         r.model_spec.number_density,
         n as u32,
         (r.settings.seed, r.settings.timestep),
-    ))
+    )
+    .map(Some)
 }
 
 /// Walls and a start: a random start inside a pipe has the particles that fell
 /// outside it drawn again inside (each from its own fixed draws); a state read
 /// from a file may have no particle inside a wall.
 fn place_outside_solids<D: Dim>(r: &Resolved, model: &Model, particles: &mut Particles<D>) -> Result<(), String> {
-    let w = walls::<D>(r, model);
-    let b = bodies::<D>(r, model);
-    if w.is_none() && b.is_none() {
+    if r.walls.is_empty() && r.bodies.is_empty() {
         return Ok(());
     }
-    let keepers: Vec<Box<dyn Keeper + '_>> = w
-        .iter()
-        .map(|w| Solid::<D>::keeper(w))
-        .chain(b.iter().map(|b| Solid::<D>::keeper(b)))
-        .collect();
-    let inside = |x: [f64; 3]| keepers.iter().any(|k| k.inside(x));
+    // Only the shapes are needed, not the walls' frozen particles (nor the tags).
+    let b = bodies::<D>(r, model, 0);
+    let keeper = b.as_ref().map(|b| Solid::<D>::keeper(b));
+    let inside =
+        |x: [f64; 3]| r.walls.iter().any(|s| s.shape.depth(x) > 0.0) || keeper.as_ref().is_some_and(|k| k.inside(x));
     let rng = Rng::new(r.settings.seed, Stream::WallParticles);
     for k in 0..particles.len() {
         let mut x = D::vector_xyz(particles.positions[k]);
@@ -237,7 +241,7 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
         polymers::lay_out_chains(plan, &mut particles, &b, r.settings.seed);
     }
     let bonds = polymers::bonds_term(r, &particles, &b)?;
-    let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r);
+    let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r)?;
     if let Some(bonds) = bonds {
         sim.set_bonds(Arc::new(bonds));
     }
@@ -299,7 +303,7 @@ pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> R
         (Ok(_), true) => return Err("rank 0 could not make the initial state".into()),
     };
     let sim = Simulation::new_decomposed(model, b, particles, r.settings, decomposition)?;
-    Ok(with_flow(sim, r))
+    with_flow(sim, r)
 }
 
 /// One rank's part of a split run continued from a checkpoint (read by rank 0; the
@@ -341,7 +345,7 @@ pub fn from_checkpoint_decomposed<D: Dim>(
         shear_offset: heard[3],
     };
     let sim = Simulation::from_snapshot_decomposed(model, sim_box::<D>(r), snap, r.settings, decomposition)?;
-    Ok(with_flow_resumed(sim, r))
+    with_flow_resumed(sim, r)
 }
 
 /// The simulation stored in a checkpoint, continuing exactly.
@@ -349,9 +353,11 @@ pub fn from_checkpoint<D: Dim>(r: &Resolved, ck: &Checkpoint) -> Result<Simulati
     check_dimension::<D>(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let snap = checked_snapshot::<D>(r, &model, ck)?;
-    let sim = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
     with_bonds_resumed(
-        with_body_states(sim, &ck.bodies)?,
+        with_body_states(
+            with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r)?,
+            &ck.bodies,
+        )?,
         r,
         ck.topology.clone().map(|t| (t, "the checkpoint")),
     )
@@ -414,15 +420,15 @@ fn check_state<D: Dim>(snap: &Snapshot<D>, b: &SimBox<D>) -> Result<(), String> 
 
 /// A resumed run keeps the forces of its checkpoint (they carry that step's noise and
 /// already include the external forces): only the forces from now on change.
-fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Simulation<D> {
+fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
     sim.set_external_forces_from_now(external_forces::<D>(r));
-    if let Some(w) = walls::<D>(r, &sim.model) {
+    if let Some(w) = walls::<D>(r, &sim.model)? {
         sim.set_walls_from_now(Arc::new(w));
     }
-    if let Some(b) = bodies::<D>(r, &sim.model) {
+    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim)) {
         sim.set_bodies_from_now(Arc::new(b));
     }
-    sim
+    Ok(sim)
 }
 
 /// Put the bodies of a resumed run where its checkpoint (or the run it continues)
@@ -485,7 +491,7 @@ pub fn continued_under<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> Result<Simu
     if r.settings.timestep != sim.settings.timestep || sim_box::<D>(r).shear_rate != sim.sim_box.shear_rate {
         snap.clock = sim.clock_now();
     }
-    let next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r);
+    let next = with_flow_resumed(Simulation::from_snapshot(model, sim_box::<D>(r), snap, r.settings), r)?;
     let states = sim.bodies().map(|b| b.states()).unwrap_or_default();
     let kept = sim
         .bonds()

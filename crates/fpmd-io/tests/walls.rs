@@ -117,8 +117,25 @@ fn the_fluid_gains_the_momentum_the_walls_give() {
     // Velocity Verlet: each step's momentum change is half the wall force before
     // the drift, the bounces' impulse, and half the force after it. The pairs
     // between fluid particles add nothing but round-off.
-    let dt = 0.02;
-    let mut s = sim(&slit([4.0, 6.0, 4.0], 2.0, true, 2, dt));
+    momentum_balance(&slit([4.0, 6.0, 4.0], 2.0, true, 2, 0.02));
+}
+
+#[test]
+fn under_pair_split_the_fluid_gains_the_momentum_the_walls_give() {
+    // The same balance: the sweep's pair updates conserve momentum, and the walls'
+    // forces (friction and noise included) enter the kicks around the drift.
+    momentum_balance(&pair_split(&slit([4.0, 6.0, 4.0], 2.0, true, 2, 0.02)));
+}
+
+/// The slit `text` with the pair-split integrator (its default order).
+fn pair_split(text: &str) -> String {
+    text.replace(r#"kind = "dpd-vv""#, r#"kind = "pair-split""#)
+}
+
+fn momentum_balance(text: &str) {
+    let r = Config::parse(text).unwrap().resolve().unwrap();
+    let dt = r.settings.timestep;
+    let mut s = sim(text);
     let wall_force = |s: &Simulation<D3>| {
         let f = s.walls().unwrap().pair_forces();
         std::array::from_fn::<f64, 3, _>(|a| f.iter().map(|w| w[a]).sum())
@@ -217,8 +234,20 @@ fn a_resumed_run_is_bit_identical() {
 /// and its standard error from the spread of the block means.
 #[test]
 fn the_temperature_is_kt_in_every_slab_next_to_still_walls() {
+    kt_in_every_slab(&slit([5.0, 8.0, 5.0], 0.0, false, 5, 0.01));
+}
+
+#[test]
+fn under_pair_split_the_temperature_is_kt_in_every_slab() {
+    // The walls' friction and noise are explicit forces in the kicks, the fluid's
+    // pairs exact updates of the sweep: the fluctuation–dissipation theorem still
+    // holds at the wall to within the same 4 standard errors.
+    kt_in_every_slab(&pair_split(&slit([5.0, 8.0, 5.0], 0.0, false, 5, 0.01)));
+}
+
+fn kt_in_every_slab(text: &str) {
     let ly = 8.0;
-    let mut s = sim(&slit([5.0, ly, 5.0], 0.0, false, 5, 0.01));
+    let mut s = sim(text);
     s.run(1000).unwrap();
     let slabs = 8;
     let blocks = 20;
@@ -304,10 +333,10 @@ fn walls_that_do_not_combine_are_refused_with_one_message() {
         &ok.replace(r#"["periodic", "open", "periodic"]"#, r#"["periodic", "open", "open"]"#),
         &["walls[0]", "z is open"],
     );
-    // The pair-split integrator, and shear.
+    // A structure that is not one.
     refused(
-        &ok.replace(r#"kind = "dpd-vv""#, r#"kind = "pair-split""#),
-        &["[[walls]]", "dpd-vv"],
+        &ok.replacen("type = \"wall\"\n", "type = \"wall\"\nstructure = \"crystal\"\n", 1),
+        &["walls[0].structure", "\"crystal\"", "\"equilibrated\"", "\"random\""],
     );
     // A pipe: 3D, along a periodic axis with the others open, inside the box.
     let pipe = ok
@@ -334,6 +363,67 @@ fn walls_that_do_not_combine_are_refused_with_one_message() {
     refused(
         &pipe_only.replace(r#"axis = "x""#, r#"axis = "y""#),
         &["walls[0]", "periodic axis", "y is open"],
+    );
+}
+
+/// The pairs of `points` closer than `r`, the minimum image along x and z (period `l`).
+fn close_pairs(points: &[[f64; 3]], l: [f64; 3], r: f64) -> usize {
+    let mut close = 0;
+    for (i, p) in points.iter().enumerate() {
+        for q in &points[..i] {
+            let d2: f64 = [0, 1, 2]
+                .iter()
+                .map(|&a| {
+                    let d = p[a] - q[a];
+                    let d = if a == 1 { d } else { d - l[a] * (d / l[a]).round() };
+                    d * d
+                })
+                .sum();
+            close += (d2 < r * r) as usize;
+        }
+    }
+    close
+}
+
+#[test]
+fn the_frozen_particles_are_cut_from_an_equilibrated_fluid() {
+    // The default cuts them from an equilibrated block of the fluid: at the number
+    // density, inside the solid, the same for the same seed, and with the fluid's
+    // correlation hole (fewer close pairs than the ideal gas of `structure = "random"`).
+    let text = slit([6.0, 5.0, 5.0], 0.0, false, 8, 0.02);
+    let random = text.replace("type = \"wall\"\n", "type = \"wall\"\nstructure = \"random\"\n");
+    let (a, b, c) = (sim(&text), sim(&text), sim(&random));
+    let (wa, wc) = (a.walls().unwrap(), c.walls().unwrap());
+    let l = [6.0, 5.0, 5.0];
+    let mut close = [0, 0];
+    for w in 0..2 {
+        let p = wa.frozen_positions(w, 0.0);
+        assert!(
+            p == b.walls().unwrap().frozen_positions(w, 0.0),
+            "wall {w}: the same seed, other particles"
+        );
+        // 3 × 30 per wall, within the rounding of the tiles' edges.
+        assert!(
+            (p.len() as f64 - 90.0).abs() < 10.0,
+            "wall {w}: {} frozen particles",
+            p.len()
+        );
+        let (lo, hi) = if w == 0 { (-1.0, 0.0) } else { (5.0, 6.0) };
+        assert!(
+            p.iter().all(|x| x[1] >= lo && x[1] < hi),
+            "wall {w}: a frozen particle outside its solid"
+        );
+        close[0] += close_pairs(&p, l, 0.3);
+        close[1] += close_pairs(&wc.frozen_positions(w, 0.0), l, 0.3);
+    }
+    // An ideal gas has about 2 × 90 · 89/2 · (4π/3) 0.3³ / 30 ≈ 30 such pairs (± 5);
+    // the fluid fewer than half as many.
+    assert!(close[1] > 15, "the random walls have only {} close pairs", close[1]);
+    assert!(
+        2 * close[0] < close[1],
+        "equilibrated: {} close pairs, random: {}",
+        close[0],
+        close[1]
     );
 }
 
