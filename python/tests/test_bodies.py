@@ -56,7 +56,8 @@ def test_the_bodies_state_comes_as_arrays():
     np.testing.assert_allclose(b["position"][0], [4.0, 4.0, 4.0], atol=1e-12)
     np.testing.assert_allclose(b["velocity"][0], [0.5, 0.0, 0.0])
     np.testing.assert_allclose(np.sum(b["orientation"][0] ** 2), 1.0)
-    assert b["mass"][0] == round(3.0 * 4 / 3 * np.pi * 1.5**3)
+    # About n V constituents of mass 1, cut from an equilibrated block of the fluid.
+    assert abs(b["mass"][0] - 3.0 * 4 / 3 * np.pi * 1.5**3) < 15
     assert not b["fixed"][0]
     sim.run(50)
     after = sim.bodies()

@@ -20,7 +20,7 @@ use fpmd_core::simulation::{Clock, Simulation, Snapshot};
 use fpmd_core::solid::Solid;
 use fpmd_core::state::initial::{InitialState, RandomPlacement};
 use fpmd_core::state::Particles;
-use fpmd_core::walls::Walls;
+use fpmd_core::walls::{structure, Walls};
 use std::sync::Arc;
 
 /// The box of a resolved configuration.
@@ -59,68 +59,113 @@ fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<
     if let Some(w) = walls::<D>(r, &sim.model)? {
         sim.set_walls(Arc::new(w));
     }
-    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim)) {
+    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim))? {
         sim.set_bodies(Arc::new(b));
     }
     Ok(sim)
 }
 
 /// The rigid bodies of a resolved configuration, if it has any, at their initial
-/// state: a sphere's constituents fill its ball at the fluid's number density, at
-/// uniformly random positions (a fixed draw of the seed, the ball of each body its
-/// own), shifted so that their centre of mass is the configured centre; tagged from
-/// `first_tag` on.
-pub fn bodies<D: Dim>(r: &Resolved, model: &Model, first_tag: u32) -> Option<Bodies<D>> {
+/// state, tagged from `first_tag` on. A sphere's constituents are the fluid's own
+/// structure: a ball cut from an equilibrated periodic block of the most numerous
+/// fluid type at the fluid's number density ([`structure::equilibrated_block`], the
+/// walls' generator, with a seed drawn from the bodies' stream), of 32 cuts at shifts
+/// of the block the one with the most even density in the four layers under its
+/// surface; then shifted so that their centre of mass is the configured centre.
+pub fn bodies<D: Dim>(r: &Resolved, model: &Model, first_tag: u32) -> Result<Option<Bodies<D>>, String> {
     if r.bodies.is_empty() {
-        return None;
+        return Ok(None);
     }
     let d = D::D;
     let mut lengths = [0.0; 3];
     lengths[..d].copy_from_slice(&r.box_lengths[..d]);
     let rng = Rng::new(r.settings.seed, Stream::BodyParticles);
     let n = r.model_spec.number_density;
-    let specs = r
-        .bodies
-        .iter()
-        .enumerate()
-        .map(|(b, plan)| {
-            let (mut points, surface) = match &plan.shape {
-                BodyShape::Sphere { radius } => {
-                    let volume = plan.volume(d, n);
-                    let count = ((n * volume).round() as usize).max(2);
-                    let points: Vec<[f64; 3]> = (0..count)
-                        .map(|k| loop_in_ball(&rng, b as u64, k as u32, *radius, d))
-                        .collect();
-                    (points, Surface::Sphere(*radius))
+    let fluid_type = (0..r.counts.len())
+        .max_by_key(|&t| (r.counts[t], usize::MAX - t))
+        .unwrap_or(0);
+    let own = model.pair(fluid_type, fluid_type).cutoff;
+    let edges = structure::block_lengths(lengths, r.periodic, own, d);
+    let b = rng.block([u32::MAX, 1, 0, 0]);
+    let block_seed = ((b[1] as u64 & 0x00ff_ffff) << 32) | b[0] as u64;
+    let mut block = None;
+    let mut specs = vec![];
+    for (k, plan) in r.bodies.iter().enumerate() {
+        let (mut points, surface) = match &plan.shape {
+            BodyShape::Sphere { radius } => {
+                if block.is_none() {
+                    block = Some(structure::equilibrated_block(
+                        model,
+                        fluid_type,
+                        n,
+                        edges,
+                        block_seed,
+                        r.settings.timestep,
+                    )?);
                 }
-                BodyShape::Points {
-                    offsets,
-                    contact_radius,
-                } => (offsets.clone(), Surface::Balls(*contact_radius)),
-            };
-            // The centre of mass at the configured centre (one type: equal masses).
-            let mut mean = [0.0; 3];
-            for p in &points {
-                for a in 0..d {
-                    mean[a] += p[a] / points.len() as f64;
+                let block = block.as_ref().unwrap();
+                let centre = plan.centre;
+                // Cuts at shifts of the block, each body's own (a fixed draw).
+                let fills: Vec<Vec<[f64; 3]>> = (0..32u32)
+                    .map(|c| {
+                        let u = rng.particle_uniforms(k as u64, 1, 0, c);
+                        let shift = std::array::from_fn(|a| if a < d { u[a] * edges[a] } else { 0.0 });
+                        let b = structure::shifted(block, edges, shift, d);
+                        structure::fill_ball(&b, edges, centre, *radius, d)
+                    })
+                    .collect();
+                let depth = |x: [f64; 3]| radius - (0..d).map(|a| (x[a] - centre[a]).powi(2)).sum::<f64>().sqrt();
+                let volume = |d1: f64, d2: f64| {
+                    let (r1, r2) = ((radius - d1).max(0.0), (radius - d2).max(0.0));
+                    if d == 3 {
+                        4.0 / 3.0 * std::f64::consts::PI * (r1.powi(3) - r2.powi(3))
+                    } else {
+                        std::f64::consts::PI * (r1 * r1 - r2 * r2)
+                    }
+                };
+                let best = structure::most_even(&fills, n, (4, own / 4.0), depth, volume);
+                let mut points = fills.into_iter().nth(best).unwrap();
+                if points.len() < 2 {
+                    return Err(format!(
+                        "bodies[{k}]: the sphere of radius {radius} holds {} constituents at the fluid's density; a \
+                         body needs at least two",
+                        points.len()
+                    ));
                 }
-            }
-            for p in points.iter_mut() {
-                for a in 0..d {
-                    p[a] += plan.centre[a] - mean[a];
+                for p in points.iter_mut() {
+                    for c in p.iter_mut().skip(d) {
+                        *c = 0.0;
+                    }
                 }
+                (points, Surface::Sphere(*radius))
             }
-            BodySpec {
-                constituents: points,
-                surface,
-                type_index: plan.type_index,
-                velocity: plan.velocity,
-                angular_velocity: plan.angular_velocity,
-                fixed: plan.fixed,
+            BodyShape::Points {
+                offsets,
+                contact_radius,
+            } => (offsets.clone(), Surface::Balls(*contact_radius)),
+        };
+        // The centre of mass at the configured centre (one type: equal masses).
+        let mut mean = [0.0; 3];
+        for p in &points {
+            for a in 0..d {
+                mean[a] += p[a] / points.len() as f64;
             }
-        })
-        .collect();
-    Some(Bodies::new(
+        }
+        for p in points.iter_mut() {
+            for a in 0..d {
+                p[a] += plan.centre[a] - mean[a];
+            }
+        }
+        specs.push(BodySpec {
+            constituents: points,
+            surface,
+            type_index: plan.type_index,
+            velocity: plan.velocity,
+            angular_velocity: plan.angular_velocity,
+            fixed: plan.fixed,
+        });
+    }
+    Ok(Some(Bodies::new(
         specs,
         model,
         (lengths, r.periodic),
@@ -128,7 +173,7 @@ pub fn bodies<D: Dim>(r: &Resolved, model: &Model, first_tag: u32) -> Option<Bod
         first_tag,
         r.body_repulsion,
         r.settings.timestep,
-    ))
+    )))
 }
 
 /// The first tag of the bodies' constituents: after the fluid's and the walls' frozen
@@ -136,22 +181,6 @@ pub fn bodies<D: Dim>(r: &Resolved, model: &Model, first_tag: u32) -> Option<Bod
 fn first_body_tag<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> u32 {
     let fluid: usize = r.counts.iter().sum();
     (fluid + sim.walls().map_or(0, |w| w.frozen_total())) as u32
-}
-
-/// A uniformly random point in the ball (disc in 2D) of `radius` about the origin:
-/// draws of the cube until one falls inside (each attempt its own fixed draw).
-fn loop_in_ball(rng: &Rng, body: u64, k: u32, radius: f64, d: usize) -> [f64; 3] {
-    for attempt in 0u8.. {
-        let u = rng.particle_uniforms(body, attempt, 0, k);
-        let mut p = [0.0; 3];
-        for a in 0..d {
-            p[a] = (2.0 * u[a] - 1.0) * radius;
-        }
-        if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < radius * radius {
-            return p;
-        }
-    }
-    unreachable!("the ball fills over half its cube: some attempt falls inside")
 }
 
 /// The walls of a resolved configuration, if it has any: their frozen particles
@@ -184,7 +213,7 @@ fn place_outside_solids<D: Dim>(r: &Resolved, model: &Model, particles: &mut Par
         return Ok(());
     }
     // Only the shapes are needed, not the walls' frozen particles (nor the tags).
-    let b = bodies::<D>(r, model, 0);
+    let b = bodies::<D>(r, model, 0)?;
     let keeper = b.as_ref().map(|b| Solid::<D>::keeper(b));
     let inside =
         |x: [f64; 3]| r.walls.iter().any(|s| s.shape.depth(x) > 0.0) || keeper.as_ref().is_some_and(|k| k.inside(x));
@@ -425,7 +454,7 @@ fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Sim
     if let Some(w) = walls::<D>(r, &sim.model)? {
         sim.set_walls_from_now(Arc::new(w));
     }
-    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim)) {
+    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim))? {
         sim.set_bodies_from_now(Arc::new(b));
     }
     Ok(sim)
