@@ -45,6 +45,10 @@ DOCS = os.path.join(ROOT, "docs")
 
 RHO, KT, A, GAMMA, INERTIA, DT = 3.0, 1.0, 25.0, 4.5, 0.1, 0.01
 RATE = 0.2
+# The free sphere's fits (time units) and blocks.
+FIT_MSD = (2.0, 10.0)
+FIT_ROT = (1.0, 20.0)
+BLOCKS = 10
 G = 0.004
 RADIUS = 2.0
 # (radius, boxes): each radius at two box sizes, the diameter at most half the box.
@@ -227,8 +231,33 @@ def free_sphere(quick):
         b = np.array([c.mean() for c in np.array_split(x, 20)])
         return float(b.mean()), float(b.std(ddof=1) / math.sqrt(len(b)))
 
+    # Mean-square displacement and orientation correlation of the body's axes, per block
+    # of the production, each fitted: D from MSD = 6 D t over FIT_MSD, D_r from
+    # C(t) = <e(0).e(t)> = exp(-2 D_r t) over FIT_ROT (time units).
+    every = float(t["time"][1] - t["time"][0])
+    pos = np.stack([t[f"body0_{a}"][keep] for a in "xyz"], axis=1)
+    axes = rot  # rows: space components; columns: body axes
+    max_lag = int(FIT_ROT[1] / every)
+    lags = np.arange(1, max_lag + 1)
+    msd_blocks, c_blocks = [], []
+    for bp, ba in zip(np.array_split(pos, BLOCKS), np.array_split(axes, BLOCKS)):
+        msd_blocks.append([np.mean(np.sum((bp[k:] - bp[:-k]) ** 2, axis=1)) for k in lags])
+        c_blocks.append([np.mean(np.einsum("nij,nij->n", ba[k:], ba[:-k])) / 3 for k in lags])
+    msd_blocks, c_blocks = np.array(msd_blocks), np.array(c_blocks)
+    times = lags * every
+    fit_t = (times >= FIT_MSD[0]) & (times <= FIT_MSD[1])
+    fit_r = (times >= FIT_ROT[0]) & (times <= FIT_ROT[1])
+    d_blocks = [np.polyfit(times[fit_t], m[fit_t], 1)[0] / 6 for m in msd_blocks]
+    dr_blocks = [-np.polyfit(times[fit_r], np.log(np.clip(c[fit_r], 1e-12, None)), 1)[0] / 2 for c in c_blocks]
+    mean_se = lambda x: (float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x))))
     return dict(trans=block(trans), rot=block(rotational), mass=mass, moments=moments.tolist(),
-                inside=int(t["body_inside"].sum()), rows=len(t["step"]))
+                inside=int(t["body_inside"].sum()), rows=len(t["step"]), box=box,
+                diffusion=mean_se(d_blocks), rotational_diffusion=mean_se(dr_blocks),
+                curves=dict(t=times.tolist(), msd=msd_blocks.mean(axis=0).tolist(),
+                            msd_err=(msd_blocks.std(axis=0, ddof=1) / math.sqrt(BLOCKS)).tolist(),
+                            c=c_blocks.mean(axis=0).tolist(),
+                            c_err=(c_blocks.std(axis=0, ddof=1) / math.sqrt(BLOCKS)).tolist()),
+                duration=float(t["time"][keep][-1] - t["time"][keep][0]))
 
 
 def cost(quick):
@@ -265,14 +294,61 @@ def main():
         eta = lees_edwards(fpm, args.quick)
         res[label] = dict(eta=eta, drag=[drag(fpm, a, box, eta, args.quick) for a, boxes in DRAG for box in boxes])
     res["free"] = free_sphere(args.quick)
+    # Stokes-Einstein with the FPM's a_h from the drag on the sphere of the same radius
+    # and box, and the periodic-image correction of the translational diffusion.
+    eta = res["fpm"]["eta"][0]
+    fr = res["free"]
+    same = [d for d in res["fpm"]["drag"] if d["radius"] == RADIUS and d["box"] == fr["box"]][0]
+    a_h = same["a_h"][0]
+    fr["theory"] = dict(
+        a_h=a_h,
+        D=KT / (6 * math.pi * eta * a_h) - 2.837297 * KT / (6 * math.pi * eta * fr["box"]),
+        D_unbounded=KT / (6 * math.pi * eta * a_h),
+        D_r=KT / (8 * math.pi * eta * a_h**3),
+    )
     res["cost"] = cost(args.quick)
+    plots(res)
     with open(os.path.join(DOCS, "colloids.json"), "w") as f:
         json.dump(res, f, indent=1)
     write_doc(res, args.quick)
 
 
+def plots(res):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    os.makedirs(os.path.join(DOCS, "colloids"), exist_ok=True)
+    fr = res["free"]
+    c = fr["curves"]
+    t = np.array(c["t"])
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    ax1.errorbar(t, c["msd"], yerr=c["msd_err"], fmt=".", ms=2, label="measured")
+    d, a_h = fr["diffusion"][0], fr["theory"]["a_h"]
+    ax1.plot(t, 6 * d * t, label=f"6 D t, D = {d:.4f} (fit {FIT_MSD[0]:g}–{FIT_MSD[1]:g})")
+    ax1.plot(t, 6 * fr["theory"]["D"] * t, "--", label=f"6 D t, Stokes–Einstein with a_h = {a_h:.2f}")
+    ax1.set_xlabel("t")
+    ax1.set_ylabel("MSD of the sphere's centre")
+    ax1.legend(fontsize=7)
+    ax2.errorbar(t, c["c"], yerr=c["c_err"], fmt=".", ms=2, label="measured")
+    dr = fr["rotational_diffusion"][0]
+    ax2.plot(t, np.exp(-2 * dr * t), label=f"exp(−2 D_r t), D_r = {dr:.4f}")
+    ax2.plot(t, np.exp(-2 * fr["theory"]["D_r"] * t), "--", label="kT/(8πη a_h³)")
+    ax2.set_xlabel("t")
+    ax2.set_ylabel("⟨e(0)·e(t)⟩ of the body axes")
+    ax2.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(DOCS, "colloids", "free_sphere.png"), dpi=120)
+    plt.close(fig)
+
+
 def fmt(x, e, n=4):
     return f"{x:.{n}f} ± {e:.{n}f}"
+
+
+def pct(x, ref):
+    return f"{(x / ref - 1) * 100:+.1f} %"
 
 
 def write_doc(res, quick):
@@ -355,6 +431,29 @@ def write_doc(res, quick):
         "rotational temperature about 8 % high per 0.01 of dt (1.17 at dt = 0.02, 1.09 at 0.01) and tests it at "
         "dt = 0.005.",
         "",
+        "## A free sphere: Brownian motion",
+        "",
+        f"From the same run ({fr['duration']:.0f} time units of production, {BLOCKS} blocks): the mean-square "
+        f"displacement of the centre, fitted by 6Dt over t = {FIT_MSD[0]:g}–{FIT_MSD[1]:g}, and the correlation of "
+        f"the body axes, ⟨e(0)·e(t)⟩ = exp(−2D_r t) fitted over t = {FIT_ROT[0]:g}–{FIT_ROT[1]:g}, against "
+        f"Stokes–Einstein with the FPM's a_h = {fr['theory']['a_h']:.3f} from the drag on the same sphere in the same "
+        "box and its Lees–Edwards η:",
+        "",
+        "| quantity | measured | expected |",
+        "|---|---|---|",
+        f"| D_L | {fmt(*fr['diffusion'])} | {fr['theory']['D']:.4f} = kT/(6πη a_h) − 2.837297 kT/(6πηL) "
+        f"({fr['theory']['D_unbounded']:.4f} − {fr['theory']['D_unbounded'] - fr['theory']['D']:.4f}) |",
+        f"| D_r | {fmt(*fr['rotational_diffusion'])} | {fr['theory']['D_r']:.4f} = kT/(8πη a_h³), no finite-size "
+        "correction |",
+        "",
+        f"Differences: D_L {pct(fr['diffusion'][0], fr['theory']['D'])}, D_r "
+        f"{pct(fr['rotational_diffusion'][0], fr['theory']['D_r'])}. A run of {fr['duration']:.0f} time units "
+        "resolves D_L to the error shown, not to the issue's 5 % (that needs about ten times longer), and the "
+        "block errors of such short blocks are themselves uncertain; the rotational correction for the periodic "
+        "images (of order φ) is left out.",
+        "",
+        "![free sphere](colloids/free_sphere.png)",
+        "",
         "## Cost",
         "",
     ]
@@ -368,11 +467,10 @@ def write_doc(res, quick):
         "",
         "## Not measured yet",
         "",
-        "- Brownian translational and rotational diffusion of a free sphere against D_L = kT/(6πη a_h) − "
-        "2.837297 kT/(6πηL) and D_r = kT/(8πη a_h³): a 5 % measurement of D needs runs of 10⁴–10⁵ time units "
-        "(hours of CPU), not yet run.",
-        "- Radii 1.5 and 3, and the number of fluid particles each fluid needs for a given accuracy (the paper's "
-        "claim that the FPM's shear forces need fewer).",
+        "- Diffusion to 5 %: a run of about 10⁴ time units (hours of CPU).",
+        "- The number of fluid particles each fluid needs for a given accuracy of a_h (the paper's claim that the "
+        "FPM's shear forces need fewer): the table above has a_h/a at three radii for both fluids, not yet the "
+        "convergence study.",
     ]
     with open(os.path.join(DOCS, "colloids.md"), "w") as f:
         f.write("\n".join(lines) + "\n")

@@ -1000,6 +1000,11 @@ impl Config {
             .iter()
             .map(|p| (p.types.0, p.types.1, p.cutoff))
             .collect();
+        let initial_kind = match initial {
+            InitialPlan::Random => "random",
+            InitialPlan::Generated(_) => "generated",
+            InitialPlan::File(_) => "file",
+        };
         let walls = walls::resolve(
             &self.walls,
             &walls::Context {
@@ -1010,11 +1015,7 @@ impl Config {
                 counts: &counts,
                 cutoffs: &cutoffs,
                 sheared: flow.shear_rate != 0.0,
-                initial_kind: match initial {
-                    InitialPlan::Random => "random",
-                    InitialPlan::Generated(_) => "generated",
-                    InitialPlan::File(_) => "file",
-                },
+                initial_kind,
             },
         )?;
         let (bodies, body_repulsion) = bodies::resolve(
@@ -1030,11 +1031,7 @@ impl Config {
                 walls: &walls,
                 number_density,
                 sheared: flow.shear_rate != 0.0,
-                initial_kind: match initial {
-                    InitialPlan::Random => "random",
-                    InitialPlan::Generated(_) => "generated",
-                    InitialPlan::File(_) => "file",
-                },
+                initial_kind,
             },
         )?;
         let type_names: Vec<String> = self.types.iter().map(|t| t.name.clone()).collect();

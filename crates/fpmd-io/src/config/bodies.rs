@@ -241,32 +241,13 @@ pub(super) fn resolve(
     let mut out: Vec<BodyPlan> = vec![];
     for (k, b) in bodies.iter().enumerate() {
         let key = format!("bodies[{k}]");
-        let Some(t) = c.types.iter().position(|t| t.name == b.type_name) else {
-            let names: Vec<&str> = c.types.iter().map(|t| t.name.as_str()).collect();
-            return err(format!(
-                "{key}.type = \"{}\" is not a type; declare it in [[types]] (with count = 0) and give its \
-                 interaction with every type in [[pairs]]; the types are {names:?}",
-                b.type_name
-            ));
-        };
-        if c.counts[t] != 0 || c.types[t].count != Some(0) {
-            return err(format!(
-                "{key}.type = \"{}\": a body's type holds no fluid particles; give types[{t}] count = 0",
-                b.type_name
-            ));
-        }
+        let (t, reach) = super::walls::solid_type(&key, &b.type_name, "body", c.types, c.counts, c.cutoffs)?;
         if wall_types.contains(&t) {
             return err(format!(
                 "{key}.type = \"{}\" is also a wall's type: give bodies a type of their own",
                 b.type_name
             ));
         }
-        let reach = c
-            .cutoffs
-            .iter()
-            .filter(|(p, q, _)| *p == t || *q == t)
-            .map(|x| x.2)
-            .fold(0.0, f64::max);
         let centre = vector(&format!("{key}.center"), &b.center, d)?;
         let velocity = match &b.velocity {
             Some(v) => vector(&format!("{key}.velocity"), v, d)?,

@@ -75,6 +75,37 @@ pub fn fluid_volume(walls: &[WallConfig], box_lengths: &[f64]) -> f64 {
     volume
 }
 
+/// The type of a wall's frozen particles or a body's constituents, `name` in the
+/// entry `key`: a declared type with `count = 0`; and the longest cutoff of its
+/// `[[pairs]]` entries.
+pub(super) fn solid_type(
+    key: &str,
+    name: &str,
+    what: &str,
+    types: &[TypeConfig],
+    counts: &[usize],
+    cutoffs: &[(usize, usize, f64)],
+) -> Result<(usize, f64), ConfigError> {
+    let Some(t) = types.iter().position(|t| t.name == name) else {
+        let names: Vec<&str> = types.iter().map(|t| t.name.as_str()).collect();
+        return err(format!(
+            "{key}.type = \"{name}\" is not a type; declare it in [[types]] (with count = 0) and give its \
+             interaction with every type in [[pairs]]; the types are {names:?}"
+        ));
+    };
+    if counts[t] != 0 || types[t].count != Some(0) {
+        return err(format!(
+            "{key}.type = \"{name}\": a {what}'s type holds no fluid particles; give types[{t}] count = 0"
+        ));
+    }
+    let reach = cutoffs
+        .iter()
+        .filter(|(p, q, _)| *p == t || *q == t)
+        .map(|x| x.2)
+        .fold(0.0, f64::max);
+    Ok((t, reach))
+}
+
 /// What the checks of the walls need from the rest of the configuration.
 pub(super) struct Context<'a> {
     pub dimension: usize,
@@ -106,26 +137,7 @@ pub(super) fn resolve(walls: &[WallConfig], c: &Context<'_>) -> Result<Vec<WallS
     for (k, w) in walls.iter().enumerate() {
         let key = format!("walls[{k}]");
         let a = axis_index(&w.axis, &key, d)?;
-        let Some(t) = c.types.iter().position(|t| t.name == w.type_name) else {
-            let names: Vec<&str> = c.types.iter().map(|t| t.name.as_str()).collect();
-            return err(format!(
-                "{key}.type = \"{}\" is not a type; declare it in [[types]] (with count = 0) and give its \
-                 interaction with every type in [[pairs]]; the types are {names:?}",
-                w.type_name
-            ));
-        };
-        if c.counts[t] != 0 || c.types[t].count != Some(0) {
-            return err(format!(
-                "{key}.type = \"{}\": a wall's type holds no fluid particles; give types[{t}] count = 0",
-                w.type_name
-            ));
-        }
-        let reach = c
-            .cutoffs
-            .iter()
-            .filter(|(p, q, _)| *p == t || *q == t)
-            .map(|x| x.2)
-            .fold(0.0, f64::max);
+        let (t, reach) = solid_type(&key, &w.type_name, "wall", c.types, c.counts, c.cutoffs)?;
         let thickness = match w.thickness {
             None => reach,
             Some(th) => {
