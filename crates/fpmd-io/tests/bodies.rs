@@ -304,3 +304,48 @@ fn a_free_body_has_the_temperature_of_the_fluid() {
         );
     }
 }
+
+/// A disc in a 2D FPM fluid: the momentum of fluid and disc is exact, no fluid particle
+/// is ever inside it, it stays in the plane, and the thread count changes no bit.
+#[test]
+fn a_disc_in_two_dimensions() {
+    let text = suspension(8.0, &[[4.0, 4.0, 0.0]], 1.5, 1.0, "")
+        .replace("dimension = 3", "dimension = 2")
+        .replace("box = [8, 8, 8]", "box = [8, 8]")
+        .replace("center = [4, 4, 0]", "center = [4, 4]")
+        .replace("velocity = [1, 0.0, 0.0]", "velocity = [1, 0.0]");
+    let r = Config::parse(&text).unwrap().resolve().unwrap();
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut s = setup::fresh::<fpmd_core::math::D2>(&r).unwrap();
+            let p0 = s.thermo().momentum;
+            for _ in 0..100 {
+                s.step(false).unwrap();
+                let b = s.bodies().unwrap();
+                assert_eq!(b.report(&s.particles.positions).inside, 0, "step {}", s.step);
+            }
+            let p = s.thermo().momentum;
+            assert!((0..2).all(|a| (p[a] - p0[a]).abs() < 1e-9), "{p:?} {p0:?}");
+            let st = s.bodies().unwrap().states()[0];
+            assert_eq!(st.position[2], 0.0);
+            assert_eq!(st.velocity[2], 0.0);
+            assert_eq!((st.angular_momentum[0], st.angular_momentum[1]), (0.0, 0.0));
+            // The disc turns about z only: its orientation stays a rotation about z.
+            assert!(
+                st.orientation[1].abs() < 1e-12 && st.orientation[2].abs() < 1e-12,
+                "{:?}",
+                st.orientation
+            );
+            let mut bits: Vec<u64> = s
+                .particles
+                .positions
+                .iter()
+                .flat_map(|x| [x[0].to_bits(), x[1].to_bits()])
+                .collect();
+            bits.extend(st.position.iter().chain(&st.orientation).map(|x| x.to_bits()));
+            bits
+        })
+    };
+    assert!(run(1) == run(2), "1 vs 2 threads");
+}
