@@ -349,3 +349,30 @@ fn a_disc_in_two_dimensions() {
     };
     assert!(run(1) == run(2), "1 vs 2 threads");
 }
+
+/// In an open box (no periodic image) the angular momentum of fluid and bodies, orbital
+/// and spin, is exact: the pairs, the bodies' kicks and drifts and the bounces all keep it.
+#[test]
+fn the_angular_momentum_is_exact_in_an_open_box() {
+    let text = suspension(10.0, &[[3.5, 3.5, 5.0], [6.5, 6.5, 5.0]], 1.5, 1.5, "")
+        .replace("box = [10, 10, 10]", "box = [10, 10, 10]\nboundary = \"open\"")
+        .replace(
+            "velocity = [1.5, 0.0, 0.0]",
+            "velocity = [1.5, 0.0, 0.0]\nangular_velocity = [0.5, -1.0, 2.0]",
+        );
+    let mut s = sim(&text);
+    let l0 = s.thermo().angular_momentum;
+    let scale = l0.iter().map(|x| x.abs()).fold(1.0, f64::max);
+    for _ in 0..10 {
+        s.run(20).unwrap();
+        let l = s.thermo().angular_momentum;
+        for a in 0..3 {
+            assert!(
+                (l[a] - l0[a]).abs() < 1e-10 * scale * s.particles.len() as f64,
+                "step {}: angular momentum {l:?}, at the start {l0:?}",
+                s.step
+            );
+        }
+        assert_eq!(inside(&s), 0);
+    }
+}

@@ -29,9 +29,10 @@
 //! particle and body, in which the body's mobility at `x_s` (translation and
 //! rotation) enters beside the particle's; its spin relative to `Ω` likewise, through
 //! the two moments of inertia (unchanged if its type's spin is frozen). The body takes
-//! the opposite impulses, so that momentum is exact and the bounce keeps the kinetic
-//! energy; against a fixed body (infinite mass) it is the walls' rule, `v' = 2u − v`,
-//! `ω' = −ω`.
+//! the opposite momentum and the opposite of the particle's change of angular
+//! momentum about the centre, so that momentum, and in an open box angular momentum,
+//! are exact; the bounce keeps the kinetic energy to first order in the drift. Against
+//! a fixed body (infinite mass) it is the walls' rule, `v' = 2u − v`, `ω' = −ω`.
 //!
 //! Fixed bodies (obstacles) are never integrated; the force on each is reported.
 
@@ -785,7 +786,12 @@ impl<D: Dim> Keeper for Placement<'_, D> {
         let jv = apply(&inverse(&k), vrel);
         let j: [f64; 3] = jv.map(|x| -2.0 * x);
         let v2: [f64; 3] = std::array::from_fn(|a| c.velocity[a] + j[a] / c.mass);
-        let mut angular = cross(xs, j);
+        // The particle's angular momentum about the centre, before (at d with v) and
+        // after (at y with v'): the body takes its opposite, so that the total angular
+        // momentum is exact in an open box (the impulse's arm is x_s only to first
+        // order in the drift).
+        let (before, after) = (cross(d, c.velocity), cross(y, v2));
+        let mut angular: [f64; 3] = std::array::from_fn(|a| c.mass * (after[a] - before[a]));
         // The relative spin reversed likewise, through (1/I_f + I⁻¹)⁻¹.
         let spin = if c.inverse_inertia > 0.0 {
             let mut ks = inv_i;
