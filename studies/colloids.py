@@ -210,6 +210,7 @@ def free_job(quick):
 
 def free_sphere(quick):
     eq = 2000 if quick else 5000
+    box = 10.0
     s, folder = run(*free_job(quick))
     t = thermo(folder)
     keep = t["step"] > eq

@@ -56,6 +56,7 @@
 pub mod bodies;
 pub mod boundary;
 pub mod domain;
+pub mod equilibrate;
 pub mod exact;
 pub mod forces;
 pub mod integrate;

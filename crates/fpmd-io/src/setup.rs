@@ -12,6 +12,7 @@ use crate::polymers;
 use fpmd_core::bodies::{Bodies, BodySpec, BodyState, Surface};
 use fpmd_core::boundary::SimBox;
 use fpmd_core::domain::Decomposition;
+use fpmd_core::equilibrate::equilibrated_block;
 use fpmd_core::forces::term::ExternalForces;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::model::Model;
@@ -68,7 +69,7 @@ fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<
 /// The rigid bodies of a resolved configuration, if it has any, at their initial
 /// state, tagged from `first_tag` on. A sphere's constituents are the fluid's own
 /// structure: a ball cut from an equilibrated periodic block of the most numerous
-/// fluid type at the fluid's number density ([`structure::equilibrated_block`], the
+/// fluid type at the fluid's number density ([`equilibrated_block`], the
 /// walls' generator, with a seed drawn from the bodies' stream), of 32 cuts at shifts
 /// of the block the one with the most even density in the four layers under its
 /// surface; then shifted so that their centre of mass is the configured centre.
@@ -94,7 +95,7 @@ pub fn bodies<D: Dim>(r: &Resolved, model: &Model, first_tag: u32) -> Result<Opt
         let (mut points, surface) = match &plan.shape {
             BodyShape::Sphere { radius } => {
                 if block.is_none() {
-                    block = Some(structure::equilibrated_block(
+                    block = Some(equilibrated_block(
                         model,
                         fluid_type,
                         n,
@@ -193,14 +194,17 @@ pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Result<Option<Walls<D>>, St
     let mut lengths = [0.0; 3];
     lengths[..D::D].copy_from_slice(&r.box_lengths[..D::D]);
     let n: usize = r.counts.iter().sum();
+    let (density, dt) = (r.model_spec.number_density, r.settings.timestep);
+    let equilibrate = |fluid_type, edges, seed| equilibrated_block(model, fluid_type, density, edges, seed, dt);
     Walls::new(
         r.walls.clone(),
         model,
         lengths,
         r.periodic,
-        r.model_spec.number_density,
+        density,
         n as u32,
-        (r.settings.seed, r.settings.timestep),
+        (r.settings.seed, dt),
+        &equilibrate,
     )
     .map(Some)
 }

@@ -65,7 +65,7 @@ pub struct WallSpec {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Structure {
     /// Cut from an equilibrated periodic block of the fluid of this type
-    /// ([`structure::equilibrated_block`]), tiled over the solid.
+    /// (`crate::equilibrate::equilibrated_block`), tiled over the solid.
     Equilibrated {
         /// The fluid type whose self pair the block's run simulates.
         fluid_type: usize,
@@ -190,8 +190,12 @@ impl<D: Dim> Walls<D> {
     /// frozen particles at `number_density`, tagged from `first_tag` on (the number
     /// of fluid particles), drawn from `seed`. The caller has checked the
     /// configuration (`fpmd_io::config`): surfaces inside the box, wall types with
-    /// their pairs, velocities along periodic axes. An error says why the run that
-    /// equilibrates a wall's block of fluid failed ([`structure::equilibrated_block`]).
+    /// their pairs, velocities along periodic axes. `equilibrate(fluid_type, edges,
+    /// seed)` gives the equilibrated periodic block of fluid that an equilibrated wall
+    /// is cut from (`crate::equilibrate::equilibrated_block` at the run's density and
+    /// time step; it runs a simulation, which the walls do not name); its error says
+    /// why that run failed.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         specs: Vec<WallSpec>,
         model: &Model,
@@ -200,6 +204,7 @@ impl<D: Dim> Walls<D> {
         number_density: f64,
         first_tag: u32,
         (seed, timestep): (u64, f64),
+        equilibrate: &dyn Fn(usize, [f64; 3], u64) -> Result<Vec<[f64; 3]>, String>,
     ) -> Result<Self, String> {
         let d = model.dimension;
         // Only the first D axes exist (in 2D, z is no axis, neither periodic nor open).
@@ -228,8 +233,7 @@ impl<D: Dim> Walls<D> {
                     // walls' stream for this wall.
                     let b = rng.block([w as u32, 1, 0, 0]);
                     let block_seed = ((b[1] as u64 & 0x00ff_ffff) << 32) | b[0] as u64;
-                    let block =
-                        structure::equilibrated_block(model, fluid_type, number_density, edges, block_seed, timestep)?;
+                    let block = equilibrate(fluid_type, edges, block_seed)?;
                     let fill = |shift: [f64; 3]| {
                         let b = structure::shifted(&block, edges, shift, d);
                         match s.shape {

@@ -7,122 +7,18 @@
 //! fluid particle at the surface meets, on the solid's side, the neighbours it would
 //! have in the bulk.
 //!
-//! [`equilibrated_block`] runs a short simulation of one type's own fluid (its self
-//! pair, with the same friction and noise, dpd-vv) in a periodic block and returns the
-//! final positions; [`fill_region`] and its three uses ([`fill_slab`],
+//! [`crate::equilibrate::equilibrated_block`] runs a short simulation of one type's own
+//! fluid (its self pair, with the same friction and noise, dpd-vv) in a periodic block
+//! and returns the final positions; [`fill_region`] and its three uses ([`fill_slab`],
 //! [`fill_shell`], [`fill_ball`]) tile all space with copies of the periodic block and
 //! keep the points of a region. Tiling a periodic block leaves no seam: every point
 //! sees, across a tile's face, the periodic image it had in the block's run. Along an
 //! axis of the box that is periodic, the block's length must divide the box length
 //! (see [`block_lengths`]), so that the tiles are periodic with the box.
 
-use crate::boundary::SimBox;
-use crate::integrate::Integrator;
-use crate::math::{Dim, VectorOps, D2, D3};
-use crate::model::{Model, NoiseForm};
-use crate::simulation::{Settings, Simulation};
-use crate::state::initial::random_particles;
-
-/// How long [`equilibrated_block`] runs, in the model's time unit: long enough that
-/// every particle has moved several cutoffs from its random start (for Groot–Warren DPD,
-/// D ≈ 0.3 r_c²/τ, so √(6 D t) ≈ 6 r_c) and the local structure, which forms within a
-/// time unit, has lost every trace of the ideal gas it started as.
-pub const BLOCK_TIME: f64 = 20.0;
-
 /// The shortest edge [`block_lengths`] gives a block, in cutoffs: the block's run then
 /// has at least four cells along each axis, and a particle never meets its own image.
 pub const BLOCK_EDGE: f64 = 4.0;
-
-/// The positions `[x, y, z]` (z = 0 in 2D) of `number_density · V` particles of type
-/// `fluid_type`, `V` the volume of a periodic block of edges `lengths` (the first D of
-/// them, D the model's dimension), after a run of [`BLOCK_TIME`] from uniformly random
-/// positions and thermal velocities at the model's kT: the fluid's own self pair (the
-/// model's pair of `fluid_type` with itself: conservative force, friction and noise),
-/// integrated by dpd-vv at `timestep` (the run's: one the model is stable at), its
-/// random numbers drawn from `seed` (< 2^56). Every position lies in `[0, lengths)`;
-/// the order is that of the tags. The same arguments give the same positions, to the
-/// bit, on any number of threads.
-///
-/// An error says why the block's run failed (a time step too long for the model).
-///
-/// ```
-/// use fpmd_core::prelude::*;
-/// use fpmd_core::walls::structure::equilibrated_block;
-/// let dpd = PairSpec {
-///     types: (0, 0),
-///     cutoff: 1.0,
-///     conservative: Conservative::Dpd { a: 25.0 },
-///     dissipation: Dissipation::Friction {
-///         gamma_par: 4.5, gamma_perp: 0.0,
-///         weight_par: Weight::Power { s: 2.0 }, weight_perp: Weight::Power { s: 2.0 },
-///     },
-/// };
-/// let spec = ModelSpec {
-///     dimension: 3, kt: 1.0, number_density: 3.0,
-///     types: vec![ParticleType { name: "fluid".into(), mass: 1.0, inertia: None }],
-///     pairs: vec![dpd],
-/// };
-/// let model = Model::new(&spec).unwrap();
-/// let block = equilibrated_block(&model, 0, 3.0, [4.0, 4.0, 4.0], 7, 0.04).unwrap();
-/// assert_eq!(block.len(), 192);
-/// assert!(block.iter().all(|p| p.iter().all(|&x| (0.0..4.0).contains(&x))));
-/// ```
-pub fn equilibrated_block(
-    model: &Model,
-    fluid_type: usize,
-    number_density: f64,
-    lengths: [f64; 3],
-    seed: u64,
-    timestep: f64,
-) -> Result<Vec<[f64; 3]>, String> {
-    match model.dimension {
-        2 => block::<D2>(model, fluid_type, number_density, lengths, seed, timestep),
-        _ => block::<D3>(model, fluid_type, number_density, lengths, seed, timestep),
-    }
-}
-
-fn block<D: Dim>(
-    model: &Model,
-    fluid_type: usize,
-    number_density: f64,
-    lengths: [f64; 3],
-    seed: u64,
-    timestep: f64,
-) -> Result<Vec<[f64; 3]>, String> {
-    let mut edges = D::Vector::zero();
-    for a in 0..D::D {
-        edges[a] = lengths[a];
-    }
-    let sim_box = SimBox::<D>::new(edges, [true; 3]);
-    let mut counts = vec![0; model.ntypes()];
-    counts[fluid_type] = (number_density * sim_box.volume()).round() as usize;
-    let particles = random_particles(model, &sim_box, &counts, seed);
-    let settings = Settings {
-        timestep,
-        integrator: Integrator::DpdVelocityVerlet { lambda: 0.5 },
-        noise_form: NoiseForm::Projected,
-        seed,
-    };
-    let mut sim = Simulation::new(model.clone(), sim_box, particles, settings);
-    let steps = (BLOCK_TIME / timestep).ceil() as u64;
-    sim.run(steps)
-        .map_err(|e| format!("the run that equilibrates the walls' frozen particles failed: {e}"))?;
-    let p = &sim.particles;
-    Ok(p.index_by_tag()
-        .into_iter()
-        .map(|i| {
-            let x = D::vector_xyz(p.positions[i]);
-            // The run wraps into [0, L); round-off may leave L itself.
-            std::array::from_fn(|a| {
-                if a < D::D && x[a] >= lengths[a] {
-                    x[a] - lengths[a]
-                } else {
-                    x[a]
-                }
-            })
-        })
-        .collect())
-}
 
 /// The edges of a block for a box of `box_lengths` (the first `dim` of them): along a
 /// periodic axis (`periodic[a]`), the box length divided by the largest whole number
@@ -327,7 +223,8 @@ pub fn fill_ball(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{Conservative, Dissipation, ModelSpec, PairSpec, ParticleType, Weight};
+    use crate::equilibrate::equilibrated_block;
+    use crate::model::{Conservative, Dissipation, Model, ModelSpec, PairSpec, ParticleType, Weight};
 
     fn dpd(dimension: usize) -> Model {
         let pair = PairSpec {
