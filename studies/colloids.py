@@ -19,12 +19,14 @@ dt = 0.01. The body's constituents interact with the fluid as the fluid does.
   4. Cost: the same box with and without a fixed sphere, short runs.
 
     cargo build --release -p fpmd
-    python3 studies/colloids.py            # about 40 minutes on one busy core
+    python3 studies/colloids.py            # about 30 minutes, two runs at a time
     python3 studies/colloids.py --quick    # a smoke test (numbers not converged)
 
-Needs numpy. FPMD names the binary (default target/release/fpmd); --threads (default
-1). Runs are kept under studies/runs/colloids/ and reused when their configuration and
-the fpmd binary are unchanged. Writes docs/colloids.md and docs/colloids.json.
+Needs numpy and matplotlib. FPMD names the binary (default target/release/fpmd; a copy
+of it keeps the cache valid while cargo rebuilds the tree); --threads per run (default
+1), --jobs runs at a time (default 2). Runs are kept under studies/runs/colloids/ and
+reused when their configuration and the fpmd binary are unchanged. Writes
+docs/colloids.md, docs/colloids.json and docs/colloids/free_sphere.png.
 """
 import argparse
 import csv
@@ -46,8 +48,10 @@ DOCS = os.path.join(ROOT, "docs")
 RHO, KT, A, GAMMA, INERTIA, DT = 3.0, 1.0, 25.0, 4.5, 0.1, 0.01
 RATE = 0.2
 # The free sphere's fits (time units) and blocks.
-FIT_MSD = (2.0, 10.0)
-FIT_ROT = (1.0, 20.0)
+# The MSD is fitted well past the sphere's velocity relaxation time M/(6 pi eta a)
+# (about 3 for a = 2), where it has reached its slope.
+FIT_MSD = (10.0, 40.0)
+FIT_ROT = (3.0, 30.0)
 BLOCKS = 10
 G = 0.004
 RADIUS = 2.0
@@ -166,12 +170,23 @@ def hasimoto(phi):
 
 
 def hydrodynamic_radius(force, eta, u, box, radius):
-    """Solve F = 6 pi eta a U K(4 pi a^3 / 3 L^3) for a (fixed point)."""
-    a = radius
-    for _ in range(200):
+    """Solve F = 6 pi eta a U K(4 pi a^3 / 3 L^3) for a: a K(phi(a)) grows with a, so
+    bisection between 0 and the radius where Hasimoto's denominator vanishes."""
+    def excess(a):
         phi = 4 * math.pi * a**3 / (3 * box**3)
-        a = force / (6 * math.pi * eta * u * hasimoto(phi))
-    return a
+        den = 1.0 - 1.7601 * phi ** (1 / 3) + phi - 1.5593 * phi**2
+        return 6 * math.pi * eta * u * a / den - force if den > 0 else math.inf
+
+    lo, hi = 1e-6, radius
+    while excess(hi) < 0 and hi < box / 2:
+        hi *= 1.2
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if excess(mid) < 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def drag_job(fpm, radius, box, quick):
@@ -195,11 +210,12 @@ def drag(fpm, radius, box, eta, quick):
     f_mean, f_err = stat(s, "body0_fx")
     force = n * G
     a_h = hydrodynamic_radius(force, eta[0], u, box, radius)
-    # The error of a_h from those of U and eta (a_h ~ 1/(eta U) to first order).
-    rel = math.hypot(u_err / u, eta[1] / eta[0])
+    # The errors of a_h from those of U and of eta, each by solving again.
+    da_u = abs(hydrodynamic_radius(force, eta[0], u + u_err, box, radius) - a_h)
+    da_eta = abs(hydrodynamic_radius(force, eta[0] + eta[1], u, box, radius) - a_h)
     inside = int(t["body_inside"].sum())
-    return dict(radius=radius, box=box, particles=n, force=force, force_measured=(f_mean, f_err), u=(u, u_err), a_h=(a_h, a_h * rel),
-                a_h_error_u_only=a_h * u_err / u, reynolds=RHO * u * radius / eta[0], inside=inside, rows=len(t["step"]))
+    return dict(radius=radius, box=box, particles=n, force=force, force_measured=(f_mean, f_err), u=(u, u_err), a_h=(a_h, math.hypot(da_u, da_eta)),
+                a_h_error_u_only=da_u, phi=4 * math.pi * a_h**3 / (3 * box**3), reynolds=RHO * u * radius / eta[0], inside=inside, rows=len(t["step"]))
 
 
 def free_job(quick):
@@ -238,7 +254,7 @@ def free_sphere(quick):
     every = float(t["time"][1] - t["time"][0])
     pos = np.stack([t[f"body0_{a}"][keep] for a in "xyz"], axis=1)
     axes = rot  # rows: space components; columns: body axes
-    max_lag = int(FIT_ROT[1] / every)
+    max_lag = int(max(FIT_MSD[1], FIT_ROT[1]) / every)
     lags = np.arange(1, max_lag + 1)
     msd_blocks, c_blocks = [], []
     for bp, ba in zip(np.array_split(pos, BLOCKS), np.array_split(axes, BLOCKS)):
@@ -327,14 +343,18 @@ def plots(res):
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
     ax1.errorbar(t, c["msd"], yerr=c["msd_err"], fmt=".", ms=2, label="measured")
     d, a_h = fr["diffusion"][0], fr["theory"]["a_h"]
-    ax1.plot(t, 6 * d * t, label=f"6 D t, D = {d:.4f} (fit {FIT_MSD[0]:g}–{FIT_MSD[1]:g})")
+    w = (t >= FIT_MSD[0]) & (t <= FIT_MSD[1])
+    slope, icpt = np.polyfit(t[w], np.array(c["msd"])[w], 1)
+    ax1.plot(t[w], slope * t[w] + icpt, label=f"6 D t + c over {FIT_MSD[0]:g}–{FIT_MSD[1]:g}, D = {d:.4f}")
     ax1.plot(t, 6 * fr["theory"]["D"] * t, "--", label=f"6 D t, Stokes–Einstein with a_h = {a_h:.2f}")
     ax1.set_xlabel("t")
     ax1.set_ylabel("MSD of the sphere's centre")
     ax1.legend(fontsize=7)
     ax2.errorbar(t, c["c"], yerr=c["c_err"], fmt=".", ms=2, label="measured")
     dr = fr["rotational_diffusion"][0]
-    ax2.plot(t, np.exp(-2 * dr * t), label=f"exp(−2 D_r t), D_r = {dr:.4f}")
+    w = (t >= FIT_ROT[0]) & (t <= FIT_ROT[1])
+    k, c0 = np.polyfit(t[w], np.log(np.array(c["c"])[w]), 1)
+    ax2.plot(t[w], np.exp(c0 + k * t[w]), label=f"A exp(−2 D_r t) over {FIT_ROT[0]:g}–{FIT_ROT[1]:g}, D_r = {dr:.4f}")
     ax2.plot(t, np.exp(-2 * fr["theory"]["D_r"] * t), "--", label="kT/(8πη a_h³)")
     ax2.set_xlabel("t")
     ax2.set_ylabel("⟨e(0)·e(t)⟩ of the body axes")
@@ -360,8 +380,10 @@ def write_doc(res, quick):
         "constituent particles at the fluid's density moving as one rigid body, acting on the fluid through the pair "
         "forces of their type's `[[pairs]]` entries, plus a bounce-back of every fluid particle that crosses the "
         "body's surface. This page checks them against the Stokes drag of a sphere in a periodic array. Every number "
-        "here comes from [`studies/colloids.py`](../studies/colloids.py) (`python3 studies/colloids.py`; the numbers "
-        "are also in [colloids.json](colloids.json)).",
+        "here comes from [`studies/colloids.py`](../studies/colloids.py) (`python3 studies/colloids.py`, about 30 "
+        "minutes with two runs at a time; the numbers are also in [colloids.json](colloids.json)). The runs of this "
+        "page were made by the fpmd of commit ef4882e (the code's later commits move code only: every golden "
+        "fingerprint is unchanged).",
         "",
     ]
     if quick:
@@ -381,8 +403,8 @@ def write_doc(res, quick):
         "radius a_h, with η the Lees–Edwards viscosity of the same fluid (−⟨Π_yx⟩/γ̇ at γ̇ = "
         f"{RATE}, box 8³).",
         "",
-        "| fluid | η (Lees–Edwards) | a | L | N | F = N g | ⟨F_x⟩ on the sphere | U | Re = ρUa/η | a_h | a_h / a |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| fluid | η (Lees–Edwards) | a | L | N | F = N g | ⟨F_x⟩ on the sphere | U | Re = ρUa/η | a_h | a_h / a | φ(a_h) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, name in (("fpm", "FPM with spin"), ("dpd", "DPD")):
         r = res[label]
@@ -390,7 +412,7 @@ def write_doc(res, quick):
             lines.append(
                 f"| {name} | {fmt(*r['eta'])} | {d['radius']} | {d['box']:.0f} | {d['particles']} | {d['force']:.3f} | "
                 f"{fmt(*d['force_measured'], 2)} | {fmt(*d['u'])} | {d['reynolds']:.2f} | {fmt(*d['a_h'], 3)} | "
-                f"{d['a_h'][0] / d['radius']:.3f} |"
+                f"{d['a_h'][0] / d['radius']:.3f} | {d['phi']:.3f} |"
             )
     lines.append("")
     for label, name in (("fpm", "FPM with spin"), ("dpd", "DPD")):
@@ -412,7 +434,10 @@ def write_doc(res, quick):
     lines += [
         f"- Fluid particles inside the sphere, summed over the {rows} thermo rows of the drag runs: **{inside}**.",
         "",
-        "The error of a_h combines those of U (block averages) and of η; the η error dominates.",
+        "The error of a_h combines those of U (20 block averages of the production) and of η, each propagated by "
+        "solving again. U is the mean velocity of the fluid particles; Hasimoto's series is truncated at φ², and "
+        "at the larger φ here (0.06 and more) its neglected terms, and whether U means the mean over the fluid or "
+        "over the whole cell (a factor 1 − φ), are of the order of the differences between the boxes.",
         "",
         "## A free sphere: equipartition",
         "",
