@@ -391,8 +391,8 @@ def write_doc(res, quick):
     lines += [
         f"Fluids: Groot–Warren DPD (ρ = {RHO}, a = {A}, γ = {GAMMA}, k_BT = {KT}, r_c = 1, s = 2, spins frozen) and "
         f"the FPM with spin (the same with γ⊥ = {GAMMA}, I = {INERTIA}), dpd-vv at dt = {DT}. A sphere's "
-        f"constituents fill its ball at ρ = {RHO}, at random positions; the colloid–fluid and colloid–colloid pairs "
-        "are the fluid's own.",
+        f"constituents are cut from an equilibrated block of the fluid at ρ = {RHO} ([model.md §10](model.md#10-rigid-bodies)); "
+        "the colloid–fluid and colloid–colloid pairs are the fluid's own.",
         "",
         "## Stokes drag on a fixed sphere",
         "",
@@ -429,6 +429,16 @@ def write_doc(res, quick):
                 f"L = {d1['box']:.0f} ({abs(diff) / err:.1f} standard errors; the viscosity's error, common to both, "
                 "left out)."
             )
+    spread = {}
+    for label in ("fpm", "dpd"):
+        r = [d["a_h"][0] / d["radius"] for d in res[label]["drag"]]
+        spread[label] = (min(r), max(r), float(np.mean([abs(x - 1) for x in r])))
+    lines += [
+        "",
+        f"- Over the five spheres, a_h/a lies in {spread['fpm'][0]:.3f}–{spread['fpm'][1]:.3f} for the FPM with spin "
+        f"(mean |a_h/a − 1| = {spread['fpm'][2]:.3f}) and in {spread['dpd'][0]:.3f}–{spread['dpd'][1]:.3f} for DPD "
+        f"({spread['dpd'][2]:.3f}).",
+    ]
     inside = sum(d["inside"] for k in ("fpm", "dpd") for d in res[k]["drag"])
     rows = sum(d["rows"] for k in ("fpm", "dpd") for d in res[k]["drag"])
     lines += [
