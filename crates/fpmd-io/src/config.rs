@@ -1176,6 +1176,24 @@ fn axis(k: usize) -> &'static str {
     ["x", "y", "z"][k]
 }
 
+/// A vector of one finite component per dimension, `key` naming it in the messages.
+pub(crate) fn vector(key: &str, v: &[f64], d: usize) -> Result<[f64; 3], ConfigError> {
+    if v.len() != d {
+        return err(format!(
+            "{key} has {} components: give one per dimension ({d})",
+            v.len()
+        ));
+    }
+    let mut out = [0.0; 3];
+    for (i, &x) in v.iter().enumerate() {
+        if !x.is_finite() {
+            return err(format!("{key}[{i}] = {x}: must be finite"));
+        }
+        out[i] = x;
+    }
+    Ok(out)
+}
+
 fn positive(key: &str, x: f64) -> Result<(), ConfigError> {
     if x > 0.0 && x.is_finite() {
         Ok(())

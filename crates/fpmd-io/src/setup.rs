@@ -52,18 +52,37 @@ pub fn external_forces<D: Dim>(r: &Resolved) -> ExternalForces<D> {
     }
 }
 
-fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
+fn with_flow<D: Dim>(mut sim: Simulation<D>, r: &Resolved, solids: Solids<D>) -> Result<Simulation<D>, String> {
     let external = external_forces::<D>(r);
     if !external.is_none() {
         sim.set_external_forces(external);
     }
-    if let Some(w) = walls::<D>(r, &sim.model)? {
+    if let Some(w) = solids.walls {
         sim.set_walls(Arc::new(w));
     }
-    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim))? {
+    if let Some(b) = solids.bodies {
         sim.set_bodies(Arc::new(b));
     }
     Ok(sim)
+}
+
+/// The walls and rigid bodies of a configuration, made once: the bodies' constituents
+/// are tagged after the fluid and the walls' frozen particles.
+pub struct Solids<D: Dim> {
+    /// The walls, if any.
+    pub walls: Option<Walls<D>>,
+    /// The rigid bodies, if any.
+    pub bodies: Option<Bodies<D>>,
+}
+
+/// [`Solids`] of `r`; an error says why equilibrating a wall's or a body's block of
+/// fluid failed.
+pub fn solids<D: Dim>(r: &Resolved, model: &Model) -> Result<Solids<D>, String> {
+    let walls = walls::<D>(r, model)?;
+    let fluid: usize = r.counts.iter().sum();
+    let first_tag = (fluid + walls.as_ref().map_or(0, |w| w.frozen_total())) as u32;
+    let bodies = bodies::<D>(r, model, first_tag)?;
+    Ok(Solids { walls, bodies })
 }
 
 /// The rigid bodies of a resolved configuration, if it has any, at their initial
@@ -177,13 +196,6 @@ pub fn bodies<D: Dim>(r: &Resolved, model: &Model, first_tag: u32) -> Result<Opt
     )))
 }
 
-/// The first tag of the bodies' constituents: after the fluid's and the walls' frozen
-/// particles of `sim`.
-fn first_body_tag<D: Dim>(r: &Resolved, sim: &Simulation<D>) -> u32 {
-    let fluid: usize = r.counts.iter().sum();
-    (fluid + sim.walls().map_or(0, |w| w.frozen_total())) as u32
-}
-
 /// The walls of a resolved configuration, if it has any: their frozen particles
 /// tagged after the fluid's. An error says why equilibrating their frozen particles
 /// failed.
@@ -212,13 +224,12 @@ pub fn walls<D: Dim>(r: &Resolved, model: &Model) -> Result<Option<Walls<D>>, St
 /// Walls and a start: a random start inside a pipe has the particles that fell
 /// outside it drawn again inside (each from its own fixed draws); a state read
 /// from a file may have no particle inside a wall.
-fn place_outside_solids<D: Dim>(r: &Resolved, model: &Model, particles: &mut Particles<D>) -> Result<(), String> {
+fn place_outside_solids<D: Dim>(r: &Resolved, solids: &Solids<D>, particles: &mut Particles<D>) -> Result<(), String> {
     if r.walls.is_empty() && r.bodies.is_empty() {
         return Ok(());
     }
-    // Only the shapes are needed, not the walls' frozen particles (nor the tags).
-    let b = bodies::<D>(r, model, 0)?;
-    let keeper = b.as_ref().map(|b| Solid::<D>::keeper(b));
+    // The walls by their shapes; the bodies where they start.
+    let keeper = solids.bodies.as_ref().map(|b| Solid::<D>::keeper(b));
     let inside =
         |x: [f64; 3]| r.walls.iter().any(|s| s.shape.depth(x) > 0.0) || keeper.as_ref().is_some_and(|k| k.inside(x));
     let rng = Rng::new(r.settings.seed, Stream::WallParticles);
@@ -269,12 +280,13 @@ pub fn fresh<D: Dim>(r: &Resolved) -> Result<Simulation<D>, String> {
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
     let mut particles = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
-    place_outside_solids(r, &model, &mut particles)?;
+    let solids = solids::<D>(r, &model)?;
+    place_outside_solids(r, &solids, &mut particles)?;
     if let Some(plan) = &r.polymers {
         polymers::lay_out_chains(plan, &mut particles, &b, r.settings.seed);
     }
     let bonds = polymers::bonds_term(r, &particles, &b)?;
-    let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r)?;
+    let mut sim = with_flow(Simulation::new(model, b, particles, r.settings), r, solids)?;
     if let Some(bonds) = bonds {
         sim.set_bonds(Arc::new(bonds));
     }
@@ -336,7 +348,8 @@ pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> R
         (Ok(_), true) => return Err("rank 0 could not make the initial state".into()),
     };
     let sim = Simulation::new_decomposed(model, b, particles, r.settings, decomposition)?;
-    with_flow(sim, r)
+    let solids = solids::<D>(r, &sim.model)?;
+    with_flow(sim, r, solids)
 }
 
 /// One rank's part of a split run continued from a checkpoint (read by rank 0; the
@@ -455,10 +468,11 @@ fn check_state<D: Dim>(snap: &Snapshot<D>, b: &SimBox<D>) -> Result<(), String> 
 /// already include the external forces): only the forces from now on change.
 fn with_flow_resumed<D: Dim>(mut sim: Simulation<D>, r: &Resolved) -> Result<Simulation<D>, String> {
     sim.set_external_forces_from_now(external_forces::<D>(r));
-    if let Some(w) = walls::<D>(r, &sim.model)? {
+    let solids = solids::<D>(r, &sim.model)?;
+    if let Some(w) = solids.walls {
         sim.set_walls_from_now(Arc::new(w));
     }
-    if let Some(b) = bodies::<D>(r, &sim.model, first_body_tag(r, &sim))? {
+    if let Some(b) = solids.bodies {
         sim.set_bodies_from_now(Arc::new(b));
     }
     Ok(sim)

@@ -270,11 +270,6 @@ impl<D: Dim> Bodies<D> {
         self.specs.is_empty()
     }
 
-    /// The total number of constituents (their tags follow the fluid's and walls').
-    pub fn constituent_total(&self) -> usize {
-        self.specs.iter().map(|s| s.constituents.len()).sum()
-    }
-
     /// Each body's mass.
     pub fn masses(&self) -> Vec<f64> {
         self.rigid.iter().map(|r| r.mass).collect()
@@ -302,20 +297,6 @@ impl<D: Dim> Bodies<D> {
         st.iter()
             .zip(&self.rigid)
             .map(|(s, r)| rigid::angular_velocity(s.orientation, s.angular_momentum, r.inertia))
-            .collect()
-    }
-
-    /// The space-frame positions of body `b`'s constituents now, wrapped into the box.
-    pub fn constituent_positions(&self, b: usize) -> Vec<[f64; 3]> {
-        let p = self.placed()[b];
-        self.rigid[b]
-            .grid
-            .positions
-            .iter()
-            .map(|s| {
-                let o = apply(&p.matrix, *s);
-                self.wrap(std::array::from_fn(|a| p.centre[a] + o[a]))
-            })
             .collect()
     }
 

@@ -2,7 +2,7 @@
 //! (docs/colloids.md, docs/configuration.md). The checks here refuse what does not
 //! combine, each with one message; the constituents are made in `crate::setup`.
 
-use super::{err, positive, ConfigError, TypeConfig};
+use super::{err, positive, vector, ConfigError, TypeConfig};
 use fpmd_core::bodies::Repulsion;
 use fpmd_core::walls::WallSpec;
 use serde::{Deserialize, Serialize};
@@ -146,23 +146,6 @@ pub(super) struct Context<'a> {
     pub sheared: bool,
     /// Where the particles come from: "random", "generated" or "file".
     pub initial_kind: &'a str,
-}
-
-fn vector(key: &str, v: &[f64], d: usize) -> Result<[f64; 3], ConfigError> {
-    if v.len() != d {
-        return err(format!(
-            "{key} has {} components: give one per dimension ({d})",
-            v.len()
-        ));
-    }
-    let mut out = [0.0; 3];
-    for (i, &x) in v.iter().enumerate() {
-        if !x.is_finite() {
-            return err(format!("{key}[{i}] = {x}: must be finite"));
-        }
-        out[i] = x;
-    }
-    Ok(out)
 }
 
 /// Read a file of constituent offsets.

@@ -4,7 +4,7 @@
 //! pipe is a cylinder along a periodic axis, with the two other axes open (3D). The
 //! checks here refuse what does not combine, each with one message.
 
-use super::{axis, err, positive, ConfigError, TypeConfig};
+use super::{axis, err, positive, vector, ConfigError, TypeConfig};
 use fpmd_core::walls::{Shape, Structure, WallSpec};
 use serde::{Deserialize, Serialize};
 
@@ -151,21 +151,10 @@ pub(super) fn resolve(walls: &[WallConfig], c: &Context<'_>) -> Result<Vec<WallS
                 th
             }
         };
-        let mut velocity = [0.0; 3];
-        if let Some(v) = &w.velocity {
-            if v.len() != d {
-                return err(format!(
-                    "{key}.velocity has {} components: give one per dimension ({d})",
-                    v.len()
-                ));
-            }
-            for (i, &x) in v.iter().enumerate() {
-                if !x.is_finite() {
-                    return err(format!("{key}.velocity[{i}] = {x}: must be finite"));
-                }
-                velocity[i] = x;
-            }
-        }
+        let velocity = match &w.velocity {
+            Some(v) => vector(&format!("{key}.velocity"), v, d)?,
+            None => [0.0; 3],
+        };
         let shape = match w.shape.as_deref().unwrap_or("plane") {
             "plane" => {
                 if w.radius.is_some() || w.center.is_some() {
