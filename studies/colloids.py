@@ -382,7 +382,7 @@ def write_doc(res, quick):
         "body's surface. This page checks them against the Stokes drag of a sphere in a periodic array. Every number "
         "here comes from [`studies/colloids.py`](../studies/colloids.py) (`python3 studies/colloids.py`, about 30 "
         "minutes with two runs at a time; the numbers are also in [colloids.json](colloids.json)). The runs of this "
-        "page were made by the fpmd of commit ef4882e (the code's later commits move code only: every golden "
+        "page were made by the fpmd of commit e7352d7 (the code's later commits move code only: every golden "
         "fingerprint is unchanged).",
         "",
     ]
