@@ -52,7 +52,9 @@ RATE = 0.2
 # (about 3 for a = 2), where it has reached its slope.
 FIT_MSD = (10.0, 40.0)
 FIT_ROT = (3.0, 30.0)
-BLOCKS = 10
+BLOCKS = 10  # per run
+# Four runs of 5000 time units: D_L to about 4 %, D_r to about 3 % (their block errors).
+FREE_RUNS, FREE_STEPS = 4, 500000
 G = 0.004
 RADIUS = 2.0
 # (radius, boxes): each radius at two box sizes, the diameter at most half the box.
@@ -218,63 +220,74 @@ def drag(fpm, radius, box, eta, quick):
                 a_h_error_u_only=da_u, phi=4 * math.pi * a_h**3 / (3 * box**3), reynolds=RHO * u * radius / eta[0], inside=inside, rows=len(t["step"]))
 
 
-def free_job(quick):
-    eq, prod = (2000, 8000) if quick else (5000, 100000)
+def free_jobs(quick):
+    """FREE_RUNS independent free spheres (seeds 71, 72, ...), each FREE_STEPS long."""
+    eq, prod, every = (2000, 8000, 10) if quick else (5000, FREE_STEPS, 20)
     box = 10.0
-    return "free_fpm", config(box, 71, True, sphere(box, False), "", eq + prod, eq, 10)
+    runs = 1 if quick else FREE_RUNS
+    return [(f"free_fpm_{k}", config(box, 71 + k, True, sphere(box, False), "", eq + prod, eq, every)) for k in range(runs)]
 
 
 def free_sphere(quick):
     eq = 2000 if quick else 5000
     box = 10.0
-    s, folder = run(*free_job(quick))
-    t = thermo(folder)
-    keep = t["step"] > eq
-    mass = s["bodies"][0]["mass"]
-    moments = np.array(s["bodies"][0]["principal_moments"])
-    v2 = sum(t[f"body0_v{a}"][keep] ** 2 for a in "xyz")
-    trans = mass * v2 / 3
-    # The rotational energy in the body frame: Omega_b = R(q)^T Omega.
-    qw, qx, qy, qz = (t[f"body0_q{a}"][keep] for a in "wxyz")
-    w = np.stack([t[f"body0_w{a}"][keep] for a in "xyz"], axis=1)
-    rot = np.empty((len(qw), 3, 3))
-    rot[:, 0] = np.stack([1 - 2 * (qy**2 + qz**2), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)], axis=1)
-    rot[:, 1] = np.stack([2 * (qx * qy + qw * qz), 1 - 2 * (qx**2 + qz**2), 2 * (qy * qz - qw * qx)], axis=1)
-    rot[:, 2] = np.stack([2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx**2 + qy**2)], axis=1)
-    wb = np.einsum("nji,nj->ni", rot, w)
-    rotational = (wb**2 * moments).sum(axis=1) / 3
+    trans_all, rot_all, msd_blocks, c_blocks, d_blocks, dr_blocks = [], [], [], [], [], []
+    inside = rows = 0
+    duration = 0.0
+    for name, text in free_jobs(quick):
+        s, folder = run(name, text)
+        t = thermo(folder)
+        keep = t["step"] > eq
+        mass = s["bodies"][0]["mass"]
+        moments = np.array(s["bodies"][0]["principal_moments"])
+        v2 = sum(t[f"body0_v{a}"][keep] ** 2 for a in "xyz")
+        trans_all.append(mass * v2 / 3)
+        # The rotational energy in the body frame: Omega_b = R(q)^T Omega.
+        qw, qx, qy, qz = (t[f"body0_q{a}"][keep] for a in "wxyz")
+        w = np.stack([t[f"body0_w{a}"][keep] for a in "xyz"], axis=1)
+        rot = np.empty((len(qw), 3, 3))
+        rot[:, 0] = np.stack([1 - 2 * (qy**2 + qz**2), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)], axis=1)
+        rot[:, 1] = np.stack([2 * (qx * qy + qw * qz), 1 - 2 * (qx**2 + qz**2), 2 * (qy * qz - qw * qx)], axis=1)
+        rot[:, 2] = np.stack([2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx**2 + qy**2)], axis=1)
+        wb = np.einsum("nji,nj->ni", rot, w)
+        rot_all.append((wb**2 * moments).sum(axis=1) / 3)
+        # Mean-square displacement and orientation correlation of the body's axes, per
+        # block of each run, each fitted: D from MSD = 6 D t over FIT_MSD, D_r from
+        # C(t) = <e(0).e(t)> = exp(-2 D_r t) over FIT_ROT (time units).
+        every = float(t["time"][1] - t["time"][0])
+        pos = np.stack([t[f"body0_{a}"][keep] for a in "xyz"], axis=1)
+        axes = rot  # rows: space components; columns: body axes
+        max_lag = int(max(FIT_MSD[1], FIT_ROT[1]) / every)
+        lags = np.arange(1, max_lag + 1)
+        times = lags * every
+        fit_t = (times >= FIT_MSD[0]) & (times <= FIT_MSD[1])
+        fit_r = (times >= FIT_ROT[0]) & (times <= FIT_ROT[1])
+        for bp, ba in zip(np.array_split(pos, BLOCKS), np.array_split(axes, BLOCKS)):
+            m = np.array([np.mean(np.sum((bp[k:] - bp[:-k]) ** 2, axis=1)) for k in lags])
+            c = np.array([np.mean(np.einsum("nij,nij->n", ba[k:], ba[:-k])) / 3 for k in lags])
+            msd_blocks.append(m)
+            c_blocks.append(c)
+            d_blocks.append(np.polyfit(times[fit_t], m[fit_t], 1)[0] / 6)
+            dr_blocks.append(-np.polyfit(times[fit_r], np.log(np.clip(c[fit_r], 1e-12, None)), 1)[0] / 2)
+        inside += int(t["body_inside"].sum())
+        rows += len(t["step"])
+        duration += float(t["time"][keep][-1] - t["time"][keep][0])
 
-    def block(x):
-        b = np.array([c.mean() for c in np.array_split(x, 20)])
+    def block(xs):
+        b = np.array([c.mean() for x in xs for c in np.array_split(x, 20)])
         return float(b.mean()), float(b.std(ddof=1) / math.sqrt(len(b)))
 
-    # Mean-square displacement and orientation correlation of the body's axes, per block
-    # of the production, each fitted: D from MSD = 6 D t over FIT_MSD, D_r from
-    # C(t) = <e(0).e(t)> = exp(-2 D_r t) over FIT_ROT (time units).
-    every = float(t["time"][1] - t["time"][0])
-    pos = np.stack([t[f"body0_{a}"][keep] for a in "xyz"], axis=1)
-    axes = rot  # rows: space components; columns: body axes
-    max_lag = int(max(FIT_MSD[1], FIT_ROT[1]) / every)
-    lags = np.arange(1, max_lag + 1)
-    msd_blocks, c_blocks = [], []
-    for bp, ba in zip(np.array_split(pos, BLOCKS), np.array_split(axes, BLOCKS)):
-        msd_blocks.append([np.mean(np.sum((bp[k:] - bp[:-k]) ** 2, axis=1)) for k in lags])
-        c_blocks.append([np.mean(np.einsum("nij,nij->n", ba[k:], ba[:-k])) / 3 for k in lags])
-    msd_blocks, c_blocks = np.array(msd_blocks), np.array(c_blocks)
-    times = lags * every
-    fit_t = (times >= FIT_MSD[0]) & (times <= FIT_MSD[1])
-    fit_r = (times >= FIT_ROT[0]) & (times <= FIT_ROT[1])
-    d_blocks = [np.polyfit(times[fit_t], m[fit_t], 1)[0] / 6 for m in msd_blocks]
-    dr_blocks = [-np.polyfit(times[fit_r], np.log(np.clip(c[fit_r], 1e-12, None)), 1)[0] / 2 for c in c_blocks]
     mean_se = lambda x: (float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x))))
-    return dict(trans=block(trans), rot=block(rotational), mass=mass, moments=moments.tolist(),
-                inside=int(t["body_inside"].sum()), rows=len(t["step"]), box=box,
+    msd_blocks, c_blocks = np.array(msd_blocks), np.array(c_blocks)
+    nb = len(msd_blocks)
+    return dict(trans=block(trans_all), rot=block(rot_all), mass=mass, moments=moments.tolist(),
+                inside=inside, rows=rows, box=box, runs=len(trans_all), blocks=nb,
                 diffusion=mean_se(d_blocks), rotational_diffusion=mean_se(dr_blocks),
                 curves=dict(t=times.tolist(), msd=msd_blocks.mean(axis=0).tolist(),
-                            msd_err=(msd_blocks.std(axis=0, ddof=1) / math.sqrt(BLOCKS)).tolist(),
+                            msd_err=(msd_blocks.std(axis=0, ddof=1) / math.sqrt(nb)).tolist(),
                             c=c_blocks.mean(axis=0).tolist(),
-                            c_err=(c_blocks.std(axis=0, ddof=1) / math.sqrt(BLOCKS)).tolist()),
-                duration=float(t["time"][keep][-1] - t["time"][keep][0]))
+                            c_err=(c_blocks.std(axis=0, ddof=1) / math.sqrt(nb)).tolist()),
+                duration=duration)
 
 
 def cost(quick):
@@ -302,7 +315,7 @@ def main():
     ap_jobs = args.jobs
     jobs = [lees_edwards_job(f, args.quick) for f in (True, False)]
     jobs += [drag_job(f, a, box, args.quick) for f in (True, False) for a, boxes in DRAG for box in boxes]
-    jobs.append(free_job(args.quick))
+    jobs += free_jobs(args.quick)
     with ThreadPoolExecutor(ap_jobs) as pool:
         list(pool.map(lambda j: run(*j), jobs))
     res = {}

@@ -360,3 +360,103 @@ fn a_state_read_by_rank_0_runs_as_in_one_process() {
         "{err}"
     );
 }
+
+/// FPM with spin in a channel between a plane wall at rest and one moving along x,
+/// open along y, with a body force along x: walls make the same files on any rank
+/// count, split across the walls (y) and along them, under both integrators, and a
+/// run stopped on 2 ranks resumes on 4 as if it had not stopped.
+const CHANNEL: &str = r#"
+version = 1
+[system]
+dimension = 3
+box = [8.0, 10.0, 6.0]
+boundary = ["periodic", "open", "periodic"]
+number_density = 3.0
+kT = 1.0
+seed = 17
+[[types]]
+name = "fluid"
+mass = 1.0
+inertia = 0.1
+[[types]]
+name = "wall"
+mass = 1.0
+inertia = 0.1
+count = 0
+[[pairs]]
+types = ["fluid", "fluid"]
+cutoff = 1.0
+conservative = { kind = "dpd", a = 25.0 }
+dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }
+[[pairs]]
+types = ["fluid", "wall"]
+cutoff = 1.0
+conservative = { kind = "dpd", a = 25.0 }
+dissipation = { kind = "friction", gamma_par = 4.5, gamma_perp = 4.5 }
+[[pairs]]
+types = ["wall", "wall"]
+cutoff = 1.0
+conservative = { kind = "none" }
+dissipation = { kind = "none" }
+[[walls]]
+axis = "y"
+side = "lower"
+type = "wall"
+[[walls]]
+axis = "y"
+side = "upper"
+type = "wall"
+velocity = [2.0, 0.0, 0.0]
+[flow]
+body_force = [{ force = [0.3, 0.0, 0.0], types = ["fluid"] }]
+[integrator]
+kind = "dpd-vv"
+timestep = 0.02
+[analysis]
+profile = { axis = "y", bins = 10, every = 5, stress = true }
+[run]
+steps = 60
+equilibration = 10
+thermo_every = 5
+trajectory_every = 20
+checkpoint_every = 30
+"#;
+
+#[test]
+fn walls_give_the_files_of_one_process_on_any_rank_count() {
+    let d = tmpdir("walls");
+    let files = ["thermo.csv", "trajectory.xyz", "checkpoint", "profile.csv"];
+    let split = CHANNEL.replace(
+        "kind = \"dpd-vv\"\ntimestep = 0.02",
+        "kind = \"pair-split\"\ntimestep = 0.03",
+    );
+    for (name, text) in [("vv", CHANNEL.to_string()), ("split", split)] {
+        let cfg = d.join(format!("{name}.toml"));
+        std::fs::write(&cfg, &text).unwrap();
+        let one = d.join(format!("{name}-one"));
+        run(0, &cfg, &one, &[]);
+        let thermo = String::from_utf8(read(one.join("thermo.csv"))).unwrap();
+        assert!(
+            thermo.lines().next().unwrap().contains("wall1_fx"),
+            "the walls' forces are in thermo.csv"
+        );
+        for (np, grid) in [(2, "1x2x1"), (2, "2x1x1"), (4, "2x2x1")] {
+            let out = d.join(format!("{name}-np{np}-{grid}"));
+            run(np, &cfg, &out, &["--rank-grid", grid]);
+            assert_same_outputs(&one, &out, &files, &format!("{name}: walls on {np} ranks ({grid})"));
+        }
+        let part = d.join(format!("{name}-resumed"));
+        run(2, &cfg, &part, &["--steps", "30", "--rank-grid", "1x2x1"]);
+        let ck = part.join("checkpoint");
+        ok(
+            &fpmd(4, &["run", "--resume", ck.to_str().unwrap(), "--steps", "60"]),
+            "resume with walls on 4 ranks",
+        );
+        assert_same_outputs(
+            &one,
+            &part,
+            &files,
+            &format!("{name}: stopped on 2 ranks, resumed on 4"),
+        );
+    }
+}

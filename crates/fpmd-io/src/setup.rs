@@ -329,17 +329,23 @@ fn with_bonds_resumed<D: Dim>(
 /// Every rank calls this together.
 pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
-    no_walls_split(r)?;
+    no_bodies_split(r)?;
     refuse_bonds_split(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let b = sim_box::<D>(r);
     // Only rank 0 makes the particles (it alone reads a file); the others must hear
     // if that failed before they wait for the first distribution.
     let mut decomposition = decomposition;
+    // Every rank makes the walls (the same frozen particles from the same seed).
+    let solids = solids::<D>(r, &model);
     let particles = if decomposition.rank() == 0 {
-        initial_state::<D>(r).particles(&model, &b, &r.counts)
+        solids.as_ref().map_err(Clone::clone).and_then(|solids| {
+            let mut p = initial_state::<D>(r).particles(&model, &b, &r.counts)?;
+            place_outside_solids(r, solids, &mut p)?;
+            Ok(p)
+        })
     } else {
-        Ok(Particles::new(0))
+        solids.as_ref().map(|_| Particles::new(0)).map_err(Clone::clone)
     };
     let failed = decomposition.broadcast(vec![particles.is_err() as u8 as f64]);
     let particles = match (particles, failed.first() == Some(&1.0)) {
@@ -348,8 +354,7 @@ pub fn fresh_decomposed<D: Dim>(r: &Resolved, decomposition: Decomposition) -> R
         (Ok(_), true) => return Err("rank 0 could not make the initial state".into()),
     };
     let sim = Simulation::new_decomposed(model, b, particles, r.settings, decomposition)?;
-    let solids = solids::<D>(r, &sim.model)?;
-    with_flow(sim, r, solids)
+    with_flow(sim, r, solids?)
 }
 
 /// One rank's part of a split run continued from a checkpoint (read by rank 0; the
@@ -361,7 +366,7 @@ pub fn from_checkpoint_decomposed<D: Dim>(
     decomposition: Decomposition,
 ) -> Result<Simulation<D>, String> {
     check_dimension::<D>(r)?;
-    no_walls_split(r)?;
+    no_bodies_split(r)?;
     refuse_bonds_split(r)?;
     let model = Model::new(&r.model_spec).map_err(|e| e.0)?;
     let mut decomposition = decomposition;
@@ -502,12 +507,11 @@ fn with_body_states<D: Dim>(sim: Simulation<D>, states: &[BodyState]) -> Result<
     Ok(sim)
 }
 
-/// Walls and bodies do not run split between MPI ranks (their particles are not
-/// ghosts).
-fn no_walls_split(r: &Resolved) -> Result<(), String> {
-    if !r.walls.is_empty() {
-        Err("[[walls]] do not run split between MPI ranks yet: run on one rank (with threads)".into())
-    } else if !r.bodies.is_empty() {
+/// Bodies do not run split between MPI ranks (their forces and torques would be
+/// summed over the ranks at every evaluation; not built). Walls do: every rank makes
+/// the same frozen particles, and the walls' sums are added up over the ranks.
+fn no_bodies_split(r: &Resolved) -> Result<(), String> {
+    if !r.bodies.is_empty() {
         Err("[[bodies]] do not run split between MPI ranks yet: run on one rank (with threads)".into())
     } else {
         Ok(())

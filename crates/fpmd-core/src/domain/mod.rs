@@ -602,14 +602,18 @@ impl Decomposition {
 
     /// The exact sum over ranks of a virial.
     pub(crate) fn sum_virial(&mut self, v: &ExactVirial) -> ExactVirial {
-        let words: Vec<f64> = v.sums().iter().flat_map(|s| s.to_words()).map(f64::from_bits).collect();
-        let mut total = ExactVirial::default();
+        ExactVirial::from_sums(&self.sum_exact(&v.sums()))
+    }
+
+    /// The exact sums over ranks of every rank's `sums` (the same length on each),
+    /// term by term: the same bits whatever the number of ranks.
+    pub(crate) fn sum_exact(&mut self, sums: &[ExactSum]) -> Vec<ExactSum> {
+        let words: Vec<f64> = sums.iter().flat_map(|s| s.to_words()).map(f64::from_bits).collect();
+        let mut total = vec![ExactSum::default(); sums.len()];
         for w in self.all_gather(words) {
-            let sums: Vec<ExactSum> = w
-                .chunks_exact(2)
-                .map(|c| ExactSum::from_words([c[0].to_bits(), c[1].to_bits()]))
-                .collect();
-            total.merge(&ExactVirial::from_sums(&sums));
+            for (t, c) in total.iter_mut().zip(w.chunks_exact(2)) {
+                t.merge(ExactSum::from_words([c[0].to_bits(), c[1].to_bits()]));
+            }
         }
         total
     }

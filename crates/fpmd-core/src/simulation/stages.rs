@@ -230,6 +230,7 @@ impl<D: Dim> Simulation<D> {
         for term in terms {
             term.add(&term_input, &mut self.forces, &mut self.torques, exact.as_mut());
         }
+        self.sum_solid_forces();
         self.virial = self.total_virial(exact);
         self.timings.forces += t1.elapsed();
     }
@@ -481,8 +482,10 @@ impl<D: Dim> Simulation<D> {
         let (inv_mass, inv_inertia) = (&self.inv_mass, &self.inv_inertia);
         let p = &mut self.particles;
         let types = &p.types;
+        let dec = self.decomposition.as_ref();
         // Per chunk: momentum and angular momentum per solid and part, the bounces
-        // per solid, the particles that wrapped.
+        // per solid, the particles that wrapped. In a split run a ghost is bounced as
+        // its owner bounces it, and counted by its owner only.
         type Sums = Vec<Vec<([ExactSum; 3], [ExactSum; 3])>>;
         type Chunk = (Sums, Vec<u64>, Vec<(usize, [i32; 3])>);
         let passes: Vec<Chunk> = p
@@ -512,12 +515,14 @@ impl<D: Dim> Simulation<D> {
                     let Some(b) = keepers[s].bounce(&crossing) else {
                         continue;
                     };
-                    let sum = &mut sums[s][b.part];
-                    for a in 0..3 {
-                        sum.0[a].add(crossing.mass * (b.velocity[a] - crossing.velocity[a]));
-                        sum.1[a].add(b.angular[a]);
+                    if dec.is_none_or(|d| d.owns(c * CHUNK + k)) {
+                        let sum = &mut sums[s][b.part];
+                        for a in 0..3 {
+                            sum.0[a].add(crossing.mass * (b.velocity[a] - crossing.velocity[a]));
+                            sum.1[a].add(b.angular[a]);
+                        }
+                        counts[s] += 1;
                     }
-                    counts[s] += 1;
                     xs[k] = D::vector_from_xyz(b.position);
                     vs[k] = D::vector_from_xyz(b.velocity);
                     ws[k] = D::spin_from_xyz(b.spin);
@@ -541,23 +546,60 @@ impl<D: Dim> Simulation<D> {
                 image[a] += change[a];
             }
         }
-        for (s, solid) in solids.iter().enumerate() {
-            let mut total = vec![([ExactSum::default(); 3], [ExactSum::default(); 3]); parts[s]];
-            let mut count = 0;
+        // Per solid: the bounce count, then momentum and angular momentum per part.
+        let mut totals: Vec<Vec<ExactSum>> = vec![];
+        for (s, &n) in parts.iter().enumerate() {
+            let mut total = vec![ExactSum::default(); 1 + 6 * n];
             for (sums, counts, _) in &passes {
-                count += counts[s];
-                for (t, x) in total.iter_mut().zip(&sums[s]) {
+                total[0].add(counts[s] as f64);
+                for (part, x) in sums[s].iter().enumerate() {
                     for a in 0..3 {
-                        t.0[a].merge(x.0[a]);
-                        t.1[a].merge(x.1[a]);
+                        total[1 + 6 * part + a].merge(x.0[a]);
+                        total[4 + 6 * part + a].merge(x.1[a]);
                     }
                 }
             }
+            totals.push(total);
+        }
+        if let Some(dec) = self.decomposition.as_mut() {
+            let flat = dec.sum_exact(&totals.concat());
+            let mut rest = &flat[..];
+            for t in totals.iter_mut() {
+                let (mine, more) = rest.split_at(t.len());
+                t.copy_from_slice(mine);
+                rest = more;
+            }
+        }
+        for ((solid, total), &n) in solids.iter().zip(totals).zip(&parts) {
+            let value = |k: usize| total[k].value();
             solid.record_bounces(Impulses {
-                momentum: total.iter().map(|t| t.0.map(|x| x.value())).collect(),
-                angular: total.iter().map(|t| t.1.map(|x| x.value())).collect(),
-                count,
+                momentum: (0..n)
+                    .map(|part| std::array::from_fn(|a| value(1 + 6 * part + a)))
+                    .collect(),
+                angular: (0..n)
+                    .map(|part| std::array::from_fn(|a| value(4 + 6 * part + a)))
+                    .collect(),
+                count: value(0) as u64,
             });
+        }
+    }
+
+    /// In a split run, the solids' sums of the last evaluation added up over the
+    /// ranks ([`crate::solid::Solid::force_sums`]), in one exchange.
+    pub(super) fn sum_solid_forces(&mut self) {
+        let Some(dec) = self.decomposition.as_mut() else {
+            return;
+        };
+        if self.solids.is_empty() {
+            return;
+        }
+        let mine: Vec<Vec<ExactSum>> = self.solids.iter().map(|s| s.force_sums()).collect();
+        let flat = dec.sum_exact(&mine.concat());
+        let mut rest = &flat[..];
+        for (solid, m) in self.solids.iter().zip(&mine) {
+            let (totals, more) = rest.split_at(m.len());
+            solid.set_force_sums(totals.to_vec());
+            rest = more;
         }
     }
 }

@@ -6,10 +6,13 @@
 //!
 //! A solid is made of parts (each wall, each body); the momentum and angular
 //! momentum the bounces give to the fluid are summed per part, exactly, so that the
-//! thread count does not change them.
+//! thread count does not change them. In a split run each process sums over the
+//! particles it owns, and the simulation adds those exact sums up over the ranks, so
+//! that the rank count does not change them either.
 
 pub mod grid;
 
+use crate::exact::ExactSum;
 use crate::forces::term::ForceTerm;
 use crate::math::Dim;
 
@@ -83,4 +86,13 @@ pub trait Solid<D: Dim>: ForceTerm<D> {
     /// `R += h V` and the free rotation over `h` for the parts that move (before the
     /// fluid's drift, so that its bounces see the solid where it now is).
     fn drift(&self, _h: f64) {}
+    /// The exact sums behind what the solid reports of the last evaluation (a
+    /// wall's pair forces on the fluid), over the particles this process owns: a
+    /// split run adds them up over its ranks and hands the totals back through
+    /// [`Solid::set_force_sums`]. None by default.
+    fn force_sums(&self) -> Vec<ExactSum> {
+        vec![]
+    }
+    /// Take the totals over the ranks of [`Solid::force_sums`].
+    fn set_force_sums(&self, _totals: Vec<ExactSum>) {}
 }

@@ -95,8 +95,9 @@ pub struct Walls<D: Dim> {
     box_: Axes,
     timestep: f64,
     torques: bool,
-    /// The pair forces of the last evaluation on the fluid, per wall.
-    forces: Mutex<Vec<[f64; 3]>>,
+    /// The pair forces of the last evaluation on the fluid, per wall (over the
+    /// whole system: a split run adds up its ranks' sums).
+    forces: Mutex<Vec<Sum3>>,
     /// The impulse of the bounces of the last drift, per wall.
     impulses: Mutex<Vec<[f64; 3]>>,
     /// The number of bounces since the walls were made.
@@ -299,7 +300,7 @@ impl<D: Dim> Walls<D> {
             box_,
             timestep,
             torques,
-            forces: Mutex::new(vec![[0.0; 3]; nw]),
+            forces: Mutex::new(vec![Sum3::default(); nw]),
             impulses: Mutex::new(vec![[0.0; 3]; nw]),
             bounces: Mutex::new(0),
             _d: std::marker::PhantomData,
@@ -343,7 +344,12 @@ impl<D: Dim> Walls<D> {
     /// The pair forces of the frozen particles on the fluid at the last evaluation,
     /// per wall.
     pub fn pair_forces(&self) -> Vec<[f64; 3]> {
-        self.forces.lock().unwrap().clone()
+        self.forces
+            .lock()
+            .unwrap()
+            .iter()
+            .map(|s| s.map(|x| x.value()))
+            .collect()
     }
 
     /// The impulse given to the fluid by the bounces of the last drift, per wall.
@@ -351,7 +357,7 @@ impl<D: Dim> Walls<D> {
         self.impulses.lock().unwrap().clone()
     }
 
-    /// The number of bounces since the walls were made (in this process).
+    /// The number of bounces since the walls were made.
     pub fn bounces(&self) -> u64 {
         *self.bounces.lock().unwrap()
     }
@@ -364,7 +370,7 @@ impl<D: Dim> Walls<D> {
     /// The report of the walls for the particles at `positions`.
     pub fn report(&self, positions: &[D::Vector]) -> WallReport {
         let inside = positions.par_iter().filter(|x| self.inside(D::vector_xyz(**x))).count() as u64;
-        let f = self.forces.lock().unwrap();
+        let f = self.pair_forces();
         let j = self.impulses.lock().unwrap();
         let forces = f
             .iter()
@@ -400,6 +406,9 @@ impl<D: Dim> ForceTerm<D> for Walls<D> {
         let vels = input.velocities;
         let spins = input.spins;
         let with_torque = self.torques;
+        // In a split run, the ghosts' forces are not used: they are left out, and of
+        // the wall's sums too.
+        let dec = input.decomposition;
         let sums: Vec<Vec<Sum3>> = forces
             .par_chunks_mut(CHUNK)
             .zip(torques.par_chunks_mut(CHUNK))
@@ -408,6 +417,9 @@ impl<D: Dim> ForceTerm<D> for Walls<D> {
                 let mut sums = vec![Sum3::default(); nw];
                 for (k, (f, n)) in fs.iter_mut().zip(ns.iter_mut()).enumerate() {
                     let i = c * CHUNK + k;
+                    if dec.is_some_and(|d| !d.owns(i)) {
+                        continue;
+                    }
                     let x = D::vector_xyz(p.positions[i]);
                     let t = p.types[i] as usize;
                     for w in 0..nw {
@@ -458,7 +470,7 @@ impl<D: Dim> ForceTerm<D> for Walls<D> {
                 merge3(&mut total[w], &s[w]);
             }
         }
-        *self.forces.lock().unwrap() = total.iter().map(|s| std::array::from_fn(|a| s[a].value())).collect();
+        *self.forces.lock().unwrap() = total;
     }
 
     fn exerts_torques(&self) -> bool {
@@ -478,6 +490,17 @@ impl<D: Dim> Solid<D> for Walls<D> {
     fn record_bounces(&self, impulses: Impulses) {
         *self.impulses.lock().unwrap() = impulses.momentum;
         *self.bounces.lock().unwrap() += impulses.count;
+    }
+
+    fn force_sums(&self) -> Vec<ExactSum> {
+        self.forces.lock().unwrap().iter().flatten().copied().collect()
+    }
+
+    fn set_force_sums(&self, totals: Vec<ExactSum>) {
+        let mut f = self.forces.lock().unwrap();
+        for (w, s) in f.iter_mut().zip(totals.chunks_exact(3)) {
+            w.copy_from_slice(s);
+        }
     }
 }
 
