@@ -59,6 +59,9 @@ G = 0.004
 RADIUS = 2.0
 # (radius, boxes): each radius at two box sizes, the diameter at most half the box.
 DRAG = [(1.5, [8.0, 10.0]), (2.0, [10.0, 12.0]), (3.0, [12.0])]
+# Inertia: the sphere of radius 2 in the box of 12 again at stronger body forces (the
+# periodic array's drag is even in U, so a_h from F/U grows as U^2 if inertia counts).
+INERTIA_G = [2 * G, 4 * G]
 THREADS = 1
 
 
@@ -156,7 +159,9 @@ def thermo(folder):
 
 
 def lees_edwards_job(fpm, quick):
-    eq, prod = (1000, 4000) if quick else (5000, 150000)
+    # The FPM's is four times longer: its error enters the free sphere's expected
+    # diffusion through the periodic-image correction.
+    eq, prod = (1000, 4000) if quick else (5000, 600000 if fpm else 150000)
     text = config(8.0, 41 + fpm, fpm, "", f"\n[flow]\nshear_rate = {RATE}\n", eq + prod, eq, 10)
     return "lees_edwards_" + ("fpm" if fpm else "dpd"), text
 
@@ -191,16 +196,16 @@ def hydrodynamic_radius(force, eta, u, box, radius):
     return 0.5 * (lo + hi)
 
 
-def drag_job(fpm, radius, box, quick):
+def drag_job(fpm, radius, box, quick, g=G):
     eq, prod = (2000, 4000) if quick else (8000, 40000)
-    flow = f"\n[[flow.body_force]]\nforce = [{G}, 0.0, 0.0]\ntypes = [\"fluid\"]\n"
-    name = f"drag_{'fpm' if fpm else 'dpd'}_a{radius}_L{int(box)}"
+    flow = f"\n[[flow.body_force]]\nforce = [{g}, 0.0, 0.0]\ntypes = [\"fluid\"]\n"
+    name = f"drag_{'fpm' if fpm else 'dpd'}_a{radius}_L{int(box)}" + ("" if g == G else f"_g{g:g}")
     return name, config(box, 50 + int(box) + fpm, fpm, sphere(box, True, radius), flow, eq + prod, eq, 10)
 
 
-def drag(fpm, radius, box, eta, quick):
+def drag(fpm, radius, box, eta, quick, g=G):
     eq = 2000 if quick else 8000
-    s, folder = run(*drag_job(fpm, radius, box, quick))
+    s, folder = run(*drag_job(fpm, radius, box, quick, g))
     n = s["particles"]
     t = thermo(folder)
     keep = t["step"] > eq
@@ -210,13 +215,14 @@ def drag(fpm, radius, box, eta, quick):
     means = np.array([b.mean() for b in blocks])
     u, u_err = float(means.mean()), float(means.std(ddof=1) / math.sqrt(len(means)))
     f_mean, f_err = stat(s, "body0_fx")
-    force = n * G
+    force = n * g
     a_h = hydrodynamic_radius(force, eta[0], u, box, radius)
     # The errors of a_h from those of U and of eta, each by solving again.
     da_u = abs(hydrodynamic_radius(force, eta[0], u + u_err, box, radius) - a_h)
     da_eta = abs(hydrodynamic_radius(force, eta[0] + eta[1], u, box, radius) - a_h)
     inside = int(t["body_inside"].sum())
-    return dict(radius=radius, box=box, particles=n, force=force, force_measured=(f_mean, f_err), u=(u, u_err), a_h=(a_h, math.hypot(da_u, da_eta)),
+    # Reynolds numbers: of the sphere, rho U a / eta, and of the box, rho U L / eta.
+    return dict(radius=radius, box=box, g=g, particles=n, force=force, reynolds_box=RHO * u * box / eta[0], force_measured=(f_mean, f_err), u=(u, u_err), a_h=(a_h, math.hypot(da_u, da_eta)),
                 a_h_error_u_only=da_u, phi=4 * math.pi * a_h**3 / (3 * box**3), reynolds=RHO * u * radius / eta[0], inside=inside, rows=len(t["step"]))
 
 
@@ -315,6 +321,7 @@ def main():
     ap_jobs = args.jobs
     jobs = [lees_edwards_job(f, args.quick) for f in (True, False)]
     jobs += [drag_job(f, a, box, args.quick) for f in (True, False) for a, boxes in DRAG for box in boxes]
+    jobs += [drag_job(f, 2.0, 12.0, args.quick, g) for f in (True, False) for g in INERTIA_G]
     jobs += free_jobs(args.quick)
     with ThreadPoolExecutor(ap_jobs) as pool:
         list(pool.map(lambda j: run(*j), jobs))
@@ -323,6 +330,8 @@ def main():
         label = "fpm" if fpm else "dpd"
         eta = lees_edwards(fpm, args.quick)
         res[label] = dict(eta=eta, drag=[drag(fpm, a, box, eta, args.quick) for a, boxes in DRAG for box in boxes])
+        res[label]["inertia"] = [d for d in res[label]["drag"] if d["radius"] == 2.0 and d["box"] == 12.0]
+        res[label]["inertia"] += [drag(fpm, 2.0, 12.0, eta, args.quick, g) for g in INERTIA_G]
     res["free"] = free_sphere(args.quick)
     # Stokes-Einstein with the FPM's a_h from the drag on the sphere of the same radius
     # and box, and the periodic-image correction of the translational diffusion.
@@ -330,11 +339,25 @@ def main():
     fr = res["free"]
     same = [d for d in res["fpm"]["drag"] if d["radius"] == RADIUS and d["box"] == fr["box"]][0]
     a_h = same["a_h"][0]
+
+    def expected(eta, u):
+        a = hydrodynamic_radius(same["force"], eta, u, fr["box"], RADIUS)
+        return (KT / (6 * math.pi * eta * a) - 2.837297 * KT / (6 * math.pi * eta * fr["box"]),
+                KT / (8 * math.pi * eta * a**3))
+
+    # Their errors from those of eta and of U, each propagated through a_h by solving
+    # the drag again (a_h and eta are correlated: the drag fixes about their product).
+    d0 = expected(eta, same["u"][0])
+    d_eta = expected(eta + res["fpm"]["eta"][1], same["u"][0])
+    d_u = expected(eta, same["u"][0] + same["u"][1])
+    err = [math.hypot(d_eta[k] - d0[k], d_u[k] - d0[k]) for k in (0, 1)]
     fr["theory"] = dict(
         a_h=a_h,
-        D=KT / (6 * math.pi * eta * a_h) - 2.837297 * KT / (6 * math.pi * eta * fr["box"]),
+        D=d0[0],
+        D_err=err[0],
         D_unbounded=KT / (6 * math.pi * eta * a_h),
-        D_r=KT / (8 * math.pi * eta * a_h**3),
+        D_r=d0[1],
+        D_r_err=err[1],
     )
     res["cost"] = cost(args.quick)
     plots(res)
@@ -379,6 +402,12 @@ def plots(res):
 
 def fmt(x, e, n=4):
     return f"{x:.{n}f} ± {e:.{n}f}"
+
+
+def agree(x, ref):
+    """How a measurement (mean, error) compares with an expected value (mean, error)."""
+    return (f"{pct(x[0], ref[0])} ± {100 * math.hypot(x[1] / x[0], ref[1] / ref[0]):.0f} % "
+            f"({(x[0] - ref[0]) / math.hypot(x[1], ref[1]):+.1f} combined standard errors)")
 
 
 def pct(x, ref):
@@ -442,6 +471,42 @@ def write_doc(res, quick):
                 f"L = {d1['box']:.0f} ({abs(diff) / err:.1f} standard errors; the viscosity's error, common to both, "
                 "left out)."
             )
+    lines += [
+        "",
+        "**Inertia.** A stronger body force drives a faster flow, and the drag of a periodic array grows with the "
+        "Reynolds number. By symmetry it is even in U, F/U = c₀ + c₂U² + …, so the same sphere (a = 2, L = 12) at "
+        f"g = {', '.join(f'{g:g}' for g in [G] + INERTIA_G)}, fitted by a_h(U) = a₀ + c U² (weighted), gives the "
+        "Stokes limit a₀:",
+        "",
+        "| fluid | g | U | Re = ρUa/η | Re_L = ρUL/η | a_h |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, name in (("fpm", "FPM with spin"), ("dpd", "DPD")):
+        for d in res[label]["inertia"]:
+            lines.append(f"| {name} | {d['g']:g} | {fmt(*d['u'])} | {d['reynolds']:.2f} | {d['reynolds_box']:.1f} | "
+                         f"{fmt(*d['a_h'], 3)} |")
+    lines.append("")
+    for label, name in (("fpm", "FPM with spin"), ("dpd", "DPD")):
+        ds = res[label]["inertia"]
+        u2 = np.array([d["u"][0] ** 2 for d in ds])
+        ah = np.array([d["a_h"][0] for d in ds])
+        w = 1.0 / np.array([d["a_h_error_u_only"] for d in ds]) ** 2
+        X = np.vstack([np.ones_like(u2), u2]).T
+        cov = np.linalg.inv(X.T @ np.diag(w) @ X)
+        a0, c2 = cov @ X.T @ np.diag(w) @ ah
+        res[label]["stokes_limit"] = (float(a0), float(math.sqrt(cov[0, 0])), float(c2))
+        first = ds[0]
+        shift = first["a_h"][0] - a0
+        lines.append(
+            f"- {name}: a₀ = {a0:.3f} ± {math.sqrt(cov[0, 0]):.3f} (a₀/a = {a0 / 2.0:.3f}), c = {c2:+.2f}; at "
+            f"g = {G:g} (U = {first['u'][0]:.3f}) inertia raises a_h by {shift:+.3f} "
+            f"({100 * shift / a0:+.1f} %). The errors are from U alone (the viscosity's is common to all)."
+        )
+    lines += [
+        "",
+        f"The drag runs at g = {G:g} have box Reynolds numbers Re_L of 2–14, and the bigger box of each pair carries "
+        "about twice the flow (its N g is larger at the same g): inertia is part of how a_h changes with the box.",
+    ]
     spread = {}
     for label in ("fpm", "dpd"):
         r = [d["a_h"][0] / d["radius"] for d in res[label]["drag"]]
@@ -482,7 +547,8 @@ def write_doc(res, quick):
         "",
         "## A free sphere: Brownian motion",
         "",
-        f"From the same run ({fr['duration']:.0f} time units of production, {BLOCKS} blocks): the mean-square "
+        f"From {fr['runs']} independent runs of the same sphere ({fr['duration']:.0f} time units of production "
+        f"in all, {fr['blocks']} blocks): the mean-square "
         f"displacement of the centre, fitted by 6Dt over t = {FIT_MSD[0]:g}–{FIT_MSD[1]:g}, and the correlation of "
         f"the body axes, ⟨e(0)·e(t)⟩ = exp(−2D_r t) fitted over t = {FIT_ROT[0]:g}–{FIT_ROT[1]:g}, against "
         f"Stokes–Einstein with the FPM's a_h = {fr['theory']['a_h']:.3f} from the drag on the same sphere in the same "
@@ -490,16 +556,17 @@ def write_doc(res, quick):
         "",
         "| quantity | measured | expected |",
         "|---|---|---|",
-        f"| D_L | {fmt(*fr['diffusion'])} | {fr['theory']['D']:.4f} = kT/(6πη a_h) − 2.837297 kT/(6πηL) "
-        f"({fr['theory']['D_unbounded']:.4f} − {fr['theory']['D_unbounded'] - fr['theory']['D']:.4f}) |",
-        f"| D_r | {fmt(*fr['rotational_diffusion'])} | {fr['theory']['D_r']:.4f} = kT/(8πη a_h³), no finite-size "
-        "correction |",
+        f"| D_L | {fmt(*fr['diffusion'])} | {fmt(fr['theory']['D'], fr['theory']['D_err'])} = kT/(6πη a_h) − "
+        f"2.837297 kT/(6πηL) ({fr['theory']['D_unbounded']:.4f} − "
+        f"{fr['theory']['D_unbounded'] - fr['theory']['D']:.4f}) |",
+        f"| D_r | {fmt(*fr['rotational_diffusion'])} | {fmt(fr['theory']['D_r'], fr['theory']['D_r_err'])} = "
+        "kT/(8πη a_h³), no finite-size correction |",
         "",
-        f"Differences: D_L {pct(fr['diffusion'][0], fr['theory']['D'])}, D_r "
-        f"{pct(fr['rotational_diffusion'][0], fr['theory']['D_r'])}. A run of {fr['duration']:.0f} time units "
-        "resolves D_L to the error shown, not to the issue's 5 % (that needs about ten times longer), and the "
-        "block errors of such short blocks are themselves uncertain; the rotational correction for the periodic "
-        "images (of order φ) is left out.",
+        f"Differences: D_L {agree(fr['diffusion'], (fr['theory']['D'], fr['theory']['D_err']))}; D_r "
+        f"{agree(fr['rotational_diffusion'], (fr['theory']['D_r'], fr['theory']['D_r_err']))}. The expected "
+        "values' errors come from those of η and of the drag's U, each carried through a_h by solving the drag "
+        "again. The periodic images' correction of the rotation is of order φ = "
+        f"{4 * math.pi * RADIUS**3 / (3 * fr['box'] ** 3):.3f} (the sphere's volume fraction) and is left out.",
         "",
         "![free sphere](colloids/free_sphere.png)",
         "",
@@ -516,7 +583,6 @@ def write_doc(res, quick):
         "",
         "## Not measured yet",
         "",
-        "- Diffusion to 5 %: a run of about 10⁴ time units (hours of CPU).",
         "- The number of fluid particles each fluid needs for a given accuracy of a_h (the paper's claim that the "
         "FPM's shear forces need fewer): the table above has a_h/a at three radii for both fluids, not yet the "
         "convergence study.",

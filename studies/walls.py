@@ -14,10 +14,12 @@ radius 5; the wall-fluid pair is the fluid's own.
      wall's velocity; eta = (F_x / A) / (dv_x/dy) from each wall's force on the fluid
      (thermo.csv wall0_fx, wall1_fx, written every step, so that their mean is the
      time average of the momentum the walls transfer). Again with twice the
-     fluid-wall friction (gamma = 9), and with a transverse fluid-wall friction
-     (gamma_perp = 4.5), for their slip.
+     fluid-wall friction (gamma = 9), for its slip; and with a transverse fluid-wall
+     friction (gamma_perp = 4.5), four independent runs of 600 time units whose spread
+     gives the errors of b and eta. The slit, pipe and rest runs of DPD are repeated
+     with that wall friction too.
   2. Lees-Edwards viscosity -<Pi_yx>/gamma_dot of the same fluid at gamma_dot = 0.5
-     (summary.json), for DPD and the FPM.
+     (summary.json), for DPD and the FPM, 3000 time units each.
   3. Slit Poiseuille (FPM with spin, and DPD): walls at rest, body force g = 0.05; the
      profile outside one cutoff of the walls is fitted by
      v = (n g / 2 eta)(y - y0)(H - y0 - y) (n the bulk density); b = -y0. The mean spin
@@ -29,8 +31,8 @@ radius 5; the wall-fluid pair is the fluid's own.
      profile (rings 0.25 wide about the axis, from trajectory.xyz every 100 steps) is
      fitted by v = A - (n g / 4 eta) r^2 directly, A = (n g / 4 eta)(R + b)^2 holding
      the slip b. Once with the default frozen particles (equilibrated) and once with
-     structure = "random", to tell the fit, the slip and the layering apart; and a
-     pipe of radius 8 (box 6 x 18 x 18), for the size.
+     structure = "random", to tell the fit, the slip and the layering apart; and
+     pipes of radius 6.5 and 8 (boxes 6 x 15 x 15 and 6 x 18 x 18), for the size.
   5. At rest between still walls (DPD): the density and temperature profiles, with
      the equilibrated frozen particles and with random ones.
   6. Cost: steps of the same fluid (N = 1800) with walls and in a periodic box.
@@ -40,7 +42,7 @@ to halve their cost: a row computes the virial); its wall_inside column counts t
 particles inside a wall at the end of that step, and the study adds them up.
 
     cargo build --release -p fpmd
-    python3 studies/walls.py --threads 1  # about 20 minutes on one core of a busy machine
+    python3 studies/walls.py --threads 1  # about 90 minutes on one core of a busy machine
     python3 studies/walls.py --quick    # a smoke test (numbers not converged)
 
 Needs numpy and matplotlib. FPMD names the binary (default target/release/fpmd);
@@ -76,6 +78,14 @@ RADIUS = 5.0
 PIPE_BOX = [6.0, 12.0, 12.0]
 BINS = 40
 THREADS = 2
+# The fluid-wall friction that holds DPD's slip under 0.1 r_c: transverse DPD at the
+# wall (the spins still frozen). Measured beside the fluid's own central friction.
+TRANSVERSE = f"gamma_par = {GAMMA}, gamma_perp = {GAMMA}"
+# Lees-Edwards production (steps): long enough for its viscosity to about 0.5 %.
+LE_PROD = 300000
+# The long Couette flow with the transverse wall friction: independent runs (seeds),
+# each this many production steps; their spread gives the errors of b and eta.
+LONG_RUNS, LONG_PROD = 4, 60000
 
 
 def pairs(fpm):
@@ -228,18 +238,48 @@ def fit_line(y, v, w):
     return s, c, cov
 
 
-def couette(quick, wall_friction=None, name="couette_dpd"):
-    """The Couette run; `wall_friction` (e.g. "gamma_par = 9.0") replaces the friction of
-    the fluid-wall pair."""
-    eq, prod = (2000, 3000) if quick else (18000, 30000)
-    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 311, False, plane_walls(-V_WALL, V_WALL), "",
+def with_wall_friction(text, wall_friction):
+    """`text` with the friction of the fluid-wall pair (DPD) replaced by `wall_friction`
+    (e.g. "gamma_par = 9.0"); unchanged for None."""
+    if not wall_friction:
+        return text
+    old = f'types = ["fluid", "wall"]\ncutoff = 1.0\nconservative = {{ kind = "dpd", a = {A} }}\n' \
+          f'dissipation = {{ kind = "friction", gamma_par = {GAMMA} }}'
+    assert old in text
+    return text.replace(old, old.replace(f"gamma_par = {GAMMA}", wall_friction))
+
+
+def couette(quick, wall_friction=None, name="couette_dpd", runs=1, prod=30000):
+    """The Couette flow; `wall_friction` replaces the friction of the fluid-wall pair.
+    With `runs` > 1, that many independent runs (seeds 311, 312, ...) of `prod` steps
+    each, combined: means over the runs, and errors from their spread."""
+    if runs == 1:
+        return couette_run(quick, wall_friction, name, 311, prod)
+    rs = [couette_run(quick, wall_friction, f"{name}_{k}", 311 + k, prod) for k in range(runs)]
+    mean_se = lambda x: (float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x))))
+    p = dict(rs[0]["profile"])
+    for key in ("v_x", "density", "temperature", "stress"):
+        p[key] = np.mean([r["profile"][key] for r in rs], axis=0)
+    for key in ("v_x_err", "density_err", "temperature_err", "stress_err"):
+        p[key] = np.sqrt(np.mean([r["profile"][key] ** 2 for r in rs], axis=0) / len(rs))
+    b = [mean_se([r["b"][w] for r in rs]) for w in (0, 1)]
+    return dict(
+        runs=len(rs), eta_bulk=mean_se([r["eta_bulk"][0] for r in rs]), profile=p,
+        slope=mean_se([r["slope"][0] for r in rs]), chi2=float(np.mean([r["chi2"] for r in rs])),
+        b=(b[0][0], b[1][0]), b_err=(b[0][1], b[1][1]), b_runs=[r["b"] for r in rs],
+        wall_fx=tuple(mean_se([r["wall_fx"][w][0] for r in rs]) for w in (0, 1)),
+        stress=mean_se([r["stress"][0] for r in rs]), eta=mean_se([r["eta"][0] for r in rs]),
+        eta_runs=[r["eta"] for r in rs], inside=sum(r["inside"] for r in rs), rows=sum(r["rows"] for r in rs),
+        particles=rs[0]["particles"], temperature=mean_se([r["temperature"][0] for r in rs]),
+        duration=sum(r["duration"] for r in rs),
+    )
+
+
+def couette_run(quick, wall_friction, name, seed, prod):
+    eq, prod = (2000, 3000) if quick else (18000, prod)
+    text = config([LX, H, LZ], ["periodic", "open", "periodic"], seed, False, plane_walls(-V_WALL, V_WALL), "",
                   eq + prod, eq, 1)
-    if wall_friction:
-        # The fluid-wall pair's friction alone changed.
-        old = f'types = ["fluid", "wall"]\ncutoff = 1.0\nconservative = {{ kind = "dpd", a = {A} }}\n' \
-              f'dissipation = {{ kind = "friction", gamma_par = {GAMMA} }}'
-        assert old in text
-        text = text.replace(old, old.replace(f"gamma_par = {GAMMA}", wall_friction))
+    text = with_wall_friction(text, wall_friction)
     s, folder = run(name, text)
     p, _ = profile(folder)
     m = bulk(p, 1.0, H - 1.0)
@@ -249,6 +289,10 @@ def couette(quick, wall_friction=None, name="couette_dpd"):
     chi2 = float(np.sum((resid / p["v_x_err"][m]) ** 2) / (m.sum() - 2))
     b_lower = (c - (-V_WALL)) / slope  # the line reaches -V_WALL at y = -b_lower
     b_upper = (V_WALL - c) / slope - H
+    # Their errors from the fit's covariance, as if the slabs were independent (they
+    # are not: the slowest shear mode moves them together; see `couette`'s runs).
+    grads = (np.array([-(c + V_WALL) / slope**2, 1.0 / slope]), np.array([-(V_WALL - c) / slope**2, -1.0 / slope]))
+    b_err_fit = tuple(float(math.sqrt(g @ cov @ g)) for g in grads)
     area = LX * LZ
     f0, e0 = stat(s, "wall0_fx")
     f1, e1 = stat(s, "wall1_fx")
@@ -264,14 +308,14 @@ def couette(quick, wall_friction=None, name="couette_dpd"):
     eta_bulk = (-pyx / slope, abs(pyx_err / slope))
     return dict(
         eta_bulk=eta_bulk,
-        profile=p, slope=(slope, slope_err), intercept=c, chi2=chi2, b=(b_lower, b_upper), wall_fx=((f0, e0), (f1, e1)),
-        stress=(stress, stress_err), eta=(eta, eta_err), inside=inside, rows=rows, particles=s["particles"],
-        temperature=stat(s, "temperature"),
+        profile=p, slope=(slope, slope_err), intercept=c, chi2=chi2, b=(b_lower, b_upper), b_err_fit=b_err_fit,
+        wall_fx=((f0, e0), (f1, e1)), stress=(stress, stress_err), eta=(eta, eta_err), inside=inside, rows=rows,
+        particles=s["particles"], temperature=stat(s, "temperature"), duration=prod * DT,
     )
 
 
 def lees_edwards(fpm, quick):
-    eq, prod = (1000, 3000) if quick else (4000, 30000)
+    eq, prod = (1000, 3000) if quick else (4000, LE_PROD)
     text = config([LX, H, LZ], "periodic", 312 + fpm, fpm, "", f"\n[flow]\nshear_rate = {RATE}\n", eq + prod, eq, 10)
     s, _ = run("lees_edwards_" + ("fpm" if fpm else "dpd"), text)
     v = s["analysis"]["lees_edwards"]["viscosity"]
@@ -294,11 +338,12 @@ def fit_parabola(y, v, w, y0s):
     return best[1], best[2], best[3], best[0] / (len(y) - 2)
 
 
-def poiseuille(quick, fpm=True):
+def poiseuille(quick, fpm=True, wall_friction=None):
     eq, prod = (2000, 3000) if quick else (18000, 30000)
     text = config([LX, H, LZ], ["periodic", "open", "periodic"], 314 if fpm else 318, fpm, plane_walls(0.0, 0.0),
                   BODY, eq + prod, eq, 10)
-    s, folder = run("poiseuille_" + ("fpm" if fpm else "dpd"), text)
+    text = with_wall_friction(text, wall_friction)
+    s, folder = run("poiseuille_" + ("fpm" if fpm else "dpd") + ("_perp" if wall_friction else ""), text)
     p, _ = profile(folder)
     m = bulk(p, 1.0, H - 1.0)
     n = float(np.mean(p["density"][m]))
@@ -364,14 +409,15 @@ def fit_radial(r, v, v_err, n, limit):
     return eta, eta * math.sqrt(cov[1, 1]) / k, math.sqrt(a0 / k), float(np.sum(w * resid**2) / (m.sum() - 2))
 
 
-def pipe(quick, structure="equilibrated", radius=RADIUS):
+def pipe(quick, structure="equilibrated", radius=RADIUS, wall_friction=None):
     eq, prod = (2000, 3000) if quick else (18000, 30000)
     box = [PIPE_BOX[0], 2 * radius + 2, 2 * radius + 2]
     walls = PIPE.replace('type = "wall"\n', f'type = "wall"\nstructure = "{structure}"\n')
     walls = walls.replace(f"radius = {RADIUS}\n", f"radius = {radius}\n")
     text = config(box, ["periodic", "open", "open"], 315, False, walls, BODY, eq + prod, eq, 10)
+    text = with_wall_friction(text, wall_friction)
     text = text.replace("thermo_every = 10\n", "thermo_every = 10\ntrajectory_every = 100\n")
-    name = "pipe_dpd" + ("" if structure == "equilibrated" else "_" + structure)
+    name = "pipe_dpd" + ("" if structure == "equilibrated" else "_" + structure) + ("_perp" if wall_friction else "")
     s, folder = run(name + ("" if radius == RADIUS else f"_r{radius:g}"), text)
     p, _ = profile(folder)
     c = 0.5 * box[1]
@@ -411,11 +457,13 @@ def pipe(quick, structure="equilibrated", radius=RADIUS):
                             density_dev_signed=float((nr[near] / n_bulk - 1)[np.argmax(np.abs(nr[near] / n_bulk - 1))])))
 
 
-def rest(quick, structure="equilibrated"):
+def rest(quick, structure="equilibrated", wall_friction=None):
     eq, prod = (1000, 3000) if quick else (4000, 20000)
     walls = plane_walls(0.0, 0.0).replace('type = "wall"\n', f'type = "wall"\nstructure = "{structure}"\n')
     text = config([LX, H, LZ], ["periodic", "open", "periodic"], 316, False, walls, "", eq + prod, eq, 1)
-    s, folder = run("rest_dpd" + ("" if structure == "equilibrated" else "_" + structure), text)
+    text = with_wall_friction(text, wall_friction)
+    name = "rest_dpd" + ("" if structure == "equilibrated" else "_" + structure) + ("_perp" if wall_friction else "")
+    s, folder = run(name, text)
     p, _ = profile(folder)
     m = bulk(p, 2.0, H - 2.0)
     n_bulk = float(np.mean(p["density"][m]))
@@ -530,20 +578,24 @@ def main():
     print("Couette (DPD)")
     c = couette(args.quick)
     c_friction = couette(args.quick, f"gamma_par = {2 * GAMMA}", "couette_dpd_gamma9")
-    c_perp = couette(args.quick, f"gamma_par = {GAMMA}, gamma_perp = {GAMMA}", "couette_dpd_perp")
+    c_perp = couette(args.quick, TRANSVERSE, "couette_dpd_perp", 1 if args.quick else LONG_RUNS, LONG_PROD)
     print("Lees-Edwards")
     le_dpd = lees_edwards(False, args.quick)
     le_fpm = lees_edwards(True, args.quick)
     print("slit Poiseuille (FPM, DPD)")
     po = poiseuille(args.quick)
     po_dpd = poiseuille(args.quick, fpm=False)
+    po_perp = poiseuille(args.quick, fpm=False, wall_friction=TRANSVERSE)
     print("pipe (DPD)")
     pi = pipe(args.quick)
     pi_random = pipe(args.quick, "random")
     pi_wide = pipe(args.quick, radius=8.0)
+    pi_mid = pipe(args.quick, radius=6.5)
+    pi_perp = pipe(args.quick, wall_friction=TRANSVERSE)
     print("at rest")
     r = rest(args.quick)
     r_random = rest(args.quick, "random")
+    r_perp = rest(args.quick, wall_friction=TRANSVERSE)
     print("cost")
     co = cost(args.quick)
     if args.quick:
@@ -554,7 +606,8 @@ def main():
                               cost=co), indent=1))
         return
     plots(c, po, pi, r, r_random)
-    write_doc((c, c_friction, c_perp), le_dpd, le_fpm, (po, po_dpd), (pi, pi_random, pi_wide), (r, r_random), co)
+    write_doc((c, c_friction, c_perp), le_dpd, le_fpm, (po, po_dpd, po_perp), (pi, pi_random, pi_wide, pi_mid, pi_perp),
+              (r, r_random, r_perp), co)
 
 
 def pct(a, b):
@@ -568,10 +621,10 @@ def versus(x, y):
 
 def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
     c, c_friction, c_perp = couettes
-    po, po_dpd = slits
-    pi, pi_random, pi_wide = pipes
-    r, r_random = rests
-    runs = [c, c_friction, c_perp, po, po_dpd, pi, pi_random, pi_wide, r, r_random]
+    po, po_dpd, po_perp = slits
+    pi, pi_random, pi_wide, pi_mid, pi_perp = pipes
+    r, r_random, r_perp = rests
+    runs = [c, c_friction, c_perp, po, po_dpd, po_perp, pi, pi_random, pi_wide, pi_mid, pi_perp, r, r_random, r_perp]
     inside = sum(x["inside"] for x in runs)
     steps = sum(x["rows"] for x in runs)
     p = po["profile"]
@@ -599,13 +652,18 @@ def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
                      chi2=c["chi2"],
                      wall_fx=c["wall_fx"], inside=c["inside"], steps=c["rows"]),
         couette_wall_friction_9=dict(slope=c_friction["slope"], b=c_friction["b"], eta=c_friction["eta"]),
-        couette_wall_transverse=dict(slope=c_perp["slope"], b=c_perp["b"], eta=c_perp["eta"]),
+        couette_wall_transverse=dict(slope=c_perp["slope"], b=c_perp["b"], b_err=c_perp["b_err"], eta=c_perp["eta"],
+                                     b_runs=c_perp["b_runs"], eta_runs=c_perp["eta_runs"], runs=c_perp["runs"],
+                                     duration=c_perp["duration"], eta_bulk=c_perp["eta_bulk"]),
         lees_edwards=dict(dpd=le_dpd, fpm=le_fpm),
         poiseuille=dict(eta=po["eta"], b=po["b"], density=po["density"], chi2=po["chi2"], spin_ratio=spin_ratio,
                         spin_rms_z=spin_z, inside=po["inside"]),
         poiseuille_dpd=dict(eta=po_dpd["eta"], b=po_dpd["b"], density=po_dpd["density"], chi2=po_dpd["chi2"]),
+        poiseuille_dpd_transverse=dict(eta=po_perp["eta"], b=po_perp["b"], density=po_perp["density"],
+                                       chi2=po_perp["chi2"]),
         pipe=pipe_data(pi), pipe_random=pipe_data(pi_random), pipe_r8=pipe_data(pi_wide),
-        rest=rest_data(r), rest_random=rest_data(r_random),
+        pipe_r6_5=pipe_data(pi_mid), pipe_transverse=pipe_data(pi_perp),
+        rest=rest_data(r), rest_random=rest_data(r_random), rest_transverse=rest_data(r_perp),
         cost_ns=dict(periodic=co["periodic"][0], walls=co["walls"][0]),
         penetrations=inside, steps_checked=steps,
     )
@@ -618,6 +676,10 @@ def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
     q, qr = pi["radial"], pi_random["radial"]
     eta_rad, eta_rad_err, r0, chi2_rad = q["fits"][RADIUS - 1.0]
     eta_wide, eta_wide_err, _, _ = pi_wide["radial"]["fits"][pi_wide["radius"] - 1.0]
+    eta_mid, eta_mid_err, _, _ = pi_mid["radial"]["fits"][pi_mid["radius"] - 1.0]
+    eta_perp_pipe, eta_perp_pipe_err, r0_perp, _ = pi_perp["radial"]["fits"][RADIUS - 1.0]
+    ec = c_perp["eta"]
+    b_perp = max(abs(c_perp["b"][0]), abs(c_perp["b"][1]), abs(po_perp["b"]), abs(r0_perp - RADIUS))
     # Whether the deficit shrinks in the wider pipe beyond the errors of the two.
     shrink = (eta_wide - eta_rad) / math.hypot(eta_wide_err, eta_rad_err)
     if shrink > 2.0:
@@ -656,7 +718,7 @@ particles are cut from an equilibrated block of the fluid itself (`structure =
 uniformly random frozen particles of before (`structure = "random"`) are measured beside
 them where they differ. This page checks the walls against the Lees–Edwards viscosity of
 the same fluid. Every number here comes from [`studies/walls.py`](../studies/walls.py)
-(`python3 studies/walls.py --threads 1`, about 20 minutes on one core of a shared
+(`python3 studies/walls.py --threads 1`, about 90 minutes on one core of a shared
 machine; the numbers are also in [walls.json](walls.json)).
 
 Fluids: Groot–Warren DPD (ρ = 3, a = 25, γ = 4.5, k_BT = 1, r_c = 1, s = 2, spins frozen)
@@ -664,7 +726,8 @@ and the FPM with spin (the same with γ⊥ = 4.5, I = 0.1), dpd-vv at dt = 0.01 
 The walls are at y = 0 and y = {H:g} (10 cutoffs apart) in a box {LX:g} × {H:g} × {LZ:g}
 ({c["particles"]} particles); the wall–fluid pair is the fluid's own. Each run starts at
 rest, equilibrates for 180 time units (5 times the slowest shear mode's relaxation time,
-H²/(π²ν)) and then runs 300 time units (the runs at rest: 40 and 200). The Couette run
+H²/(π²ν)) and then runs 300 time units (the runs at rest: 40 and 200; the Lees–Edwards
+runs {LE_PROD * DT:g}; the long Couette flow {LONG_RUNS} independent runs of {LONG_PROD * DT:g}). The Couette run
 writes thermo.csv every step, so that the mean of each wall's force over its rows is the
 time average of the momentum it transfers; its `wall_inside` column counts the particles
 inside a wall at the end of the step of each row.
@@ -675,8 +738,11 @@ inside a wall at the end of the step of each row.
 |---|---|---|
 | frozen particles | at the fluid's density and structure, say which | cut from an equilibrated block of the fluid (generated at the start of the run, [model.md §9](model.md#9-walls)) |
 | largest density deviation within 1 r_c of a wall | ≤ 10 % | {100 * r["density_dev"]:+.1f} % (random frozen particles: {100 * r_random["density_dev"]:+.1f} %) |
-| slip length \\|b\\| | ≤ 0.1 r_c | at most {b_max:.3f} r_c (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slits {po["b"]:+.3f} (FPM) and {po_dpd["b"]:+.3f} (DPD), pipe {r0 - RADIUS:+.3f}); with a transverse fluid–wall friction (γ⊥ = {GAMMA:g}) the DPD Couette's {c_perp["b"][0]:+.3f} / {c_perp["b"][1]:+.3f} (open points) |
-| pipe η against Lees–Edwards | within 3 % | {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g}, {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g} (radial profile, r < R − 1) |
+| slip length \\|b\\|, the fluid's own friction at the wall | ≤ 0.1 r_c | FPM slit {po["b"]:+.3f}; DPD at most {b_max:.3f} r_c (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f}, pipe {r0 - RADIUS:+.3f}) |
+| slip length \\|b\\|, DPD with a transverse fluid–wall friction (γ⊥ = {GAMMA:g}) | ≤ 0.1 r_c | at most {b_perp:.3f} r_c (Couette {c_perp["b"][0]:+.3f} ± {c_perp["b_err"][0]:.3f} / {c_perp["b"][1]:+.3f} ± {c_perp["b_err"][1]:.3f} over {c_perp["runs"]} runs, slit {po_perp["b"]:+.3f}, pipe {r0_perp - RADIUS:+.3f}) |
+| Couette η from the wall force against Lees–Edwards | within 2 % | DPD with γ⊥ at the wall, {c_perp["duration"]:.0f} time units: {pct(ec[0], le[0]):+.1f} % ± {100 * math.hypot(ec[1] / ec[0], le[1] / le[0]):.1f} %; the fluid's own wall friction, {c["duration"]:.0f} time units: {pct(e[0], le[0]):+.1f} % ± {100 * math.hypot(e[1] / e[0], le[1] / le[0]):.1f} % |
+| slit η against Lees–Edwards | within 2 % | FPM {pct(ep[0], lf[0]):+.1f} % ± {100 * math.hypot(ep[1] / ep[0], lf[1] / lf[0]):.1f} %, DPD {pct(ed[0], le[0]):+.1f} % ± {100 * math.hypot(ed[1] / ed[0], le[1] / le[0]):.1f} %, DPD with γ⊥ at the wall {pct(po_perp["eta"][0], le[0]):+.1f} % |
+| pipe η against Lees–Edwards | within 3 % | {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g}, {pct(eta_mid, le[0]):+.1f} % at R = {pi_mid["radius"]:g}, {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g} (radial profile, r < R − 1) |
 | temperature | flat within 2 % | slabs within {100 * abs(r["t_max_dev"]):.2f} % of k_BT |
 | penetration | none | {inside} particles inside a wall over {steps} checked rows |
 
@@ -698,13 +764,32 @@ Walls moving at v_x = ∓{V_WALL:g} (nominal shear rate {RATE:g}).
 | η from the bulk's own stress, −Π_yx of the slabs (profile) / (dv_x/dy) | {c["eta_bulk"][0]:.4f} ± {c["eta_bulk"][1]:.4f} ({versus(c["eta_bulk"], le)}) |
 
 The wall-force viscosity's error comes from the noise of the walls' force per step (the
-pair noise and the bounces): here {100 * e[1] / e[0]:.1f} %. Resolving the issue's 2 % needs
-about 1 %, a production about {(e[1] / e[0] / 0.01) ** 2:.0f} times longer than this run's.
+pair noise and the bounces): here {100 * e[1] / e[0]:.1f} % over {c["duration"]:.0f} time units. Resolving the
+issue's 2 % needs about 1 %: the runs with the transverse wall friction below are
+{c_perp["duration"] / c["duration"]:.0f} times longer.
 
 The profile is linear in the bulk and the fitted line reaches the walls' velocities
 within |b| ≤ {max(abs(c["b"][0]), abs(c["b"][1])):.3f} r_c of their surfaces (the issue asks
-≤ 0.1 r_c). Their errors are not estimated; the slope's error alone moves each by
-±{0.5 * H * c["slope"][1] / c["slope"][0]:.3f} r_c.
+≤ 0.1 r_c; the fit's covariance, which treats the slabs as independent, gives errors of
+±{c["b_err_fit"][0]:.3f} / ±{c["b_err_fit"][1]:.3f}).
+
+**With a transverse fluid–wall friction** (`gamma_perp = {GAMMA:g}` added to the
+fluid–wall `[[pairs]]` entry: transverse DPD at the wall, the fluid's own pairs and spins
+unchanged), {c_perp["runs"]} independent runs of {LONG_PROD * DT:g} time units each, their errors
+from the spread of the runs:
+
+| quantity | value |
+|---|---|
+| bulk shear rate | {c_perp["slope"][0]:.4f} ± {c_perp["slope"][1]:.4f} |
+| slip length b, lower / upper wall | {c_perp["b"][0]:+.3f} ± {c_perp["b_err"][0]:.3f} / {c_perp["b"][1]:+.3f} ± {c_perp["b_err"][1]:.3f} r_c |
+| slip lengths of the runs | {", ".join(f"{x:+.3f} / {y:+.3f}" for x, y in c_perp["b_runs"])} |
+| η from the wall force | {ec[0]:.4f} ± {ec[1]:.4f} |
+| η from Lees–Edwards at γ̇ = {RATE:g} | {le[0]:.4f} ± {le[1]:.4f} |
+| difference | {versus(ec, le)} |
+| η from the bulk's own stress | {c_perp["eta_bulk"][0]:.4f} ± {c_perp["eta_bulk"][1]:.4f} ({versus(c_perp["eta_bulk"], le)}) |
+
+The walls' friction changes what happens at the surface only; the bulk viscosity is the
+fluid's, so the wall force must give the Lees–Edwards η whatever the wall's friction.
 
 ## Slit Poiseuille flow (FPM with spin, and DPD)
 
@@ -712,13 +797,13 @@ Walls at rest, body force g = {G:g} along x on the fluid. The parabola
 v = (n g / 2η)(y − y₀)(H − y₀ − y), n the bulk density, fitted outside one cutoff of the
 walls, gives
 
-| quantity | FPM with spin | DPD |
-|---|---|---|
-| bulk density n | {po["density"]:.4f} | {po_dpd["density"]:.4f} |
-| η from the parabola (χ²/dof) | {ep[0]:.4f} ± {ep[1]:.4f} ({po["chi2"]:.2f}) | {ed[0]:.4f} ± {ed[1]:.4f} ({po_dpd["chi2"]:.2f}) |
-| η from Lees–Edwards at γ̇ = {RATE:g} | {lf[0]:.4f} ± {lf[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} |
-| difference | {versus(ep, lf)} | {versus(ed, le)} |
-| slip length b = −y₀ | {po["b"]:+.3f} r_c | {po_dpd["b"]:+.3f} r_c |
+| quantity | FPM with spin | DPD | DPD, γ⊥ = {GAMMA:g} at the wall |
+|---|---|---|---|
+| bulk density n | {po["density"]:.4f} | {po_dpd["density"]:.4f} | {po_perp["density"]:.4f} |
+| η from the parabola (χ²/dof) | {ep[0]:.4f} ± {ep[1]:.4f} ({po["chi2"]:.2f}) | {ed[0]:.4f} ± {ed[1]:.4f} ({po_dpd["chi2"]:.2f}) | {po_perp["eta"][0]:.4f} ± {po_perp["eta"][1]:.4f} ({po_perp["chi2"]:.2f}) |
+| η from Lees–Edwards at γ̇ = {RATE:g} | {lf[0]:.4f} ± {lf[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} |
+| difference | {versus(ep, lf)} | {versus(ed, le)} | {versus(po_perp["eta"], le)} |
+| slip length b = −y₀ | {po["b"]:+.3f} r_c | {po_dpd["b"]:+.3f} r_c | {po_perp["b"]:+.3f} r_c |
 
 The error of the fitted η treats the slabs as independent; their errors are correlated
 (the slowest shear mode moves them together), so it understates the true error, and the
@@ -748,7 +833,8 @@ Lees–Edwards: {le[0]:.4f} ± {le[1]:.4f}.
 
 | frozen particles, profile, fit | η | from Lees–Edwards | where v vanishes |
 |---|---|---|---|
-""" + pipe_row("equilibrated", pi) + pipe_row("random", pi_random) + pipe_row(f"R = {pi_wide['radius']:g}, equilibrated", pi_wide) + f"""
+""" + pipe_row("equilibrated", pi) + pipe_row("random", pi_random) + pipe_row(f"γ⊥ = {GAMMA:g} at the wall", pi_perp) \
+        + pipe_row(f"R = {pi_mid['radius']:g}, equilibrated", pi_mid) + pipe_row(f"R = {pi_wide['radius']:g}, equilibrated", pi_wide) + f"""
 The density of the rings within one cutoff of the surface deviates from the bulk's by at
 most {100 * q["density_dev"]:+.1f} % with the equilibrated wall, {100 * qr["density_dev_signed"]:+.1f} % with the random one.
 
@@ -773,6 +859,7 @@ predicts. It is the pipe's size: η from the rings within R − 1 of the axis is
 |---|---|---|---|---|---|
 | equilibrated (default) | {r["n_bulk"]:.4f} | {100 * r["density_dev"]:+.1f} % | y = {r["density_dev_y"]:.3f} | {first_slabs(r)} | {100 * r["t_max_dev"]:+.2f} % ({r["t_max_z"]:.1f} standard errors) |
 | random | {r_random["n_bulk"]:.4f} | {100 * r_random["density_dev"]:+.1f} % | y = {r_random["density_dev_y"]:.3f} | {first_slabs(r_random)} | {100 * r_random["t_max_dev"]:+.2f} % ({r_random["t_max_z"]:.1f} standard errors) |
+| equilibrated, γ⊥ = {GAMMA:g} at the wall | {r_perp["n_bulk"]:.4f} | {100 * r_perp["density_dev"]:+.1f} % | y = {r_perp["density_dev_y"]:.3f} | {first_slabs(r_perp)} | {100 * r_perp["t_max_dev"]:+.2f} % ({r_perp["t_max_z"]:.1f} standard errors) |
 
 - Density: against uniformly random frozen particles (an ideal gas, with close pairs and
   holes the DPD fluid does not have) the fluid layers, a peak at the surface and a dip
@@ -802,28 +889,28 @@ particles per wall) at the start: about a second here.
 
 ## Open points
 
-- The pipe's viscosity is {pct(eta_wide, le[0]):+.1f} % from the Lees–Edwards value at R = {pi_wide["radius"]:g}, within the
-  issue's 3 %, but {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g}, whichever wall and fit: not the fit, the slip
-  or the layering (above), and more than a wall layer of fixed width would give. Next: a
-  radius between (6.5), the stress the wall transmits by ring against n g R/2, and a
-  longer run of the slit DPD flow, whose {pct(ed[0], le[0]):+.1f} % is not yet resolved from 0.
-- Slip lengths of DPD (spins frozen) exceed the issue's 0.1 r_c a little: Couette
-  {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f} r_c (the FPM with spin: {po["b"]:+.3f}). A stronger
-  wall–fluid friction does not remove it: the same Couette flow with γ = {2 * GAMMA:g} in the
-  fluid–wall `[[pairs]]` entry (the fluid's own {GAMMA:g}) gives b = {c_friction["b"][0]:+.3f} / {c_friction["b"][1]:+.3f} r_c
-  (η from its wall force {c_friction["eta"][0]:.4f} ± {c_friction["eta"][1]:.4f}). A transverse friction does: with
-  `gamma_perp = {GAMMA:g}` added to the fluid–wall pair (transverse DPD at the wall, the spins
-  still frozen), b = {c_perp["b"][0]:+.3f} / {c_perp["b"][1]:+.3f} r_c (bulk shear rate {c_perp["slope"][0]:.4f} ± {c_perp["slope"][1]:.4f}, η from the
-  wall force {c_perp["eta"][0]:.4f} ± {c_perp["eta"][1]:.4f}). Central friction damps only the part of a pair's
+- The pipe's viscosity is {pct(eta_wide, le[0]):+.1f} % from the Lees–Edwards value at R = {pi_wide["radius"]:g},
+  {pct(eta_mid, le[0]):+.1f} % at R = {pi_mid["radius"]:g} and {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g}, whichever wall and fit: not the
+  fit, the slip or the layering (above). With γ⊥ at the wall the narrow pipe gives
+  {pct(eta_perp_pipe, le[0]):+.1f} %. Why a pipe 10 cutoffs across flows faster than Hagen–Poiseuille
+  predicts is not explained yet.
+- DPD's slip with the fluid's own central friction at the wall exceeds the issue's
+  0.1 r_c a little (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f} r_c). A stronger central
+  friction does not remove it: γ = {2 * GAMMA:g} in the fluid–wall `[[pairs]]` entry gives
+  b = {c_friction["b"][0]:+.3f} / {c_friction["b"][1]:+.3f} r_c (η from its wall force {c_friction["eta"][0]:.4f} ± {c_friction["eta"][1]:.4f}). A
+  transverse friction does (above): central friction damps only the part of a pair's
   relative velocity along its axis, the transverse one the rest, which next to a wall is
   mostly the slip (the FPM has γ⊥ at its walls too, and its slit slips by {po["b"]:+.3f} r_c).
-  Not yet measured with it: the density and temperature
-  next to the wall, and the slit and pipe flows.
-- The Couette comparison's error ({100 * e[1] / e[0]:.1f} %) needs a longer run to resolve 2 %.
-- The slip lengths' errors are not estimated (a block analysis of the fitted intercepts).
-- Not yet: walls under MPI, plane walls away from the box faces, and walls on two axes
-  (corners). The pair-split integrator takes walls (their friction and noise explicit in
-  the kicks, [model.md §9](model.md#9-walls)); this study runs dpd-vv only.
+  For DPD walls we therefore recommend `gamma_perp` on the fluid–wall pair; the
+  examples keep the fluid's own pair, as the issue's set-up asks.
+- The slit's η errors treat the slabs as independent (see there).
+- Not yet: plane walls away from the box faces, and walls on two axes (corners). Walls
+  run split between MPI ranks with the files of one process
+  (`walls_give_the_files_of_one_process_on_any_rank_count` in
+  `crates/fpmd-cli/tests/mpi.rs`: 1, 2 and 4 ranks, split across and along the walls,
+  both integrators, a resume from 2 ranks on 4). The pair-split integrator takes walls
+  (their friction and noise explicit in the kicks, [model.md §9](model.md#9-walls)); this
+  study runs dpd-vv only.
 """
     with open(os.path.join(DOCS, "walls.md"), "w") as f:
         f.write(text)

@@ -1073,6 +1073,7 @@ impl Config {
                     types: self.types.len(),
                     production: r.steps - r.equilibration,
                     bond_reach: polymers.as_ref().map(|p| p.histogram_reach(s.kt)),
+                    free_bodies: bodies.iter().filter(|b| !b.fixed).count(),
                 };
                 Some(a.resolve(&context, &mut warnings)?)
             }

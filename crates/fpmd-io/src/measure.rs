@@ -32,6 +32,12 @@
 //!   once), so a fit of the time-averaged profile with independent slab errors would
 //!   understate the error. `χ²/dof` compares the fitted curve with the time-averaged
 //!   profile and its error bars, a check of the shape.
+//! * **Rigid bodies** (`analysis.bodies`): the mean-square displacement of the free
+//!   bodies' centres (D from its slope) and the correlation of their axes,
+//!   `C(t) = ⟨e_k(0)·e_k(t)⟩` averaged over the d body axes of every free body. The
+//!   Brownian rotation of a sphere in d dimensions gives `C = exp(−(d − 1) D_r t)`: a
+//!   straight line fitted to `ln C` over the same lags as the MSD (past the body's
+//!   inertial time) gives `D_r` from its slope, with block errors.
 //! * **Mean spin** of the particles that have spin, sampled at the thermo rows,
 //!   compared under shear with half the vorticity, `ω_z = −γ̇/2`.
 //! * **g(r)**, with its first peak (the largest g, refined by a parabola through the
@@ -55,6 +61,7 @@ use fpmd_analysis::polymer::{linear_chains, ChainResult, ChainStatics};
 use fpmd_analysis::profile::{Masses, Profile, ProfileResult, ProfileSample, ProfileSettings};
 use fpmd_analysis::rdf::{first_peak, Rdf, RdfResult, RdfSettings};
 use fpmd_analysis::split_estimates;
+use fpmd_core::bodies::rigid::matrix;
 use fpmd_core::math::{Dim, VectorOps};
 use fpmd_core::observe::Thermo;
 use fpmd_core::simulation::Simulation;
@@ -88,6 +95,10 @@ pub const OUTPUT_FILES: &[&str] = &[
     "polymer_sizes.png",
     "polymer_ree_acf.csv",
     "polymer_ree_acf.png",
+    "body_msd.csv",
+    "body_msd.png",
+    "body_orientation.csv",
+    "body_orientation.png",
 ];
 
 const AXES: [&str; 3] = ["x", "y", "z"];
@@ -108,6 +119,8 @@ struct Context {
     box_lengths: Vec<f64>,
     /// The linear chains, by tag (only with `analysis.polymer`).
     chains: Vec<Vec<u32>>,
+    /// The indices of the bodies that move.
+    free_bodies: Vec<usize>,
 }
 
 /// The accumulators of a run.
@@ -142,6 +155,12 @@ pub struct Measurements<D: Dim> {
     /// The end-to-end vector autocorrelation of the chains of each length.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     ree_acf: Vec<Autocorrelation<D::Vector>>,
+    /// The free bodies' centres (unwrapped), and their body axes (absent from the
+    /// checkpoints of runs without them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    body_msd: Option<Msd<D>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    body_axes: Option<Autocorrelation<D::Vector>>,
     #[serde(skip)]
     context: Context,
 }
@@ -158,6 +177,9 @@ fn context(resolved: &Resolved, equilibration: u64) -> Context {
         timestep: resolved.settings.timestep,
         box_lengths: resolved.box_lengths.clone(),
         chains: vec![],
+        free_bodies: (0..resolved.bodies.len())
+            .filter(|&k| !resolved.bodies[k].fixed)
+            .collect(),
     }
 }
 
@@ -290,6 +312,21 @@ impl<D: Dim> Measurements<D> {
                 .map_err(fail)?,
             ),
         };
+        let (body_msd, body_axes) = match &plan.bodies {
+            None => (None, None),
+            Some(m) => {
+                let grid = CorrelationSettings {
+                    max_lag: m.grid.max_lag,
+                    origin_every: m.grid.origin_every,
+                    interval: m.grid.every as f64 * dt,
+                };
+                let free = context.free_bodies.len();
+                (
+                    Some(Msd::new(free, grid.clone()).map_err(fail)?),
+                    Some(Autocorrelation::new(free * D::D, grid).map_err(fail)?),
+                )
+            }
+        };
         let flow_fit = (plan.profile.as_ref().is_some_and(|p| p.axis == 1) && flow_kind(&context).is_some())
             .then(|| vec![ScalarSeries::new(), ScalarSeries::new()]);
         let mean_spin = if spinning > 0 {
@@ -332,6 +369,8 @@ impl<D: Dim> Measurements<D> {
             mean_spin,
             polymer,
             ree_acf,
+            body_msd,
+            body_axes,
             context,
         }))
     }
@@ -406,6 +445,7 @@ impl<D: Dim> Measurements<D> {
             || self.plan.vacf.as_ref().is_some_and(|v| due(v.every))
             || self.plan.msd.as_ref().is_some_and(|m| due(m.grid.every))
             || self.plan.polymer.as_ref().is_some_and(|p| due(p.every))
+            || self.plan.bodies.as_ref().is_some_and(|m| due(m.grid.every))
     }
 
     /// Sample what is due after a step. `thermo_row` is the thermo of this step when a
@@ -455,8 +495,12 @@ impl<D: Dim> Measurements<D> {
         let vacf_due = self.plan.vacf.as_ref().is_some_and(|v| due(v.every));
         let msd_due = self.plan.msd.as_ref().is_some_and(|m| due(m.grid.every));
         let polymer_due = self.plan.polymer.as_ref().is_some_and(|p| due(p.every));
-        if !(profile_due || rdf_due || vacf_due || msd_due || polymer_due) {
+        let bodies_due = self.plan.bodies.as_ref().is_some_and(|m| due(m.grid.every));
+        if !(profile_due || rdf_due || vacf_due || msd_due || polymer_due || bodies_due) {
             return;
+        }
+        if bodies_due {
+            self.sample_bodies(sim);
         }
         let p = &sim.particles;
         let index = p.index_by_tag();
@@ -512,6 +556,27 @@ impl<D: Dim> Measurements<D> {
                     .collect();
                 m.sample(&unwrapped);
             }
+        }
+    }
+
+    /// The free bodies' centres and body axes (the columns of their rotation matrices).
+    fn sample_bodies(&mut self, sim: &Simulation<D>) {
+        let Some(bodies) = sim.bodies() else { return };
+        let states = bodies.states();
+        let free = &self.context.free_bodies;
+        if let Some(m) = &mut self.body_msd {
+            let centres: Vec<D::Vector> = free.iter().map(|&k| D::vector_from_xyz(states[k].position)).collect();
+            m.sample(&centres);
+        }
+        if let Some(a) = &mut self.body_axes {
+            let mut axes = Vec::with_capacity(free.len() * D::D);
+            for &k in free {
+                let r = matrix(states[k].orientation);
+                for col in 0..D::D {
+                    axes.push(D::vector_from_xyz([r[0][col], r[1][col], r[2][col]]));
+                }
+            }
+            a.sample(&axes);
         }
     }
 
@@ -658,6 +723,33 @@ impl<D: Dim> Measurements<D> {
         if self.polymer.as_ref().is_some_and(|p| p.samples() == 0) {
             notes.push(self.no_samples("polymer"));
         }
+        let bodies = match (&self.body_msd, &self.body_axes) {
+            (Some(m), Some(a)) if m.samples() > 0 => {
+                let msd = m.finish();
+                let lags = self.plan.bodies.as_ref().and_then(|p| p.fit).map(|(a, b)| a..=b);
+                let fit = msd.diffusion(lags).map_err(|e| e.0);
+                let axes = a.finish();
+                let rotational = fit.as_ref().map_err(Clone::clone).map(|f| {
+                    let (first, last) = f.lags;
+                    let (dt, d) = (axes.interval, D::D as f64 - 1.0);
+                    axes.blocks.functional(|c| {
+                        let ln: Vec<f64> = c.iter().map(|&x| (x / c[0]).ln()).collect();
+                        -line_slope(&ln, first..=last, dt) / d
+                    })
+                });
+                Some(BodyMotion {
+                    msd,
+                    fit,
+                    axes,
+                    rotational,
+                })
+            }
+            (Some(_), _) => {
+                notes.push(self.no_samples("bodies"));
+                None
+            }
+            _ => None,
+        };
         Report {
             dimension: D::D,
             equilibration: c.equilibration,
@@ -674,6 +766,7 @@ impl<D: Dim> Measurements<D> {
             green_kubo,
             polymer,
             ree_acf,
+            bodies,
             notes,
         }
     }
@@ -733,7 +826,36 @@ pub struct Report {
     polymer: Option<ChainResult>,
     /// The end-to-end autocorrelation per chain length.
     ree_acf: Vec<(usize, CorrelationResult)>,
+    bodies: Option<BodyMotion>,
     notes: Vec<String>,
+}
+
+/// The free bodies' translational and rotational motion.
+#[derive(Clone, Debug)]
+pub struct BodyMotion {
+    /// The mean-square displacement of their centres.
+    pub msd: MsdResult,
+    /// Its straight-line fit.
+    pub fit: Result<DiffusionFit, String>,
+    /// The correlation of their body axes, `⟨e_k(0)·e_k(t)⟩`.
+    pub axes: CorrelationResult,
+    /// `D_r` from the slope of `ln C` over the MSD fit's lags (NaN where C ≤ 0 there).
+    pub rotational: Result<Estimate, String>,
+}
+
+/// The slope of an unweighted least-squares line through `y[l]` at `t = l dt`, `l` in
+/// `lags`.
+fn line_slope(y: &[f64], lags: std::ops::RangeInclusive<usize>, dt: f64) -> f64 {
+    let n = (lags.end() - lags.start() + 1) as f64;
+    let (mut st, mut sy, mut stt, mut sty) = (0.0, 0.0, 0.0, 0.0);
+    for l in lags {
+        let t = l as f64 * dt;
+        st += t;
+        sy += y[l];
+        stt += t * t;
+        sty += t * y[l];
+    }
+    (n * sty - st * sy) / (n * stt - st * st)
 }
 
 /// The Lees–Edwards results.
@@ -793,6 +915,11 @@ impl Report {
     /// The Green–Kubo viscosity, when measured and sampled.
     pub fn green_kubo(&self) -> Option<&GreenKuboResult> {
         self.green_kubo.as_ref()
+    }
+
+    /// The free bodies' motion, when measured and sampled.
+    pub fn bodies(&self) -> Option<&BodyMotion> {
+        self.bodies.as_ref()
     }
 
     /// The chain statics, when measured and sampled.
@@ -880,6 +1007,24 @@ impl Report {
                     "max_lag_time": g.times().last().copied().unwrap_or(0.0),
                 }),
             );
+        }
+        if let Some(b) = &self.bodies {
+            let mut o = Map::new();
+            o.insert("samples".into(), json!(b.msd.blocks.samples));
+            match &b.fit {
+                Ok(f) => {
+                    o.insert("diffusion".into(), estimate_json(&f.coefficient));
+                    o.insert("fit_lags".into(), json!([f.lags.0, f.lags.1]));
+                }
+                Err(e) => {
+                    o.insert("diffusion".into(), Value::Null);
+                    o.insert("note".into(), json!(e));
+                }
+            }
+            if let Ok(r) = &b.rotational {
+                o.insert("rotational_diffusion".into(), estimate_json(r));
+            }
+            out.insert("bodies".into(), Value::Object(o));
         }
         if let Some((r, fit)) = &self.msd {
             let mut o = Map::new();
@@ -1044,6 +1189,14 @@ impl Report {
         if let Some((_, Ok(f))) = &self.msd {
             line("self-diffusion, MSD", format!("D = {}", plus_minus(&f.coefficient)));
         }
+        if let Some(b) = &self.bodies {
+            if let Ok(f) = &b.fit {
+                line("body diffusion, MSD", format!("D = {}", plus_minus(&f.coefficient)));
+            }
+            if let Ok(r) = &b.rotational {
+                line("body rotational diffusion", format!("D_r = {}", plus_minus(r)));
+            }
+        }
         if let Some(v) = &self.vacf {
             line(
                 "self-diffusion, VACF",
@@ -1108,6 +1261,10 @@ impl Report {
         if let Some((m, _)) = &self.msd {
             table("msd", &|w| m.write_csv(w));
         }
+        if let Some(b) = &self.bodies {
+            table("body_msd", &|w| b.msd.write_csv(w));
+            table("body_orientation", &|w| b.axes.write_csv(w));
+        }
         if let Some(g) = &self.green_kubo {
             table("green_kubo", &|w| g.write_csv(w));
         }
@@ -1170,31 +1327,26 @@ impl Report {
         }
         if let Some((m, fit)) = &self.msd {
             table("msd.csv", &|w| m.write_csv(w))?;
-            let (y, e) = split_estimates(&m.msd);
-            let two_d = 2.0 * m.dimension as f64;
-            let line = fit
-                .as_ref()
-                .ok()
-                .map(|f| (two_d * f.coefficient.mean, f.intercept.mean, plus_minus(&f.coefficient)));
-            let f = line.as_ref().map(|(a, b, _)| move |t: f64| a * t + b);
-            let label = line.as_ref().map(|l| format!("fit, D = {}", l.2)).unwrap_or_default();
-            let reference = f.as_ref().map(|f| Reference { label: &label, f });
-            let r = correlation_plot(
-                &dir.join("msd.png"),
-                &Axes {
-                    title: "Mean-square displacement",
-                    x_label: "t (τ)",
-                    y_label: "⟨|r(t) − r(0)|²⟩ (ℓ²)",
-                },
-                &Points {
-                    x: &m.times(),
-                    y: &y,
-                    err: Some(&e),
-                    label: "measured",
-                },
-                reference.as_ref(),
-            );
+            let r = msd_png(&dir.join("msd.png"), "Mean-square displacement", m, fit);
             plotted(r, "msd.png");
+        }
+        if let Some(b) = &self.bodies {
+            table("body_msd.csv", &|w| b.msd.write_csv(w))?;
+            let r = msd_png(
+                &dir.join("body_msd.png"),
+                "Bodies: mean-square displacement",
+                &b.msd,
+                &b.fit,
+            );
+            plotted(r, "body_msd.png");
+            table("body_orientation.csv", &|w| b.axes.write_csv(w))?;
+            let r = correlation_png(
+                &dir.join("body_orientation.png"),
+                "Bodies: correlation of the body axes",
+                "⟨e(0)·e(t)⟩",
+                &b.axes,
+            );
+            plotted(r, "body_orientation.png");
         }
         if let Some(g) = &self.green_kubo {
             table("green_kubo.csv", &|w| g.write_csv(w))?;
@@ -1387,6 +1539,39 @@ fn write_ree_acf(mut w: impl std::io::Write, acfs: &[(usize, CorrelationResult)]
         }
     }
     Ok(())
+}
+
+/// A mean-square displacement and its straight-line fit, as a PNG.
+fn msd_png(
+    path: &Path,
+    title: &str,
+    m: &MsdResult,
+    fit: &Result<DiffusionFit, String>,
+) -> Result<(), fpmd_analysis::plot::PlotError> {
+    let (y, e) = split_estimates(&m.msd);
+    let two_d = 2.0 * m.dimension as f64;
+    let line = fit
+        .as_ref()
+        .ok()
+        .map(|f| (two_d * f.coefficient.mean, f.intercept.mean, plus_minus(&f.coefficient)));
+    let f = line.as_ref().map(|(a, b, _)| move |t: f64| a * t + b);
+    let label = line.as_ref().map(|l| format!("fit, D = {}", l.2)).unwrap_or_default();
+    let reference = f.as_ref().map(|f| Reference { label: &label, f });
+    correlation_plot(
+        path,
+        &Axes {
+            title,
+            x_label: "t (τ)",
+            y_label: "⟨|r(t) − r(0)|²⟩ (ℓ²)",
+        },
+        &Points {
+            x: &m.times(),
+            y: &y,
+            err: Some(&e),
+            label: "measured",
+        },
+        reference.as_ref(),
+    )
 }
 
 fn correlation_png(

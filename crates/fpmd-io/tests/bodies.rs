@@ -376,3 +376,100 @@ fn the_angular_momentum_is_exact_in_an_open_box() {
         assert_eq!(inside(&s), 0);
     }
 }
+
+/// `analysis.bodies`: the mean-square displacement of the free bodies' centres and the
+/// correlation of their axes are those computed directly from the bodies' states at
+/// the sampled steps, a fixed body is left out, and a measurement continued from its
+/// saved state gives the same numbers as one that never stopped.
+#[test]
+fn the_bodies_analysis_is_the_direct_average_of_the_sampled_states() {
+    use fpmd_core::bodies::rigid::matrix;
+    use fpmd_io::measure::Measurements;
+    let analysis = "[analysis]\nbodies = { max_lag = 12, every = 2, origin_every = 1, fit = [6, 12] }\n";
+    let text = suspension(8.0, &[[2.0, 2.0, 2.0], [6.0, 6.0, 6.0]], 1.0, 0.5, analysis);
+    let text = text.replace(
+        "[[bodies]]\ntype = \"colloid\"\nradius = 1\ncenter = [6, 6, 6]\nvelocity = [0, 0.0, 0.0]\n",
+        "[[bodies]]\ntype = \"colloid\"\nradius = 1\ncenter = [6, 6, 6]\nfixed = true\n",
+    );
+    assert!(text.contains("fixed = true"), "{text}");
+    let r = Config::parse(&text).unwrap().resolve().unwrap();
+    let mut s = setup::fresh::<D3>(&r).unwrap();
+    let mut m = Measurements::<D3>::new(&r, 0, &s).unwrap().unwrap();
+    let mut states = vec![];
+    let mut saved = None;
+    for step in 1..=80u64 {
+        s.run(1).unwrap();
+        m.observe(&s, None);
+        if step % 2 == 0 {
+            states.push(s.bodies().unwrap().states());
+        }
+        if step == 40 {
+            saved = Some(m.state());
+        }
+    }
+    let report = m.report();
+    let b = report.bodies().expect("the bodies were measured");
+    let n = states.len();
+    for lag in 0..=12 {
+        let (mut msd, mut c, mut count) = (0.0, 0.0, 0.0);
+        for i in 0..n - lag {
+            let (a, z) = (&states[i][0], &states[i + lag][0]);
+            msd += (0..3).map(|k| (z.position[k] - a.position[k]).powi(2)).sum::<f64>();
+            let (ra, rz) = (matrix(a.orientation), matrix(z.orientation));
+            c += (0..3)
+                .map(|col| (0..3).map(|k| ra[k][col] * rz[k][col]).sum::<f64>())
+                .sum::<f64>()
+                / 3.0;
+            count += 1.0;
+        }
+        let (msd, c) = (msd / count, c / count);
+        let got = (b.msd.msd[lag].mean, b.axes.function[lag].mean);
+        assert!(
+            (got.0 - msd).abs() <= 1e-12 * (1.0 + msd),
+            "lag {lag}: MSD {} against {msd}",
+            got.0
+        );
+        assert!((got.1 - c).abs() <= 1e-12, "lag {lag}: axes {} against {c}", got.1);
+    }
+    assert!(b.msd.msd[12].mean > 0.0 && b.axes.function[12].mean < 1.0);
+    // D_r from the slope of ln C over the fitted lags, against the same from the curve.
+    let ln: Vec<f64> = (6..=12).map(|l| b.axes.function[l].mean.ln()).collect();
+    let t: Vec<f64> = (6..=12).map(|l| l as f64 * 2.0 * 0.02).collect();
+    let (tm, lm) = (t.iter().sum::<f64>() / 7.0, ln.iter().sum::<f64>() / 7.0);
+    let slope = t.iter().zip(&ln).map(|(t, l)| (t - tm) * (l - lm)).sum::<f64>()
+        / t.iter().map(|t| (t - tm).powi(2)).sum::<f64>();
+    let d_r = b.rotational.as_ref().unwrap().mean;
+    assert!(
+        (d_r + slope / 2.0).abs() < 1e-9 * d_r.abs(),
+        "D_r {d_r} against {}",
+        -slope / 2.0
+    );
+
+    // Only fixed bodies: nothing to measure, refused; so is a driven fluid.
+    let fixed =
+        suspension(8.0, &[[4.0, 4.0, 4.0]], 1.0, 0.0, analysis).replace("velocity = [0, 0.0, 0.0]\n", "fixed = true\n");
+    refused(&fixed, &["analysis.bodies", "not fixed"]);
+    let driven = text.replace(
+        "[analysis]",
+        "[[flow.body_force]]\nforce = [0.01, 0.0, 0.0]\ntypes = [\"fluid\"]\n[analysis]",
+    );
+    refused(&driven, &["analysis.bodies", "equilibrium"]);
+
+    // Stopped at step 40 and continued: the same report, to the bit.
+    let mut s2 = setup::fresh::<D3>(&r).unwrap();
+    s2.run(40).unwrap();
+    let mut m2 = Measurements::<D3>::restore(&r, 0, &saved.unwrap(), &s2).unwrap();
+    for _ in 41..=80 {
+        s2.run(1).unwrap();
+        m2.observe(&s2, None);
+    }
+    let b2 = m2.report();
+    let b2 = b2.bodies().unwrap();
+    for lag in 0..=12 {
+        assert_eq!(b2.msd.msd[lag].mean.to_bits(), b.msd.msd[lag].mean.to_bits());
+        assert_eq!(
+            b2.axes.function[lag].mean.to_bits(),
+            b.axes.function[lag].mean.to_bits()
+        );
+    }
+}

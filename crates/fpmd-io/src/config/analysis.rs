@@ -46,6 +46,10 @@ pub struct AnalysisConfig {
     /// Chain statics: bond length, end-to-end distance, radius of gyration.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub polymer: Option<PolymerConfig>,
+    /// The free rigid bodies' mean-square displacement and the correlation of their
+    /// axes (translational and rotational diffusion), on the grid of `analysis.msd`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bodies: Option<MsdConfig>,
 }
 
 /// `analysis.polymer`.
@@ -189,6 +193,10 @@ pub struct AnalysisPlan {
     /// Chain statics (absent from the checkpoints of runs without it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub polymer: Option<PolymerPlan>,
+    /// The free bodies' displacement and orientation (absent from the checkpoints of
+    /// runs without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bodies: Option<MsdPlan>,
 }
 
 /// Chain statics.
@@ -322,6 +330,8 @@ pub(super) struct Context<'a> {
     pub production: u64,
     /// The default longest bond of the bond-length histogram (`None`: no bonds).
     pub bond_reach: Option<f64>,
+    /// The number of rigid bodies that move (not `fixed`).
+    pub free_bodies: usize,
 }
 
 impl Context<'_> {
@@ -474,38 +484,53 @@ impl AnalysisConfig {
             });
         }
 
-        if let Some(m) = &self.msd {
-            at_least_one("analysis.msd.max_lag", m.max_lag as u64)?;
-            at_least_one("analysis.msd.every", m.every)?;
-            if let Some(o) = m.origin_every {
-                at_least_one("analysis.msd.origin_every", o as u64)?;
-            }
-            let fit = match &m.fit {
-                None => None,
-                Some(f) => match f[..] {
-                    [a, b] if a < b && b <= m.max_lag => Some((a, b)),
-                    _ => {
-                        return err(format!(
-                            "analysis.msd.fit = {f:?}: give two lags [first, last] with first < last ≤ max_lag = {}",
+        // A mean-square displacement's grid and fit (`key`: "msd", "bodies"; `what` it
+        // measures).
+        let msd_plan =
+            |key: &str, what: &str, m: &MsdConfig, warnings: &mut Vec<String>| -> Result<MsdPlan, ConfigError> {
+                at_least_one(&format!("analysis.{key}.max_lag"), m.max_lag as u64)?;
+                at_least_one(&format!("analysis.{key}.every"), m.every)?;
+                if let Some(o) = m.origin_every {
+                    at_least_one(&format!("analysis.{key}.origin_every"), o as u64)?;
+                }
+                let fit = match &m.fit {
+                    None => None,
+                    Some(f) => match f[..] {
+                        [a, b] if a < b && b <= m.max_lag => Some((a, b)),
+                        _ => {
+                            return err(format!(
+                            "analysis.{key}.fit = {f:?}: give two lags [first, last] with first < last ≤ max_lag = {}",
                             m.max_lag
                         ))
-                    }
-                },
+                        }
+                    },
+                };
+                c.equilibrium(key, what)?;
+                short(
+                    &format!("analysis.{key} (max_lag × every)"),
+                    (m.max_lag as u64).saturating_mul(m.every),
+                    warnings,
+                );
+                Ok(MsdPlan {
+                    grid: CorrelationPlan {
+                        max_lag: m.max_lag,
+                        every: m.every,
+                        origin_every: m.origin_every.unwrap_or(default_origin_every(m.max_lag)),
+                    },
+                    fit,
+                })
             };
-            c.equilibrium("msd", "self-diffusion")?;
-            short(
-                "analysis.msd (max_lag × every)",
-                (m.max_lag as u64).saturating_mul(m.every),
-                warnings,
-            );
-            plan.msd = Some(MsdPlan {
-                grid: CorrelationPlan {
-                    max_lag: m.max_lag,
-                    every: m.every,
-                    origin_every: m.origin_every.unwrap_or(default_origin_every(m.max_lag)),
-                },
-                fit,
-            });
+        if let Some(m) = &self.msd {
+            plan.msd = Some(msd_plan("msd", "self-diffusion", m, warnings)?);
+        }
+        if let Some(m) = &self.bodies {
+            if c.free_bodies == 0 {
+                return err(
+                    "analysis.bodies measures the rigid bodies that move, but the configuration has none: give \
+                     [[bodies]] that are not fixed",
+                );
+            }
+            plan.bodies = Some(msd_plan("bodies", "a body's diffusion", m, warnings)?);
         }
 
         if let Some(g) = &self.green_kubo {
