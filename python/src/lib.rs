@@ -920,11 +920,18 @@ impl PySimulation {
     }
 
     /// Write the current state as a one-frame GSD file (HOOMD schema, float32; the
-    /// spin in `log/particles/spin`), as `run.trajectory_format = "gsd"` writes frames.
+    /// spin in `log/particles/spin`; the bonds and angles, and the rigid bodies in
+    /// `log/bodies/*`), as `run.trajectory_format = "gsd"` writes frames.
     fn write_gsd(&self, path: PathBuf) -> PyResult<()> {
         self.check_usable()?;
         let io = |e: String| PyOSError::new_err(e);
-        let mut t = gsd::Trajectory::create(path).map_err(io)?;
+        let names = self
+            .resolved
+            .polymers
+            .as_ref()
+            .map(|p| (&p.names[..], &p.angle_names[..]));
+        let extras = with_sim!(&self.inner, s => gsd::Extras::of(s, names));
+        let mut t = gsd::Trajectory::create(path, extras).map_err(io)?;
         with_sim!(&self.inner, s => t.write_simulation(s)).map_err(io)?;
         t.flush().map_err(io)
     }

@@ -81,3 +81,20 @@ def test_a_checkpoint_keeps_the_bodies(tmp_path):
 def test_no_bodies_is_none():
     text = COLLOID.split("[[bodies]]")[0] + "[integrator]" + COLLOID.split("[integrator]")[1]
     assert fpmd.Simulation.from_toml(text).bodies() is None
+
+
+def test_gsd_reads_the_bodies_of_a_written_frame(tmp_path):
+    gsd_hoomd = __import__("pytest").importorskip("gsd.hoomd")
+    sim = fpmd.Simulation.from_toml(COLLOID)
+    sim.run(20)
+    sim.write_gsd(tmp_path / "c.gsd")
+    b = sim.bodies()
+    with gsd_hoomd.open(tmp_path / "c.gsd") as t:
+        f = t[0]
+        # The fluid alone is particles; the body is logged, in the HOOMD box's frame.
+        assert f.particles.N == len(sim.positions)
+        np.testing.assert_array_equal(f.log["bodies/position"], b["position"] - 4.0)
+        np.testing.assert_array_equal(f.log["bodies/orientation"], b["orientation"])
+        np.testing.assert_array_equal(f.log["bodies/velocity"], b["velocity"])
+        assert f.log["bodies/angular_velocity"].shape == (1, 3)
+        assert f.log["bodies/force"].shape == (1, 3) and f.log["bodies/torque"].shape == (1, 3)

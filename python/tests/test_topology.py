@@ -158,3 +158,11 @@ steps = 10
     np.testing.assert_array_equal(sim.angles()["tags"], [[0, 1, 2], [1, 2, 3]])
     np.testing.assert_array_equal(sim.bonds()["tags"], [[0, 1], [1, 2], [2, 3]])
     sim.run(10)
+    # fpmd's own GSD keeps the topology, with the types' names.
+    sim.write_gsd(tmp_path / "back.gsd")
+    with gsd_hoomd.open(tmp_path / "back.gsd") as t:
+        f = t[0]
+        assert f.bonds.N == 3 and f.bonds.types == ["spring"]
+        np.testing.assert_array_equal(f.bonds.group, [[0, 1], [1, 2], [2, 3]])
+        assert f.angles.N == 2 and f.angles.types == ["bend"]
+        np.testing.assert_array_equal(f.angles.group, [[0, 1, 2], [1, 2, 3]])

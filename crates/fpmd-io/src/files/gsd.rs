@@ -23,7 +23,15 @@
 //! the angular velocity ω; ω_z alone is non-zero in 2D); in frame 0 also
 //! `configuration/box`, `configuration/dimensions`, `particles/N`, `particles/types`,
 //! `particles/typeid` and `particles/mass`, which later frames take from frame 0 as
-//! the schema says. Positions are those of the HOOMD box, centred on the origin:
+//! the schema says. A run with bonds writes its topology in frame 0 (`bonds/N`,
+//! `bonds/types`, `bonds/typeid`, `bonds/group` and the same for `angles/`, indices in
+//! tag order); a run with rigid bodies writes their states in every frame as logged
+//! quantities, one row per body, float64: `log/bodies/position` (the centre of mass,
+//! not wrapped, in the HOOMD box's frame like the particles), `log/bodies/orientation`
+//! (the quaternion w, x, y, z, body frame to space frame), `log/bodies/velocity`,
+//! `log/bodies/angular_velocity`, `log/bodies/force` and `log/bodies/torque` (space
+//! frame). The bodies are not particles of the file: readers of particles see the
+//! fluid alone, and the gsd module reads the bodies as `frame.log["bodies/position"]`. Positions are those of the HOOMD box, centred on the origin:
 //! fpmd's `x` in [0, L) is written as `x - L/2`. GSD stores float32: a state read
 //! back agrees with the run's to float32 precision (about 6e-8 relative), not exactly.
 
@@ -401,7 +409,7 @@ fn read_angles(file: &GsdFile, f: u64, n: usize, here: &str) -> Result<Vec<Angle
     Ok(angles)
 }
 
-/// The chunks fpmd writes, in name order (which is also their id order).
+/// The particles' chunks, which every trajectory holds.
 const NAMES: [&str; 11] = [
     "configuration/box",
     "configuration/dimensions",
@@ -416,6 +424,20 @@ const NAMES: [&str; 11] = [
     "particles/velocity",
 ];
 
+/// The bonds' chunks (frame 0), with a topology.
+const BOND_NAMES: [&str; 4] = ["bonds/N", "bonds/group", "bonds/typeid", "bonds/types"];
+/// The angles' chunks (frame 0), with angles.
+const ANGLE_NAMES: [&str; 4] = ["angles/N", "angles/group", "angles/typeid", "angles/types"];
+/// The bodies' chunks (every frame), with rigid bodies.
+const BODY_NAMES: [&str; 6] = [
+    "log/bodies/angular_velocity",
+    "log/bodies/force",
+    "log/bodies/orientation",
+    "log/bodies/position",
+    "log/bodies/torque",
+    "log/bodies/velocity",
+];
+
 /// The chunks written in every frame (the others in frame 0 only).
 const DYNAMIC: [&str; 5] = [
     "configuration/step",
@@ -425,32 +447,135 @@ const DYNAMIC: [&str; 5] = [
     "particles/velocity",
 ];
 
-/// The shape (N, M, type) of each chunk of a frame of `n` particles, in id order.
-fn layout(frame: u64, n: u64, types: u64, type_len: u32) -> Vec<(u16, u64, u32, u8)> {
-    NAMES
-        .iter()
-        .enumerate()
-        .filter(|(_, name)| frame == 0 || DYNAMIC.contains(name))
-        .map(|(id, &name)| {
-            let (rows, cols, k) = match name {
-                "configuration/box" => (6, 1, kind::F32),
-                "configuration/dimensions" => (1, 1, kind::U8),
-                "configuration/step" => (1, 1, kind::U64),
-                "particles/N" => (1, 1, kind::U32),
-                "particles/types" => (types, type_len, kind::I8),
-                "particles/typeid" => (n, 1, kind::U32),
-                "particles/mass" => (n, 1, kind::F32),
-                "particles/image" => (n, 3, kind::I32),
-                _ => (n, 3, kind::F32),
-            };
-            (id as u16, rows, cols, k)
-        })
-        .collect()
+/// What a trajectory holds besides its particles: the bonds and angles (by tag, with
+/// the index of their type) and their types' names, and the number of rigid bodies.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Extras {
+    /// The bond types' names.
+    pub bond_types: Vec<String>,
+    /// The bonds: type and tags.
+    pub bonds: Vec<(u32, [u32; 2])>,
+    /// The angle types' names.
+    pub angle_types: Vec<String>,
+    /// The angles: type and tags (end, vertex, end).
+    pub angles: Vec<(u32, [u32; 3])>,
+    /// The number of rigid bodies.
+    pub bodies: usize,
 }
 
-fn names_block() -> Vec<u8> {
+impl Extras {
+    /// The topology and bodies of `sim`; the types are named by `names` (bond types,
+    /// angle types) where it names them all, else numbered from 1.
+    pub fn of<D: fpmd_core::math::Dim>(
+        sim: &fpmd_core::simulation::Simulation<D>,
+        names: Option<(&[String], &[String])>,
+    ) -> Self {
+        let mut x = Extras {
+            bodies: sim.bodies().map_or(0, |b| b.len()),
+            ..Default::default()
+        };
+        if let Some(b) = sim.bonds() {
+            let named = |given: Option<&[String]>, n: usize| match given {
+                Some(v) if v.len() == n => v.to_vec(),
+                _ => (1..=n).map(|k| k.to_string()).collect(),
+            };
+            x.bond_types = named(names.map(|n| n.0), b.styles.len());
+            x.angle_types = named(names.map(|n| n.1), b.angle_styles.len());
+            x.bonds = b
+                .bonds()
+                .iter()
+                .map(|b| (b.style as u32, [b.tags.0, b.tags.1]))
+                .collect();
+            x.angles = b
+                .angles()
+                .iter()
+                .map(|a| (a.style as u32, [a.tags.0, a.tags.1, a.tags.2]))
+                .collect();
+        }
+        x
+    }
+
+    /// Every chunk's name, in name order (which is also their id order).
+    fn names(&self) -> Vec<&'static str> {
+        let mut v = NAMES.to_vec();
+        if !self.bonds.is_empty() {
+            v.extend(BOND_NAMES);
+        }
+        if !self.angles.is_empty() {
+            v.extend(ANGLE_NAMES);
+        }
+        if self.bodies > 0 {
+            v.extend(BODY_NAMES);
+        }
+        v.sort_unstable();
+        v
+    }
+}
+
+/// The length of the longest of `names` plus its terminating 0.
+fn name_len(names: &[String]) -> u32 {
+    names.iter().map(|t| t.len()).max().unwrap_or(0) as u32 + 1
+}
+
+/// The shape of a trajectory's frames: its particles, types and extras.
+#[derive(Clone, Debug)]
+struct Shape {
+    n: u64,
+    types: u64,
+    type_len: u32,
+    extras: Extras,
+    names: Vec<&'static str>,
+}
+
+impl Shape {
+    fn new(n: u64, type_names: &[String], extras: Extras) -> Self {
+        Shape {
+            n,
+            types: type_names.len() as u64,
+            type_len: name_len(type_names),
+            names: extras.names(),
+            extras,
+        }
+    }
+
+    /// The shape (N, M, type) of each chunk of frame `frame`, with its id, in id order.
+    fn layout(&self, frame: u64) -> Vec<(u16, u64, u32, u8)> {
+        let x = &self.extras;
+        let (n, nb, na) = (self.n, x.bonds.len() as u64, x.angles.len() as u64);
+        self.names
+            .iter()
+            .enumerate()
+            .filter(|(_, name)| frame == 0 || DYNAMIC.contains(name) || name.starts_with("log/bodies/"))
+            .map(|(id, &name)| {
+                let (rows, cols, k) = match name {
+                    "configuration/box" => (6, 1, kind::F32),
+                    "configuration/dimensions" => (1, 1, kind::U8),
+                    "configuration/step" => (1, 1, kind::U64),
+                    "particles/N" => (1, 1, kind::U32),
+                    "particles/types" => (self.types, self.type_len, kind::I8),
+                    "particles/typeid" => (n, 1, kind::U32),
+                    "particles/mass" => (n, 1, kind::F32),
+                    "particles/image" => (n, 3, kind::I32),
+                    "bonds/N" | "angles/N" => (1, 1, kind::U32),
+                    "bonds/types" => (x.bond_types.len() as u64, name_len(&x.bond_types), kind::I8),
+                    "angles/types" => (x.angle_types.len() as u64, name_len(&x.angle_types), kind::I8),
+                    "bonds/typeid" => (nb, 1, kind::U32),
+                    "bonds/group" => (nb, 2, kind::U32),
+                    "angles/typeid" => (na, 1, kind::U32),
+                    "angles/group" => (na, 3, kind::U32),
+                    "log/bodies/orientation" => (x.bodies as u64, 4, kind::F64),
+                    b if b.starts_with("log/bodies/") => (x.bodies as u64, 3, kind::F64),
+                    _ => (n, 3, kind::F32),
+                };
+                (id as u16, rows, cols, k)
+            })
+            .collect()
+    }
+}
+
+fn names_block(names: &[&str]) -> Vec<u8> {
     let mut b = vec![];
-    for name in NAMES {
+    for name in names {
         b.extend_from_slice(name.as_bytes());
         b.push(0);
     }
@@ -484,15 +609,39 @@ pub struct Frame<'a> {
     pub spins: &'a [[f64; 3]],
     /// Images.
     pub images: &'a [[i32; 3]],
+    /// The rigid bodies (as many as the trajectory's extras say).
+    pub bodies: &'a [BodyRow],
+}
+
+/// What a frame holds of one rigid body (space frame; the centre not wrapped).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BodyRow {
+    /// The centre of mass.
+    pub position: [f64; 3],
+    /// The orientation quaternion (w, x, y, z).
+    pub orientation: [f64; 4],
+    /// The velocity of the centre.
+    pub velocity: [f64; 3],
+    /// The angular velocity.
+    pub angular_velocity: [f64; 3],
+    /// The force on the body.
+    pub force: [f64; 3],
+    /// The torque about its centre.
+    pub torque: [f64; 3],
+}
+
+/// Rows of names as a chunk of `m` bytes each.
+fn name_rows(b: &mut Vec<u8>, names: &[String], m: usize) {
+    for t in names {
+        let mut row = t.as_bytes().to_vec();
+        row.resize(m, 0);
+        b.extend_from_slice(&row);
+    }
 }
 
 impl Frame<'_> {
-    fn type_len(&self) -> u32 {
-        self.type_names.iter().map(|t| t.len()).max().unwrap_or(0) as u32 + 1
-    }
-
-    /// The bytes of chunk `name`.
-    fn chunk(&self, name: &str) -> Vec<u8> {
+    /// The bytes of chunk `name` (`x`: the trajectory's extras).
+    fn chunk(&self, name: &str, x: &Extras) -> Vec<u8> {
         let mut b = vec![];
         let f32s = |b: &mut Vec<u8>, v: &mut dyn Iterator<Item = f64>| {
             for x in v {
@@ -509,12 +658,44 @@ impl Frame<'_> {
             "configuration/dimensions" => b.push(self.dimension as u8),
             "configuration/step" => b.extend_from_slice(&self.step.to_le_bytes()),
             "particles/N" => b.extend_from_slice(&(self.types.len() as u32).to_le_bytes()),
-            "particles/types" => {
-                let m = self.type_len() as usize;
-                for t in self.type_names {
-                    let mut row = t.as_bytes().to_vec();
-                    row.resize(m, 0);
-                    b.extend_from_slice(&row);
+            "particles/types" => name_rows(&mut b, self.type_names, name_len(self.type_names) as usize),
+            "bonds/N" => b.extend_from_slice(&(x.bonds.len() as u32).to_le_bytes()),
+            "angles/N" => b.extend_from_slice(&(x.angles.len() as u32).to_le_bytes()),
+            "bonds/types" => name_rows(&mut b, &x.bond_types, name_len(&x.bond_types) as usize),
+            "angles/types" => name_rows(&mut b, &x.angle_types, name_len(&x.angle_types) as usize),
+            "bonds/typeid" | "angles/typeid" => {
+                let ids: Vec<u32> = if name == "bonds/typeid" {
+                    x.bonds.iter().map(|b| b.0).collect()
+                } else {
+                    x.angles.iter().map(|a| a.0).collect()
+                };
+                for t in ids {
+                    b.extend_from_slice(&t.to_le_bytes());
+                }
+            }
+            "bonds/group" => {
+                for t in x.bonds.iter().flat_map(|b| b.1) {
+                    b.extend_from_slice(&t.to_le_bytes());
+                }
+            }
+            "angles/group" => {
+                for t in x.angles.iter().flat_map(|a| a.1) {
+                    b.extend_from_slice(&t.to_le_bytes());
+                }
+            }
+            body if body.starts_with("log/bodies/") => {
+                for st in self.bodies {
+                    let row: Vec<f64> = match body {
+                        "log/bodies/position" => (0..3).map(|k| st.position[k] - half[k]).collect(),
+                        "log/bodies/orientation" => st.orientation.to_vec(),
+                        "log/bodies/velocity" => st.velocity.to_vec(),
+                        "log/bodies/angular_velocity" => st.angular_velocity.to_vec(),
+                        "log/bodies/force" => st.force.to_vec(),
+                        _ => st.torque.to_vec(),
+                    };
+                    for v in row {
+                        b.extend_from_slice(&v.to_le_bytes());
+                    }
                 }
             }
             "particles/typeid" => {
@@ -550,19 +731,18 @@ pub struct Trajectory {
     index: Vec<Entry>,
     frames: u64,
     fingerprint: crate::checkpoint::Fingerprinter,
+    /// What it holds besides the particles (its names follow from them).
+    extras: Extras,
     /// Particles and types, fixed by frame 0 (needed to rebuild the index on resume).
-    shape: Option<(u64, u64, u32)>,
-}
-
-/// The first byte of the frames: after the header and the names.
-fn data_start() -> u64 {
-    (HEADER + names_block().len()) as u64
+    shape: Option<Shape>,
 }
 
 impl Trajectory {
-    /// A new file at `path`, with its header and names.
-    pub fn create(path: PathBuf) -> Result<Self, String> {
+    /// A new file at `path`, with its header and names: those of the particles, and
+    /// of the topology and bodies of `extras`.
+    pub fn create(path: PathBuf, extras: Extras) -> Result<Self, String> {
         let f = File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let names = names_block(&extras.names());
         let mut t = Trajectory {
             file: BufWriter::new(f),
             path,
@@ -570,13 +750,13 @@ impl Trajectory {
             index: vec![],
             frames: 0,
             fingerprint: Default::default(),
+            extras,
             shape: None,
         };
-        let names = names_block();
         t.put(&header(0, 0, (names.len() / NAME_SEGMENT) as u64))?;
         t.put(&names)?;
         t.fingerprint.update(&names);
-        t.end = data_start();
+        t.end = (HEADER + names.len()) as u64;
         Ok(t)
     }
 
@@ -588,13 +768,20 @@ impl Trajectory {
 
     /// Append a frame.
     pub fn write(&mut self, frame: &Frame) -> Result<(), String> {
-        let n = frame.types.len() as u64;
-        let shape = (n, frame.type_names.len() as u64, frame.type_len());
         if self.frames == 0 {
-            self.shape = Some(shape);
+            self.shape = Some(Shape::new(
+                frame.types.len() as u64,
+                frame.type_names,
+                self.extras.clone(),
+            ));
         }
-        for (id, rows, cols, k) in layout(self.frames, n, shape.1, shape.2) {
-            let bytes = frame.chunk(NAMES[id as usize]);
+        let shape = self.shape.as_ref().expect("frame 0 fixed the shape");
+        let chunks: Vec<_> = shape
+            .layout(self.frames)
+            .into_iter()
+            .map(|c| (c, frame.chunk(shape.names[c.0 as usize], &self.extras)))
+            .collect();
+        for ((id, rows, cols, k), bytes) in chunks {
             debug_assert_eq!(bytes.len() as u64, rows * cols as u64 * size_of(k).unwrap_or(0) as u64);
             self.index.push(Entry {
                 frame: self.frames,
@@ -620,7 +807,7 @@ impl Trajectory {
         for e in &self.index {
             e.encode(&mut idx);
         }
-        let segments = (names_block().len() / NAME_SEGMENT) as u64;
+        let segments = (names_block(&self.extras.names()).len() / NAME_SEGMENT) as u64;
         let head = header(self.end, self.index.len() as u64, segments);
         let path = self.path.clone();
         self.file.flush().map_err(|e| io(e, &path))?;
@@ -641,6 +828,22 @@ impl Trajectory {
         sim: &fpmd_core::simulation::Simulation<D>,
     ) -> Result<(), String> {
         let s = super::TagOrdered::of(sim);
+        let bodies: Vec<BodyRow> = match sim.bodies() {
+            None => vec![],
+            Some(b) => b
+                .states()
+                .iter()
+                .zip(b.angular_velocities())
+                .map(|(st, w)| BodyRow {
+                    position: st.position,
+                    orientation: st.orientation,
+                    velocity: st.velocity,
+                    angular_velocity: w,
+                    force: st.force,
+                    torque: st.torque,
+                })
+                .collect(),
+        };
         let names: Vec<String> = sim.model.types.iter().map(|t| t.name.clone()).collect();
         let masses: Vec<f64> = sim.model.types.iter().map(|t| t.mass).collect();
         let l = D::vector_xyz(sim.sim_box.lengths);
@@ -655,6 +858,7 @@ impl Trajectory {
             velocities: &s.velocities,
             spins: &s.spins,
             images: &s.images,
+            bodies: &bodies,
         })
     }
 
@@ -682,21 +886,17 @@ impl Trajectory {
         fingerprint: crate::checkpoint::Fingerprinter,
         particles: usize,
         type_names: &[String],
+        extras: Extras,
     ) -> Result<Self, crate::outputs::ResumeError> {
         use crate::outputs::ResumeError;
         let io = |what: &str, e: std::io::Error| ResumeError::Io(format!("cannot {what} {}: {e}", path.display()));
-        let n = particles as u64;
-        let shape = (
-            n,
-            type_names.len() as u64,
-            type_names.iter().map(|t| t.len()).max().unwrap_or(0) as u32 + 1,
-        );
+        let shape = Shape::new(particles as u64, type_names, extras.clone());
         // Rebuild the index of the frames that fill the first `len` bytes.
         let mut index = vec![];
-        let mut end = data_start();
+        let mut end = (HEADER + names_block(&shape.names).len()) as u64;
         let mut frames = 0;
         while end < len {
-            for (id, rows, cols, k) in layout(frames, n, shape.1, shape.2) {
+            for (id, rows, cols, k) in shape.layout(frames) {
                 let e = Entry {
                     frame: frames,
                     n: rows,
@@ -731,6 +931,7 @@ impl Trajectory {
             index,
             frames,
             fingerprint,
+            extras,
             shape: Some(shape),
         })
     }
@@ -749,8 +950,7 @@ pub fn check_prefix(
     let mut f =
         File::open(path).map_err(|e| ResumeError::Io(format!("cannot read {} to continue it: {e}", path.display())))?;
     let have = f.metadata().map(|m| m.len()).unwrap_or(0);
-    let start = data_start();
-    if have < len || len < start {
+    if have < len || len < HEADER as u64 {
         return Err(ResumeError::Mismatch(format!(
             "{} holds {have} bytes, fewer than the {len} it had at the checkpoint {}: it was changed since, or \
              the checkpoint belongs to another run; nothing was changed",
@@ -821,7 +1021,14 @@ mod tests {
 
     fn write_frames(steps: &[u64], t: &mut Trajectory) {
         let names = vec!["fluid".to_string(), "wall".to_string()];
+        let body = |step: u64| BodyRow {
+            position: [2.5 + step as f64, 2.0, 2.0],
+            orientation: [1.0, 0.0, 0.0, 0.0],
+            angular_velocity: [0.0, 0.0, step as f64],
+            ..Default::default()
+        };
         for &step in steps {
+            let bodies: Vec<BodyRow> = (0..t.extras.bodies).map(|_| body(step)).collect();
             let f = frame_data(step);
             t.write(&Frame {
                 step,
@@ -834,6 +1041,7 @@ mod tests {
                 velocities: &f.velocities,
                 spins: &f.spins,
                 images: &f.images,
+                bodies: &bodies,
             })
             .unwrap();
         }
@@ -845,7 +1053,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("fpmd-gsd-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.gsd");
-        let mut t = Trajectory::create(path.clone()).unwrap();
+        let mut t = Trajectory::create(path.clone(), Extras::default()).unwrap();
         write_frames(&[0, 10, 20], &mut t);
         drop(t);
         let bytes = std::fs::read(&path).unwrap();
@@ -870,16 +1078,69 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// Bonds, angles and a body.
+    fn extras() -> Extras {
+        Extras {
+            bond_types: vec!["spring".into(), "stiff".into()],
+            bonds: vec![(0, [0, 1]), (1, [1, 2])],
+            angle_types: vec!["bend".into()],
+            angles: vec![(0, [0, 1, 2])],
+            bodies: 1,
+        }
+    }
+
+    #[test]
+    fn the_topology_and_the_bodies_are_written_and_resume_exactly() {
+        let dir = std::env::temp_dir().join(format!("fpmd-gsd-extras-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let whole = dir.join("whole.gsd");
+        let mut t = Trajectory::create(whole.clone(), extras()).unwrap();
+        write_frames(&[0, 10, 20], &mut t);
+        drop(t);
+        let bytes = std::fs::read(&whole).unwrap();
+        let s = read_hoomd_frame(&bytes, "t.gsd", 2).unwrap();
+        let kinds: Vec<(&str, [u64; 2])> = s.bonds.iter().map(|b| (b.kind.as_str(), b.ids)).collect();
+        assert_eq!(kinds, vec![("spring", [0, 1]), ("stiff", [1, 2])]);
+        assert_eq!(s.angles.len(), 1);
+        assert_eq!((s.angles[0].kind.as_str(), s.angles[0].ids), ("bend", [0, 1, 2]));
+        let file = GsdFile::open(&bytes, "t.gsd").unwrap();
+        let (pos, n, m) = file.values(2, "log/bodies/position").unwrap();
+        assert_eq!((n, m), (1, 3));
+        // In the HOOMD box's frame, float64.
+        assert_eq!(pos, vec![2.5 + 20.0 - 2.0, 0.0, 0.0]);
+        assert_eq!(
+            file.values(1, "log/bodies/angular_velocity").unwrap().0,
+            vec![0.0, 0.0, 10.0]
+        );
+        assert_eq!(file.values(0, "log/bodies/orientation").unwrap().1, 1);
+        // Frame 1 holds no bonds of its own (frame 0's stand).
+        assert!(file.find(1, "bonds/group").is_none() && file.find(0, "bonds/group").is_some());
+
+        let cut = dir.join("cut.gsd");
+        let mut t = Trajectory::create(cut.clone(), extras()).unwrap();
+        write_frames(&[0, 10], &mut t);
+        let (len, fp) = (t.len(), t.fingerprint());
+        write_frames(&[15], &mut t);
+        drop(t);
+        let at = check_prefix(&cut, len, Some(fp), Path::new("ck")).unwrap();
+        let names = vec!["fluid".to_string(), "wall".to_string()];
+        let mut t = Trajectory::resume(cut.clone(), len, at, 3, &names, extras()).unwrap();
+        write_frames(&[20], &mut t);
+        drop(t);
+        assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&cut).unwrap());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn a_resumed_trajectory_equals_an_unbroken_one() {
         let dir = std::env::temp_dir().join(format!("fpmd-gsd-resume-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let whole = dir.join("whole.gsd");
-        let mut t = Trajectory::create(whole.clone()).unwrap();
+        let mut t = Trajectory::create(whole.clone(), Extras::default()).unwrap();
         write_frames(&[0, 10, 20, 30], &mut t);
         drop(t);
         let cut = dir.join("cut.gsd");
-        let mut t = Trajectory::create(cut.clone()).unwrap();
+        let mut t = Trajectory::create(cut.clone(), Extras::default()).unwrap();
         write_frames(&[0, 10], &mut t);
         let (len, fp) = (t.len(), t.fingerprint());
         // Frames after the checkpoint, then a stop.
@@ -887,7 +1148,7 @@ mod tests {
         drop(t);
         let at = check_prefix(&cut, len, Some(fp), Path::new("ck")).unwrap();
         let names = vec!["fluid".to_string(), "wall".to_string()];
-        let mut t = Trajectory::resume(cut.clone(), len, at, 3, &names).unwrap();
+        let mut t = Trajectory::resume(cut.clone(), len, at, 3, &names, Extras::default()).unwrap();
         write_frames(&[20, 30], &mut t);
         drop(t);
         assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&cut).unwrap());

@@ -325,11 +325,13 @@ impl<D: Dim> Run<D> {
         let mut files: Vec<FileWriter<D>> = vec![Box::new(ThermoFile::create(dir.join(THERMO), view)?)];
         if config.run.trajectory_every > 0 {
             let format = config.run.trajectory_format();
+            let (bonds, angles) = topology_names(config);
             files.push(Box::new(Trajectory::create(
                 dir,
                 format,
                 config.run.trajectory_every,
                 view,
+                Some((&bonds, &angles)),
             )?));
         }
         self.files = files;
@@ -371,7 +373,17 @@ impl<D: Dim> Run<D> {
         let mut files: Vec<FileWriter<D>> = vec![Box::new(ThermoFile::resume(dir.join(THERMO), o, checked.thermo)?)];
         if let Some(at) = checked.trajectory {
             let (format, every) = (config.run.trajectory_format(), config.run.trajectory_every);
-            files.push(Box::new(Trajectory::resume(dir, format, every, o, at, self.view(sim))?));
+            let (bonds, angles) = topology_names(config);
+            let names = Some((&bonds[..], &angles[..]));
+            files.push(Box::new(Trajectory::resume(
+                dir,
+                format,
+                every,
+                o,
+                at,
+                self.view(sim),
+                names,
+            )?));
         }
         self.files = files;
         self.checkpoints = Some(Checkpoints::new(dir, config, text, sim.step));
@@ -550,4 +562,12 @@ fn save<D: Dim>(
         c.kept = view.step;
     }
     written
+}
+
+/// The names of the bond types and of the angle types of `config`, in their order.
+fn topology_names(config: &Config) -> (Vec<String>, Vec<String>) {
+    (
+        config.bond_types.iter().map(|b| b.name.clone()).collect(),
+        config.angle_types.iter().map(|a| a.name.clone()).collect(),
+    )
 }

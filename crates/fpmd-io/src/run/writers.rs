@@ -89,17 +89,19 @@ impl Trajectory {
         })
     }
 
-    /// A new trajectory with the frame of the state now.
+    /// A new trajectory with the frame of the state now; `names` names the bond and
+    /// angle types (of a GSD trajectory's topology).
     pub fn create<D: Dim>(
         dir: &Path,
         format: TrajectoryFormat,
         every: u64,
         sim: &Simulation<D>,
+        names: Option<(&[String], &[String])>,
     ) -> Result<Self, String> {
         let path = Self::path(dir, format);
         let out = match format {
             TrajectoryFormat::Xyz => TrajectoryOut::Xyz(AppendFile::create(path)?),
-            TrajectoryFormat::Gsd => TrajectoryOut::Gsd(gsd::Trajectory::create(path)?),
+            TrajectoryFormat::Gsd => TrajectoryOut::Gsd(gsd::Trajectory::create(path, gsd::Extras::of(sim, names))?),
         };
         let mut t = Trajectory { every, out };
         t.frame(sim)?;
@@ -121,6 +123,7 @@ impl Trajectory {
     }
 
     /// Continue the trajectory after cutting it back to the checkpoint's length.
+    #[allow(clippy::too_many_arguments)]
     pub fn resume<D: Dim>(
         dir: &Path,
         format: TrajectoryFormat,
@@ -128,6 +131,7 @@ impl Trajectory {
         o: &OutputOffsets,
         at: Fingerprinter,
         sim: &Simulation<D>,
+        topology_names: Option<(&[String], &[String])>,
     ) -> Result<Self, ResumeError> {
         let path = Self::path(dir, format);
         let out = match format {
@@ -140,6 +144,7 @@ impl Trajectory {
                     at,
                     sim.particles.len(),
                     &names,
+                    gsd::Extras::of(sim, topology_names),
                 )?)
             }
         };
