@@ -475,3 +475,45 @@ fn the_angles_virial_is_in_the_pressure_tensor() {
     let per = energy / n as f64;
     assert!((t.potential_energy - per).abs() < 1e-12 * per, "{}", t.potential_energy);
 }
+
+/// With bonds and angles, each particle's share of the virial (the pair loop's and the
+/// bonds') sums to the whole virial, so that a stress profile holds the bonded stress:
+/// a bond's half to each of its particles, an angle's third to each of its three.
+#[test]
+fn the_particle_stresses_hold_the_bonded_virial() {
+    let model = fpm_model(3, 1.0, 3.0, 25.0, 4.5, None);
+    let sim_box = SimBox::<D3>::new(Vect([5.0; 3]), [true; 3]);
+    let (chains, length) = (12, 8);
+    let p = chain_particles(&model, &sim_box, chains, length, 0.8, 6);
+    let n = p.len();
+    let term = Bonds::new(
+        vec![BondStyle::Harmonic { k: 4.0, r0: 0.0 }],
+        chain_bonds(chains, length),
+        n,
+    )
+    .unwrap()
+    .with_angles(
+        vec![AngleStyle::Harmonic { k: 3.0, theta0: 2.0 }],
+        chain_angles(chains, length),
+        n,
+    )
+    .unwrap();
+    let mut sim = Simulation::new(model, sim_box, p, settings(0.01, 0.5, NoiseForm::Projected, 6));
+    sim.set_bonds(Arc::new(term));
+    sim.request_particle_stress(true);
+    for step in 0..6 {
+        sim.step(true).unwrap();
+        let vir = *sim.virial().unwrap();
+        let per = sim.particle_stress().expect("requested");
+        for a in 0..3 {
+            for c in 0..3 {
+                let want = vir.conservative[a][c] + vir.dissipative[a][c] + vir.random[a][c];
+                let got: f64 = per.iter().map(|t| t[a][c]).sum();
+                assert!(
+                    (got - want).abs() < 1e-9 * (1.0 + want.abs()),
+                    "step {step} [{a}][{c}]: {got} vs {want}"
+                );
+            }
+        }
+    }
+}

@@ -11,7 +11,8 @@
 //!   axis a, `Π_{a x}` (x is the flow direction of `[flow]`; for a = y the shear stress
 //!   that a shear flow transmits, docs/model.md §6), per particle
 //!   `s_i = m_i v'_{i,a} v'_{i,x} + S_i^{ax}`
-//!   with `S_i = ½ Σ_j r_ij ⊗ F_ij` the particle's share of the pair virial
+//!   with `S_i = ½ Σ_j r_ij ⊗ F_ij` the particle's share of the pair virial (plus half
+//!   of each of its bonds' `r_ij ⊗ F_ij` and a third of each of its angles' virial)
 //!   ([`Simulation::particle_stress`], which needs the virial on the sampling step)
 //!   and `v'` the peculiar velocity `v − γ̇ (y − L_y/2) x̂` under shear (docs/model.md §6),
 //!   so that `Σ_i s_i = V Π_{ax}`. The stress is not symmetric in the FPM: the

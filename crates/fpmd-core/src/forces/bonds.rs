@@ -36,7 +36,7 @@ use crate::boundary::SimBox;
 use crate::exact::ExactVirial;
 use crate::math::{Dim, VectorOps};
 use crate::state::Particles;
-use crate::virial::{outer_add, Virial};
+use crate::virial::{outer_add, Tensor, Virial};
 use std::sync::Mutex;
 
 /// The potential of one bond type.
@@ -393,13 +393,17 @@ impl Bonds {
     }
 }
 
-impl<D: Dim> ForceTerm<D> for Bonds {
-    fn add(
+impl Bonds {
+    /// Visit every bond, `bond(i, j, r_ij, F_i)` (j takes −F_i), then every angle,
+    /// `angle([i, j, k], a, b, F_i, F_k)` (the vertex j takes −F_i − F_k), with the
+    /// storage indices of the particles and each one's energy: the forces of
+    /// [`ForceTerm::add`]. A FENE bond stretched past its extension is recorded as the
+    /// failure and gives NaN.
+    fn visit<D: Dim>(
         &self,
         input: &TermInput<'_, D>,
-        forces: &mut [D::Vector],
-        _: &mut [D::Spin],
-        virial: Option<&mut ExactVirial>,
+        mut bond: impl FnMut(usize, usize, D::Vector, D::Vector, f64),
+        mut angle: impl FnMut([usize; 3], D::Vector, D::Vector, D::Vector, D::Vector, f64),
     ) {
         assert!(
             input.decomposition.is_none(),
@@ -411,7 +415,6 @@ impl<D: Dim> ForceTerm<D> for Bonds {
         for (k, &t) in p.tags.iter().enumerate() {
             index[t as usize] = k as u32;
         }
-        let mut v = Virial::default();
         for b in &self.bonds {
             let (i, j) = (index[b.tags.0 as usize] as usize, index[b.tags.1 as usize] as usize);
             let (rij, _) = input.sim_box.minimum_image_sheared(p.positions[i] - p.positions[j]);
@@ -437,10 +440,7 @@ impl<D: Dim> ForceTerm<D> for Bonds {
                 BondStyle::Harmonic { k, r0: 0.0 } => rij * -k,
                 _ => rij * (f / r),
             };
-            forces[i] += fi;
-            forces[j] -= fi;
-            outer_add::<D>(&mut v.conservative, rij, fi, 1.0);
-            v.potential_energy += energy;
+            bond(i, j, rij, fi, energy);
         }
         for an in &self.angles {
             let (i, j, k) = (
@@ -451,16 +451,67 @@ impl<D: Dim> ForceTerm<D> for Bonds {
             let (a, _) = input.sim_box.minimum_image_sheared(p.positions[i] - p.positions[j]);
             let (b, _) = input.sim_box.minimum_image_sheared(p.positions[k] - p.positions[j]);
             let (energy, fi, fk) = angle_forces(&self.angle_styles[an.style], a, b);
-            forces[i] += fi;
-            forces[k] += fk;
-            forces[j] -= fi + fk;
-            outer_add::<D>(&mut v.conservative, a, fi, 1.0);
-            outer_add::<D>(&mut v.conservative, b, fk, 1.0);
-            v.potential_energy += energy;
+            angle([i, j, k], a, b, fi, fk, energy);
         }
+    }
+}
+
+impl<D: Dim> ForceTerm<D> for Bonds {
+    fn add(
+        &self,
+        input: &TermInput<'_, D>,
+        forces: &mut [D::Vector],
+        _: &mut [D::Spin],
+        virial: Option<&mut ExactVirial>,
+    ) {
+        let v = std::cell::RefCell::new(Virial::default());
+        let forces = std::cell::RefCell::new(forces);
+        self.visit::<D>(
+            input,
+            |i, j, rij, fi, energy| {
+                let mut f = forces.borrow_mut();
+                f[i] += fi;
+                f[j] -= fi;
+                let mut v = v.borrow_mut();
+                outer_add::<D>(&mut v.conservative, rij, fi, 1.0);
+                v.potential_energy += energy;
+            },
+            |[i, j, k], a, b, fi, fk, energy| {
+                let mut f = forces.borrow_mut();
+                f[i] += fi;
+                f[k] += fk;
+                f[j] -= fi + fk;
+                let mut v = v.borrow_mut();
+                outer_add::<D>(&mut v.conservative, a, fi, 1.0);
+                outer_add::<D>(&mut v.conservative, b, fk, 1.0);
+                v.potential_energy += energy;
+            },
+        );
         if let Some(total) = virial {
-            total.add(&v);
+            total.add(&v.into_inner());
         }
+    }
+
+    /// A bond's virial `r_ij ⊗ F_i` goes half to each of its particles, an angle's
+    /// `a ⊗ F_i + b ⊗ F_k` a third to each of its three (LAMMPS's split, `compute
+    /// stress/atom`).
+    fn add_particle_stress(&self, input: &TermInput<'_, D>, stress: &mut [Tensor]) {
+        let stress = std::cell::RefCell::new(stress);
+        self.visit::<D>(
+            input,
+            |i, j, rij, fi, _| {
+                let mut s = stress.borrow_mut();
+                outer_add::<D>(&mut s[i], rij, fi, 0.5);
+                outer_add::<D>(&mut s[j], rij, fi, 0.5);
+            },
+            |ijk, a, b, fi, fk, _| {
+                let mut s = stress.borrow_mut();
+                for p in ijk {
+                    outer_add::<D>(&mut s[p], a, fi, 1.0 / 3.0);
+                    outer_add::<D>(&mut s[p], b, fk, 1.0 / 3.0);
+                }
+            },
+        );
     }
 
     fn failure(&self) -> Option<String> {

@@ -16,6 +16,7 @@ use crate::math::{Dim, VectorOps};
 use crate::model::NoiseSource;
 use crate::state::Particles;
 use crate::threads::CHUNK;
+use crate::virial::Tensor;
 use rayon::prelude::*;
 
 /// What a force term sees of the state: the particles at the current positions (the
@@ -55,6 +56,12 @@ pub trait ForceTerm<D: Dim>: Send + Sync {
         torques: &mut [D::Spin],
         virial: Option<&mut ExactVirial>,
     );
+
+    /// Add this term's share of each particle's virial to `stress` (storage order),
+    /// as the pair loop adds `½ Σ_j r_ij ⊗ F_ij`, for the stress profiles: the shares
+    /// of all the particles add up to the virial that [`ForceTerm::add`] adds. None by
+    /// default (a force that no particle exerts has no virial).
+    fn add_particle_stress(&self, _input: &TermInput<'_, D>, _stress: &mut [Tensor]) {}
 
     /// Whether the term ever adds a torque (the evaluations then zero the torques
     /// before the pair loop, even where every pair is central).

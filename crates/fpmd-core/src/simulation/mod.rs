@@ -138,7 +138,8 @@ pub struct Simulation<D: Dim> {
     bonds: Option<Arc<Bonds>>,
     /// Whether steps that compute the virial also give each particle's share.
     stress_wanted: bool,
-    /// Each particle's share of the pair virial of the last step that computed it.
+    /// Each particle's share of the virial (pairs and bonds) of the last step that
+    /// computed it.
     particle_stress: Vec<Tensor>,
     /// The time of the current positions (differs from the step's time inside a step).
     position_time: f64,
@@ -525,10 +526,11 @@ impl<D: Dim> Simulation<D> {
         self.stress_wanted
     }
 
-    /// Each particle's share of the pair virial of the last step that computed the
-    /// virial, in storage order: `½ Σ_j r_ij ⊗ F_ij` (friction and noise as the
-    /// impulses of the pair sweep divided by the sweep time, under `pair-split`),
-    /// summing to the virial. Not divided by any volume. `None` unless requested.
+    /// Each particle's share of the virial of the last step that computed the virial,
+    /// in storage order: `½ Σ_j r_ij ⊗ F_ij` (friction and noise as the impulses of
+    /// the pair sweep divided by the sweep time, under `pair-split`), plus its share of
+    /// the force terms' virial (bonds: [`ForceTerm::add_particle_stress`]), summing to
+    /// the virial. Not divided by any volume. `None` unless requested.
     pub fn particle_stress(&self) -> Option<&[Tensor]> {
         (self.stress_wanted && self.particle_stress.len() == self.particles.len()).then_some(&self.particle_stress[..])
     }

@@ -230,6 +230,11 @@ impl<D: Dim> Simulation<D> {
         for term in terms {
             term.add(&term_input, &mut self.forces, &mut self.torques, exact.as_mut());
         }
+        if want_virial && self.stress_wanted {
+            for term in &self.terms {
+                term.add_particle_stress(&term_input, &mut self.particle_stress);
+            }
+        }
         self.sum_solid_forces();
         self.virial = self.total_virial(exact);
         self.timings.forces += t1.elapsed();
