@@ -517,3 +517,106 @@ fn the_particle_stresses_hold_the_bonded_virial() {
         }
     }
 }
+
+/// The angle between the two bonds of phantom trimers (no pair force, stiff harmonic
+/// springs of rest length 1, an angle term at the middle bead) follows Boltzmann's
+/// law, `p(θ) ∝ sin θ e^{−V(θ)/kT}` in 3D and `p(θ) ∝ e^{−V(θ)/kT}` in 2D (a central
+/// bond potential leaves the angle independent of the bond lengths): ⟨cos θ⟩ within 4
+/// standard errors of the exact integral, for both angle styles. (Springs of rest
+/// length 0 let a bond shrink to nothing, where the angle's force, ∝ 1/b, diverges.)
+fn check_angle_distribution<D: Dim>(style: AngleStyle, seed: u64) {
+    let (kt, k, r0, length) = (1.0, 20.0, 1.0, 3);
+    let model = Model::new(&model_spec(
+        D::D,
+        kt,
+        3.0,
+        one_type(1.0, None),
+        Conservative::Dpd { a: 0.0 },
+        friction(4.5, 0.0),
+    ))
+    .unwrap();
+    let edge = if D::D == 3 { 5.0 } else { 12.0 };
+    let sim_box = SimBox::<D>::new(D::vector_from_xyz([edge; 3]), [true; 3]);
+    let n = (3.0 * sim_box.volume()) as usize / length * length;
+    let chains = n / length;
+    let p = chain_particles(&model, &sim_box, chains, length, r0, seed);
+    let term = Bonds::new(vec![BondStyle::Harmonic { k, r0 }], chain_bonds(chains, length), n)
+        .unwrap()
+        .with_angles(vec![style], chain_angles(chains, length), n)
+        .unwrap();
+    let dt = 0.01;
+    let settings = Settings {
+        integrator: Integrator::PairSplit {
+            order: SplitOrder::Symmetric,
+            substeps: 1,
+        },
+        ..settings(dt, 0.5, NoiseForm::Projected, seed)
+    };
+    let mut sim = Simulation::new(model, sim_box.clone(), p, settings);
+    sim.set_bonds(Arc::new(term));
+    let every = (0.5 / dt).round() as u64;
+    sim.run(20 * every).unwrap();
+    let mut cosines = vec![];
+    for _ in 0..200 {
+        sim.run(every).unwrap();
+        let p = &sim.particles;
+        let index = p.index_by_tag();
+        let mut sum = 0.0;
+        for c in 0..chains {
+            let at = |k: usize| p.positions[index[c * length + k]];
+            let a = sim_box.minimum_image(at(0) - at(1));
+            let b = sim_box.minimum_image(at(2) - at(1));
+            sum += a.dot(b) / (a.dot(a) * b.dot(b)).sqrt();
+        }
+        cosines.push(sum / chains as f64);
+    }
+    // The exact mean, by Simpson's rule over θ in [0, π].
+    let weight = |t: f64| {
+        let (v, _) = style.energy_derivative(t, t.cos(), t.sin());
+        let measure = if D::D == 3 { t.sin() } else { 1.0 };
+        measure * (-v / kt).exp()
+    };
+    let m = 20_000;
+    let h = std::f64::consts::PI / m as f64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..=m {
+        let t = i as f64 * h;
+        let w = if i == 0 || i == m {
+            1.0
+        } else if i % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        num += w * weight(t) * t.cos();
+        den += w * weight(t);
+    }
+    let exact = num / den;
+    let got = block_average(&cosines);
+    eprintln!(
+        "D={} {style:?}: <cos θ> = {:.4} ± {:.4}, exact {exact:.4}",
+        D::D,
+        got.mean,
+        got.stderr
+    );
+    assert!(
+        got.stderr > 0.0 && got.stderr < 0.01,
+        "the error {} cannot test",
+        got.stderr
+    );
+    assert!(
+        (got.mean - exact).abs() < 4.0 * got.stderr,
+        "D={} {style:?}: <cos θ> = {} ± {}, exact {exact}",
+        D::D,
+        got.mean,
+        got.stderr
+    );
+}
+
+#[test]
+#[ignore = "long statistical tier: cargo test --workspace --release -- --include-ignored (as CI does)"]
+fn the_angle_between_bonds_follows_boltzmann() {
+    check_angle_distribution::<D3>(AngleStyle::Harmonic { k: 3.0, theta0: 2.0 }, 7);
+    check_angle_distribution::<D3>(AngleStyle::Cosine { k: 6.0, theta0: 1.2 }, 8);
+    check_angle_distribution::<D2>(AngleStyle::Harmonic { k: 3.0, theta0: 2.0 }, 9);
+}
