@@ -15,11 +15,16 @@ dt = 0.01. The body's constituents interact with the fluid as the fluid does.
      fluid velocity (thermo's momentum_x / N, the fixed body has none). Hasimoto:
      F = 6 pi eta a_h U K(phi), K = 1/(1 - 1.7601 phi^(1/3) + phi - 1.5593 phi^2),
      phi = (4/3) pi a_h^3 / L^3, solved for the hydrodynamic radius a_h.
-  3. A free sphere (FPM): its translational and rotational kinetic temperatures.
+     Inertia: the sphere of radius 2 in the box of 12 again at 2 g and 4 g, for the
+     Stokes limit of a_h (a_h = a0 + c U^2).
+  3. A free sphere (FPM), four independent runs of 5000 time units: its translational
+     and rotational kinetic temperatures, and D_L and D_r from the mean-square
+     displacement and the correlation of its axes, against Stokes-Einstein with the
+     drag's a_h and the periodic-image correction.
   4. Cost: the same box with and without a fixed sphere, short runs.
 
     cargo build --release -p fpmd
-    python3 studies/colloids.py            # about 30 minutes, two runs at a time
+    python3 studies/colloids.py            # about two hours, two runs at a time
     python3 studies/colloids.py --quick    # a smoke test (numbers not converged)
 
 Needs numpy and matplotlib. FPMD names the binary (default target/release/fpmd; a copy
@@ -196,6 +201,18 @@ def hydrodynamic_radius(force, eta, u, box, radius):
     return 0.5 * (lo + hi)
 
 
+def stokes_limit(ds):
+    """a_h(U) = a0 + c U^2 fitted (weighted by the errors from U) to the drags `ds` of
+    one sphere at several body forces: (a0, its error, c)."""
+    u2 = np.array([d["u"][0] ** 2 for d in ds])
+    ah = np.array([d["a_h"][0] for d in ds])
+    w = 1.0 / np.array([d["a_h_error_u_only"] for d in ds]) ** 2
+    X = np.vstack([np.ones_like(u2), u2]).T
+    cov = np.linalg.inv(X.T @ np.diag(w) @ X)
+    a0, c2 = cov @ X.T @ np.diag(w) @ ah
+    return float(a0), float(math.sqrt(cov[0, 0])), float(c2)
+
+
 def drag_job(fpm, radius, box, quick, g=G):
     eq, prod = (2000, 4000) if quick else (8000, 40000)
     flow = f"\n[[flow.body_force]]\nforce = [{g}, 0.0, 0.0]\ntypes = [\"fluid\"]\n"
@@ -332,6 +349,8 @@ def main():
         res[label] = dict(eta=eta, drag=[drag(fpm, a, box, eta, args.quick) for a, boxes in DRAG for box in boxes])
         res[label]["inertia"] = [d for d in res[label]["drag"] if d["radius"] == 2.0 and d["box"] == 12.0]
         res[label]["inertia"] += [drag(fpm, 2.0, 12.0, eta, args.quick, g) for g in INERTIA_G]
+    for label in ("fpm", "dpd"):
+        res[label]["stokes_limit"] = stokes_limit(res[label]["inertia"])
     res["free"] = free_sphere(args.quick)
     # Stokes-Einstein with the FPM's a_h from the drag on the sphere of the same radius
     # and box, and the periodic-image correction of the translational diffusion.
@@ -351,6 +370,9 @@ def main():
     d_eta = expected(eta + res["fpm"]["eta"][1], same["u"][0])
     d_u = expected(eta, same["u"][0] + same["u"][1])
     err = [math.hypot(d_eta[k] - d0[k], d_u[k] - d0[k]) for k in (0, 1)]
+    # The same with a_h less the inertia's share at this drag's U (c U^2, c from the
+    # sphere at L = 12).
+    a_s = a_h - res["fpm"]["stokes_limit"][2] * same["u"][0] ** 2
     fr["theory"] = dict(
         a_h=a_h,
         D=d0[0],
@@ -358,6 +380,9 @@ def main():
         D_unbounded=KT / (6 * math.pi * eta * a_h),
         D_r=d0[1],
         D_r_err=err[1],
+        a_h_stokes=a_s,
+        D_stokes=KT / (6 * math.pi * eta * a_s) - 2.837297 * KT / (6 * math.pi * eta * fr["box"]),
+        D_r_stokes=KT / (8 * math.pi * eta * a_s**3),
     )
     res["cost"] = cost(args.quick)
     plots(res)
@@ -404,6 +429,37 @@ def fmt(x, e, n=4):
     return f"{x:.{n}f} ± {e:.{n}f}"
 
 
+def claim_lines(res):
+    """How close each fluid's sphere comes to Stokes drag with a_h = a, by radius, and
+    how many particles that takes."""
+    out = [
+        "The paper expects the FPM's shear forces to reproduce hydrodynamics with fewer particles. Per radius "
+        "(both boxes where there are two), the sphere's constituents (≈ ρ (4/3)π a³) and |a_h/a − 1|:",
+        "",
+        "| a | constituents | FPM with spin: |a_h/a − 1| | DPD: |a_h/a − 1| |",
+        "|---|---|---|---|",
+    ]
+    worst = {}
+    for radius, _ in DRAG:
+        cells = []
+        for label in ("fpm", "dpd"):
+            ds = [d for d in res[label]["drag"] if d["radius"] == radius]
+            devs = [abs(d["a_h"][0] / radius - 1) for d in ds]
+            worst.setdefault(label, {})[radius] = max(devs)
+            cells.append(", ".join(f"{100 * x:.1f} %" for x in devs))
+        out.append(f"| {radius:g} | {RHO * 4 / 3 * math.pi * radius**3:.0f} | {cells[0]} | {cells[1]} |")
+    out.append("")
+    for label, name in (("fpm", "The FPM with spin"), ("dpd", "DPD")):
+        a0, a0_err, _ = res[label]["stokes_limit"]
+        for tol in (0.05, 0.03):
+            ok = [r for r, _ in DRAG if all(worst[label][q] < tol for q, _ in DRAG if q >= r)]
+            reach = (f"from a = {min(ok):g} ({RHO * 4 / 3 * math.pi * min(ok) ** 3:.0f} constituents) on" if ok else
+                     "at none of the radii tested")
+            out.append(f"- {name}: |a_h/a − 1| < {100 * tol:.0f} % {reach}.")
+        out.append(f"  Its Stokes limit at a = 2, L = 12: a₀/a = {a0 / 2:.3f} ± {a0_err / 2:.3f}.")
+    return out
+
+
 def agree(x, ref):
     """How a measurement (mean, error) compares with an expected value (mean, error)."""
     return (f"{pct(x[0], ref[0])} ± {100 * math.hypot(x[1] / x[0], ref[1] / ref[0]):.0f} % "
@@ -422,10 +478,11 @@ def write_doc(res, quick):
         "constituent particles at the fluid's density moving as one rigid body, acting on the fluid through the pair "
         "forces of their type's `[[pairs]]` entries, plus a bounce-back of every fluid particle that crosses the "
         "body's surface. This page checks them against the Stokes drag of a sphere in a periodic array. Every number "
-        "here comes from [`studies/colloids.py`](../studies/colloids.py) (`python3 studies/colloids.py`, about 30 "
-        "minutes with two runs at a time; the numbers are also in [colloids.json](colloids.json)). The runs of this "
-        "page were made by the fpmd of commit e7352d7 (the code's later commits move code only: every golden "
-        "fingerprint is unchanged).",
+        "here comes from [`studies/colloids.py`](../studies/colloids.py) (`python3 studies/colloids.py`, about two "
+        "hours with two runs at a time, most of it the free spheres; the numbers are also in "
+        "[colloids.json](colloids.json)). The runs of this page were made by the fpmd of commit 35357b6; the later "
+        "commits change no output of these runs (their thermo rows are the same to the bit: the golden "
+        "fingerprints of the examples' thermo.csv are unchanged).",
         "",
     ]
     if quick:
@@ -488,17 +545,11 @@ def write_doc(res, quick):
     lines.append("")
     for label, name in (("fpm", "FPM with spin"), ("dpd", "DPD")):
         ds = res[label]["inertia"]
-        u2 = np.array([d["u"][0] ** 2 for d in ds])
-        ah = np.array([d["a_h"][0] for d in ds])
-        w = 1.0 / np.array([d["a_h_error_u_only"] for d in ds]) ** 2
-        X = np.vstack([np.ones_like(u2), u2]).T
-        cov = np.linalg.inv(X.T @ np.diag(w) @ X)
-        a0, c2 = cov @ X.T @ np.diag(w) @ ah
-        res[label]["stokes_limit"] = (float(a0), float(math.sqrt(cov[0, 0])), float(c2))
+        a0, a0_err, c2 = res[label]["stokes_limit"]
         first = ds[0]
         shift = first["a_h"][0] - a0
         lines.append(
-            f"- {name}: a₀ = {a0:.3f} ± {math.sqrt(cov[0, 0]):.3f} (a₀/a = {a0 / 2.0:.3f}), c = {c2:+.2f}; at "
+            f"- {name}: a₀ = {a0:.3f} ± {a0_err:.3f} (a₀/a = {a0 / 2.0:.3f}), c = {c2:+.2f}; at "
             f"g = {G:g} (U = {first['u'][0]:.3f}) inertia raises a_h by {shift:+.3f} "
             f"({100 * shift / a0:+.1f} %). The errors are from U alone (the viscosity's is common to all)."
         )
@@ -561,6 +612,8 @@ def write_doc(res, quick):
         f"{fr['theory']['D_unbounded'] - fr['theory']['D']:.4f}) |",
         f"| D_r | {fmt(*fr['rotational_diffusion'])} | {fmt(fr['theory']['D_r'], fr['theory']['D_r_err'])} = "
         "kT/(8πη a_h³), no finite-size correction |",
+        f"| D_L, D_r with a_h less its inertial share (a_h = {fr['theory']['a_h_stokes']:.3f}) | | "
+        f"{fr['theory']['D_stokes']:.4f}, {fr['theory']['D_r_stokes']:.4f} |",
         "",
         f"Differences: D_L {agree(fr['diffusion'], (fr['theory']['D'], fr['theory']['D_err']))}; D_r "
         f"{agree(fr['rotational_diffusion'], (fr['theory']['D_r'], fr['theory']['D_r_err']))}. The expected "
@@ -581,11 +634,18 @@ def write_doc(res, quick):
         "visits only the fluid particles within its radius plus a cutoff of its centre; each looks up the "
         "constituents in the body's own grid.",
         "",
+        "## The paper's claim",
+        "",
+    ]
+    lines += claim_lines(res)
+    lines += [
+        "",
         "## Not measured yet",
         "",
-        "- The number of fluid particles each fluid needs for a given accuracy of a_h (the paper's claim that the "
-        "FPM's shear forces need fewer): the table above has a_h/a at three radii for both fluids, not yet the "
-        "convergence study.",
+        "- The drag at a Reynolds number well below 1 at every radius: the runs here are at Re_L of 2–14, corrected "
+        "only at a = 2, L = 12 (a weaker body force needs runs far longer for the same error of U).",
+        "- Bodies across the Lees–Edwards boundary (refused: shear a suspension between moving walls) and bodies "
+        "split between MPI ranks (refused with a message).",
     ]
     with open(os.path.join(DOCS, "colloids.md"), "w") as f:
         f.write("\n".join(lines) + "\n")

@@ -86,6 +86,8 @@ LE_PROD = 300000
 # The long Couette flow with the transverse wall friction: independent runs (seeds),
 # each this many production steps; their spread gives the errors of b and eta.
 LONG_RUNS, LONG_PROD = 4, 60000
+# The DPD slit: independent runs, for an error of its eta from their spread.
+SLIT_RUNS = 4
 
 
 def pairs(fpm):
@@ -322,13 +324,13 @@ def lees_edwards(fpm, quick):
     return v["mean"], v["stderr"]
 
 
-def fit_parabola(y, v, w, y0s):
-    """v = K (y - y0)(H - y0 - y), least squares in K for each y0 of a grid and its
+def fit_parabola(y, v, w, y0s, h=H):
+    """v = K (y - y0)(h - y0 - y), least squares in K for each y0 of a grid and its
     refinement; the best (K, y0) and K's standard error."""
     best = None
     for _ in range(3):
         for y0 in y0s:
-            f = (y - y0) * (H - y0 - y)
+            f = (y - y0) * (h - y0 - y)
             k = np.sum(w * f * v) / np.sum(w * f * f)
             r = np.sum(w * (v - k * f) ** 2)
             if best is None or r < best[0]:
@@ -338,21 +340,45 @@ def fit_parabola(y, v, w, y0s):
     return best[1], best[2], best[3], best[0] / (len(y) - 2)
 
 
-def poiseuille(quick, fpm=True, wall_friction=None):
-    eq, prod = (2000, 3000) if quick else (18000, 30000)
-    text = config([LX, H, LZ], ["periodic", "open", "periodic"], 314 if fpm else 318, fpm, plane_walls(0.0, 0.0),
-                  BODY, eq + prod, eq, 10)
+def poiseuille_runs(quick, runs, wall_friction=None):
+    """The DPD slit, `runs` independent runs (seeds 318, 319, ...): eta and b as the
+    means over the runs, with errors from their spread (the fit of one run treats the
+    slabs as independent and understates its error)."""
+    rs = [poiseuille(quick, fpm=False, wall_friction=wall_friction, seed=318 + k) for k in range(runs)]
+    if runs == 1:
+        return rs[0]
+    mean_se = lambda x: (float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x))))
+    out = dict(rs[0])
+    out.update(runs=runs, eta=mean_se([r["eta"][0] for r in rs]), b=float(np.mean([r["b"] for r in rs])),
+               b_err=mean_se([r["b"] for r in rs])[1], eta_runs=[r["eta"][0] for r in rs], b_runs=[r["b"] for r in rs],
+               inside=sum(r["inside"] for r in rs), rows=sum(r["rows"] for r in rs),
+               density=float(np.mean([r["density"] for r in rs])), chi2=float(np.mean([r["chi2"] for r in rs])))
+    return out
+
+
+def poiseuille(quick, fpm=True, wall_friction=None, h=H, seed=None):
+    """The slit of width `h`; a wider one than H has its equilibration scaled by
+    (h/H)^2 (the slowest shear mode) and its body force by H/h (the same largest
+    shear rate)."""
+    eq, prod = (2000, 3000) if quick else (int(18000 * (h / H) ** 2), 30000)
+    seed = seed or (314 if fpm else 318)
+    g = G * H / h
+    body = BODY.replace(f"force = [{G}, 0.0, 0.0]", f"force = [{g}, 0.0, 0.0]")
+    text = config([LX, h, LZ], ["periodic", "open", "periodic"], seed, fpm, plane_walls(0.0, 0.0),
+                  body, eq + prod, eq, 10)
     text = with_wall_friction(text, wall_friction)
-    s, folder = run("poiseuille_" + ("fpm" if fpm else "dpd") + ("_perp" if wall_friction else ""), text)
+    name = "poiseuille_" + ("fpm" if fpm else "dpd") + ("_perp" if wall_friction else "") + ("" if h == H else f"_h{h:g}")
+    name += "" if seed in (314, 318) else f"_seed{seed}"
+    s, folder = run(name, text)
     p, _ = profile(folder)
-    m = bulk(p, 1.0, H - 1.0)
+    m = bulk(p, 1.0, h - 1.0)
     n = float(np.mean(p["density"][m]))
     w = 1.0 / p["v_x_err"][m] ** 2
-    k, y0, k_err, chi2 = fit_parabola(p["y"][m], p["v_x"][m], w, np.linspace(-1.0, 1.0, 41))
-    eta = n * G / (2 * k)
+    k, y0, k_err, chi2 = fit_parabola(p["y"][m], p["v_x"][m], w, np.linspace(-1.0, 1.0, 41), h)
+    eta = n * g / (2 * k)
     eta_err = eta * k_err / k
     # Half the vorticity of the fitted parabola, and the spin.
-    half_vorticity = -0.5 * k * (H - 2 * p["y"])
+    half_vorticity = -0.5 * k * (h - 2 * p["y"])
     inside, rows = inside_total(folder)
     return dict(
         profile=p, density=n, k=k, y0=y0, chi2=chi2, eta=(eta, eta_err), b=-y0, half_vorticity=half_vorticity,
@@ -584,8 +610,9 @@ def main():
     le_fpm = lees_edwards(True, args.quick)
     print("slit Poiseuille (FPM, DPD)")
     po = poiseuille(args.quick)
-    po_dpd = poiseuille(args.quick, fpm=False)
-    po_perp = poiseuille(args.quick, fpm=False, wall_friction=TRANSVERSE)
+    po_dpd = poiseuille_runs(args.quick, 1 if args.quick else SLIT_RUNS)
+    po_perp = poiseuille_runs(args.quick, 1 if args.quick else SLIT_RUNS, TRANSVERSE)
+    po_wide = poiseuille(args.quick, fpm=False, h=16.0)
     print("pipe (DPD)")
     pi = pipe(args.quick)
     pi_random = pipe(args.quick, "random")
@@ -606,7 +633,7 @@ def main():
                               cost=co), indent=1))
         return
     plots(c, po, pi, r, r_random)
-    write_doc((c, c_friction, c_perp), le_dpd, le_fpm, (po, po_dpd, po_perp), (pi, pi_random, pi_wide, pi_mid, pi_perp),
+    write_doc((c, c_friction, c_perp), le_dpd, le_fpm, (po, po_dpd, po_perp, po_wide), (pi, pi_random, pi_wide, pi_mid, pi_perp),
               (r, r_random, r_perp), co)
 
 
@@ -621,10 +648,10 @@ def versus(x, y):
 
 def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
     c, c_friction, c_perp = couettes
-    po, po_dpd, po_perp = slits
+    po, po_dpd, po_perp, po_wide = slits
     pi, pi_random, pi_wide, pi_mid, pi_perp = pipes
     r, r_random, r_perp = rests
-    runs = [c, c_friction, c_perp, po, po_dpd, po_perp, pi, pi_random, pi_wide, pi_mid, pi_perp, r, r_random, r_perp]
+    runs = [c, c_friction, c_perp, po, po_dpd, po_perp, po_wide, pi, pi_random, pi_wide, pi_mid, pi_perp, r, r_random, r_perp]
     inside = sum(x["inside"] for x in runs)
     steps = sum(x["rows"] for x in runs)
     p = po["profile"]
@@ -661,6 +688,7 @@ def write_doc(couettes, le_dpd, le_fpm, slits, pipes, rests, co):
         poiseuille_dpd=dict(eta=po_dpd["eta"], b=po_dpd["b"], density=po_dpd["density"], chi2=po_dpd["chi2"]),
         poiseuille_dpd_transverse=dict(eta=po_perp["eta"], b=po_perp["b"], density=po_perp["density"],
                                        chi2=po_perp["chi2"]),
+        poiseuille_dpd_h16=dict(eta=po_wide["eta"], b=po_wide["b"], density=po_wide["density"], chi2=po_wide["chi2"]),
         pipe=pipe_data(pi), pipe_random=pipe_data(pi_random), pipe_r8=pipe_data(pi_wide),
         pipe_r6_5=pipe_data(pi_mid), pipe_transverse=pipe_data(pi_perp),
         rest=rest_data(r), rest_random=rest_data(r_random), rest_transverse=rest_data(r_perp),
@@ -741,8 +769,8 @@ inside a wall at the end of the step of each row.
 | slip length \\|b\\|, the fluid's own friction at the wall | ≤ 0.1 r_c | FPM slit {po["b"]:+.3f}; DPD at most {b_max:.3f} r_c (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f}, pipe {r0 - RADIUS:+.3f}) |
 | slip length \\|b\\|, DPD with a transverse fluid–wall friction (γ⊥ = {GAMMA:g}) | ≤ 0.1 r_c | at most {b_perp:.3f} r_c (Couette {c_perp["b"][0]:+.3f} ± {c_perp["b_err"][0]:.3f} / {c_perp["b"][1]:+.3f} ± {c_perp["b_err"][1]:.3f} over {c_perp["runs"]} runs, slit {po_perp["b"]:+.3f}, pipe {r0_perp - RADIUS:+.3f}) |
 | Couette η from the wall force against Lees–Edwards | within 2 % | DPD with γ⊥ at the wall, {c_perp["duration"]:.0f} time units: {pct(ec[0], le[0]):+.1f} % ± {100 * math.hypot(ec[1] / ec[0], le[1] / le[0]):.1f} %; the fluid's own wall friction, {c["duration"]:.0f} time units: {pct(e[0], le[0]):+.1f} % ± {100 * math.hypot(e[1] / e[0], le[1] / le[0]):.1f} % |
-| slit η against Lees–Edwards | within 2 % | FPM {pct(ep[0], lf[0]):+.1f} % ± {100 * math.hypot(ep[1] / ep[0], lf[1] / lf[0]):.1f} %, DPD {pct(ed[0], le[0]):+.1f} % ± {100 * math.hypot(ed[1] / ed[0], le[1] / le[0]):.1f} %, DPD with γ⊥ at the wall {pct(po_perp["eta"][0], le[0]):+.1f} % |
-| pipe η against Lees–Edwards | within 3 % | {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g}, {pct(eta_mid, le[0]):+.1f} % at R = {pi_mid["radius"]:g}, {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g} (radial profile, r < R − 1) |
+| slit η against Lees–Edwards | within 2 % | FPM {pct(ep[0], lf[0]):+.1f} % ± {100 * math.hypot(ep[1] / ep[0], lf[1] / lf[0]):.1f} %, DPD {pct(ed[0], le[0]):+.1f} % ± {100 * math.hypot(ed[1] / ed[0], le[1] / le[0]):.1f} %, DPD with γ⊥ at the wall {pct(po_perp["eta"][0], le[0]):+.1f} % ± {100 * math.hypot(po_perp["eta"][1] / po_perp["eta"][0], le[1] / le[0]):.1f} % (DPD errors from the spread of {po_dpd["runs"]} runs each) |
+| pipe η against Lees–Edwards | within 3 % | {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g}, {pct(eta_mid, le[0]):+.1f} % at R = {pi_mid["radius"]:g}, {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g}; with γ⊥ at the wall {pct(eta_perp_pipe, le[0]):+.1f} % ± {100 * eta_perp_pipe_err / eta_perp_pipe:.1f} % at R = {RADIUS:g} (radial profile, r < R − 1) |
 | temperature | flat within 2 % | slabs within {100 * abs(r["t_max_dev"]):.2f} % of k_BT |
 | penetration | none | {inside} particles inside a wall over {steps} checked rows |
 
@@ -797,17 +825,23 @@ Walls at rest, body force g = {G:g} along x on the fluid. The parabola
 v = (n g / 2η)(y − y₀)(H − y₀ − y), n the bulk density, fitted outside one cutoff of the
 walls, gives
 
-| quantity | FPM with spin | DPD | DPD, γ⊥ = {GAMMA:g} at the wall |
-|---|---|---|---|
-| bulk density n | {po["density"]:.4f} | {po_dpd["density"]:.4f} | {po_perp["density"]:.4f} |
-| η from the parabola (χ²/dof) | {ep[0]:.4f} ± {ep[1]:.4f} ({po["chi2"]:.2f}) | {ed[0]:.4f} ± {ed[1]:.4f} ({po_dpd["chi2"]:.2f}) | {po_perp["eta"][0]:.4f} ± {po_perp["eta"][1]:.4f} ({po_perp["chi2"]:.2f}) |
-| η from Lees–Edwards at γ̇ = {RATE:g} | {lf[0]:.4f} ± {lf[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} |
-| difference | {versus(ep, lf)} | {versus(ed, le)} | {versus(po_perp["eta"], le)} |
-| slip length b = −y₀ | {po["b"]:+.3f} r_c | {po_dpd["b"]:+.3f} r_c | {po_perp["b"]:+.3f} r_c |
+| quantity | FPM with spin | DPD | DPD, γ⊥ = {GAMMA:g} at the wall | DPD, H = 16 |
+|---|---|---|---|---|
+| bulk density n | {po["density"]:.4f} | {po_dpd["density"]:.4f} | {po_perp["density"]:.4f} | {po_wide["density"]:.4f} |
+| η from the parabola (χ²/dof) | {ep[0]:.4f} ± {ep[1]:.4f} ({po["chi2"]:.2f}) | {ed[0]:.4f} ± {ed[1]:.4f} ({po_dpd["chi2"]:.2f}) | {po_perp["eta"][0]:.4f} ± {po_perp["eta"][1]:.4f} ({po_perp["chi2"]:.2f}) | {po_wide["eta"][0]:.4f} ± {po_wide["eta"][1]:.4f} ({po_wide["chi2"]:.2f}) |
+| η from Lees–Edwards at γ̇ = {RATE:g} | {lf[0]:.4f} ± {lf[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} | {le[0]:.4f} ± {le[1]:.4f} |
+| difference | {versus(ep, lf)} | {versus(ed, le)} | {versus(po_perp["eta"], le)} | {versus(po_wide["eta"], le)} |
+| slip length b = −y₀ | {po["b"]:+.3f} r_c | {po_dpd["b"]:+.3f} ± {po_dpd["b_err"]:.3f} r_c | {po_perp["b"]:+.3f} ± {po_perp["b_err"]:.3f} r_c | {po_wide["b"]:+.3f} r_c |
 
-The error of the fitted η treats the slabs as independent; their errors are correlated
-(the slowest shear mode moves them together), so it understates the true error, and the
-comparison is limited by the Lees–Edwards error.
+The two DPD columns of width 10 are means of {po_dpd["runs"]} independent runs each, their errors from
+their spread (η of the runs: {", ".join(f"{x:.4f}" for x in po_dpd["eta_runs"])} with the fluid's own wall
+friction, {", ".join(f"{x:.4f}" for x in po_perp["eta_runs"])} with γ⊥ at the wall; b: {", ".join(f"{x:+.3f}" for x in po_dpd["b_runs"])} and
+{", ".join(f"{x:+.3f}" for x in po_perp["b_runs"])}).
+The slit of width 16 has the body force g = {G * H / 16:g} (the same largest shear rate as the
+others) and an equilibration (16/10)² times longer. The error of the fitted η of a single
+run treats the slabs as independent; their errors are correlated (the slowest shear mode
+moves them together), so it understates the true error, as the spread of the DPD runs
+shows.
 
 **Spin.** In the bulk the mean spin follows half the vorticity of the fitted parabola,
 ω_z = −½ dv_x/dy: the slope of ω_z against −½ dv_x/dy is {spin_ratio:.3f}, and the RMS
@@ -850,6 +884,13 @@ predicts. It is the pipe's size: η from the rings within R − 1 of the axis is
 {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g} ({(eta_wide - le[0]) / math.hypot(eta_wide_err, le[1]):+.1f}). {wide_clause} The DPD slit between plane walls
 10 r_c apart, with the same fluid, body force and wall, is {pct(ed[0], le[0]):+.1f} % from Lees–Edwards
 ({(ed[0] - le[0]) / math.hypot(ed[1], le[1]):+.1f} combined standard errors).
+
+**The wall's friction matters.** With γ⊥ = {GAMMA:g} added to the fluid–wall pair, the same
+pipe of radius {RADIUS:g} gives η = {eta_perp_pipe:.4f} ± {eta_perp_pipe_err:.4f} from the rings within {RADIUS - 1:g} of the
+axis, {pct(eta_perp_pipe, le[0]):+.1f} % from Lees–Edwards ({(eta_perp_pipe - le[0]) / math.hypot(eta_perp_pipe_err, le[1]):+.1f} combined standard errors), against
+{pct(eta_rad, le[0]):+.1f} % with the fluid's own, central friction at the wall. Yet the fit excludes the
+cutoff next to the wall: with central friction only, what the wall does to the flow reaches
+further into a narrow pipe than its cutoff.
 
 ## Next to the wall (DPD, at rest between still walls)
 
