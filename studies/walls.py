@@ -872,25 +872,26 @@ Lees–Edwards: {le[0]:.4f} ± {le[1]:.4f}.
 The density of the rings within one cutoff of the surface deviates from the bulk's by at
 most {100 * q["density_dev"]:+.1f} % with the equilibrated wall, {100 * qr["density_dev_signed"]:+.1f} % with the random one.
 
-**Where the −8 % comes from.** Not from the chord-mean fit: the radial profile, which
-needs no chord average and no density weighting, gives the same η as the slabs, within
-their errors, for either wall. Not from the layering: the equilibrated wall removes it
-(flat density up to the surface) and η does not move. Not from the slip: both fits leave
-the intercept free, and a slip only shifts the profile by a constant, which does not enter
-the curvature (the fitted R + b is within {abs(r0 - RADIUS):.2f} r_c of the surface). The fluid of the
-narrow pipe really flows faster than Hagen–Poiseuille with the Lees–Edwards viscosity
-predicts. It is the pipe's size: η from the rings within R − 1 of the axis is
+**The narrow pipe with the fluid's own wall friction.** Its η is {pct(eta_rad, le[0]):+.1f} % from Lees–Edwards.
+Not from the chord-mean fit: the radial profile, which needs no chord average and no
+density weighting, gives the same η as the slabs, within their errors, for either frozen
+structure. Not from the layering: the equilibrated wall removes it (flat density up to the
+surface) and η does not move. Not from the slip as such: both fits leave the intercept
+free, and a slip only shifts the profile by a constant, which does not enter the curvature
+(the fitted R + b is within {abs(r0 - RADIUS):.2f} r_c of the surface). It falls with the size: η from
+the rings within R − 1 of the axis is
 {pct(eta_rad, le[0]):+.1f} % from Lees–Edwards at R = {RADIUS:g} ({(eta_rad - le[0]) / math.hypot(eta_rad_err, le[1]):+.1f} combined standard errors) and
 {pct(eta_wide, le[0]):+.1f} % at R = {pi_wide["radius"]:g} ({(eta_wide - le[0]) / math.hypot(eta_wide_err, le[1]):+.1f}). {wide_clause} The DPD slit between plane walls
 10 r_c apart, with the same fluid, body force and wall, is {pct(ed[0], le[0]):+.1f} % from Lees–Edwards
 ({(ed[0] - le[0]) / math.hypot(ed[1], le[1]):+.1f} combined standard errors).
 
-**The wall's friction matters.** With γ⊥ = {GAMMA:g} added to the fluid–wall pair, the same
+**The wall's friction removes it.** With γ⊥ = {GAMMA:g} added to the fluid–wall pair, the same
 pipe of radius {RADIUS:g} gives η = {eta_perp_pipe:.4f} ± {eta_perp_pipe_err:.4f} from the rings within {RADIUS - 1:g} of the
 axis, {pct(eta_perp_pipe, le[0]):+.1f} % from Lees–Edwards ({(eta_perp_pipe - le[0]) / math.hypot(eta_perp_pipe_err, le[1]):+.1f} combined standard errors), against
-{pct(eta_rad, le[0]):+.1f} % with the fluid's own, central friction at the wall. Yet the fit excludes the
-cutoff next to the wall: with central friction only, what the wall does to the flow reaches
-further into a narrow pipe than its cutoff.
+{pct(eta_rad, le[0]):+.1f} % with the fluid's own, central friction at the wall. The fit excludes the cutoff
+next to the wall, so with central friction alone what a curved wall does to the flow
+reaches further into a narrow pipe than its cutoff; how, is not worked out here. DPD walls
+should carry a transverse friction (below); the examples with DPD walls do.
 
 ## Next to the wall (DPD, at rest between still walls)
 
@@ -930,11 +931,11 @@ particles per wall) at the start: about a second here.
 
 ## Open points
 
-- The pipe's viscosity is {pct(eta_wide, le[0]):+.1f} % from the Lees–Edwards value at R = {pi_wide["radius"]:g},
-  {pct(eta_mid, le[0]):+.1f} % at R = {pi_mid["radius"]:g} and {pct(eta_rad, le[0]):+.1f} % at R = {RADIUS:g}, whichever wall and fit: not the
-  fit, the slip or the layering (above). With γ⊥ at the wall the narrow pipe gives
-  {pct(eta_perp_pipe, le[0]):+.1f} %. Why a pipe 10 cutoffs across flows faster than Hagen–Poiseuille
-  predicts is not explained yet.
+- With the fluid's own, central friction at the wall, the DPD pipe's viscosity is
+  {pct(eta_wide, le[0]):+.1f} % from the Lees–Edwards value at R = {pi_wide["radius"]:g}, {pct(eta_mid, le[0]):+.1f} % at R = {pi_mid["radius"]:g} and {pct(eta_rad, le[0]):+.1f} % at
+  R = {RADIUS:g}; with γ⊥ at the wall the narrow pipe gives {pct(eta_perp_pipe, le[0]):+.1f} %. Why central friction at a
+  curved wall speeds up the flow of a pipe 10 cutoffs across beyond its cutoff is not
+  explained yet.
 - DPD's slip with the fluid's own central friction at the wall exceeds the issue's
   0.1 r_c a little (Couette {c["b"][0]:+.3f} / {c["b"][1]:+.3f}, slit {po_dpd["b"]:+.3f} r_c). A stronger central
   friction does not remove it: γ = {2 * GAMMA:g} in the fluid–wall `[[pairs]]` entry gives
@@ -942,9 +943,12 @@ particles per wall) at the start: about a second here.
   transverse friction does (above): central friction damps only the part of a pair's
   relative velocity along its axis, the transverse one the rest, which next to a wall is
   mostly the slip (the FPM has γ⊥ at its walls too, and its slit slips by {po["b"]:+.3f} r_c).
-  For DPD walls we therefore recommend `gamma_perp` on the fluid–wall pair; the
-  examples keep the fluid's own pair, as the issue's set-up asks.
-- The slit's η errors treat the slabs as independent (see there).
+  For DPD walls we therefore recommend `gamma_perp` on the fluid–wall pair, as
+  `examples/couette_walls.toml` and `examples/pipe_flow.toml` have it: with it every
+  criterion of the summary holds for DPD too.
+- The errors of the FPM slit's η and of the single DPD runs treat the slabs as
+  independent and understate the true error (the spread of the four DPD runs is about
+  ten times larger).
 - Not yet: plane walls away from the box faces, and walls on two axes (corners). Walls
   run split between MPI ranks with the files of one process
   (`walls_give_the_files_of_one_process_on_any_rank_count` in

@@ -77,7 +77,7 @@ pub struct Trajectory {
 
 enum TrajectoryOut {
     Xyz(AppendFile),
-    Gsd(gsd::Trajectory),
+    Gsd(Box<gsd::Trajectory>),
 }
 
 impl Trajectory {
@@ -101,7 +101,9 @@ impl Trajectory {
         let path = Self::path(dir, format);
         let out = match format {
             TrajectoryFormat::Xyz => TrajectoryOut::Xyz(AppendFile::create(path)?),
-            TrajectoryFormat::Gsd => TrajectoryOut::Gsd(gsd::Trajectory::create(path, gsd::Extras::of(sim, names))?),
+            TrajectoryFormat::Gsd => {
+                TrajectoryOut::Gsd(Box::new(gsd::Trajectory::create(path, gsd::Extras::of(sim, names))?))
+            }
         };
         let mut t = Trajectory { every, out };
         t.frame(sim)?;
@@ -138,14 +140,14 @@ impl Trajectory {
             TrajectoryFormat::Xyz => TrajectoryOut::Xyz(AppendFile::resume(path, o.trajectory, at)?),
             TrajectoryFormat::Gsd => {
                 let names: Vec<String> = sim.model.types.iter().map(|t| t.name.clone()).collect();
-                TrajectoryOut::Gsd(gsd::Trajectory::resume(
+                TrajectoryOut::Gsd(Box::new(gsd::Trajectory::resume(
                     path,
                     o.trajectory,
                     at,
                     sim.particles.len(),
                     &names,
                     gsd::Extras::of(sim, topology_names),
-                )?)
+                )?))
             }
         };
         Ok(Trajectory { every, out })
