@@ -93,6 +93,20 @@ fn chain_sizes<D: Dim>(p: &Particles<D>, sim_box: &SimBox<D>, chains: usize, len
     )
 }
 
+/// Beads of mass 1 at density 3 with no conservative force between them, DPD's
+/// friction and noise on every pair: a phantom chain's solvent and its own beads.
+fn phantom_model(dimension: usize, kt: f64) -> Model {
+    Model::new(&model_spec(
+        dimension,
+        kt,
+        3.0,
+        one_type(1.0, None),
+        Conservative::Dpd { a: 0.0 },
+        friction(4.5, 0.0),
+    ))
+    .unwrap()
+}
+
 /// A phantom chain (no conservative force between any beads, harmonic springs of
 /// rest length 0) is Gaussian: `⟨b²⟩ = D kT/k`, `⟨R_ee²⟩ = (N - 1)⟨b²⟩` and
 /// `⟨R_g²⟩ = ⟨b²⟩ (N² - 1)/(6N)`, each within 4 standard errors (block averages of
@@ -100,15 +114,7 @@ fn chain_sizes<D: Dim>(p: &Particles<D>, sim_box: &SimBox<D>, chains: usize, len
 fn check_phantom_chain<D: Dim>(integrator: Integrator, dt: f64, seed: u64) {
     // Samples every 0.5 time units after 10 of equilibration (about one Rouse time).
     let (kt, k, length) = (1.0, 3.0, 10);
-    let model = Model::new(&model_spec(
-        D::D,
-        kt,
-        3.0,
-        one_type(1.0, None),
-        Conservative::Dpd { a: 0.0 },
-        friction(4.5, 0.0),
-    ))
-    .unwrap();
+    let model = phantom_model(D::D, kt);
     let edge = if D::D == 3 { 6.0 } else { 16.0 };
     let sim_box = SimBox::<D>::new(D::vector_from_xyz([edge; 3]), [true; 3]);
     let n = (3.0 * sim_box.volume()) as usize / length * length;
@@ -361,15 +367,7 @@ fn an_overstretched_fene_bond_is_named() {
 #[test]
 fn the_bonds_virial_is_in_the_pressure_tensor() {
     for k in [1.0, 7.5] {
-        let model = Model::new(&model_spec(
-            3,
-            0.0,
-            3.0,
-            one_type(1.0, None),
-            Conservative::Dpd { a: 0.0 },
-            friction(4.5, 0.0),
-        ))
-        .unwrap();
+        let model = phantom_model(3, 0.0);
         let sim_box = SimBox::<D3>::new(Vect([5.0; 3]), [true; 3]);
         let (chains, length) = (10, 6);
         let p = chain_particles(&model, &sim_box, chains, length, 0.8, 4);
@@ -418,15 +416,7 @@ fn the_bonds_virial_is_in_the_pressure_tensor() {
 /// (a term of angles alone, no bonds), and the energy is the angles' sum.
 #[test]
 fn the_angles_virial_is_in_the_pressure_tensor() {
-    let model = Model::new(&model_spec(
-        3,
-        0.0,
-        3.0,
-        one_type(1.0, None),
-        Conservative::Dpd { a: 0.0 },
-        friction(4.5, 0.0),
-    ))
-    .unwrap();
+    let model = phantom_model(3, 0.0);
     let sim_box = SimBox::<D3>::new(Vect([5.0; 3]), [true; 3]);
     let (chains, length) = (10, 6);
     let p = chain_particles(&model, &sim_box, chains, length, 0.8, 5);
@@ -503,18 +493,7 @@ fn the_particle_stresses_hold_the_bonded_virial() {
     sim.request_particle_stress(true);
     for step in 0..6 {
         sim.step(true).unwrap();
-        let vir = *sim.virial().unwrap();
-        let per = sim.particle_stress().expect("requested");
-        for a in 0..3 {
-            for c in 0..3 {
-                let want = vir.conservative[a][c] + vir.dissipative[a][c] + vir.random[a][c];
-                let got: f64 = per.iter().map(|t| t[a][c]).sum();
-                assert!(
-                    (got - want).abs() < 1e-9 * (1.0 + want.abs()),
-                    "step {step} [{a}][{c}]: {got} vs {want}"
-                );
-            }
-        }
+        assert_stresses_sum_to_the_virial(&sim, &format!("step {step}"));
     }
 }
 
@@ -526,15 +505,7 @@ fn the_particle_stresses_hold_the_bonded_virial() {
 /// length 0 let a bond shrink to nothing, where the angle's force, ∝ 1/b, diverges.)
 fn check_angle_distribution<D: Dim>(style: AngleStyle, seed: u64) {
     let (kt, k, r0, length) = (1.0, 20.0, 1.0, 3);
-    let model = Model::new(&model_spec(
-        D::D,
-        kt,
-        3.0,
-        one_type(1.0, None),
-        Conservative::Dpd { a: 0.0 },
-        friction(4.5, 0.0),
-    ))
-    .unwrap();
+    let model = phantom_model(D::D, kt);
     let edge = if D::D == 3 { 5.0 } else { 12.0 };
     let sim_box = SimBox::<D>::new(D::vector_from_xyz([edge; 3]), [true; 3]);
     let n = (3.0 * sim_box.volume()) as usize / length * length;

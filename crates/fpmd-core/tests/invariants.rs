@@ -406,18 +406,7 @@ fn particle_stresses_sum_to_the_virial() {
             if step % 7 != 0 {
                 continue;
             }
-            let vir = *sim.virial().unwrap();
-            let per = sim.particle_stress().expect("requested");
-            for a in 0..3 {
-                for c in 0..3 {
-                    let want = vir.conservative[a][c] + vir.dissipative[a][c] + vir.random[a][c];
-                    let got: f64 = per.iter().map(|t| t[a][c]).sum();
-                    assert!(
-                        (got - want).abs() < 1e-9 * (1.0 + want.abs()),
-                        "{integrator:?} step {step} [{a}][{c}]: {got} vs {want}"
-                    );
-                }
-            }
+            assert_stresses_sum_to_the_virial(&sim, &format!("{integrator:?} step {step}"));
         }
     }
 }

@@ -1010,37 +1010,14 @@ impl Report {
             );
         }
         if let Some(b) = &self.bodies {
-            let mut o = Map::new();
-            o.insert("samples".into(), json!(b.msd.blocks.samples));
-            match &b.fit {
-                Ok(f) => {
-                    o.insert("diffusion".into(), estimate_json(&f.coefficient));
-                    o.insert("fit_lags".into(), json!([f.lags.0, f.lags.1]));
-                }
-                Err(e) => {
-                    o.insert("diffusion".into(), Value::Null);
-                    o.insert("note".into(), json!(e));
-                }
-            }
+            let mut o = msd_json(&b.msd, &b.fit);
             if let Ok(r) = &b.rotational {
                 o.insert("rotational_diffusion".into(), estimate_json(r));
             }
             out.insert("bodies".into(), Value::Object(o));
         }
         if let Some((r, fit)) = &self.msd {
-            let mut o = Map::new();
-            o.insert("samples".into(), json!(r.blocks.samples));
-            match fit {
-                Ok(f) => {
-                    o.insert("diffusion".into(), estimate_json(&f.coefficient));
-                    o.insert("fit_lags".into(), json!([f.lags.0, f.lags.1]));
-                }
-                Err(e) => {
-                    o.insert("diffusion".into(), Value::Null);
-                    o.insert("note".into(), json!(e));
-                }
-            }
-            out.insert("msd".into(), Value::Object(o));
+            out.insert("msd".into(), Value::Object(msd_json(r, fit)));
         }
         if let Some(v) = &self.vacf {
             out.insert(
@@ -1540,6 +1517,24 @@ fn write_ree_acf(mut w: impl std::io::Write, acfs: &[(usize, CorrelationResult)]
         }
     }
     Ok(())
+}
+
+/// A mean-square displacement's samples and the diffusion of its fit (or why there is
+/// none), for summary.json.
+fn msd_json(m: &MsdResult, fit: &Result<DiffusionFit, String>) -> Map<String, Value> {
+    let mut o = Map::new();
+    o.insert("samples".into(), json!(m.blocks.samples));
+    match fit {
+        Ok(f) => {
+            o.insert("diffusion".into(), estimate_json(&f.coefficient));
+            o.insert("fit_lags".into(), json!([f.lags.0, f.lags.1]));
+        }
+        Err(e) => {
+            o.insert("diffusion".into(), Value::Null);
+            o.insert("note".into(), json!(e));
+        }
+    }
+    o
 }
 
 /// A mean-square displacement and its straight-line fit, as a PNG.

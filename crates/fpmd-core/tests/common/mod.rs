@@ -273,3 +273,20 @@ pub fn angular_momentum_scale<D: Dim>(p: &Particles<D>, inertia: f64) -> f64 {
 pub fn diff3(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
+
+/// Each particle's share of the virial of the last step (pairs and force terms) sums
+/// to the whole virial, component by component, to round-off.
+pub fn assert_stresses_sum_to_the_virial<D: Dim>(sim: &Simulation<D>, what: &str) {
+    let vir = *sim.virial().expect("the step computed the virial");
+    let per = sim.particle_stress().expect("requested");
+    for a in 0..3 {
+        for c in 0..3 {
+            let want = vir.conservative[a][c] + vir.dissipative[a][c] + vir.random[a][c];
+            let got: f64 = per.iter().map(|t| t[a][c]).sum();
+            assert!(
+                (got - want).abs() < 1e-9 * (1.0 + want.abs()),
+                "{what} [{a}][{c}]: {got} vs {want}"
+            );
+        }
+    }
+}
