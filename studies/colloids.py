@@ -262,6 +262,7 @@ def free_sphere(quick):
         t = thermo(folder)
         keep = t["step"] > eq
         mass = s["bodies"][0]["mass"]
+        fluid = s["particles"]
         moments = np.array(s["bodies"][0]["principal_moments"])
         v2 = sum(t[f"body0_v{a}"][keep] ** 2 for a in "xyz")
         trans_all.append(mass * v2 / 3)
@@ -303,7 +304,11 @@ def free_sphere(quick):
     mean_se = lambda x: (float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x))))
     msd_blocks, c_blocks = np.array(msd_blocks), np.array(c_blocks)
     nb = len(msd_blocks)
+    # With the total momentum fixed at zero, the body's velocity has the variance
+    # kT (1 - M/M_total)/M in each direction (the fluid's particles have mass 1).
+    trans_expected = KT * (1.0 - mass / (mass + fluid))
     return dict(trans=block(trans_all), rot=block(rot_all), mass=mass, moments=moments.tolist(),
+                fluid=fluid, trans_expected=trans_expected,
                 inside=inside, rows=rows, box=box, runs=len(trans_all), blocks=nb,
                 diffusion=mean_se(d_blocks), rotational_diffusion=mean_se(dr_blocks),
                 curves=dict(t=times.tolist(), msd=msd_blocks.mean(axis=0).tolist(),
@@ -553,10 +558,18 @@ def write_doc(res, quick):
             f"g = {G:g} (U = {first['u'][0]:.3f}) inertia raises a_h by {shift:+.3f} "
             f"({100 * shift / a0:+.1f} %). The errors are from U alone (the viscosity's is common to all)."
         )
+    shifts = [abs(res[k]["inertia"][0]["a_h"][0] / res[k]["stokes_limit"][0] - 1) for k in ("fpm", "dpd")]
+    strong = [abs(res[k]["inertia"][-1]["a_h"][0] / res[k]["stokes_limit"][0] - 1) for k in ("fpm", "dpd")]
+    re_strong = max(res[k]["inertia"][-1]["reynolds_box"] for k in ("fpm", "dpd"))
     lines += [
         "",
         f"The drag runs at g = {G:g} have box Reynolds numbers Re_L of 2–14, and the bigger box of each pair carries "
-        "about twice the flow (its N g is larger at the same g): inertia is part of how a_h changes with the box.",
+        "about twice the flow (its N g is larger at the same g). " + (
+            f"Inertia does not explain how a_h changes with the box: at g = {G:g} it changes a_h by at most "
+            f"{100 * max(shifts):.1f} % (even at {INERTIA_G[-1] / G:g} g, Re_L up to {re_strong:.0f}, by "
+            f"{100 * max(strong):.1f} %)." if max(shifts) < 0.01 else
+            f"Inertia is part of how a_h changes with the box: at g = {G:g} it changes a_h by up to "
+            f"{100 * max(shifts):.1f} %."),
     ]
     spread = {}
     for label in ("fpm", "dpd"):
@@ -586,9 +599,14 @@ def write_doc(res, quick):
     mom = ", ".join(f"{m:.1f}" for m in fr["moments"])
     lines += [
         f"The same sphere free in the FPM solvent (L = 10), {fr['rows']} thermo rows (errors from 20 blocks): the "
-        f"translational temperature M⟨V²⟩/3 = {fmt(*t)} (M = {fr['mass']:.0f}, {(t[0] - KT) / t[1]:+.1f} standard "
-        f"errors from k_BT); the rotational temperature ⟨Σ I_k Ω_k²⟩/3 in the body frame (principal moments {mom}, "
-        f"the constituents' spin inertia included) = {fmt(*tr)} ({(tr[0] - KT) / tr[1]:+.1f} standard errors). "
+        f"translational temperature M⟨V²⟩/3 = {fmt(*t)} (M = {fr['mass']:.0f}) against "
+        f"k_BT (1 − M/M_total) = {fr['trans_expected']:.4f}, the equipartition of a body whose total momentum with "
+        f"the fluid is fixed at zero (M_total = M + {fr['fluid']}), {(t[0] - fr['trans_expected']) / t[1]:+.1f} "
+        f"standard errors ({100 * (t[0] / fr['trans_expected'] - 1):+.1f} %); the rotational temperature "
+        f"⟨Σ I_k Ω_k²⟩/3 in the body frame (principal moments {mom}, the constituents' spin inertia included) = "
+        f"{fmt(*tr)} ({(tr[0] - KT) / tr[1]:+.1f} standard errors, {100 * (tr[0] / KT - 1):+.1f} %; the angular "
+        "momentum of a periodic box is not conserved, so no such factor). Both lie within 4 standard errors, and "
+        "both about 1.5 % hot: dpd-vv's error at dt = 0.01, larger for a body than for the fluid (next paragraph). "
         f"Fluid particles inside the body over the run: **{fr['inside']}**.",
         "",
         "A light body heats: dpd-vv integrates the body–fluid friction explicitly, and a body's friction is large "
@@ -612,14 +630,20 @@ def write_doc(res, quick):
         f"{fr['theory']['D_unbounded'] - fr['theory']['D']:.4f}) |",
         f"| D_r | {fmt(*fr['rotational_diffusion'])} | {fmt(fr['theory']['D_r'], fr['theory']['D_r_err'])} = "
         "kT/(8πη a_h³), no finite-size correction |",
-        f"| D_L, D_r with a_h less its inertial share (a_h = {fr['theory']['a_h_stokes']:.3f}) | | "
-        f"{fr['theory']['D_stokes']:.4f}, {fr['theory']['D_r_stokes']:.4f} |",
         "",
         f"Differences: D_L {agree(fr['diffusion'], (fr['theory']['D'], fr['theory']['D_err']))}; D_r "
         f"{agree(fr['rotational_diffusion'], (fr['theory']['D_r'], fr['theory']['D_r_err']))}. The expected "
         "values' errors come from those of η and of the drag's U, each carried through a_h by solving the drag "
         "again. The periodic images' correction of the rotation is of order φ = "
-        f"{4 * math.pi * RADIUS**3 / (3 * fr['box'] ** 3):.3f} (the sphere's volume fraction) and is left out.",
+        f"{4 * math.pi * RADIUS**3 / (3 * fr['box'] ** 3):.3f} (the sphere's volume fraction) and is left out. "
+        f"The issue asks for D_L within 5 % and D_r within 10 %. D_r meets it. D_L agrees within its error, but "
+        f"that error, {100 * math.hypot(fr['diffusion'][1] / fr['diffusion'][0], fr['theory']['D_err'] / fr['theory']['D']):.0f} %, "
+        f"is itself larger than 5 %: {100 * fr['diffusion'][1] / fr['diffusion'][0]:.1f} % from the "
+        f"{fr['duration']:.0f} time units of the free spheres and {100 * fr['theory']['D_err'] / fr['theory']['D']:.1f} % "
+        "from the expected value (the drag's U and η, amplified by the periodic-image term, which is more than half "
+        "of kT/(6πη a_h) in a box of 10). A further O(M/M_total) = "
+        f"{100 * fr['mass'] / (fr['mass'] + fr['fluid']):.0f} % correction for the body's share of the total momentum "
+        "is not applied.",
         "",
         "![free sphere](colloids/free_sphere.png)",
         "",
@@ -642,8 +666,8 @@ def write_doc(res, quick):
         "",
         "## Not measured yet",
         "",
-        "- The drag at a Reynolds number well below 1 at every radius: the runs here are at Re_L of 2–14, corrected "
-        "only at a = 2, L = 12 (a weaker body force needs runs far longer for the same error of U).",
+        "- Why DPD's a_h depends on the box by 3–4.5 standard errors (inertia is ruled out above; Hasimoto's "
+        "truncation at φ² and the definition of U are of the right size, not yet separated).",
         "- Bodies across the Lees–Edwards boundary (refused: shear a suspension between moving walls) and bodies "
         "split between MPI ranks (refused with a message).",
     ]

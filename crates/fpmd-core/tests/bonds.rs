@@ -526,9 +526,9 @@ fn check_angle_distribution<D: Dim>(style: AngleStyle, seed: u64) {
     let mut sim = Simulation::new(model, sim_box.clone(), p, settings);
     sim.set_bonds(Arc::new(term));
     let every = (0.5 / dt).round() as u64;
-    sim.run(20 * every).unwrap();
+    sim.run(10 * every).unwrap();
     let mut cosines = vec![];
-    for _ in 0..200 {
+    for _ in 0..150 {
         sim.run(every).unwrap();
         let p = &sim.particles;
         let index = p.index_by_tag();

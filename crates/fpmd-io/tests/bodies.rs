@@ -292,15 +292,23 @@ fn a_free_body_has_the_temperature_of_the_fluid() {
         }
     }
     assert_eq!(inside(&s), 0);
-    for (name, x) in [("translational", &trans), ("rotational", &rot)] {
+    // With the total momentum of fluid and body fixed at zero, the body's velocity has
+    // the variance kT (1 − M/M_total)/M; its angular momentum is not conserved.
+    let mass = s.bodies().unwrap().masses()[0];
+    let total = mass + s.particles.len() as f64;
+    let expected = [1.0 - mass / total, 1.0];
+    for ((name, x), want) in [("translational", &trans), ("rotational", &rot)]
+        .into_iter()
+        .zip(expected)
+    {
         let mean = x.iter().sum::<f64>() / blocks as f64;
         let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (blocks - 1) as f64;
         let se = (var / blocks as f64).sqrt();
-        eprintln!("{name}: kT = {mean:.4} ± {se:.4}");
+        eprintln!("{name}: kT = {mean:.4} ± {se:.4}, expected {want:.4}");
         assert!(se > 0.0 && se < 0.1, "{name}: standard error {se}");
         assert!(
-            (mean - 1.0).abs() < 4.0 * se,
-            "{name} temperature of the body {mean:.4} ± {se:.4}, not kT = 1 within 4 standard errors"
+            (mean - want).abs() < 4.0 * se,
+            "{name} temperature of the body {mean:.4} ± {se:.4}, not {want:.4} within 4 standard errors"
         );
     }
 }
