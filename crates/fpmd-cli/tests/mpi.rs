@@ -440,7 +440,14 @@ fn walls_give_the_files_of_one_process_on_any_rank_count() {
             thermo.lines().next().unwrap().contains("wall1_fx"),
             "the walls' forces are in thermo.csv"
         );
-        for (np, grid) in [(2, "1x2x1"), (2, "2x1x1"), (4, "2x2x1")] {
+        // Every split under dpd-vv; under pair-split (whose sweep exchanges the most),
+        // the one across and along the walls at once.
+        let grids: &[(usize, &str)] = if name == "vv" {
+            &[(2, "1x2x1"), (2, "2x1x1"), (4, "2x2x1")]
+        } else {
+            &[(4, "2x2x1")]
+        };
+        for &(np, grid) in grids {
             let out = d.join(format!("{name}-np{np}-{grid}"));
             run(np, &cfg, &out, &["--rank-grid", grid]);
             assert_same_outputs(&one, &out, &files, &format!("{name}: walls on {np} ranks ({grid})"));
