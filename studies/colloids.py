@@ -375,9 +375,6 @@ def main():
     d_eta = expected(eta + res["fpm"]["eta"][1], same["u"][0])
     d_u = expected(eta, same["u"][0] + same["u"][1])
     err = [math.hypot(d_eta[k] - d0[k], d_u[k] - d0[k]) for k in (0, 1)]
-    # The same with a_h less the inertia's share at this drag's U (c U^2, c from the
-    # sphere at L = 12).
-    a_s = a_h - res["fpm"]["stokes_limit"][2] * same["u"][0] ** 2
     fr["theory"] = dict(
         a_h=a_h,
         D=d0[0],
@@ -385,9 +382,6 @@ def main():
         D_unbounded=KT / (6 * math.pi * eta * a_h),
         D_r=d0[1],
         D_r_err=err[1],
-        a_h_stokes=a_s,
-        D_stokes=KT / (6 * math.pi * eta * a_s) - 2.837297 * KT / (6 * math.pi * eta * fr["box"]),
-        D_r_stokes=KT / (8 * math.pi * eta * a_s**3),
     )
     res["cost"] = cost(args.quick)
     plots(res)

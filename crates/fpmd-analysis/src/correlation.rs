@@ -296,6 +296,16 @@ impl CorrelationResult {
         (0..self.function.len()).map(|l| l as f64 * self.interval).collect()
     }
 
+    /// The slope of `ln(C(t)/C(0))` against t, fitted by an unweighted straight line
+    /// over `lags`, with its error from the blocks (NaN where C ≤ 0 there): `−1/τ` for an
+    /// exponential decay, fitted past its start, unlike [`Self::fitted_decay_time`].
+    pub fn log_slope(&self, lags: std::ops::RangeInclusive<usize>) -> Estimate {
+        self.blocks.functional(|c| {
+            let ln: Vec<f64> = c.iter().map(|&x| (x / c[0]).ln()).collect();
+            crate::msd::line(&ln, &lags, self.interval).0
+        })
+    }
+
     /// The self-diffusion coefficient `D_s = (1/d) ∫ ⟨v(0)·v(t)⟩ dt`, when the signal is
     /// the velocity (d = its number of components).
     pub fn self_diffusion(&self) -> Estimate {

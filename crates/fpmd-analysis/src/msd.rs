@@ -135,7 +135,7 @@ pub struct DiffusionFit {
 }
 
 /// Unweighted least squares `y = a t + b` on `lags`; returns (a, b).
-fn line(y: &[f64], lags: &RangeInclusive<usize>, interval: f64) -> (f64, f64) {
+pub(crate) fn line(y: &[f64], lags: &RangeInclusive<usize>, interval: f64) -> (f64, f64) {
     let n = (lags.end() - lags.start() + 1) as f64;
     let (mut st, mut sy, mut stt, mut sty) = (0.0, 0.0, 0.0, 0.0);
     for l in lags.clone() {

@@ -730,13 +730,15 @@ impl<D: Dim> Measurements<D> {
                 let lags = self.plan.bodies.as_ref().and_then(|p| p.fit).map(|(a, b)| a..=b);
                 let fit = msd.diffusion(lags).map_err(|e| e.0);
                 let axes = a.finish();
+                // C = exp(−(d − 1) D_r t): D_r = −slope/(d − 1).
                 let rotational = fit.as_ref().map_err(Clone::clone).map(|f| {
-                    let (first, last) = f.lags;
-                    let (dt, d) = (axes.interval, D::D as f64 - 1.0);
-                    axes.blocks.functional(|c| {
-                        let ln: Vec<f64> = c.iter().map(|&x| (x / c[0]).ln()).collect();
-                        -line_slope(&ln, first..=last, dt) / d
-                    })
+                    let slope = axes.log_slope(f.lags.0..=f.lags.1);
+                    let d = D::D as f64 - 1.0;
+                    Estimate {
+                        mean: -slope.mean / d,
+                        stderr: slope.stderr / d,
+                        samples: slope.samples,
+                    }
                 });
                 Some(BodyMotion {
                     msd,
@@ -842,21 +844,6 @@ pub struct BodyMotion {
     pub axes: CorrelationResult,
     /// `D_r` from the slope of `ln C` over the MSD fit's lags (NaN where C ≤ 0 there).
     pub rotational: Result<Estimate, String>,
-}
-
-/// The slope of an unweighted least-squares line through `y[l]` at `t = l dt`, `l` in
-/// `lags`.
-fn line_slope(y: &[f64], lags: std::ops::RangeInclusive<usize>, dt: f64) -> f64 {
-    let n = (lags.end() - lags.start() + 1) as f64;
-    let (mut st, mut sy, mut stt, mut sty) = (0.0, 0.0, 0.0, 0.0);
-    for l in lags {
-        let t = l as f64 * dt;
-        st += t;
-        sy += y[l];
-        stt += t * t;
-        sty += t * y[l];
-    }
-    (n * sty - st * sy) / (n * stt - st * st)
 }
 
 /// The Lees–Edwards results.

@@ -618,6 +618,18 @@ impl Decomposition {
         total
     }
 
+    /// [`Decomposition::sum_exact`] of several groups of sums in one exchange: each
+    /// group is replaced by its totals over the ranks.
+    pub(crate) fn sum_exact_groups(&mut self, groups: &mut [Vec<ExactSum>]) {
+        let flat = self.sum_exact(&groups.concat());
+        let mut rest = &flat[..];
+        for g in groups.iter_mut() {
+            let (mine, more) = rest.split_at(g.len());
+            g.copy_from_slice(mine);
+            rest = more;
+        }
+    }
+
     /// The grid span of the union of every rank's `local` span.
     fn global_span(&mut self, local: GridSpan) -> GridSpan {
         let mut mine = vec![local.count as f64];

@@ -567,13 +567,7 @@ impl<D: Dim> Simulation<D> {
             totals.push(total);
         }
         if let Some(dec) = self.decomposition.as_mut() {
-            let flat = dec.sum_exact(&totals.concat());
-            let mut rest = &flat[..];
-            for t in totals.iter_mut() {
-                let (mine, more) = rest.split_at(t.len());
-                t.copy_from_slice(mine);
-                rest = more;
-            }
+            dec.sum_exact_groups(&mut totals);
         }
         for ((solid, total), &n) in solids.iter().zip(totals).zip(&parts) {
             let value = |k: usize| total[k].value();
@@ -598,13 +592,10 @@ impl<D: Dim> Simulation<D> {
         if self.solids.is_empty() {
             return;
         }
-        let mine: Vec<Vec<ExactSum>> = self.solids.iter().map(|s| s.force_sums()).collect();
-        let flat = dec.sum_exact(&mine.concat());
-        let mut rest = &flat[..];
-        for (solid, m) in self.solids.iter().zip(&mine) {
-            let (totals, more) = rest.split_at(m.len());
-            solid.set_force_sums(totals.to_vec());
-            rest = more;
+        let mut sums: Vec<Vec<ExactSum>> = self.solids.iter().map(|s| s.force_sums()).collect();
+        dec.sum_exact_groups(&mut sums);
+        for (solid, totals) in self.solids.iter().zip(sums) {
+            solid.set_force_sums(totals);
         }
     }
 }

@@ -517,32 +517,28 @@ fn name_len(names: &[String]) -> u32 {
     names.iter().map(|t| t.len()).max().unwrap_or(0) as u32 + 1
 }
 
-/// The shape of a trajectory's frames: its particles, types and extras.
-#[derive(Clone, Debug)]
+/// The shape of a trajectory's particles: their number and types.
+#[derive(Clone, Copy, Debug)]
 struct Shape {
     n: u64,
     types: u64,
     type_len: u32,
-    extras: Extras,
-    names: Vec<&'static str>,
 }
 
 impl Shape {
-    fn new(n: u64, type_names: &[String], extras: Extras) -> Self {
+    fn new(n: u64, type_names: &[String]) -> Self {
         Shape {
             n,
             types: type_names.len() as u64,
             type_len: name_len(type_names),
-            names: extras.names(),
-            extras,
         }
     }
 
-    /// The shape (N, M, type) of each chunk of frame `frame`, with its id, in id order.
-    fn layout(&self, frame: u64) -> Vec<(u16, u64, u32, u8)> {
-        let x = &self.extras;
+    /// The shape (N, M, type) of each chunk of frame `frame`, with its id, in id order,
+    /// for the chunks `names` (those of `x`, [`Extras::names`]).
+    fn layout(&self, frame: u64, names: &[&str], x: &Extras) -> Vec<(u16, u64, u32, u8)> {
         let (n, nb, na) = (self.n, x.bonds.len() as u64, x.angles.len() as u64);
-        self.names
+        names
             .iter()
             .enumerate()
             .filter(|(_, name)| frame == 0 || DYNAMIC.contains(name) || name.starts_with("log/bodies/"))
@@ -731,8 +727,10 @@ pub struct Trajectory {
     index: Vec<Entry>,
     frames: u64,
     fingerprint: crate::checkpoint::Fingerprinter,
-    /// What it holds besides the particles (its names follow from them).
+    /// What it holds besides the particles.
     extras: Extras,
+    /// Its chunks' names, in id order ([`Extras::names`]).
+    names: Vec<&'static str>,
     /// Particles and types, fixed by frame 0 (needed to rebuild the index on resume).
     shape: Option<Shape>,
 }
@@ -742,7 +740,8 @@ impl Trajectory {
     /// of the topology and bodies of `extras`.
     pub fn create(path: PathBuf, extras: Extras) -> Result<Self, String> {
         let f = File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-        let names = names_block(&extras.names());
+        let names = extras.names();
+        let block = names_block(&names);
         let mut t = Trajectory {
             file: BufWriter::new(f),
             path,
@@ -751,12 +750,13 @@ impl Trajectory {
             frames: 0,
             fingerprint: Default::default(),
             extras,
+            names,
             shape: None,
         };
-        t.put(&header(0, 0, (names.len() / NAME_SEGMENT) as u64))?;
-        t.put(&names)?;
-        t.fingerprint.update(&names);
-        t.end = (HEADER + names.len()) as u64;
+        t.put(&header(0, 0, (block.len() / NAME_SEGMENT) as u64))?;
+        t.put(&block)?;
+        t.fingerprint.update(&block);
+        t.end = (HEADER + block.len()) as u64;
         Ok(t)
     }
 
@@ -769,19 +769,11 @@ impl Trajectory {
     /// Append a frame.
     pub fn write(&mut self, frame: &Frame) -> Result<(), String> {
         if self.frames == 0 {
-            self.shape = Some(Shape::new(
-                frame.types.len() as u64,
-                frame.type_names,
-                self.extras.clone(),
-            ));
+            self.shape = Some(Shape::new(frame.types.len() as u64, frame.type_names));
         }
-        let shape = self.shape.as_ref().expect("frame 0 fixed the shape");
-        let chunks: Vec<_> = shape
-            .layout(self.frames)
-            .into_iter()
-            .map(|c| (c, frame.chunk(shape.names[c.0 as usize], &self.extras)))
-            .collect();
-        for ((id, rows, cols, k), bytes) in chunks {
+        let shape = self.shape.expect("frame 0 fixed the shape");
+        for (id, rows, cols, k) in shape.layout(self.frames, &self.names, &self.extras) {
+            let bytes = frame.chunk(self.names[id as usize], &self.extras);
             debug_assert_eq!(bytes.len() as u64, rows * cols as u64 * size_of(k).unwrap_or(0) as u64);
             self.index.push(Entry {
                 frame: self.frames,
@@ -807,7 +799,7 @@ impl Trajectory {
         for e in &self.index {
             e.encode(&mut idx);
         }
-        let segments = (names_block(&self.extras.names()).len() / NAME_SEGMENT) as u64;
+        let segments = (names_block(&self.names).len() / NAME_SEGMENT) as u64;
         let head = header(self.end, self.index.len() as u64, segments);
         let path = self.path.clone();
         self.file.flush().map_err(|e| io(e, &path))?;
@@ -890,13 +882,14 @@ impl Trajectory {
     ) -> Result<Self, crate::outputs::ResumeError> {
         use crate::outputs::ResumeError;
         let io = |what: &str, e: std::io::Error| ResumeError::Io(format!("cannot {what} {}: {e}", path.display()));
-        let shape = Shape::new(particles as u64, type_names, extras.clone());
+        let shape = Shape::new(particles as u64, type_names);
+        let names = extras.names();
         // Rebuild the index of the frames that fill the first `len` bytes.
         let mut index = vec![];
-        let mut end = (HEADER + names_block(&shape.names).len()) as u64;
+        let mut end = (HEADER + names_block(&names).len()) as u64;
         let mut frames = 0;
         while end < len {
-            for (id, rows, cols, k) in shape.layout(frames) {
+            for (id, rows, cols, k) in shape.layout(frames, &names, &extras) {
                 let e = Entry {
                     frame: frames,
                     n: rows,
@@ -932,6 +925,7 @@ impl Trajectory {
             frames,
             fingerprint,
             extras,
+            names,
             shape: Some(shape),
         })
     }
